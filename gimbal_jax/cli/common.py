@@ -1,0 +1,58 @@
+"""Shared CLI plumbing: user errors, JAX set-up, output helpers."""
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+
+class UserError(Exception):
+    """An error caused by the user's input; printed on one line, exit status 2."""
+
+
+def user_error_types() -> tuple[type, ...]:
+    """Exception types that are the user's mistake (never shown as a traceback)."""
+    from ..config import ConfigError
+    from ..io.targets import InputFileError
+    from ..solvers import UnknownSolver, UnsupportedGeometry
+    return (UserError, ConfigError, InputFileError, UnknownSolver, UnsupportedGeometry)
+
+
+def setup_jax(args) -> None:
+    """Float precision and the persistent compilation cache (DESIGN.md: Compilation)."""
+    import jax
+
+    if getattr(args, "x64", False):
+        jax.config.update("jax_enable_x64", True)
+    if not getattr(args, "no_cache", False) and not os.environ.get("GIMBAL_JAX_NO_CACHE"):
+        cache = os.environ.get("GIMBAL_JAX_CACHE_DIR") or os.path.join(
+            os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
+            "gimbal_jax", "jax")
+        try:
+            os.makedirs(cache, exist_ok=True)
+            jax.config.update("jax_compilation_cache_dir", cache)
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+        except OSError:
+            pass  # an unwritable cache only costs compile time
+
+
+def add_jax_flags(p) -> None:
+    p.add_argument("--x64", action="store_true", help="compute in float64 (default float32)")
+    p.add_argument("--no-cache", action="store_true",
+                   help="do not use the persistent JAX compilation cache")
+
+
+def print_json(obj) -> None:
+    json.dump(obj, sys.stdout, indent=2, sort_keys=False)
+    sys.stdout.write("\n")
+
+
+def default_config_path() -> str:
+    """configs/gimbal/two_axis.yaml of the checkout, if run from it."""
+    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    return os.path.join(here, "configs", "gimbal", "two_axis.yaml")
+
+
+def example_targets_path() -> str:
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        "data", "targets_2axis.npz")

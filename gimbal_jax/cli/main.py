@@ -1,0 +1,53 @@
+"""The ``gimbal-jax`` command line."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import solve as _solve
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    p = argparse.ArgumentParser(prog="gimbal-jax",
+                                description="IK, dynamics and closed-loop simulation of "
+                                            "two-axis gimbals in JAX")
+    p.add_argument("--version", action="version", version=f"gimbal-jax {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    for mod in _commands():
+        mod.add_parser(sub)
+    return p
+
+
+def _commands():
+    mods = [_solve]
+    try:
+        from . import bench as _bench
+        mods.append(_bench)
+    except ImportError:
+        pass
+    return mods
+
+
+def main(argv=None) -> int:
+    from .common import user_error_types
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except user_error_types() as e:
+        msg = " ".join(str(e).split())
+        print(f"gimbal-jax: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("gimbal-jax: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""``gimbal-jax solve``: IK for a file of targets."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .common import UserError, add_jax_flags, default_config_path, example_targets_path, \
+    print_json, setup_jax
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("solve", help="solve IK for a file of targets",
+                       description="Solve inverse kinematics for (N, 3) targets "
+                                   "(metres, base frame) and write (N, n_joints) radians.")
+    p.add_argument("--config", default=None,
+                   help="gimbal config YAML (default: configs/gimbal/two_axis.yaml)")
+    p.add_argument("--solver", default="analytic", help="registered solver name")
+    p.add_argument("--targets", default=None,
+                   help=".npy, .npz (key 'targets') or .csv; default: the shipped "
+                        "example (2,000 reference targets)")
+    p.add_argument("--out", default=None, help="write joint angles (rad) to this .npy")
+    p.add_argument("--seed", type=int, default=0, help="seed of stochastic solvers")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_jax_flags(p)
+    p.set_defaults(func=run)
+
+
+def summarize(errors_rad: np.ndarray, statuses: np.ndarray, iterations=None) -> dict:
+    """Summary of a batch: count, pointing error (deg) quantiles, status counts."""
+    from ..status import status_names
+
+    deg = np.degrees(np.asarray(errors_rad, dtype=np.float64))
+    out = {
+        "count": int(deg.size),
+        "error_deg": {"median": float(np.median(deg)), "p95": float(np.percentile(deg, 95)),
+                      "max": float(np.max(deg))},
+        "status": status_names(statuses),
+    }
+    if iterations is not None:
+        out["iterations"] = {"mean": float(np.mean(iterations)),
+                             "median": float(np.median(iterations))}
+    return out
+
+
+def run(args) -> int:
+    setup_jax(args)
+    from ..config import load_config
+    from ..io.targets import load_targets
+    from ..model import chain_from_config
+    from ..solvers import check_supported, get_solver, solve_batch
+
+    config_path = args.config or default_config_path()
+    cfg = load_config(config_path)
+    targets = load_targets(args.targets or example_targets_path())
+    if args.out and not args.out.endswith(".npy"):
+        raise UserError(f"--out {args.out}: expected a path ending in .npy")
+    if args.out and os.path.dirname(args.out) and not os.path.isdir(os.path.dirname(args.out)):
+        raise UserError(f"--out {args.out}: folder {os.path.dirname(args.out)} does not exist")
+    chain = chain_from_config(cfg.gimbal)
+    solver = get_solver(args.solver)
+    if solver.name == "analytic":
+        check_supported(chain)
+    res = solve_batch(solver, chain, targets, seed=args.seed)
+    q = np.asarray(res.q, dtype=np.float64)
+    if args.out:
+        tmp = args.out + ".tmp.npy"
+        np.save(tmp, q)
+        os.replace(tmp, args.out)
+    summary = summarize(np.asarray(res.error), np.asarray(res.status), np.asarray(res.iterations))
+    summary["solver"] = solver.name
+    if args.json:
+        print_json(summary)
+    else:
+        e = summary["error_deg"]
+        st = ", ".join(f"{k} {v}" for k, v in summary["status"].items())
+        print(f"{summary['count']} targets, solver {solver.name}: pointing error median "
+              f"{e['median']:.3g} deg, p95 {e['p95']:.3g} deg, max {e['max']:.3g} deg; "
+              f"status: {st}" + (f"; wrote {args.out}" if args.out else ""))
+    return 0

@@ -1,0 +1,10 @@
+"""Configuration: YAML files → typed, frozen, validated config objects."""
+from .gimbal import Camera, Gimbal, Joint
+from .hardware import Driver, Encoder, Gearhead, Hardware, Motor
+from .loader import load_config, read_yaml
+from .root import Config
+from .schema import ConfigError, parse, spec, to_dict
+
+__all__ = ["Camera", "Config", "ConfigError", "Driver", "Encoder", "Gearhead", "Gimbal",
+           "Hardware", "Joint", "Motor", "load_config", "parse", "read_yaml", "spec",
+           "to_dict"]

@@ -1,0 +1,67 @@
+"""The ``gimbal:`` section: a chain of revolute joints and the camera (DESIGN.md).
+
+Joint i has ``origin`` (m, parent frame), ``axis`` (unit vector, parent frame)
+and ``limits_deg`` [lo, hi]; its transform is Trans(origin_i) · Rot(axis_i, q_i).
+The camera sits at ``camera.origin`` in the last joint's frame and looks along
+``camera.los``; ``camera.up`` is its image "up" direction, used for roll.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .schema import ConfigError, spec
+
+Vec3 = tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str = spec(doc="joint name, e.g. azimuth")
+    axis: Vec3 = spec(length=3, unit_vector=True, doc="rotation axis, parent frame")
+    origin: Vec3 = spec((0.0, 0.0, 0.0), length=3, doc="m, parent frame")
+    limits_deg: tuple[float, ...] = spec((-180.0, 180.0), length=2, increasing=True,
+                                         ge=-360.0, le=360.0, doc="deg, [lo, hi]")
+
+
+@dataclass(frozen=True)
+class Camera:
+    origin: Vec3 = spec((0.0, 0.0, 0.0), length=3, doc="m, last joint frame")
+    los: Vec3 = spec((1.0, 0.0, 0.0), length=3, unit_vector=True,
+                     doc="line of sight, last joint frame")
+    up: Vec3 = spec((0.0, 0.0, 1.0), length=3, unit_vector=True,
+                    doc="image up direction, last joint frame (roll reference)")
+
+    def __validate__(self, path: str) -> None:
+        dot = sum(a * b for a, b in zip(self.los, self.up))
+        if abs(dot) > 1e-6:
+            raise ConfigError(f"{path}.up" if path else "up",
+                              f"expected a direction perpendicular to camera.los, "
+                              f"found {list(self.up)} (los·up = {dot:.3g})")
+
+
+@dataclass(frozen=True)
+class Gimbal:
+    joints: tuple[Joint, ...] = spec(min_items=1, doc="outermost first")
+    camera: Camera = spec(Camera())
+
+    def __validate__(self, path: str) -> None:
+        names = [j.name for j in self.joints]
+        for i, n in enumerate(names):
+            if n in names[:i]:
+                raise ConfigError(f"{path}.joints[{i}].name",
+                                  f"expected a unique joint name, found {n!r} twice")
+        for i, j in enumerate(self.joints):
+            lo, hi = j.limits_deg
+            if hi - lo > 720.0:
+                raise ConfigError(f"{path}.joints[{i}].limits_deg",
+                                  f"expected a range of at most 720 deg, found {hi - lo:g}")
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joints)
+
+    @property
+    def limits_rad(self) -> tuple[tuple[float, float], ...]:
+        return tuple((math.radians(j.limits_deg[0]), math.radians(j.limits_deg[1]))
+                     for j in self.joints)

@@ -1,0 +1,57 @@
+"""Reading YAML config files into :class:`~gimbal_jax.config.root.Config`."""
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import yaml
+
+from .root import Config
+from .schema import ConfigError, parse
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys instead of silently keeping the last."""
+
+
+def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False):
+    seen = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r}", key_node.start_mark)
+        seen[key] = True
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+                                 _construct_mapping)
+
+
+def read_yaml(path: str | os.PathLike) -> Any:
+    """Parse a YAML file; any I/O or syntax problem becomes a :class:`ConfigError`."""
+    path = os.fspath(path)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return yaml.load(fh, Loader=_UniqueKeyLoader)
+    except FileNotFoundError:
+        raise ConfigError("", "file not found", file=path) from None
+    except IsADirectoryError:
+        raise ConfigError("", "expected a YAML file, found a directory", file=path) from None
+    except UnicodeDecodeError as e:
+        raise ConfigError("", f"not UTF-8 text ({e.reason})", file=path) from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(e, "problem", None) or str(e)
+        raise ConfigError("", f"invalid YAML: {where}{problem}", file=path) from None
+
+
+def load_config(path: str | os.PathLike, cls: type = Config) -> Any:
+    """Load and validate a config file into ``cls`` (default: the full :class:`Config`)."""
+    data = read_yaml(path)
+    try:
+        return parse(cls, data)
+    except ConfigError as e:
+        raise e.with_file(os.fspath(path)) from None

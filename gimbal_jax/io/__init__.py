@@ -1,0 +1,1 @@
+"""File formats at the edge: target lists, result arrays."""

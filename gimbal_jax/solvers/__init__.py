@@ -1,0 +1,36 @@
+"""IK solvers on one protocol, and their registry by name."""
+from __future__ import annotations
+
+import difflib
+from typing import Callable
+
+from .analytic import UnsupportedGeometry, analytic_ik, check_supported, make_analytic
+from .base import Problem, Solver, SolveResult
+from .batch import batched_solve, solve_batch
+
+#: name -> factory(**static_config) -> Solver
+REGISTRY: dict[str, Callable[..., Solver]] = {
+    "analytic": make_analytic,
+}
+
+
+class UnknownSolver(KeyError):
+    def __str__(self) -> str:  # KeyError quotes its message; we want plain text
+        return self.args[0]
+
+
+def get_solver(name: str, **static) -> Solver:
+    """The solver registered as ``name``, built with its static configuration."""
+    try:
+        factory = REGISTRY[name]
+    except KeyError:
+        hint = difflib.get_close_matches(name, list(REGISTRY), n=1)
+        extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+        raise UnknownSolver(f"unknown solver {name!r}{extra}; available: "
+                            f"{', '.join(sorted(REGISTRY))}") from None
+    return factory(**static)
+
+
+__all__ = ["Problem", "REGISTRY", "Solver", "SolveResult", "UnknownSolver",
+           "UnsupportedGeometry", "analytic_ik", "batched_solve", "check_supported",
+           "get_solver", "make_analytic", "solve_batch"]
