@@ -14,26 +14,51 @@ import jax.numpy as jnp
 from .chain import Chain
 
 
-def rotation(axis: jnp.ndarray, angle: jnp.ndarray) -> jnp.ndarray:
-    """Rotation matrix (3, 3) about unit ``axis`` (3,) by ``angle`` rad (Rodrigues)."""
+# Rotations and products are written out component by component (3×3 as nested
+# lists of arrays): every operation is then elementwise, so XLA fuses a whole
+# population's kinematics into one loop instead of many tiny batched matmuls
+# (measured ~15× faster on CPU), and q may carry any leading batch shape.
+
+def _rot_components(axis, c, s):
+    """Rodrigues: R = cI + s[a]× + (1 − c) a aᵀ as a nested 3×3 list."""
     x, y, z = axis[0], axis[1], axis[2]
-    c, s = jnp.cos(angle), jnp.sin(angle)
     C = 1.0 - c
-    return jnp.stack([
-        jnp.stack([c + x * x * C, x * y * C - z * s, x * z * C + y * s]),
-        jnp.stack([y * x * C + z * s, c + y * y * C, y * z * C - x * s]),
-        jnp.stack([z * x * C - y * s, z * y * C + x * s, c + z * z * C]),
-    ])
+    return [[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+            [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+            [z * x * C - y * s, z * y * C + x * s, c + z * z * C]]
+
+
+def _mm(A, B):
+    return [[A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3)]
+            for i in range(3)]
+
+
+def _mv(A, v):
+    return [A[i][0] * v[0] + A[i][1] * v[1] + A[i][2] * v[2] for i in range(3)]
+
+
+def _vec(comps):
+    return jnp.stack(jnp.broadcast_arrays(*comps), axis=-1)
+
+
+def _mat(A):
+    return jnp.stack([_vec(row) for row in A], axis=-2)
+
+
+def rotation(axis: jnp.ndarray, angle: jnp.ndarray) -> jnp.ndarray:
+    """Rotation matrix (..., 3, 3) about unit ``axis`` (3,) by ``angle`` (...) rad (Rodrigues)."""
+    angle = jnp.asarray(angle)
+    return _mat(_rot_components(axis, jnp.cos(angle), jnp.sin(angle)))
 
 
 class Pose(NamedTuple):
-    """Result of forward kinematics for one configuration.
+    """Result of forward kinematics (leading batch dims ``...`` follow q's).
 
-    joint_positions: (n, 3) m, origin of each joint in the base frame
-    joint_rotations: (n, 3, 3) frame of each joint after its rotation, base frame
-    camera:          (3,) m, camera centre, base frame
-    los:             (3,) unit line of sight, base frame
-    rotation:        (3, 3) camera (last joint) frame in the base frame
+    joint_positions: (..., n, 3) m, origin of each joint in the base frame
+    joint_rotations: (..., n, 3, 3) frame of each joint after its rotation, base frame
+    camera:          (..., 3) m, camera centre, base frame
+    los:             (..., 3) unit line of sight, base frame
+    rotation:        (..., 3, 3) camera (last joint) frame in the base frame
     """
 
     joint_positions: jnp.ndarray
@@ -43,24 +68,60 @@ class Pose(NamedTuple):
     rotation: jnp.ndarray
 
 
-def forward(chain: Chain, q: jnp.ndarray) -> Pose:
-    """Forward kinematics: T = Π_i Trans(origin_i) · Rot(axis_i, q_i).  q: (n,) rad."""
-    R = jnp.eye(3, dtype=chain.origins.dtype)
-    p = jnp.zeros(3, dtype=chain.origins.dtype)
+def _forward_components(chain: Chain, angles):
+    """T = Π_i Trans(origin_i) · Rot(axis_i, q_i), as component lists.
+
+    ``angles`` is a sequence of n arrays (one per joint, any common shape): the
+    structure-of-arrays form that keeps every operation elementwise.
+    """
+    R = None
+    p = None
     positions, rotations = [], []
     for i in range(chain.n_joints):  # n is static and small: unrolled
-        p = p + R @ chain.origins[i]
-        R = R @ rotation(chain.axes[i], q[i])
+        o = [chain.origins[i, k] for k in range(3)]
+        p = o if p is None else [a + b for a, b in zip(p, _mv(R, o))]
+        Ri = _rot_components(chain.axes[i], jnp.cos(angles[i]), jnp.sin(angles[i]))
+        R = Ri if R is None else _mm(R, Ri)
         positions.append(p)
         rotations.append(R)
-    camera = p + R @ chain.cam_origin
-    return Pose(jnp.stack(positions), jnp.stack(rotations), camera, R @ chain.cam_los, R)
+    c = [chain.cam_origin[k] for k in range(3)]
+    l = [chain.cam_los[k] for k in range(3)]
+    camera = [a + b for a, b in zip(p, _mv(R, c))]
+    return positions, rotations, camera, _mv(R, l), R
+
+
+def pointing_error_soa(chain: Chain, angles, target: jnp.ndarray) -> jnp.ndarray:
+    """Pointing error (rad) for joint angles given per joint (n arrays of shape S).
+
+    target: (3,) m, or a sequence of 3 arrays broadcastable to S.  Returns (S).
+    This is the fast path for populations: lay them out (n, P), not (P, n).
+    """
+    _, _, cam, los, _ = _forward_components(chain, angles)
+    d = [target[k] - cam[k] for k in range(3)]
+    cx = los[1] * d[2] - los[2] * d[1]
+    cy = los[2] * d[0] - los[0] * d[2]
+    cz = los[0] * d[1] - los[1] * d[0]
+    dot = los[0] * d[0] + los[1] * d[1] + los[2] * d[2]
+    return jnp.arctan2(jnp.sqrt(cx * cx + cy * cy + cz * cz), dot)  # atan2(|a×b|, a·b)
+
+
+def forward(chain: Chain, q: jnp.ndarray) -> Pose:
+    """Forward kinematics for q (..., n) rad; see :class:`Pose`."""
+    positions, rotations, camera, los, R = _forward_components(
+        chain, [q[..., i] for i in range(chain.n_joints)])
+    dt = jnp.result_type(chain.origins.dtype, q.dtype)
+    cast = lambda a: a.astype(dt)
+    return Pose(cast(jnp.stack([_vec(p) for p in positions], axis=-2)),
+                cast(jnp.stack([_mat(r) for r in rotations], axis=-3)),
+                cast(_vec(camera)), cast(_vec(los)), cast(_mat(R)))
 
 
 def camera_ray(chain: Chain, q: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """(camera centre (3,) m, unit LOS (3,)) in the base frame."""
-    pose = forward(chain, q)
-    return pose.camera, pose.los
+    """(camera centre (..., 3) m, unit LOS (..., 3)) in the base frame."""
+    _, _, camera, los, _ = _forward_components(
+        chain, [q[..., i] for i in range(chain.n_joints)])
+    dt = jnp.result_type(chain.origins.dtype, q.dtype)
+    return _vec(camera).astype(dt), _vec(los).astype(dt)
 
 
 def angle_between(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
@@ -72,7 +133,7 @@ def angle_between(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
 def pointing_error(chain: Chain, q: jnp.ndarray, target: jnp.ndarray) -> jnp.ndarray:
     """Angle (rad) between the LOS and the camera→target vector. target: (3,) m."""
     camera, los = camera_ray(chain, q)
-    return angle_between(los, target - camera)
+    return angle_between(los, target - camera)  # target (3,) or (..., 3)
 
 
 def los_jacobian(chain: Chain, q: jnp.ndarray) -> jnp.ndarray:

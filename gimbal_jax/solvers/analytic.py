@@ -82,8 +82,11 @@ def analytic_ik(chain: Chain, target: jnp.ndarray, q_prev: jnp.ndarray):
     rho = jnp.hypot(A, B)
     scale = jnp.maximum(jnp.linalg.norm(r), jnp.asarray(1e-30, dt))
     eps = jnp.finfo(dt).eps
-    singular = rho <= 64 * eps * scale
-    inside = (jnp.abs(K) > rho) & ~singular
+    tol = 64 * eps * scale
+    singular = rho <= tol
+    # Inside the offset circle (also on the azimuth axis when there is a lateral
+    # offset: no azimuth reaches it); |K| within rounding of rho is the tangent case.
+    inside = jnp.abs(K) > rho + tol
     phi = jnp.arctan2(B, A)
     half = jnp.arctan2(jnp.sqrt(jnp.maximum((rho - K) * (rho + K), 0.0)), K)
     q1_branches = jnp.stack([phi + half, phi - half])

@@ -1,0 +1,54 @@
+"""Pieces every iterative solver shares: input sanitising, status, history."""
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from ..model.geometry import clamp_to_limits
+from ..status import Status
+from .base import Problem, SolveResult
+
+
+def sanitize(problem: Problem) -> tuple[Problem, jnp.ndarray]:
+    """Replace a non-finite target / q_prev by safe values; return (problem, finite).
+
+    A non-finite target becomes a point 1 m ahead of the first joint, so the lane
+    computes finite numbers; its result is then marked INVALID by :func:`finish`.
+    """
+    chain = problem.chain
+    dt = chain.origins.dtype
+    finite = jnp.all(jnp.isfinite(problem.target))
+    ahead = chain.origins[0] + jnp.array([1.0, 0.0, 0.0], dt)
+    target = jnp.where(finite, problem.target, ahead).astype(dt)
+    q_prev = jnp.where(jnp.isfinite(problem.q_prev), problem.q_prev, 0.0).astype(dt)
+    q_prev = clamp_to_limits(chain, q_prev)
+    return Problem(chain, target, q_prev), finite
+
+
+def fill_history(history: jnp.ndarray, iterations_run: jnp.ndarray) -> jnp.ndarray:
+    """Carry the last computed entry forward past an early exit (history (T,))."""
+    idx = jnp.arange(history.shape[0])
+    last = history[jnp.clip(iterations_run - 1, 0, history.shape[0] - 1)]
+    return jnp.where(idx < iterations_run, history, last)
+
+
+def finish(problem: Problem, finite: jnp.ndarray, q: jnp.ndarray, error: jnp.ndarray,
+           iterations: jnp.ndarray, history: jnp.ndarray, evaluations: jnp.ndarray,
+           tol: jnp.ndarray) -> SolveResult:
+    """Assemble a :class:`SolveResult` with the status code of the lane."""
+    chain = problem.chain
+    q = clamp_to_limits(chain, q)
+    at_limit = jnp.any((q <= chain.limits[:, 0] + 1e-6) | (q >= chain.limits[:, 1] - 1e-6))
+    status = jnp.where(error <= tol, Status.OK,
+                       jnp.where(at_limit, Status.CLAMPED, Status.NOT_CONVERGED))
+    status = jnp.where(finite, status, Status.INVALID).astype(jnp.int32)
+    q = jnp.where(finite, q, problem.q_prev)
+    error = jnp.where(finite, error, jnp.asarray(jnp.pi, error.dtype))
+    return SolveResult(q=q, error=error, iterations=iterations.astype(jnp.int32),
+                       history=history, evaluations=evaluations.astype(jnp.int32),
+                       status=status)
+
+
+def first_below(history: jnp.ndarray, tol: jnp.ndarray) -> jnp.ndarray:
+    """1-based index of the first history entry ≤ tol (len(history) if none)."""
+    hit = history <= tol
+    return jnp.where(jnp.any(hit), jnp.argmax(hit) + 1, history.shape[0])

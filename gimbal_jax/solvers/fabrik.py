@@ -1,0 +1,130 @@
+"""FABRIK adapted to revolute joints (Aristidou & Lasenby 2011; paper §2.2.1, Alg. 1 l.4–12).
+
+The chain's points are the joint origins J_1…J_n, the camera centre C and an
+LOS link end E = C + d·LOS, with d = |T − C| (the "LOS link reaching to the
+target").  One iteration:
+
+1. *Forward reaching* (Alg. 1 l.6–7): E' = T, then from the end towards the
+   base each point is placed at its link length from the next one,
+   P'_k = P'_{k+1} + L_k (P_k − P'_{k+1}) / |P_k − P'_{k+1}|.
+2. *Backward reaching* with hinge constraints (Alg. 1 l.9–11): the base stays
+   fixed; for each joint i from the base outwards, the downstream rigid body is
+   turned about the joint axis so that its points best meet their
+   forward-reached positions — the new positions projected onto the plane ⊥
+   the joint axis, i.e. the least-squares hinge angle (``hinge.hinge_angle``).
+   The angle update is scaled by a per-joint gain (1 by default; the paper's
+   inertia-weighted variant uses gains ∝ 1/inertia, see :func:`inertia_gains`),
+   and the joint limits are applied after the update.
+
+Joint positions are converted back to angles through the hinge angles, so the
+result is exactly a configuration of the chain.  Stops when the pointing error
+is ≤ tol (1e-4 rad) or after ``max_iterations`` (15, paper Table 1).
+"""
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..model.chain import Chain
+from ..model.geometry import angle_between, forward
+from .base import Problem, Solver, SolveResult
+from .common import fill_history, finish, sanitize
+from .hinge import hinge_angle, world_axes
+
+
+class FabrikParams(NamedTuple):
+    tol: jnp.ndarray         #: () rad, pointing-error tolerance
+    joint_gain: jnp.ndarray  #: () or (n,), fraction of each hinge update applied
+
+
+def inertia_gains(inertias) -> jnp.ndarray:
+    """Per-joint gains ∝ 1/inertia, normalised to 1 for the lightest joint."""
+    inv = 1.0 / jnp.asarray(inertias)
+    return inv / jnp.max(inv)
+
+
+def _points(chain: Chain, q: jnp.ndarray, d: jnp.ndarray):
+    pose = forward(chain, q)
+    end = pose.camera + d * pose.los
+    pts = jnp.concatenate([pose.joint_positions, pose.camera[None], end[None]], axis=0)
+    return pose, pts
+
+
+def fabrik_sweep(chain: Chain, q: jnp.ndarray, target: jnp.ndarray,
+                 gain: jnp.ndarray) -> jnp.ndarray:
+    """One forward + backward reaching iteration; q (n,) rad → q (n,) rad."""
+    n = chain.n_joints
+    pose = forward(chain, q)
+    d = jnp.linalg.norm(target - pose.camera)
+    _, pts = _points(chain, q, d)                      # (n + 2, 3)
+    lengths = jnp.linalg.norm(pts[1:] - pts[:-1], axis=-1)
+    # 1. forward reaching, end → base (Alg. 1 l.6–7)
+    reached = [target]
+    for k in range(n, -1, -1):
+        nxt = reached[0]
+        u = pts[k] - nxt
+        u = u / jnp.maximum(jnp.linalg.norm(u), 1e-30)
+        reached.insert(0, nxt + lengths[k] * u)
+    reached = jnp.stack(reached)                        # (n + 2, 3)
+    # 2. backward reaching with hinge projection, base → end (Alg. 1 l.9–11)
+    gain = jnp.broadcast_to(gain, (n,))
+    lo, hi = chain.limits[:, 0], chain.limits[:, 1]
+    for i in range(n):
+        pose, pts = _points(chain, q, d)
+        axis = world_axes(pose.joint_rotations, chain.axes)[i]
+        delta = hinge_angle(axis, pts[i], pts[i + 1:], reached[i + 1:])
+        q = q.at[i].set(jnp.clip(q[i] + gain[i] * delta, lo[i], hi[i]))
+    return q
+
+
+def _error(chain, q, target):
+    pose = forward(chain, q)
+    return angle_between(pose.los, target - pose.camera)
+
+
+def run_fabrik(chain: Chain, target: jnp.ndarray, q0: jnp.ndarray, params: FabrikParams,
+               max_iterations: int):
+    """Iterate to tolerance; returns (q, err, iterations, history (max_iterations,))."""
+    err0 = _error(chain, q0, target)
+    hist0 = jnp.full((max_iterations,), err0)
+
+    def cond(s):
+        _, err, it, _ = s
+        return (it < max_iterations) & (err > params.tol)
+
+    def body(s):
+        q, _, it, hist = s
+        q = fabrik_sweep(chain, q, target, params.joint_gain)
+        err = _error(chain, q, target)
+        return q, err, it + 1, hist.at[it].set(err)
+
+    q, err, it, hist = jax.lax.while_loop(cond, body, (q0, err0, jnp.int32(0), hist0))
+    return q, err, it, fill_history(hist, it)
+
+
+@functools.lru_cache(maxsize=None)
+def make_fabrik(max_iterations: int = 15) -> Solver:
+    """FABRIK solver; ``max_iterations`` static (paper Table 1: 15)."""
+
+    def default_params():
+        return FabrikParams(tol=jnp.asarray(1e-4), joint_gain=jnp.asarray(1.0))
+
+    def init(problem: Problem, key, params):
+        return problem.q_prev
+
+    def step(problem: Problem, q, params):
+        return fabrik_sweep(problem.chain, q, problem.target, params.joint_gain)
+
+    def solve(problem: Problem, key, params) -> SolveResult:
+        problem, finite = sanitize(problem)
+        chain = problem.chain
+        q, err, it, hist = run_fabrik(chain, problem.target, problem.q_prev, params,
+                                      max_iterations)
+        evals = it * (chain.n_joints + 1)
+        return finish(problem, finite, q, err, it, hist, evals, params.tol)
+
+    return Solver("fabrik", (max_iterations,), max_iterations, default_params, init,
+                  step, solve)

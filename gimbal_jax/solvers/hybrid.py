@@ -1,0 +1,95 @@
+"""Hybrid FABRIK → DE (paper §2.2.3, Algorithm 1), with an optional LM polish.
+
+1. FABRIK from the previous solution to tolerance (≤ ``fabrik_iterations``).
+2. The DE population is seeded (Alg. 1 l.2–3): member 0 the FABRIK solution,
+   member 1 the previous solution (tracking), ``n_spread`` members drawn
+   N(seed, spread²) per joint, the rest uniform inside the limits.
+3. DE refines until the best pointing error ≤ tol or ``generations``.
+4. Optional (our improvement, off for the paper's version): ``polish_steps``
+   Levenberg–Marquardt steps on the LOS residual from the DE best.
+
+``iterations`` counts DE generations (the paper's Table 3 measure); FABRIK and
+polish evaluations are included in ``evaluations``.
+"""
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from ..model.geometry import clamp_to_limits
+from .base import Problem, Solver, SolveResult
+from .common import finish, sanitize
+from .de import DEParams, _check, de_generation, de_params, evaluate_population, \
+    random_population, run_de
+from .fabrik import FabrikParams, fabrik_sweep, run_fabrik
+from .least_squares import lm_polish
+from .rng import lane_seed, normal
+
+
+class HybridParams(NamedTuple):
+    fabrik: FabrikParams   #: FABRIK stage (tolerance, joint gains)
+    de: DEParams           #: DE stage (F, CR, tol, objective weights)
+    spread: jnp.ndarray    #: () rad, SD of the members seeded around the FABRIK solution
+
+
+def hybrid_params(n_joints: int = 2, spread_deg: float = 0.5) -> HybridParams:
+    return HybridParams(FabrikParams(jnp.asarray(1e-4), jnp.asarray(1.0)), de_params(n_joints),
+                        jnp.asarray(jnp.deg2rad(spread_deg)))
+
+
+@functools.lru_cache(maxsize=None)
+def make_hybrid(pop_size: int = 50, generations: int = 25, fabrik_iterations: int = 15,
+                polish_steps: int = 3, n_spread: int | None = None,
+                strategy: str = "best1bin", bound_rule: str = "reinit") -> Solver:
+    """Hybrid solver; ``polish_steps=0`` is the paper's version as published."""
+    _check(strategy, bound_rule, pop_size)
+    n_spread = pop_size // 2 if n_spread is None else n_spread
+    if not 0 <= n_spread <= pop_size - 2:
+        raise ValueError(f"n_spread must be in [0, pop_size - 2], got {n_spread}")
+
+    def default_params():
+        return hybrid_params()
+
+    def seeded_population(problem, seed, q_seed, params):
+        chain = problem.chain
+        x = random_population(problem, seed, pop_size)               # (n, P), x[:,0]=q_prev
+        z = normal(seed, -2, (chain.n_joints, n_spread), x.dtype)
+        around = clamp_to_limits(chain, (q_seed[:, None] + params.spread * z).T).T
+        x = x.at[:, 2:2 + n_spread].set(around)
+        x = x.at[:, 1].set(problem.q_prev)
+        return x.at[:, 0].set(q_seed)
+
+    def init(problem: Problem, key, params):
+        seed = lane_seed(key)
+        q_seed, *_ = run_fabrik(problem.chain, problem.target, problem.q_prev,
+                                params.fabrik, fabrik_iterations)
+        return evaluate_population(problem, seeded_population(problem, seed, q_seed, params),
+                                   params.de, seed)
+
+    def step(problem: Problem, state, params):
+        return de_generation(problem, state, params.de, strategy, bound_rule)
+
+    def solve(problem: Problem, key, params) -> SolveResult:
+        problem, finite = sanitize(problem)
+        chain = problem.chain
+        seed = lane_seed(key)
+        q_seed, _, f_it, _ = run_fabrik(chain, problem.target, problem.q_prev,
+                                        params.fabrik, fabrik_iterations)
+        state = evaluate_population(problem, seeded_population(problem, seed, q_seed, params),
+                                    params.de, seed)
+        state, hist = run_de(problem, state, params.de, generations, strategy, bound_rule)
+        best = jnp.argmin(state.f)
+        q, err = state.x[:, best], state.e[best]
+        evals = f_it * (chain.n_joints + 1) + pop_size * (state.gen + 1)
+        if polish_steps:
+            q_p, err_p, _ = lm_polish(chain, problem.target, q, polish_steps)
+            better = err_p < err
+            q, err = jnp.where(better, q_p, q), jnp.where(better, err_p, err)
+            evals = evals + polish_steps * (chain.n_joints + 1)
+        return finish(problem, finite, q, err, state.gen, hist, evals, params.de.tol)
+
+    static = (pop_size, generations, fabrik_iterations, polish_steps, n_spread, strategy,
+              bound_rule)
+    return Solver("hybrid", static, generations, default_params, init, step, solve)
