@@ -7,10 +7,24 @@ from typing import Callable
 from .analytic import UnsupportedGeometry, analytic_ik, check_supported, make_analytic
 from .base import Problem, Solver, SolveResult
 from .batch import batched_solve, solve_batch
+from .ccd import make_ccd
+from .de import make_de
+from .dls import make_dls
+from .fabrik import make_fabrik
+from .ga import make_ga
+from .hybrid import make_hybrid
+from .pso import make_pso
 
 #: name -> factory(**static_config) -> Solver
 REGISTRY: dict[str, Callable[..., Solver]] = {
     "analytic": make_analytic,
+    "fabrik": make_fabrik,
+    "de": make_de,
+    "hybrid": make_hybrid,
+    "pso": make_pso,
+    "ga": make_ga,
+    "dls": make_dls,
+    "ccd": make_ccd,
 }
 
 

@@ -52,3 +52,28 @@ def first_below(history: jnp.ndarray, tol: jnp.ndarray) -> jnp.ndarray:
     """1-based index of the first history entry ≤ tol (len(history) if none)."""
     hit = history <= tol
     return jnp.where(jnp.any(hit), jnp.argmax(hit) + 1, history.shape[0])
+
+
+def iterate_to_tolerance(body, state, err0: jnp.ndarray, tol: jnp.ndarray,
+                         max_iterations: int):
+    """Run ``state, err = body(state)`` until err ≤ tol or ``max_iterations``.
+
+    One ``lax.while_loop`` shared by every iterative solver.  Under vmap the
+    loop runs while any lane is unfinished; finished lanes are frozen.
+    Returns (state, err, iterations run (), history (max_iterations,)).
+    """
+    import jax
+
+    hist0 = jnp.full((max_iterations,), err0)
+
+    def cond(c):
+        _, err, it, _ = c
+        return (it < max_iterations) & (err > tol)
+
+    def step(c):
+        s, _, it, hist = c
+        s, err = body(s)
+        return s, err, it + 1, hist.at[it].set(err)
+
+    state, err, it, hist = jax.lax.while_loop(cond, step, (state, err0, jnp.int32(0), hist0))
+    return state, err, it, fill_history(hist, it)

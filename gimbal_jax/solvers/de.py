@@ -23,7 +23,7 @@ import jax.numpy as jnp
 
 from .base import Problem, Solver, SolveResult
 from .bounds import BOUND_RULES, apply_bounds
-from .common import fill_history, finish, sanitize
+from .common import finish, iterate_to_tolerance, sanitize
 from .objective import Weights, default_weights, population_objective
 from .rng import lane_seed, uniform
 
@@ -111,32 +111,26 @@ def random_population(problem: Problem, seed, pop: int, stream: int = -1) -> jnp
     return x.at[:, 0].set(problem.q_prev)
 
 
+def best_error(state) -> jnp.ndarray:
+    """Pointing error of the member with the best objective."""
+    return state.e[jnp.argmin(state.f)]
+
+
 def run_de(problem: Problem, state: DEState, params: DEParams, generations: int,
            strategy: str, bound_rule: str):
     """Generations until the best pointing error ≤ tol (or the budget).
 
-    Returns (state, history (generations,) best error per generation).
+    Returns (state, history (generations,) best error per generation); the
+    generations run are ``state.gen`` (counted from the incoming state's 0).
     """
-    def best_err(s):
-        return s.e[jnp.argmin(s.f)]
-
-    hist0 = jnp.full((generations,), best_err(state))
-
-    def cond(c):
-        s, _ = c
-        return (s.gen < generations) & (best_err(s) > params.tol)
-
-    def body(c):
-        s, hist = c
-        g = s.gen
+    def body(s):
         s = de_generation(problem, s, params, strategy, bound_rule)
-        return s, hist.at[g].set(best_err(s))
+        return s, best_error(s)
 
-    gen0 = state.gen
     state = state._replace(gen=jnp.int32(0))
-    state, hist = jax.lax.while_loop(cond, body, (state, hist0))
-    hist = fill_history(hist, state.gen)
-    return state._replace(gen=state.gen + gen0), hist
+    state, _, it, hist = iterate_to_tolerance(body, state, best_error(state), params.tol,
+                                              generations)
+    return state._replace(gen=it), hist
 
 
 def _check(strategy, bound_rule, pop_size):

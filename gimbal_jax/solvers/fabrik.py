@@ -31,7 +31,7 @@ import jax.numpy as jnp
 from ..model.chain import Chain
 from ..model.geometry import angle_between, forward
 from .base import Problem, Solver, SolveResult
-from .common import fill_history, finish, sanitize
+from .common import finish, iterate_to_tolerance, sanitize
 from .hinge import hinge_angle, world_axes
 
 
@@ -88,21 +88,12 @@ def _error(chain, q, target):
 def run_fabrik(chain: Chain, target: jnp.ndarray, q0: jnp.ndarray, params: FabrikParams,
                max_iterations: int):
     """Iterate to tolerance; returns (q, err, iterations, history (max_iterations,))."""
-    err0 = _error(chain, q0, target)
-    hist0 = jnp.full((max_iterations,), err0)
-
-    def cond(s):
-        _, err, it, _ = s
-        return (it < max_iterations) & (err > params.tol)
-
-    def body(s):
-        q, _, it, hist = s
+    def body(q):
         q = fabrik_sweep(chain, q, target, params.joint_gain)
-        err = _error(chain, q, target)
-        return q, err, it + 1, hist.at[it].set(err)
+        return q, _error(chain, q, target)
 
-    q, err, it, hist = jax.lax.while_loop(cond, body, (q0, err0, jnp.int32(0), hist0))
-    return q, err, it, fill_history(hist, it)
+    return iterate_to_tolerance(body, q0, _error(chain, q0, target), params.tol,
+                                max_iterations)
 
 
 @functools.lru_cache(maxsize=None)

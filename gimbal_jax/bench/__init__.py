@@ -1,0 +1,1 @@
+"""Benchmarks behind ``gimbal-jax bench …`` (reports in reports/benchmarks/)."""

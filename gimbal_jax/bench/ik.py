@@ -1,0 +1,252 @@
+"""``gimbal-jax bench ik``: accuracy, iterations and batch throughput of every solver.
+
+On the reference targets of the example geometry and on a misaligned-axes
+geometry (configs/gimbal/misaligned.yaml), with two external anchors measured
+in the same run: scipy.optimize.differential_evolution and evosax's DE under
+jit(vmap), both at pop 50, F 0.8, CR 0.9, 25 generations.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+from .machine import header_markdown, machine_info, timed
+
+#: (label, registry name, static config) of each measured solver variant
+VARIANTS = [
+    ("analytic", "analytic", {}),
+    ("fabrik", "fabrik", {}),
+    ("de", "de", {}),
+    ("de rand1bin", "de", {"strategy": "rand1bin"}),
+    ("de current_to_best1bin", "de", {"strategy": "current_to_best1bin"}),
+    ("de best1bin clip", "de", {"bound_rule": "clip"}),
+    ("hybrid (polish)", "hybrid", {}),
+    ("hybrid (as published)", "hybrid", {"polish_steps": 0}),
+    ("pso", "pso", {}),
+    ("ga", "ga", {}),
+    ("dls", "dls", {}),
+    ("ccd", "ccd", {}),
+]
+
+
+def misaligned_targets(chain, n: int, seed: int = 1) -> np.ndarray:
+    """Reachable targets: q uniform inside the limits (2° margin), T = C(q) + s·LOS(q)."""
+    import jax.numpy as jnp
+
+    from ..model.geometry import camera_ray
+
+    rng = np.random.default_rng(seed)
+    lim = np.asarray(chain.limits, np.float64)
+    margin = np.radians(2.0)
+    q = rng.uniform(lim[:, 0] + margin, lim[:, 1] - margin, size=(n, lim.shape[0]))
+    s = np.exp(rng.uniform(np.log(0.5), np.log(20.0), size=(n, 1)))
+    cam, los = camera_ray(chain, jnp.asarray(q, chain.origins.dtype))
+    return np.asarray(cam, np.float64) + s * np.asarray(los, np.float64)
+
+
+def _stats(res, tol=1e-4) -> dict:
+    err = np.asarray(res.error, np.float64)
+    it = np.asarray(res.iterations)
+    return {
+        "error_rad": {"median": float(np.median(err)), "p95": float(np.percentile(err, 95)),
+                      "max": float(np.max(err))},
+        "iterations": {"median": float(np.median(it)), "mean": float(np.mean(it)),
+                       "sd": float(np.std(it))},
+        "evaluations_mean": float(np.mean(np.asarray(res.evaluations))),
+        "within_tol": float(np.mean(err <= tol)),
+        "status": {k: int(v) for k, v in zip(
+            ["ok", "clamped", "not_converged", "singular", "unreachable", "invalid"],
+            np.bincount(np.asarray(res.status), minlength=6))},
+    }
+
+
+def _measure_solver(solver, chain, targets, repeats):
+    import jax
+
+    from ..solvers.batch import batched_solve
+
+    n = targets.shape[0]
+    fn = batched_solve(solver)
+    dt = chain.origins.dtype
+    root = jax.random.key(0)
+    keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(np.arange(n))
+    args = (chain, jax.numpy.asarray(targets, dt), jax.numpy.zeros((n, chain.n_joints), dt),
+            keys, solver.default_params())
+    first, best, res = timed(fn, *args, repeats=repeats)
+    return {"compile_s": max(first - best, 0.0), "run_s": best, "solves_per_s": n / best}, res
+
+
+def scipy_anchor(chain, targets, generations=25, pop=50, F=0.8, CR=0.9) -> dict:
+    """scipy's DE, best1bin, polish=False, on the same objective (float64 NumPy FK)."""
+    from scipy.optimize import differential_evolution
+
+    import jax
+    import jax.numpy as jnp
+
+    from ..model.geometry import pointing_error
+
+    lim = np.asarray(chain.limits, np.float64)
+    n_par = lim.shape[0]
+    f_one = jax.jit(lambda q, t: pointing_error(chain, q, t))
+    f_vec = jax.jit(jax.vmap(lambda q, t: pointing_error(chain, q, t), in_axes=(0, None)))
+    # vectorized=True: scipy hands the whole population (n, S) per call, like our batch
+    errs = []
+    t0 = time.perf_counter()
+    for t in targets:
+        tt = jnp.asarray(t, chain.origins.dtype)
+        res = differential_evolution(
+            lambda x: np.asarray(f_vec(jnp.asarray(np.atleast_2d(x.T), chain.origins.dtype),
+                                       tt), np.float64),
+            bounds=list(map(tuple, lim)), strategy="best1bin", maxiter=generations,
+            popsize=pop // n_par, mutation=F, recombination=CR, tol=0.0, atol=0.0,
+            polish=False, seed=0, init="random", vectorized=True, updating="deferred")
+        errs.append(float(f_one(jnp.asarray(res.x, chain.origins.dtype), tt)))
+    elapsed = time.perf_counter() - t0
+    errs = np.asarray(errs)
+    return {"n": int(len(targets)), "ms_per_solve": 1e3 * elapsed / len(targets),
+            "solves_per_s": len(targets) / elapsed,
+            "error_rad": {"median": float(np.median(errs)), "p95": float(np.percentile(errs, 95)),
+                          "max": float(errs.max())}}
+
+
+def evosax_anchor(chain, targets, generations=25, pop=50, F=0.8, CR=0.9, repeats=3) -> dict:
+    """evosax's DifferentialEvolution under jit(vmap) over targets, lax.scan over generations."""
+    import jax
+    import jax.numpy as jnp
+    from evosax.algorithms import DifferentialEvolution
+
+    from ..model.geometry import pointing_error
+
+    lim = jnp.asarray(chain.limits)
+    lo, hi = lim[:, 0], lim[:, 1]
+    es = DifferentialEvolution(population_size=pop, solution=jnp.zeros(chain.n_joints))
+    params = es.default_params.replace(crossover_rate=CR, differential_weight=F,
+                                       differential_weight_min=F, differential_weight_max=F)
+    fit = jax.vmap(lambda q, t: pointing_error(chain, q, t), in_axes=(0, None))
+
+    def one(key, target):
+        k0, k1 = jax.random.split(key)
+        x0 = jax.random.uniform(k0, (pop, chain.n_joints), minval=lo, maxval=hi)
+        state = es.init(k1, x0, fit(x0, target), params)
+
+        def gen(state, k):
+            x, state = es.ask(k, state, params)
+            x = jnp.clip(x, lo, hi)
+            state, _ = es.tell(k, x, fit(x, target), state, params)
+            return state, None
+
+        state, _ = jax.lax.scan(gen, state, jax.random.split(key, generations))
+        q = jnp.clip(state.best_solution, lo, hi)
+        return pointing_error(chain, q, target)
+
+    fn = jax.jit(jax.vmap(one))
+    keys = jax.random.split(jax.random.key(0), targets.shape[0])
+    first, best, err = timed(fn, keys, jnp.asarray(targets, chain.origins.dtype),
+                             repeats=repeats)
+    err = np.asarray(err, np.float64)
+    return {"n": int(targets.shape[0]), "compile_s": max(first - best, 0.0), "run_s": best,
+            "solves_per_s": targets.shape[0] / best,
+            "error_rad": {"median": float(np.median(err)), "p95": float(np.percentile(err, 95)),
+                          "max": float(err.max())}}
+
+
+def run_bench(out_dir: str, n_targets: int = 2000, n_scipy: int = 100, repeats: int = 3,
+              progress=print) -> dict:
+    import jax.numpy as jnp
+
+    from ..cli.common import default_config_path, example_targets_path
+    from ..config import load_config
+    from ..io.targets import load_targets
+    from ..model import chain_from_config
+    from ..solvers import UnsupportedGeometry, check_supported, get_solver
+
+    cfg_dir = os.path.dirname(default_config_path())
+    geoms = {}
+    ref_chain = chain_from_config(load_config(os.path.join(cfg_dir, "two_axis.yaml")).gimbal)
+    geoms["reference (example geometry)"] = (ref_chain,
+                                             load_targets(example_targets_path())[:n_targets])
+    mis_chain = chain_from_config(load_config(os.path.join(cfg_dir, "misaligned.yaml")).gimbal)
+    geoms["misaligned axes"] = (mis_chain, misaligned_targets(mis_chain, n_targets))
+
+    report = {"machine": machine_info(), "n_targets": n_targets, "geometries": {}}
+    for gname, (chain, targets) in geoms.items():
+        rows = {}
+        for label, name, static in VARIANTS:
+            solver = get_solver(name, **static)
+            if name == "analytic":
+                try:
+                    check_supported(chain)
+                except UnsupportedGeometry as e:
+                    rows[label] = {"skipped": str(e)}
+                    continue
+            timing, res = _measure_solver(solver, chain, targets, repeats)
+            rows[label] = {**_stats(res), **timing, "static": dict(static)}
+            progress(f"  {gname}: {label}: p95 {rows[label]['error_rad']['p95']:.3g} rad, "
+                     f"{timing['solves_per_s']:.0f} solves/s")
+        anchors = {}
+        try:
+            anchors["scipy differential_evolution"] = scipy_anchor(chain, targets[:n_scipy])
+            progress(f"  {gname}: scipy DE {anchors['scipy differential_evolution']['ms_per_solve']:.2f} ms/solve")
+        except ImportError as e:
+            anchors["scipy differential_evolution"] = {"skipped": f"scipy not installed ({e})"}
+        try:
+            anchors["evosax DE"] = evosax_anchor(chain, targets, repeats=repeats)
+            progress(f"  {gname}: evosax DE {anchors['evosax DE']['solves_per_s']:.0f} solves/s")
+        except ImportError as e:
+            anchors["evosax DE"] = {"skipped": f"evosax not installed ({e})"}
+        report["geometries"][gname] = {"solvers": rows, "anchors": anchors}
+    os.makedirs(out_dir, exist_ok=True)
+    with open(os.path.join(out_dir, "ik.json.tmp"), "w") as fh:
+        json.dump(report, fh, indent=2)
+    os.replace(os.path.join(out_dir, "ik.json.tmp"), os.path.join(out_dir, "ik.json"))
+    md = render_markdown(report)
+    with open(os.path.join(out_dir, "ik.md.tmp"), "w") as fh:
+        fh.write(md)
+    os.replace(os.path.join(out_dir, "ik.md.tmp"), os.path.join(out_dir, "ik.md"))
+    return report
+
+
+def render_markdown(rep: dict) -> str:
+    lines = ["# IK solver benchmark (`gimbal-jax bench ik`)", "", header_markdown(rep["machine"]),
+             f"- targets per geometry: {rep['n_targets']}; one vmapped, jitted batch per solver; "
+             f"throughput = best of repeated runs after compilation (compile time apart)",
+             "- errors are pointing errors in rad (atan2 form); iterations = iterations/generations "
+             "until the error first fell below the tolerance (1e-4 rad), the budget if never",
+             ""]
+    for gname, g in rep["geometries"].items():
+        lines += [f"## {gname}", "",
+                  "| solver | median err | p95 err | max err | within tol | it. median | it. mean | "
+                  "evals (mean) | solves/s | compile s |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for label, r in g["solvers"].items():
+            if "skipped" in r:
+                lines.append(f"| {label} | skipped: {r['skipped']} |||||||||")
+                continue
+            e, it = r["error_rad"], r["iterations"]
+            lines.append(f"| {label} | {e['median']:.2e} | {e['p95']:.2e} | {e['max']:.2e} | "
+                         f"{100 * r['within_tol']:.1f} % | {it['median']:.1f} | {it['mean']:.2f} | "
+                         f"{r['evaluations_mean']:.0f} | {r['solves_per_s']:,.0f} | "
+                         f"{r['compile_s']:.1f} |")
+        lines += ["", "External anchors (same budget: pop 50, F 0.8, CR 0.9, 25 generations):", "",
+                  "| anchor | n | median err | p95 err | solves/s | ratio ours (de) / anchor |",
+                  "|---|---|---|---|---|---|"]
+        ours = g["solvers"].get("de", {}).get("solves_per_s")
+        for aname, a in g["anchors"].items():
+            if "skipped" in a:
+                lines.append(f"| {aname} | skipped: {a['skipped']} |||||")
+                continue
+            ratio = f"{ours / a['solves_per_s']:.1f}×" if ours else "n/a"
+            lines.append(f"| {aname} | {a['n']} | {a['error_rad']['median']:.2e} | "
+                         f"{a['error_rad']['p95']:.2e} | {a['solves_per_s']:,.1f} | {ratio} |")
+        lines.append("")
+    lines += ["Notes:", "",
+              "- `de` is DE/best/1/bin with re-initialisation of out-of-bounds components; the "
+              "other DE rows are the alternatives it was chosen against (same budget).",
+              "- `hybrid (as published)` is Algorithm 1 of the paper (FABRIK seed → DE) without "
+              "our Levenberg–Marquardt polish; `hybrid (polish)` adds 3 LM steps.",
+              "- scipy runs one target at a time (its design), vectorised over the population; "
+              "evosax and ours run all targets in one jit(vmap) call.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,63 @@
+"""Cyclic coordinate descent (Wang & Chen 1991), the geometric family of the paper's §3.
+
+One iteration visits the joints from the camera end to the base; each joint is
+turned about its axis so that the LOS end point E = C + d·LOS (d = |T − C|)
+swings onto the target (``hinge.hinge_angle`` with one point), then clamped to
+its limits.
+"""
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from ..model.geometry import forward
+from .base import Problem, Solver, SolveResult
+from .common import finish, iterate_to_tolerance, sanitize
+from .hinge import hinge_angle, world_axes
+from .least_squares import _error
+
+
+class CCDParams(NamedTuple):
+    tol: jnp.ndarray   #: () rad
+
+
+def ccd_sweep(chain, q, target):
+    lo, hi = chain.limits[:, 0], chain.limits[:, 1]
+    for i in reversed(range(chain.n_joints)):
+        pose = forward(chain, q)
+        d = jnp.linalg.norm(target - pose.camera)
+        end = pose.camera + d * pose.los
+        axis = world_axes(pose.joint_rotations, chain.axes)[i]
+        delta = hinge_angle(axis, pose.joint_positions[i], end[None], target[None])
+        q = q.at[i].set(jnp.clip(q[i] + delta, lo[i], hi[i]))
+    return q
+
+
+@functools.lru_cache(maxsize=None)
+def make_ccd(max_iterations: int = 15) -> Solver:
+
+    def default_params():
+        return CCDParams(jnp.asarray(1e-4))
+
+    def init(problem, key, params):
+        return problem.q_prev
+
+    def step(problem, q, params):
+        return ccd_sweep(problem.chain, q, problem.target)
+
+    def solve(problem: Problem, key, params) -> SolveResult:
+        problem, finite = sanitize(problem)
+        chain = problem.chain
+
+        def body(q):
+            q = ccd_sweep(chain, q, problem.target)
+            return q, _error(chain, q, problem.target)
+
+        q0 = problem.q_prev
+        q, err, it, hist = iterate_to_tolerance(body, q0, _error(chain, q0, problem.target),
+                                                params.tol, max_iterations)
+        return finish(problem, finite, q, err, it, hist, it * chain.n_joints, params.tol)
+
+    return Solver("ccd", (max_iterations,), max_iterations, default_params, init, step, solve)
