@@ -18,6 +18,12 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bo
     seen = {}
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
+        try:
+            hash(key)
+        except TypeError:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"expected a plain key, found an unhashable "
+                f"{type(key).__name__} key", key_node.start_mark) from None
         if key in seen:
             raise yaml.constructor.ConstructorError(
                 None, None, f"duplicate key {key!r}", key_node.start_mark)
@@ -39,6 +45,8 @@ def read_yaml(path: str | os.PathLike) -> Any:
         raise ConfigError("", "file not found", file=path) from None
     except IsADirectoryError:
         raise ConfigError("", "expected a YAML file, found a directory", file=path) from None
+    except OSError as e:  # permission denied, a file used as a folder, ...
+        raise ConfigError("", f"cannot read ({e.strerror or e})", file=path) from None
     except UnicodeDecodeError as e:
         raise ConfigError("", f"not UTF-8 text ({e.reason})", file=path) from None
     except yaml.YAMLError as e:

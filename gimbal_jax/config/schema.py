@@ -94,7 +94,10 @@ def _number(value: Any, path: str, want_int: bool = False) -> float | int:
                 raise ConfigError(path, f"expected an integer, found {value!r}")
             value = int(value)
         return int(value)
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # a YAML integer too large for a float
+        value = math.inf if value > 0 else -math.inf
     if not math.isfinite(value):
         raise ConfigError(path, f"expected a finite number, found {value!r}")
     return value

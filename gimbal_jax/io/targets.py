@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import os
+import zipfile
+import zlib
 
 import numpy as np
 
@@ -37,7 +39,7 @@ def load_targets(path: str | os.PathLike) -> np.ndarray:
                                  f"expected .npy, .npz or .csv")
     except InputFileError:
         raise
-    except (ValueError, OSError, EOFError) as e:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
         raise InputFileError(f"{path}: cannot read ({e})") from None
     if not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
         raise InputFileError(f"{path}: expected real numbers, found dtype {arr.dtype}")
@@ -54,17 +56,18 @@ def load_targets(path: str | os.PathLike) -> np.ndarray:
 
 def _read_csv(path: str) -> np.ndarray:
     rows = []
+    first = True  # only the first content line may be a header
     with open(path, encoding="utf-8") as fh:
         for lineno, line in enumerate(fh, 1):
             text = line.split("#", 1)[0].strip()
             if not text:
                 continue
             cells = [c.strip() for c in text.replace(";", ",").split(",")]
+            is_first, first = first, False
             try:
                 rows.append([float(c) for c in cells])
             except ValueError:
-                if not rows and lineno == 1 or (not rows and all(
-                        not _isnum(c) for c in cells)):
+                if is_first:
                     continue  # header line
                 raise InputFileError(f"{path}: line {lineno}: expected 3 numbers, "
                                      f"found {text!r}") from None
@@ -73,10 +76,3 @@ def _read_csv(path: str) -> np.ndarray:
                                      f"(x, y, z in metres), found {len(rows[-1])}")
     return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
 
-
-def _isnum(s: str) -> bool:
-    try:
-        float(s)
-        return True
-    except ValueError:
-        return False

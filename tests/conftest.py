@@ -1,0 +1,159 @@
+"""Shared fixtures of the test suite.
+
+The whole session runs with ``jax_enable_x64`` on, so float64 is the default
+dtype; float32 is tested through chains built with an explicit
+``dtype=jnp.float32``.  Compiled functions are shared between tests: keep batch
+shapes to the few used here (``N_SMALL`` targets, or the 2,000 reference
+targets) so each is compiled once per session.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import pathlib
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from gimbal_jax.config import Gimbal, parse  # noqa: E402
+from gimbal_jax.model import chain_from_config  # noqa: E402
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+CONFIGS = REPO / "configs" / "gimbal"
+SHIPPED_REFERENCE = REPO / "gimbal_jax" / "data" / "targets_2axis.npz"
+SHARED_REFERENCE = REPO.parent / "shared" / "reference" / "targets_2axis.npz"
+
+#: the one small batch size used by every solver test (one compile per dtype)
+N_SMALL = 8
+
+#: DESIGN.md's example geometry (the geometry of the reference targets)
+EXAMPLE_GIMBAL = {
+    "joints": [
+        {"name": "azimuth", "axis": [0, 0, 1], "origin": [0.0, 0.0, 0.0],
+         "limits_deg": [-170, 170]},
+        {"name": "elevation", "axis": [0, 1, 0], "origin": [0.03, 0.0, 0.05],
+         "limits_deg": [-45, 90]},
+    ],
+    "camera": {"origin": [0.02, 0.0, 0.01], "los": [1, 0, 0]},
+}
+
+EXAMPLE_YAML = """\
+gimbal:
+  joints:
+    - {name: azimuth,   axis: [0, 0, 1], origin: [0.0, 0.0, 0.0],   limits_deg: [-170, 170]}
+    - {name: elevation, axis: [0, 1, 0], origin: [0.03, 0.0, 0.05], limits_deg: [-45, 90]}
+  camera: {origin: [0.02, 0.0, 0.01], los: [1, 0, 0]}
+"""
+
+
+def make_gimbal(*, o2=(0.03, 0.0, 0.05), a2=(0.0, 1.0, 0.0), cam=(0.02, 0.0, 0.01),
+                los=(1.0, 0.0, 0.0), up=None, lim1=(-170, 170), lim2=(-45, 90)) -> Gimbal:
+    """A two-axis gimbal like the example, with the given changes."""
+    camera = {"origin": list(cam), "los": list(los)}
+    if up is not None:
+        camera["up"] = list(up)
+    return parse(Gimbal, {
+        "joints": [
+            {"name": "azimuth", "axis": [0, 0, 1], "limits_deg": list(lim1)},
+            {"name": "elevation", "axis": list(a2), "origin": list(o2),
+             "limits_deg": list(lim2)},
+        ],
+        "camera": camera,
+    })
+
+
+@pytest.fixture(scope="session")
+def example_gimbal() -> Gimbal:
+    return parse(Gimbal, EXAMPLE_GIMBAL)
+
+
+@pytest.fixture(scope="session")
+def chain64(example_gimbal):
+    return chain_from_config(example_gimbal, dtype=jnp.float64)
+
+
+@pytest.fixture(scope="session")
+def chain32(example_gimbal):
+    return chain_from_config(example_gimbal, dtype=jnp.float32)
+
+
+def reference_path() -> pathlib.Path:
+    """The shared reference when this checkout has ``../shared``, else the shipped copy."""
+    return SHARED_REFERENCE if SHARED_REFERENCE.exists() else SHIPPED_REFERENCE
+
+
+@pytest.fixture(scope="session")
+def reference() -> dict[str, np.ndarray]:
+    with np.load(reference_path()) as z:
+        return {k: z[k] for k in z.files}
+
+
+@contextlib.contextmanager
+def _count_backend_compiles():
+    """Count XLA backend compilations inside the ``with`` block.
+
+    Uses JAX's monitoring event emitted once per backend compile (cache hits of
+    the in-memory jit cache emit nothing).
+    """
+    from jax._src import dispatch  # the event name; fall back to the literal
+
+    event_name = getattr(dispatch, "BACKEND_COMPILE_EVENT",
+                         "/jax/core/compile/backend_compile_duration")
+    counter = {"n": 0}
+
+    def listener(event, duration_secs, **kwargs):
+        if event == event_name:
+            counter["n"] += 1
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        yield counter
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+
+
+@pytest.fixture
+def count_compiles():
+    """``with count_compiles() as c: ...; c["n"]`` is the number of XLA compiles."""
+    return _count_backend_compiles
+
+
+@pytest.fixture
+def run_cli(capsys, monkeypatch):
+    """Run ``gimbal-jax ARGS`` in-process; returns ``(rc, stdout, stderr)``.
+
+    The persistent compilation cache is turned off, so tests neither read nor
+    write the user's cache folder.
+    """
+    from gimbal_jax.cli.main import main
+
+    monkeypatch.setenv("GIMBAL_JAX_NO_CACHE", "1")
+
+    def run(args):
+        capsys.readouterr()
+        try:
+            rc = main([os.fspath(a) if isinstance(a, os.PathLike) else str(a) for a in args])
+        except SystemExit as e:  # argparse errors
+            rc = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+        captured = capsys.readouterr()
+        return rc, captured.out, captured.err
+
+    return run
+
+
+def assert_one_line_error(rc: int, err: str, *fragments: str) -> str:
+    """Exit status 2, exactly one stderr line, no traceback, containing ``fragments``."""
+    assert rc == 2, f"exit status {rc}, stderr: {err!r}"
+    assert "Traceback" not in err, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, f"expected one line, got {lines!r}"
+    line = lines[0]
+    assert line.startswith("gimbal-jax: error: "), line
+    for frag in fragments:
+        assert frag in line, f"{frag!r} not in {line!r}"
+    return line

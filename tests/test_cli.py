@@ -1,0 +1,262 @@
+"""``gimbal-jax solve``: target formats, outputs, summaries and one-line user errors."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import CONFIGS, N_SMALL, REPO, assert_one_line_error
+
+CONFIG = CONFIGS / "two_axis.yaml"
+
+
+@pytest.fixture(scope="module")
+def targets() -> np.ndarray:
+    """N_SMALL reachable targets in front of the example gimbal (metres, base frame)."""
+    rng = np.random.default_rng(42)
+    az = rng.uniform(-2.5, 2.5, N_SMALL)
+    el = rng.uniform(-0.5, 1.2, N_SMALL)
+    d = rng.uniform(0.5, 20.0, N_SMALL)
+    return np.stack([d * np.cos(el) * np.cos(az), d * np.cos(el) * np.sin(az),
+                     0.06 - d * np.sin(el)], axis=1)
+
+
+def write_targets(path, arr, kind):
+    if kind == "npy":
+        np.save(path, arr)
+    elif kind == "npz":
+        np.savez(path, targets=arr, other=np.zeros(2))
+    elif kind == "csv-header":
+        np.savetxt(path, arr, delimiter=",", header="x_m,y_m,z_m", comments="")
+    elif kind == "csv":
+        np.savetxt(path, arr, delimiter=", ", fmt="%.17g")
+    elif kind == "csv-comments":
+        with open(path, "w") as fh:
+            fh.write("# targets for a test\n\nx, y, z\n")
+            for row in arr:
+                fh.write(";".join(repr(float(v)) for v in row) + "  # a point\n")
+    return path
+
+
+def solve_args(tmp_path, targets_path, *extra):
+    return ["solve", "--config", CONFIG, "--targets", targets_path,
+            "--out", tmp_path / "q.npy", *extra]
+
+
+@pytest.mark.parametrize("kind, ext", [("npy", "npy"), ("npz", "npz"), ("csv", "csv"),
+                                       ("csv-header", "csv"), ("csv-comments", "csv")])
+def test_solve_formats_write_angles_and_summary(tmp_path, run_cli, targets, kind, ext):
+    path = write_targets(tmp_path / f"targets.{ext}", targets, kind)
+    rc, out, err = run_cli(solve_args(tmp_path, path))
+    assert rc == 0, err
+    q = np.load(tmp_path / "q.npy")
+    assert q.shape == (N_SMALL, 2) and q.dtype == np.float64
+    assert np.all(np.isfinite(q))
+    lines = out.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"{N_SMALL} targets, solver analytic: pointing error median")
+    assert f"status: ok {N_SMALL}" in lines[0] and "wrote" in lines[0]
+    assert not (tmp_path / "q.npy.tmp.npy").exists()
+
+
+def test_all_formats_give_the_same_angles(tmp_path, run_cli, targets):
+    results = []
+    for kind, ext in [("npy", "npy"), ("npz", "npz"), ("csv", "csv"), ("csv-header", "csv")]:
+        path = write_targets(tmp_path / f"t_{kind}.{ext}", targets, kind)
+        out = tmp_path / f"q_{kind}.npy"
+        rc, _, err = run_cli(["solve", "--config", CONFIG, "--targets", path, "--out", out])
+        assert rc == 0, err
+        results.append(np.load(out))
+    for q in results[1:]:
+        np.testing.assert_allclose(q, results[0], atol=1e-12)
+
+
+def test_json_summary(tmp_path, run_cli, targets):
+    path = write_targets(tmp_path / "t.npy", targets, "npy")
+    rc, out, err = run_cli(["solve", "--config", CONFIG, "--targets", path, "--json"])
+    assert rc == 0, err
+    summary = json.loads(out)
+    assert {"count", "error_deg", "status", "solver"} <= set(summary)
+    assert summary["count"] == N_SMALL
+    assert summary["solver"] == "analytic"
+    assert set(summary["error_deg"]) == {"median", "p95", "max"}
+    assert 0 <= summary["error_deg"]["median"] <= summary["error_deg"]["p95"] \
+        <= summary["error_deg"]["max"] < 1e-6
+    assert summary["status"] == {"ok": N_SMALL}
+
+
+def test_statuses_are_counted_in_the_summary(tmp_path, run_cli, targets):
+    bad = targets.copy()
+    bad[0] = [np.nan, 0.0, 0.0]
+    bad[1] = [-5.0, 0.0, 0.06]
+    path = write_targets(tmp_path / "t.npy", bad, "npy")
+    rc, out, err = run_cli(["solve", "--config", CONFIG, "--targets", path, "--json"])
+    assert rc == 0, err
+    assert json.loads(out)["status"] == {"ok": N_SMALL - 2, "clamped": 1, "invalid": 1}
+
+
+def test_default_targets_are_the_shipped_reference(run_cli):
+    rc, out, err = run_cli(["solve", "--config", CONFIG, "--json"])
+    assert rc == 0, err
+    summary = json.loads(out)
+    assert summary["count"] == 2000
+    assert summary["status"] == {"ok": 2000}
+    assert summary["error_deg"]["max"] < 1e-6
+
+
+def test_single_target_row_is_accepted(tmp_path, run_cli, targets):
+    # a 1-D (3,) array is one target; the batch shape differs from N_SMALL, so
+    # this compiles once more (kept tiny)
+    path = tmp_path / "one.npy"
+    np.save(path, targets[0])
+    rc, out, err = run_cli(["solve", "--config", CONFIG, "--targets", path, "--out",
+                            tmp_path / "q.npy"])
+    assert rc == 0, err
+    assert np.load(tmp_path / "q.npy").shape == (1, 2)
+
+
+def _bad_targets(tmp_path, case):
+    p = tmp_path
+    if case == "missing":
+        return p / "nope.npy", ["file not found"]
+    if case == "wrong-shape":
+        np.save(p / "t.npy", np.zeros((4, 2)))
+        return p / "t.npy", ["(N, 3)", "(4, 2)"]
+    if case == "wrong-rank":
+        np.save(p / "t.npy", np.zeros((2, 4, 3)))
+        return p / "t.npy", ["(N, 3)", "(2, 4, 3)"]
+    if case == "zero-rows":
+        np.save(p / "t.npy", np.zeros((0, 3)))
+        return p / "t.npy", ["at least one target"]
+    if case == "text-in-npy":
+        (p / "t.npy").write_text("this is not numpy\n")
+        return p / "t.npy", ["cannot read"]
+    if case == "empty-npy":
+        (p / "t.npy").write_bytes(b"")
+        return p / "t.npy", ["cannot read"]
+    if case == "object-npy":
+        np.save(p / "t.npy", np.array([[1, "a", None]], dtype=object), allow_pickle=True)
+        return p / "t.npy", ["cannot read"]
+    if case == "bool-npy":
+        np.save(p / "t.npy", np.ones((3, 3), bool))
+        return p / "t.npy", ["real numbers", "bool"]
+    if case == "complex-npy":
+        np.save(p / "t.npy", np.ones((3, 3), complex))
+        return p / "t.npy", ["real numbers"]
+    if case == "npz-without-targets":
+        np.savez(p / "t.npz", points=np.zeros((3, 3)))
+        return p / "t.npz", ["'targets'", "points"]
+    if case == "garbage-npz":
+        (p / "t.npz").write_bytes(b"PK\x03\x04 broken zip")
+        return p / "t.npz", ["cannot read"]
+    if case == "corrupt-npz-member":
+        np.savez_compressed(p / "t.npz", targets=np.linspace(0, 1, 600).reshape(200, 3))
+        raw = bytearray((p / "t.npz").read_bytes())
+        raw[1000:1020] = bytes(20)
+        (p / "t.npz").write_bytes(bytes(raw))
+        return p / "t.npz", ["cannot read"]
+    if case == "wrong-extension":
+        (p / "t.txt").write_text("1, 2, 3\n")
+        return p / "t.txt", ["unsupported extension '.txt'"]
+    if case == "no-extension":
+        (p / "targets").write_text("1, 2, 3\n")
+        return p / "targets", ["unsupported extension"]
+    if case == "empty-csv":
+        (p / "t.csv").write_text("")
+        return p / "t.csv", ["at least one target"]
+    if case == "header-only-csv":
+        (p / "t.csv").write_text("x,y,z\n")
+        return p / "t.csv", ["at least one target"]
+    if case == "garbage-csv":
+        (p / "t.csv").write_text("hello world\nthis is not a table\n")
+        return p / "t.csv", ["line 2", "expected 3 numbers"]
+    if case == "two-columns-csv":
+        (p / "t.csv").write_text("x,y\n1,2\n3,4\n")
+        return p / "t.csv", ["line 2", "3 columns", "found 2"]
+    if case == "bad-cell-csv":
+        (p / "t.csv").write_text("1,2,3\n4,five,6\n")
+        return p / "t.csv", ["line 2", "'4,five,6'"]
+    if case == "binary-csv":
+        (p / "t.csv").write_bytes(b"\xff\xfe\x00garbage")
+        return p / "t.csv", ["cannot read"]
+    if case == "directory":
+        (p / "dir.npy").mkdir()
+        return p / "dir.npy", ["cannot read"]
+    raise AssertionError(case)
+
+
+BAD_TARGET_CASES = ["missing", "wrong-shape", "wrong-rank", "zero-rows", "text-in-npy",
+                    "empty-npy", "object-npy", "bool-npy", "complex-npy",
+                    "npz-without-targets", "garbage-npz", "corrupt-npz-member",
+                    "wrong-extension", "no-extension", "empty-csv", "header-only-csv",
+                    "garbage-csv", "two-columns-csv", "bad-cell-csv", "binary-csv",
+                    "directory"]
+
+
+@pytest.mark.parametrize("case", BAD_TARGET_CASES)
+def test_bad_targets_file_exits_2_with_one_line(tmp_path, run_cli, case):
+    path, fragments = _bad_targets(tmp_path, case)
+    rc, out, err = run_cli(solve_args(tmp_path, path))
+    assert_one_line_error(rc, err, str(path), *fragments)
+    assert out == ""
+    assert not (tmp_path / "q.npy").exists()
+
+
+def test_unknown_solver_did_you_mean(tmp_path, run_cli, targets):
+    path = write_targets(tmp_path / "t.npy", targets, "npy")
+    rc, out, err = run_cli(solve_args(tmp_path, path, "--solver", "analytc"))
+    assert_one_line_error(rc, err, "unknown solver 'analytc'", "did you mean 'analytic'",
+                          "available:")
+    assert not (tmp_path / "q.npy").exists()
+
+
+def test_out_into_missing_folder(tmp_path, run_cli, targets):
+    path = write_targets(tmp_path / "t.npy", targets, "npy")
+    out_path = tmp_path / "no" / "such" / "q.npy"
+    rc, out, err = run_cli(["solve", "--config", CONFIG, "--targets", path,
+                            "--out", out_path])
+    assert_one_line_error(rc, err, "--out", "does not exist")
+    assert not out_path.parent.exists()
+
+
+def test_out_with_wrong_extension(tmp_path, run_cli, targets):
+    path = write_targets(tmp_path / "t.npy", targets, "npy")
+    rc, out, err = run_cli(["solve", "--config", CONFIG, "--targets", path,
+                            "--out", tmp_path / "q.csv"])
+    assert_one_line_error(rc, err, "--out", ".npy")
+
+
+def test_no_command_and_bad_flags_exit_2(run_cli):
+    rc, out, err = run_cli([])
+    assert rc == 2 and "usage" in out.lower()
+    rc, out, err = run_cli(["solve", "--no-such-flag"])
+    assert rc == 2 and "Traceback" not in err
+    rc, out, err = run_cli(["frobnicate"])
+    assert rc == 2 and "Traceback" not in err
+
+
+def test_version(run_cli):
+    rc, out, err = run_cli(["--version"])
+    assert rc == 0 and out.startswith("gimbal-jax ")
+
+
+def test_console_script_prints_one_line_and_exits_2(tmp_path):
+    """The installed ``gimbal-jax`` entry point (a real process): no traceback, status 2."""
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("gimbal:\n  joints:\n    - {name: az, axis: [0, 0, 0]}\n")
+    exe = shutil.which("gimbal-jax")
+    cmd = [exe] if exe else [sys.executable, "-m", "gimbal_jax"]
+    env = {**os.environ, "GIMBAL_JAX_NO_CACHE": "1", "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run([*cmd, "solve", "--config", str(bad)], capture_output=True,
+                          text=True, cwd=REPO, env=env, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert lines == [f"gimbal-jax: error: {bad}: gimbal.joints[0].axis: expected a unit "
+                     f"vector, found the zero vector [0.0, 0.0, 0.0]"]
+    assert proc.stdout == ""
