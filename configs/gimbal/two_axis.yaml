@@ -40,3 +40,29 @@ hardware:
   microcontroller: Teensy 4.1 (ARM Cortex-M7 @ 600 MHz)   # [T1]
   control_rate_hz: 1000               # [T1]
   serial_baud: 1000000                # [T1] USB serial at 1 Mbps
+
+# Plant model (gimbal_jax.config.plant): rigid bodies, losses, environment.  No
+# measured build exists, so every value here is an engineering estimate [E].
+plant:
+  bodies:                             # one per joint, in the joint's frame (after rotation)
+    - mass_kg: 0.35                   # [E] aluminium yoke + elevation motor/gearhead/encoder
+      com_m: [0.015, 0.0, 0.03]       # [E] yoke COM, between azimuth axis and elevation motor
+      inertia_kg_m2: [6.0e-4, 5.0e-4, 4.0e-4, 0.0, 0.0, 0.0]   # [E] Ixx Iyy Izz Ixy Ixz Iyz about COM
+    - mass_kg: 0.25                   # [E] small camera + mount
+      com_m: [0.005, 0.0, 0.002]      # [E] residual imbalance of a few mm (gravity torque ~12 mN m)
+      inertia_kg_m2: [1.5e-4, 2.5e-4, 2.5e-4, 0.0, 0.0, 0.0]   # [E] ~5x5x8 cm, 0.25 kg box
+  friction:
+    viscous_Nm_s_per_rad: 1.0e-3      # [E] bearings + grease, load side
+    coulomb_Nm: 4.0e-3                # [E] bearing/seal/cable drag, load side (~1 % of stall torque at the load)
+    stribeck_Nm: 0.0                  # [E] off: no breakaway data
+    stribeck_velocity_rad_s: 0.01     # [E] typical Stribeck speed when enabled
+    smooth: false                     # sign() friction (set true for gradients)
+    smooth_width_rad_s: 1.0e-3        # [E] tanh width when smooth
+  backlash:                           # width: hardware.gearhead.backlash_deg
+    stiffness_Nm_per_rad: 30.0        # [E] torsional stiffness of a 22 mm planetary head at its output
+    damping_Nm_s_per_rad: 2.0e-3      # [E] ~7 % of critical on the reflected rotor inertia N^2 J_m
+  gravity_m_s2: [0.0, 0.0, -9.81]     # standard gravity, base z up (DESIGN.md)
+  base_motion:
+    kind: none                        # fixed base; 'sinusoid' for a moving platform
+  substeps: 10                        # h = 0.1 ms at 1 kHz: h*omega_n ~ 0.2 for the contact mode
+                                      # (stability needs < 2); measured in tests/test_plant.py

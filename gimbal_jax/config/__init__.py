@@ -2,9 +2,11 @@
 from .gimbal import Camera, Gimbal, Joint
 from .hardware import Driver, Encoder, Gearhead, Hardware, Motor
 from .loader import load_config, read_yaml
+from .plant import BaseMotion, Backlash, Body, Friction, Plant
 from .root import Config
 from .schema import ConfigError, parse, spec, to_dict
 
 __all__ = ["Camera", "Config", "ConfigError", "Driver", "Encoder", "Gearhead", "Gimbal",
-           "Hardware", "Joint", "Motor", "load_config", "parse", "read_yaml", "spec",
+           "Hardware", "Joint", "Motor", "Plant", "Body", "Friction", "Backlash",
+           "BaseMotion", "load_config", "parse", "read_yaml", "spec",
            "to_dict"]

@@ -5,10 +5,20 @@ from dataclasses import dataclass
 
 from .gimbal import Gimbal
 from .hardware import Hardware
-from .schema import spec
+from .plant import Plant
+from .schema import ConfigError, spec
 
 
 @dataclass(frozen=True)
 class Config:
     gimbal: Gimbal = spec(doc="kinematic chain and camera (required)")
     hardware: Hardware = spec(Hardware())
+    plant: Plant = spec(Plant())
+
+    def __validate__(self, path: str) -> None:
+        # One rigid body per joint, checked where both sections are known.
+        where = f"{path}.plant" if path else "plant"
+        if self.plant.bodies is not None and len(self.plant.bodies) != self.gimbal.n_joints:
+            raise ConfigError(f"{where}.bodies",
+                              f"expected {self.gimbal.n_joints} bodies (one per joint of "
+                              f"gimbal.joints), found {len(self.plant.bodies)}")

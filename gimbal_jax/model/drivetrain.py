@@ -1,0 +1,129 @@
+"""Drive train of one joint: DC motor, gearhead, backlash, friction (elementwise).
+
+Every function acts elementwise on (n,) per-joint arrays.  Conventions:
+θ motor shaft angle (rad at the motor), ω = θ̇; q load (joint) angle; N gear
+ratio (motor turns per load turn); δ = θ/N − q the gear-output-to-load
+wind-up, δ̇ = ω/N − q̇.
+
+    L di/dt = V − R i − k_e ω          (armature circuit)
+    τ_m = k_t i                         (motor torque)
+    J_m θ̈ = τ_m − τ_gear − τ_fm(ω)     (rotor; J_m seen at the motor shaft,
+                                         i.e. N² J_m reflected to the load)
+    τ_c = backlash contact torque on the load, τ_gear = τ_c/N · η^(−s)
+    s = sign(τ_c · ω): +1 motor drives (it must supply τ_c/(N η), so the
+    load sees N η τ_m), −1 load back-drives (the motor receives η τ_c/N);
+    either way the gear dissipates, never creates, energy.
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+# Torque width (N m) of the smooth power-flow switch of the gear efficiency:
+# s = tanh(τ_c/τ_w)·tanh(ω_load/v_w) in smooth mode (v_w: the friction width).
+EFFICIENCY_TORQUE_WIDTH_NM = 1.0e-3
+
+
+def smooth_sign(x: jnp.ndarray, width: jnp.ndarray, smooth: jnp.ndarray) -> jnp.ndarray:
+    """sgn(x), or tanh(x/width) where ``smooth`` is true (1.0)."""
+    return jnp.where(smooth > 0.5, jnp.tanh(x / width), jnp.sign(x))
+
+
+def _tanh_over_x(x: jnp.ndarray) -> jnp.ndarray:
+    """tanh(x)/x, 1 at x = 0 (series below |x| < 1e-3), safe for gradients."""
+    small = jnp.abs(x) < 1e-3
+    xs = jnp.where(small, 1.0, x)
+    return jnp.where(small, 1.0 - x * x / 3.0, jnp.tanh(xs) / xs)
+
+
+def rl_exact_step(i, v_drive, resistance, inductance, h):
+    """Exact step of L di/dt = v_drive − R i over h (s), v_drive held constant.
+
+    i(h) = i_ss + (i − i_ss)·e^{−a}, a = hR/L, i_ss = v_drive/R;
+    mean over the step ī = i_ss + (i − i_ss)(1 − e^{−a})/a.  Unconditionally
+    stable however small L/R (≈ 32 µs for the 2232U012S) is against h.
+    Returns (i(h), ī) in A.
+    """
+    a = h * resistance / inductance
+    decay = jnp.exp(-a)
+    i_ss = v_drive / resistance
+    frac = jnp.where(a > 1e-6, -jnp.expm1(-a) / jnp.where(a > 1e-6, a, 1.0), 1.0 - 0.5 * a)
+    return i_ss + (i - i_ss) * decay, i_ss + (i - i_ss) * frac
+
+
+def backlash_deadzone(delta: jnp.ndarray, width: jnp.ndarray) -> jnp.ndarray:
+    """Penetration beyond the free play: δ − clip(δ, −b/2, b/2) (rad, load side)."""
+    half = 0.5 * width
+    return delta - jnp.clip(delta, -half, half)
+
+
+def backlash_torque(delta, delta_dot, width, stiffness, damping):
+    """Contact torque on the load (N m): 0 in the gap, k·(δ ∓ b/2) + c·δ̇ in contact.
+
+    With a gap (b > 0) the contact only pushes (a tooth cannot pull away from
+    the flank it touches): the torque is clipped at zero on its side.
+    """
+    pen = backlash_deadzone(delta, width)
+    contact = pen != 0.0
+    raw = stiffness * pen + jnp.where(contact, damping * delta_dot, 0.0)
+    one_sided = jnp.where(pen > 0, jnp.maximum(raw, 0.0),
+                          jnp.where(pen < 0, jnp.minimum(raw, 0.0), 0.0))
+    return jnp.where(width > 0, one_sided, raw)
+
+
+def backlash_energy(delta, width, stiffness):
+    """Elastic energy of the contact (J): ½ k (δ ∓ b/2)² in contact, 0 in the gap."""
+    pen = backlash_deadzone(delta, width)
+    return 0.5 * stiffness * pen * pen
+
+
+def gear_efficiency_factor(tau_contact, omega_load, efficiency, smooth, width):
+    """η^(−s) with s the sign of the power τ_c·ω flowing from motor to load.
+
+    τ_gear (reaction on the motor, motor shaft) = τ_c/N · η^(−s).
+    """
+    s = jnp.where(smooth > 0.5,
+                  jnp.tanh(tau_contact / EFFICIENCY_TORQUE_WIDTH_NM)
+                  * jnp.tanh(omega_load / width),
+                  jnp.sign(tau_contact) * jnp.sign(omega_load))
+    return jnp.power(efficiency, -s)
+
+
+def friction_level(v, coulomb, stribeck, stribeck_velocity):
+    """|Coulomb + Stribeck| friction level (N m) at speed v: τ_C + τ_S e^{−(v/v_S)²}."""
+    return coulomb + stribeck * jnp.exp(-jnp.square(v / stribeck_velocity))
+
+
+def friction_torque(v, viscous, coulomb, stribeck, stribeck_velocity, smooth, width):
+    """τ_f(v) = b v + [τ_C + τ_S e^{−(v/v_S)²}]·sgn(v) (N m), opposing v."""
+    return viscous * v + friction_level(v, coulomb, stribeck, stribeck_velocity) * \
+        smooth_sign(v, width, smooth)
+
+
+def friction_damping(v, viscous, coulomb, stribeck, stribeck_velocity, smooth, width):
+    """Secant damping d = τ_f(v)/v ≥ 0 (N m s/rad) for a semi-implicit friction step.
+
+    Viscous part always; in smooth mode also the tanh Coulomb/Stribeck part
+    (bounded by level/width, so the step (M + h·D) v⁺ = … stays stable).  In
+    hard mode the Coulomb/Stribeck part is handled by :func:`coulomb_impulse`.
+    """
+    level = friction_level(v, coulomb, stribeck, stribeck_velocity)
+    smooth_part = level * _tanh_over_x(v / width) / width
+    return viscous + jnp.where(smooth > 0.5, smooth_part, 0.0)
+
+
+def coulomb_step(v_trial, level, h, mobility, coupling, smooth):
+    """Implicit (set-valued) Coulomb friction, hard mode: the velocity after it.
+
+    Backward Euler of m v̇ = F − τ_F sgn(v): with v* the velocity without it and
+    μ = ``mobility`` (v change per unit impulse at that joint), a joint whose
+    friction impulse h τ_F can stop it, |v*| ≤ μ h τ_F, sticks at exactly 0
+    (stiction, no chatter through zero); the others get the impulse
+    −sgn(v*) h τ_F.  ``coupling`` (n, n) maps impulses to velocity changes
+    (the inverse of the (damped) inertia; μ is its diagonal); its off-diagonal
+    part is applied once (one Jacobi sweep).  In smooth mode, v* unchanged.
+    """
+    stick = jnp.abs(v_trial) <= mobility * h * level
+    impulse = jnp.where(stick, -v_trial / mobility, -jnp.sign(v_trial) * h * level)
+    v = v_trial + coupling @ impulse
+    v = jnp.where(stick, 0.0, v)
+    return jnp.where(smooth > 0.5, v_trial, v)

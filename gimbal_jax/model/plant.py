@@ -1,0 +1,364 @@
+"""The gimbal plant: rigid chain + drive trains + encoders, stepped at the control rate.
+
+``PlantModel`` holds the physical constants as arrays (a batch of plant
+variants is a ``vmap`` over it) and the static structure (joints, sub-steps);
+``PlantState`` is what evolves.  ``plant_step(model, state, voltage,
+disturbance_torque, dt) -> state`` advances one control period (1 ms in the
+paper) in ``model.substeps`` sub-steps of h = dt/substeps:
+
+1. driver: V = clip(u, ±V_supply) held over the period (zero-order hold);
+2. armature: exact exponential step of L di/dt = V − R i − k_e ω with ω
+   frozen (L/R ≈ 32 µs ≪ h), then the driver's current limit;
+3. backlash contact torque τ_c from the wind-up δ = θ/N − q (drivetrain.py);
+4. load, semi-implicit Euler of M(q) q̈ + h(q, q̇, t) = τ_c + τ_d − τ_f:
+   (M + h D) q̇⁺ = M q̇ + h (τ_c + τ_d − h),  D the friction secant damping,
+   then the implicit Coulomb impulse (stiction) in hard-friction mode;
+5. rotor, same scheme: (J_m + h D_m) ω⁺ = J_m ω + h (k_t ī − τ_c/N·η^(−s));
+6. positions q⁺ = q + h q̇⁺, θ⁺ = θ + h ω⁺ (symplectic Euler: bounded energy
+   error for the conservative part, the stiff contact stable for h·ω_n < 2);
+7. base attitude R_b⁺ = R_b · exp(h [ω_b(t + h/2)]×), gravity in base axes
+   g_b = R_bᵀ g.
+
+Disturbance torques act on the load side of the joint axes (paper Table 2).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+import jax
+import jax.numpy as jnp
+
+from .chain import Chain, chain_from_config
+from .drivetrain import (backlash_energy, backlash_torque, coulomb_step, friction_damping,
+                         friction_level, gear_efficiency_factor, rl_exact_step)
+from .dynamics import Bodies, kinetic_energy, potential_energy, rigid_body_terms
+
+__all__ = ["PlantModel", "PlantState", "StepInfo", "base_rate", "magnetic_energy",
+           "plant_energy", "plant_init", "plant_model_from_config", "plant_model_to_numpy",
+           "plant_rollout", "plant_step", "plant_step_info"]
+
+# Per-joint (n,) arrays of PlantModel (the rest: chain, bodies, (3,) vectors, scalars).
+JOINT_FIELDS = (
+    "resistance", "inductance", "torque_constant", "back_emf", "rotor_inertia",
+    "motor_coulomb", "gear_ratio", "efficiency", "backlash_width", "backlash_stiffness",
+    "backlash_damping", "viscous", "coulomb", "stribeck", "stribeck_velocity",
+    "supply_voltage", "current_limit", "encoder_counts_per_rev", "encoder_on_motor",
+    "encoder_noise_counts")
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantModel:
+    """Physical constants of the plant (arrays) and its static structure.
+
+    chain:  kinematic chain (geometry.py); bodies: link rigid bodies (dynamics.py)
+    gravity:          (3,) m/s^2, base axes at t = 0 (the inertial frame)
+    base_amplitude:   (3,) rad/s, base angular-rate amplitude per base axis
+    base_frequency:   (3,) Hz
+    resistance (Ω), inductance (H), torque_constant (N m/A), back_emf (V s/rad),
+    rotor_inertia (kg m^2, motor shaft), motor_coulomb (N m, motor shaft = k_t I_0):
+        (n,) per joint
+    gear_ratio (–), efficiency (–), backlash_width (rad total, load),
+    backlash_stiffness (N m/rad), backlash_damping (N m s/rad): (n,)
+    viscous (N m s/rad), coulomb, stribeck (N m), stribeck_velocity (rad/s): (n,) load
+    friction_smooth: () 1.0 for tanh, 0.0 for sign; friction_width: () rad/s at the load
+    supply_voltage (V), current_limit (A): (n,) driver
+    encoder_counts_per_rev (C·Q), encoder_on_motor (1.0 motor / 0.0 load),
+    encoder_noise_counts (SD): (n,)
+    substeps: static int, sub-steps per control period
+    """
+
+    chain: Chain
+    bodies: Bodies
+    gravity: jnp.ndarray
+    base_amplitude: jnp.ndarray
+    base_frequency: jnp.ndarray
+    resistance: jnp.ndarray
+    inductance: jnp.ndarray
+    torque_constant: jnp.ndarray
+    back_emf: jnp.ndarray
+    rotor_inertia: jnp.ndarray
+    motor_coulomb: jnp.ndarray
+    gear_ratio: jnp.ndarray
+    efficiency: jnp.ndarray
+    backlash_width: jnp.ndarray
+    backlash_stiffness: jnp.ndarray
+    backlash_damping: jnp.ndarray
+    viscous: jnp.ndarray
+    coulomb: jnp.ndarray
+    stribeck: jnp.ndarray
+    stribeck_velocity: jnp.ndarray
+    friction_smooth: jnp.ndarray
+    friction_width: jnp.ndarray
+    supply_voltage: jnp.ndarray
+    current_limit: jnp.ndarray
+    encoder_counts_per_rev: jnp.ndarray
+    encoder_on_motor: jnp.ndarray
+    encoder_noise_counts: jnp.ndarray
+    substeps: int = 10
+
+    @property
+    def n_joints(self) -> int:
+        return self.chain.n_joints
+
+    def replace(self, **changes) -> "PlantModel":
+        """A copy with some fields replaced (arrays are converted to the model dtype)."""
+        dtype = self.gravity.dtype
+        conv = {k: (v if k in ("chain", "bodies", "substeps") else jnp.asarray(v, dtype))
+                for k, v in changes.items()}
+        return dataclasses.replace(self, **conv)
+
+
+_DATA_FIELDS = tuple(f.name for f in dataclasses.fields(PlantModel) if f.name != "substeps")
+jax.tree_util.register_dataclass(PlantModel, data_fields=list(_DATA_FIELDS),
+                                 meta_fields=["substeps"])
+
+
+class PlantState(NamedTuple):
+    """What evolves.  q, qd: (n,) rad, rad/s load (joint) angles and rates;
+    theta, omega: (n,) rad, rad/s motor shaft angle and speed; current: (n,) A;
+    t: () s; base_rotation: (3, 3) base frame in the inertial frame."""
+
+    q: jnp.ndarray
+    qd: jnp.ndarray
+    theta: jnp.ndarray
+    omega: jnp.ndarray
+    current: jnp.ndarray
+    t: jnp.ndarray
+    base_rotation: jnp.ndarray
+
+
+class StepInfo(NamedTuple):
+    """What the closed loop needs from one control period, (n,) per joint.
+
+    tau_drive:        N m, mean torque the drive applies to the load (backlash contact)
+    work_abs_J:       J, ∫|τ_c q̇| dt over the period (energy_abs_J per step)
+    work_pos_J:       J, ∫max(τ_c q̇, 0) dt (energy_pos_J per step)
+    elec_energy_J:    J, ∫V i dt at the motor terminals (negative when regenerating)
+    elec_energy_pos_J: J, ∫max(V i, 0) dt (drawn from the supply)
+    current_mean:     A, mean armature current
+    voltage:          V, terminal voltage after saturation
+    voltage_saturated: bool, |command| > supply
+    current_limited:   bool, the current limit acted in some sub-step
+    """
+
+    tau_drive: jnp.ndarray
+    work_abs_J: jnp.ndarray
+    work_pos_J: jnp.ndarray
+    elec_energy_J: jnp.ndarray
+    elec_energy_pos_J: jnp.ndarray
+    current_mean: jnp.ndarray
+    voltage: jnp.ndarray
+    voltage_saturated: jnp.ndarray
+    current_limited: jnp.ndarray
+
+
+# --------------------------------------------------------------------------- build
+
+def plant_model_from_config(config, dtype=None) -> PlantModel:
+    """Build a :class:`PlantModel` from a validated top-level ``Config``.
+
+    ``dtype`` defaults to JAX's default float (float32, or float64 under x64).
+    Raises ConfigError (``plant.bodies``) when the bodies do not match the joints.
+    """
+    g, hw, pl = config.gimbal, config.hardware, config.plant
+    n = g.n_joints
+    bodies_cfg = pl.bodies_for(n)
+    arr = lambda x: jnp.asarray(np.asarray(x, dtype=np.float64), dtype=dtype)
+    per_joint = lambda x: arr(np.full(n, float(x)))
+    m, gh, enc, drv, fr = hw.motor, hw.gearhead, hw.encoder, hw.driver, pl.friction
+    base_on = pl.base_motion.kind == "sinusoid"
+    return PlantModel(
+        chain=chain_from_config(g, dtype=dtype),
+        bodies=Bodies(mass=arr([b.mass_kg for b in bodies_cfg]),
+                      com=arr([b.com_m for b in bodies_cfg]),
+                      inertia=arr([b.inertia_tensor for b in bodies_cfg])),
+        gravity=arr(pl.gravity_m_s2),
+        base_amplitude=arr(np.radians(pl.base_motion.amplitude_deg_s) * base_on),
+        base_frequency=arr(pl.base_motion.frequency_hz),
+        resistance=per_joint(m.resistance_ohm),
+        inductance=per_joint(m.inductance_H),
+        torque_constant=per_joint(m.torque_constant_Nm_per_A),
+        back_emf=per_joint(m.back_emf_V_s_per_rad),
+        rotor_inertia=per_joint(m.rotor_inertia_kg_m2),
+        # Motor friction from the data-sheet no-load current: τ = k_t I_0.
+        motor_coulomb=per_joint(m.torque_constant_Nm_per_A * m.no_load_current_A),
+        gear_ratio=per_joint(gh.ratio),
+        efficiency=per_joint(gh.efficiency),
+        backlash_width=per_joint(math.radians(gh.backlash_deg)),
+        backlash_stiffness=per_joint(pl.backlash.stiffness_Nm_per_rad),
+        backlash_damping=per_joint(pl.backlash.damping_Nm_s_per_rad),
+        viscous=per_joint(fr.viscous_Nm_s_per_rad),
+        coulomb=per_joint(fr.coulomb_Nm),
+        stribeck=per_joint(fr.stribeck_Nm),
+        stribeck_velocity=per_joint(fr.stribeck_velocity_rad_s),
+        friction_smooth=arr(1.0 if fr.smooth else 0.0),
+        friction_width=arr(fr.smooth_width_rad_s),
+        supply_voltage=per_joint(drv.supply_V),
+        current_limit=per_joint(drv.current_limit_A),
+        encoder_counts_per_rev=per_joint(enc.cpr * enc.quadrature),
+        encoder_on_motor=per_joint(1.0 if enc.side == "motor" else 0.0),
+        encoder_noise_counts=per_joint(enc.noise_counts),
+        substeps=int(pl.substeps),
+    )
+
+
+def plant_model_to_numpy(model: PlantModel) -> dict:
+    """The model as a flat dict of float64 NumPy arrays (+ ``substeps`` int), the
+    input of the NumPy twin ``gimbal_jax.runtime.plant``."""
+    out = {k: np.asarray(v, dtype=np.float64) for k, v in model.chain._asdict().items()}
+    out.update({k: np.asarray(v, dtype=np.float64) for k, v in model.bodies._asdict().items()})
+    for name in _DATA_FIELDS:
+        if name not in ("chain", "bodies"):
+            out[name] = np.asarray(getattr(model, name), dtype=np.float64)
+    out["substeps"] = int(model.substeps)
+    return out
+
+
+def plant_init(model: PlantModel, q0=None, qd0=None) -> PlantState:
+    """Rest state (or q0, qd0 (n,)) with the motors aligned: θ = N q, ω = N q̇, i = 0."""
+    dtype = model.gravity.dtype
+    n = model.n_joints
+    q = jnp.zeros(n, dtype) if q0 is None else jnp.asarray(q0, dtype)
+    qd = jnp.zeros(n, dtype) if qd0 is None else jnp.asarray(qd0, dtype)
+    return PlantState(q=q, qd=qd, theta=model.gear_ratio * q, omega=model.gear_ratio * qd,
+                      current=jnp.zeros(n, dtype), t=jnp.zeros((), dtype),
+                      base_rotation=jnp.eye(3, dtype=dtype))
+
+
+# --------------------------------------------------------------------------- physics
+
+def base_rate(model: PlantModel, t) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """(ω_b, ω̇_b) (3,) rad/s, rad/s^2: ω_b = A sin(2π f t), base axes."""
+    w = 2.0 * jnp.pi * model.base_frequency
+    return model.base_amplitude * jnp.sin(w * t), model.base_amplitude * w * jnp.cos(w * t)
+
+
+def _so3_exp(phi: jnp.ndarray) -> jnp.ndarray:
+    """exp([φ]×) (3, 3), Rodrigues: I + (sin θ/θ) K + ((1 − cos θ)/θ²) K², θ = |φ|."""
+    th2 = jnp.dot(phi, phi)
+    small = th2 < 1e-12
+    th = jnp.sqrt(jnp.where(small, 1.0, th2))
+    a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
+    b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / (th * th))
+    k = jnp.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]],
+                  dtype=phi.dtype)
+    return jnp.eye(3, dtype=phi.dtype) + a * k + b * (k @ k)
+
+
+def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h):
+    """One sub-step of length h (s); returns (state, per-substep diagnostics)."""
+    q, qd, th, om, i = state.q, state.qd, state.theta, state.omega, state.current
+    N = model.gear_ratio
+    smooth, width = model.friction_smooth, model.friction_width
+    wb, wbd = base_rate(model, state.t)
+    g_base = state.base_rotation.T @ model.gravity  # g_b = R_bᵀ g
+
+    # Armature: L di/dt = V − R i − k_e ω (exact, ω frozen), then the current limit.
+    i_new, i_mean = rl_exact_step(i, voltage - model.back_emf * om, model.resistance,
+                                  model.inductance, h)
+    limited = jnp.abs(i_new) > model.current_limit
+    i_new = jnp.clip(i_new, -model.current_limit, model.current_limit)
+    i_mean = jnp.clip(i_mean, -model.current_limit, model.current_limit)
+    # Terminal voltage: the driver's, or while it limits, what holds i there.
+    v_term = jnp.where(limited, model.resistance * i_new + model.back_emf * om, voltage)
+
+    # Backlash contact between gear output (θ/N) and load (q).
+    tau_c = backlash_torque(th / N - q, om / N - qd, model.backlash_width,
+                            model.backlash_stiffness, model.backlash_damping)
+
+    # Load: (M + h D) q̇⁺ = M q̇ + h (τ_c + τ_d − h_bias), then Coulomb impulse.
+    M, bias = rigid_body_terms(model.chain, model.bodies, q, qd, wb, wbd, g_base)
+    D = friction_damping(qd, model.viscous, model.coulomb, model.stribeck,
+                         model.stribeck_velocity, smooth, width)
+    A = jnp.linalg.inv(M + h * jnp.diag(D))
+    v_star = A @ (M @ qd + h * (tau_c + tau_dist - bias))
+    level = friction_level(qd, model.coulomb, model.stribeck, model.stribeck_velocity)
+    qd_new = coulomb_step(v_star, level, h, jnp.diagonal(A), A, smooth)
+
+    # Rotor: J_m ω̇ = k_t i − τ_c/N·η^(−s) − τ_fm(ω).
+    tau_gear = tau_c / N * gear_efficiency_factor(tau_c, om / N, model.efficiency, smooth, width)
+    Dm = friction_damping(om, 0.0, model.motor_coulomb, 0.0, 1.0, smooth, width * N)
+    Jh = model.rotor_inertia + h * Dm
+    w_star = (model.rotor_inertia * om + h * (model.torque_constant * i_mean - tau_gear)) / Jh
+    om_new = coulomb_step(w_star, model.motor_coulomb, h, 1.0 / Jh, jnp.diag(1.0 / Jh), smooth)
+
+    # Positions (symplectic Euler) and base attitude.
+    wb_mid, _ = base_rate(model, state.t + 0.5 * h)
+    new = PlantState(q=q + h * qd_new, qd=qd_new, theta=th + h * om_new, omega=om_new,
+                     current=i_new, t=state.t + h,
+                     base_rotation=state.base_rotation @ _so3_exp(h * wb_mid))
+    p_mech = tau_c * qd_new
+    p_elec = v_term * i_mean
+    diag = (tau_c, jnp.abs(p_mech) * h, jnp.maximum(p_mech, 0.0) * h, p_elec * h,
+            jnp.maximum(p_elec, 0.0) * h, i_mean, limited)
+    return new, diag
+
+
+def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_torque,
+                    dt) -> tuple[PlantState, StepInfo]:
+    """Advance one control period ``dt`` (s) and report :class:`StepInfo`.
+
+    voltage: (n,) V commanded (clipped to ±supply); disturbance_torque: (n,) N m
+    on the load side of each joint axis; both held over the period.
+    """
+    dtype = state.q.dtype
+    voltage = jnp.asarray(voltage, dtype)
+    v_sat = jnp.clip(voltage, -model.supply_voltage, model.supply_voltage)
+    tau_d = jnp.asarray(disturbance_torque, dtype)
+    h = jnp.asarray(dt, dtype) / model.substeps
+
+    def body(s, _):
+        return _substep(model, s, v_sat, tau_d, h)
+
+    state, d = jax.lax.scan(body, state, None, length=model.substeps)
+    tau_c, w_abs, w_pos, e_el, e_pos, i_mean, limited = d
+    info = StepInfo(tau_drive=jnp.mean(tau_c, axis=0), work_abs_J=jnp.sum(w_abs, axis=0),
+                    work_pos_J=jnp.sum(w_pos, axis=0), elec_energy_J=jnp.sum(e_el, axis=0),
+                    elec_energy_pos_J=jnp.sum(e_pos, axis=0),
+                    current_mean=jnp.mean(i_mean, axis=0), voltage=v_sat,
+                    voltage_saturated=jnp.abs(voltage) > model.supply_voltage,
+                    current_limited=jnp.any(limited, axis=0))
+    return state, info
+
+
+def plant_step(model: PlantModel, state: PlantState, voltage, disturbance_torque,
+               dt) -> PlantState:
+    """Advance one control period; see :func:`plant_step_info`."""
+    return plant_step_info(model, state, voltage, disturbance_torque, dt)[0]
+
+
+def plant_rollout(model: PlantModel, state: PlantState, voltages, disturbances, dt):
+    """Open-loop run: voltages, disturbances (T, n) per control period.
+
+    Returns (final state, states (T, …) after each period, infos (T, …)).
+    """
+    def body(s, u):
+        s, info = plant_step_info(model, s, u[0], u[1], dt)
+        return s, (s, info)
+
+    final, (states, infos) = jax.lax.scan(body, state, (voltages, disturbances))
+    return final, states, infos
+
+
+# --------------------------------------------------------------------------- energy
+
+def plant_energy(model: PlantModel, state: PlantState) -> jnp.ndarray:
+    """Total mechanical energy (J): links' T + V (inertial frame, gravity), rotors'
+    ½ J_m ω², backlash contact springs.  Excludes the inductors' ½ L i²."""
+    wb, _ = base_rate(model, state.t)
+    g_base = state.base_rotation.T @ model.gravity
+    t_links = kinetic_energy(model.chain, model.bodies, state.q, state.qd, wb)
+    v_links = potential_energy(model.chain, model.bodies, state.q, g_base)
+    t_rotor = 0.5 * jnp.sum(model.rotor_inertia * state.omega ** 2)
+    spring = jnp.sum(backlash_energy(state.theta / model.gear_ratio - state.q,
+                                     model.backlash_width, model.backlash_stiffness))
+    return t_links + v_links + t_rotor + spring
+
+
+def magnetic_energy(model: PlantModel, state: PlantState) -> jnp.ndarray:
+    """½ Σ L i² (J) stored in the armature inductances."""
+    return 0.5 * jnp.sum(model.inductance * state.current ** 2)
