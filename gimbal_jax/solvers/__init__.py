@@ -14,6 +14,7 @@ from .fabrik import make_fabrik
 from .ga import make_ga
 from .hybrid import make_hybrid
 from .pso import make_pso
+from .tracking import track, tracker
 
 #: name -> factory(**static_config) -> Solver
 REGISTRY: dict[str, Callable[..., Solver]] = {
@@ -47,4 +48,4 @@ def get_solver(name: str, **static) -> Solver:
 
 __all__ = ["Problem", "REGISTRY", "Solver", "SolveResult", "UnknownSolver",
            "UnsupportedGeometry", "analytic_ik", "batched_solve", "check_supported",
-           "get_solver", "make_analytic", "solve_batch"]
+           "get_solver", "make_analytic", "solve_batch", "track", "tracker"]

@@ -23,7 +23,7 @@ from ..model.geometry import angle_between, camera_ray, limit_margin, pointing_e
 class Weights(NamedTuple):
     """Objective weights (arrays, vmappable).
 
-    motion: () 1/rad², times the per-joint ``inertia`` (n,) (relative units)
+    motion: () 1/rad², times the per-joint ``inertia`` () or (n,) (relative units)
     smooth: () 1/rad²;  limit: () 1/rad², margin ``margin`` () rad;  roll: () 1
     """
 
@@ -38,7 +38,7 @@ class Weights(NamedTuple):
 def default_weights(n_joints: int, dtype=None) -> Weights:
     z = jnp.zeros((), dtype)
     return Weights(motion=z, smooth=z, limit=z, margin=jnp.asarray(jnp.deg2rad(5.0), dtype),
-                   roll=z, inertia=jnp.ones((n_joints,), dtype))
+                   roll=z, inertia=jnp.ones((), dtype))
 
 
 def objective(chain: Chain, q: jnp.ndarray, target: jnp.ndarray, q_prev: jnp.ndarray,
