@@ -15,6 +15,26 @@ import numpy as np
 
 from .machine import header_markdown, machine_info, timed
 
+HELP = "accuracy and throughput of every IK solver, with scipy and evosax anchors"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--targets", type=int, default=2000, help="targets per geometry")
+    p.add_argument("--scipy-targets", type=int, default=100,
+                   help="targets for the (slow) scipy anchor")
+    p.add_argument("--repeats", type=int, default=3)
+
+
+def run(args, out_dir: str) -> int:
+    from ..cli.common import UserError
+
+    if args.targets < 10 or args.scipy_targets < 1 or args.repeats < 1:
+        raise UserError("--targets must be ≥ 10, --scipy-targets and --repeats ≥ 1")
+    print(f"bench ik: {args.targets} targets per geometry → {out_dir}/ik.md")
+    run_bench(out_dir, n_targets=args.targets, n_scipy=args.scipy_targets, repeats=args.repeats)
+    print(f"wrote {os.path.join(out_dir, 'ik.md')} and ik.json")
+    return 0
+
 #: (label, registry name, static config) of each measured solver variant
 VARIANTS = [
     ("analytic", "analytic", {}),

@@ -1,39 +1,51 @@
-"""``gimbal-jax bench …``: benchmarks written to reports/benchmarks/."""
+"""``gimbal-jax bench WHAT``: benchmarks written to reports/benchmarks/.
+
+Each benchmark is a module ``gimbal_jax.bench.<what>`` listed in ``BENCHES``
+that defines ``HELP``, ``add_arguments(parser)`` and ``run(args, out_dir)``;
+modules must not import JAX at import time (the parser is built eagerly).
+"""
 from __future__ import annotations
 
+import importlib
 import os
 
 from .common import UserError, add_jax_flags, setup_jax
 
+BENCHES = ("ik", "runtime", "sim")
 
-def _default_out() -> str:
+
+def default_out() -> str:
     here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     return os.path.join(here, "reports", "benchmarks")
+
+
+def _available():
+    for name in BENCHES:
+        try:
+            yield name, importlib.import_module(f"gimbal_jax.bench.{name}")
+        except ModuleNotFoundError as e:
+            if e.name != f"gimbal_jax.bench.{name}":
+                raise
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("bench", help="run a benchmark and write its report")
     bsub = p.add_subparsers(dest="bench", metavar="WHAT")
-    ik = bsub.add_parser("ik", help="accuracy and throughput of every IK solver")
-    ik.add_argument("--out", default=None, help="folder (default reports/benchmarks)")
-    ik.add_argument("--targets", type=int, default=2000, help="targets per geometry")
-    ik.add_argument("--scipy-targets", type=int, default=100,
-                    help="targets for the (slow) scipy anchor")
-    ik.add_argument("--repeats", type=int, default=3)
-    add_jax_flags(ik)
-    ik.set_defaults(func=run_ik)
-    p.set_defaults(func=lambda args: (_ for _ in ()).throw(
-        UserError("bench needs a subcommand: ik")) if not getattr(args, "bench", None) else None)
+    for name, mod in _available():
+        b = bsub.add_parser(name, help=mod.HELP)
+        b.add_argument("--out", default=None, help="folder (default reports/benchmarks)")
+        mod.add_arguments(b)
+        add_jax_flags(b)
+        b.set_defaults(func=_runner(mod))
+    p.set_defaults(func=_missing)
 
 
-def run_ik(args) -> int:
-    setup_jax(args)
-    from ..bench.ik import run_bench
+def _missing(args):
+    raise UserError(f"bench needs one of: {', '.join(n for n, _ in _available())}")
 
-    if args.targets < 10 or args.scipy_targets < 1 or args.repeats < 1:
-        raise UserError("--targets must be ≥ 10, --scipy-targets and --repeats ≥ 1")
-    out = args.out or _default_out()
-    print(f"bench ik: {args.targets} targets per geometry → {out}/ik.md")
-    run_bench(out, n_targets=args.targets, n_scipy=args.scipy_targets, repeats=args.repeats)
-    print(f"wrote {os.path.join(out, 'ik.md')} and ik.json")
-    return 0
+
+def _runner(mod):
+    def run(args):
+        setup_jax(args)
+        return mod.run(args, args.out or default_out())
+    return run

@@ -4,7 +4,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import solve as _solve
+import importlib
+
+#: subcommand modules (``gimbal_jax.cli.<name>``, each with ``add_parser(sub)``), in
+#: help order; a module not (yet) present is skipped.
+COMMANDS = ("solve", "simulate", "sweep", "report", "reproduce", "export", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -21,13 +25,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _commands():
-    mods = [_solve]
-    try:
-        from . import bench as _bench
-        mods.append(_bench)
-    except ImportError:
-        pass
-    return mods
+    for name in COMMANDS:
+        try:
+            yield importlib.import_module(f"gimbal_jax.cli.{name}")
+        except ModuleNotFoundError as e:
+            if e.name != f"gimbal_jax.cli.{name}":
+                raise
 
 
 def main(argv=None) -> int:
