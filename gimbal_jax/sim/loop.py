@@ -1,0 +1,231 @@
+"""The closed loop of one case: plant at 1 kHz, IK refreshed every ``ik_every`` steps.
+
+A nested ``lax.scan`` (DESIGN.md: no ``lax.cond`` under vmap): the outer scan
+runs over IK periods (20 ms at 50 Hz), the inner one over the control steps of
+a period.  Per period: the target is read (inertial → base frame with the
+base attitude), the IK solver refines the previous solution; per step: the
+encoders are read, the cascaded controller computes the voltage, the
+disturbance of the scenario is applied, the plant advances one period Δt, and
+the true LOS error towards the true target at the new time is accumulated.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..model.encoders import encoder_counts
+from ..model.geometry import pointing_error
+from ..model.plant import PlantModel, plant_init, plant_step_info
+from ..solvers import get_solver
+from ..solvers.base import Problem
+from ..solvers.rng import lane_seed, normal
+from .controller import Gains, controller_init, controller_step
+from .disturbances import WINDOW_S, disturbance_torque
+from .trajectories import STEP_TIME_S, target_point
+
+PREDICTIONS = ("none", "constant_velocity")
+
+
+@dataclasses.dataclass(frozen=True)
+class SimSpec:
+    """Static structure of a simulation (one compilation per distinct spec).
+
+    solver / solver_static: registry name and its static configuration as a
+    tuple of (key, value) pairs; duration_s, dt (s); ik_every: control steps
+    per IK refresh (20 → 50 Hz at 1 kHz); delay_steps: 0, or 1 for a one-step
+    computation delay of the IK result; prediction: ``none`` (reference held
+    over the IK period) or ``constant_velocity`` (reference extrapolated at the
+    last IK rate, which is also fed forward); trace_every: steps between kept
+    trace samples; settle_band_deg / settle_hold_s: settling criterion.
+    """
+
+    solver: str = "hybrid"
+    solver_static: tuple = ()
+    duration_s: float = 8.0
+    dt: float = 1e-3
+    ik_every: int = 20
+    delay_steps: int = 0
+    prediction: str = "none"
+    trace_every: int = 10
+    settle_band_deg: float = 0.1
+    settle_hold_s: float = 0.1
+
+    def __post_init__(self):
+        steps = round(self.duration_s / self.dt)
+        if abs(steps * self.dt - self.duration_s) > 1e-9 * max(1.0, self.duration_s):
+            raise ValueError(f"duration_s {self.duration_s} is not a multiple of dt {self.dt}")
+        if self.ik_every < 1 or steps % self.ik_every:
+            raise ValueError(f"ik_every must divide the {steps} steps of the run, "
+                             f"got {self.ik_every}")
+        if self.ik_every % self.trace_every and self.trace_every % self.ik_every:
+            raise ValueError("trace_every must divide ik_every or be a multiple of it")
+        if self.delay_steps not in (0, 1) or self.delay_steps >= self.ik_every:
+            raise ValueError(f"delay_steps must be 0 or 1 (< ik_every), got {self.delay_steps}")
+        if self.prediction not in PREDICTIONS:
+            raise ValueError(f"prediction must be one of {PREDICTIONS}, got {self.prediction!r}")
+
+    @property
+    def n_steps(self) -> int:
+        return round(self.duration_s / self.dt)
+
+    @property
+    def n_periods(self) -> int:
+        return self.n_steps // self.ik_every
+
+    @property
+    def n_trace(self) -> int:
+        return self.n_steps // self.trace_every
+
+    def make_solver(self):
+        return get_solver(self.solver, **dict(self.solver_static))
+
+
+class Case(NamedTuple):
+    """One simulation case; every leaf is an array (a batch is a leading axis).
+
+    scenario, trajectory: () int32 indices (disturbances.SCENARIOS, trajectories.TRAJECTORIES)
+    seed: () uint32 — the case's randomness (IK keys, S2 draws, encoder noise)
+    solver_params: the solver's parameter pytree; gains: :class:`Gains`
+    plant: :class:`PlantModel`; distance: () m, target distance
+    disturbance_scale: () – multiplies the scenario's amplitudes (1 = paper)
+    """
+
+    scenario: jnp.ndarray
+    trajectory: jnp.ndarray
+    seed: jnp.ndarray
+    solver_params: Any
+    gains: Gains
+    plant: PlantModel
+    distance: jnp.ndarray
+    disturbance_scale: jnp.ndarray
+
+
+class RunMetrics(NamedTuple):
+    """Per-run results (scalars unless noted); errors are true LOS errors (deg)."""
+
+    los_error_deg: jnp.ndarray        # mean over the run
+    los_error_sd_deg: jnp.ndarray
+    los_error_rms_deg: jnp.ndarray
+    los_error_p95_deg: jnp.ndarray    # of the trace samples (every trace_every steps)
+    los_error_max_deg: jnp.ndarray    # over every step
+    window_error_deg: jnp.ndarray     # mean inside the disturbance window [1, 5] s
+    settling_time_s: jnp.ndarray      # after the step (step trajectory; NaN otherwise/never)
+    energy_abs_J: jnp.ndarray         # Σ|τ q̇|Δt (paper's formula as written)
+    energy_pos_J: jnp.ndarray         # Σ max(τ q̇, 0)Δt (positive power only)
+    electrical_energy_J: jnp.ndarray  # Σ max(V i, 0)Δt drawn from the supply
+    ik_iterations: jnp.ndarray        # mean per IK call
+    ik_error_rad: jnp.ndarray         # mean IK pointing error (solver's own)
+    saturated_steps: jnp.ndarray      # control steps with a saturated voltage
+    trace_deg: jnp.ndarray            # (n_trace,) LOS error samples
+
+
+_SCALARS = [f for f in RunMetrics._fields if f != "trace_deg"]
+
+
+def _target_base(case: Case, plant_state, t):
+    """Target in the base frame: R_bᵀ T_inertial."""
+    return plant_state.base_rotation.T @ target_point(case.trajectory, t, case.distance)
+
+
+def simulate(spec: SimSpec, case: Case) -> RunMetrics:
+    """Run one case (pure; jit/vmap at the edge — see batch.run_batch)."""
+    solver = spec.make_solver()
+    model = case.plant
+    chain = model.chain
+    dt_arr = model.gravity.dtype
+    dt = jnp.asarray(spec.dt, dt_arr)
+    n = model.n_joints
+    seed = case.seed.astype(jnp.uint32)
+    root = jax.random.key(seed)
+    t_ik = spec.ik_every * spec.dt
+
+    # Start at the solver's solution for the initial target (tracking, not acquisition).
+    st0 = plant_init(model)
+    target0 = _target_base(case, st0, jnp.zeros((), dt_arr))
+    first = solver.solve(Problem(chain, target0, jnp.zeros(n, dt_arr)),
+                         jax.random.fold_in(root, 1 << 20), case.solver_params)
+    st0 = plant_init(model, first.q)
+    enc_seed = lane_seed(jax.random.fold_in(root, 1 << 21))
+
+    def measure(ps, step):
+        on_motor = model.encoder_on_motor > 0.5
+        shaft = jnp.where(on_motor, ps.theta, ps.q)
+        per_count = 2.0 * jnp.pi / model.encoder_counts_per_rev
+        noise = model.encoder_noise_counts * normal(enc_seed, step, (n,), dt_arr) * per_count
+        counts = encoder_counts(shaft + noise, model.encoder_counts_per_rev)
+        return counts.astype(dt_arr) * per_count / jnp.where(on_motor, model.gear_ratio, 1.0)
+
+    q_meas0 = measure(st0, jnp.int32(-1))
+    band = jnp.deg2rad(jnp.asarray(spec.settle_band_deg, dt_arr))
+    hold_steps = round(spec.settle_hold_s / spec.dt)
+    zero = jnp.zeros((), dt_arr)
+    acc0 = dict(s1=zero, s2=zero, mx=zero, ws=zero, wn=zero, e_abs=zero, e_pos=zero,
+                e_el=zero, sat=jnp.int32(0), run=jnp.int32(0),
+                settle=jnp.asarray(jnp.nan, dt_arr), it=zero, ik_err=zero)
+
+    def period(carry, k):
+        ps, cs, q_hold, q_hold_prev, acc = carry
+        t_k = k.astype(dt_arr) * (spec.ik_every * dt)
+        res = solver.solve(Problem(chain, _target_base(case, ps, t_k), q_hold),
+                           jax.random.fold_in(root, k), case.solver_params)
+        q_new = res.q
+        rate = (q_new - q_hold) / t_ik if spec.prediction == "constant_velocity" else 0.0 * q_new
+        acc = dict(acc, it=acc["it"] + res.iterations.astype(dt_arr),
+                   ik_err=acc["ik_err"] + res.error)
+
+        def step_fn(c, j):
+            ps, cs, acc = c
+            s = k * spec.ik_every + j
+            t = s.astype(dt_arr) * dt
+            use_new = j >= spec.delay_steps
+            q_base = jnp.where(use_new, q_new, q_hold)
+            r = jnp.where(use_new, rate, 0.0 * rate)
+            q_ref = q_base + r * (t - t_k)
+            q_meas = measure(ps, s)
+            v, cs, sat = controller_step(case.gains, cs, q_meas, q_ref, r, dt,
+                                         model.gear_ratio, model.back_emf)
+            tau = disturbance_torque(case.scenario, t, s, seed, n, case.disturbance_scale)
+            ps, info = plant_step_info(model, ps, v, tau, dt)
+            t1 = t + dt
+            err = pointing_error(chain, ps.q, _target_base(case, ps, t1))
+            in_win = (t1 > WINDOW_S[0]) & (t1 <= WINDOW_S[1])
+            after = t1 > STEP_TIME_S
+            run = jnp.where(after & (err < band), acc["run"] + 1, 0)
+            newly = (run == hold_steps) & jnp.isnan(acc["settle"])
+            settle = jnp.where(newly, t1 - hold_steps * spec.dt - STEP_TIME_S, acc["settle"])
+            acc = dict(acc, s1=acc["s1"] + err, s2=acc["s2"] + err * err,
+                       mx=jnp.maximum(acc["mx"], err),
+                       ws=acc["ws"] + jnp.where(in_win, err, 0.0),
+                       wn=acc["wn"] + in_win.astype(dt_arr),
+                       e_abs=acc["e_abs"] + jnp.sum(info.work_abs_J),
+                       e_pos=acc["e_pos"] + jnp.sum(info.work_pos_J),
+                       e_el=acc["e_el"] + jnp.sum(info.elec_energy_pos_J),
+                       sat=acc["sat"] + jnp.any(sat | info.voltage_saturated).astype(jnp.int32),
+                       run=run, settle=settle)
+            return (ps, cs, acc), err
+
+        (ps, cs, acc), errs = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
+        return (ps, cs, q_new, q_hold, acc), errs
+
+    carry0 = (st0, controller_init(q_meas0), first.q, first.q, acc0)
+    (_, _, _, _, acc), errs = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
+    errs = errs.reshape(-1)                                  # (n_steps,) rad, per step
+    trace = jnp.rad2deg(errs[spec.trace_every - 1::spec.trace_every])
+    N = spec.n_steps
+    mean = acc["s1"] / N
+    var = jnp.maximum(acc["s2"] / N - mean * mean, 0.0)
+    deg = jnp.rad2deg
+    is_step = case.trajectory == 2
+    return RunMetrics(
+        los_error_deg=deg(mean), los_error_sd_deg=deg(jnp.sqrt(var)),
+        los_error_rms_deg=deg(jnp.sqrt(acc["s2"] / N)),
+        los_error_p95_deg=jnp.percentile(trace, 95.0),
+        los_error_max_deg=deg(acc["mx"]),
+        window_error_deg=deg(acc["ws"] / jnp.maximum(acc["wn"], 1.0)),
+        settling_time_s=jnp.where(is_step, acc["settle"], jnp.nan),
+        energy_abs_J=acc["e_abs"], energy_pos_J=acc["e_pos"], electrical_energy_J=acc["e_el"],
+        ik_iterations=acc["it"] / spec.n_periods, ik_error_rad=acc["ik_err"] / spec.n_periods,
+        saturated_steps=acc["sat"], trace_deg=trace)
