@@ -5,8 +5,9 @@ from .loader import load_config, read_yaml
 from .plant import BaseMotion, Backlash, Body, Friction, Plant
 from .root import Config
 from .schema import ConfigError, parse, spec, to_dict
+from .solver import SolverParams, load_solver_params
 
 __all__ = ["Camera", "Config", "ConfigError", "Driver", "Encoder", "Gearhead", "Gimbal",
            "Hardware", "Joint", "Motor", "Plant", "Body", "Friction", "Backlash",
-           "BaseMotion", "load_config", "parse", "read_yaml", "spec",
-           "to_dict"]
+           "BaseMotion", "SolverParams", "load_config", "load_solver_params", "parse",
+           "read_yaml", "spec", "to_dict"]

@@ -11,7 +11,9 @@ from typing import Mapping, NamedTuple
 
 import numpy as np
 
-__all__ = ["Pose", "chain_arrays_from_config", "forward", "rotation"]
+__all__ = ["FastChain", "Pose", "angle3", "angle_between", "chain_arrays_from_config", "forward",
+           "los_jacobian", "los_residual", "norm3", "pointing_error", "population_angle",
+           "rotation"]
 
 
 def rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -64,3 +66,246 @@ def chain_arrays_from_config(gimbal) -> dict[str, np.ndarray]:
         "cam_los": np.array(gimbal.camera.los, dtype=np.float64),
         "cam_up": np.array(gimbal.camera.up, dtype=np.float64),
     }
+
+
+# --------------------------------------------------------------------------- additions
+# (issue 7) pointing error, LOS residual and its Jacobian, and two fast paths of the
+# same forward kinematics for the exported solver: scalar ``math`` for one
+# configuration (small NumPy calls cost ~1 µs each, a float multiply ~30 ns) and
+# a vectorised form for a population laid out joint-major, (n, P).
+
+import math  # noqa: E402
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle (rad) between 3-vectors a and b: atan2(|a×b|, a·b), exact near 0."""
+    return float(np.arctan2(np.linalg.norm(np.cross(a, b)), np.dot(a, b)))
+
+
+def pointing_error(chain: Mapping[str, np.ndarray], q: np.ndarray, target: np.ndarray) -> float:
+    """Angle (rad) between the LOS and the camera→target vector; target (3,) m."""
+    pose = forward(chain, q)
+    return angle_between(pose.los, np.asarray(target, np.float64) - pose.camera)
+
+
+def los_residual(chain: Mapping[str, np.ndarray], q: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """r(q) = LOS(q) − (T − C(q)) / |T − C(q)|, (3,); |r| ≈ the pointing error."""
+    pose = forward(chain, q)
+    d = np.asarray(target, np.float64) - pose.camera
+    return pose.los - d / max(float(np.linalg.norm(d)), 1e-30)
+
+
+def los_jacobian(chain: Mapping[str, np.ndarray], q: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """d r / d q, (3, n), analytic: with ω_j the world axis of joint j, P_j its origin,
+    u = d/|d|:  ∂LOS/∂q_j = ω_j × LOS,  ∂C/∂q_j = ω_j × (C − P_j),
+    ∂r/∂q_j = ω_j × LOS + (I − u uᵀ)(ω_j × (C − P_j)) / |d|."""
+    pose = forward(chain, q)
+    d = np.asarray(target, np.float64) - pose.camera
+    dist = max(float(np.linalg.norm(d)), 1e-30)
+    u = d / dist
+    omega = np.einsum("nij,nj->ni", pose.joint_rotations, chain["axes"])
+    J = np.empty((3, omega.shape[0]))
+    for j, w in enumerate(omega):
+        dc = np.cross(w, pose.camera - pose.joint_positions[j])
+        J[:, j] = np.cross(w, pose.los) + (dc - u * np.dot(u, dc)) / dist
+    return J
+
+
+def _rot9(a, c, s):
+    """Rodrigues R = cI + s[a]× + (1 − c) a aᵀ as a row-major 9-tuple of floats."""
+    x, y, z = a
+    C = 1.0 - c
+    return (c + x * x * C, x * y * C - z * s, x * z * C + y * s,
+            y * x * C + z * s, c + y * y * C, y * z * C - x * s,
+            z * x * C - y * s, z * y * C + x * s, c + z * z * C)
+
+
+def _mm9(A, B):
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    return (a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8,
+            a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8,
+            a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8)
+
+
+def _mv9(A, v):
+    x, y, z = v
+    return (A[0] * x + A[1] * y + A[2] * z, A[3] * x + A[4] * y + A[5] * z,
+            A[6] * x + A[7] * y + A[8] * z)
+
+
+def norm3(v) -> float:
+    """|v| of a 3-tuple; ``math.hypot`` cannot overflow for huge components."""
+    return math.hypot(v[0], v[1], v[2])
+
+
+def angle3(a, b) -> float:
+    """atan2(|a×b|, a·b) for 3-tuples (scalar twin of :func:`angle_between`)."""
+    cx = a[1] * b[2] - a[2] * b[1]
+    cy = a[2] * b[0] - a[0] * b[2]
+    cz = a[0] * b[1] - a[1] * b[0]
+    return math.atan2(math.hypot(cx, cy, cz), a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+
+
+class FastChain:
+    """The chain of a ``forward`` dict, precomputed for the solver's inner loops.
+
+    Same equations as :func:`forward` (T = Π Trans(o_i) Rot(a_i, q_i)); tested
+    equal to it.  Scalar methods take q as a sequence of n floats (rad) and
+    return tuples; population methods take x (n, P) rad and return (3, P) arrays.
+    """
+
+    def __init__(self, chain: Mapping[str, np.ndarray]):
+        as_t = lambda v: tuple(float(c) for c in np.asarray(v, np.float64))
+        self.n = int(np.asarray(chain["origins"]).shape[0])
+        self.origins = [as_t(o) for o in chain["origins"]]
+        self.axes = [as_t(a) for a in chain["axes"]]
+        lim = np.asarray(chain["limits"], np.float64)
+        self.lo = [float(v) for v in lim[:, 0]]
+        self.hi = [float(v) for v in lim[:, 1]]
+        self.cam = as_t(chain["cam_origin"])
+        self.los = as_t(chain["cam_los"])
+        self.up = as_t(chain.get("cam_up", (0.0, 0.0, 1.0)))
+        self.lo_col = lim[:, :1].copy()
+        self.hi_col = lim[:, 1:].copy()
+        self._expand(chain)
+
+    # ---- scalar (one configuration)
+    def frames(self, q):
+        """(joint positions [n × 3-tuple], rotations [n × 9-tuple], camera, los)."""
+        R = None
+        p = None
+        pos, rots = [], []
+        for i in range(self.n):
+            o = self.origins[i]
+            if p is None:
+                p = o
+            else:
+                ro = _mv9(R, o)
+                p = (p[0] + ro[0], p[1] + ro[1], p[2] + ro[2])
+            qi = q[i]
+            Ri = _rot9(self.axes[i], math.cos(qi), math.sin(qi))
+            R = Ri if R is None else _mm9(R, Ri)
+            pos.append(p)
+            rots.append(R)
+        rc = _mv9(R, self.cam)
+        camera = (p[0] + rc[0], p[1] + rc[1], p[2] + rc[2])
+        return pos, rots, camera, _mv9(R, self.los)
+
+    def ray(self, q):
+        """(camera centre, unit LOS) as 3-tuples, base frame."""
+        _, _, camera, los = self.frames(q)
+        return camera, los
+
+    def error(self, q, target) -> float:
+        """Pointing error (rad) of q for target (3-tuple, m)."""
+        camera, los = self.ray(q)
+        return angle3(los, (target[0] - camera[0], target[1] - camera[1],
+                            target[2] - camera[2]))
+
+    # ---- population (n, P), structure of arrays
+    def _expand(self, chain) -> None:
+        """Trigonometric-polynomial form of the chain (exact, no approximation).
+
+        Rot(a, q) = P + cos q · Q + sin q · K with P = a aᵀ, Q = I − P, K = [a]×, so
+        C(q) = o_1 + R_1 o_2 + … + R_1…R_n c and LOS(q) = R_1…R_n l are linear in the
+        3ⁿ products φ_b(q) = Π_i β_{b_i}(q_i), β = (1, cos, sin): [C; LOS; up] = W φ(q).
+        (then rewritten in product-to-sum form by :meth:`_to_trig`).
+        """
+        import itertools
+
+        n = self.n
+        G = []
+        for a in np.asarray(chain["axes"], np.float64):
+            P = np.outer(a, a)
+            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            G.append((P, np.eye(3) - P, K))
+        origins = np.asarray(chain["origins"], np.float64)
+        cam, los, up = (np.asarray(v, np.float64) for v in (self.cam, self.los, self.up))
+        W = np.zeros((9, 3 ** n))
+        for col, b in enumerate(itertools.product(range(3), repeat=n)):
+            M = np.eye(3)
+            cam_col = np.zeros(3)
+            for k in range(n):
+                # term R_1…R_{k-1} o_k: constant in q_k…q_n, i.e. only where b_j = 0 (β=1)
+                # for j ≥ k, with the identity (not P_j) as coefficient of joint j
+                if all(bj == 0 for bj in b[k:]):
+                    cam_col += M @ origins[k]
+                M = M @ G[k][b[k]]
+            W[0:3, col] = cam_col + M @ cam
+            W[3:6, col] = M @ los
+            W[6:9, col] = M @ up
+        self._W = W
+        self._W_ray = np.ascontiguousarray(W[:6])
+        # rows for the pointing error in few NumPy calls: [l_yzx; l_zxy; l] and
+        # [C_zxy; C_yzx; C] (cyclic permutations of x, y, z), so that with d = T − C
+        # l × d = l_yzx·d_zxy − l_zxy·d_yzx and l·d are two products of (9, P) blocks
+        yzx, zxy = [1, 2, 0], [2, 0, 1]
+        C, L = W[0:3], W[3:6]
+        self._W_err = np.ascontiguousarray(np.vstack([L[yzx], L[zxy], L, C[zxy], C[yzx], C]))
+        self._to_trig(n)
+
+    def _to_trig(self, n: int) -> None:
+        """Rewrite W φ(q) as V τ(q), τ = [cos(k·q); sin(k·q); 1] over frequency vectors
+        k ∈ {−1, 0, 1}ⁿ (one of each ±k pair): the product-to-sum identities, done by
+        expanding β = 1, cos, sin into e^{±iq} (cos q = (e^{iq} + e^{−iq})/2, …).
+        τ is one matmul and one ``cos`` away from x (sin u = cos(u − π/2)), so a
+        population's FK costs four NumPy calls.  Exact up to round-off (~1e-16).
+        """
+        import itertools
+
+        beta = ({0: 1.0 + 0j}, {1: 0.5 + 0j, -1: 0.5 + 0j}, {1: -0.5j, -1: 0.5j})
+        half = [k for k in itertools.product((-1, 0, 1), repeat=n)
+                if any(k) and next(v for v in k if v) > 0]      # first non-zero entry +1
+        index = {k: j for j, k in enumerate(half)}
+        m = len(half)
+        C = np.zeros((2 * m + 1, 3 ** n))                      # φ = Cᵀ τ
+        for col, b in enumerate(itertools.product(range(3), repeat=n)):
+            terms = {(): 1.0 + 0j}
+            for bi in b:
+                terms = {kk + (ki,): c * ci for kk, c in terms.items()
+                         for ki, ci in beta[bi].items()}
+            for k, c in terms.items():
+                if not any(k):
+                    C[2 * m, col] += c.real
+                elif k in index:     # c_k e^{ik·q} + conj: 2 Re c_k cos − 2 Im c_k sin
+                    C[index[k], col] += 2.0 * c.real
+                    C[m + index[k], col] -= 2.0 * c.imag
+        K = np.array(half, dtype=np.float64).reshape(m, n)
+        self._freq = np.ascontiguousarray(np.vstack([K, K, np.zeros((1, n))]))  # (2m+1, n)
+        self._phase = np.concatenate([np.zeros(m), np.full(m, np.pi / 2), [0.0]]).reshape(-1, 1)
+        self._V = self._W @ C.T
+        self._V_ray = np.ascontiguousarray(self._V[:6])
+        self._V_err = self._W_err @ C.T
+
+    def trig(self, x: np.ndarray) -> np.ndarray:
+        """τ(x), (2m+1, P): cos(k·x), sin(k·x) and a row of ones, for x (n, P) rad."""
+        return np.cos(self._freq @ x - self._phase)
+
+    def population_ray(self, x: np.ndarray, with_up: bool = False):
+        """(camera (3, P) m, LOS (3, P)[, camera up (3, P)]) for x (n, P) rad."""
+        out = (self._V if with_up else self._V_ray) @ self.trig(x)
+        if with_up:
+            return out[0:3], out[3:6], out[6:9]
+        return out[0:3], out[3:6]
+
+    def population_error(self, x: np.ndarray, target) -> np.ndarray:
+        """Pointing error (P,) rad for x (n, P) and target (3,) m (atan2 form)."""
+        t = np.asarray(target, np.float64)
+        t9 = np.concatenate([t[[2, 0, 1]], t[[1, 2, 0]], t]).reshape(9, 1)
+        return self.population_error9(x, t9)
+
+    def population_error9(self, x: np.ndarray, t9: np.ndarray) -> np.ndarray:
+        """:meth:`population_error` with the target given as t9 = [T_zxy; T_yzx; T] (9, 1)."""
+        out = self._V_err @ self.trig(x)                     # (18, P)
+        prod = out[0:9] * (t9 - out[9:18])                  # [l_yzx d_zxy; l_zxy d_yzx; l d]
+        cross = prod[0:3] - prod[3:6]                       # l × d
+        return np.arctan2(np.sqrt(np.einsum("ij,ij->j", cross, cross)), prod[6:9].sum(axis=0))
+
+
+def population_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """atan2(|a×b|, a·b) column by column for a, b (3, P)."""
+    cx = a[1] * b[2] - a[2] * b[1]
+    cy = a[2] * b[0] - a[0] * b[2]
+    cz = a[0] * b[1] - a[1] * b[0]
+    return np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), (a * b).sum(axis=0))

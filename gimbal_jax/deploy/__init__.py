@@ -1,0 +1,1 @@
+"""Deployment: export a tuned solver (JAX side) into a NumPy-only runtime artifact."""

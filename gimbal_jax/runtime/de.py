@@ -1,0 +1,151 @@
+"""NumPy twin of :mod:`gimbal_jax.solvers.de` (differential evolution, vectorised).
+
+Storn & Price 1997; paper §2.2.2, Algorithm 1 l.13–22.  Strategies:
+``rand1bin``  v = x_r1 + F (x_r2 − x_r3); ``best1bin``  v = x_best + F (x_r1 − x_r2);
+``current_to_best1bin``  v = x_i + F (x_best − x_i) + F (x_r1 − x_r2);
+binomial crossover (u_j = v_j if rand ≤ CR or j = j_rand); out-of-bounds
+components by a named rule (``reinit``, ``reflect``, ``midpoint``, ``clip``);
+greedy selection f(u) ≤ f(x).  The population is joint-major, x (n, P).
+
+One generation consumes one (4 + 2n, P) block of uniforms laid out exactly
+as the JAX solver's (rows 0–2 the donor indices, 3 j_rand, 4…4+n crossover,
+the rest the bound rule), so a generation can be compared with the JAX one
+on the same numbers; the runtime draws them from its NumPy ``Generator``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .kinematics import FastChain
+
+__all__ = ["BOUND_RULES", "Objective", "STRATEGIES", "apply_bounds", "de_generation",
+           "distinct_indices", "run_de"]
+
+STRATEGIES = ("rand1bin", "best1bin", "current_to_best1bin")
+BOUND_RULES = ("reinit", "reflect", "midpoint", "clip")
+
+
+def distinct_indices(u: np.ndarray, pop: int):
+    """r1, r2, r3 (P,) distinct and ≠ i, from three uniform rows u (3, P)."""
+    i = np.arange(pop)
+    o1 = 1 + np.floor(u[0] * (pop - 1)).astype(np.int64)
+    o2 = 1 + np.floor(u[1] * (pop - 2)).astype(np.int64)
+    o2 = o2 + (o2 >= o1)
+    a, b = np.minimum(o1, o2), np.maximum(o1, o2)
+    o3 = 1 + np.floor(u[2] * (pop - 3)).astype(np.int64)
+    o3 = o3 + (o3 >= a)
+    o3 = o3 + (o3 >= b)
+    return (i + o1) % pop, (i + o2) % pop, (i + o3) % pop
+
+
+def apply_bounds(rule: str, x, parent, lo, hi, u):
+    """Bring trial vectors x (n, P) inside [lo, hi] (n, 1); u: uniforms like x."""
+    if rule == "clip":
+        return np.clip(x, lo, hi)
+    if rule == "reinit":
+        out = (x < lo) | (x > hi)
+        return np.where(out, lo + u * (hi - lo), x) if out.any() else x
+    if rule == "reflect":
+        width = hi - lo
+        y = np.mod(x - lo, 2.0 * width)
+        y = np.where(y > width, 2.0 * width - y, y)
+        return np.clip(lo + y, lo, hi)
+    if rule == "midpoint":
+        x = np.where(x < lo, 0.5 * (parent + lo), x)
+        x = np.where(x > hi, 0.5 * (parent + hi), x)
+        return np.clip(x, lo, hi)
+    raise ValueError(f"unknown bound rule {rule!r}; expected one of {BOUND_RULES}")
+
+
+class Objective:
+    """f(q) of ``gimbal_jax.solvers.objective`` for a population, (f, e) each (P,).
+
+    f = e + w_motion Σ I_i Δq_i² + w_smooth max Δq_i² + w_limit Σ relu(m0 − margin_i)²
+    (+ w_roll |roll| for n ≥ 3), Δq = q − q_prev; e the pointing error (rad).
+    With all weights 0 (the paper's objective) f is e and only e is computed.
+    """
+
+    def __init__(self, fc: FastChain, weights: dict):
+        self.fc = fc
+        n = fc.n
+        self.motion = float(weights.get("motion", 0.0))
+        self.smooth = float(weights.get("smooth", 0.0))
+        self.limit = float(weights.get("limit", 0.0))
+        self.margin = float(weights.get("margin", np.radians(5.0)))
+        self.roll = float(weights.get("roll", 0.0)) if n >= 3 else 0.0
+        self.inertia = np.broadcast_to(np.asarray(weights.get("inertia", 1.0), np.float64),
+                                       (n,)).reshape(n, 1).copy()
+        self.pure = self.motion == 0.0 and self.smooth == 0.0 and self.limit == 0.0 \
+            and self.roll == 0.0
+
+    def set_target(self, target, q_prev) -> None:
+        t = np.asarray(target, np.float64)
+        self._t = t
+        self._t9 = np.concatenate([t[[2, 0, 1]], t[[1, 2, 0]], t]).reshape(9, 1)
+        self._q_prev = np.asarray(q_prev, np.float64).reshape(-1, 1)
+
+    def __call__(self, x: np.ndarray):
+        e = self.fc.population_error9(x, self._t9)
+        if self.pure:
+            return e, e
+        dq = x - self._q_prev
+        dq2 = dq * dq
+        f = e + self.motion * (self.inertia * dq2).sum(axis=0) + self.smooth * dq2.max(axis=0)
+        if self.limit:
+            margin = np.minimum(x - self.fc.lo_col, self.fc.hi_col - x)
+            f = f + self.limit * (np.maximum(self.margin - margin, 0.0) ** 2).sum(axis=0)
+        if self.roll:
+            f = f + self.roll * np.abs(self.roll_error(x))
+        return f, e
+
+    def roll_error(self, x: np.ndarray) -> np.ndarray:
+        """Signed roll (P,) rad of the image about the LOS w.r.t. the base +z horizon."""
+        _, los, up = self.fc.population_ray(x, with_up=True)
+        ref = -los[2] * los                     # world up (0,0,1) projected ⊥ LOS
+        ref[2] += 1.0
+        cr = np.stack([ref[1] * up[2] - ref[2] * up[1], ref[2] * up[0] - ref[0] * up[2],
+                       ref[0] * up[1] - ref[1] * up[0]])
+        return np.arctan2((cr * los).sum(axis=0), (ref * up).sum(axis=0))
+
+
+def de_generation(objective: Objective, x, f, e, F: float, CR: float, strategy: str,
+                  bound_rule: str, u: np.ndarray):
+    """One generation: (x (n, P), f (P,), e (P,)) → the same, with uniforms u (4 + 2n, P)."""
+    n, pop = x.shape
+    r1, r2, r3 = distinct_indices(u, pop)
+    if strategy == "best1bin":
+        b = int(np.argmin(f))
+        v = x[:, b:b + 1] + F * (x[:, r1] - x[:, r2])
+    elif strategy == "rand1bin":
+        v = x[:, r1] + F * (x[:, r2] - x[:, r3])
+    elif strategy == "current_to_best1bin":
+        b = int(np.argmin(f))
+        v = x + F * (x[:, b:b + 1] - x) + F * (x[:, r1] - x[:, r2])
+    else:
+        raise ValueError(f"unknown DE strategy {strategy!r}; expected one of {STRATEGIES}")
+    j_rand = np.floor(u[3] * n).astype(np.int64)
+    cross = u[4:4 + n] <= CR
+    cross[j_rand, np.arange(pop)] = True
+    trial = np.where(cross, v, x)
+    trial = apply_bounds(bound_rule, trial, x, objective.fc.lo_col, objective.fc.hi_col,
+                         u[4 + n:])
+    f_t, e_t = objective(trial)
+    better = f_t <= f
+    return (np.where(better, trial, x), np.where(better, f_t, f),
+            np.where(better, e_t, e) if not objective.pure else np.where(better, f_t, f))
+
+
+def run_de(objective: Objective, x, F: float, CR: float, tol: float, generations: int,
+           strategy: str, bound_rule: str, rng: np.random.Generator):
+    """Generations until the best member's pointing error ≤ tol (or the budget).
+
+    Returns (x, f, e, generations run); the initial population x (n, P) is evaluated here.
+    """
+    n, pop = x.shape
+    f, e = objective(x)
+    gen = 0
+    while gen < generations and e[int(np.argmin(f))] > tol:
+        x, f, e = de_generation(objective, x, f, e, F, CR, strategy, bound_rule,
+                                rng.random((4 + 2 * n, pop)))
+        gen += 1
+    return x, f, e, gen
