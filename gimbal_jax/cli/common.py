@@ -15,7 +15,9 @@ def user_error_types() -> tuple[type, ...]:
     from ..config import ConfigError
     from ..io.targets import InputFileError
     from ..solvers import UnknownSolver, UnsupportedGeometry
-    return (UserError, ConfigError, InputFileError, UnknownSolver, UnsupportedGeometry)
+    from ..runtime.artifact import ArtifactError
+    return (UserError, ConfigError, InputFileError, UnknownSolver, UnsupportedGeometry,
+            ArtifactError)
 
 
 def setup_jax(args) -> None:
@@ -42,8 +44,23 @@ def add_jax_flags(p) -> None:
                    help="do not use the persistent JAX compilation cache")
 
 
+def json_safe(obj):
+    """NaN/inf → None (strict JSON), recursively; NumPy scalars → Python."""
+    import math
+
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
 def print_json(obj) -> None:
-    json.dump(obj, sys.stdout, indent=2, sort_keys=False)
+    json.dump(json_safe(obj), sys.stdout, indent=2, sort_keys=False, allow_nan=False)
     sys.stdout.write("\n")
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import importlib
@@ -47,6 +48,12 @@ def main(argv=None) -> int:
         msg = " ".join(str(e).split())
         print(f"gimbal-jax: error: {msg}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into e.g. `head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
     except KeyboardInterrupt:
         print("gimbal-jax: interrupted", file=sys.stderr)
         return 130

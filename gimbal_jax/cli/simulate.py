@@ -1,0 +1,116 @@
+"""``gimbal-jax simulate``: closed-loop runs of one solver × scenario × trajectory × seeds."""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from .common import UserError, add_jax_flags, default_config_path, print_json, setup_jax
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("simulate", help="closed-loop simulation (paper protocol)",
+                       description="Run the 1 kHz closed loop with IK at 50 Hz for a number "
+                                   "of seeds and print mean ± SD of each metric over seeds.")
+    p.add_argument("--config", default=None, help="config YAML (default two_axis.yaml)")
+    p.add_argument("--solver", default="hybrid")
+    p.add_argument("--scenario", default="S1", help="none, S1, S2, S3 or base (comma list ok)")
+    p.add_argument("--trajectory", default="circular",
+                   help="sinusoidal, circular, step, moving20, moving45 (comma list ok)")
+    p.add_argument("--seeds", type=int, default=10, help="number of seeds (0..N-1)")
+    p.add_argument("--duration", type=float, default=8.0, help="s (paper: 8)")
+    p.add_argument("--ik-rate", type=float, default=50.0, help="Hz (paper: 50)")
+    p.add_argument("--prediction", default="none", choices=("none", "constant_velocity"))
+    p.add_argument("--delay", type=int, default=0, choices=(0, 1),
+                   help="one-step computation delay of the IK result")
+    p.add_argument("--chunk", type=int, default=512, help="cases per compiled batch")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--save", default=None, help="folder to keep per-run metrics and traces")
+    add_jax_flags(p)
+    p.set_defaults(func=run)
+
+
+def _names(text, allowed, what):
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    for s in items:
+        if s not in allowed:
+            import difflib
+            hint = difflib.get_close_matches(s, allowed, n=1)
+            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise UserError(f"--{what} {s!r}: unknown{extra}; expected one of {', '.join(allowed)}")
+    if not items:
+        raise UserError(f"--{what}: expected at least one name")
+    return items
+
+
+def run(args) -> int:
+    setup_jax(args)
+    from ..config import load_config
+    from ..model.plant import plant_model_from_config
+    from ..sim import SCENARIOS, TRAJECTORIES, SimSpec, make_cases, run_batch
+    from ..sim.summary import SCALAR_METRICS, UNITS, summarize_runs
+    from ..solvers import get_solver
+
+    scenarios = _names(args.scenario, SCENARIOS, "scenario")
+    trajectories = _names(args.trajectory, TRAJECTORIES, "trajectory")
+    if args.seeds < 1:
+        raise UserError(f"--seeds must be ≥ 1, got {args.seeds}")
+    if args.duration <= 0 or args.ik_rate <= 0:
+        raise UserError("--duration and --ik-rate must be positive")
+    cfg = load_config(args.config or default_config_path())
+    solver = get_solver(args.solver)
+    control_hz = cfg.hardware.control_rate_hz
+    ik_every = control_hz / args.ik_rate
+    if abs(ik_every - round(ik_every)) > 1e-9:
+        raise UserError(f"--ik-rate {args.ik_rate} Hz must divide the control rate "
+                        f"{control_hz:g} Hz")
+    try:
+        spec = SimSpec(solver=solver.name, duration_s=args.duration, dt=1.0 / control_hz,
+                       ik_every=int(round(ik_every)), delay_steps=args.delay,
+                       prediction=args.prediction)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    if solver.name == "analytic":
+        from ..model import chain_from_config
+        from ..solvers import check_supported
+        check_supported(chain_from_config(cfg.gimbal))
+    plant = plant_model_from_config(cfg)
+    cases = make_cases(plant, solver.default_params(), scenarios=scenarios,
+                       trajectories=trajectories, seeds=range(args.seeds))
+    metrics = run_batch(spec, cases, chunk_size=args.chunk)
+    groups = {}
+    k = 0
+    for sc in scenarios:
+        for tr in trajectories:
+            groups[(sc, tr)] = slice(k, k + args.seeds)
+            k += args.seeds
+    summary = {f"{sc}/{tr}": summarize_runs(metrics, idx) for (sc, tr), idx in groups.items()}
+    if args.save:
+        _save(args.save, metrics, scenarios, trajectories, args.seeds, summary, vars(args))
+    if args.json:
+        print_json(summary if len(summary) > 1 else next(iter(summary.values())))
+        return 0
+    for key, s in summary.items():
+        print(f"{solver.name} · {key} · {args.seeds} seeds (mean ± SD over seeds)")
+        for m in SCALAR_METRICS:
+            mean, sd = s[f"{m}.mean"], s[f"{m}.sd"]
+            print(f"  {m:22s} {mean:12.5g} ± {sd:<10.3g} {UNITS[m]}")
+    return 0
+
+
+def _save(folder, metrics, scenarios, trajectories, seeds, summary, argv) -> None:
+    os.makedirs(folder, exist_ok=True)
+    arrays = {k: np.asarray(v) for k, v in metrics._asdict().items()}
+    sc = [s for s in scenarios for _ in trajectories for _ in range(seeds)]
+    tr = [t for _ in scenarios for t in trajectories for _ in range(seeds)]
+    arrays["scenario"] = np.asarray(sc)
+    arrays["trajectory"] = np.asarray(tr)
+    arrays["seed"] = np.tile(np.arange(seeds), len(scenarios) * len(trajectories))
+    tmp = os.path.join(folder, "runs.tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, os.path.join(folder, "runs.npz"))
+    with open(os.path.join(folder, "summary.json.tmp"), "w") as fh:
+        json.dump({"args": {k: v for k, v in argv.items() if k != "func"},
+                   "summary": summary}, fh, indent=2)
+    os.replace(os.path.join(folder, "summary.json.tmp"), os.path.join(folder, "summary.json"))

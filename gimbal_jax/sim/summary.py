@@ -1,0 +1,36 @@
+"""Summaries of batch results over seeds: mean ± SD per metric (NaN-aware)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .loop import RunMetrics
+
+SCALAR_METRICS = tuple(f for f in RunMetrics._fields if f != "trace_deg")
+
+#: units of each per-run metric, for tables
+UNITS = {
+    "los_error_deg": "deg", "los_error_sd_deg": "deg", "los_error_rms_deg": "deg",
+    "los_error_p95_deg": "deg", "los_error_max_deg": "deg", "window_error_deg": "deg",
+    "settling_time_s": "s", "energy_abs_J": "J", "energy_pos_J": "J",
+    "electrical_energy_J": "J", "ik_iterations": "iterations", "ik_error_rad": "rad",
+    "saturated_steps": "steps",
+}
+
+
+def summarize_runs(metrics: RunMetrics, index=None) -> dict:
+    """{``metric.mean``, ``metric.sd``, ``metric.n``} over the selected runs.
+
+    ``n`` counts finite values (settling time is NaN when a run never settles or
+    has no step); SD is the sample SD (ddof = 1), NaN for n < 2.
+    """
+    out = {}
+    for name in SCALAR_METRICS:
+        x = np.asarray(getattr(metrics, name), np.float64)
+        if index is not None:
+            x = x[index]
+        x = x[np.isfinite(x)]
+        n = int(x.size)
+        out[f"{name}.mean"] = float(x.mean()) if n else float("nan")
+        out[f"{name}.sd"] = float(x.std(ddof=1)) if n > 1 else float("nan")
+        out[f"{name}.n"] = n
+    return out
