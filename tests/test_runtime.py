@@ -1,0 +1,391 @@
+"""The NumPy runtime: import without JAX, artifact verification, twin of the JAX solvers."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from conftest import REPO, assert_one_line_error, make_gimbal
+from gimbal_jax.config import parse
+from gimbal_jax.config.solver import SolverParams
+from gimbal_jax.deploy.export import export_artifact, resolved_params
+from gimbal_jax.model import chain_from_config
+from gimbal_jax.runtime import ArtifactError, RuntimeSolver, load_solver, read_artifact
+from gimbal_jax.runtime.artifact import FORMAT_VERSION, checksum, write_artifact
+from gimbal_jax.runtime.kinematics import FastChain, chain_arrays_from_config, forward, \
+    los_jacobian, los_residual
+from gimbal_jax.status import Status
+
+N_TWIN = 64  # reference targets for the twin comparisons (one compile per solver)
+
+
+@pytest.fixture(scope="module")
+def artifact(tmp_path_factory, example_gimbal):
+    """The default exported hybrid (with polish), written once for the module."""
+    path = tmp_path_factory.mktemp("artifact") / "hybrid.npz"
+    export_artifact(example_gimbal, SolverParams(), str(path), {"kind": "defaults"})
+    return path
+
+
+def _rt(gimbal, name="hybrid", **sections) -> RuntimeSolver:
+    sp = parse(SolverParams, {"name": name, **sections})
+    chain = chain_arrays_from_config(gimbal)
+    return RuntimeSolver(chain, resolved_params(sp, chain["origins"].shape[0]))
+
+
+# ------------------------------------------------------------------ import without JAX
+
+BLOCKER = """
+import sys
+class _NoJax:
+    def find_spec(self, name, path=None, target=None):
+        if name == "jax" or name.startswith(("jax.", "jaxlib")):
+            raise ImportError("jax is blocked in this test")
+sys.meta_path.insert(0, _NoJax())
+for m in [m for m in sys.modules if m == "jax" or m.startswith(("jax.", "jaxlib"))]:
+    del sys.modules[m]
+"""
+
+
+def test_runtime_imports_and_solves_with_jax_unimportable(artifact):
+    code = BLOCKER + textwrap.dedent(f"""
+        import numpy as np
+        from gimbal_jax.runtime import load_solver
+        s = load_solver({str(artifact)!r})
+        q, info = s.solve([3.0, 1.0, 0.5], None)
+        assert np.all(np.isfinite(q)) and info.status == 0, info
+        assert not [m for m in sys.modules if m == "jax" or m.startswith("jax.")]
+        print("ok", info.error)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=REPO, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("ok")
+
+
+# ------------------------------------------------------------------ kinematics fast paths
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_fast_chain_equals_forward(n):
+    rng = np.random.default_rng(n)
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    los = np.array([1.0, 0.0, 0.0])
+    chain = {"origins": rng.normal(size=(n, 3)) * 0.05, "axes": axes,
+             "limits": np.tile([-3.0, 3.0], (n, 1)), "cam_origin": np.array([0.02, 0.01, 0.0]),
+             "cam_los": los, "cam_up": np.array([0.0, 0.0, 1.0])}
+    fc = FastChain(chain)
+    x = rng.uniform(-3, 3, size=(n, 20))
+    cam, l, up = fc.population_ray(x, with_up=True)
+    for j in range(20):
+        pose = forward(chain, x[:, j])
+        np.testing.assert_allclose(cam[:, j], pose.camera, atol=1e-14)
+        np.testing.assert_allclose(l[:, j], pose.los, atol=1e-14)
+        np.testing.assert_allclose(up[:, j], pose.rotation @ chain["cam_up"], atol=1e-14)
+        c2, l2 = fc.ray(list(x[:, j]))
+        np.testing.assert_allclose(c2, pose.camera, atol=1e-14)
+        np.testing.assert_allclose(l2, pose.los, atol=1e-14)
+    t = np.array([1.0, -2.0, 0.5])
+    e = fc.population_error(x, t)
+    e_ref = [fc.error(list(x[:, j]), t) for j in range(20)]
+    np.testing.assert_allclose(e, e_ref, atol=1e-14)
+
+
+def test_los_jacobian_matches_finite_differences(example_gimbal):
+    chain = chain_arrays_from_config(example_gimbal)
+    q, t, h = np.array([0.4, -0.3]), np.array([2.0, 1.0, 0.7]), 1e-6
+    J = los_jacobian(chain, q, t)
+    Jn = np.stack([(los_residual(chain, q + h * e, t) - los_residual(chain, q - h * e, t))
+                   / (2 * h) for e in np.eye(2)], axis=1)
+    np.testing.assert_allclose(J, Jn, atol=1e-8)
+
+
+# ------------------------------------------------------------------ twin, stage by stage
+
+def test_fabrik_seed_equals_jax(chain64, example_gimbal, reference):
+    from gimbal_jax.solvers import get_solver, solve_batch
+
+    targets = reference["targets"][:N_TWIN]
+    rng = np.random.default_rng(3)
+    q_prev = np.clip(reference["q_ref"][:N_TWIN] + np.radians(rng.normal(0, 3, (N_TWIN, 2))),
+                     np.radians([-170, -45]), np.radians([170, 90]))
+    q_prev[::2] = 0.0  # half cold, half warm
+    jres = solve_batch(get_solver("fabrik"), chain64, targets, q_prev)
+    rt = _rt(example_gimbal, "fabrik")
+    q_rt = np.array([rt.solve(t, qp)[0] for t, qp in zip(targets, q_prev)])
+    assert np.max(np.abs(q_rt - np.asarray(jres.q))) <= 1e-6
+
+
+@pytest.mark.parametrize("strategy,bound_rule", [
+    ("best1bin", "reinit"), ("rand1bin", "reinit"), ("current_to_best1bin", "reinit"),
+    ("best1bin", "reflect"), ("best1bin", "midpoint"), ("best1bin", "clip")])
+def test_de_generation_equals_jax(chain64, example_gimbal, strategy, bound_rule):
+    from gimbal_jax.solvers import Problem
+    from gimbal_jax.solvers.de import de_generation, de_params, evaluate_population
+    from gimbal_jax.solvers.rng import uniform
+    from gimbal_jax.runtime.de import de_generation as np_generation
+
+    rt = _rt(example_gimbal, "de", de={"strategy": strategy, "bound_rule": bound_rule},
+             weights={"motion": 0.1, "smooth": 0.2, "limit": 0.3})
+    rng = np.random.default_rng(5)
+    lim = np.radians([[-170, 170], [-45, 90]])
+    x0 = rng.uniform(lim[:, :1], lim[:, 1:], size=(2, 50))
+    target, q_prev = np.array([2.0, -1.0, 0.4]), np.array([0.3, 0.1])
+    w = rt.objective
+    params = de_params()._replace(weights=de_params().weights._replace(
+        motion=jnp.asarray(0.1), smooth=jnp.asarray(0.2), limit=jnp.asarray(0.3)))
+    prob = Problem(chain64, jnp.asarray(target), jnp.asarray(q_prev))
+    state = evaluate_population(prob, jnp.asarray(x0), params, jnp.uint32(99))
+    w.set_target(target, q_prev)
+    f, e = w(x0)
+    np.testing.assert_allclose(f, np.asarray(state.f), atol=1e-12)
+    for gen in range(3):
+        u = np.asarray(uniform(state.seed, state.gen, (8, 50), jnp.float64))
+        state = de_generation(prob, state, params, strategy, bound_rule)
+        x0, f, e = np_generation(w, x0, f, e, 0.8, 0.9, strategy, bound_rule, u)
+        np.testing.assert_allclose(x0, np.asarray(state.x), atol=1e-12)
+        np.testing.assert_allclose(f, np.asarray(state.f), atol=1e-12)
+        np.testing.assert_allclose(e, np.asarray(state.e), atol=1e-12)
+
+
+def test_three_axis_objective_with_roll_equals_jax():
+    from gimbal_jax.config import Gimbal
+    from gimbal_jax.runtime.de import Objective
+    from gimbal_jax.solvers.objective import default_weights, population_objective
+
+    g = parse(Gimbal, {"joints": [
+        {"name": "yaw", "axis": [0, 0, 1]},
+        {"name": "roll", "axis": [1, 0, 0], "origin": [0.02, 0, 0.03], "limits_deg": [-30, 30]},
+        {"name": "pitch", "axis": [0, 1, 0], "origin": [0, 0.01, 0.02]}],
+        "camera": {"origin": [0.02, 0, 0], "los": [1, 0, 0]}})
+    chain = chain_from_config(g, dtype=jnp.float64)
+    x = np.random.default_rng(1).uniform(-0.5, 0.5, (3, 30))
+    t, qp = np.array([3.0, 1.0, -0.5]), np.zeros(3)
+    w = default_weights(3)._replace(roll=jnp.asarray(0.7), motion=jnp.asarray(0.05))
+    f_j, e_j = population_objective(chain, jnp.asarray(x), jnp.asarray(t), jnp.asarray(qp), w)
+    obj = Objective(FastChain(chain_arrays_from_config(g)),
+                    {"roll": 0.7, "motion": 0.05, "inertia": [1.0, 1.0, 1.0]})
+    obj.set_target(t, qp)
+    f_n, e_n = obj(x)
+    np.testing.assert_allclose(e_n, np.asarray(e_j), atol=1e-12)
+    np.testing.assert_allclose(f_n, np.asarray(f_j), atol=1e-12)
+
+
+def test_lm_step_equals_jax(chain64, example_gimbal, reference):
+    from gimbal_jax.solvers.least_squares import lm_step as jax_step
+    from gimbal_jax.runtime.polish import lm_step
+
+    fc = FastChain(chain_arrays_from_config(example_gimbal))
+    step = jax.jit(lambda t, q, e, lam: jax_step(chain64, t, q, e, lam))
+    for i in range(5):
+        t = reference["targets"][i]
+        q = reference["q_ref"][i] + np.radians([1.5, -1.0])
+        err = fc.error(list(q), t)
+        for lam in (1e-3, 1.0, 1e4):
+            qj, ej, lj, okj = step(jnp.asarray(t), jnp.asarray(q), jnp.asarray(err),
+                                   jnp.asarray(lam))
+            qn, en, ln, okn = lm_step(fc, tuple(t), list(q), err, lam)
+            np.testing.assert_allclose(qn, np.asarray(qj), atol=1e-12)
+            assert abs(en - float(ej)) <= 1e-12 and bool(okj) == okn
+            assert ln == pytest.approx(float(lj), rel=1e-12)
+
+
+def test_final_errors_within_tolerance_both(chain64, example_gimbal, reference):
+    from gimbal_jax.solvers import get_solver, solve_batch
+
+    targets = reference["targets"][:N_TWIN]
+    jres = solve_batch(get_solver("hybrid"), chain64, targets)
+    rt = _rt(example_gimbal, "hybrid")
+    err_rt = np.array([rt.solve(t)[1].error for t in targets])
+    assert np.percentile(np.asarray(jres.error), 95) <= 1e-6
+    assert np.percentile(err_rt, 95) <= 1e-6 and np.max(err_rt) <= 1e-4
+    rt0 = _rt(example_gimbal, "hybrid", hybrid={"polish_steps": 0})
+    err0 = np.array([rt0.solve(t)[1].error for t in targets])
+    assert np.percentile(err0, 95) <= 1e-4
+
+
+def test_runs_are_reproducible_and_bounded(example_gimbal, reference):
+    rt = _rt(example_gimbal, "de", de={"generations": 7})
+    a = [rt.solve(t) for t in reference["targets"][:5]]
+    rt.reset()
+    b = [rt.solve(t) for t in reference["targets"][:5]]
+    for (qa, ia), (qb, ib) in zip(a, b):
+        np.testing.assert_array_equal(qa, qb)
+        assert ia.generations == ib.generations <= 7 and ia.evaluations <= 50 * 8
+
+
+# ------------------------------------------------------------------ fuzzed targets
+
+LATERAL = make_gimbal(o2=(0.03, 0.04, 0.05), cam=(0.02, 0.03, 0.01))  # 7 cm lateral offset
+SOLVERS = {name: _rt(g, name, de={"generations": 6})
+           for g in (LATERAL,) for name in ("hybrid", "fabrik", "de")}
+
+special = st.sampled_from([math.nan, math.inf, -math.inf, 0.0, 1e12, -1e12, 1e300, 1e-300])
+coord = st.one_of(special, st.floats(-50, 50, allow_nan=False))
+near_axis = st.tuples(st.floats(-0.06, 0.06), st.floats(-0.06, 0.06), st.floats(-5, 5))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(target=st.one_of(st.tuples(coord, coord, coord), near_axis),
+       q_prev=st.one_of(st.none(), st.tuples(coord, coord)),
+       name=st.sampled_from(["hybrid", "fabrik", "de"]))
+def test_fuzzed_targets_give_finite_angles_inside_limits(target, q_prev, name):
+    s = SOLVERS[name]
+    q, info = s.solve(np.array(target), None if q_prev is None else np.array(q_prev))
+    assert q.shape == (2,) and np.all(np.isfinite(q))
+    assert np.all(q >= s.lo) and np.all(q <= s.hi)
+    assert math.isfinite(info.error) and 0.0 <= info.error <= math.pi
+    assert info.status in set(Status)
+    if not np.all(np.isfinite(target)):
+        assert info.status == Status.INVALID
+    assert info.fabrik_iterations <= 15 and info.generations <= 6
+
+
+def test_inside_offset_circle_and_on_axis():
+    s = SOLVERS["hybrid"]
+    for t in ([0.0, 0.0, 3.0], [0.0, 0.01, 0.2], [0.01, 0.0, -2.0], [0.0, 0.0, 0.0]):
+        q, info = s.solve(np.array(t))
+        assert np.all(np.isfinite(q)) and np.all((q >= s.lo) & (q <= s.hi))
+        assert info.status != Status.INVALID
+
+
+def test_wrong_shapes_are_invalid_not_exceptions():
+    s = SOLVERS["fabrik"]
+    for t in ([1.0, 2.0], "abc", None, [[1, 2, 3], [4, 5, 6]]):
+        q, info = s.solve(t, q_prev=[1, 2, 3, 4])
+        assert info.status == Status.INVALID and np.all(np.isfinite(q))
+
+
+# ------------------------------------------------------------------ artifact verification
+
+def test_load_verifies_and_solves(artifact, example_gimbal):
+    s = load_solver(artifact, expected_chain=chain_arrays_from_config(example_gimbal))
+    q, info = s.solve(np.array([4.0, -1.0, 0.8]))
+    assert info.status == Status.OK and info.error <= 1e-6 and info.time_s > 0
+
+
+def test_truncated_file(artifact, tmp_path):
+    bad = tmp_path / "truncated.npz"
+    bad.write_bytes(artifact.read_bytes()[: artifact.stat().st_size // 2])
+    with pytest.raises(ArtifactError, match="truncated or corrupted"):
+        load_solver(bad)
+
+
+def test_corrupted_bytes(artifact, tmp_path):
+    data = bytearray(artifact.read_bytes())
+    rng = np.random.default_rng(0)
+    for i in rng.integers(200, len(data) - 200, 20):
+        data[i] ^= 0xFF
+    bad = tmp_path / "corrupted.npz"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(ArtifactError, match="corrupted|checksum"):
+        load_solver(bad)
+
+
+def _rewrite(src, dst, edit, fix_checksum):
+    with np.load(src) as z:
+        d = {k: z[k] for k in z.files}
+    meta = json.loads(d.pop("metadata").tobytes())
+    digest = d.pop("checksum")
+    edit(d, meta)
+    if fix_checksum:
+        digest = np.frombuffer(checksum(d, meta).encode(), np.uint8)
+    d["metadata"] = np.frombuffer(json.dumps(meta, sort_keys=True, separators=(",", ":"))
+                                  .encode(), np.uint8)
+    d["checksum"] = digest
+    with open(dst, "wb") as fh:
+        np.savez(fh, **d)
+
+
+def test_checksum_mismatch(artifact, tmp_path):
+    bad = tmp_path / "tampered.npz"
+    _rewrite(artifact, bad, lambda d, m: d["selftest_targets"].__setitem__((0, 0), 9.0), False)
+    with pytest.raises(ArtifactError, match="checksum mismatch"):
+        load_solver(bad)
+
+
+def test_wrong_format_version(artifact, tmp_path):
+    art = read_artifact(artifact)
+    bad = tmp_path / "v2.npz"
+    meta = {k: v for k, v in art.metadata.items() if k not in ("format", "format_version")}
+    write_artifact(str(bad), art.chain, art.arrays, meta, format_version=FORMAT_VERSION + 1)
+    with pytest.raises(ArtifactError, match=f"format version {FORMAT_VERSION + 1}"):
+        load_solver(bad)
+
+
+def test_self_test_mismatch_is_refused(artifact, tmp_path):
+    bad = tmp_path / "selftest.npz"
+    _rewrite(artifact, bad, lambda d, m: d["selftest_fabrik_q"].__setitem__((0, 0), 0.5), True)
+    with pytest.raises(ArtifactError, match="self-test failed: FABRIK seed"):
+        load_solver(bad)
+
+
+def test_geometry_mismatch(artifact):
+    other = chain_arrays_from_config(make_gimbal(o2=(0.03, 0.0, 0.06)))
+    with pytest.raises(ArtifactError, match="geometry mismatch.*origins"):
+        load_solver(artifact, expected_chain=other)
+
+
+def test_cli_verify_errors_are_one_line(artifact, tmp_path, run_cli):
+    bad = tmp_path / "cut.npz"
+    bad.write_bytes(artifact.read_bytes()[:1000])
+    rc, _, err = run_cli(["export", "--verify", bad])
+    assert_one_line_error(rc, err, "truncated or corrupted")
+    cfg = tmp_path / "g.yaml"
+    cfg.write_text((REPO / "configs" / "gimbal" / "misaligned.yaml").read_text())
+    rc, _, err = run_cli(["export", "--verify", artifact, "--config", cfg])
+    assert_one_line_error(rc, err, "geometry mismatch")
+    rc, out, err = run_cli(["export", "--verify", artifact])
+    assert rc == 0 and "OK" in out
+
+
+# ------------------------------------------------------------------ standalone venv
+
+@pytest.mark.slow
+def test_runtime_in_fresh_venv_with_only_numpy(artifact, tmp_path):
+    """A venv without system site-packages, numpy from PyPI, the runtime files alone."""
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    py = venv / ("Scripts" if os.name == "nt" else "bin") / "python"
+    pip = subprocess.run([str(py), "-m", "pip", "install", "--disable-pip-version-check",
+                          "-q", "numpy"], capture_output=True, text=True, timeout=600)
+    if pip.returncode != 0:
+        pytest.skip(f"cannot install numpy from PyPI into the venv (offline?): "
+                    f"{pip.stderr.strip().splitlines()[-1:]}")
+    src = tmp_path / "src" / "gimbal_jax"
+    (src / "runtime").mkdir(parents=True)
+    pkg = REPO / "gimbal_jax"
+    for f in ("__init__.py", "status.py"):
+        shutil.copy(pkg / f, src / f)
+    for f in (pkg / "runtime").glob("*.py"):
+        shutil.copy(f, src / "runtime" / f.name)
+    code = textwrap.dedent(f"""
+        import importlib.util, sys
+        assert importlib.util.find_spec("jax") is None, "jax must not be installed here"
+        assert importlib.util.find_spec("yaml") is None
+        import numpy as np
+        from gimbal_jax.runtime import load_solver, read_artifact
+        s = load_solver({str(artifact)!r})       # runs the self-test vectors
+        a = read_artifact({str(artifact)!r}).arrays
+        for t, qp in zip(a["selftest_targets"], a["selftest_q_prev"]):
+            q, info = s.solve(t, qp)
+            assert np.all(np.isfinite(q)), (t, q)
+        print("ok", np.__version__)
+    """)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    env["PYTHONPATH"] = str(tmp_path / "src")
+    out = subprocess.run([str(py), "-c", code], capture_output=True, text=True, env=env,
+                         cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("ok")
