@@ -12,16 +12,12 @@ wind-up, δ̇ = ω/N − q̇.
     τ_c = backlash contact torque on the load, τ_gear = τ_c/N · η^(−s)
     s = sign(τ_c · ω): +1 motor drives (it must supply τ_c/(N η), so the
     load sees N η τ_m), −1 load back-drives (the motor receives η τ_c/N);
-    either way the gear dissipates, never creates, energy.
+    either way the gear dissipates, never creates, energy (see
+    :func:`gear_loss_split` for how the switch is integrated).
 """
 from __future__ import annotations
 
 import jax.numpy as jnp
-
-# Torque width (N m) of the smooth power-flow switch of the gear efficiency:
-# s = tanh(τ_c/τ_w)·tanh(ω_load/v_w) in smooth mode (v_w: the friction width).
-EFFICIENCY_TORQUE_WIDTH_NM = 1.0e-3
-
 
 def smooth_sign(x: jnp.ndarray, width: jnp.ndarray, smooth: jnp.ndarray) -> jnp.ndarray:
     """sgn(x), or tanh(x/width) where ``smooth`` is true (1.0)."""
@@ -76,16 +72,17 @@ def backlash_energy(delta, width, stiffness):
     return 0.5 * stiffness * pen * pen
 
 
-def gear_efficiency_factor(tau_contact, omega_load, efficiency, smooth, width):
-    """η^(−s) with s the sign of the power τ_c·ω flowing from motor to load.
+def gear_loss_split(efficiency):
+    """(a, b) with η^(−s) = a + b·s: a = (η + 1/η)/2, b = (1/η − η)/2 ≥ 0.
 
-    τ_gear (reaction on the motor, motor shaft) = τ_c/N · η^(−s).
+    So τ_gear = τ_c/N·η^(−s) = a·τ_c/N + b·|τ_c|/N·sgn(ω): a reversible part
+    and a Coulomb-like part of level b|τ_c|/N on the motor shaft, which the
+    sub-step treats implicitly like friction (stiction at ω = 0 when the motor
+    torque lies between the back-driven and the driving value, the Filippov
+    solution, instead of chattering between η and 1/η).  Total gear loss
+    (a − 1)τ_cω/N + b|τ_cω|/N ≥ 0 since a − 1 ≤ b.
     """
-    s = jnp.where(smooth > 0.5,
-                  jnp.tanh(tau_contact / EFFICIENCY_TORQUE_WIDTH_NM)
-                  * jnp.tanh(omega_load / width),
-                  jnp.sign(tau_contact) * jnp.sign(omega_load))
-    return jnp.power(efficiency, -s)
+    return 0.5 * (efficiency + 1.0 / efficiency), 0.5 * (1.0 / efficiency - efficiency)
 
 
 def friction_level(v, coulomb, stribeck, stribeck_velocity):

@@ -92,7 +92,8 @@ def mass_matrix(chain: Chain, bodies: Bodies, q: jnp.ndarray) -> jnp.ndarray:
     """M(q) = ∂²T/∂q̇² (n, n) kg m^2 (T is quadratic in q̇, so any q̇ will do)."""
     zeros = jnp.zeros_like(q)
     w0 = jnp.zeros(3, dtype=q.dtype)
-    return jax.hessian(kinetic_energy, argnums=3)(chain, bodies, q, zeros, w0)
+    m = jax.hessian(kinetic_energy, argnums=3)(chain, bodies, q, zeros, w0)
+    return 0.5 * (m + m.T)  # exact symmetry (autodiff round-off differs per entry)
 
 
 def bias_torque(chain: Chain, bodies: Bodies, q, qd, omega_base, omega_base_dot,

@@ -13,11 +13,12 @@ paper) in ``model.substeps`` sub-steps of h = dt/substeps:
 4. load, semi-implicit Euler of M(q) q̈ + h(q, q̇, t) = τ_c + τ_d − τ_f:
    (M + h D) q̇⁺ = M q̇ + h (τ_c + τ_d − h),  D the friction secant damping,
    then the implicit Coulomb impulse (stiction) in hard-friction mode;
-5. rotor, same scheme: (J_m + h D_m) ω⁺ = J_m ω + h (k_t ī − τ_c/N·η^(−s));
+5. rotor, same scheme: (J_m + h D_m) ω⁺ = J_m ω + h (k_t ī − τ_c/N·η^(−s)),
+   the efficiency switch treated as load-dependent Coulomb friction;
 6. positions q⁺ = q + h q̇⁺, θ⁺ = θ + h ω⁺ (symplectic Euler: bounded energy
    error for the conservative part, the stiff contact stable for h·ω_n < 2);
 7. base attitude R_b⁺ = R_b · exp(h [ω_b(t + h/2)]×), gravity in base axes
-   g_b = R_bᵀ g.
+   g_b = R_bᵀ g; ω_b, ω̇_b of the sub-step taken at its midpoint t + h/2.
 
 Disturbance torques act on the load side of the joint axes (paper Table 2).
 """
@@ -34,10 +35,10 @@ import jax.numpy as jnp
 
 from .chain import Chain, chain_from_config
 from .drivetrain import (backlash_energy, backlash_torque, coulomb_step, friction_damping,
-                         friction_level, gear_efficiency_factor, rl_exact_step)
+                         friction_level, gear_loss_split, rl_exact_step)
 from .dynamics import Bodies, kinetic_energy, potential_energy, rigid_body_terms
 
-__all__ = ["PlantModel", "PlantState", "StepInfo", "base_rate", "magnetic_energy",
+__all__ = ["PlantModel", "PlantState", "StepInfo", "base_rate", "two_sum", "magnetic_energy",
            "plant_energy", "plant_init", "plant_model_from_config", "plant_model_to_numpy",
            "plant_rollout", "plant_step", "plant_step_info"]
 
@@ -120,7 +121,11 @@ jax.tree_util.register_dataclass(PlantModel, data_fields=list(_DATA_FIELDS),
 class PlantState(NamedTuple):
     """What evolves.  q, qd: (n,) rad, rad/s load (joint) angles and rates;
     theta, omega: (n,) rad, rad/s motor shaft angle and speed; current: (n,) A;
-    t: () s; base_rotation: (3, 3) base frame in the inertial frame."""
+    t: () s; base_rotation: (3, 3) base frame in the inertial frame.
+    q_lo, theta_lo (n,), t_lo (): the low parts of the compensated sums
+    q + q_lo, θ + θ_lo, t + t_lo (TwoSum, Knuth): in float32, adding 80k
+    sub-steps of h·q̇ to q ≈ 7 rad, or of 1e-4 s to t ≈ 8 s, would otherwise
+    lose ~1e-4 rad and 0.14 % of the time to rounding."""
 
     q: jnp.ndarray
     qd: jnp.ndarray
@@ -129,6 +134,17 @@ class PlantState(NamedTuple):
     current: jnp.ndarray
     t: jnp.ndarray
     base_rotation: jnp.ndarray
+    q_lo: jnp.ndarray
+    theta_lo: jnp.ndarray
+    t_lo: jnp.ndarray
+
+
+def two_sum(hi, lo, inc):
+    """Compensated hi + lo + inc → (hi', lo') with hi' + lo' exact (TwoSum, Knuth)."""
+    b = lo + inc
+    s = hi + b
+    bb = s - hi
+    return s, (hi - (s - bb)) + (b - bb)
 
 
 class StepInfo(NamedTuple):
@@ -226,7 +242,8 @@ def plant_init(model: PlantModel, q0=None, qd0=None) -> PlantState:
     qd = jnp.zeros(n, dtype) if qd0 is None else jnp.asarray(qd0, dtype)
     return PlantState(q=q, qd=qd, theta=model.gear_ratio * q, omega=model.gear_ratio * qd,
                       current=jnp.zeros(n, dtype), t=jnp.zeros((), dtype),
-                      base_rotation=jnp.eye(3, dtype=dtype))
+                      base_rotation=jnp.eye(3, dtype=dtype), q_lo=jnp.zeros(n, dtype),
+                      theta_lo=jnp.zeros(n, dtype), t_lo=jnp.zeros((), dtype))
 
 
 # --------------------------------------------------------------------------- physics
@@ -249,12 +266,13 @@ def _so3_exp(phi: jnp.ndarray) -> jnp.ndarray:
     return jnp.eye(3, dtype=phi.dtype) + a * k + b * (k @ k)
 
 
-def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h):
-    """One sub-step of length h (s); returns (state, per-substep diagnostics)."""
+def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k):
+    """Sub-step k (from the period start ``state.t``) of length h (s); returns
+    (state, per-substep diagnostics).  Time-dependent terms at the midpoint."""
     q, qd, th, om, i = state.q, state.qd, state.theta, state.omega, state.current
     N = model.gear_ratio
     smooth, width = model.friction_smooth, model.friction_width
-    wb, wbd = base_rate(model, state.t)
+    wb, wbd = base_rate(model, state.t + (state.t_lo + (k + 0.5) * h))
     g_base = state.base_rotation.T @ model.gravity  # g_b = R_bᵀ g
 
     # Armature: L di/dt = V − R i − k_e ω (exact, ω frozen), then the current limit.
@@ -275,22 +293,26 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h):
     D = friction_damping(qd, model.viscous, model.coulomb, model.stribeck,
                          model.stribeck_velocity, smooth, width)
     A = jnp.linalg.inv(M + h * jnp.diag(D))
-    v_star = A @ (M @ qd + h * (tau_c + tau_dist - bias))
+    # same as A (M q̇ + h τ), in increment form (no round trip of q̇ through M and A)
+    v_star = qd + A @ (h * (tau_c + tau_dist - bias - D * qd))
     level = friction_level(qd, model.coulomb, model.stribeck, model.stribeck_velocity)
     qd_new = coulomb_step(v_star, level, h, jnp.diagonal(A), A, smooth)
 
-    # Rotor: J_m ω̇ = k_t i − τ_c/N·η^(−s) − τ_fm(ω).
-    tau_gear = tau_c / N * gear_efficiency_factor(tau_c, om / N, model.efficiency, smooth, width)
-    Dm = friction_damping(om, 0.0, model.motor_coulomb, 0.0, 1.0, smooth, width * N)
+    # Rotor: J_m ω̇ = k_t i − τ_c/N·η^(−s) − τ_fm(ω), with η^(−s) = a + b·sgn(τ_c ω):
+    # the b-part is a Coulomb level b|τ_c|/N added to the motor's own k_t I_0.
+    a_rev, b_loss = gear_loss_split(model.efficiency)
+    level_m = model.motor_coulomb + b_loss * jnp.abs(tau_c) / N
+    Dm = friction_damping(om, 0.0, level_m, 0.0, 1.0, smooth, width * N)
     Jh = model.rotor_inertia + h * Dm
-    w_star = (model.rotor_inertia * om + h * (model.torque_constant * i_mean - tau_gear)) / Jh
-    om_new = coulomb_step(w_star, model.motor_coulomb, h, 1.0 / Jh, jnp.diag(1.0 / Jh), smooth)
+    w_star = om + h * (model.torque_constant * i_mean - a_rev * tau_c / N - Dm * om) / Jh
+    om_new = coulomb_step(w_star, level_m, h, 1.0 / Jh, jnp.diag(1.0 / Jh), smooth)
 
-    # Positions (symplectic Euler) and base attitude.
-    wb_mid, _ = base_rate(model, state.t + 0.5 * h)
-    new = PlantState(q=q + h * qd_new, qd=qd_new, theta=th + h * om_new, omega=om_new,
-                     current=i_new, t=state.t + h,
-                     base_rotation=state.base_rotation @ _so3_exp(h * wb_mid))
+    # Positions (symplectic Euler) and base attitude (midpoint rate).
+    q_new, q_lo = two_sum(q, state.q_lo, h * qd_new)
+    th_new, th_lo = two_sum(th, state.theta_lo, h * om_new)
+    new = state._replace(q=q_new, qd=qd_new, theta=th_new, omega=om_new, current=i_new,
+                         base_rotation=state.base_rotation @ _so3_exp(h * wb),
+                         q_lo=q_lo, theta_lo=th_lo)
     p_mech = tau_c * qd_new
     p_elec = v_term * i_mean
     diag = (tau_c, jnp.abs(p_mech) * h, jnp.maximum(p_mech, 0.0) * h, p_elec * h,
@@ -311,10 +333,12 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
     tau_d = jnp.asarray(disturbance_torque, dtype)
     h = jnp.asarray(dt, dtype) / model.substeps
 
-    def body(s, _):
-        return _substep(model, s, v_sat, tau_d, h)
+    def body(s, k):
+        return _substep(model, s, v_sat, tau_d, h, k)
 
-    state, d = jax.lax.scan(body, state, None, length=model.substeps)
+    state, d = jax.lax.scan(body, state, jnp.arange(model.substeps, dtype=dtype))
+    t_hi, t_lo = two_sum(state.t, state.t_lo, jnp.asarray(dt, dtype))  # t ← t + dt
+    state = state._replace(t=t_hi, t_lo=t_lo)
     tau_c, w_abs, w_pos, e_el, e_pos, i_mean, limited = d
     info = StepInfo(tau_drive=jnp.mean(tau_c, axis=0), work_abs_J=jnp.sum(w_abs, axis=0),
                     work_pos_J=jnp.sum(w_pos, axis=0), elec_energy_J=jnp.sum(e_el, axis=0),
@@ -349,7 +373,7 @@ def plant_rollout(model: PlantModel, state: PlantState, voltages, disturbances, 
 def plant_energy(model: PlantModel, state: PlantState) -> jnp.ndarray:
     """Total mechanical energy (J): links' T + V (inertial frame, gravity), rotors'
     ½ J_m ω², backlash contact springs.  Excludes the inductors' ½ L i²."""
-    wb, _ = base_rate(model, state.t)
+    wb, _ = base_rate(model, state.t + state.t_lo)
     g_base = state.base_rotation.T @ model.gravity
     t_links = kinetic_energy(model.chain, model.bodies, state.q, state.qd, wb)
     v_links = potential_energy(model.chain, model.bodies, state.q, g_base)

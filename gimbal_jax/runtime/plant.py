@@ -28,13 +28,12 @@ __all__ = ["PlantState", "StepInfo", "base_rate", "bias_torque", "encoder_readin
            "init", "inverse_dynamics", "mass_matrix", "params_from_config", "plant_energy",
            "rollout", "step", "step_info"]
 
-EFFICIENCY_TORQUE_WIDTH_NM = 1.0e-3  # same constant as gimbal_jax.model.drivetrain
-
 Params = Mapping[str, np.ndarray]
 
 
 class PlantState(NamedTuple):
-    """q, qd, theta, omega, current: (n,); t: float s; base_rotation: (3, 3)."""
+    """q, qd, theta, omega, current: (n,); t: float s; base_rotation: (3, 3);
+    q_lo, theta_lo (n,), t_lo: low parts of the compensated sums, as the JAX plant."""
 
     q: np.ndarray
     qd: np.ndarray
@@ -43,6 +42,9 @@ class PlantState(NamedTuple):
     current: np.ndarray
     t: float
     base_rotation: np.ndarray
+    q_lo: np.ndarray
+    theta_lo: np.ndarray
+    t_lo: float
 
 
 class StepInfo(NamedTuple):
@@ -105,7 +107,7 @@ def init(p: Params, q0=None, qd0=None) -> PlantState:
     q = np.zeros(n) if q0 is None else np.asarray(q0, dtype=np.float64).copy()
     qd = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=np.float64).copy()
     return PlantState(q, qd, p["gear_ratio"] * q, p["gear_ratio"] * qd, np.zeros(n), 0.0,
-                      np.eye(3))
+                      np.eye(3), np.zeros(n), np.zeros(n), 0.0)
 
 
 # --------------------------------------------------------------------------- rigid body
@@ -243,6 +245,14 @@ def _backlash_torque(delta, delta_dot, width, k, c):
     return np.where(width > 0, one_sided, raw)
 
 
+def _two_sum(hi, lo, inc):
+    """Compensated hi + lo + inc → (hi', lo') (TwoSum, Knuth), as the JAX plant."""
+    b = lo + inc
+    s = hi + b
+    bb = s - hi
+    return s, (hi - (s - bb)) + (b - bb)
+
+
 def _so3_exp(phi):
     th2 = float(phi @ phi)
     k = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
@@ -262,12 +272,12 @@ def base_rate(p: Params, t: float):
 
 # --------------------------------------------------------------------------- step
 
-def _substep(p: Params, s: PlantState, voltage, tau_dist, h):
+def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k):
     q, qd, th, om, i = s.q, s.qd, s.theta, s.omega, s.current
     N = p["gear_ratio"]
     smooth = bool(p["friction_smooth"] > 0.5)
     width = float(p["friction_width"])
-    wb, wbd = base_rate(p, s.t)
+    wb, wbd = base_rate(p, s.t + (s.t_lo + (k + 0.5) * h))  # sub-step midpoint
     g_base = s.base_rotation.T @ p["gravity"]
 
     # Armature, exact RL step: i(h) = i_ss + (i − i_ss) e^{−hR/L}, i_ss = (V − k_e ω)/R.
@@ -291,24 +301,25 @@ def _substep(p: Params, s: PlantState, voltage, tau_dist, h):
     D = _friction_damping(qd, p["viscous"], p["coulomb"], p["stribeck"],
                           p["stribeck_velocity"], smooth, width)
     A = np.linalg.inv(M + h * np.diag(D))
-    v_star = A @ (M @ qd + h * (tau_c + tau_dist - bias))
+    v_star = qd + A @ (h * (tau_c + tau_dist - bias - D * qd))  # = A (M q̇ + h τ)
     level = _friction_level(qd, p["coulomb"], p["stribeck"], p["stribeck_velocity"])
     qd_new = _coulomb_step(v_star, level, h, np.diagonal(A), A, smooth)
 
-    # Rotor: J_m ω̇ = k_t i − τ_c/N·η^(−s) − τ_fm.
-    if smooth:
-        sgn = np.tanh(tau_c / EFFICIENCY_TORQUE_WIDTH_NM) * np.tanh((om / N) / width)
-    else:
-        sgn = np.sign(tau_c) * np.sign(om / N)
-    tau_gear = tau_c / N * np.power(p["efficiency"], -sgn)
-    Dm = _friction_damping(om, 0.0, p["motor_coulomb"], 0.0, 1.0, smooth, width * N)
+    # Rotor: J_m ω̇ = k_t i − τ_c/N·η^(−s) − τ_fm, η^(−s) = a + b·sgn(τ_c ω), the
+    # b-part a Coulomb level b|τ_c|/N on the motor (drivetrain.gear_loss_split).
+    eta = p["efficiency"]
+    a_rev, b_loss = 0.5 * (eta + 1.0 / eta), 0.5 * (1.0 / eta - eta)
+    level_m = p["motor_coulomb"] + b_loss * np.abs(tau_c) / N
+    Dm = _friction_damping(om, 0.0, level_m, 0.0, 1.0, smooth, width * N)
     Jh = p["rotor_inertia"] + h * Dm
-    w_star = (p["rotor_inertia"] * om + h * (p["torque_constant"] * i_mean - tau_gear)) / Jh
-    om_new = _coulomb_step(w_star, p["motor_coulomb"], h, 1.0 / Jh, np.diag(1.0 / Jh), smooth)
+    w_star = om + h * (p["torque_constant"] * i_mean - a_rev * tau_c / N - Dm * om) / Jh
+    om_new = _coulomb_step(w_star, level_m, h, 1.0 / Jh, np.diag(1.0 / Jh), smooth)
 
-    wb_mid, _ = base_rate(p, s.t + 0.5 * h)
-    new = PlantState(q + h * qd_new, qd_new, th + h * om_new, om_new, i_new, s.t + h,
-                     s.base_rotation @ _so3_exp(h * wb_mid))
+    q_new, q_lo = _two_sum(q, s.q_lo, h * qd_new)
+    th_new, th_lo = _two_sum(th, s.theta_lo, h * om_new)
+    new = s._replace(q=q_new, qd=qd_new, theta=th_new, omega=om_new, current=i_new,
+                     base_rotation=s.base_rotation @ _so3_exp(h * wb), q_lo=q_lo,
+                     theta_lo=th_lo)
     p_mech = tau_c * qd_new
     p_elec = v_term * i_mean
     return new, (tau_c, np.abs(p_mech) * h, np.maximum(p_mech, 0.0) * h, p_elec * h,
@@ -324,9 +335,11 @@ def step_info(p: Params, state: PlantState, voltage, disturbance_torque, dt):
     k = int(p["substeps"])
     h = float(dt) / k
     acc = []
-    for _ in range(k):
-        state, d = _substep(p, state, v_sat, tau_d, h)
+    for j in range(k):
+        state, d = _substep(p, state, v_sat, tau_d, h, float(j))
         acc.append(d)
+    t_hi, t_lo = _two_sum(state.t, state.t_lo, float(dt))  # compensated t ← t + dt
+    state = state._replace(t=t_hi, t_lo=t_lo)
     tau_c, w_abs, w_pos, e_el, e_pos, i_mean, limited = (np.array(x) for x in zip(*acc))
     info = StepInfo(tau_c.mean(0), w_abs.sum(0), w_pos.sum(0), e_el.sum(0), e_pos.sum(0),
                     i_mean.mean(0), v_sat, np.abs(voltage) > p["supply_voltage"],
@@ -352,7 +365,7 @@ def rollout(p: Params, state: PlantState, voltages, disturbances, dt):
 
 def plant_energy(p: Params, s: PlantState) -> float:
     """Mechanical energy (J): links' T + V (inertial frame), rotors, backlash springs."""
-    wb, _ = base_rate(p, s.t)
+    wb, _ = base_rate(p, s.t + s.t_lo)
     g_base = s.base_rotation.T @ p["gravity"]
     P, _, a, pc, _, I_w = _link_geometry(p, s.q)
     Jv, Jw = _jacobians(P, a, pc)
