@@ -103,6 +103,18 @@ def _number(value: Any, path: str, want_int: bool = False) -> float | int:
     return value
 
 
+def _plain(value: Any, path: str, depth: int = 0) -> Any:
+    if isinstance(value, bool) or isinstance(value, str) or value is None:
+        return value
+    if isinstance(value, (int, float)):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(path, f"expected a finite number, found {value!r}")
+        return value
+    if isinstance(value, (list, tuple)) and depth == 0:
+        return tuple(_plain(v, f"{path}[{i}]", 1) for i, v in enumerate(value))
+    raise ConfigError(path, f"expected a number, string or boolean, found {_describe(value)}")
+
+
 def _check_bounds(x: float, path: str, meta: Mapping) -> None:
     if meta.get("gt") is not None and not x > meta["gt"]:
         raise ConfigError(path, f"expected a value > {meta['gt']}, found {x!r}")
@@ -131,6 +143,8 @@ def _convert(tp: Any, value: Any, path: str, meta: Mapping) -> Any:
         raise TypeError(f"unsupported union {tp}")
     if _is_dataclass_type(tp):
         return parse(tp, value, path)
+    if tp is Any:  # a scalar, or a list of scalars (sweep values, seeds)
+        return _plain(value, path)
     if tp is bool:
         if not isinstance(value, bool):
             raise ConfigError(path, f"expected true or false, found {_describe(value)}")

@@ -1,0 +1,238 @@
+"""Expanding a sweep spec into groups of cases with one static shape each.
+
+A *group* is one (solver, static solver options, SimSpec): one compilation.
+Inside a group, case rows differ only in continuous values (solver params,
+gains, plant constants, case fields), scenario, trajectory and seed.  Row
+order is deterministic (solver, static combination, continuous combination,
+scenario, trajectory, seed — seed innermost), so a resumed sweep recomputes
+exactly the same chunks.
+"""
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import itertools
+from typing import Any
+
+import numpy as np
+
+from ..config.schema import ConfigError
+from .spec import CASE_KEYS, SIM_KEYS, SweepSpec
+
+
+@dataclasses.dataclass
+class Group:
+    index: int
+    solver: str
+    static: dict            # solver factory keywords
+    sim: dict               # SimSpec keywords
+    rows: list[dict]        # one per case: scenario, trajectory, seed, <param>: value
+
+    @property
+    def label(self) -> str:
+        parts = [self.solver] + [f"{k}={v}" for k, v in sorted(self.static.items())]
+        parts += [f"sim.{k}={v}" for k, v in sorted(self.sim.items())
+                  if k in ("prediction", "ik_every", "delay_steps")]
+        return " ".join(parts)
+
+
+def _factory_keywords(name: str) -> set[str]:
+    from ..solvers import REGISTRY
+
+    return set(inspect.signature(REGISTRY[name]).parameters)
+
+
+def _has_path(tree: Any, path: list[str]) -> bool:
+    for p in path:
+        if not hasattr(tree, "_fields") or p not in tree._fields:
+            return False
+        tree = getattr(tree, p)
+    return True
+
+
+def applies(axis, solver: str) -> bool:
+    """Does this axis parameterise ``solver``?"""
+    from ..solvers import get_solver
+
+    if axis.solvers is not None:
+        return solver in axis.solvers
+    ns, name = axis.param.split(".", 1)
+    if ns == "solver":
+        return name in _factory_keywords(solver)
+    if ns == "params":
+        return _has_path(get_solver(solver).default_params(), name.split("."))
+    return True
+
+
+def check_axes(sp: SweepSpec, n_joints: int) -> None:
+    """Every axis must name a real parameter of at least one listed solver."""
+    from ..model.plant import PlantModel
+    from ..sim.controller import Gains
+    from ..solvers import get_solver
+
+    plant_fields = {f.name for f in dataclasses.fields(PlantModel)} - {"chain", "bodies",
+                                                                        "substeps"}
+    for i, ax in enumerate(sp.axes):
+        where = f"axes[{i}].param"
+        ns, name = ax.param.split(".", 1)
+        if ns == "gains" and name not in Gains._fields:
+            raise ConfigError(where, f"unknown gain {name!r}; expected one of {', '.join(Gains._fields)}")
+        if ns == "plant" and name not in plant_fields:
+            raise ConfigError(where, f"unknown plant constant {name!r}; expected one of "
+                                     f"{', '.join(sorted(plant_fields))}")
+        if ns == "case" and name not in CASE_KEYS:
+            raise ConfigError(where, f"expected case.distance or case.disturbance_scale, found {ax.param!r}")
+        if ns == "sim" and name not in SIM_KEYS:
+            raise ConfigError(where, f"expected one of {', '.join('sim.' + k for k in SIM_KEYS)}, "
+                                     f"found {ax.param!r}")
+        if ax.solvers is not None:
+            for j, s in enumerate(ax.solvers):
+                if s not in sp.solvers:
+                    raise ConfigError(f"axes[{i}].solvers[{j}]", f"{s!r} is not one of the sweep's "
+                                                                 f"solvers {list(sp.solvers)}")
+        if ns in ("solver", "params"):
+            ok = [s for s in sp.solvers if applies(dataclasses.replace(ax, solvers=None), s)]
+            targets = ax.solvers or sp.solvers
+            bad = [s for s in targets if s not in ok]
+            if ax.solvers is not None and bad:
+                raise ConfigError(where, f"{ax.param!r} is not a parameter of {', '.join(bad)}")
+            if not ok:
+                hint = ""
+                if ns == "params":
+                    fields = get_solver(sp.solvers[0]).default_params()._fields
+                    hint = f"; {sp.solvers[0]}'s params are {', '.join(fields)}"
+                raise ConfigError(where, f"{ax.param!r} is a parameter of none of the solvers "
+                                         f"{list(sp.solvers)}{hint}")
+        if ns == "solver":
+            for v in ax.points():
+                try:
+                    get_solver(ax.solvers[0] if ax.solvers else
+                               next(s for s in sp.solvers if applies(ax, s)), **{name: v})
+                except (TypeError, ValueError) as e:
+                    raise ConfigError(where, f"value {v!r}: {e}") from None
+
+
+def _combos(axes, mode: str) -> list[dict]:
+    if not axes:
+        return [{}]
+    pts = [a.points() for a in axes]
+    if mode == "zip":
+        return [dict(zip([a.param for a in axes], vals)) for vals in zip(*pts)]
+    return [dict(zip([a.param for a in axes], vals)) for vals in itertools.product(*pts)]
+
+
+def expand(sp: SweepSpec, control_rate_hz: float, n_joints: int) -> list[Group]:
+    """All groups of the sweep, in their deterministic order."""
+    check_axes(sp, n_joints)
+    base_sim = {"duration_s": sp.simulation.duration_s, "dt": 1.0 / control_rate_hz,
+                "ik_every": _ik_every(sp.simulation.ik_rate_hz, control_rate_hz),
+                "prediction": sp.simulation.prediction,
+                "delay_steps": sp.simulation.delay_steps}
+    groups: list[Group] = []
+    for solver in sp.solvers:
+        axes = [a for a in sp.axes if applies(a, solver)]
+        by_static: dict[tuple, Group] = {}
+        for combo in _combos(axes, sp.mode):
+            static = {k.split(".", 1)[1]: v for k, v in combo.items() if k.startswith("solver.")}
+            sim = dict(base_sim)
+            for k, v in combo.items():
+                if k == "sim.ik_rate_hz":
+                    sim["ik_every"] = _ik_every(float(v), control_rate_hz)
+                elif k.startswith("sim."):
+                    sim[k[4:]] = v
+            key = (tuple(sorted(static.items())), tuple(sorted(sim.items())))
+            grp = by_static.get(key)
+            if grp is None:
+                grp = by_static[key] = Group(len(groups) + len(by_static), solver, static, sim, [])
+            cont = {k: v for k, v in combo.items()}
+            for sc in sp.scenarios:
+                for tr in sp.trajectories:
+                    for seed in sp.seed_list:
+                        grp.rows.append({"solver": solver, "scenario": sc, "trajectory": tr,
+                                         "seed": int(seed), **cont})
+        groups.extend(by_static.values())
+    for i, g in enumerate(groups):
+        g.index = i
+    return groups
+
+
+def _ik_every(rate_hz: float, control_rate_hz: float) -> int:
+    k = control_rate_hz / rate_hz
+    if abs(k - round(k)) > 1e-9 or round(k) < 1:
+        raise ConfigError("simulation.ik_rate_hz", f"expected a rate dividing the control rate "
+                                                   f"{control_rate_hz:g} Hz, found {rate_hz:g}")
+    return int(round(k))
+
+
+# ----------------------------------------------------------------------------- cases
+
+def _set_path(tree, path: list[str], value):
+    if len(path) == 1:
+        return tree._replace(**{path[0]: value})
+    return tree._replace(**{path[0]: _set_path(getattr(tree, path[0]), path[1:], value)})
+
+
+def _get_path(tree, path):
+    for p in path:
+        tree = getattr(tree, p)
+    return tree
+
+
+def build_cases(group: Group, rows: list[dict], plant, base_params=None):
+    """The batched :class:`~gimbal_jax.sim.loop.Case` for ``rows`` of ``group``."""
+    import jax
+    import jax.numpy as jnp
+
+    from ..sim.controller import default_gains
+    from ..sim.disturbances import scenario_index
+    from ..sim.loop import Case
+    from ..sim.trajectories import DEFAULT_DISTANCE_M, trajectory_index
+    from ..solvers import get_solver
+
+    n = len(rows)
+    dtype = plant.gravity.dtype
+    solver = get_solver(group.solver, **group.static)
+    params = solver.default_params() if base_params is None else base_params
+    base = Case(scenario=jnp.int32(0), trajectory=jnp.int32(0), seed=jnp.uint32(0),
+                solver_params=params, gains=default_gains(plant.n_joints, dtype), plant=plant,
+                distance=jnp.asarray(DEFAULT_DISTANCE_M, dtype),
+                disturbance_scale=jnp.asarray(1.0, dtype))
+    batched = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(),
+                           base)
+    sc = np.array([scenario_index(r["scenario"]) for r in rows], np.int32)
+    tr = np.array([trajectory_index(r["trajectory"]) for r in rows], np.int32)
+    seed = np.array([r["seed"] & 0xFFFFFFFF for r in rows], np.uint32)
+    batched = batched._replace(scenario=sc, trajectory=tr, seed=seed)
+    # base scenario: the plant's base-rate profile (see sim.batch.make_cases)
+    is_base = sc == scenario_index("base")
+    if is_base.any():
+        amp = np.asarray(batched.plant.base_amplitude).copy()
+        freq = np.asarray(batched.plant.base_frequency).copy()
+        amp[is_base] = np.radians([2.0, 2.0, 0.0])
+        freq[is_base] = [1.0, 1.5, 0.0]
+        batched = batched._replace(plant=dataclasses.replace(
+            batched.plant, base_amplitude=amp, base_frequency=freq))
+    keys = [k for k in rows[0] if "." in k] if rows else []
+    for k in keys:
+        ns, name = k.split(".", 1)
+        if ns in ("solver", "sim"):
+            continue
+        vals = np.array([r[k] for r in rows], np.float64)
+        if ns == "params":
+            path = name.split(".")
+            leaf = np.asarray(_get_path(batched.solver_params, path))
+            new = np.broadcast_to(vals.reshape((n,) + (1,) * (leaf.ndim - 1)), leaf.shape)
+            batched = batched._replace(solver_params=_set_path(
+                batched.solver_params, path, new.astype(leaf.dtype)))
+        elif ns == "gains":
+            leaf = np.asarray(getattr(batched.gains, name))
+            batched = batched._replace(gains=batched.gains._replace(**{name: np.broadcast_to(
+                vals.reshape((n,) + (1,) * (leaf.ndim - 1)), leaf.shape).astype(leaf.dtype)}))
+        elif ns == "plant":
+            leaf = np.asarray(getattr(batched.plant, name))
+            batched = batched._replace(plant=dataclasses.replace(batched.plant, **{
+                name: np.broadcast_to(vals.reshape((n,) + (1,) * (leaf.ndim - 1)),
+                                      leaf.shape).astype(leaf.dtype)}))
+        elif ns == "case":
+            batched = batched._replace(**{name: vals.astype(np.asarray(getattr(batched, name)).dtype)})
+    return batched

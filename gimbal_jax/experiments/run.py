@@ -1,0 +1,105 @@
+"""Running a sweep: groups → fixed-size chunks → the store, resumable."""
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+from ..config.schema import to_dict
+from .expand import build_cases, expand
+from .spec import load_spec, spec_fingerprint
+from .store import assemble, chunk_path, now, open_store, write_chunk
+
+#: rough cost (s per simulated second per case) used by --dry-run before any
+#: measurement exists; bench sim's figures replace it when present
+DEFAULT_COST = {"analytic": 2e-3, "hybrid": 6e-3}
+
+
+def plan(spec_path: str):
+    from ..config import load_config
+
+    sp, base = load_spec(spec_path)
+    cfg = load_config(base)
+    groups = expand(sp, cfg.hardware.control_rate_hz, cfg.gimbal.n_joints)
+    case = 0
+    for g in groups:
+        for r in g.rows:
+            r["case"] = case
+            r["group"] = g.index
+            case += 1
+    return sp, base, cfg, groups
+
+
+def estimate_seconds(groups, duration_s: float) -> float:
+    total = 0.0
+    for g in groups:
+        total += len(g.rows) * duration_s * DEFAULT_COST.get(g.solver, 6e-3)
+    return total
+
+
+class Progress:
+    """A one-line progress bar on stderr: cases done, rate, ETA."""
+
+    def __init__(self, total: int, done: int = 0, stream=sys.stderr):
+        self.total, self.done, self.stream = total, done, stream
+        self.t0, self.base = time.perf_counter(), done
+
+    def update(self, n: int, label: str = "") -> None:
+        self.done += n
+        el = time.perf_counter() - self.t0
+        rate = (self.done - self.base) / el if el > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else float("nan")
+        eta = f"{left / 60:.0f}m{left % 60:02.0f}s" if left == left else "?"
+        frac = self.done / max(self.total, 1)
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        self.stream.write(f"\r[{bar}] {self.done}/{self.total} cases  {rate:.1f}/s  ETA {eta}  "
+                          f"{label[:40]:40s}")
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size=None) -> list:
+    import jax
+
+    from .. import __version__
+    from ..model.plant import plant_model_from_config
+    from ..sim.batch import run_batch
+    from ..sim.loop import SimSpec
+    from ..sim.summary import SCALAR_METRICS
+
+    sp, base, cfg, groups = plan(spec_path)
+    with open(base) as fh:
+        base_text = fh.read()
+    manifest = {
+        "created": now(), "spec_path": os.path.abspath(spec_path), "spec": to_dict(sp),
+        "base_config": base, "fingerprint": spec_fingerprint(sp, base_text),
+        "gimbal_jax": __version__, "jax": jax.__version__,
+        "devices": [str(d) for d in jax.devices()],
+        "groups": [{"index": g.index, "label": g.label, "cases": len(g.rows)} for g in groups],
+        "n_cases": sum(len(g.rows) for g in groups),
+    }
+    open_store(out_dir, manifest)
+    chunk = chunk_size or sp.chunk_size
+    plant = plant_model_from_config(cfg)
+    todo = [(g, ci, g.rows[s:s + chunk]) for g in groups
+            for ci, s in enumerate(range(0, len(g.rows), chunk))]
+    done = sum(len(rows) for g, ci, rows in todo if os.path.exists(chunk_path(out_dir, g.index, ci)))
+    bar = Progress(manifest["n_cases"], done) if progress else None
+    if bar:
+        bar.update(0, "resuming" if done else "compiling")
+    for g, ci, rows in todo:
+        if os.path.exists(chunk_path(out_dir, g.index, ci)):
+            continue
+        spec = SimSpec(solver=g.solver, solver_static=tuple(sorted(g.static.items())), **g.sim)
+        cases = build_cases(g, rows, plant)
+        metrics = run_batch(spec, cases, chunk_size=chunk)
+        write_chunk(out_dir, g.index, ci, [r["case"] for r in rows], metrics)
+        if bar:
+            bar.update(len(rows), g.label)
+    if bar:
+        bar.close()
+    rows = [r for g in groups for r in g.rows]
+    return assemble(out_dir, rows, list(SCALAR_METRICS))

@@ -1,0 +1,125 @@
+"""The sweep result store: chunk files written atomically, a manifest, a final table.
+
+Layout of an output folder::
+
+    manifest.json          spec, fingerprint, package/JAX versions, devices, groups
+    chunks/gGGG-cCCCCC.npz one finished chunk: case ids + every per-run metric + traces
+    results.csv            one row per case: parameters and scalar metrics (spreadsheets)
+    results.json           the same rows as JSON (strict: NaN → null)
+    traces.npz             LOS-error traces (deg) of every case, keyed by case id order
+
+A chunk file appears only complete (written to a temporary name, fsynced,
+then ``os.replace``d), so a sweep killed at any moment leaves finished chunks
+intact and no partial one; rerunning the same command skips them.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+
+import numpy as np
+
+MANIFEST = "manifest.json"
+
+
+class StoreError(ValueError):
+    """The output folder cannot hold this sweep (e.g. it holds a different one)."""
+
+
+def _atomic_write_bytes(path: str, data: bytes) -> None:
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_write_json(path: str, obj) -> None:
+    from ..cli.common import json_safe
+
+    _atomic_write_bytes(path, json.dumps(json_safe(obj), indent=2, allow_nan=False).encode())
+
+
+def open_store(out_dir: str, manifest: dict) -> dict:
+    """Create ``out_dir`` (or reopen it for a resume: the fingerprint must match)."""
+    os.makedirs(os.path.join(out_dir, "chunks"), exist_ok=True)
+    path = os.path.join(out_dir, MANIFEST)
+    if os.path.exists(path):
+        try:
+            with open(path) as fh:
+                old = json.load(fh)
+        except (OSError, ValueError) as e:
+            raise StoreError(f"{path}: unreadable manifest ({e}); use a new --out folder") from None
+        if old.get("fingerprint") != manifest["fingerprint"]:
+            raise StoreError(f"{out_dir} holds a different sweep (spec or base config changed); "
+                             f"use a new --out folder or delete it")
+        return old
+    atomic_write_json(path, manifest)
+    return manifest
+
+
+def chunk_path(out_dir: str, group: int, chunk: int) -> str:
+    return os.path.join(out_dir, "chunks", f"g{group:03d}-c{chunk:05d}.npz")
+
+
+def write_chunk(out_dir: str, group: int, chunk: int, case_ids, metrics) -> None:
+    import io
+
+    buf = io.BytesIO()
+    arrays = {k: np.asarray(v) for k, v in metrics._asdict().items()}
+    np.savez(buf, case_id=np.asarray(case_ids, np.int64), **arrays)
+    _atomic_write_bytes(chunk_path(out_dir, group, chunk), buf.getvalue())
+
+
+def read_chunk(path: str) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def assemble(out_dir: str, rows: list[dict], metric_names: list[str]) -> list[dict]:
+    """Merge every chunk into results.csv / results.json / traces.npz; returns the table."""
+    import glob
+
+    got = {}
+    traces = {}
+    for path in sorted(glob.glob(os.path.join(out_dir, "chunks", "g*-c*.npz"))):
+        ch = read_chunk(path)
+        for j, cid in enumerate(ch["case_id"]):
+            got[int(cid)] = {m: ch[m][j].item() for m in metric_names}
+            traces[int(cid)] = ch["trace_deg"][j]
+    missing = [r["case"] for r in rows if r["case"] not in got]
+    if missing:
+        raise StoreError(f"{len(missing)} cases have no results yet (first: {missing[0]})")
+    table = [{**r, **got[r["case"]]} for r in rows]
+    cols = list(dict.fromkeys(k for r in table for k in r))
+    tmp = os.path.join(out_dir, f"results.csv.tmp-{os.getpid()}")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for r in table:
+            w.writerow({k: ("" if isinstance(v, float) and not np.isfinite(v) else v)
+                        for k, v in r.items()})
+    os.replace(tmp, os.path.join(out_dir, "results.csv"))
+    atomic_write_json(os.path.join(out_dir, "results.json"), table)
+    import io
+    buf = io.BytesIO()
+    ids = np.array(sorted(traces), np.int64)
+    np.savez_compressed(buf, case_id=ids, trace_deg=np.stack([traces[i] for i in ids]))
+    _atomic_write_bytes(os.path.join(out_dir, "traces.npz"), buf.getvalue())
+    return table
+
+
+def load_results(out_dir: str) -> list[dict]:
+    path = os.path.join(out_dir, "results.json")
+    if not os.path.exists(path):
+        raise StoreError(f"{out_dir}: no results.json (run `gimbal-jax sweep SPEC --out "
+                         f"{out_dir}` to finish the sweep first)")
+    with open(path) as fh:
+        return json.load(fh)
+
+
+def now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
