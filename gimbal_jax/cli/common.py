@@ -16,8 +16,9 @@ def user_error_types() -> tuple[type, ...]:
     from ..io.targets import InputFileError
     from ..solvers import UnknownSolver, UnsupportedGeometry
     from ..runtime.artifact import ArtifactError
+    from ..experiments.store import StoreError
     return (UserError, ConfigError, InputFileError, UnknownSolver, UnsupportedGeometry,
-            ArtifactError)
+            ArtifactError, StoreError)
 
 
 def setup_jax(args) -> None:
