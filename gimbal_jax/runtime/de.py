@@ -25,17 +25,35 @@ STRATEGIES = ("rand1bin", "best1bin", "current_to_best1bin")
 BOUND_RULES = ("reinit", "reflect", "midpoint", "clip")
 
 
-def distinct_indices(u: np.ndarray, pop: int):
-    """r1, r2, r3 (P,) distinct and ≠ i, from three uniform rows u (3, P)."""
-    i = np.arange(pop)
-    o1 = 1 + np.floor(u[0] * (pop - 1)).astype(np.int64)
-    o2 = 1 + np.floor(u[1] * (pop - 2)).astype(np.int64)
-    o2 = o2 + (o2 >= o1)
-    a, b = np.minimum(o1, o2), np.maximum(o1, o2)
-    o3 = 1 + np.floor(u[2] * (pop - 3)).astype(np.int64)
-    o3 = o3 + (o3 >= a)
-    o3 = o3 + (o3 >= b)
-    return (i + o1) % pop, (i + o2) % pop, (i + o3) % pop
+def distinct_indices(u: np.ndarray, pop: int, need_r3: bool = True):
+    """r1, r2, r3 (P,) distinct and ≠ i, from three uniform rows u (3, P).
+
+    Offsets o1 ∈ 1..P−1, o2 ∈ 1..P−2 skipping o1, o3 ∈ 1..P−3 skipping both, r = (i + o) mod P
+    (the JAX solver's formula, all rows in one call).
+    """
+    k = 3 if need_r3 else 2
+    o = 1 + np.floor(u[:k] * _SPAN[pop][:k]).astype(np.int64)
+    o[1] += o[1] >= o[0]
+    if need_r3:
+        a, b = np.minimum(o[0], o[1]), np.maximum(o[0], o[1])
+        o[2] += o[2] >= a
+        o[2] += o[2] >= b
+    r = (_ARANGE[pop] + o) % pop
+    return r[0], r[1], (r[2] if need_r3 else None)
+
+
+class _Cache(dict):
+    def __init__(self, make):
+        super().__init__()
+        self._make = make
+
+    def __missing__(self, pop):
+        v = self[pop] = self._make(pop)
+        return v
+
+
+_SPAN = _Cache(lambda pop: np.array([[pop - 1.0], [pop - 2.0], [pop - 3.0]]))
+_ARANGE = _Cache(lambda pop: np.arange(pop))
 
 
 def apply_bounds(rule: str, x, parent, lo, hi, u):
@@ -112,7 +130,7 @@ def de_generation(objective: Objective, x, f, e, F: float, CR: float, strategy: 
                   bound_rule: str, u: np.ndarray):
     """One generation: (x (n, P), f (P,), e (P,)) → the same, with uniforms u (4 + 2n, P)."""
     n, pop = x.shape
-    r1, r2, r3 = distinct_indices(u, pop)
+    r1, r2, r3 = distinct_indices(u, pop, need_r3=strategy == "rand1bin")
     if strategy == "best1bin":
         b = int(np.argmin(f))
         v = x[:, b:b + 1] + F * (x[:, r1] - x[:, r2])
@@ -125,14 +143,15 @@ def de_generation(objective: Objective, x, f, e, F: float, CR: float, strategy: 
         raise ValueError(f"unknown DE strategy {strategy!r}; expected one of {STRATEGIES}")
     j_rand = np.floor(u[3] * n).astype(np.int64)
     cross = u[4:4 + n] <= CR
-    cross[j_rand, np.arange(pop)] = True
+    cross[j_rand, _ARANGE[pop]] = True
     trial = np.where(cross, v, x)
     trial = apply_bounds(bound_rule, trial, x, objective.fc.lo_col, objective.fc.hi_col,
                          u[4 + n:])
     f_t, e_t = objective(trial)
     better = f_t <= f
-    return (np.where(better, trial, x), np.where(better, f_t, f),
-            np.where(better, e_t, e) if not objective.pure else np.where(better, f_t, f))
+    f_new = np.where(better, f_t, f)
+    return (np.where(better, trial, x), f_new,
+            f_new if objective.pure else np.where(better, e_t, e))
 
 
 def run_de(objective: Objective, x, F: float, CR: float, tol: float, generations: int,

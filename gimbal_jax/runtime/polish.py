@@ -6,7 +6,11 @@ Residual r(q) = LOS(q) − (T − C(q)) / |T − C(q)| (3,).  Analytic Jacobian
 Step (Marquardt 1963): (JᵀJ + λ (diag(JᵀJ) + 1e-9 I)) δ = −Jᵀr, clamped to the
 limits; accepted if the pointing error falls (λ ×0.3), else rejected (λ ×10),
 λ kept in [1e-12, 1e8].  Scalar math; the n×n system by Gaussian elimination
-with partial pivoting (n is 2 or 3).
+with partial pivoting (n is 2 or 3).  Unlike the JAX twin (a fixed-length
+scan), :func:`lm_polish` stops once the error is ≤ ``floor``.  The solver uses
+``POLISH_FLOOR`` = 1e-9 rad, four orders of magnitude below one encoder count
+of the paper's hardware at the load (2π / (4096 CPR · 4 · 14:1) ≈ 2.7e-5 rad);
+with ``floor=0`` (the self-test) it runs every step, like the JAX solver.
 """
 from __future__ import annotations
 
@@ -14,7 +18,9 @@ import math
 
 from .kinematics import FastChain, angle3
 
-__all__ = ["lm_polish", "lm_step", "residual_jacobian", "solve_small"]
+__all__ = ["POLISH_FLOOR", "lm_polish", "lm_step", "residual_jacobian", "solve_small"]
+
+POLISH_FLOOR = 1e-9
 
 
 def residual_jacobian(fc: FastChain, q, target):
@@ -65,8 +71,8 @@ def lm_step(fc: FastChain, target, q, err: float, lam: float):
     """One damped Gauss–Newton step; returns (q, err, lam, accepted)."""
     n = fc.n
     r, cols, _ = residual_jacobian(fc, q, target)
-    JtJ = [[sum(cols[i][k] * cols[j][k] for k in range(3)) for j in range(n)] for i in range(n)]
-    g = [sum(cols[i][k] * r[k] for k in range(3)) for i in range(n)]
+    JtJ = [[ci[0] * cj[0] + ci[1] * cj[1] + ci[2] * cj[2] for cj in cols] for ci in cols]
+    g = [ci[0] * r[0] + ci[1] * r[1] + ci[2] * r[2] for ci in cols]
     A = [[JtJ[i][j] + (lam * (JtJ[i][i] + 1e-9) if i == j else 0.0) for j in range(n)]
          for i in range(n)]
     try:
@@ -84,11 +90,13 @@ def lm_step(fc: FastChain, target, q, err: float, lam: float):
     return q, err, min(max(lam, 1e-12), 1e8), ok
 
 
-def lm_polish(fc: FastChain, target, q, steps: int, lam0: float = 1e-3):
-    """``steps`` LM iterations from q; returns (q list, error rad)."""
+def lm_polish(fc: FastChain, target, q, steps: int, lam0: float = 1e-3, floor: float = 0.0):
+    """At most ``steps`` LM iterations from q (fewer once error ≤ floor); (q list, error rad)."""
     q = [float(v) for v in q]
     err = fc.error(q, target)
     lam = lam0
     for _ in range(steps):
+        if err <= floor:
+            break
         q, err, lam, _ = lm_step(fc, target, q, err, lam)
     return q, err

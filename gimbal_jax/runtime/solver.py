@@ -11,6 +11,7 @@ What differs, by design:
   tolerance and the objective is the pointing error alone: the seed is a DE
   member, so DE would stop at generation 0 with a best member at least as good
   (the JAX solver evaluates that population; the runtime returns the seed);
+* the LM polish stops early once the error is ≤ 1e-9 rad (``polish.POLISH_FLOOR``);
 * targets farther than 1e15 m are moved to 1e15 m along the same ray from the
   first joint (the pointing direction changes by < 1e-16 rad), so no square
   can overflow.
@@ -32,7 +33,7 @@ from .artifact import ArtifactError, read_artifact
 from .de import BOUND_RULES, STRATEGIES, Objective, run_de
 from .fabrik import run_fabrik
 from .kinematics import FastChain
-from .polish import lm_polish
+from .polish import POLISH_FLOOR, lm_polish
 
 __all__ = ["RuntimeSolver", "SolveInfo", "SOLVERS", "load_solver"]
 
@@ -236,7 +237,8 @@ class RuntimeSolver:
                 evals += self.pop * (gen + 1)
             iterations = gen
             if self.polish_steps:
-                q_p, err_p = lm_polish(self.fc, target, q, self.polish_steps)
+                q_p, err_p = lm_polish(self.fc, target, q, self.polish_steps,
+                                       floor=POLISH_FLOOR)
                 if err_p < err:
                     q, err = q_p, err_p
                 evals += self.polish_steps * (n + 1)
