@@ -222,7 +222,9 @@ def wilcoxon_signed_rank(x, y, *, zero_method: str = "wilcox",
         distribution over all 2^n sign patterns of the observed midranks (the
         normal approximation is poor there); otherwise ``"normal"`` — the
         normal approximation with tie correction (and Cureton's 1967 zero
-        correction for Pratt) and continuity correction.  ``"exact"`` forces
+        correction for Pratt) and a continuity correction that moves
+        |W+ - mean| half a unit towards zero but never past it (scipy's can
+        overshoot when |W+ - mean| < 0.5; otherwise the two agree).  ``"exact"`` forces
         an exact method (enumeration up to 20 non-zero differences when tied;
         beyond that ``ValueError``), ``"approx"`` forces the normal one.
 
