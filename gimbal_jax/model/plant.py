@@ -21,6 +21,11 @@ paper) in ``model.substeps`` sub-steps of h = dt/substeps:
    g_b = R_bᵀ g; ω_b, ω̇_b of the sub-step taken at its midpoint t + h/2.
 
 Disturbance torques act on the load side of the joint axes (paper Table 2).
+
+Not modelled: joint hard stops (limits are the controller's business), the
+rotors' coupling to their stators' rotation (rotor energy uses the rate
+relative to the stator; the neglected terms are ≤ N·J_m/I_load ≈ 0.05 % here),
+motor rotor gyroscopics, cogging, PWM ripple, thermal drift of R.
 """
 from __future__ import annotations
 
