@@ -187,6 +187,16 @@ class Plant:
     base_motion: BaseMotion = spec(BaseMotion())
     substeps: int = spec(10, ge=1, le=10000,
                          doc="integration sub-steps per control period")
+    rigid_every: int = spec(1, ge=1, le=10000,
+                            doc="sub-steps per evaluation of the rigid-body terms M(q), "
+                                "h(q, q̇); 1 = every sub-step (exact scheme), larger = faster "
+                                "(multirate, midpoint-predicted); must divide substeps")
+
+    def __validate__(self, path: str) -> None:
+        if self.substeps % self.rigid_every:
+            where = f"{path}.rigid_every" if path else "rigid_every"
+            raise ConfigError(where, f"expected a divisor of substeps ({self.substeps}), "
+                                     f"found {self.rigid_every}")
 
     def bodies_for(self, n_joints: int, path: str = "plant") -> tuple[Body, ...]:
         """The bodies for a chain of ``n_joints`` joints, or a ConfigError."""

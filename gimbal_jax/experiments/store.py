@@ -6,7 +6,9 @@ Layout of an output folder::
     chunks/gGGG-cCCCCC.npz one finished chunk: case ids + every per-run metric + traces
     results.csv            one row per case: parameters and scalar metrics (spreadsheets)
     results.json           the same rows as JSON (strict: NaN → null)
-    traces.npz             LOS-error traces (deg) of every case, keyed by case id order
+    traces.npz             per case (rows in case-id order): ``trace_deg`` (C, T) LOS error and
+                           ``los_azel_deg`` (C, T, 2) LOS azimuth/elevation, deg, sampled
+                           every ``trace_every`` control steps (10 ms by default)
 
 A chunk file appears only complete (written to a temporary name, fsynced,
 then ``os.replace``d), so a sweep killed at any moment leaves finished chunks
@@ -89,7 +91,7 @@ def assemble(out_dir: str, rows: list[dict], metric_names: list[str]) -> list[di
         ch = read_chunk(path)
         for j, cid in enumerate(ch["case_id"]):
             got[int(cid)] = {m: ch[m][j].item() for m in metric_names}
-            traces[int(cid)] = ch["trace_deg"][j]
+            traces[int(cid)] = (ch["trace_deg"][j], ch["los_azel_deg"][j])
     missing = [r["case"] for r in rows if r["case"] not in got]
     if missing:
         raise StoreError(f"{len(missing)} cases have no results yet (first: {missing[0]})")
@@ -107,7 +109,8 @@ def assemble(out_dir: str, rows: list[dict], metric_names: list[str]) -> list[di
     import io
     buf = io.BytesIO()
     ids = np.array(sorted(traces), np.int64)
-    np.savez_compressed(buf, case_id=ids, trace_deg=np.stack([traces[i] for i in ids]))
+    np.savez_compressed(buf, case_id=ids, trace_deg=np.stack([traces[i][0] for i in ids]),
+                        los_azel_deg=np.stack([traces[i][1] for i in ids]))
     _atomic_write_bytes(os.path.join(out_dir, "traces.npz"), buf.getvalue())
     return table
 

@@ -121,6 +121,6 @@ def coulomb_step(v_trial, level, h, mobility, coupling, smooth):
     """
     stick = jnp.abs(v_trial) <= mobility * h * level
     impulse = jnp.where(stick, -v_trial / mobility, -jnp.sign(v_trial) * h * level)
-    v = v_trial + coupling @ impulse
+    v = v_trial + jnp.sum(coupling * impulse[None, :], axis=-1)
     v = jnp.where(stick, 0.0, v)
     return jnp.where(smooth > 0.5, v_trial, v)

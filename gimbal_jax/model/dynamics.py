@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from .chain import Chain
-from .geometry import forward
+from .geometry import _forward_components, _mv, forward
 
 
 class Bodies(NamedTuple):
@@ -61,31 +61,70 @@ def link_frames(chain: Chain, bodies: Bodies, q: jnp.ndarray) -> tuple[jnp.ndarr
     return com, rot
 
 
+def _link_components(chain: Chain, bodies: Bodies, q: jnp.ndarray):
+    """Per link k: joint origin p_k, rotation R_k, world axis z_k and COM c_k, as
+    component lists (elementwise, so autodiff through them stays fused)."""
+    n = chain.n_joints
+    positions, rotations, _, _, _ = _forward_components(chain, [q[i] for i in range(n)])
+    axes = [_mv(rotations[k], [chain.axes[k, a] for a in range(3)]) for k in range(n)]
+    coms = [[positions[k][a] + v for a, v in enumerate(
+        _mv(rotations[k], [bodies.com[k, b] for b in range(3)]))] for k in range(n)]
+    return positions, rotations, axes, coms
+
+
+def _cross3(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
 def kinetic_energy(chain: Chain, bodies: Bodies, q: jnp.ndarray, qd: jnp.ndarray,
                    omega_base: jnp.ndarray) -> jnp.ndarray:
-    """T (J) of the links; q, qd (n,) rad, rad/s; omega_base (3,) rad/s, base axes."""
-    (com, rot), (com_dot, rot_dot) = jax.jvp(
-        lambda qq: link_frames(chain, bodies, qq), (q,), (qd,))
-    # Angular velocity relative to the base: ω̂ = Ṙ Rᵀ; then add the base rate.
-    omega = _vee(rot_dot @ jnp.swapaxes(rot, -1, -2)) + omega_base
-    vel = com_dot + jnp.cross(omega_base, com)
-    inertia_base = rot @ bodies.inertia @ jnp.swapaxes(rot, -1, -2)  # R I Rᵀ
-    t_lin = 0.5 * jnp.sum(bodies.mass * jnp.sum(vel * vel, axis=-1))
-    t_rot = 0.5 * jnp.sum(jnp.einsum("ni,nij,nj->n", omega, inertia_base, omega))
-    return t_lin + t_rot
+    """T (J) of the links; q, qd (n,) rad, rad/s; omega_base (3,) rad/s, base axes.
+
+    Link k: ω_k = ω_b + Σ_{j≤k} z_j q̇_j, v_k = ω_b × c_k + Σ_{j≤k} z_j × (c_k − p_j) q̇_j
+    (the Jacobian form of ṗ_c and Ṙ Rᵀ in a base rotating at ω_b);
+    T = Σ_k ½ m_k |v_k|² + ½ (R_kᵀ ω_k)ᵀ I_k (R_kᵀ ω_k).  Written component by
+    component: the Lagrangian's autodiff derivatives then stay elementwise.
+    """
+    return _kinetic(chain, bodies, _link_components(chain, bodies, q), qd, omega_base)
+
+
+def _kinetic(chain, bodies, links, qd, omega_base):
+    n = chain.n_joints
+    p, R, z, c = links
+    wb = [omega_base[a] for a in range(3)]
+    T = 0.0
+    for k in range(n):
+        w = list(wb)
+        v = _cross3(wb, c[k])
+        for j in range(k + 1):
+            arm = [c[k][a] - p[j][a] for a in range(3)]
+            zxr = _cross3(z[j], arm)
+            w = [w[a] + z[j][a] * qd[j] for a in range(3)]
+            v = [v[a] + zxr[a] * qd[j] for a in range(3)]
+        wbody = [R[k][0][a] * w[0] + R[k][1][a] * w[1] + R[k][2][a] * w[2] for a in range(3)]
+        t_rot = sum(wbody[a] * bodies.inertia[k, a, b] * wbody[b]
+                    for a in range(3) for b in range(3))
+        T = T + 0.5 * bodies.mass[k] * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) + 0.5 * t_rot
+    return T
 
 
 def potential_energy(chain: Chain, bodies: Bodies, q: jnp.ndarray,
                      gravity_base: jnp.ndarray) -> jnp.ndarray:
     """V (J) of the links in gravity ``gravity_base`` (3,) m/s^2, base axes: −Σ m gᵀp_c."""
-    com, _ = link_frames(chain, bodies, q)
-    return -jnp.sum(bodies.mass * (com @ gravity_base))
+    return _potential(chain, bodies, _link_components(chain, bodies, q), gravity_base)
+
+
+def _potential(chain, bodies, links, gravity_base):
+    c = links[3]
+    return -sum(bodies.mass[k] * sum(c[k][a] * gravity_base[a] for a in range(3))
+                for k in range(chain.n_joints))
 
 
 def lagrangian(chain: Chain, bodies: Bodies, q, qd, omega_base, gravity_base) -> jnp.ndarray:
-    """L = T − V (J)."""
-    return (kinetic_energy(chain, bodies, q, qd, omega_base)
-            - potential_energy(chain, bodies, q, gravity_base))
+    """L = T − V (J); the link geometry is computed once for both."""
+    links = _link_components(chain, bodies, q)
+    return (_kinetic(chain, bodies, links, qd, omega_base)
+            - _potential(chain, bodies, links, gravity_base))
 
 
 def mass_matrix(chain: Chain, bodies: Bodies, q: jnp.ndarray) -> jnp.ndarray:
@@ -102,12 +141,13 @@ def bias_torque(chain: Chain, bodies: Bodies, q, qd, omega_base, omega_base_dot,
 
     From d/dt ∂L/∂q̇ − ∂L/∂q = τ with p(q, q̇, ω_b) = ∂L/∂q̇:
     d/dt p = M q̈ + (∂p/∂q) q̇ + (∂p/∂ω_b) ω̇_b, hence h = that minus M q̈ minus ∂L/∂q.
+    One reverse pass gives (∂L/∂q, ∂L/∂q̇); one forward pass over it (jvp along
+    (q̇, ω̇_b)) gives ṗ — a single forward-over-reverse evaluation.
     """
-    def momentum(qq, wb):
-        return jax.grad(lagrangian, argnums=3)(chain, bodies, qq, qd, wb, gravity_base)
+    def grads(qq, wb):
+        return jax.grad(lagrangian, argnums=(2, 3))(chain, bodies, qq, qd, wb, gravity_base)
 
-    _, dp = jax.jvp(momentum, (q, omega_base), (qd, omega_base_dot))
-    dl_dq = jax.grad(lagrangian, argnums=2)(chain, bodies, q, qd, omega_base, gravity_base)
+    (dl_dq, _), (_, dp) = jax.jvp(grads, (q, omega_base), (qd, omega_base_dot))
     return dp - dl_dq
 
 

@@ -41,6 +41,7 @@ import jax.numpy as jnp
 from .chain import Chain, chain_from_config
 from .drivetrain import (backlash_energy, backlash_torque, coulomb_step, friction_damping,
                          friction_level, gear_loss_split, rl_exact_step)
+from .smallmat import inv as small_inv, matvec
 from .dynamics import Bodies, kinetic_energy, potential_energy, rigid_body_terms
 
 __all__ = ["PlantModel", "PlantState", "StepInfo", "base_rate", "two_sum", "magnetic_energy",
@@ -75,6 +76,7 @@ class PlantModel:
     encoder_counts_per_rev (C·Q), encoder_on_motor (1.0 motor / 0.0 load),
     encoder_noise_counts (SD): (n,)
     substeps: static int, sub-steps per control period
+    rigid_every: static int, sub-steps per rigid-body evaluation (divides substeps)
     """
 
     chain: Chain
@@ -105,6 +107,7 @@ class PlantModel:
     encoder_on_motor: jnp.ndarray
     encoder_noise_counts: jnp.ndarray
     substeps: int = 10
+    rigid_every: int = 1
 
     @property
     def n_joints(self) -> int:
@@ -113,14 +116,15 @@ class PlantModel:
     def replace(self, **changes) -> "PlantModel":
         """A copy with some fields replaced (arrays are converted to the model dtype)."""
         dtype = self.gravity.dtype
-        conv = {k: (v if k in ("chain", "bodies", "substeps") else jnp.asarray(v, dtype))
+        conv = {k: (v if k in ("chain", "bodies", "substeps", "rigid_every") else jnp.asarray(v, dtype))
                 for k, v in changes.items()}
         return dataclasses.replace(self, **conv)
 
 
-_DATA_FIELDS = tuple(f.name for f in dataclasses.fields(PlantModel) if f.name != "substeps")
+_META_FIELDS = ("substeps", "rigid_every")
+_DATA_FIELDS = tuple(f.name for f in dataclasses.fields(PlantModel) if f.name not in _META_FIELDS)
 jax.tree_util.register_dataclass(PlantModel, data_fields=list(_DATA_FIELDS),
-                                 meta_fields=["substeps"])
+                                 meta_fields=list(_META_FIELDS))
 
 
 class PlantState(NamedTuple):
@@ -224,6 +228,7 @@ def plant_model_from_config(config, dtype=None) -> PlantModel:
         encoder_on_motor=per_joint(1.0 if enc.side == "motor" else 0.0),
         encoder_noise_counts=per_joint(enc.noise_counts),
         substeps=int(pl.substeps),
+        rigid_every=int(pl.rigid_every),
     )
 
 
@@ -236,6 +241,7 @@ def plant_model_to_numpy(model: PlantModel) -> dict:
         if name not in ("chain", "bodies"):
             out[name] = np.asarray(getattr(model, name), dtype=np.float64)
     out["substeps"] = int(model.substeps)
+    out["rigid_every"] = int(model.rigid_every)
     return out
 
 
@@ -268,17 +274,22 @@ def _so3_exp(phi: jnp.ndarray) -> jnp.ndarray:
     b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / (th * th))
     k = jnp.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]],
                   dtype=phi.dtype)
-    return jnp.eye(3, dtype=phi.dtype) + a * k + b * (k @ k)
+    return jnp.eye(3, dtype=phi.dtype) + a * k + b * _so3_mul(k, k)
 
 
-def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k):
+def _so3_mul(A, B):
+    """A @ B for 3×3 matrices, elementwise (fuses under vmap; see smallmat.py)."""
+    return jnp.sum(A[:, :, None] * B[None, :, :], axis=1)
+
+
+def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, rigid=None):
     """Sub-step k (from the period start ``state.t``) of length h (s); returns
     (state, per-substep diagnostics).  Time-dependent terms at the midpoint."""
     q, qd, th, om, i = state.q, state.qd, state.theta, state.omega, state.current
     N = model.gear_ratio
     smooth, width = model.friction_smooth, model.friction_width
     wb, wbd = base_rate(model, state.t + (state.t_lo + (k + 0.5) * h))
-    g_base = state.base_rotation.T @ model.gravity  # g_b = R_bᵀ g
+    g_base = matvec(state.base_rotation.T, model.gravity)  # g_b = R_bᵀ g
 
     # Armature: L di/dt = V − R i − k_e ω (exact, ω frozen), then the current limit.
     i_new, i_mean = rl_exact_step(i, voltage - model.back_emf * om, model.resistance,
@@ -294,12 +305,15 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k):
                             model.backlash_stiffness, model.backlash_damping)
 
     # Load: (M + h D) q̇⁺ = M q̇ + h (τ_c + τ_d − h_bias), then Coulomb impulse.
-    M, bias = rigid_body_terms(model.chain, model.bodies, q, qd, wb, wbd, g_base)
+    if rigid is None:
+        M, bias = rigid_body_terms(model.chain, model.bodies, q, qd, wb, wbd, g_base)
+    else:
+        M, bias = rigid
     D = friction_damping(qd, model.viscous, model.coulomb, model.stribeck,
                          model.stribeck_velocity, smooth, width)
-    A = jnp.linalg.inv(M + h * jnp.diag(D))
+    A = small_inv(M + h * jnp.diag(D))
     # same as A (M q̇ + h τ), in increment form (no round trip of q̇ through M and A)
-    v_star = qd + A @ (h * (tau_c + tau_dist - bias - D * qd))
+    v_star = qd + matvec(A, h * (tau_c + tau_dist - bias - D * qd))
     level = friction_level(qd, model.coulomb, model.stribeck, model.stribeck_velocity)
     qd_new = coulomb_step(v_star, level, h, jnp.diagonal(A), A, smooth)
 
@@ -316,7 +330,7 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k):
     q_new, q_lo = two_sum(q, state.q_lo, h * qd_new)
     th_new, th_lo = two_sum(th, state.theta_lo, h * om_new)
     new = state._replace(q=q_new, qd=qd_new, theta=th_new, omega=om_new, current=i_new,
-                         base_rotation=state.base_rotation @ _so3_exp(h * wb),
+                         base_rotation=_so3_mul(state.base_rotation, _so3_exp(h * wb)),
                          q_lo=q_lo, theta_lo=th_lo)
     p_mech = tau_c * qd_new
     p_elec = v_term * i_mean
@@ -338,10 +352,29 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
     tau_d = jnp.asarray(disturbance_torque, dtype)
     h = jnp.asarray(dt, dtype) / model.substeps
 
-    def body(s, k):
-        return _substep(model, s, v_sat, tau_d, h, k)
+    r = model.rigid_every
+    if r == 1:
+        def body(s, k):
+            return _substep(model, s, v_sat, tau_d, h, k)
 
-    state, d = jax.lax.scan(body, state, jnp.arange(model.substeps, dtype=dtype))
+        state, d = jax.lax.scan(body, state, jnp.arange(model.substeps, dtype=dtype))
+    else:
+        # Multirate: M(q) and h(q, q̇) once per group of r sub-steps, at the group's
+        # midpoint (q predicted as q + (r h/2) q̇, base rate at the midpoint time).
+        def group(s, k0):
+            wb, wbd = base_rate(model, s.t + (s.t_lo + (k0 + 0.5 * r) * h))
+            g_base = matvec(s.base_rotation.T, model.gravity)
+            q_mid = s.q + (0.5 * r) * h * s.qd
+            rigid = rigid_body_terms(model.chain, model.bodies, q_mid, s.qd, wb, wbd, g_base)
+
+            def body(s, k):
+                return _substep(model, s, v_sat, tau_d, h, k, rigid)
+
+            return jax.lax.scan(body, s, k0 + jnp.arange(r, dtype=dtype))
+
+        starts = jnp.arange(0, model.substeps, r, dtype=dtype)
+        state, d = jax.lax.scan(group, state, starts)
+        d = jax.tree.map(lambda x: x.reshape((model.substeps,) + x.shape[2:]), d)
     t_hi, t_lo = two_sum(state.t, state.t_lo, jnp.asarray(dt, dtype))  # t ← t + dt
     state = state._replace(t=t_hi, t_lo=t_lo)
     tau_c, w_abs, w_pos, e_el, e_pos, i_mean, limited = d

@@ -96,7 +96,7 @@ def params_from_config(config) -> dict:
         encoder_counts_per_rev=full(enc.cpr * enc.quadrature),
         encoder_on_motor=full(1.0 if enc.side == "motor" else 0.0),
         encoder_noise_counts=full(enc.noise_counts),
-        substeps=int(pl.substeps),
+        substeps=int(pl.substeps), rigid_every=int(pl.rigid_every),
     )
     return p
 
@@ -272,7 +272,7 @@ def base_rate(p: Params, t: float):
 
 # --------------------------------------------------------------------------- step
 
-def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k):
+def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k, rigid=None):
     q, qd, th, om, i = s.q, s.qd, s.theta, s.omega, s.current
     N = p["gear_ratio"]
     smooth = bool(p["friction_smooth"] > 0.5)
@@ -297,7 +297,7 @@ def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k):
                              p["backlash_stiffness"], p["backlash_damping"])
 
     # Load: (M + h D) q̇⁺ = M q̇ + h (τ_c + τ_d − h_bias), then the Coulomb impulse.
-    M, bias = _rigid_body_terms(p, q, qd, wb, wbd, g_base)
+    M, bias = _rigid_body_terms(p, q, qd, wb, wbd, g_base) if rigid is None else rigid
     D = _friction_damping(qd, p["viscous"], p["coulomb"], p["stribeck"],
                           p["stribeck_velocity"], smooth, width)
     A = np.linalg.inv(M + h * np.diag(D))
@@ -334,9 +334,16 @@ def step_info(p: Params, state: PlantState, voltage, disturbance_torque, dt):
     tau_d = np.asarray(disturbance_torque, dtype=np.float64)
     k = int(p["substeps"])
     h = float(dt) / k
+    r = int(p.get("rigid_every", 1))
     acc = []
+    rigid = None
     for j in range(k):
-        state, d = _substep(p, state, v_sat, tau_d, h, float(j))
+        if r > 1 and j % r == 0:  # multirate rigid-body terms (as the JAX plant)
+            wb, wbd = base_rate(p, state.t + (state.t_lo + (j + 0.5 * r) * h))
+            g_base = state.base_rotation.T @ p["gravity"]
+            rigid = _rigid_body_terms(p, state.q + 0.5 * r * h * state.qd, state.qd, wb, wbd,
+                                      g_base)
+        state, d = _substep(p, state, v_sat, tau_d, h, float(j), rigid)
         acc.append(d)
     t_hi, t_lo = _two_sum(state.t, state.t_lo, float(dt))  # compensated t ← t + dt
     state = state._replace(t=t_hi, t_lo=t_lo)

@@ -42,9 +42,15 @@ class ControllerState(NamedTuple):
 
 
 def default_gains(n_joints: int = 2, dtype=None) -> Gains:
-    """Gains tuned on the default two-axis plant (configs/gimbal/two_axis.yaml)."""
+    """Default gains, chosen by a measured grid on the default two-axis plant.
+
+    Grid (gimbal-jax sweep, analytic IK, constant-velocity prediction, 3 s runs,
+    scenarios none/S1 × circular/step): kp_vel ∈ {0.2, 0.5, 1}, ki_vel ∈ {2, 10},
+    kp_pos ∈ {10, 25, 50}, ki_pos ∈ {0, 50}; this setting had the lowest summed
+    mean LOS error and no saturated steps.  Not tuned to any paper figure.
+    """
     f = lambda x: jnp.full((n_joints,), x, dtype)
-    return Gains(kp_pos=f(40.0), ki_pos=f(200.0), kp_vel=f(1.5), ki_vel=f(30.0), k_ff=f(1.0),
+    return Gains(kp_pos=f(50.0), ki_pos=f(50.0), kp_vel=f(1.0), ki_vel=f(10.0), k_ff=f(1.0),
                  k_emf=f(1.0), vel_filter_hz=f(150.0), omega_max=f(4.0), v_max=f(12.0))
 
 

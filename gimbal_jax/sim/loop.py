@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from ..model.encoders import encoder_counts
-from ..model.geometry import pointing_error
+from ..model.geometry import angle_between, camera_ray
 from ..model.plant import PlantModel, plant_init, plant_step_info
 from ..solvers import get_solver
 from ..solvers.base import Problem
@@ -120,9 +120,10 @@ class RunMetrics(NamedTuple):
     ik_error_rad: jnp.ndarray         # mean IK pointing error (solver's own)
     saturated_steps: jnp.ndarray      # control steps with a saturated voltage
     trace_deg: jnp.ndarray            # (n_trace,) LOS error samples
+    los_azel_deg: jnp.ndarray         # (n_trace, 2) LOS azimuth/elevation (base frame), deg
 
 
-_SCALARS = [f for f in RunMetrics._fields if f != "trace_deg"]
+TRACES = ("trace_deg", "los_azel_deg")
 
 
 def _target_base(case: Case, plant_state, t):
@@ -190,7 +191,10 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
             tau = disturbance_torque(case.scenario, t, s, seed, n, case.disturbance_scale)
             ps, info = plant_step_info(model, ps, v, tau, dt)
             t1 = t + dt
-            err = pointing_error(chain, ps.q, _target_base(case, ps, t1))
+            cam, los = camera_ray(chain, ps.q)
+            err = angle_between(los, _target_base(case, ps, t1) - cam)
+            azel = jnp.stack([jnp.arctan2(los[1], los[0]),
+                              jnp.arcsin(jnp.clip(los[2], -1.0, 1.0))])
             in_win = (t1 > WINDOW_S[0]) & (t1 <= WINDOW_S[1])
             after = t1 > STEP_TIME_S
             run = jnp.where(after & (err < band), acc["run"] + 1, 0)
@@ -205,15 +209,16 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                        e_el=acc["e_el"] + jnp.sum(info.elec_energy_pos_J),
                        sat=acc["sat"] + jnp.any(sat | info.voltage_saturated).astype(jnp.int32),
                        run=run, settle=settle)
-            return (ps, cs, acc), err
+            return (ps, cs, acc), (err, azel)
 
-        (ps, cs, acc), errs = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
-        return (ps, cs, q_new, q_hold, acc), errs
+        (ps, cs, acc), out = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
+        return (ps, cs, q_new, q_hold, acc), out
 
     carry0 = (st0, controller_init(q_meas0), first.q, first.q, acc0)
-    (_, _, _, _, acc), errs = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
+    (_, _, _, _, acc), (errs, azel) = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
     errs = errs.reshape(-1)                                  # (n_steps,) rad, per step
     trace = jnp.rad2deg(errs[spec.trace_every - 1::spec.trace_every])
+    azel = jnp.rad2deg(azel.reshape(-1, 2)[spec.trace_every - 1::spec.trace_every])
     N = spec.n_steps
     mean = acc["s1"] / N
     var = jnp.maximum(acc["s2"] / N - mean * mean, 0.0)
@@ -228,4 +233,4 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
         settling_time_s=jnp.where(is_step, acc["settle"], jnp.nan),
         energy_abs_J=acc["e_abs"], energy_pos_J=acc["e_pos"], electrical_energy_J=acc["e_el"],
         ik_iterations=acc["it"] / spec.n_periods, ik_error_rad=acc["ik_err"] / spec.n_periods,
-        saturated_steps=acc["sat"], trace_deg=trace)
+        saturated_steps=acc["sat"], trace_deg=trace, los_azel_deg=azel)

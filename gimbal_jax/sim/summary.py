@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .loop import RunMetrics
+from .loop import TRACES, RunMetrics
 
-SCALAR_METRICS = tuple(f for f in RunMetrics._fields if f != "trace_deg")
+SCALAR_METRICS = tuple(f for f in RunMetrics._fields if f not in TRACES)
 
 #: units of each per-run metric, for tables
 UNITS = {

@@ -1,0 +1,141 @@
+"""``gimbal-jax bench sim``: closed-loop throughput versus batch size.
+
+Runs/s and simulated steps/s of the batch runner for batch sizes 1 … 10,000
+with analytic IK and with hybrid IK at 50 Hz (compile time apart), and the
+NumPy twin (``runtime.closed_loop``: same controller, trajectories,
+disturbances and plant equations, a plain Python loop over the cases) as the
+baseline, measured in the same run.  Throughput is measured on short runs
+(``--duration``, default 0.2 s = 200 control steps); the time for 10,000 runs
+of the full 8 s protocol is extrapolated from the measured steps/s and checked
+against one measured full-length batch.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+from .machine import header_markdown, machine_info
+
+HELP = "closed-loop throughput vs batch size, against the NumPy twin"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--sizes", default="1,10,100,1000,10000", help="batch sizes (comma list)")
+    p.add_argument("--duration", type=float, default=0.2, help="s simulated per run")
+    p.add_argument("--solvers", default="analytic,hybrid")
+    p.add_argument("--chunk", type=int, default=1024, help="cases per compiled call")
+    p.add_argument("--numpy-runs", type=int, default=3, help="runs of the NumPy baseline")
+    p.add_argument("--full-check", type=int, default=256,
+                   help="batch size of the measured full 8 s protocol check (0: skip)")
+
+
+def _cases(plant, solver, n):
+    from ..sim import make_cases
+    from ..solvers import get_solver
+
+    scen = ("S1", "S2", "S3")
+    per = -(-n // len(scen))
+    c = make_cases(plant, get_solver(solver).default_params(), scenarios=scen,
+                   trajectories=("circular",), seeds=range(per))
+    import jax
+    return jax.tree.map(lambda x: x[:n], c)
+
+
+def run(args, out_dir: str) -> int:
+    from ..cli.common import UserError, default_config_path
+    from ..config import load_config
+    from ..model.plant import plant_model_from_config, plant_model_to_numpy
+    from ..runtime import closed_loop as npl
+    from ..sim import SimSpec, default_gains, run_batch
+
+    try:
+        sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+    except ValueError:
+        raise UserError(f"--sizes {args.sizes!r}: expected a comma list of integers") from None
+    if not sizes or min(sizes) < 1 or args.duration <= 0 or args.chunk < 1:
+        raise UserError("--sizes must be positive integers, --duration and --chunk positive")
+    cfg = load_config(default_config_path())
+    plant = plant_model_from_config(cfg)
+    solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
+    rep = {"machine": machine_info(), "duration_s": args.duration, "chunk": args.chunk,
+           "substeps": plant.substeps, "rigid_every": plant.rigid_every, "rows": []}
+    steps = round(args.duration / 1e-3)
+    for solver in solvers:
+        spec = SimSpec(solver=solver, duration_s=args.duration)
+        for n in sizes:
+            cases = _cases(plant, solver, n)
+            t0 = time.perf_counter()
+            run_batch(spec, cases, chunk_size=args.chunk)
+            first = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            run_batch(spec, cases, chunk_size=args.chunk)
+            el = time.perf_counter() - t0
+            chunk = min(args.chunk, n)
+            row = {"solver": solver, "batch": n, "run_s": el, "compile_s": max(first - el, 0.0),
+                   "steps_per_s": n * steps / el, "runs_per_s_8s": n * steps / el / 8000.0}
+            rep["rows"].append(row)
+            print(f"  {solver} batch {n}: {row['steps_per_s']:.3g} steps/s "
+                  f"(compile {row['compile_s']:.1f} s, chunk {chunk})")
+    # NumPy twin baseline (analytic IK), same scenarios, one case at a time
+    p_np = plant_model_to_numpy(plant)
+    g = {k: np.asarray(v, np.float64) for k, v in default_gains(plant.n_joints)._asdict().items()}
+    t0 = time.perf_counter()
+    for k in range(args.numpy_runs):
+        npl.simulate(p_np, g, scenario=1 + k % 3, trajectory=1, seed=k, n_steps=steps)
+    el = time.perf_counter() - t0
+    rep["numpy"] = {"runs": args.numpy_runs, "steps": steps, "run_s": el,
+                    "steps_per_s": args.numpy_runs * steps / el}
+    print(f"  NumPy twin: {rep['numpy']['steps_per_s']:.3g} steps/s")
+    if args.full_check:
+        spec = SimSpec(solver="analytic", duration_s=8.0)
+        cases = _cases(plant, "analytic", args.full_check)
+        run_batch(spec, cases, chunk_size=args.chunk)
+        t0 = time.perf_counter()
+        run_batch(spec, cases, chunk_size=args.chunk)
+        el = time.perf_counter() - t0
+        rep["full_check"] = {"batch": args.full_check, "run_s": el,
+                             "steps_per_s": args.full_check * 8000 / el}
+        print(f"  full 8 s protocol, analytic, batch {args.full_check}: {el:.1f} s")
+    os.makedirs(out_dir, exist_ok=True)
+    from ..experiments.store import atomic_write_json
+    atomic_write_json(os.path.join(out_dir, "sim.json"), rep)
+    md = render(rep)
+    tmp = os.path.join(out_dir, "sim.md.tmp")
+    with open(tmp, "w") as fh:
+        fh.write(md)
+    os.replace(tmp, os.path.join(out_dir, "sim.md"))
+    print(f"wrote {os.path.join(out_dir, 'sim.md')}")
+    return 0
+
+
+def render(rep: dict) -> str:
+    np_rate = rep["numpy"]["steps_per_s"]
+    lines = ["# Closed-loop simulation benchmark (`gimbal-jax bench sim`)", "",
+             header_markdown(rep["machine"]),
+             f"- protocol: 1 kHz control, IK every 20 steps (50 Hz), disturbances S1/S2/S3, "
+             f"circular trajectory; plant {rep['substeps']} sub-steps per period, rigid-body "
+             f"terms every {rep['rigid_every']} sub-step(s)",
+             f"- throughput measured on {rep['duration_s']:g} s runs "
+             f"({round(rep['duration_s'] * 1000)} steps), best of one steady run after the "
+             f"compiling one; chunks of {rep['chunk']} cases",
+             f"- baseline: the NumPy twin (`runtime.closed_loop`, analytic IK) in a Python loop, "
+             f"{rep['numpy']['runs']} runs: **{np_rate:,.0f} steps/s**", "",
+             "| solver | batch | steps/s | runs/s (8 s protocol) | compile s | ratio to NumPy twin "
+             "| 10,000 × 8 s runs (extrapolated) |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rep["rows"]:
+        t10k = 10000 * 8000 / r["steps_per_s"]
+        lines.append(f"| {r['solver']} | {r['batch']:,} | {r['steps_per_s']:,.0f} | "
+                     f"{r['runs_per_s_8s']:.2f} | {r['compile_s']:.1f} | "
+                     f"{r['steps_per_s'] / np_rate:,.0f}× | {t10k / 60:.1f} min |")
+    fc = rep.get("full_check")
+    if fc:
+        lines += ["", f"Measured full protocol check: {fc['batch']} runs × 8 s with analytic IK "
+                      f"took {fc['run_s']:.1f} s ({fc['steps_per_s']:,.0f} steps/s; "
+                      f"10,000 runs at that rate: {10000 * 8000 / fc['steps_per_s'] / 60:.1f} min)."]
+    lines += ["", "The 10,000-run column divides 80 M control steps by the measured steps/s "
+                  "of that row; it is an extrapolation, not a 10,000 × 8 s run.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,164 @@
+"""Closed loop and batch runner (issue 5): short runs, small batches, shared compiles."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from conftest import CONFIGS, REPO
+from gimbal_jax.config import load_config
+from gimbal_jax.model.plant import plant_model_from_config
+from gimbal_jax.sim import SimSpec, make_cases, run_batch, simulate
+from gimbal_jax.sim.disturbances import disturbance_torque
+from gimbal_jax.solvers import get_solver
+
+#: 2.4 s runs reach into the disturbance window [1, 5] s and past S3's step [2, 2.1] s.
+SPEC = SimSpec(solver="analytic", duration_s=2.4)
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return plant_model_from_config(load_config(CONFIGS / "two_axis.yaml"), dtype=jnp.float32)
+
+
+@pytest.fixture(scope="module")
+def scenario_runs(plant):
+    cases = make_cases(plant, get_solver("analytic").default_params(),
+                       scenarios=("none", "S1", "S2", "S3"), trajectories=("circular",),
+                       seeds=(0, 1))
+    return run_batch(SPEC, cases, chunk_size=8)
+
+
+def test_every_disturbance_raises_the_error_over_none(scenario_runs):
+    err = np.asarray(scenario_runs.window_error_deg).reshape(4, 2)
+    none = err[0]
+    for k, name in enumerate(("S1", "S2", "S3"), start=1):
+        assert np.all(err[k] > none), (name, err[k], none)
+    assert np.all(np.isfinite(np.asarray(scenario_runs.los_error_deg)))
+    # the same seed gives the same run; S2 draws differ between seeds
+    assert err[0, 0] == err[0, 1]
+    assert err[2, 0] != err[2, 1]
+
+
+def test_metrics_are_consistent(scenario_runs):
+    r = scenario_runs
+    assert np.all(np.asarray(r.los_error_rms_deg) >= np.asarray(r.los_error_deg) - 1e-6)
+    assert np.all(np.asarray(r.los_error_max_deg) >= np.asarray(r.los_error_p95_deg) - 1e-6)
+    assert np.all(np.asarray(r.energy_abs_J) >= np.asarray(r.energy_pos_J) - 1e-9)
+    assert np.all(np.asarray(r.energy_pos_J) >= 0)
+    assert np.all(np.asarray(r.electrical_energy_J) > 0)
+    assert r.trace_deg.shape == (8, SPEC.n_trace)
+    assert r.los_azel_deg.shape == (8, SPEC.n_trace, 2)
+    # not a step trajectory: no settling time
+    assert np.all(np.isnan(np.asarray(r.settling_time_s)))
+
+
+def test_disturbances_follow_table_2():
+    t = jnp.asarray(np.arange(0, 8, 1e-3), jnp.float32)
+    steps = jnp.arange(t.shape[0])
+    f = jax.jit(jax.vmap(lambda sc, tt, s: disturbance_torque(sc, tt, s, jnp.uint32(3), 2),
+                         in_axes=(None, 0, 0)))
+    s1, s2, s3 = (np.asarray(f(jnp.int32(k), t, steps)) for k in (1, 2, 3))
+    tt = np.asarray(t)
+    win = (tt >= 1.0) & (tt < 5.0)
+    assert np.all(s1[~win] == 0) and np.all(s2[~win] == 0)
+    np.testing.assert_allclose(s1[win, 0], 0.05 * np.sin(2 * np.pi * 0.5 * tt[win]), atol=1e-6)
+    assert np.max(np.abs(s2)) <= 0.08 and np.max(np.abs(s2)) > 0.079
+    assert abs(np.mean(s2[win])) < 0.005                    # uniform, zero mean
+    assert not np.allclose(s2[win, 0], s2[win, 1])          # independent per joint
+    on = (tt >= 2.0) & (tt < 2.1)
+    assert np.all(s3[on] == pytest.approx(0.10)) and np.all(s3[~on] == 0)
+
+
+def test_results_do_not_depend_on_chunk_size(plant):
+    spec = SimSpec(solver="hybrid", duration_s=0.2)
+    cases = make_cases(plant, get_solver("hybrid").default_params(), scenarios=("S2",),
+                       trajectories=("circular", "step"), seeds=(0, 1, 2))
+    a = run_batch(spec, cases, chunk_size=6)
+    b = run_batch(spec, cases, chunk_size=4)       # 4 + 2 (padded)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_vmap_equals_loop(plant):
+    spec = SimSpec(solver="analytic", duration_s=0.2)
+    cases = make_cases(plant, get_solver("analytic").default_params(), scenarios=("S2",),
+                       trajectories=("sinusoidal",), seeds=(5, 6))
+    batched = run_batch(spec, cases, chunk_size=2)
+    one = jax.jit(lambda c: simulate(spec, c))
+    for i in range(2):
+        r = one(jax.tree.map(lambda x: x[i], cases))
+        np.testing.assert_allclose(np.asarray(r.los_error_deg), batched.los_error_deg[i],
+                                   rtol=1e-5)
+
+
+@pytest.mark.slow
+def test_bit_identical_across_device_counts(tmp_path):
+    """The same cases on 1 and on 4 (forced host) devices give identical results."""
+    script = tmp_path / "run.py"
+    script.write_text(
+        "import sys, json, numpy as np, jax.numpy as jnp\n"
+        "from gimbal_jax.config import load_config\n"
+        "from gimbal_jax.model.plant import plant_model_from_config\n"
+        "from gimbal_jax.sim import SimSpec, make_cases, run_batch\n"
+        "from gimbal_jax.solvers import get_solver\n"
+        f"p = plant_model_from_config(load_config({str(CONFIGS / 'two_axis.yaml')!r}))\n"
+        "c = make_cases(p, get_solver('hybrid').default_params(), scenarios=('S2',),\n"
+        "               trajectories=('circular',), seeds=range(8))\n"
+        "r = run_batch(SimSpec(solver='hybrid', duration_s=0.1), c, chunk_size=8)\n"
+        "import jax; print(json.dumps({'n': len(jax.devices()),\n"
+        "  'err': np.asarray(r.los_error_deg).tolist(), 'tr': np.asarray(r.trace_deg).tolist()}))\n")
+    out = {}
+    for n in (1, 4):
+        env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}",
+                   JAX_PLATFORMS="cpu")
+        proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                              env=env, cwd=REPO, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        out[n] = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out[1]["n"] == 1 and out[4]["n"] == 4
+    assert out[1]["err"] == out[4]["err"]
+    assert out[1]["tr"] == out[4]["tr"]
+
+
+def test_simulate_cli_json_and_errors(run_cli, tmp_path):
+    from conftest import assert_one_line_error
+
+    rc, out, err = run_cli(["simulate", "--solver", "analytic", "--scenario", "S1",
+                            "--trajectory", "circular", "--seeds", "2", "--duration", "0.2",
+                            "--json", "--save", tmp_path / "run"])
+    assert rc == 0, err
+    summary = json.loads(out)
+    assert summary["los_error_deg.n"] == 2
+    assert summary["los_error_deg.mean"] > 0
+    assert (tmp_path / "run" / "runs.npz").exists()
+    rc, out, err = run_cli(["simulate", "--scenario", "S4"])
+    assert_one_line_error(rc, err, "--scenario", "S4")
+    rc, out, err = run_cli(["simulate", "--trajectory", "circle", "--seeds", "1"])
+    assert_one_line_error(rc, err, "did you mean 'circular'")
+    rc, out, err = run_cli(["simulate", "--ik-rate", "33", "--seeds", "1"])
+    assert_one_line_error(rc, err, "--ik-rate")
+
+
+def test_numpy_closed_loop_twin_matches_jax():
+    """The sim benchmark's NumPy baseline is the same closed loop (float64, 60 steps)."""
+    from gimbal_jax.model.plant import plant_model_to_numpy
+    from gimbal_jax.runtime import closed_loop as npl
+    from gimbal_jax.sim import default_gains
+
+    plant64 = plant_model_from_config(load_config(CONFIGS / "two_axis.yaml"), dtype=jnp.float64)
+    spec = SimSpec(solver="analytic", duration_s=0.06, trace_every=1)
+    cases = make_cases(plant64, get_solver("analytic").default_params(), scenarios=("S2",),
+                       trajectories=("circular",), seeds=(3,))
+    jx = run_batch(spec, cases, chunk_size=1)
+    g = {k: np.asarray(v, np.float64) for k, v in default_gains(2)._asdict().items()}
+    twin = npl.simulate(plant_model_to_numpy(plant64), g, scenario=2, trajectory=1, seed=3,
+                        n_steps=60)
+    np.testing.assert_allclose(np.degrees(twin["errors_rad"]), np.asarray(jx.trace_deg[0]),
+                               rtol=1e-6, atol=1e-9)
