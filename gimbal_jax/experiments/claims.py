@@ -1,0 +1,90 @@
+"""The paper's claims (DESIGN.md) set beside our measurements, with a verdict each.
+
+Verdict rules (stated in the report):
+- an absolute value holds if the paper's number lies inside our 95 % CI of the
+  mean; otherwise "does not hold" with our value and the ratio;
+- a relative claim ("x % below") holds if the paper's percentage lies inside our
+  paired 95 % CI of the relative change; "holds only in direction" if our CI
+  excludes 0 on the paper's side but not the paper's magnitude; otherwise does
+  not hold;
+- claims needing hardware are listed as not testable here.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import stats
+
+PAPER_MEAN_ERROR = {"fabrik": (0.12, 0.04), "de": (0.08, 0.03), "hybrid": (0.05, 0.02)}
+
+
+def _vals(rows, **sel):
+    return [r["los_error_deg"] if "metric" not in sel else r[sel["metric"]]
+            for r in rows if all(r.get(k) == v for k, v in sel.items() if k != "metric")]
+
+
+def _abs_claim(label, paper, d, unit="deg"):
+    if d["n"] == 0:
+        return [label, f"{paper}", "no runs", "not tested"]
+    inside = d["ci_low"] <= paper <= d["ci_high"]
+    verdict = "holds" if inside else f"does not hold (ours {d['mean'] / paper:.2g}× the paper's)"
+    return [label, f"{paper} {unit}",
+            f"{d['mean']:.3g} {unit} [{d['ci_low']:.3g}, {d['ci_high']:.3g}], SD {d['sd']:.3g}, n {d['n']}",
+            verdict]
+
+
+def _rel_claim(label, paper_pct, rc):
+    lo, hi, est = 100 * rc["ci_low"], 100 * rc["ci_high"], 100 * rc["estimate"]
+    if not np.isfinite(est):
+        return [label, f"{paper_pct:+g} %", "no paired runs", "not tested"]
+    if lo <= paper_pct <= hi:
+        v = "holds"
+    elif (paper_pct < 0 and hi < 0) or (paper_pct > 0 and lo > 0):
+        v = "holds only in direction (magnitude differs)"
+    else:
+        v = "does not hold"
+    return [label, f"{paper_pct:+g} %", f"{est:+.3g} % [{lo:+.3g}, {hi:+.3g}], n {rc['n_pairs']} pairs", v]
+
+
+def _paired(rows, a, b, metric, match=("scenario", "trajectory", "seed")):
+    key = lambda r: tuple(r[k] for k in match)
+    A = {key(r): r[metric] for r in rows if r["solver"] == a}
+    B = {key(r): r[metric] for r in rows if r["solver"] == b}
+    common = sorted(set(A) & set(B))
+    x = np.array([B[k] for k in common], float)   # baseline
+    y = np.array([A[k] for k in common], float)
+    return stats.relative_change(x, y)
+
+
+def evaluate(rows, latency=None) -> list[list[str]]:
+    """Rows of [claim, paper, ours, verdict]."""
+    out = []
+    for s, (m, sd) in PAPER_MEAN_ERROR.items():
+        d = stats.describe(_vals(rows, solver=s))
+        out.append(_abs_claim(f"{s} mean tracking error (simulation, all scenarios)", m, d))
+    for other, pct in (("pso", -40.0), ("ga", -30.0)):
+        if any(r["solver"] == other for r in rows) and any(r["solver"] == "hybrid" for r in rows):
+            out.append(_rel_claim(f"hybrid error vs {other}", pct,
+                                  _paired(rows, "hybrid", other, "los_error_deg")))
+    if any(r["solver"] == "de" for r in rows) and any(r["solver"] == "fabrik" for r in rows):
+        for metric in ("energy_pos_J", "energy_abs_J"):
+            out.append(_rel_claim(f"DE energy vs FABRIK ({metric})", -12.0,
+                                  _paired(rows, "de", "fabrik", metric)))
+        out.append(_rel_claim("hybrid generations vs DE (≈ 50 % fewer)", -50.0,
+                              _paired(rows, "hybrid", "de", "ik_iterations")))
+    for s, it in (("fabrik", 4.2), ("de", 25.0), ("hybrid", 12.0), ("pso", 30.0), ("ga", 28.0)):
+        d = stats.describe([r["ik_iterations"] for r in rows if r["solver"] == s])
+        if d["n"]:
+            out.append(_abs_claim(f"{s} mean iterations per solve (Table 3)", it, d, "it."))
+    fab45 = stats.describe([r["los_error_deg"] for r in rows
+                            if r["solver"] == "fabrik" and r["trajectory"] == "moving45"])
+    if fab45["n"]:
+        out.append(_abs_claim("FABRIK dynamic error at 45 deg/s (paper: experiment)", 0.5, fab45))
+    if latency:
+        worst = max(v["median_ms"] for v in latency.values())
+        out.append(["control cycle under 20 ms (50 Hz) for the IK", "< 20 ms",
+                    f"slowest median single solve {worst:.3g} ms (JAX, this CPU)",
+                    "holds" if worst < 20 else "does not hold"])
+    out.append(["hybrid 0.10° mean error on hardware (SD 0.04)", "0.10 deg",
+                "needs the hardware rig", "not testable here"])
+    return out

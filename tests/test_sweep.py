@@ -1,0 +1,153 @@
+"""Sweeps (issue 6): spec validation, expansion, SIGKILL + resume equals uninterrupted,
+report on a finished sweep.  Runs are 0.1 s long and use the analytic solver."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import CONFIGS, REPO, assert_one_line_error
+
+BASE = str(CONFIGS / "two_axis.yaml")
+
+GOOD = f"""\
+base_config: {BASE}
+solvers: [analytic]
+scenarios: [S1, S2]
+trajectories: [circular]
+seeds: 3
+simulation: {{duration_s: 0.1}}
+axes:
+  - {{param: gains.kp_pos, values: [30.0, 50.0]}}
+chunk_size: 2
+"""
+
+
+def _write(tmp_path, text, name="spec.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+BAD_SPECS = [
+    ("unknown key", GOOD.replace("seeds: 3", "seed: 3"), "seed", "did you mean 'seeds'"),
+    ("unknown solver", GOOD.replace("[analytic]", "[hybird]"), "solvers[0]", "did you mean"),
+    ("unknown scenario", GOOD.replace("[S1, S2]", "[S1, S9]"), "scenarios[1]", "S9"),
+    ("unknown trajectory", GOOD.replace("[circular]", "[circle]"), "trajectories[0]", "circular"),
+    ("bad seeds", GOOD.replace("seeds: 3", "seeds: -2"), "seeds", "positive"),
+    ("seeds list of strings", GOOD.replace("seeds: 3", "seeds: [a, b]"), "seeds", "integers"),
+    ("missing solvers", GOOD.replace("solvers: [analytic]\n", ""), "solvers", "missing"),
+    ("missing base", GOOD.replace(f"base_config: {BASE}\n", ""), "base_config", "missing"),
+    ("base not found", GOOD.replace(BASE, "/nonexistent/x.yaml"), "base_config", "not found"),
+    ("axis without namespace", GOOD.replace("gains.kp_pos", "kp_pos"), "axes[0].param",
+     "namespace"),
+    ("unknown gain", GOOD.replace("gains.kp_pos", "gains.kp_position"), "axes[0].param",
+     "unknown gain"),
+    ("two value kinds", GOOD.replace("values: [30.0, 50.0]", "values: [1.0], range: [0, 1, 3]"),
+     "axes[0]", "exactly one of"),
+    ("bad range", GOOD.replace("values: [30.0, 50.0]", "range: [0, 1, 2.5]"), "axes[0].range",
+     "integer"),
+    ("log range non-positive", GOOD.replace("values: [30.0, 50.0]", "log_range: [0, 1, 3]"),
+     "axes[0].log_range", "positive"),
+    ("param of no solver", GOOD.replace("gains.kp_pos", "params.de.F"), "axes[0].param",
+     "none of the solvers"),
+    ("bad mode", GOOD + "mode: cross\n", "mode", "grid"),
+    ("zip lengths", GOOD.replace("chunk_size: 2", "mode: zip\nchunk_size: 2").replace(
+        "axes:\n", "axes:\n  - {param: gains.ki_pos, values: [1.0, 2.0, 3.0]}\n"), "axes",
+     "equal length"),
+    ("bad static value", GOOD.replace("[analytic]", "[de]").replace(
+        "gains.kp_pos, values: [30.0, 50.0]", "solver.strategy, values: [rand9]"),
+     "axes[0].param", "strategy"),
+    ("ik rate", GOOD.replace("duration_s: 0.1", "duration_s: 0.1, ik_rate_hz: 33"),
+     "simulation.ik_rate_hz", "divid"),
+    ("nan value", GOOD.replace("values: [30.0, 50.0]", "values: [.nan]"), "axes[0].values[0]",
+     "finite"),
+    ("chunk zero", GOOD.replace("chunk_size: 2", "chunk_size: 0"), "chunk_size", "> 0"),
+]
+
+
+@pytest.mark.parametrize("label,text,path,frag", BAD_SPECS, ids=[b[0] for b in BAD_SPECS])
+def test_malformed_specs_give_one_line_errors(label, text, path, frag, tmp_path, run_cli):
+    spec = _write(tmp_path, text)
+    rc, out, err = run_cli(["sweep", spec, "--dry-run"])
+    line = assert_one_line_error(rc, err, str(spec), path)
+    assert frag.lower() in line.lower(), line
+
+
+def test_dry_run_counts_cases_and_groups(tmp_path, run_cli):
+    rc, out, err = run_cli(["sweep", _write(tmp_path, GOOD), "--dry-run"])
+    assert rc == 0, err
+    assert "12 cases in 1 compiled groups" in out
+    assert "estimated time" in out
+
+
+def test_shipped_sweeps_are_valid(run_cli):
+    for name in ("paper", "de_params", "hybrid_budget", "smoke"):
+        rc, out, err = run_cli(["sweep", REPO / "sweeps" / f"{name}.yaml", "--dry-run"])
+        assert rc == 0, (name, err)
+
+
+def _run_sweep(spec, out):
+    return subprocess.Popen([sys.executable, "-m", "gimbal_jax", "sweep", str(spec), "--out",
+                             str(out), "--quiet"], cwd=REPO,
+                            env=dict(os.environ, GIMBAL_JAX_NO_CACHE="1"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.slow
+def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
+    spec = _write(tmp_path, GOOD)
+    ref = _run_sweep(spec, tmp_path / "ref")
+    assert ref.wait(timeout=600) == 0, ref.stderr.read()
+    # interrupted: kill -9 once the first chunk has landed
+    proc = _run_sweep(spec, tmp_path / "cut")
+    chunks = tmp_path / "cut" / "chunks"
+    t0 = time.time()
+    while time.time() - t0 < 600:
+        if chunks.exists() and any(p.suffix == ".npz" for p in chunks.iterdir()):
+            break
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    killed = proc.poll() is None
+    if killed:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    done_before = sorted(p.name for p in chunks.iterdir() if p.suffix == ".npz")
+    assert done_before, "no chunk finished before the kill"
+    assert not any(".tmp" in p.name for p in chunks.iterdir() if p.suffix == ".npz")
+    stamps = {n: (chunks / n).stat().st_mtime_ns for n in done_before}
+    again = _run_sweep(spec, tmp_path / "cut")
+    assert again.wait(timeout=600) == 0, again.stderr.read()
+    # finished chunks were not recomputed
+    for n, st in stamps.items():
+        assert (chunks / n).stat().st_mtime_ns == st
+    a = json.loads((tmp_path / "ref" / "results.json").read_text())
+    b = json.loads((tmp_path / "cut" / "results.json").read_text())
+    assert a == b
+    za, zb = np.load(tmp_path / "ref" / "traces.npz"), np.load(tmp_path / "cut" / "traces.npz")
+    np.testing.assert_array_equal(za["trace_deg"], zb["trace_deg"])
+
+
+def test_resume_into_a_folder_of_another_sweep_is_refused(tmp_path, run_cli):
+    spec = _write(tmp_path, GOOD.replace("seeds: 3", "seeds: 1").replace("[S1, S2]", "[S1]"))
+    rc, out, err = run_cli(["sweep", spec, "--out", tmp_path / "o", "--quiet"])
+    assert rc == 0, err
+    other = _write(tmp_path, GOOD.replace("seeds: 3", "seeds: 2").replace("[S1, S2]", "[S1]"),
+                   "other.yaml")
+    rc, out, err = run_cli(["sweep", other, "--out", tmp_path / "o", "--quiet"])
+    assert_one_line_error(rc, err, "different sweep")
+    # report on the finished one (no latency measurement: fast)
+    rc, out, err = run_cli(["report", tmp_path / "o", "--no-latency"])
+    assert rc == 0, err
+    text = (tmp_path / "o" / "report.md").read_text()
+    assert "LOS error per solver and scenario" in text
+    assert (tmp_path / "o" / "fig1_error_over_time.png").exists()
+    rc, out, err = run_cli(["report", tmp_path / "nothing"])
+    assert_one_line_error(rc, err, "no results.json")
