@@ -99,7 +99,8 @@ def check_axes(sp: SweepSpec, n_joints: int) -> None:
             if not ok:
                 hint = ""
                 if ns == "params":
-                    fields = get_solver(sp.solvers[0]).default_params()._fields
+                    dp = get_solver(sp.solvers[0]).default_params()
+                    fields = getattr(dp, "_fields", ()) or ("none",)
                     hint = f"; {sp.solvers[0]}'s params are {', '.join(fields)}"
                 raise ConfigError(where, f"{ax.param!r} is a parameter of none of the solvers "
                                          f"{list(sp.solvers)}{hint}")

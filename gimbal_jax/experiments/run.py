@@ -5,7 +5,7 @@ import os
 import sys
 import time
 
-from ..config.schema import to_dict
+from ..config.schema import ConfigError, to_dict
 from .expand import build_cases, expand
 from .spec import load_spec, spec_fingerprint
 from .store import assemble, chunk_path, now, open_store, write_chunk
@@ -20,7 +20,10 @@ def plan(spec_path: str):
 
     sp, base = load_spec(spec_path)
     cfg = load_config(base)
-    groups = expand(sp, cfg.hardware.control_rate_hz, cfg.gimbal.n_joints)
+    try:
+        groups = expand(sp, cfg.hardware.control_rate_hz, cfg.gimbal.n_joints)
+    except ConfigError as e:
+        raise e.with_file(spec_path) from None
     case = 0
     for g in groups:
         for r in g.rows:
