@@ -100,36 +100,17 @@ def _measure_solver(solver, chain, targets, repeats):
 
 
 def scipy_anchor(chain, targets, generations=25, pop=50, F=0.8, CR=0.9) -> dict:
-    """scipy's DE, best1bin, polish=False, on the same objective (float64 NumPy FK)."""
-    from scipy.optimize import differential_evolution
+    """scipy's DE (best1bin, polish=False, the whole budget) on the NumPy runtime's
+    objective — the same one bench runtime uses (``bench.runtime.scipy_anchor``)."""
+    from ..model.chain import chain_to_numpy
+    from ..runtime.kinematics import FastChain
+    from .runtime import scipy_anchor as _anchor
 
-    import jax
-    import jax.numpy as jnp
-
-    from ..model.geometry import pointing_error
-
-    lim = np.asarray(chain.limits, np.float64)
-    n_par = lim.shape[0]
-    f_one = jax.jit(lambda q, t: pointing_error(chain, q, t))
-    f_vec = jax.jit(jax.vmap(lambda q, t: pointing_error(chain, q, t), in_axes=(0, None)))
-    # vectorized=True: scipy hands the whole population (n, S) per call, like our batch
-    errs = []
-    t0 = time.perf_counter()
-    for t in targets:
-        tt = jnp.asarray(t, chain.origins.dtype)
-        res = differential_evolution(
-            lambda x: np.asarray(f_vec(jnp.asarray(np.atleast_2d(x.T), chain.origins.dtype),
-                                       tt), np.float64),
-            bounds=list(map(tuple, lim)), strategy="best1bin", maxiter=generations,
-            popsize=pop // n_par, mutation=F, recombination=CR, tol=0.0, atol=0.0,
-            polish=False, seed=0, init="random", vectorized=True, updating="deferred")
-        errs.append(float(f_one(jnp.asarray(res.x, chain.origins.dtype), tt)))
-    elapsed = time.perf_counter() - t0
-    errs = np.asarray(errs)
-    return {"n": int(len(targets)), "ms_per_solve": 1e3 * elapsed / len(targets),
-            "solves_per_s": len(targets) / elapsed,
-            "error_rad": {"median": float(np.median(errs)), "p95": float(np.percentile(errs, 95)),
-                          "max": float(errs.max())}}
+    ch = chain_to_numpy(chain)
+    res = _anchor(FastChain(ch), np.asarray(targets, np.float64), ch["limits"])
+    mean_ms = res["latency_ms"]["mean"]
+    return {"n": res["n"], "ms_per_solve": mean_ms, "solves_per_s": 1e3 / mean_ms,
+            "error_rad": res["error_rad"]}
 
 
 def evosax_anchor(chain, targets, generations=25, pop=50, F=0.8, CR=0.9, repeats=3) -> dict:

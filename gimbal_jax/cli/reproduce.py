@@ -25,6 +25,38 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+BUDGET_LABELS = ["default (paper hardware, IK 50 Hz held)", "no backlash", "encoder on the load",
+                 "IK at 1 kHz", "constant-velocity reference", "all four removed"]
+
+
+def error_budget(out: str) -> list[str]:
+    """Run sweeps/error_budget.yaml and tabulate which terms dominate the LOS error."""
+    import numpy as np
+
+    from ..experiments.run import run_sweep
+
+    spec = os.path.join(_repo(), "sweeps", "error_budget.yaml")
+    rows = run_sweep(spec, os.path.join(out, "budget"))
+    keys = ["plant.backlash_width", "plant.encoder_on_motor", "sim.ik_rate_hz", "sim.prediction"]
+    variants = list(dict.fromkeys(tuple(r[k] for k in keys) for r in rows))
+    md = ["## Error budget: which terms dominate", "",
+          "Mean LOS error (deg) of the closed loop with one term removed at a time "
+          "(`sweeps/error_budget.yaml`: analytic IK, circular trajectory, 2 seeds, 8 s). "
+          "The IK solvers' own errors (< 1e-4 rad = 0.006°) are far below these figures, which is "
+          "why all solvers track alike here.", "",
+          "| variant | none | S1 |", "|---|---|---|"]
+    for i, v in enumerate(variants):
+        cells = []
+        for sc in ("none", "S1"):
+            x = [r["los_error_deg"] for r in rows if tuple(r[k] for k in keys) == v
+                 and r["scenario"] == sc]
+            cells.append(f"{np.mean(x):.3g}" if x else "–")
+        label = BUDGET_LABELS[i] if i < len(BUDGET_LABELS) else str(v)
+        md.append(f"| {label} | {' | '.join(cells)} |")
+    md.append("")
+    return md
+
+
 def run(args) -> int:
     setup_jax(args)
     import yaml
@@ -66,6 +98,7 @@ def run(args) -> int:
            "| claim | paper | ours | verdict |", "|---|---|---|---|"]
     sec += [f"| {' | '.join(c)} |" for c in claims]
     sec.append("")
+    sec += error_budget(out)
     path = write_report(run_dir, title="Reproduction of the paper's simulation study",
                         extra_sections=sec)
     for name in os.listdir(run_dir):

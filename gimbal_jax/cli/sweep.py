@@ -33,8 +33,8 @@ def run(args) -> int:
         for g in groups:
             print(f"  group {g.index}: {g.label}: {len(g.rows)} cases")
         est = estimate_seconds(groups, sp.simulation.duration_s)
-        print(f"estimated time: about {est / 60:.1f} min on this machine, plus compilation "
-              f"(~20-60 s per group)")
+        print(f"estimated time: about {est / 60:.1f} min on a 2-core CPU, compilation "
+              f"included (a rough model; the progress bar gives the measured rate)")
         return 0
     if not args.out:
         raise UserError("--out DIR is required (or use --dry-run)")

@@ -10,9 +10,12 @@ from .expand import build_cases, expand
 from .spec import load_spec, spec_fingerprint
 from .store import assemble, chunk_path, now, open_store, write_chunk
 
-#: rough cost (s per simulated second per case) used by --dry-run before any
-#: measurement exists; bench sim's figures replace it when present
-DEFAULT_COST = {"analytic": 2e-3, "hybrid": 6e-3}
+#: rough cost (s per simulated second per case, batches of ~100) and compile time per
+#: group (s), measured on the 2-core CI machine with `gimbal-jax reproduce` (180 cases
+#: of 8 s in ~5 min); used by --dry-run
+DEFAULT_COST = {"analytic": 0.01, "fabrik": 0.05}
+OTHER_COST = 0.07
+COMPILE_S = 40.0
 
 
 def plan(spec_path: str):
@@ -36,7 +39,7 @@ def plan(spec_path: str):
 def estimate_seconds(groups, duration_s: float) -> float:
     total = 0.0
     for g in groups:
-        total += len(g.rows) * duration_s * DEFAULT_COST.get(g.solver, 6e-3)
+        total += COMPILE_S + len(g.rows) * duration_s * DEFAULT_COST.get(g.solver, OTHER_COST)
     return total
 
 

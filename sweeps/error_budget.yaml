@@ -1,0 +1,18 @@
+# Which terms dominate the closed-loop LOS error: one term removed at a time (zip mode).
+# The analytic IK isolates the control side (the hybrid's own IK error is < 1e-6 rad).
+# Rows: 1 default; 2 no backlash; 3 encoder on the load; 4 IK at 1 kHz; 5 constant-velocity
+# prediction of the reference; 6 all of 2-5.  Scenarios none and S1 give the disturbance's share.
+description: error budget
+base_config: ../configs/gimbal/two_axis.yaml
+solvers: [analytic]
+scenarios: [none, S1]
+trajectories: [circular]
+seeds: 2
+simulation: {duration_s: 8.0}
+mode: zip
+axes:
+  - {param: plant.backlash_width, values: [0.017453, 0.0, 0.017453, 0.017453, 0.017453, 0.0]}
+  - {param: plant.encoder_on_motor, values: [1.0, 1.0, 0.0, 1.0, 1.0, 0.0]}
+  - {param: sim.ik_rate_hz, values: [50, 50, 50, 1000, 50, 1000]}
+  - {param: sim.prediction, values: [none, none, none, none, constant_velocity, constant_velocity]}
+chunk_size: 32
