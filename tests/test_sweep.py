@@ -151,3 +151,32 @@ def test_resume_into_a_folder_of_another_sweep_is_refused(tmp_path, run_cli):
     assert (tmp_path / "o" / "fig1_error_over_time.png").exists()
     rc, out, err = run_cli(["report", tmp_path / "nothing"])
     assert_one_line_error(rc, err, "no results.json")
+
+
+def test_export_from_sweep_store_picks_the_best_setting(tmp_path):
+    """``export --from-sweep`` reads the store's own columns (solver, solver.X, params.X)."""
+    from gimbal_jax.deploy.sweep import pick_best
+
+    d = tmp_path / "store"
+    d.mkdir()
+    (d / "manifest.json").write_text('{"fingerprint": "x"}')
+    rows = []
+    for spread, pol, err in ((0.001, 0, 0.9), (0.01, 0, 0.7), (0.001, 3, 0.8), (0.01, 3, 0.75)):
+        for seed in (0, 1):
+            rows.append({"solver": "hybrid", "scenario": "S1", "trajectory": "circular",
+                         "seed": seed, "case": len(rows), "group": 0,
+                         "los_error_deg": err + 0.01 * seed, "params.spread": spread,
+                         "solver.polish_steps": pol, "gains.kp_pos": ""})
+    rows.append({"solver": "analytic", "scenario": "S1", "trajectory": "circular", "seed": 0,
+                 "case": 99, "group": 1, "los_error_deg": 0.1, "params.spread": "",
+                 "solver.polish_steps": "", "gains.kp_pos": ""})
+    import csv
+    with open(d / "results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    section, record = pick_best(d)
+    assert section["name"] == "hybrid"                  # analytic is not exportable
+    assert section["hybrid"]["polish_steps"] == 0
+    assert section["hybrid"]["spread_deg"] == pytest.approx(np.degrees(0.01))
+    assert record["rows"] == [2, 3] and record["value"] == pytest.approx(0.705)

@@ -95,6 +95,58 @@ def _nest(flat: dict) -> dict:
     return out
 
 
+#: sweep-store columns (gimbal_jax.experiments) → ``solver:`` section paths, per solver.
+_STATIC = {"pop_size": "de.pop_size", "generations": "de.generations",
+           "strategy": "de.strategy", "bound_rule": "de.bound_rule",
+           "polish_steps": "hybrid.polish_steps", "n_spread": "hybrid.n_spread",
+           "max_iterations": "fabrik.max_iterations", "fabrik_iterations": "fabrik.max_iterations"}
+_DYNAMIC = {
+    "de": {"F": "de.F", "CR": "de.CR", "tol": "de.tol"},
+    "fabrik": {"tol": "fabrik.tol", "joint_gain": "fabrik.joint_gain"},
+    "hybrid": {"de.F": "de.F", "de.CR": "de.CR", "de.tol": "de.tol", "fabrik.tol": "fabrik.tol",
+               "fabrik.joint_gain": "fabrik.joint_gain"},
+}
+_WEIGHT_PREFIX = {"de": "weights.", "hybrid": "de.weights.", "fabrik": None}
+
+
+def _store_rows(rows):
+    """Rows of the project's sweep store (``gimbal-jax sweep``: columns ``solver``,
+    ``solver.X``, ``params.X``, per-run metrics) in this module's contract: solver
+    columns become ``param.<solver-section path>``, other namespaces are dropped
+    from the selection (they are not solver parameters), ``X.mean`` aliases the
+    per-run metric X (its group mean is what is compared)."""
+    import math as _m
+
+    out = []
+    for r in rows:
+        name = r.get("solver")
+        new = {k: v for k, v in r.items() if not k.startswith(("solver.", "params.", "gains.",
+                                                               "plant.", "case.", "sim."))}
+        new["param.name"] = name
+        for k, v in r.items():
+            if v is None or v == "":
+                continue
+            if k.startswith("solver.") and k[7:] in _STATIC:
+                new["param." + _STATIC[k[7:]]] = v
+            elif k.startswith("params."):
+                path = k[7:]
+                wp = _WEIGHT_PREFIX.get(name)
+                if path == "spread" and name == "hybrid":
+                    new["param.hybrid.spread_deg"] = _m.degrees(float(v))
+                elif path in _DYNAMIC.get(name, {}):
+                    new["param." + _DYNAMIC[name][path]] = v
+                elif wp and path.startswith(wp):
+                    new["param.weights." + path[len(wp):]] = v
+                else:
+                    raise ConfigError(k, f"sweep parameter {k!r} of solver {name!r} has no "
+                                         f"place in the exported solver's parameters")
+        for k, v in list(new.items()):
+            if not k.startswith("param.") and isinstance(v, (int, float)):
+                new.setdefault(f"{k}.mean", v)
+        out.append(new)
+    return out
+
+
 def pick_best(folder: str, metric: str = DEFAULT_METRIC, maximize: bool = False):
     """(solver-section mapping, record) of the best setting of the sweep in ``folder``.
 
@@ -103,6 +155,11 @@ def pick_best(folder: str, metric: str = DEFAULT_METRIC, maximize: bool = False)
     """
     folder = os.fspath(folder)
     path, rows = _read_rows(folder)
+    if os.path.exists(os.path.join(folder, "manifest.json")) and rows and "solver" in rows[0]:
+        rows = [r for r in _store_rows(rows) if r["param.name"] in _DYNAMIC]
+        if not rows:
+            raise ConfigError("", "the sweep has no exportable solver (fabrik, de, hybrid)",
+                              file=path)
     if not rows:
         raise ConfigError("", "the sweep results have no rows", file=path)
     columns = set().union(*rows)
