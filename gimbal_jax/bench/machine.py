@@ -35,10 +35,12 @@ def machine_info() -> dict:
         "devices": [str(d) for d in jax.devices()],
         "x64": bool(jax.config.jax_enable_x64),
     }
+    from importlib import metadata
+
     for mod in ("scipy", "evosax"):
         try:
-            info[mod] = __import__(mod).__version__
-        except Exception:  # optional anchors: report their absence, do not fail
+            info[mod] = metadata.version(mod)
+        except metadata.PackageNotFoundError:  # optional anchors: report their absence
             info[mod] = "not installed"
     return info
 

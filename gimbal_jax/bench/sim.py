@@ -28,8 +28,11 @@ def add_arguments(p) -> None:
     p.add_argument("--solvers", default="analytic,hybrid")
     p.add_argument("--chunk", type=int, default=1024, help="cases per compiled call")
     p.add_argument("--numpy-runs", type=int, default=3, help="runs of the NumPy baseline")
-    p.add_argument("--full-check", type=int, default=256,
+    p.add_argument("--full-check", type=int, default=128,
                    help="batch size of the measured full 8 s protocol check (0: skip)")
+    p.add_argument("--plants", default="exact,multirate",
+                   help="plant variants: exact (rigid-body terms every sub-step, the "
+                        "config default) and/or multirate (once per control period)")
 
 
 def _cases(plant, solver, n):
@@ -59,14 +62,22 @@ def run(args, out_dir: str) -> int:
         raise UserError("--sizes must be positive integers, --duration and --chunk positive")
     cfg = load_config(default_config_path())
     plant = plant_model_from_config(cfg)
+    import dataclasses
+
     solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
+    variants = {"exact": plant,
+                "multirate": dataclasses.replace(plant, rigid_every=plant.substeps)}
+    names = [v.strip() for v in args.plants.split(",") if v.strip()]
+    if not names or any(v not in variants for v in names):
+        raise UserError(f"--plants {args.plants!r}: expected exact and/or multirate")
     rep = {"machine": machine_info(), "duration_s": args.duration, "chunk": args.chunk,
            "substeps": plant.substeps, "rigid_every": plant.rigid_every, "rows": []}
     steps = round(args.duration / 1e-3)
-    for solver in solvers:
+    for solver, vname, n in [(s, v, n) for v in names for s in solvers for n in sizes]:
+        pl = variants[vname]
         spec = SimSpec(solver=solver, duration_s=args.duration)
-        for n in sizes:
-            cases = _cases(plant, solver, n)
+        if True:
+            cases = _cases(pl, solver, n)
             t0 = time.perf_counter()
             run_batch(spec, cases, chunk_size=args.chunk)
             first = time.perf_counter() - t0
@@ -74,10 +85,11 @@ def run(args, out_dir: str) -> int:
             run_batch(spec, cases, chunk_size=args.chunk)
             el = time.perf_counter() - t0
             chunk = min(args.chunk, n)
-            row = {"solver": solver, "batch": n, "run_s": el, "compile_s": max(first - el, 0.0),
+            row = {"solver": solver, "plant": vname, "batch": n, "run_s": el,
+                   "compile_s": max(first - el, 0.0),
                    "steps_per_s": n * steps / el, "runs_per_s_8s": n * steps / el / 8000.0}
             rep["rows"].append(row)
-            print(f"  {solver} batch {n}: {row['steps_per_s']:.3g} steps/s "
+            print(f"  {solver} ({vname} plant) batch {n}: {row['steps_per_s']:.3g} steps/s "
                   f"(compile {row['compile_s']:.1f} s, chunk {chunk})")
     # NumPy twin baseline (analytic IK), same scenarios, one case at a time
     p_np = plant_model_to_numpy(plant)
@@ -91,14 +103,24 @@ def run(args, out_dir: str) -> int:
     print(f"  NumPy twin: {rep['numpy']['steps_per_s']:.3g} steps/s")
     if args.full_check:
         spec = SimSpec(solver="analytic", duration_s=8.0)
-        cases = _cases(plant, "analytic", args.full_check)
-        run_batch(spec, cases, chunk_size=args.chunk)
-        t0 = time.perf_counter()
-        run_batch(spec, cases, chunk_size=args.chunk)
-        el = time.perf_counter() - t0
-        rep["full_check"] = {"batch": args.full_check, "run_s": el,
-                             "steps_per_s": args.full_check * 8000 / el}
-        print(f"  full 8 s protocol, analytic, batch {args.full_check}: {el:.1f} s")
+        rep["full_check"] = {}
+        errs = {}
+        for vname in names:
+            cases = _cases(variants[vname], "analytic", args.full_check)
+            run_batch(spec, cases, chunk_size=args.chunk)
+            t0 = time.perf_counter()
+            res = run_batch(spec, cases, chunk_size=args.chunk)
+            el = time.perf_counter() - t0
+            errs[vname] = np.asarray(res.los_error_deg, np.float64)
+            rep["full_check"][vname] = {"batch": args.full_check, "run_s": el,
+                                        "steps_per_s": args.full_check * 8000 / el,
+                                        "los_error_deg_mean": float(errs[vname].mean())}
+            print(f"  full 8 s protocol, analytic, {vname} plant, batch {args.full_check}: "
+                  f"{el:.1f} s")
+        if len(errs) == 2:
+            d = np.abs(errs["exact"] - errs["multirate"])
+            rep["fidelity"] = {"mean_abs_diff_deg": float(d.mean()),
+                               "max_abs_diff_deg": float(d.max())}
     os.makedirs(out_dir, exist_ok=True)
     from ..experiments.store import atomic_write_json
     atomic_write_json(os.path.join(out_dir, "sim.json"), rep)
@@ -123,19 +145,27 @@ def render(rep: dict) -> str:
              f"compiling one; chunks of {rep['chunk']} cases",
              f"- baseline: the NumPy twin (`runtime.closed_loop`, analytic IK) in a Python loop, "
              f"{rep['numpy']['runs']} runs: **{np_rate:,.0f} steps/s**", "",
-             "| solver | batch | steps/s | runs/s (8 s protocol) | compile s | ratio to NumPy twin "
-             "| 10,000 × 8 s runs (extrapolated) |",
-             "|---|---|---|---|---|---|---|"]
+             "| solver | plant | batch | steps/s | runs/s (8 s protocol) | compile s | ratio to "
+             "NumPy twin | 10,000 × 8 s runs (extrapolated) |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rep["rows"]:
         t10k = 10000 * 8000 / r["steps_per_s"]
-        lines.append(f"| {r['solver']} | {r['batch']:,} | {r['steps_per_s']:,.0f} | "
+        lines.append(f"| {r['solver']} | {r['plant']} | {r['batch']:,} | {r['steps_per_s']:,.0f} | "
                      f"{r['runs_per_s_8s']:.2f} | {r['compile_s']:.1f} | "
                      f"{r['steps_per_s'] / np_rate:,.0f}× | {t10k / 60:.1f} min |")
-    fc = rep.get("full_check")
-    if fc:
-        lines += ["", f"Measured full protocol check: {fc['batch']} runs × 8 s with analytic IK "
-                      f"took {fc['run_s']:.1f} s ({fc['steps_per_s']:,.0f} steps/s; "
-                      f"10,000 runs at that rate: {10000 * 8000 / fc['steps_per_s'] / 60:.1f} min)."]
+    for vname, fc in (rep.get("full_check") or {}).items():
+        lines += ["", f"Measured full protocol check ({vname} plant): {fc['batch']} runs × 8 s "
+                      f"with analytic IK took {fc['run_s']:.1f} s ({fc['steps_per_s']:,.0f} "
+                      f"steps/s; 10,000 runs at that rate: "
+                      f"{10000 * 8000 / fc['steps_per_s'] / 60:.1f} min); mean LOS error "
+                      f"{fc['los_error_deg_mean']:.4g} deg."]
+    if rep.get("fidelity"):
+        f = rep["fidelity"]
+        lines += ["", f"Fidelity of the multirate plant (rigid-body terms once per 1 ms period "
+                      f"instead of every sub-step) on those runs: mean |Δ LOS error| "
+                      f"{f['mean_abs_diff_deg']:.3g} deg, max {f['max_abs_diff_deg']:.3g} deg. "
+                      "It is not the default: it breaks energy conservation of the free, "
+                      "lossless plant (≈1.2 % drift over 8 s vs 0.04 % exact)."]
     lines += ["", "The 10,000-run column divides 80 M control steps by the measured steps/s "
                   "of that row; it is an extrapolation, not a 10,000 × 8 s run.", ""]
     return "\n".join(lines)

@@ -20,6 +20,12 @@ paper) in ``model.substeps`` sub-steps of h = dt/substeps:
 7. base attitude R_b⁺ = R_b · exp(h [ω_b(t + h/2)]×), gravity in base axes
    g_b = R_bᵀ g; ω_b, ω̇_b of the sub-step taken at its midpoint t + h/2.
 
+M(q) and the bias h come from the Lagrangian (dynamics.py) every sub-step by
+default; ``rigid_every`` > 1 evaluates them once per group of sub-steps at the
+group's predicted midpoint (multirate: ~4× faster at rigid_every = substeps,
+but ≈1 % energy drift of the free lossless plant over 8 s — tests/test_plant.py
+measures 0.04 % for the exact default).
+
 Disturbance torques act on the load side of the joint axes (paper Table 2).
 
 Not modelled: joint hard stops (limits are the controller's business), the
