@@ -181,38 +181,19 @@ def _get_path(tree, path):
 
 def build_cases(group: Group, rows: list[dict], plant, base_params=None):
     """The batched :class:`~gimbal_jax.sim.loop.Case` for ``rows`` of ``group``."""
-    import jax
-    import jax.numpy as jnp
-
-    from ..sim.controller import default_gains
     from ..sim.disturbances import scenario_index
-    from ..sim.loop import Case
-    from ..sim.trajectories import DEFAULT_DISTANCE_M, trajectory_index
+    from ..sim.trajectories import trajectory_index
     from ..solvers import get_solver
 
+    from ..sim.batch import broadcast_cases
+
     n = len(rows)
-    dtype = plant.gravity.dtype
     solver = get_solver(group.solver, **group.static)
     params = solver.default_params() if base_params is None else base_params
-    base = Case(scenario=jnp.int32(0), trajectory=jnp.int32(0), seed=jnp.uint32(0),
-                solver_params=params, gains=default_gains(plant.n_joints, dtype), plant=plant,
-                distance=jnp.asarray(DEFAULT_DISTANCE_M, dtype),
-                disturbance_scale=jnp.asarray(1.0, dtype))
-    batched = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(),
-                           base)
-    sc = np.array([scenario_index(r["scenario"]) for r in rows], np.int32)
-    tr = np.array([trajectory_index(r["trajectory"]) for r in rows], np.int32)
-    seed = np.array([r["seed"] & 0xFFFFFFFF for r in rows], np.uint32)
-    batched = batched._replace(scenario=sc, trajectory=tr, seed=seed)
-    # base scenario: the plant's base-rate profile (see sim.batch.make_cases)
-    is_base = sc == scenario_index("base")
-    if is_base.any():
-        amp = np.asarray(batched.plant.base_amplitude).copy()
-        freq = np.asarray(batched.plant.base_frequency).copy()
-        amp[is_base] = np.radians([2.0, 2.0, 0.0])
-        freq[is_base] = [1.0, 1.5, 0.0]
-        batched = batched._replace(plant=dataclasses.replace(
-            batched.plant, base_amplitude=amp, base_frequency=freq))
+    batched = broadcast_cases(plant, params,
+                              [scenario_index(r["scenario"]) for r in rows],
+                              [trajectory_index(r["trajectory"]) for r in rows],
+                              [r["seed"] for r in rows])
     keys = [k for k in rows[0] if "." in k] if rows else []
     for k in keys:
         ns, name = k.split(".", 1)

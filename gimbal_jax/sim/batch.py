@@ -75,36 +75,61 @@ def stack_cases(cases: Iterable[Case]) -> Case:
     return jax.tree.map(lambda *xs: jnp.stack(xs), *list(cases))
 
 
+#: the ``base`` scenario's platform motion (deg/s per base axis, Hz)
+BASE_AMPLITUDE_DEG_S = (2.0, 2.0, 0.0)
+BASE_FREQUENCY_HZ = (1.0, 1.5, 0.0)
+
+
+def broadcast_cases(plant, solver_params, scenario, trajectory, seed, *, gains=None,
+                    distance=DEFAULT_DISTANCE_M, disturbance_scale=1.0,
+                    base_amplitude_deg_s=BASE_AMPLITUDE_DEG_S,
+                    base_frequency_hz=BASE_FREQUENCY_HZ) -> Case:
+    """A batched :class:`Case` from per-case index arrays (N,), built with NumPy
+    broadcasting (no per-case pytrees): scenario/trajectory indices, seeds.
+    Every other leaf is the shared value repeated; ``base`` scenario rows get the
+    plant's base-rate profile switched on."""
+    dtype = plant.gravity.dtype
+    gains = default_gains(plant.n_joints, dtype) if gains is None else gains
+    sc = np.asarray(scenario, np.int32)
+    n = sc.shape[0]
+    base = Case(scenario=jnp.int32(0), trajectory=jnp.int32(0), seed=jnp.uint32(0),
+                solver_params=solver_params, gains=gains, plant=plant,
+                distance=jnp.asarray(distance, dtype),
+                disturbance_scale=jnp.asarray(disturbance_scale, dtype))
+    out = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(), base)
+    out = out._replace(scenario=sc, trajectory=np.asarray(trajectory, np.int32),
+                       seed=(np.asarray(seed, np.int64) & 0xFFFFFFFF).astype(np.uint32))
+    is_base = sc == scenario_index("base")
+    if is_base.any():
+        import dataclasses
+        amp = np.asarray(out.plant.base_amplitude).copy()
+        freq = np.asarray(out.plant.base_frequency).copy()
+        amp[is_base] = np.radians(base_amplitude_deg_s)
+        freq[is_base] = base_frequency_hz
+        out = out._replace(plant=dataclasses.replace(out.plant, base_amplitude=amp,
+                                                     base_frequency=freq))
+    return out
+
+
 def make_cases(plant, solver_params, *, scenarios=("S1",), trajectories=("circular",),
                seeds=(0,), gains: Gains | None = None, distance=DEFAULT_DISTANCE_M,
-               disturbance_scale=1.0, base_amplitude_deg_s=(2.0, 2.0, 0.0),
-               base_frequency_hz=(1.0, 1.5, 0.0)) -> Case:
+               disturbance_scale=1.0, base_amplitude_deg_s=BASE_AMPLITUDE_DEG_S,
+               base_frequency_hz=BASE_FREQUENCY_HZ) -> Case:
     """The full grid scenarios × trajectories × seeds as one batched :class:`Case`.
 
-    ``plant`` is a PlantModel shared by every case (copied per lane); the
-    ``base`` scenario switches on its base-rate profile with the given
-    amplitude (deg/s, per base axis) and frequency.  Order: scenario-major,
-    then trajectory, then seed.
+    ``plant`` is a PlantModel shared by every case; the ``base`` scenario switches
+    on its base-rate profile (amplitude deg/s per base axis, frequency Hz).
+    Order: scenario-major, then trajectory, then seed.
     """
-    dtype = plant.gravity.dtype
-    n = plant.n_joints
-    gains = default_gains(n, dtype) if gains is None else gains
-    moving = plant.replace(base_amplitude=np.radians(base_amplitude_deg_s),
-                           base_frequency=np.asarray(base_frequency_hz))
-    out = []
-    for sc in scenarios:
-        si = scenario_index(sc)
-        pl = moving if sc == "base" else plant
-        for tr in trajectories:
-            ti = trajectory_index(tr)
-            for seed in seeds:
-                out.append(Case(scenario=jnp.int32(si), trajectory=jnp.int32(ti),
-                                seed=jnp.uint32(int(seed) & 0xFFFFFFFF),
-                                solver_params=solver_params, gains=gains, plant=pl,
-                                distance=jnp.asarray(distance, dtype),
-                                disturbance_scale=jnp.asarray(disturbance_scale, dtype)))
-    return stack_cases(out)
+    seeds = list(seeds)
+    grid = [(scenario_index(sc), trajectory_index(tr), sd)
+            for sc in scenarios for tr in trajectories for sd in seeds]
+    sc, tr, sd = (np.array(col) for col in zip(*grid))
+    return broadcast_cases(plant, solver_params, sc, tr, sd, gains=gains, distance=distance,
+                           disturbance_scale=disturbance_scale,
+                           base_amplitude_deg_s=base_amplitude_deg_s,
+                           base_frequency_hz=base_frequency_hz)
 
 
 __all__ = ["Case", "RunMetrics", "SCENARIOS", "SimSpec", "TRAJECTORIES", "batch_size",
-           "make_cases", "run_batch", "simulate", "stack_cases"]
+           "broadcast_cases", "make_cases", "run_batch", "simulate", "stack_cases"]

@@ -57,9 +57,9 @@ def make_hybrid(pop_size: int = 50, generations: int = 25, fabrik_iterations: in
         x = random_population(problem, seed, pop_size)               # (n, P), x[:,0]=q_prev
         z = normal(seed, -2, (chain.n_joints, n_spread), x.dtype)
         around = clamp_to_limits(chain, (q_seed[:, None] + params.spread * z).T).T
-        x = x.at[:, 2:2 + n_spread].set(around)
-        x = x.at[:, 1].set(problem.q_prev)
-        return x.at[:, 0].set(q_seed)
+        x = x.at[:, 2:2 + n_spread].set(around.astype(x.dtype))
+        x = x.at[:, 1].set(problem.q_prev.astype(x.dtype))
+        return x.at[:, 0].set(q_seed.astype(x.dtype))
 
     def init(problem: Problem, key, params):
         seed = lane_seed(key)
