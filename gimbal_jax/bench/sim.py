@@ -26,7 +26,7 @@ def add_arguments(p) -> None:
     p.add_argument("--sizes", default="1,10,100,1000,10000", help="batch sizes (comma list)")
     p.add_argument("--duration", type=float, default=0.2, help="s simulated per run")
     p.add_argument("--solvers", default="analytic,hybrid")
-    p.add_argument("--chunk", type=int, default=1024, help="cases per compiled call")
+    p.add_argument("--chunk", type=int, default=1008, help="cases per compiled call")
     p.add_argument("--numpy-runs", type=int, default=3, help="runs of the NumPy baseline")
     p.add_argument("--full-check", type=int, default=128,
                    help="batch size of the measured full 8 s protocol check (0: skip)")
@@ -84,7 +84,8 @@ def run(args, out_dir: str) -> int:
             t0 = time.perf_counter()
             run_batch(spec, cases, chunk_size=args.chunk)
             el = time.perf_counter() - t0
-            chunk = min(args.chunk, n)
+            from ..sim.batch import _nudge
+            chunk = _nudge(min(args.chunk, n))
             row = {"solver": solver, "plant": vname, "batch": n, "run_s": el,
                    "compile_s": max(first - el, 0.0),
                    "steps_per_s": n * steps / el, "runs_per_s_8s": n * steps / el / 8000.0}

@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
     p.add_argument("--prediction", default="none", choices=("none", "constant_velocity"))
     p.add_argument("--delay", type=int, default=0, choices=(0, 1),
                    help="one-step computation delay of the IK result")
-    p.add_argument("--chunk", type=int, default=512, help="cases per compiled batch")
+    p.add_argument("--chunk", type=int, default=504, help="cases per compiled batch")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--save", default=None, help="folder to keep per-run metrics and traces")
     add_jax_flags(p)
