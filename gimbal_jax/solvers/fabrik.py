@@ -76,7 +76,7 @@ def fabrik_sweep(chain: Chain, q: jnp.ndarray, target: jnp.ndarray,
         pose, pts = _points(chain, q, d)
         axis = world_axes(pose.joint_rotations, chain.axes)[i]
         delta = hinge_angle(axis, pts[i], pts[i + 1:], reached[i + 1:])
-        q = q.at[i].set(jnp.clip(q[i] + gain[i] * delta, lo[i], hi[i]))
+        q = q.at[i].set(jnp.clip(q[i] + gain[i] * delta, lo[i], hi[i]).astype(q.dtype))
     return q
 
 
