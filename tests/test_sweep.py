@@ -180,3 +180,15 @@ def test_export_from_sweep_store_picks_the_best_setting(tmp_path):
     assert section["hybrid"]["polish_steps"] == 0
     assert section["hybrid"]["spread_deg"] == pytest.approx(np.degrees(0.01))
     assert record["rows"] == [2, 3] and record["value"] == pytest.approx(0.705)
+
+
+def test_reproduce_replaces_a_stale_output_folder(tmp_path):
+    """reproduce's own folder left by another spec (e.g. an older committed report) is
+    recomputed, not refused."""
+    from gimbal_jax.cli.reproduce import _run_fresh_if_changed
+
+    a = _write(tmp_path, GOOD.replace("seeds: 3", "seeds: 1").replace("[S1, S2]", "[S1]"), "a.yaml")
+    b = _write(tmp_path, GOOD.replace("seeds: 3", "seeds: 2").replace("[S1, S2]", "[S1]"), "b.yaml")
+    out = tmp_path / "run"
+    assert len(_run_fresh_if_changed(str(a), str(out))) == 2
+    assert len(_run_fresh_if_changed(str(b), str(out))) == 4

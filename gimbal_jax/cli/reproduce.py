@@ -25,6 +25,24 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _run_fresh_if_changed(spec_file: str, run_dir: str):
+    """Run (or resume) a sweep into reproduce's own output folder; a folder left by a
+    different spec or base config (e.g. the committed report of an older version) is
+    generated output, so it is replaced rather than refused."""
+    from ..experiments.run import run_sweep
+    from ..experiments.store import StoreError
+
+    try:
+        return run_sweep(spec_file, run_dir)
+    except StoreError as e:
+        if "different sweep" not in str(e):
+            raise
+        print(f"reproduce: {run_dir} holds results of a different spec or config; "
+              f"recomputing it")
+        shutil.rmtree(run_dir)
+        return run_sweep(spec_file, run_dir)
+
+
 BUDGET_LABELS = ["default (paper hardware, IK 50 Hz held)", "no backlash", "encoder on the load",
                  "IK at 1 kHz", "constant-velocity reference", "all four removed"]
 
@@ -33,10 +51,8 @@ def error_budget(out: str) -> list[str]:
     """Run sweeps/error_budget.yaml and tabulate which terms dominate the LOS error."""
     import numpy as np
 
-    from ..experiments.run import run_sweep
-
     spec = os.path.join(_repo(), "sweeps", "error_budget.yaml")
-    rows = run_sweep(spec, os.path.join(out, "budget"))
+    rows = _run_fresh_if_changed(spec, os.path.join(out, "budget"))
     keys = ["plant.backlash_width", "plant.encoder_on_motor", "sim.ik_rate_hz", "sim.prediction"]
     variants = list(dict.fromkeys(tuple(r[k] for k in keys) for r in rows))
     md = ["## Error budget: which terms dominate", "",
@@ -63,7 +79,6 @@ def run(args) -> int:
 
     from ..experiments.claims import evaluate
     from ..experiments.report import latency, write_report
-    from ..experiments.run import run_sweep
     from ..experiments.store import load_results
 
     if args.seeds < 2:
@@ -75,17 +90,19 @@ def run(args) -> int:
     if not isinstance(data, dict):
         raise UserError(f"{spec_path}: expected a mapping")
     data["seeds"] = args.seeds
+    os.makedirs(out, exist_ok=True)
     base = data.get("base_config", "")
     if base and not os.path.isabs(base):
-        data["base_config"] = os.path.normpath(os.path.join(os.path.dirname(
-            os.path.abspath(spec_path)), base))
-    os.makedirs(out, exist_ok=True)
+        # keep it relative (to the generated spec's folder): the sweep's fingerprint then
+        # does not depend on where the checkout lives
+        absolute = os.path.join(os.path.dirname(os.path.abspath(spec_path)), base)
+        data["base_config"] = os.path.relpath(absolute, os.path.abspath(out))
     run_dir = os.path.join(out, f"run-seeds{args.seeds}")
     spec_file = os.path.join(out, f"paper-seeds{args.seeds}.yaml")
     with open(spec_file, "w") as fh:
         yaml.safe_dump(data, fh, sort_keys=False)
     print(f"reproduce: {spec_path} with {args.seeds} seeds → {run_dir}")
-    run_sweep(spec_file, run_dir)
+    _run_fresh_if_changed(spec_file, run_dir)
     rows = load_results(run_dir)
     lat = latency(sorted({r["solver"] for r in rows}))
     claims = evaluate(rows, lat)
