@@ -1,5 +1,5 @@
 description: paper protocol
-base_config: /work/main/configs/gimbal/two_axis.yaml
+base_config: ../../configs/gimbal/two_axis.yaml
 solvers:
 - fabrik
 - de
