@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 
 import numpy as np
 
@@ -156,7 +155,6 @@ def evosax_anchor(chain, targets, generations=25, pop=50, F=0.8, CR=0.9, repeats
 
 def run_bench(out_dir: str, n_targets: int = 2000, n_scipy: int = 100, repeats: int = 3,
               progress=print) -> dict:
-    import jax.numpy as jnp
 
     from ..cli.common import default_config_path, example_targets_path
     from ..config import load_config

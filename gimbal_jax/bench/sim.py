@@ -11,7 +11,6 @@ against one measured full-length batch.
 """
 from __future__ import annotations
 
-import json
 import os
 import time
 

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 
 from .common import UserError, add_jax_flags, setup_jax
 
@@ -116,8 +115,8 @@ def run(args) -> int:
     sec += [f"| {' | '.join(c)} |" for c in claims]
     sec.append("")
     sec += error_budget(out)
-    path = write_report(run_dir, title="Reproduction of the paper's simulation study",
-                        extra_sections=sec)
+    write_report(run_dir, title="Reproduction of the paper's simulation study",
+                 extra_sections=sec)
     for name in os.listdir(run_dir):
         if name.endswith((".md", ".png")):
             shutil.copy2(os.path.join(run_dir, name), os.path.join(out, name))

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from .schema import ConfigError, parse, spec
+from .schema import ConfigError, spec
 
 __all__ = ["DESection", "FabrikSection", "HybridSection", "SolverFile", "SolverParams",
            "WeightsSection", "load_solver_params", "EXPORTABLE_SOLVERS"]

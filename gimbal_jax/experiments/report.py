@@ -140,7 +140,7 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
                       f"{_fmt(c['p_holm'])} | {_fmt(c['effect_size'])} | {c['verdict']} |")
         md.append("")
     # ---- best settings
-    free = [k for k in params if not k.startswith("solver.") or True]
+    free = params
     if params:
         md += ["## Best parameter setting per solver and scenario", "",
                "| solver | scenario | best | mean [95 % CI] | runner-up | mean | verdict |",

@@ -24,7 +24,6 @@ solvers it lists); the grid is formed per solver over its applicable axes.
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from . import plant as P
-from .kinematics import forward, pointing_error
+from .kinematics import pointing_error
 
 # ---------------------------------------------------------------- hash RNG (solvers/rng.py)
 _M1, _M2, _GOLD = np.uint32(0x7FEB352D), np.uint32(0x846CA68B), np.uint32(0x9E3779B9)
@@ -83,7 +83,7 @@ def analytic_ik(chain, target, q_prev) -> np.ndarray:
     phi = math.atan2(B, A)
     half = math.atan2(math.sqrt(max((rho - K) * (rho + K), 0.0)), K)
     m = np.cross(a2, l)
-    c_l, c_m = c @ l, c @ m
+    c_m = c @ m
     lo, hi = chain["limits"][:, 0], chain["limits"][:, 1]
     best, best_cost = None, math.inf
     for q1 in (phi + half, phi - half):

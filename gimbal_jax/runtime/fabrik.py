@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from .kinematics import FastChain, angle3, norm3
+from .kinematics import FastChain, norm3
 
 __all__ = ["fabrik_sweep", "hinge_angle", "run_fabrik"]
 

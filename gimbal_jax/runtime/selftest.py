@@ -19,7 +19,6 @@ The exporter stores, computed by the JAX solver in float64:
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -41,7 +40,6 @@ def run_selftest(solver, arrays: dict) -> list[str]:
     Leaves the solver's generator advanced: callers ``reset()`` it afterwards.
     """
     fail: list[str] = []
-    n = solver.n_joints
     a = arrays
     if "selftest_targets" not in a:
         return ["no self-test vectors in the artifact"]

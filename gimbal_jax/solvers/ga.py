@@ -111,7 +111,7 @@ def make_ga(pop_size: int = 50, generations: int = 28, crossover: str = "sbx",
     if mutation not in MUTATIONS:
         raise ValueError(f"unknown mutation {mutation!r}; expected one of {MUTATIONS}")
     if not 0 <= n_elite < pop_size or pop_size < 4:
-        raise ValueError(f"GA needs pop_size ≥ 4 and 0 ≤ n_elite < pop_size")
+        raise ValueError("GA needs pop_size ≥ 4 and 0 ≤ n_elite < pop_size")
 
     def default_params():
         return ga_params()

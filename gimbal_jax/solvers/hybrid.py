@@ -23,7 +23,7 @@ from .base import Problem, Solver, SolveResult
 from .common import finish, sanitize
 from .de import DEParams, _check, de_generation, de_params, evaluate_population, \
     random_population, run_de
-from .fabrik import FabrikParams, fabrik_sweep, run_fabrik
+from .fabrik import FabrikParams, run_fabrik
 from .least_squares import lm_polish
 from .rng import lane_seed, normal
 
