@@ -46,8 +46,9 @@ def estimate_seconds(groups, duration_s: float) -> float:
 class Progress:
     """A one-line progress bar on stderr: cases done, rate, ETA."""
 
-    def __init__(self, total: int, done: int = 0, stream=sys.stderr):
-        self.total, self.done, self.stream = total, done, stream
+    def __init__(self, total: int, done: int = 0, stream=None):
+        self.total, self.done = total, done
+        self.stream = sys.stderr if stream is None else stream  # the current stderr
         self.t0, self.base = time.perf_counter(), done
 
     def update(self, n: int, label: str = "") -> None:
