@@ -133,6 +133,8 @@ def run_cli(capsys, monkeypatch):
     from gimbal_jax.cli.main import main
 
     monkeypatch.setenv("GIMBAL_JAX_NO_CACHE", "1")
+    # setup_jax may add the host-device flag; restore XLA_FLAGS after each test
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
 
     def run(args):
         capsys.readouterr()

@@ -132,3 +132,59 @@ def test_runtime_imports_no_jax():
             "bad = [m for m in sys.modules if m == 'jax' or m.startswith('jax.')]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# --------------------------------------------------------------------------- closed form
+
+_LIN = {}
+
+
+def _lin_fn():
+    from gimbal_jax.model.dynamics import linearisation_arrays, rigid_linearisation
+    if "f" not in _LIN:
+        _LIN["f"] = jax.jit(lambda ch, bo, *a: linearisation_arrays(rigid_linearisation(ch, bo, *a)))
+    return _LIN["f"]
+
+
+@pytest.mark.parametrize("preset", ("two_axis", "three_axis", "misaligned"))
+def test_closed_form_linearisation_matches_lagrangian_and_twin(preset):
+    """rigid_linearisation (closed form + forward mode) gives the autodiff Lagrangian's
+    M and h to round-off, and every derivative equals the twin's analytic one."""
+    _need_x64()
+    from gimbal_jax.model.dynamics import rigid_body_terms
+    m = plant_model_from_config(load_config(CONFIGS / f"{preset}.yaml"), dtype=jnp.float64)
+    p = plant_model_to_numpy(m)
+    rng = np.random.default_rng(3)
+    n = m.n_joints
+    for _ in range(3):
+        q, qd = rng.normal(size=n), rng.normal(size=n)
+        wb, wbd, g = 0.3 * rng.normal(size=3), rng.normal(size=3), np.array([0.4, -1.0, -9.7])
+        args = [jnp.asarray(x) for x in (q, qd, wb, wbd, g)]
+        lin = _lin_fn()(m.chain, m.bodies, *args)
+        M, h = rigid_body_terms(m.chain, m.bodies, *args)
+        np.testing.assert_allclose(lin["mass"], M, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(lin["bias"], h, rtol=1e-10, atol=1e-11)
+        ref = np_plant.linearisation(p, q, qd, wb, wbd, g)
+        for key, val in ref.items():
+            np.testing.assert_allclose(np.asarray(lin[key]), val, rtol=1e-10, atol=1e-12,
+                                       err_msg=key)
+
+
+def test_linearised_terms_are_first_order():
+    """The continued M and h err by O(Δ²): halving the step quarters the error."""
+    _need_x64()
+    from gimbal_jax.model.dynamics import (linearised_terms, rigid_body_terms,
+                                           rigid_linearisation)
+    m = plant_model_from_config(load_config(CONFIGS / "three_axis.yaml"), dtype=jnp.float64)
+    q, qd = jnp.array([0.3, -0.4, 0.2]), jnp.array([1.0, -0.5, 0.7])
+    wb, wbd, g = jnp.array([0.1, 0.05, -0.2]), jnp.zeros(3), jnp.array([0.0, 0.0, -9.81])
+    lin = rigid_linearisation(m.chain, m.bodies, q, qd, wb, wbd, g)
+    direction = jnp.array([1.0, -2.0, 0.5])
+    errs = []
+    for eps in (1e-2, 5e-3):
+        dq, dqd = eps * direction, 10 * eps * direction
+        M1, h1 = rigid_body_terms(m.chain, m.bodies, q + dq, qd + dqd, wb, wbd, g)
+        Ml, hl = linearised_terms(lin, q + dq, qd + dqd)
+        errs.append((float(jnp.abs(M1 - Ml).max()), float(jnp.abs(h1 - hl).max())))
+    for a, b in zip(*errs):
+        assert 3.0 < a / b < 5.0, errs

@@ -72,11 +72,15 @@ def _test_inputs(steps=T_STEPS, seed=0):
 
 # --------------------------------------------------------------------------- energy
 
-def test_energy_conserved_without_input_friction_or_disturbance():
+@pytest.mark.parametrize("rigid_every", [None, 1], ids=["default", "exact"])
+def test_energy_conserved_without_input_friction_or_disturbance(rigid_every):
     """Lossless plant, free motion for 8 s (pendulum elevation, Coriolis coupling,
     free motors rattling through the backlash): |E(t) − E(0)| ≤ 1e-3 of the
-    energy exchanged (kinetic + potential swing).  Measured ≈ 4e-4 (float32)."""
+    energy exchanged (kinetic + potential swing).  Measured (float32) 4.4e-4 with
+    the default linearised rigid terms (once per period), 4.0e-4 exact."""
     m = _lossless(M32)
+    if rigid_every is not None:
+        m = dataclasses.replace(m, rigid_every=rigid_every)
     s0 = plant_init(m, [0.2, 0.3], [1.0, -1.5])
     _, states, info = _run(m, s0, _zeros(), _zeros())
     E = np.asarray(ENERGY(m, states), np.float64)

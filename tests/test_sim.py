@@ -162,3 +162,27 @@ def test_numpy_closed_loop_twin_matches_jax():
                         n_steps=60)
     np.testing.assert_allclose(np.degrees(twin["errors_rad"]), np.asarray(jx.trace_deg[0]),
                                rtol=1e-6, atol=1e-9)
+
+
+def test_shared_constants_match_per_case_arrays(plant):
+    """run_batch compiles leaves equal in every case in as constants; that must not
+    change results beyond float round-off, and a leaf that varies stays per case."""
+    from gimbal_jax.sim.batch import shared_leaves
+    spec = SimSpec(solver="analytic", duration_s=0.1)
+    cases = make_cases(plant, get_solver("analytic").default_params(), scenarios=("S1", "S2"),
+                       trajectories=("circular",), seeds=(0, 1))
+    mask, values = shared_leaves(cases)
+    assert any(mask) and not all(mask)              # seeds/scenarios vary, the plant does not
+    const = run_batch(spec, cases, chunk_size=4)
+    per_case = run_batch(spec, cases, chunk_size=4,
+                         shared=(tuple(False for _ in mask), tuple(None for _ in mask)))
+    np.testing.assert_allclose(const.los_error_deg, per_case.los_error_deg, rtol=1e-4)
+    np.testing.assert_allclose(const.energy_abs_J, per_case.energy_abs_J, rtol=1e-3)
+    # a varying plant constant: each case still gets its own value
+    import dataclasses
+    bl = np.asarray(cases.plant.backlash_width).copy()
+    bl[0] = 0.0
+    varied = cases._replace(plant=dataclasses.replace(cases.plant, backlash_width=bl))
+    out = run_batch(spec, varied, chunk_size=4)
+    np.testing.assert_allclose(out.los_error_deg[1:], const.los_error_deg[1:], rtol=1e-4)
+    assert abs(out.los_error_deg[0] - const.los_error_deg[0]) > 1e-3

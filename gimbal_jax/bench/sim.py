@@ -27,11 +27,18 @@ def add_arguments(p) -> None:
     p.add_argument("--solvers", default="analytic,hybrid")
     p.add_argument("--chunk", type=int, default=1008, help="cases per compiled call")
     p.add_argument("--numpy-runs", type=int, default=3, help="runs of the NumPy baseline")
-    p.add_argument("--full-check", type=int, default=128,
-                   help="batch size of the measured full 8 s protocol check (0: skip)")
-    p.add_argument("--plants", default="exact,multirate",
-                   help="plant variants: exact (rigid-body terms every sub-step, the "
-                        "config default) and/or multirate (once per control period)")
+    p.add_argument("--full-check", type=int, default=10000,
+                   help="batch size of the measured full 8 s protocol runs with the "
+                        "default plant (0: skip)")
+    p.add_argument("--full-solvers", default="analytic,hybrid",
+                   help="IK solvers of the measured full 8 s runs")
+    p.add_argument("--exact-check", type=int, default=128,
+                   help="batch size of the full 8 s check of the exact plant, also the "
+                        "cases of the fidelity comparison (0: skip)")
+    p.add_argument("--plants", default="default,exact",
+                   help="plant variants: default (the config's: rigid-body terms "
+                        "linearised once per control period) and/or exact (evaluated at "
+                        "every sub-step)")
 
 
 def _cases(plant, solver, n):
@@ -64,12 +71,15 @@ def run(args, out_dir: str) -> int:
     import dataclasses
 
     solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
-    variants = {"exact": plant,
-                "multirate": dataclasses.replace(plant, rigid_every=plant.substeps)}
+    variants = {"default": plant, "exact": dataclasses.replace(plant, rigid_every=1)}
     names = [v.strip() for v in args.plants.split(",") if v.strip()]
     if not names or any(v not in variants for v in names):
-        raise UserError(f"--plants {args.plants!r}: expected exact and/or multirate")
+        raise UserError(f"--plants {args.plants!r}: expected default and/or exact")
+    import jax
+
+    full_solvers = [s.strip() for s in args.full_solvers.split(",") if s.strip()]
     rep = {"machine": machine_info(), "duration_s": args.duration, "chunk": args.chunk,
+           "devices": len(jax.devices()),
            "substeps": plant.substeps, "rigid_every": plant.rigid_every, "rows": []}
     steps = round(args.duration / 1e-3)
     for solver, vname, n in [(s, v, n) for v in names for s in solvers for n in sizes]:
@@ -101,26 +111,26 @@ def run(args, out_dir: str) -> int:
     rep["numpy"] = {"runs": args.numpy_runs, "steps": steps, "run_s": el,
                     "steps_per_s": args.numpy_runs * steps / el}
     print(f"  NumPy twin: {rep['numpy']['steps_per_s']:.3g} steps/s")
-    if args.full_check:
-        spec = SimSpec(solver="analytic", duration_s=8.0)
-        rep["full_check"] = {}
-        errs = {}
-        for vname in names:
-            cases = _cases(variants[vname], "analytic", args.full_check)
-            run_batch(spec, cases, chunk_size=args.chunk)
-            t0 = time.perf_counter()
-            res = run_batch(spec, cases, chunk_size=args.chunk)
-            el = time.perf_counter() - t0
-            errs[vname] = np.asarray(res.los_error_deg, np.float64)
-            rep["full_check"][vname] = {"batch": args.full_check, "run_s": el,
-                                        "steps_per_s": args.full_check * 8000 / el,
-                                        "los_error_deg_mean": float(errs[vname].mean())}
-            print(f"  full 8 s protocol, analytic, {vname} plant, batch {args.full_check}: "
-                  f"{el:.1f} s")
-        if len(errs) == 2:
-            d = np.abs(errs["exact"] - errs["multirate"])
-            rep["fidelity"] = {"mean_abs_diff_deg": float(d.mean()),
-                               "max_abs_diff_deg": float(d.max())}
+    spec8 = lambda solver: SimSpec(solver=solver, duration_s=8.0)
+    rep["full_check"] = []
+    errs = {}
+    checks = [(sv, "default", args.full_check) for sv in full_solvers if args.full_check] + \
+        ([("analytic", "exact", args.exact_check)] if args.exact_check and "exact" in names else [])
+    for solver, vname, n in checks:
+        cases = _cases(variants[vname], solver, n)
+        t0 = time.perf_counter()
+        res = run_batch(spec8(solver), cases, chunk_size=args.chunk)
+        el = time.perf_counter() - t0     # includes compiling (once, seconds)
+        errs[(solver, vname)] = np.asarray(res.los_error_deg, np.float64)
+        rep["full_check"].append({"solver": solver, "plant": vname, "batch": n, "run_s": el,
+                                  "steps_per_s": n * 8000 / el,
+                                  "los_error_deg_mean": float(errs[(solver, vname)].mean())})
+        print(f"  full 8 s protocol, {solver}, {vname} plant, batch {n}: {el:.1f} s")
+    if ("analytic", "default") in errs and ("analytic", "exact") in errs:
+        k = min(len(errs[("analytic", "default")]), len(errs[("analytic", "exact")]))
+        d = np.abs(errs[("analytic", "exact")][:k] - errs[("analytic", "default")][:k])
+        rep["fidelity"] = {"cases": k, "mean_abs_diff_deg": float(d.mean()),
+                           "max_abs_diff_deg": float(d.max())}
     os.makedirs(out_dir, exist_ok=True)
     from ..experiments.store import atomic_write_json
     atomic_write_json(os.path.join(out_dir, "sim.json"), rep)
@@ -139,7 +149,8 @@ def render(rep: dict) -> str:
              header_markdown(rep["machine"]),
              f"- protocol: 1 kHz control, IK every 20 steps (50 Hz), disturbances S1/S2/S3, "
              f"circular trajectory; plant {rep['substeps']} sub-steps per period, rigid-body "
-             f"terms every {rep['rigid_every']} sub-step(s)",
+             f"terms every {rep['rigid_every']} sub-step(s) (default plant); "
+             f"{rep.get('devices', 1)} JAX device(s), the batch sharded across them",
              f"- throughput measured on {rep['duration_s']:g} s runs "
              f"({round(rep['duration_s'] * 1000)} steps), best of one steady run after the "
              f"compiling one; chunks of {rep['chunk']} cases",
@@ -153,19 +164,23 @@ def render(rep: dict) -> str:
         lines.append(f"| {r['solver']} | {r['plant']} | {r['batch']:,} | {r['steps_per_s']:,.0f} | "
                      f"{r['runs_per_s_8s']:.2f} | {r['compile_s']:.1f} | "
                      f"{r['steps_per_s'] / np_rate:,.0f}× | {t10k / 60:.1f} min |")
-    for vname, fc in (rep.get("full_check") or {}).items():
-        lines += ["", f"Measured full protocol check ({vname} plant): {fc['batch']} runs × 8 s "
-                      f"with analytic IK took {fc['run_s']:.1f} s ({fc['steps_per_s']:,.0f} "
-                      f"steps/s; 10,000 runs at that rate: "
-                      f"{10000 * 8000 / fc['steps_per_s'] / 60:.1f} min); mean LOS error "
+    for fc in rep.get("full_check") or []:
+        lines += ["", f"**Measured full protocol** ({fc['plant']} plant, {fc['solver']} IK at "
+                      f"50 Hz): {fc['batch']:,} runs × 8 s took {fc['run_s']:.1f} s = "
+                      f"{fc['run_s'] / 60:.2f} min including compilation "
+                      f"({fc['steps_per_s']:,.0f} steps/s, "
+                      f"{fc['steps_per_s'] / np_rate:,.0f}× the NumPy twin); mean LOS error "
                       f"{fc['los_error_deg_mean']:.4g} deg."]
     if rep.get("fidelity"):
         f = rep["fidelity"]
-        lines += ["", f"Fidelity of the multirate plant (rigid-body terms once per 1 ms period "
-                      f"instead of every sub-step) on those runs: mean |Δ LOS error| "
-                      f"{f['mean_abs_diff_deg']:.3g} deg, max {f['max_abs_diff_deg']:.3g} deg. "
-                      "It is not the default: it breaks energy conservation of the free, "
-                      "lossless plant (≈1.2 % drift over 8 s vs 0.04 % exact)."]
-    lines += ["", "The 10,000-run column divides 80 M control steps by the measured steps/s "
-                  "of that row; it is an extrapolation, not a 10,000 × 8 s run.", ""]
+        lines += ["", f"Fidelity of the default plant (rigid-body terms and their q-derivatives "
+                      f"once per 1 ms period, continued to first order) against the exact one "
+                      f"(re-evaluated every sub-step) on the first {f['cases']} of those runs: "
+                      f"mean |Δ LOS error| {f['mean_abs_diff_deg']:.3g} deg, max "
+                      f"{f['max_abs_diff_deg']:.3g} deg.  Energy of the free lossless plant "
+                      "over 8 s: 4.4e-4 of the exchanged energy (exact 4.0e-4; "
+                      "tests/test_plant.py bounds both by 1e-3)."]
+    lines += ["", "The 10,000-run column of the table divides 80 M control steps by the "
+                  "measured steps/s of that row (an extrapolation); the full-protocol lines "
+                  "above are measured end to end.", ""]
     return "\n".join(lines)

@@ -21,8 +21,35 @@ def user_error_types() -> tuple[type, ...]:
             ArtifactError, StoreError)
 
 
+def host_device_count() -> int:
+    """CPU devices to expose: ``GIMBAL_JAX_HOST_DEVICES``, else one per usable core (≤ 8).
+
+    XLA's CPU backend runs one program on about one core; separate host devices
+    run the shards of a batch (``sim.batch.run_batch``) on separate threads —
+    measured 1.6× the closed-loop throughput on the 2-core machine.
+    """
+    env = os.environ.get("GIMBAL_JAX_HOST_DEVICES")
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise UserError(f"GIMBAL_JAX_HOST_DEVICES={env!r}: expected a positive integer") \
+                from None
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, 8))
+
+
 def setup_jax(args) -> None:
-    """Float precision and the persistent compilation cache (DESIGN.md: Compilation)."""
+    """Host devices, float precision and the persistent compilation cache (DESIGN.md:
+    Compilation).  The device count only takes effect before JAX's first computation
+    and only where XLA_FLAGS does not set it already; GPUs are unaffected."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + " --xla_force_host_platform_device_count="
+                                   f"{host_device_count()}").strip()
     import jax
 
     if getattr(args, "x64", False):

@@ -187,13 +187,19 @@ class Plant:
     base_motion: BaseMotion = spec(BaseMotion())
     substeps: int = spec(10, ge=1, le=10000,
                          doc="integration sub-steps per control period")
-    rigid_every: int = spec(1, ge=1, le=10000,
-                            doc="sub-steps per evaluation of the rigid-body terms M(q), "
-                                "h(q, q̇); 1 = every sub-step (exact scheme), larger = faster "
-                                "(multirate, midpoint-predicted); must divide substeps")
+    rigid_every: int | None = spec(None, ge=1, le=10000,
+                                   doc="sub-steps per evaluation of the rigid-body terms "
+                                       "M(q), h(q, q̇) and their q-derivatives (continued to "
+                                       "first order in between); default: once per control "
+                                       "period (= substeps); 1 = exact at every sub-step; "
+                                       "must divide substeps")
+
+    @property
+    def rigid_every_resolved(self) -> int:
+        return int(self.rigid_every or self.substeps)
 
     def __validate__(self, path: str) -> None:
-        if self.substeps % self.rigid_every:
+        if self.rigid_every is not None and self.substeps % self.rigid_every:
             where = f"{path}.rigid_every" if path else "rigid_every"
             raise ConfigError(where, f"expected a divisor of substeps ({self.substeps}), "
                                      f"found {self.rigid_every}")

@@ -97,12 +97,17 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
     bar = Progress(manifest["n_cases"], done) if progress else None
     if bar:
         bar.update(0, "resuming" if done else "compiling")
+    from ..sim.batch import shared_leaves
+
+    shared = {}  # per group: which case leaves are constant over the whole group
     for g, ci, rows in todo:
         if os.path.exists(chunk_path(out_dir, g.index, ci)):
             continue
         spec = SimSpec(solver=g.solver, solver_static=tuple(sorted(g.static.items())), **g.sim)
+        if g.index not in shared:
+            shared[g.index] = shared_leaves(build_cases(g, g.rows, plant))
         cases = build_cases(g, rows, plant)
-        metrics = run_batch(spec, cases, chunk_size=chunk)
+        metrics = run_batch(spec, cases, chunk_size=chunk, shared=shared[g.index])
         write_chunk(out_dir, g.index, ci, [r["case"] for r in rows], metrics)
         if bar:
             bar.update(len(rows), g.label)

@@ -31,19 +31,28 @@ def _tanh_over_x(x: jnp.ndarray) -> jnp.ndarray:
     return jnp.where(small, 1.0 - x * x / 3.0, jnp.tanh(xs) / xs)
 
 
-def rl_exact_step(i, v_drive, resistance, inductance, h):
-    """Exact step of L di/dt = v_drive − R i over h (s), v_drive held constant.
+def rl_coefficients(resistance, inductance, h):
+    """(e^{−a}, (1 − e^{−a})/a), a = hR/L: the constants of :func:`rl_step` for a
+    sub-step h (s); series 1 − a/2 below a = 1e-6."""
+    a = h * resistance / inductance
+    frac = jnp.where(a > 1e-6, -jnp.expm1(-a) / jnp.where(a > 1e-6, a, 1.0), 1.0 - 0.5 * a)
+    return jnp.exp(-a), frac
 
-    i(h) = i_ss + (i − i_ss)·e^{−a}, a = hR/L, i_ss = v_drive/R;
+
+def rl_step(i, v_drive, resistance, decay, frac):
+    """Exact step of L di/dt = v_drive − R i, v_drive held, with (decay, frac) from
+    :func:`rl_coefficients`:  i(h) = i_ss + (i − i_ss)·e^{−a}, i_ss = v_drive/R;
     mean over the step ī = i_ss + (i − i_ss)(1 − e^{−a})/a.  Unconditionally
     stable however small L/R (≈ 32 µs for the 2232U012S) is against h.
-    Returns (i(h), ī) in A.
-    """
-    a = h * resistance / inductance
-    decay = jnp.exp(-a)
+    Returns (i(h), ī) in A."""
     i_ss = v_drive / resistance
-    frac = jnp.where(a > 1e-6, -jnp.expm1(-a) / jnp.where(a > 1e-6, a, 1.0), 1.0 - 0.5 * a)
     return i_ss + (i - i_ss) * decay, i_ss + (i - i_ss) * frac
+
+
+def rl_exact_step(i, v_drive, resistance, inductance, h):
+    """:func:`rl_step` with its coefficients for sub-step h (s): (i(h), ī) in A."""
+    decay, frac = rl_coefficients(resistance, inductance, h)
+    return rl_step(i, v_drive, resistance, decay, frac)
 
 
 def backlash_deadzone(delta: jnp.ndarray, width: jnp.ndarray) -> jnp.ndarray:
@@ -117,10 +126,31 @@ def coulomb_step(v_trial, level, h, mobility, coupling, smooth):
     (stiction, no chatter through zero); the others get the impulse
     −sgn(v*) h τ_F.  ``coupling`` (n, n) maps impulses to velocity changes
     (the inverse of the (damped) inertia; μ is its diagonal); its off-diagonal
-    part is applied once (one Jacobi sweep).  In smooth mode, v* unchanged.
+    part is applied once (one Jacobi sweep); ``coupling=None`` means diagonal
+    (independent joints: v += μ·impulse).  In smooth mode, v* unchanged.
     """
     stick = jnp.abs(v_trial) <= mobility * h * level
     impulse = jnp.where(stick, -v_trial / mobility, -jnp.sign(v_trial) * h * level)
-    v = v_trial + jnp.sum(coupling * impulse[None, :], axis=-1)
+    if coupling is None:
+        v = v_trial + mobility * impulse
+    else:
+        v = v_trial + jnp.sum(coupling * impulse[None, :], axis=-1)
     v = jnp.where(stick, 0.0, v)
     return jnp.where(smooth > 0.5, v_trial, v)
+
+
+def coulomb_step_components(v_trial: list, level: list, h, coupling: list, smooth) -> list:
+    """:func:`coulomb_step` for n coupled joints given as component lists (v_trial[i],
+    level[i] arrays; coupling[i][j] the impulse-to-velocity map, mobility its
+    diagonal)."""
+    n = len(v_trial)
+    mob = [coupling[i][i] for i in range(n)]
+    stick = [jnp.abs(v_trial[i]) <= mob[i] * h * level[i] for i in range(n)]
+    imp = [jnp.where(stick[i], -v_trial[i] / mob[i], -jnp.sign(v_trial[i]) * h * level[i])
+           for i in range(n)]
+    out = []
+    for i in range(n):
+        v = v_trial[i] + sum(coupling[i][j] * imp[j] for j in range(n))
+        v = jnp.where(stick[i], 0.0, v)
+        out.append(jnp.where(smooth > 0.5, v_trial[i], v))
+    return out

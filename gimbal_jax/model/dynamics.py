@@ -156,3 +156,183 @@ def rigid_body_terms(chain: Chain, bodies: Bodies, q, qd, omega_base, omega_base
     """(M (n, n), h (n,)) so that M q̈ + h = τ."""
     return (mass_matrix(chain, bodies, q),
             bias_torque(chain, bodies, q, qd, omega_base, omega_base_dot, gravity_base))
+
+
+# --------------------------------------------------------------------------- closed form
+
+class RigidLinearisation(NamedTuple):
+    """Rigid-body terms at (q0, q̇0) and their first-order change in q (for a group
+    of plant sub-steps; see plant.py).  n joints:
+
+    Each field is a nested list of per-component arrays (``lin.mass[i][j]``), not a
+    stacked array: under vmap each entry stays one contiguous (batch,) array, which
+    keeps the sub-step elementwise; :func:`linearisation_arrays` stacks them.
+
+    q0, qd0: (n,) rad, rad/s, the linearisation point
+    mass:    (n, n) M(q0), kg m^2
+    dmass:   (n, n, n) ∂M_ij/∂q_k at q0 (index [i, j, k])
+    bias:    (n,) h(q0, q̇0, t) N m (Coriolis, centrifugal, gravity, base motion)
+    coriolis_coef: (n, n, n) E_ijk = ∂M_ij/∂q_k − ½ ∂M_jk/∂q_i, so the velocity-
+             quadratic part of h is c_i(q̇) = Σ_jk E_ijk q̇_j q̇_k (Christoffel form)
+    stiffness: (n, n) ∂G/∂q at q0, G = ∂V/∂q the gravity torque
+    gyroscopic: (n, n) ∂h/∂q̇ of the terms bilinear in q̇ and the base rate ω_b
+    """
+
+    q0: jnp.ndarray
+    qd0: jnp.ndarray
+    mass: jnp.ndarray
+    dmass: jnp.ndarray
+    bias: jnp.ndarray
+    coriolis_coef: jnp.ndarray
+    stiffness: jnp.ndarray
+    gyroscopic: jnp.ndarray
+
+
+def _mass_gravity_components(chain: Chain, bodies: Bodies, q, gravity_base):
+    """(M_ext as a nested (n+3)×(n+3) list, G as an n list) in closed form.
+
+    M_ext is the inertia of T in ξ = (q̇, ω_b): T = ½ ξᵀ M_ext ξ, with link k's
+    COM velocity columns z_j × (c_k − p_j) (j ≤ k) and e_a × c_k (base rate a),
+    and angular-velocity columns z_j and e_a; M_ext = Σ_k m_k J_vᵀ J_v +
+    (R_kᵀ J_ω)ᵀ I_k (R_kᵀ J_ω) (the Jacobian form of ``_kinetic``).  G_j =
+    ∂V/∂q_j = −Σ_k m_k g_bᵀ (z_j × (c_k − p_j)).  Component lists throughout:
+    under vmap every entry is one contiguous (batch,) array, so forward-mode
+    derivatives through it stay elementwise (no tiny-axis reductions).
+    """
+    n = chain.n_joints
+    # Barrier: the link geometry is computed once and stored, not re-fused (and
+    # recomputed) into each of the many entries below — XLA on CPU otherwise
+    # duplicates it into every consumer (measured several times slower).
+    p, R, z, c = jax.lax.optimization_barrier(_link_components(chain, bodies, q))
+    g = [gravity_base[a] for a in range(3)]
+    e = [[1.0 if a == b else 0.0 for a in range(3)] for b in range(3)]
+    size = n + 3
+    M = [[0.0] * size for _ in range(size)]
+    G = [0.0] * n
+    for k in range(n):
+        v_cols, w_cols = {}, {}
+        for j in range(k + 1):
+            v_cols[j] = _cross3(z[j], [c[k][a] - p[j][a] for a in range(3)])
+            w_cols[j] = z[j]
+            G[j] = G[j] - bodies.mass[k] * sum(g[a] * v_cols[j][a] for a in range(3))
+        for b in range(3):
+            v_cols[n + b] = _cross3(e[b], c[k])
+            w_cols[n + b] = e[b]
+        # angular columns in body axes: R_kᵀ w, then I_k (R_kᵀ w)
+        wb = {col: [sum(R[k][a][r] * w[a] for a in range(3)) for r in range(3)]
+              for col, w in w_cols.items()}
+        Iw = {col: [sum(bodies.inertia[k, r, s] * w[s] for s in range(3)) for r in range(3)]
+              for col, w in wb.items()}
+        cols = sorted(v_cols)
+        for ia, a_ in enumerate(cols):
+            for b_ in cols[ia:]:
+                term = bodies.mass[k] * sum(v_cols[a_][r] * v_cols[b_][r] for r in range(3)) \
+                    + sum(wb[a_][r] * Iw[b_][r] for r in range(3))
+                M[a_][b_] = M[a_][b_] + term
+    for a_ in range(size):
+        for b_ in range(a_):
+            M[a_][b_] = M[b_][a_]
+    return M, G
+
+
+def _full(x, like):
+    return jnp.broadcast_to(jnp.asarray(x, like.dtype), like.shape[:-1])
+
+
+def extended_mass_matrix(chain: Chain, bodies: Bodies, q: jnp.ndarray) -> jnp.ndarray:
+    """M_ext(q) (n+3, n+3): T = ½ ξᵀ M_ext ξ, ξ = (q̇, ω_b); its (n, n) block is M(q)."""
+    M, _ = _mass_gravity_components(chain, bodies, q, jnp.zeros(3, q.dtype))
+    return jnp.stack([jnp.stack([_full(x, q) for x in row], axis=-1) for row in M], axis=-2)
+
+
+def rigid_linearisation(chain: Chain, bodies: Bodies, q, qd, omega_base, omega_base_dot,
+                        gravity_base) -> RigidLinearisation:
+    """Exact M, h at (q, q̇) and the derivatives a group of sub-steps needs.
+
+    From L = ½ ξᵀ M_ext(q) ξ − V(q), ξ = (q̇, ω_b):
+      h_i = Σ_b M_ext[i, n+b] ω̇_b,b + Σ_k q̇_k (∂M_ext[i, :]/∂q_k) ξ
+            − ½ ξᵀ (∂M_ext/∂q_i) ξ + G_i,
+    the same equations as :func:`bias_torque` (tests compare them to round-off);
+    one forward-mode pass per joint (unit tangent) over the closed form gives ∂/∂q.
+    All sums are unrolled over the components (n ≤ 3).
+    """
+    n = chain.n_joints
+    size = n + 3
+    dtype = jnp.result_type(q.dtype, chain.origins.dtype)
+
+    def f(qq):
+        M, G = _mass_gravity_components(chain, bodies, qq, gravity_base)
+        return [[_full(x, qq) for x in row] for row in M], [_full(x, qq) for x in G]
+
+    eye = jnp.eye(n, dtype=q.dtype)
+    jv = jax.lax.optimization_barrier([jax.jvp(f, (q,), (eye[k],)) for k in range(n)])
+    Mx, G = jv[0][0]
+    dMx = [[[jv[k][1][0][a][b] for k in range(n)] for b in range(size)] for a in range(size)]
+    dG = [[jv[k][1][1][i] for k in range(n)] for i in range(n)]
+    xi = [qd[j] for j in range(n)] + [omega_base[b] for b in range(3)]
+    wbd = [omega_base_dot[b] for b in range(3)]
+    v = [qd[j] for j in range(n)]
+    bias = []
+    for i in range(n):
+        ddt = sum(v[k] * sum(dMx[i][b][k] * xi[b] for b in range(size)) for k in range(n))
+        quad = sum(xi[a] * sum(dMx[a][b][i] * xi[b] for b in range(size)) for a in range(size))
+        base = sum(Mx[i][n + b] * wbd[b] for b in range(3))
+        bias.append(base + ddt - 0.5 * quad + G[i])
+    # E_ijk = ∂M_ij/∂q_k − ½ ∂M_jk/∂q_i (Christoffel form of the velocity terms)
+    E = [[[dMx[i][j][k] - 0.5 * dMx[j][k][i] for k in range(n)] for j in range(n)]
+         for i in range(n)]
+    # q̇–ω_b cross terms: B_ik = Σ_b (∂M_{i,b}/∂q_k − ∂M_{k,b}/∂q_i) ω_b
+    wbk = [sum(dMx[i][n + b][k] * xi[n + b] for b in range(3)) for i in range(n)
+           for k in range(n)]
+    gyro = [[wbk[i * n + k] - wbk[k * n + i] for k in range(n)] for i in range(n)]
+    cast = lambda x: _full(x, q).astype(dtype)
+    tree = lambda x: jax.tree.map(cast, x)
+    return RigidLinearisation(q0=tree([q[k] for k in range(n)]), qd0=tree(v),
+                              mass=tree([row[:n] for row in Mx[:n]]),
+                              dmass=tree([[row[:n] for row in dMx[i][:n]] for i in range(n)]),
+                              bias=tree(bias), coriolis_coef=tree(E), stiffness=tree(dG),
+                              gyroscopic=tree(gyro))
+
+
+def _coriolis(E, v):
+    n = len(v)
+    return [sum(E[i][j][k] * v[j] * v[k] for j in range(n) for k in range(n)) for i in range(n)]
+
+
+def linearised_components(lin: RigidLinearisation, q: list, qd: list):
+    """(M, h) at (q, q̇) to first order in Δ = q − q0 about ``lin``, as component
+    lists (M[i][j], h[i]; q, qd lists of per-joint arrays):
+
+    M ≈ M0 + Σ_k ∂M/∂q_k Δ_k,
+    h ≈ h0 + c(q̇) − c(q̇0) + B (q̇ − q̇0) + (∂G/∂q) Δ,  B the gyroscopic matrix,
+    c_i(v) = Σ_jk E_ijk v_j v_k.
+
+    This is exactly the dynamics of the Lagrangian ½ q̇ᵀ M_lin(q) q̇ − V_lin(q)
+    (M_lin linear in q, V_lin quadratic), whose Christoffel symbols are constant
+    — so a symplectic step over the group stays energy-consistent; the base
+    rate is frozen at the group's midpoint value.
+    """
+    n = len(q)
+    d = [q[k] - lin.q0[k] for k in range(n)]
+    dv = [qd[k] - lin.qd0[k] for k in range(n)]
+    c1, c0 = _coriolis(lin.coriolis_coef, qd), _coriolis(lin.coriolis_coef, lin.qd0)
+    M = [[lin.mass[i][j] + sum(lin.dmass[i][j][k] * d[k] for k in range(n)) for j in range(n)]
+         for i in range(n)]
+    h = [lin.bias[i] + (c1[i] - c0[i])
+         + sum(lin.gyroscopic[i][k] * dv[k] + lin.stiffness[i][k] * d[k] for k in range(n))
+         for i in range(n)]
+    return M, h
+
+
+def linearised_terms(lin: RigidLinearisation, q, qd) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """:func:`linearised_components` for q, qd (n,) arrays: (M (n, n), h (n,))."""
+    n = q.shape[-1]
+    M, h = linearised_components(lin, [q[k] for k in range(n)], [qd[k] for k in range(n)])
+    return (jnp.stack([jnp.stack(row, axis=-1) for row in M], axis=-2),
+            jnp.stack(h, axis=-1))
+
+
+def linearisation_arrays(lin: RigidLinearisation) -> dict:
+    """The fields of an unbatched ``lin`` (nested component lists) as arrays: q0, qd0,
+    bias (n,); mass, stiffness, gyroscopic (n, n); dmass, coriolis_coef (n, n, n)."""
+    return {name: jnp.asarray(val) for name, val in lin._asdict().items()}

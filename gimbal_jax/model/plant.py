@@ -20,11 +20,16 @@ paper) in ``model.substeps`` sub-steps of h = dt/substeps:
 7. base attitude R_b⁺ = R_b · exp(h [ω_b(t + h/2)]×), gravity in base axes
    g_b = R_bᵀ g; ω_b, ω̇_b of the sub-step taken at its midpoint t + h/2.
 
-M(q) and the bias h come from the Lagrangian (dynamics.py) every sub-step by
-default; ``rigid_every`` > 1 evaluates them once per group of sub-steps at the
-group's predicted midpoint (multirate: ~4× faster at rigid_every = substeps,
-but ≈1 % energy drift of the free lossless plant over 8 s — tests/test_plant.py
-measures 0.04 % for the exact default).
+Rigid-body terms, ``rigid_every`` sub-steps per evaluation (default: once per
+control period).  At the start of each group of sub-steps M(q0), h(q0, q̇0, t),
+∂M/∂q, ∂G/∂q and the q̇–ω_b gyroscopic matrix are evaluated in closed form
+(dynamics.rigid_linearisation: one forward-mode pass per joint) and continued
+to first order over the group (dynamics.linearised_components): the exact
+dynamics of a Lagrangian with M linear and V quadratic in q, so the scheme
+stays energy-consistent — tests/test_plant.py measures 4.4e-4 of the exchanged
+energy over 8 s for the free lossless plant (4.0e-4 exact).  ``rigid_every = 1``
+is the exact scheme: M and h from the autodiff Lagrangian at every sub-step
+(~20× the cost of the rest of the sub-step).
 
 Disturbance torques act on the load side of the joint axes (paper Table 2).
 
@@ -45,10 +50,12 @@ import jax
 import jax.numpy as jnp
 
 from .chain import Chain, chain_from_config
-from .drivetrain import (backlash_energy, backlash_torque, coulomb_step, friction_damping,
-                         friction_level, gear_loss_split, rl_exact_step)
-from .smallmat import inv as small_inv, matvec
-from .dynamics import Bodies, kinetic_energy, potential_energy, rigid_body_terms
+from .drivetrain import (backlash_energy, backlash_torque, coulomb_step,
+                         coulomb_step_components, friction_damping, friction_level,
+                         gear_loss_split, rl_coefficients, rl_step)
+from .smallmat import inv_components, matvec
+from .dynamics import (Bodies, RigidLinearisation, kinetic_energy, linearised_components,
+                       potential_energy, rigid_body_terms, rigid_linearisation)
 
 __all__ = ["PlantModel", "PlantState", "StepInfo", "base_rate", "two_sum", "magnetic_energy",
            "plant_energy", "plant_init", "plant_model_from_config", "plant_model_to_numpy",
@@ -82,7 +89,8 @@ class PlantModel:
     encoder_counts_per_rev (C·Q), encoder_on_motor (1.0 motor / 0.0 load),
     encoder_noise_counts (SD): (n,)
     substeps: static int, sub-steps per control period
-    rigid_every: static int, sub-steps per rigid-body evaluation (divides substeps)
+    rigid_every: static int, sub-steps per rigid-body evaluation (divides substeps;
+        the config default is substeps, i.e. once per control period; 1 = exact)
     """
 
     chain: Chain
@@ -234,7 +242,7 @@ def plant_model_from_config(config, dtype=None) -> PlantModel:
         encoder_on_motor=per_joint(1.0 if enc.side == "motor" else 0.0),
         encoder_noise_counts=per_joint(enc.noise_counts),
         substeps=int(pl.substeps),
-        rigid_every=int(pl.rigid_every),
+        rigid_every=pl.rigid_every_resolved,
     )
 
 
@@ -288,18 +296,42 @@ def _so3_mul(A, B):
     return jnp.sum(A[:, :, None] * B[None, :, :], axis=1)
 
 
-def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, rigid=None):
-    """Sub-step k (from the period start ``state.t``) of length h (s); returns
-    (state, per-substep diagnostics).  Time-dependent terms at the midpoint."""
-    q, qd, th, om, i = state.q, state.qd, state.theta, state.omega, state.current
-    N = model.gear_ratio
-    smooth, width = model.friction_smooth, model.friction_width
-    wb, wbd = base_rate(model, state.t + (state.t_lo + (k + 0.5) * h))
+class _PeriodConstants(NamedTuple):
+    """Per-joint terms fixed over a control period (hoisted out of the sub-steps)."""
+
+    decay: jnp.ndarray     # e^{−hR/L}
+    frac: jnp.ndarray      # (1 − e^{−a})/a, the sub-step mean of the decaying part
+    a_rev: jnp.ndarray     # gear-loss split, drivetrain.gear_loss_split
+    b_loss: jnp.ndarray
+    inv_ratio: jnp.ndarray  # 1/N
+
+
+def _period_constants(model: PlantModel, h) -> _PeriodConstants:
+    decay, frac = rl_coefficients(model.resistance, model.inductance, h)
+    a_rev, b_loss = gear_loss_split(model.efficiency)
+    return _PeriodConstants(decay, frac, a_rev, b_loss, 1.0 / model.gear_ratio)
+
+
+def _linearise(model: PlantModel, state: PlantState, h, k0, r):
+    """Rigid-body terms at the state (start of sub-step k0) for the next r sub-steps:
+    base rate at the group's midpoint time, gravity in base axes at its start."""
+    wb, wbd = base_rate(model, state.t + (state.t_lo + (k0 + 0.5 * r) * h))
     g_base = matvec(state.base_rotation.T, model.gravity)  # g_b = R_bᵀ g
+    return rigid_linearisation(model.chain, model.bodies, state.q, state.qd, wb, wbd, g_base)
+
+
+def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, lin):
+    """Sub-step k (from the period start ``state.t``) of length h (s), with the rigid
+    terms from ``lin``: a :class:`RigidLinearisation` of the group, or the exact
+    (M, h) of this sub-step; returns (state, per-substep diagnostics).
+    Time-dependent terms at the midpoint."""
+    q, qd, th, om, i = state.q, state.qd, state.theta, state.omega, state.current
+    smooth, width = model.friction_smooth, model.friction_width
+    wb, _ = base_rate(model, state.t + (state.t_lo + (k + 0.5) * h))
 
     # Armature: L di/dt = V − R i − k_e ω (exact, ω frozen), then the current limit.
-    i_new, i_mean = rl_exact_step(i, voltage - model.back_emf * om, model.resistance,
-                                  model.inductance, h)
+    i_new, i_mean = rl_step(i, voltage - model.back_emf * om, model.resistance, pc.decay,
+                            pc.frac)
     limited = jnp.abs(i_new) > model.current_limit
     i_new = jnp.clip(i_new, -model.current_limit, model.current_limit)
     i_mean = jnp.clip(i_mean, -model.current_limit, model.current_limit)
@@ -307,30 +339,39 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, rigi
     v_term = jnp.where(limited, model.resistance * i_new + model.back_emf * om, voltage)
 
     # Backlash contact between gear output (θ/N) and load (q).
-    tau_c = backlash_torque(th / N - q, om / N - qd, model.backlash_width,
-                            model.backlash_stiffness, model.backlash_damping)
+    tau_c = backlash_torque(th * pc.inv_ratio - q, om * pc.inv_ratio - qd,
+                            model.backlash_width, model.backlash_stiffness,
+                            model.backlash_damping)
 
     # Load: (M + h D) q̇⁺ = M q̇ + h (τ_c + τ_d − h_bias), then Coulomb impulse.
-    if rigid is None:
-        M, bias = rigid_body_terms(model.chain, model.bodies, q, qd, wb, wbd, g_base)
-    else:
-        M, bias = rigid
+    # Written per component (M[i][j] separate arrays): see smallmat.inv_components.
+    n = model.n_joints
+    col = lambda x: [x[..., j] for j in range(n)]
+    if isinstance(lin, RigidLinearisation):
+        M, bias = linearised_components(lin, col(q), col(qd))
+    else:  # exact (M (n, n), h (n,)) at this sub-step
+        M, bias = [col(row) for row in lin[0]], col(lin[1])
     D = friction_damping(qd, model.viscous, model.coulomb, model.stribeck,
                          model.stribeck_velocity, smooth, width)
-    A = small_inv(M + h * jnp.diag(D))
+    Dc = col(D)
+    A = inv_components([[M[a][b] + (h * Dc[a] if a == b else 0.0) for b in range(n)]
+                        for a in range(n)])
     # same as A (M q̇ + h τ), in increment form (no round trip of q̇ through M and A)
-    v_star = qd + matvec(A, h * (tau_c + tau_dist - bias - D * qd))
-    level = friction_level(qd, model.coulomb, model.stribeck, model.stribeck_velocity)
-    qd_new = coulomb_step(v_star, level, h, jnp.diagonal(A), A, smooth)
+    rhs = col(h * (tau_c + tau_dist - D * qd))
+    rhs = [rhs[a] - h * bias[a] for a in range(n)]
+    qdc = col(qd)
+    v_star = [qdc[a] + sum(A[a][b] * rhs[b] for b in range(n)) for a in range(n)]
+    level = col(friction_level(qd, model.coulomb, model.stribeck, model.stribeck_velocity))
+    qd_new = jnp.stack(coulomb_step_components(v_star, level, h, A, smooth), axis=-1)
 
     # Rotor: J_m ω̇ = k_t i − τ_c/N·η^(−s) − τ_fm(ω), with η^(−s) = a + b·sgn(τ_c ω):
     # the b-part is a Coulomb level b|τ_c|/N added to the motor's own k_t I_0.
-    a_rev, b_loss = gear_loss_split(model.efficiency)
-    level_m = model.motor_coulomb + b_loss * jnp.abs(tau_c) / N
-    Dm = friction_damping(om, 0.0, level_m, 0.0, 1.0, smooth, width * N)
-    Jh = model.rotor_inertia + h * Dm
-    w_star = om + h * (model.torque_constant * i_mean - a_rev * tau_c / N - Dm * om) / Jh
-    om_new = coulomb_step(w_star, level_m, h, 1.0 / Jh, jnp.diag(1.0 / Jh), smooth)
+    level_m = model.motor_coulomb + pc.b_loss * jnp.abs(tau_c) * pc.inv_ratio
+    Dm = friction_damping(om, 0.0, level_m, 0.0, 1.0, smooth, width * model.gear_ratio)
+    inv_jh = 1.0 / (model.rotor_inertia + h * Dm)
+    w_star = om + h * (model.torque_constant * i_mean - pc.a_rev * tau_c * pc.inv_ratio
+                       - Dm * om) * inv_jh
+    om_new = coulomb_step(w_star, level_m, h, inv_jh, None, smooth)
 
     # Positions (symplectic Euler) and base attitude (midpoint rate).
     q_new, q_lo = two_sum(q, state.q_lo, h * qd_new)
@@ -357,24 +398,25 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
     v_sat = jnp.clip(voltage, -model.supply_voltage, model.supply_voltage)
     tau_d = jnp.asarray(disturbance_torque, dtype)
     h = jnp.asarray(dt, dtype) / model.substeps
+    pc = _period_constants(model, h)
 
     r = model.rigid_every
-    if r == 1:
+    if r == 1:  # exact: M(q), h(q, q̇, t) from the Lagrangian at every sub-step's state
         def body(s, k):
-            return _substep(model, s, v_sat, tau_d, h, k)
+            wb, wbd = base_rate(model, s.t + (s.t_lo + (k + 0.5) * h))
+            g_base = matvec(s.base_rotation.T, model.gravity)
+            rigid = rigid_body_terms(model.chain, model.bodies, s.q, s.qd, wb, wbd, g_base)
+            return _substep(model, s, v_sat, tau_d, h, k, pc, rigid)
 
         state, d = jax.lax.scan(body, state, jnp.arange(model.substeps, dtype=dtype))
     else:
-        # Multirate: M(q) and h(q, q̇) once per group of r sub-steps, at the group's
-        # midpoint (q predicted as q + (r h/2) q̇, base rate at the midpoint time).
+        # Multirate: rigid-body terms and their q-derivatives once per group of r
+        # sub-steps at its start, continued to first order (dynamics.linearised_terms).
         def group(s, k0):
-            wb, wbd = base_rate(model, s.t + (s.t_lo + (k0 + 0.5 * r) * h))
-            g_base = matvec(s.base_rotation.T, model.gravity)
-            q_mid = s.q + (0.5 * r) * h * s.qd
-            rigid = rigid_body_terms(model.chain, model.bodies, q_mid, s.qd, wb, wbd, g_base)
+            lin = _linearise(model, s, h, k0, r)
 
             def body(s, k):
-                return _substep(model, s, v_sat, tau_d, h, k, rigid)
+                return _substep(model, s, v_sat, tau_d, h, k, pc, lin)
 
             return jax.lax.scan(body, s, k0 + jnp.arange(r, dtype=dtype))
 

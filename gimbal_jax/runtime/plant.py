@@ -9,7 +9,10 @@ inputs; the rigid-body terms are derived independently:
   (a_j joint j's axis, P_j its origin, p_ci link i's COM; base frame);
 * h(q, q̇, t) by the recursive Newton–Euler algorithm with q̈ = 0, base
   angular rate ω_b and acceleration ω̇_b, and gravity as a fictitious upward
-  acceleration of the base (Luh, Walker & Paul 1980) — no derivatives of M.
+  acceleration of the base (Luh, Walker & Paul 1980) — no derivatives of M;
+* for the multirate groups (``rigid_every`` > 1) ∂M/∂q and ∂G/∂q analytically
+  from how each joint turns the distal geometry (:func:`linearisation`), where
+  the JAX plant uses forward-mode autodiff of its closed form.
 
 The plant constants are a dict of float64 arrays: ``plant_model_to_numpy`` of a
 JAX ``PlantModel``, or :func:`params_from_config` (NumPy only).  Randomness
@@ -96,7 +99,7 @@ def params_from_config(config) -> dict:
         encoder_counts_per_rev=full(enc.cpr * enc.quadrature),
         encoder_on_motor=full(1.0 if enc.side == "motor" else 0.0),
         encoder_noise_counts=full(enc.noise_counts),
-        substeps=int(pl.substeps), rigid_every=int(pl.rigid_every),
+        substeps=int(pl.substeps), rigid_every=pl.rigid_every_resolved,
     )
     return p
 
@@ -200,6 +203,80 @@ def _rigid_body_terms(p, q, qd, wb, wbd, g_base):
     M = (np.einsum("i,iaj,iak->jk", p["mass"], Jv, Jv)
          + np.einsum("iaj,iab,ibk->jk", Jw, I_w, Jw))
     return M, _rnea(p, geom, qd, np.zeros_like(q), wb, wbd, g_base)
+
+
+def _skew(a):
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _mass_derivatives(p: Params, geom):
+    """∂M/∂q_k (n, n, n) [i, j, k] and ∂G/∂q (n, n), G = −Σ m J_vᵀ g the gravity
+    torque per unit g — analytically, from how joint k turns the distal geometry:
+    ∂a_j = a_k × a_j (j > k), ∂P_j = a_k × (P_j − P_k) (j > k),
+    ∂p_ci = a_k × (p_ci − P_k) (i ≥ k), ∂(R I Rᵀ)_i = [a_k]× I_w − I_w [a_k]× (i ≥ k)."""
+    P, _, a, pc, _, I_w = geom
+    n = P.shape[0]
+    Jv, Jw = _jacobians(P, a, pc)
+    dM = np.zeros((n, n, n))
+    dJv_all = np.zeros((n, n, 3, n))  # [k, i, :, j] = ∂Jv_i[:, j]/∂q_k
+    for k in range(n):
+        da = np.array([_cross(a[k], a[j]) if j > k else np.zeros(3) for j in range(n)])
+        dP = np.array([_cross(a[k], P[j] - P[k]) if j > k else np.zeros(3) for j in range(n)])
+        dpc = np.array([_cross(a[k], pc[i] - P[k]) if i >= k else np.zeros(3) for i in range(n)])
+        S = _skew(a[k])
+        for i in range(n):
+            dJv = np.zeros((3, n))
+            dJw = np.zeros((3, n))
+            for j in range(i + 1):
+                dJv[:, j] = _cross(da[j], pc[i] - P[j]) + _cross(a[j], dpc[i] - dP[j])
+                dJw[:, j] = da[j]
+            dJv_all[k, i] = dJv
+            dI = S @ I_w[i] - I_w[i] @ S if i >= k else np.zeros((3, 3))
+            m = p["mass"][i]
+            dM[:, :, k] += m * (dJv.T @ Jv[i] + Jv[i].T @ dJv) \
+                + dJw.T @ I_w[i] @ Jw[i] + Jw[i].T @ dI @ Jw[i] + Jw[i].T @ I_w[i] @ dJw
+    return dM, dJv_all
+
+
+def linearisation(p: Params, q, qd, wb, wbd, g_base) -> dict:
+    """Rigid-body terms at (q, q̇) for a group of sub-steps, as the JAX plant's
+    ``dynamics.rigid_linearisation`` (M, h by Jacobian form and RNEA; ∂M/∂q and
+    ∂G/∂q analytic; the q̇–ω_b gyroscopic matrix from ∂h/∂q̇ of RNEA, which is
+    linear in q̇ for those terms, by exact differences of RNEA at unit q̇)."""
+    q = np.asarray(q, float)
+    qd = np.asarray(qd, float)
+    n = q.shape[0]
+    geom = _link_geometry(p, q)
+    P, _, a, pc, _, I_w = geom
+    Jv, Jw = _jacobians(P, a, pc)
+    M = (np.einsum("i,iaj,iak->jk", p["mass"], Jv, Jv)
+         + np.einsum("iaj,iab,ibk->jk", Jw, I_w, Jw))
+    h = _rnea(p, geom, qd, np.zeros(n), wb, wbd, g_base)
+    dM, dJv = _mass_derivatives(p, geom)
+    # G_j = −Σ_i m_i gᵀ Jv_i[:, j]  ⇒  K_jk = −Σ_i m_i gᵀ ∂Jv_i[:, j]/∂q_k
+    K = -np.einsum("i,a,kiaj->jk", p["mass"], np.asarray(g_base, float), dJv)
+    E = dM - 0.5 * np.transpose(dM, (2, 0, 1))
+    # Cross terms bilinear in q̇ and ω_b: h(q̇) − h(0) − c(q̇) is linear in q̇ (the
+    # ω_b-independent part of it vanishes), so its columns are RNEA differences.
+    zero = np.zeros(n)
+    h0 = _rnea(p, geom, zero, zero, wb, wbd, g_base)
+    B = np.empty((n, n))
+    for k in range(n):
+        e = np.eye(n)[k]
+        B[:, k] = _rnea(p, geom, e, zero, wb, wbd, g_base) - h0 - np.einsum("ijk,j,k->i", E, e, e)
+    return dict(q0=q, qd0=qd, mass=M, dmass=dM, bias=h, coriolis_coef=E, stiffness=K,
+                gyroscopic=B)
+
+
+def linearised_terms(lin: dict, q, qd):
+    """(M, h) at (q, q̇) to first order about ``lin`` (as ``dynamics.linearised_terms``)."""
+    d = q - lin["q0"]
+    E = lin["coriolis_coef"]
+    c = lambda v: np.einsum("ijk,j,k->i", E, v, v)
+    M = lin["mass"] + lin["dmass"] @ d
+    h = lin["bias"] + (c(qd) - c(lin["qd0"])) + lin["gyroscopic"] @ (qd - lin["qd0"]) \
+        + lin["stiffness"] @ d
+    return M, h
 
 
 # --------------------------------------------------------------------------- drive train
@@ -336,13 +413,14 @@ def step_info(p: Params, state: PlantState, voltage, disturbance_torque, dt):
     h = float(dt) / k
     r = int(p.get("rigid_every", 1))
     acc = []
-    rigid = None
+    rigid = lin = None
     for j in range(k):
-        if r > 1 and j % r == 0:  # multirate rigid-body terms (as the JAX plant)
+        if r > 1 and j % r == 0:  # multirate: linearised rigid terms (as the JAX plant)
             wb, wbd = base_rate(p, state.t + (state.t_lo + (j + 0.5 * r) * h))
             g_base = state.base_rotation.T @ p["gravity"]
-            rigid = _rigid_body_terms(p, state.q + 0.5 * r * h * state.qd, state.qd, wb, wbd,
-                                      g_base)
+            lin = linearisation(p, state.q, state.qd, wb, wbd, g_base)
+        if r > 1:
+            rigid = linearised_terms(lin, state.q, state.qd)
         state, d = _substep(p, state, v_sat, tau_d, h, float(j), rigid)
         acc.append(d)
     t_hi, t_lo = _two_sum(state.t, state.t_lo, float(dt))  # compensated t ← t + dt

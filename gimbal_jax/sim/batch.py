@@ -14,6 +14,7 @@ host the same ``cases`` (the runner shards them; each host computes its shard).
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Iterable
 
 import jax
@@ -26,13 +27,50 @@ from .disturbances import SCENARIOS, scenario_index
 from .loop import Case, RunMetrics, SimSpec, simulate
 from .trajectories import DEFAULT_DISTANCE_M, TRAJECTORIES, trajectory_index
 
-_COMPILED: dict = {}
+_COMPILED: "OrderedDict" = OrderedDict()
+_MAX_COMPILED = 32
 
 
-def _compiled(spec: SimSpec):
-    fn = _COMPILED.get(spec)
-    if fn is None:
-        fn = _COMPILED[spec] = jax.jit(jax.vmap(lambda c: simulate(spec, c)))
+def shared_leaves(cases: Case) -> tuple[tuple[bool, ...], tuple]:
+    """Which leaves of a batched case pytree hold the same value in every case.
+
+    Returns (mask per leaf, the shared values as NumPy arrays — None where the
+    leaf varies).  NaNs compare equal.  Used by :func:`run_batch` to bake the
+    shared values into the compiled program as constants.
+    """
+    mask, values = [], []
+    for x in jax.tree.leaves(cases):
+        a = np.asarray(x)
+        first = a[:1]
+        same = bool(np.array_equal(a, np.broadcast_to(first, a.shape),
+                                   equal_nan=a.dtype.kind in "fc"))
+        mask.append(same)
+        values.append(a[0].copy() if same else None)
+    return tuple(mask), tuple(values)
+
+
+def _compiled(spec: SimSpec, treedef, mask, values):
+    """jit(vmap(simulate)) over the varying leaves, with the shared ones as constants.
+
+    Specialising on the shared values lets XLA fold them (zero axes entries, a
+    disabled base motion or Stribeck term, unit gains …): measured ~3× faster on
+    the 2-core CPU than passing every plant constant as a per-case array.
+    """
+    key = (spec, treedef, mask,
+           tuple(None if v is None else (v.dtype.str, v.shape, v.tobytes()) for v in values))
+    fn = _COMPILED.get(key)
+    if fn is not None:
+        _COMPILED.move_to_end(key)
+        return fn
+
+    def one(varying):
+        it = iter(varying)
+        leaves = [next(it) if v is None else jnp.asarray(v) for v in values]
+        return simulate(spec, jax.tree.unflatten(treedef, leaves))
+
+    fn = _COMPILED[key] = jax.jit(jax.vmap(one))
+    while len(_COMPILED) > _MAX_COMPILED:
+        _COMPILED.popitem(last=False)
     return fn
 
 
@@ -56,11 +94,15 @@ def _nudge(chunk: int) -> int:
 
 
 def run_batch(spec: SimSpec, cases: Case, chunk_size: int = DEFAULT_CHUNK,
-              devices: list | None = None, progress=None) -> RunMetrics:
+              devices: list | None = None, progress=None, shared=None) -> RunMetrics:
     """Simulate every case; returns :class:`RunMetrics` with a leading batch axis (NumPy).
 
     chunk_size: cases per compiled call (rounded up to a multiple of the device
     count); devices: default ``jax.devices()``; progress(done, total) after each chunk.
+    Leaves equal in every case (the plant, the gains … of a seed/scenario grid)
+    are compiled in as constants (:func:`shared_leaves`); ``shared`` passes that
+    decision made over a larger set (a whole sweep group), so results never
+    depend on how the set was split into calls.
     """
     total = batch_size(cases)
     devices = list(devices or jax.devices())
@@ -68,12 +110,17 @@ def run_batch(spec: SimSpec, cases: Case, chunk_size: int = DEFAULT_CHUNK,
     chunk = max(nd, -(-_nudge(min(chunk_size, total)) // nd) * nd)
     mesh = Mesh(np.asarray(devices), ("batch",))
     shard = NamedSharding(mesh, PartitionSpec("batch"))
-    fn = _compiled(spec)
+    leaves, treedef = jax.tree.flatten(cases)
+    mask, values = shared if shared is not None else shared_leaves(cases)
+    if len(mask) != len(leaves):
+        raise ValueError("shared: mask does not match the cases' leaves")
+    varying = [np.asarray(x) for x, m in zip(leaves, mask) if not m]
+    fn = _compiled(spec, treedef, mask, values)
     outs = []
     for start in range(0, total, chunk):
         idx = np.arange(start, start + chunk)
         idx = np.minimum(idx, total - 1)             # pad by repeating the last case
-        part = jax.device_put(_take(cases, idx), shard)
+        part = jax.device_put([x[idx] for x in varying], shard)
         res = jax.tree.map(np.asarray, fn(part))
         keep = min(chunk, total - start)
         outs.append(jax.tree.map(lambda x: x[:keep], res))
@@ -143,4 +190,5 @@ def make_cases(plant, solver_params, *, scenarios=("S1",), trajectories=("circul
 
 
 __all__ = ["Case", "RunMetrics", "SCENARIOS", "SimSpec", "TRAJECTORIES", "batch_size",
-           "broadcast_cases", "make_cases", "run_batch", "simulate", "stack_cases"]
+           "broadcast_cases", "make_cases", "run_batch", "shared_leaves", "simulate",
+           "stack_cases"]
