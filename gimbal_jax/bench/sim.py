@@ -35,6 +35,9 @@ def add_arguments(p) -> None:
     p.add_argument("--exact-check", type=int, default=128,
                    help="batch size of the full 8 s check of the exact plant, also the "
                         "cases of the fidelity comparison (0: skip)")
+    p.add_argument("--convergence", default="10,20,40,80,160",
+                   help="plant sub-step counts of the discretisation-convergence check "
+                        "(2 s runs, S1/S2/S3, circular; empty: skip)")
     p.add_argument("--plants", default="default,exact",
                    help="plant variants: default (the config's: rigid-body terms "
                         "linearised once per control period) and/or exact (evaluated at "
@@ -131,6 +134,20 @@ def run(args, out_dir: str) -> int:
         d = np.abs(errs[("analytic", "exact")][:k] - errs[("analytic", "default")][:k])
         rep["fidelity"] = {"cases": k, "mean_abs_diff_deg": float(d.mean()),
                            "max_abs_diff_deg": float(d.max())}
+    conv = [int(x) for x in args.convergence.split(",") if x.strip()]
+    if conv:
+        rep["convergence"] = []
+        spec2 = SimSpec(solver="analytic", duration_s=2.0)
+        for k in conv:
+            pl = dataclasses.replace(plant, substeps=k, rigid_every=k)
+            cases = _cases(pl, "analytic", 6)
+            res = run_batch(spec2, cases, chunk_size=args.chunk)
+            rep["convergence"].append({
+                "substeps": k, "h_us": 1e3 / k,
+                "los_error_deg": np.asarray(res.los_error_deg, np.float64).tolist(),
+                "energy_abs_J": np.asarray(res.energy_abs_J, np.float64).tolist()})
+            print(f"  convergence: {k} sub-steps, mean LOS error "
+                  f"{np.mean(res.los_error_deg):.4f} deg")
     os.makedirs(out_dir, exist_ok=True)
     from ..experiments.store import atomic_write_json
     atomic_write_json(os.path.join(out_dir, "sim.json"), rep)
@@ -180,6 +197,22 @@ def render(rep: dict) -> str:
                       f"{f['max_abs_diff_deg']:.3g} deg.  Energy of the free lossless plant "
                       "over 8 s: 4.4e-4 of the exchanged energy (exact 4.0e-4; "
                       "tests/test_plant.py bounds both by 1e-3)."]
+    if rep.get("convergence"):
+        ref = rep["convergence"][-1]
+        lines += ["", "## Discretisation convergence (plant sub-steps per 1 ms period)", "",
+                  "Same 6 cases (S1/S2/S3 × 2 seeds, circular target, analytic IK, 2 s), "
+                  "default scheme, only the sub-step count changed; differences against the "
+                  f"finest ({ref['substeps']} sub-steps, h = {ref['h_us']:.2g} µs):", "",
+                  "| sub-steps | h (µs) | mean LOS error (deg) | max per-case Δ vs finest (deg) "
+                  "| mean energy_abs (J) |", "|---|---|---|---|---|"]
+        e_ref = np.asarray(ref["los_error_deg"])
+        for c in rep["convergence"]:
+            e = np.asarray(c["los_error_deg"])
+            lines.append(f"| {c['substeps']} | {c['h_us']:.3g} | {e.mean():.4f} | "
+                         f"{np.abs(e - e_ref).max():.4f} | {np.mean(c['energy_abs_J']):.4f} |")
+        lines += ["", "Where the error moves with h, the backlash rattle (the light rotor "
+                      "bouncing between the flanks) is not resolved: the drive train needs "
+                      "finer steps than the load; see the issue notes."]
     lines += ["", "The 10,000-run column of the table divides 80 M control steps by the "
                   "measured steps/s of that row (an extrapolation); the full-protocol lines "
                   "above are measured end to end.", ""]

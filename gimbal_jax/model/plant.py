@@ -400,7 +400,10 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
     h = jnp.asarray(dt, dtype) / model.substeps
     pc = _period_constants(model, h)
 
-    r = model.rigid_every
+    r = min(model.rigid_every, model.substeps)
+    if model.substeps % r:
+        raise ValueError(f"rigid_every ({model.rigid_every}) must divide substeps "
+                         f"({model.substeps})")
     if r == 1:  # exact: M(q), h(q, q̇, t) from the Lagrangian at every sub-step's state
         def body(s, k):
             wb, wbd = base_rate(model, s.t + (s.t_lo + (k + 0.5) * h))

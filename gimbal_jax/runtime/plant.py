@@ -411,7 +411,9 @@ def step_info(p: Params, state: PlantState, voltage, disturbance_torque, dt):
     tau_d = np.asarray(disturbance_torque, dtype=np.float64)
     k = int(p["substeps"])
     h = float(dt) / k
-    r = int(p.get("rigid_every", 1))
+    r = min(int(p.get("rigid_every", 1)), k)  # as the JAX plant
+    if k % r:
+        raise ValueError(f"rigid_every ({p['rigid_every']}) must divide substeps ({k})")
     acc = []
     rigid = lin = None
     for j in range(k):

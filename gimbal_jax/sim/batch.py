@@ -3,7 +3,8 @@
 ``run_batch(spec, cases)`` splits the batch into fixed-size chunks (the last one
 padded by repeating its final case, so every chunk has the same shape and
 compiles once), shards each chunk's batch axis across all JAX devices
-(``jax.sharding``: a 1-D mesh over ``jax.devices()``), and concatenates the
+(``jax.sharding``: a 1-D mesh over ``jax.devices()``, with ``jax.shard_map`` so
+each device runs the single-device program on its lanes), and concatenates the
 results.  Each lane depends only on its own case (its randomness on its own
 seed), so results are identical whatever the chunk size or device count.
 
@@ -49,14 +50,14 @@ def shared_leaves(cases: Case) -> tuple[tuple[bool, ...], tuple]:
     return tuple(mask), tuple(values)
 
 
-def _compiled(spec: SimSpec, treedef, mask, values):
+def _compiled(spec: SimSpec, treedef, mask, values, mesh: Mesh):
     """jit(vmap(simulate)) over the varying leaves, with the shared ones as constants.
 
     Specialising on the shared values lets XLA fold them (zero axes entries, a
     disabled base motion or Stribeck term, unit gains …): measured ~3× faster on
     the 2-core CPU than passing every plant constant as a per-case array.
     """
-    key = (spec, treedef, mask,
+    key = (spec, treedef, mask, mesh,
            tuple(None if v is None else (v.dtype.str, v.shape, v.tobytes()) for v in values))
     fn = _COMPILED.get(key)
     if fn is not None:
@@ -68,7 +69,12 @@ def _compiled(spec: SimSpec, treedef, mask, values):
         leaves = [next(it) if v is None else jnp.asarray(v) for v in values]
         return simulate(spec, jax.tree.unflatten(treedef, leaves))
 
-    fn = _COMPILED[key] = jax.jit(jax.vmap(one))
+    # shard_map: every device runs exactly the single-device program on its block of
+    # lanes (automatic SPMD partitioning of the vmapped program changed float32
+    # round-off between 1 and 4 devices; this keeps results bit-identical).
+    spec_b = PartitionSpec("batch")
+    fn = _COMPILED[key] = jax.jit(jax.shard_map(jax.vmap(one), mesh=mesh, in_specs=spec_b,
+                                                out_specs=spec_b, check_vma=False))
     while len(_COMPILED) > _MAX_COMPILED:
         _COMPILED.popitem(last=False)
     return fn
@@ -107,15 +113,20 @@ def run_batch(spec: SimSpec, cases: Case, chunk_size: int = DEFAULT_CHUNK,
     total = batch_size(cases)
     devices = list(devices or jax.devices())
     nd = len(devices)
-    chunk = max(nd, -(-_nudge(min(chunk_size, total)) // nd) * nd)
+    # ≥ 2 lanes per device: XLA compiles a one-lane batch differently (measured
+    # last-bit float32 differences), which would break chunk-size independence.
+    chunk = max(2 * nd, -(-_nudge(min(chunk_size, total)) // nd) * nd)
     mesh = Mesh(np.asarray(devices), ("batch",))
     shard = NamedSharding(mesh, PartitionSpec("batch"))
     leaves, treedef = jax.tree.flatten(cases)
     mask, values = shared if shared is not None else shared_leaves(cases)
     if len(mask) != len(leaves):
         raise ValueError("shared: mask does not match the cases' leaves")
+    if not any(not m for m in mask):   # everything shared: keep the first leaf per case
+        mask = (False,) + tuple(mask[1:])
+        values = (None,) + tuple(values[1:])
     varying = [np.asarray(x) for x, m in zip(leaves, mask) if not m]
-    fn = _compiled(spec, treedef, mask, values)
+    fn = _compiled(spec, treedef, mask, values, mesh)
     outs = []
     for start in range(0, total, chunk):
         idx = np.arange(start, start + chunk)
