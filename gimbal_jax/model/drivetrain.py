@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .static import is_zero, static_flag
+
 def smooth_sign(x: jnp.ndarray, width: jnp.ndarray, smooth: jnp.ndarray) -> jnp.ndarray:
     """sgn(x), or tanh(x/width) where ``smooth`` is true (1.0)."""
     return jnp.where(smooth > 0.5, jnp.tanh(x / width), jnp.sign(x))
@@ -96,6 +98,8 @@ def gear_loss_split(efficiency):
 
 def friction_level(v, coulomb, stribeck, stribeck_velocity):
     """|Coulomb + Stribeck| friction level (N m) at speed v: τ_C + τ_S e^{−(v/v_S)²}."""
+    if is_zero(stribeck):  # known-zero Stribeck term (static.py): same values, no exp
+        return coulomb + jnp.zeros_like(v)
     return coulomb + stribeck * jnp.exp(-jnp.square(v / stribeck_velocity))
 
 
@@ -112,6 +116,8 @@ def friction_damping(v, viscous, coulomb, stribeck, stribeck_velocity, smooth, w
     (bounded by level/width, so the step (M + h·D) v⁺ = … stays stable).  In
     hard mode the Coulomb/Stribeck part is handled by :func:`coulomb_impulse`.
     """
+    if static_flag(smooth) is False:
+        return viscous + jnp.zeros_like(v)
     level = friction_level(v, coulomb, stribeck, stribeck_velocity)
     smooth_part = level * _tanh_over_x(v / width) / width
     return viscous + jnp.where(smooth > 0.5, smooth_part, 0.0)
@@ -129,6 +135,8 @@ def coulomb_step(v_trial, level, h, mobility, coupling, smooth):
     part is applied once (one Jacobi sweep); ``coupling=None`` means diagonal
     (independent joints: v += μ·impulse).  In smooth mode, v* unchanged.
     """
+    if static_flag(smooth) is True:
+        return v_trial
     stick = jnp.abs(v_trial) <= mobility * h * level
     impulse = jnp.where(stick, -v_trial / mobility, -jnp.sign(v_trial) * h * level)
     if coupling is None:
@@ -144,6 +152,8 @@ def coulomb_step_components(v_trial: list, level: list, h, coupling: list, smoot
     level[i] arrays; coupling[i][j] the impulse-to-velocity map, mobility its
     diagonal)."""
     n = len(v_trial)
+    if static_flag(smooth) is True:
+        return list(v_trial)
     mob = [coupling[i][i] for i in range(n)]
     stick = [jnp.abs(v_trial[i]) <= mob[i] * h * level[i] for i in range(n)]
     imp = [jnp.where(stick[i], -v_trial[i] / mob[i], -jnp.sign(v_trial[i]) * h * level[i])

@@ -54,6 +54,7 @@ from .drivetrain import (backlash_energy, backlash_torque, coulomb_step,
                          coulomb_step_components, friction_damping, friction_level,
                          gear_loss_split, rl_coefficients, rl_step)
 from .smallmat import inv_components, matvec
+from .static import is_zero
 from .dynamics import (Bodies, RigidLinearisation, kinetic_energy, linearised_components,
                        potential_energy, rigid_body_terms, rigid_linearisation)
 
@@ -327,7 +328,6 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, 
     Time-dependent terms at the midpoint."""
     q, qd, th, om, i = state.q, state.qd, state.theta, state.omega, state.current
     smooth, width = model.friction_smooth, model.friction_width
-    wb, _ = base_rate(model, state.t + (state.t_lo + (k + 0.5) * h))
 
     # Armature: L di/dt = V − R i − k_e ω (exact, ω frozen), then the current limit.
     i_new, i_mean = rl_step(i, voltage - model.back_emf * om, model.resistance, pc.decay,
@@ -376,9 +376,13 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, 
     # Positions (symplectic Euler) and base attitude (midpoint rate).
     q_new, q_lo = two_sum(q, state.q_lo, h * qd_new)
     th_new, th_lo = two_sum(th, state.theta_lo, h * om_new)
+    if is_zero(model.base_amplitude):   # fixed base known at trace time (static.py)
+        rot = state.base_rotation
+    else:
+        wb, _ = base_rate(model, state.t + (state.t_lo + (k + 0.5) * h))
+        rot = _so3_mul(state.base_rotation, _so3_exp(h * wb))
     new = state._replace(q=q_new, qd=qd_new, theta=th_new, omega=om_new, current=i_new,
-                         base_rotation=_so3_mul(state.base_rotation, _so3_exp(h * wb)),
-                         q_lo=q_lo, theta_lo=th_lo)
+                         base_rotation=rot, q_lo=q_lo, theta_lo=th_lo)
     p_mech = tau_c * qd_new
     p_elec = v_term * i_mean
     diag = (tau_c, jnp.abs(p_mech) * h, jnp.maximum(p_mech, 0.0) * h, p_elec * h,
@@ -404,37 +408,47 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
     if model.substeps % r:
         raise ValueError(f"rigid_every ({model.rigid_every}) must divide substeps "
                          f"({model.substeps})")
+    # Per-sub-step diagnostics are summed in the carry (no (substeps, n) outputs).
+    zero = jnp.zeros_like(state.q)
+    acc0 = (zero, zero, zero, zero, zero, zero, jnp.zeros(state.q.shape, bool))
+
+    def add(acc, d):
+        return tuple(a | b if a.dtype == bool else a + b for a, b in zip(acc, d))
+
     if r == 1:  # exact: M(q), h(q, q̇, t) from the Lagrangian at every sub-step's state
-        def body(s, k):
+        def body(c, k):
+            s, acc = c
             wb, wbd = base_rate(model, s.t + (s.t_lo + (k + 0.5) * h))
             g_base = matvec(s.base_rotation.T, model.gravity)
             rigid = rigid_body_terms(model.chain, model.bodies, s.q, s.qd, wb, wbd, g_base)
-            return _substep(model, s, v_sat, tau_d, h, k, pc, rigid)
+            s, d = _substep(model, s, v_sat, tau_d, h, k, pc, rigid)
+            return (s, add(acc, d)), None
 
-        state, d = jax.lax.scan(body, state, jnp.arange(model.substeps, dtype=dtype))
+        (state, acc), _ = jax.lax.scan(body, (state, acc0),
+                                       jnp.arange(model.substeps, dtype=dtype))
     else:
         # Multirate: rigid-body terms and their q-derivatives once per group of r
         # sub-steps at its start, continued to first order (dynamics.linearised_terms).
-        def group(s, k0):
-            lin = _linearise(model, s, h, k0, r)
+        def group(c, k0):
+            lin = _linearise(model, c[0], h, k0, r)
 
-            def body(s, k):
-                return _substep(model, s, v_sat, tau_d, h, k, pc, lin)
+            def body(c, k):
+                s, acc = c
+                s, d = _substep(model, s, v_sat, tau_d, h, k, pc, lin)
+                return (s, add(acc, d)), None
 
-            return jax.lax.scan(body, s, k0 + jnp.arange(r, dtype=dtype))
+            return jax.lax.scan(body, c, k0 + jnp.arange(r, dtype=dtype))[0], None
 
         starts = jnp.arange(0, model.substeps, r, dtype=dtype)
-        state, d = jax.lax.scan(group, state, starts)
-        d = jax.tree.map(lambda x: x.reshape((model.substeps,) + x.shape[2:]), d)
+        (state, acc), _ = jax.lax.scan(group, (state, acc0), starts)
     t_hi, t_lo = two_sum(state.t, state.t_lo, jnp.asarray(dt, dtype))  # t ← t + dt
     state = state._replace(t=t_hi, t_lo=t_lo)
-    tau_c, w_abs, w_pos, e_el, e_pos, i_mean, limited = d
-    info = StepInfo(tau_drive=jnp.mean(tau_c, axis=0), work_abs_J=jnp.sum(w_abs, axis=0),
-                    work_pos_J=jnp.sum(w_pos, axis=0), elec_energy_J=jnp.sum(e_el, axis=0),
-                    elec_energy_pos_J=jnp.sum(e_pos, axis=0),
-                    current_mean=jnp.mean(i_mean, axis=0), voltage=v_sat,
-                    voltage_saturated=jnp.abs(voltage) > model.supply_voltage,
-                    current_limited=jnp.any(limited, axis=0))
+    tau_c, w_abs, w_pos, e_el, e_pos, i_mean, limited = acc
+    inv_k = 1.0 / model.substeps
+    info = StepInfo(tau_drive=tau_c * inv_k, work_abs_J=w_abs, work_pos_J=w_pos,
+                    elec_energy_J=e_el, elec_energy_pos_J=e_pos, current_mean=i_mean * inv_k,
+                    voltage=v_sat, voltage_saturated=jnp.abs(voltage) > model.supply_voltage,
+                    current_limited=limited)
     return state, info
 
 

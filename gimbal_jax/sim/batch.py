@@ -66,7 +66,8 @@ def _compiled(spec: SimSpec, treedef, mask, values, mesh: Mesh):
 
     def one(varying):
         it = iter(varying)
-        leaves = [next(it) if v is None else jnp.asarray(v) for v in values]
+        # shared values stay NumPy: concrete at trace time (model/static.py)
+        leaves = [next(it) if v is None else v for v in values]
         return simulate(spec, jax.tree.unflatten(treedef, leaves))
 
     # shard_map: every device runs exactly the single-device program on its block of

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ..model.static import concrete
 from ..solvers.rng import uniform
 
 SCENARIOS = ("none", "S1", "S2", "S3", "base")
@@ -38,6 +39,9 @@ def disturbance_torque(scenario: jnp.ndarray, t: jnp.ndarray, step: jnp.ndarray,
     ``scale`` multiplies every amplitude (1 = the paper's values).
     """
     dt = t.dtype
+    k = concrete(scenario)
+    if k is not None and k.ndim == 0 and int(k) in (0, 4):   # none / base: no torque
+        return jnp.zeros(n_joints, dt)
     active = (t >= WINDOW_S[0]) & (t < WINDOW_S[1])
     s1 = S1_AMPLITUDE_NM * jnp.sin(2 * jnp.pi * S1_FREQUENCY_HZ * t) * jnp.ones(n_joints, dt)
     s2 = S2_AMPLITUDE_NM * (2.0 * uniform(seed, step, (n_joints,), dt) - 1.0)

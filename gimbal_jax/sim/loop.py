@@ -19,6 +19,8 @@ import jax.numpy as jnp
 from ..model.encoders import encoder_counts
 from ..model.geometry import angle_between, camera_ray
 from ..model.plant import PlantModel, plant_init, plant_step_info
+from ..model.smallmat import matvec
+from ..model.static import is_zero
 from ..solvers import get_solver
 from ..solvers.base import Problem
 from ..solvers.rng import lane_seed, normal
@@ -127,8 +129,9 @@ TRACES = ("trace_deg", "los_azel_deg")
 
 
 def _target_base(case: Case, plant_state, t):
-    """Target in the base frame: R_bᵀ T_inertial."""
-    return plant_state.base_rotation.T @ target_point(case.trajectory, t, case.distance)
+    """Target in the base frame: R_bᵀ T_inertial (elementwise, see smallmat.py)."""
+    return matvec(plant_state.base_rotation.T,
+                  target_point(case.trajectory, t, case.distance))
 
 
 def simulate(spec: SimSpec, case: Case) -> RunMetrics:
@@ -155,8 +158,10 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
         on_motor = model.encoder_on_motor > 0.5
         shaft = jnp.where(on_motor, ps.theta, ps.q)
         per_count = 2.0 * jnp.pi / model.encoder_counts_per_rev
-        noise = model.encoder_noise_counts * normal(enc_seed, step, (n,), dt_arr) * per_count
-        counts = encoder_counts(shaft + noise, model.encoder_counts_per_rev)
+        if not is_zero(model.encoder_noise_counts):  # skipped when known to be 0
+            shaft = shaft + model.encoder_noise_counts * normal(enc_seed, step, (n,),
+                                                                dt_arr) * per_count
+        counts = encoder_counts(shaft, model.encoder_counts_per_rev)
         return counts.astype(dt_arr) * per_count / jnp.where(on_motor, model.gear_ratio, 1.0)
 
     q_meas0 = measure(st0, jnp.int32(-1))
@@ -193,8 +198,6 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
             t1 = t + dt
             cam, los = camera_ray(chain, ps.q)
             err = angle_between(los, _target_base(case, ps, t1) - cam)
-            azel = jnp.stack([jnp.arctan2(los[1], los[0]),
-                              jnp.arcsin(jnp.clip(los[2], -1.0, 1.0))])
             in_win = (t1 > WINDOW_S[0]) & (t1 <= WINDOW_S[1])
             after = t1 > STEP_TIME_S
             run = jnp.where(after & (err < band), acc["run"] + 1, 0)
@@ -209,16 +212,18 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                        e_el=acc["e_el"] + jnp.sum(info.elec_energy_pos_J),
                        sat=acc["sat"] + jnp.any(sat | info.voltage_saturated).astype(jnp.int32),
                        run=run, settle=settle)
-            return (ps, cs, acc), (err, azel)
+            return (ps, cs, acc), (err, los)  # LOS → az/el after decimation
 
         (ps, cs, acc), out = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
         return (ps, cs, q_new, q_hold, acc), out
 
     carry0 = (st0, controller_init(q_meas0), first.q, first.q, acc0)
-    (_, _, _, _, acc), (errs, azel) = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
+    (_, _, _, _, acc), (errs, los) = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
     errs = errs.reshape(-1)                                  # (n_steps,) rad, per step
     trace = jnp.rad2deg(errs[spec.trace_every - 1::spec.trace_every])
-    azel = jnp.rad2deg(azel.reshape(-1, 2)[spec.trace_every - 1::spec.trace_every])
+    los = los.reshape(-1, 3)[spec.trace_every - 1::spec.trace_every]
+    azel = jnp.rad2deg(jnp.stack([jnp.arctan2(los[:, 1], los[:, 0]),
+                                  jnp.arcsin(jnp.clip(los[:, 2], -1.0, 1.0))], axis=-1))
     N = spec.n_steps
     mean = acc["s1"] / N
     var = jnp.maximum(acc["s2"] / N - mean * mean, 0.0)

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ..model.static import concrete
+
 TRAJECTORIES = ("sinusoidal", "circular", "step", "moving20", "moving45")
 STEP_TIME_S = 0.5
 DEFAULT_DISTANCE_M = 10.0
@@ -33,14 +35,25 @@ def _triangle(t, rate_deg_s, amp_deg):
     return amp_deg * (4.0 * jnp.abs(phase - 0.5) - 1.0) * -1.0
 
 
-def angles_deg(trajectory: jnp.ndarray, t: jnp.ndarray):
-    """(α, ε) in degrees of trajectory index at time t (s)."""
+def _candidates(t):
     w_s, w_c = 2 * jnp.pi * 0.25, 2 * jnp.pi * 0.2
-    cand_a = jnp.stack([30.0 * jnp.sin(w_s * t), 20.0 * jnp.cos(w_c * t),
-                        jnp.where(t >= STEP_TIME_S, 10.0, 0.0),
-                        _triangle(t, 20.0, 60.0), _triangle(t, 45.0, 60.0)])
-    cand_e = jnp.stack([10.0 + 0 * t, 10.0 + 20.0 * jnp.sin(w_c * t), 5.0 + 0 * t,
-                        5.0 + 0 * t, 5.0 + 0 * t])
+    return [(lambda: 30.0 * jnp.sin(w_s * t), lambda: 10.0 + 0 * t),
+            (lambda: 20.0 * jnp.cos(w_c * t), lambda: 10.0 + 20.0 * jnp.sin(w_c * t)),
+            (lambda: jnp.where(t >= STEP_TIME_S, 10.0, 0.0) + 0 * t, lambda: 5.0 + 0 * t),
+            (lambda: _triangle(t, 20.0, 60.0), lambda: 5.0 + 0 * t),
+            (lambda: _triangle(t, 45.0, 60.0), lambda: 5.0 + 0 * t)]
+
+
+def angles_deg(trajectory: jnp.ndarray, t: jnp.ndarray):
+    """(α, ε) in degrees of trajectory index at time t (s).  An index known at trace
+    time (model/static.py) computes only its own trajectory."""
+    cands = _candidates(t)
+    k = concrete(trajectory)
+    if k is not None and k.ndim == 0:
+        a, e = cands[int(k)]
+        return a(), e()
+    cand_a = jnp.stack([a() for a, _ in cands])
+    cand_e = jnp.stack([e() for _, e in cands])
     return cand_a[trajectory], cand_e[trajectory]
 
 

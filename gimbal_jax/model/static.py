@@ -1,0 +1,32 @@
+"""Trace-time specialisation on values known when a function is traced.
+
+``sim.batch.run_batch`` compiles case fields that are equal in every case in as
+constants, so inside the traced program they are concrete arrays, not tracers.
+Where such a value switches a term off (a zero amplitude, a hard-friction flag)
+the term is skipped at trace time instead of computed and multiplied by zero —
+XLA cannot fold ``0 * x`` for floats itself.  Skipping only ever drops exact
+zeros, so results are unchanged; with a traced (per-case) value the term stays.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def concrete(x):
+    """``x`` as a NumPy array when it is known at trace time, else None."""
+    try:
+        return np.asarray(x)
+    except Exception:  # a tracer (jax raises a TracerArrayConversionError subclass)
+        return None
+
+
+def is_zero(x) -> bool:
+    """True when ``x`` is known at trace time and every entry is 0."""
+    v = concrete(x)
+    return v is not None and not np.any(v)
+
+
+def static_flag(x):
+    """True/False when ``x`` (a 0/1 flag) is known at trace time, else None."""
+    v = concrete(x)
+    return None if v is None else bool(np.all(v > 0.5))
