@@ -40,3 +40,26 @@ def test_multirate_jax_equals_numpy_twin():
         s = twin.step(p, s, volts[k], dist[k], 1e-3)
     np.testing.assert_allclose(np.asarray(final.q), s.q, rtol=0, atol=1e-10)
     np.testing.assert_allclose(np.asarray(final.omega), s.omega, rtol=1e-9, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_default_plant_tracks_exact_without_backlash():
+    """The default plant (rigid terms linearised once per period) follows the exact
+    one (re-evaluated every sub-step) closely wherever the dynamics are smooth: no
+    backlash, closed loop with S1 and base motion, 1 s, float64.  Measured ≤ 6.3e-5
+    deg over 8 s; with the backlash rattle, round-off-sized differences grow chaotically
+    (reports/benchmarks/sim.md: fidelity)."""
+    if not jax.config.jax_enable_x64:
+        pytest.skip("needs float64")
+    from gimbal_jax.sim import SimSpec, make_cases, run_batch
+    from gimbal_jax.solvers import get_solver
+    base = plant_model_from_config(load_config(CONFIGS / "two_axis.yaml"), dtype=jnp.float64)
+    base = base.replace(backlash_width=jnp.zeros(2))
+    spec = SimSpec(solver="analytic", duration_s=1.0)
+    out = []
+    for r in (1, 10):
+        c = make_cases(dataclasses.replace(base, rigid_every=r),
+                       get_solver("analytic").default_params(), scenarios=("S1", "base"),
+                       trajectories=("circular",), seeds=(0,))
+        out.append(run_batch(spec, c).los_error_deg)
+    assert np.max(np.abs(out[0] - out[1])) < 1e-4, out

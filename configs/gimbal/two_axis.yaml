@@ -64,5 +64,7 @@ plant:
   gravity_m_s2: [0.0, 0.0, -9.81]     # standard gravity, base z up (DESIGN.md)
   base_motion:
     kind: none                        # fixed base; 'sinusoid' for a moving platform
-  substeps: 10                        # h = 0.1 ms at 1 kHz: h*omega_n ~ 0.2 for the contact mode
+  substeps: 10                        # h = 0.1 ms at 1 kHz: h*omega_n ~ 0.2 for the contact mode;
+                                      # NOT converged for the backlash rattle (LOS error grows to
+                                      # ~1.7x at 160): reports/benchmarks/sim.md, convergence
                                       # (stability needs < 2); measured in tests/test_plant.py

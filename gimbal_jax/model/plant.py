@@ -29,7 +29,7 @@ dynamics of a Lagrangian with M linear and V quadratic in q, so the scheme
 stays energy-consistent — tests/test_plant.py measures 4.4e-4 of the exchanged
 energy over 8 s for the free lossless plant (4.0e-4 exact).  ``rigid_every = 1``
 is the exact scheme: M and h from the autodiff Lagrangian at every sub-step
-(~20× the cost of the rest of the sub-step).
+(about 10× slower closed-loop throughput, reports/benchmarks/sim.md).
 
 Disturbance torques act on the load side of the joint axes (paper Table 2).
 
