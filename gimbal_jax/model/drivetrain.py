@@ -51,12 +51,6 @@ def rl_step(i, v_drive, resistance, decay, frac):
     return i_ss + (i - i_ss) * decay, i_ss + (i - i_ss) * frac
 
 
-def rl_exact_step(i, v_drive, resistance, inductance, h):
-    """:func:`rl_step` with its coefficients for sub-step h (s): (i(h), ī) in A."""
-    decay, frac = rl_coefficients(resistance, inductance, h)
-    return rl_step(i, v_drive, resistance, decay, frac)
-
-
 def backlash_deadzone(delta: jnp.ndarray, width: jnp.ndarray) -> jnp.ndarray:
     """Penetration beyond the free play: δ − clip(δ, −b/2, b/2) (rad, load side)."""
     half = 0.5 * width
@@ -123,34 +117,29 @@ def friction_damping(v, viscous, coulomb, stribeck, stribeck_velocity, smooth, w
     return viscous + jnp.where(smooth > 0.5, smooth_part, 0.0)
 
 
-def coulomb_step(v_trial, level, h, mobility, coupling, smooth):
-    """Implicit (set-valued) Coulomb friction, hard mode: the velocity after it.
+def coulomb_step(v_trial, level, h, mobility, smooth):
+    """Implicit (set-valued) Coulomb friction, hard mode, independent joints: the
+    velocity after it.
 
     Backward Euler of m v̇ = F − τ_F sgn(v): with v* the velocity without it and
-    μ = ``mobility`` (v change per unit impulse at that joint), a joint whose
-    friction impulse h τ_F can stop it, |v*| ≤ μ h τ_F, sticks at exactly 0
-    (stiction, no chatter through zero); the others get the impulse
-    −sgn(v*) h τ_F.  ``coupling`` (n, n) maps impulses to velocity changes
-    (the inverse of the (damped) inertia; μ is its diagonal); its off-diagonal
-    part is applied once (one Jacobi sweep); ``coupling=None`` means diagonal
-    (independent joints: v += μ·impulse).  In smooth mode, v* unchanged.
+    μ = ``mobility`` (v change per unit impulse), a joint whose friction impulse
+    h τ_F can stop it, |v*| ≤ μ h τ_F, sticks at exactly 0 (stiction, no chatter
+    through zero); the others get the impulse −sgn(v*) h τ_F.  In smooth mode, v*
+    unchanged.  Coupled joints: :func:`coulomb_step_components`.
     """
     if static_flag(smooth) is True:
         return v_trial
     stick = jnp.abs(v_trial) <= mobility * h * level
     impulse = jnp.where(stick, -v_trial / mobility, -jnp.sign(v_trial) * h * level)
-    if coupling is None:
-        v = v_trial + mobility * impulse
-    else:
-        v = v_trial + jnp.sum(coupling * impulse[None, :], axis=-1)
-    v = jnp.where(stick, 0.0, v)
+    v = jnp.where(stick, 0.0, v_trial + mobility * impulse)
     return jnp.where(smooth > 0.5, v_trial, v)
 
 
 def coulomb_step_components(v_trial: list, level: list, h, coupling: list, smooth) -> list:
     """:func:`coulomb_step` for n coupled joints given as component lists (v_trial[i],
-    level[i] arrays; coupling[i][j] the impulse-to-velocity map, mobility its
-    diagonal)."""
+    level[i] arrays): ``coupling[i][j]`` maps impulses to velocity changes (the
+    inverse of the (damped) inertia; the mobility μ is its diagonal); its
+    off-diagonal part is applied once (one Jacobi sweep)."""
     n = len(v_trial)
     if static_flag(smooth) is True:
         return list(v_trial)

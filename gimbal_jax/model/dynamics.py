@@ -239,12 +239,6 @@ def _full(x, like):
     return jnp.broadcast_to(jnp.asarray(x, like.dtype), like.shape[:-1])
 
 
-def extended_mass_matrix(chain: Chain, bodies: Bodies, q: jnp.ndarray) -> jnp.ndarray:
-    """M_ext(q) (n+3, n+3): T = ½ ξᵀ M_ext ξ, ξ = (q̇, ω_b); its (n, n) block is M(q)."""
-    M, _ = _mass_gravity_components(chain, bodies, q, jnp.zeros(3, q.dtype))
-    return jnp.stack([jnp.stack([_full(x, q) for x in row], axis=-1) for row in M], axis=-2)
-
-
 def rigid_linearisation(chain: Chain, bodies: Bodies, q, qd, omega_base, omega_base_dot,
                         gravity_base) -> RigidLinearisation:
     """Exact M, h at (q, q̇) and the derivatives a group of sub-steps needs.

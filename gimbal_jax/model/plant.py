@@ -371,7 +371,7 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, 
     inv_jh = 1.0 / (model.rotor_inertia + h * Dm)
     w_star = om + h * (model.torque_constant * i_mean - pc.a_rev * tau_c * pc.inv_ratio
                        - Dm * om) * inv_jh
-    om_new = coulomb_step(w_star, level_m, h, inv_jh, None, smooth)
+    om_new = coulomb_step(w_star, level_m, h, inv_jh, smooth)
 
     # Positions (symplectic Euler) and base attitude (midpoint rate).
     q_new, q_lo = two_sum(q, state.q_lo, h * qd_new)
@@ -428,7 +428,7 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
                                        jnp.arange(model.substeps, dtype=dtype))
     else:
         # Multirate: rigid-body terms and their q-derivatives once per group of r
-        # sub-steps at its start, continued to first order (dynamics.linearised_terms).
+        # sub-steps at its start, continued to first order (dynamics.linearised_components).
         def group(c, k0):
             lin = _linearise(model, c[0], h, k0, r)
 

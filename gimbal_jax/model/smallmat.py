@@ -15,26 +15,6 @@ def matvec(A: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
     return jnp.sum(A * x[None, :], axis=-1)
 
 
-def inv(A: jnp.ndarray) -> jnp.ndarray:
-    """Inverse of a small (n, n) matrix by the adjugate (Cramer), n ≤ 3."""
-    n = A.shape[-1]
-    if n == 1:
-        return 1.0 / A
-    if n == 2:
-        a, b, c, d = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
-        r = 1.0 / (a * d - b * c)
-        return jnp.stack([jnp.stack([d * r, -b * r]), jnp.stack([-c * r, a * r])])
-    if n == 3:
-        m = [[A[i, j] for j in range(3)] for i in range(3)]
-        cof = [[m[(i + 1) % 3][(j + 1) % 3] * m[(i + 2) % 3][(j + 2) % 3]
-                - m[(i + 1) % 3][(j + 2) % 3] * m[(i + 2) % 3][(j + 1) % 3]
-                for j in range(3)] for i in range(3)]
-        det = m[0][0] * cof[0][0] + m[0][1] * cof[0][1] + m[0][2] * cof[0][2]
-        r = 1.0 / det
-        return jnp.stack([jnp.stack([cof[j][i] * r for j in range(3)]) for i in range(3)])
-    return jnp.linalg.inv(A)
-
-
 def inv_components(A: list) -> list:
     """Inverse of a small n×n matrix given as nested lists of arrays (n ≤ 3),
     by the adjugate; returns nested lists.  Keeps every entry a separate
@@ -51,6 +31,5 @@ def inv_components(A: list) -> list:
                 for j in range(3)] for i in range(3)]
         r = 1.0 / (A[0][0] * cof[0][0] + A[0][1] * cof[0][1] + A[0][2] * cof[0][2])
         return [[cof[j][i] * r for j in range(3)] for i in range(3)]
-    import jax.numpy as jnp_  # larger n: stack, invert, unstack
-    M = jnp_.linalg.inv(jnp_.stack([jnp_.stack(row, axis=-1) for row in A], axis=-2))
+    M = jnp.linalg.inv(jnp.stack([jnp.stack(row, axis=-1) for row in A], axis=-2))  # n > 3
     return [[M[..., i, j] for j in range(n)] for i in range(n)]

@@ -10,13 +10,14 @@ zeros, so results are unchanged; with a traced (per-case) value the term stays.
 from __future__ import annotations
 
 import numpy as np
+from jax.errors import ConcretizationTypeError, TracerArrayConversionError
 
 
 def concrete(x):
     """``x`` as a NumPy array when it is known at trace time, else None."""
     try:
         return np.asarray(x)
-    except Exception:  # a tracer (jax raises a TracerArrayConversionError subclass)
+    except (TracerArrayConversionError, ConcretizationTypeError):  # a tracer
         return None
 
 
