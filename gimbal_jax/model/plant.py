@@ -9,14 +9,17 @@ paper) in ``model.substeps`` sub-steps of h = dt/substeps:
 1. driver: V = clip(u, ±V_supply) held over the period (zero-order hold);
 2. armature: exact exponential step of L di/dt = V − R i − k_e ω with ω
    frozen (L/R ≈ 32 µs ≪ h), then the driver's current limit;
-3. backlash contact torque τ_c from the wind-up δ = θ/N − q (drivetrain.py);
-4. load, semi-implicit Euler of M(q) q̈ + h(q, q̇, t) = τ_c + τ_d − τ_f:
-   (M + h D) q̇⁺ = M q̇ + h (τ_c + τ_d − h),  D the friction secant damping,
-   then the implicit Coulomb impulse (stiction) in hard-friction mode;
-5. rotor, same scheme: (J_m + h D_m) ω⁺ = J_m ω + h (k_t ī − τ_c/N·η^(−s)),
-   the efficiency switch treated as load-dependent Coulomb friction;
-6. positions q⁺ = q + h q̇⁺, θ⁺ = θ + h ω⁺ (symplectic Euler: bounded energy
-   error for the conservative part, the stiff contact stable for h·ω_n < 2);
+3. load and rotor velocities without the contact: semi-implicit Euler of
+   M(q) q̈ + h(q, q̇, t) = τ_d − τ_f, (M + h D) q̇* = M q̇ + h (τ_d − h − D q̇),
+   D the friction secant damping, and of J_m ω̇ = k_t ī − τ_fm(ω);
+4. backlash contact, implicit midpoint (components/backlash.py): the mean
+   contact torque τ̄ over the sub-step at the midpoint of the wind-up path,
+   solved in closed form per joint; its impulse h τ̄ goes to the load (all
+   joints through (M + hD)⁻¹) and −a h τ̄/N to the rotor;
+5. then the implicit Coulomb impulses (stiction) in hard-friction mode, the
+   gear efficiency's switch η^(−s) treated as load-dependent motor friction;
+6. positions: load q⁺ = q + h q̇⁺ (symplectic Euler), rotor θ⁺ = θ + h(ω + ω⁺)/2
+   (trapezoidal, the contact's path); stable whatever h·ω_contact;
 7. base attitude R_b⁺ = R_b · exp(h [ω_b(t + h/2)]×), gravity in base axes
    g_b = R_bᵀ g; ω_b, ω̇_b of the sub-step taken at its midpoint t + h/2.
 
@@ -49,6 +52,7 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 
+from ..components.backlash import contact_midpoint
 from .chain import Chain, chain_from_config
 from .drivetrain import (backlash_energy, backlash_torque, coulomb_step,
                          coulomb_step_components, friction_damping, friction_level,
@@ -338,12 +342,7 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, 
     # Terminal voltage: the driver's, or while it limits, what holds i there.
     v_term = jnp.where(limited, model.resistance * i_new + model.back_emf * om, voltage)
 
-    # Backlash contact between gear output (θ/N) and load (q).
-    tau_c = backlash_torque(th * pc.inv_ratio - q, om * pc.inv_ratio - qd,
-                            model.backlash_width, model.backlash_stiffness,
-                            model.backlash_damping)
-
-    # Load: (M + h D) q̇⁺ = M q̇ + h (τ_c + τ_d − h_bias), then Coulomb impulse.
+    # Load, free of the contact: (M + h D) q̇* = M q̇ + h (τ_d − h_bias − D q̇).
     # Written per component (M[i][j] separate arrays): see smallmat.inv_components.
     n = model.n_joints
     col = lambda x: [x[..., j] for j in range(n)]
@@ -356,26 +355,45 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, 
     Dc = col(D)
     A = inv_components([[M[a][b] + (h * Dc[a] if a == b else 0.0) for b in range(n)]
                         for a in range(n)])
-    # same as A (M q̇ + h τ), in increment form (no round trip of q̇ through M and A)
-    rhs = col(h * (tau_c + tau_dist - D * qd))
+    rhs = col(h * (tau_dist - D * qd))
     rhs = [rhs[a] - h * bias[a] for a in range(n)]
     qdc = col(qd)
-    v_star = [qdc[a] + sum(A[a][b] * rhs[b] for b in range(n)) for a in range(n)]
+    v_free = jnp.stack([qdc[a] + sum(A[a][b] * rhs[b] for b in range(n)) for a in range(n)],
+                       axis=-1)
+
+    # Rotor, free of the contact: J_m ω̇ = k_t i − τ_fm(ω).  The gear-loss part of
+    # η^(−s) = a + b·sgn(τ_c ω) is a Coulomb level b|τ_c|/N on the motor; its smooth
+    # (tanh) secant uses the start-of-step contact torque.
+    delta = th * pc.inv_ratio - q
+    tau_c0 = backlash_torque(delta, om * pc.inv_ratio - qd, model.backlash_width,
+                             model.backlash_stiffness, model.backlash_damping)
+    Dm = friction_damping(om, 0.0, model.motor_coulomb + pc.b_loss * jnp.abs(tau_c0) *
+                          pc.inv_ratio, 0.0, 1.0, smooth, width * model.gear_ratio)
+    inv_jh = 1.0 / (model.rotor_inertia + h * Dm)
+    w_free = om + h * (model.torque_constant * i_mean - Dm * om) * inv_jh
+
+    # Backlash contact, implicit midpoint (components/backlash.py): mean torque τ̄.
+    A_diag = jnp.stack([A[a][a] for a in range(n)], axis=-1)
+    mobility = pc.a_rev * inv_jh * pc.inv_ratio * pc.inv_ratio + 2.0 * A_diag
+    s_free = h * (0.5 * (om + w_free) * pc.inv_ratio - v_free)
+    tau_c = contact_midpoint(delta, s_free, mobility, model.backlash_width,
+                             model.backlash_stiffness, model.backlash_damping, h, jnp)
+
+    # Contact impulse h τ̄ on the load (all joints through A), then the Coulomb impulse.
+    imp = col(h * tau_c)
+    vc = col(v_free)
+    v_star = [vc[a] + sum(A[a][b] * imp[b] for b in range(n)) for a in range(n)]
     level = col(friction_level(qd, model.coulomb, model.stribeck, model.stribeck_velocity))
     qd_new = jnp.stack(coulomb_step_components(v_star, level, h, A, smooth), axis=-1)
-
-    # Rotor: J_m ω̇ = k_t i − τ_c/N·η^(−s) − τ_fm(ω), with η^(−s) = a + b·sgn(τ_c ω):
-    # the b-part is a Coulomb level b|τ_c|/N added to the motor's own k_t I_0.
+    # ... and −a h τ̄/N on the rotor, with the gear's Coulomb-like loss at |τ̄|.
     level_m = model.motor_coulomb + pc.b_loss * jnp.abs(tau_c) * pc.inv_ratio
-    Dm = friction_damping(om, 0.0, level_m, 0.0, 1.0, smooth, width * model.gear_ratio)
-    inv_jh = 1.0 / (model.rotor_inertia + h * Dm)
-    w_star = om + h * (model.torque_constant * i_mean - pc.a_rev * tau_c * pc.inv_ratio
-                       - Dm * om) * inv_jh
+    w_star = w_free - h * pc.a_rev * tau_c * pc.inv_ratio * inv_jh
     om_new = coulomb_step(w_star, level_m, h, inv_jh, smooth)
 
-    # Positions (symplectic Euler) and base attitude (midpoint rate).
+    # Positions: load symplectic Euler, rotor trapezoidal (the contact's path, backlash
+    # (B1)); base attitude at the midpoint rate.
     q_new, q_lo = two_sum(q, state.q_lo, h * qd_new)
-    th_new, th_lo = two_sum(th, state.theta_lo, h * om_new)
+    th_new, th_lo = two_sum(th, state.theta_lo, 0.5 * h * (om + om_new))
     if is_zero(model.base_amplitude):   # fixed base known at trace time (static.py)
         rot = state.base_rotation
     else:

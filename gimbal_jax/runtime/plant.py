@@ -25,6 +25,7 @@ from typing import Mapping, NamedTuple
 
 import numpy as np
 
+from ..components.backlash import contact_midpoint, contact_torque
 from .kinematics import chain_arrays_from_config, forward
 
 __all__ = ["PlantState", "StepInfo", "base_rate", "bias_torque", "encoder_reading",
@@ -314,14 +315,6 @@ def _backlash_pen(delta, width):
     return delta - np.clip(delta, -half, half)
 
 
-def _backlash_torque(delta, delta_dot, width, k, c):
-    pen = _backlash_pen(delta, width)
-    raw = k * pen + np.where(pen != 0.0, c * delta_dot, 0.0)
-    one_sided = np.where(pen > 0, np.maximum(raw, 0.0), np.where(pen < 0, np.minimum(raw, 0.0),
-                                                                   0.0))
-    return np.where(width > 0, one_sided, raw)
-
-
 def _two_sum(hi, lo, inc):
     """Compensated hi + lo + inc → (hi', lo') (TwoSum, Knuth), as the JAX plant."""
     b = lo + inc
@@ -370,30 +363,41 @@ def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k, rigid=None):
     i_mean = np.clip(i_mean, -lim, lim)
     v_term = np.where(limited, R_ * i_new + p["back_emf"] * om, voltage)
 
-    tau_c = _backlash_torque(th / N - q, om / N - qd, p["backlash_width"],
-                             p["backlash_stiffness"], p["backlash_damping"])
-
-    # Load: (M + h D) q̇⁺ = M q̇ + h (τ_c + τ_d − h_bias), then the Coulomb impulse.
+    # Load, free of the contact: (M + h D) q̇* = M q̇ + h (τ_d − h_bias − D q̇).
     M, bias = _rigid_body_terms(p, q, qd, wb, wbd, g_base) if rigid is None else rigid
     D = _friction_damping(qd, p["viscous"], p["coulomb"], p["stribeck"],
                           p["stribeck_velocity"], smooth, width)
     A = np.linalg.inv(M + h * np.diag(D))
-    v_star = qd + A @ (h * (tau_c + tau_dist - bias - D * qd))  # = A (M q̇ + h τ)
-    level = _friction_level(qd, p["coulomb"], p["stribeck"], p["stribeck_velocity"])
-    qd_new = _coulomb_step(v_star, level, h, np.diagonal(A), A, smooth)
+    v_free = qd + A @ (h * (tau_dist - bias - D * qd))
 
-    # Rotor: J_m ω̇ = k_t i − τ_c/N·η^(−s) − τ_fm, η^(−s) = a + b·sgn(τ_c ω), the
-    # b-part a Coulomb level b|τ_c|/N on the motor (drivetrain.gear_loss_split).
+    # Rotor, free of the contact; the gear-loss part of η^(−s) = a + b·sgn(τ_c ω) is a
+    # Coulomb level b|τ_c|/N on the motor (drivetrain.gear_loss_split), its smooth
+    # secant at the start-of-step contact torque.
     eta = p["efficiency"]
     a_rev, b_loss = 0.5 * (eta + 1.0 / eta), 0.5 * (1.0 / eta - eta)
-    level_m = p["motor_coulomb"] + b_loss * np.abs(tau_c) / N
-    Dm = _friction_damping(om, 0.0, level_m, 0.0, 1.0, smooth, width * N)
+    delta = th / N - q
+    tau_c0 = contact_torque(delta, om / N - qd, p["backlash_width"], p["backlash_stiffness"],
+                            p["backlash_damping"], np)
+    Dm = _friction_damping(om, 0.0, p["motor_coulomb"] + b_loss * np.abs(tau_c0) / N, 0.0,
+                           1.0, smooth, width * N)
     Jh = p["rotor_inertia"] + h * Dm
-    w_star = om + h * (p["torque_constant"] * i_mean - a_rev * tau_c / N - Dm * om) / Jh
+    w_free = om + h * (p["torque_constant"] * i_mean - Dm * om) / Jh
+
+    # Backlash contact, implicit midpoint (components/backlash.py), shared with JAX.
+    mobility = a_rev / (Jh * N * N) + 2.0 * np.diagonal(A)
+    s_free = h * (0.5 * (om + w_free) / N - v_free)
+    tau_c = contact_midpoint(delta, s_free, mobility, p["backlash_width"],
+                             p["backlash_stiffness"], p["backlash_damping"], h, np)
+
+    level = _friction_level(qd, p["coulomb"], p["stribeck"], p["stribeck_velocity"])
+    qd_new = _coulomb_step(v_free + A @ (h * tau_c), level, h, np.diagonal(A), A, smooth)
+    level_m = p["motor_coulomb"] + b_loss * np.abs(tau_c) / N
+    w_star = w_free - h * a_rev * tau_c / (N * Jh)
     om_new = _coulomb_step(w_star, level_m, h, 1.0 / Jh, np.diag(1.0 / Jh), smooth)
 
+    # Positions: load symplectic Euler, rotor trapezoidal (components/backlash.py (B1)).
     q_new, q_lo = _two_sum(q, s.q_lo, h * qd_new)
-    th_new, th_lo = _two_sum(th, s.theta_lo, h * om_new)
+    th_new, th_lo = _two_sum(th, s.theta_lo, 0.5 * h * (om + om_new))
     new = s._replace(q=q_new, qd=qd_new, theta=th_new, omega=om_new, current=i_new,
                      base_rotation=s.base_rotation @ _so3_exp(h * wb), q_lo=q_lo,
                      theta_lo=th_lo)
