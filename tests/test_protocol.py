@@ -1,0 +1,173 @@
+"""The serial protocol codec (runtime.protocol): layout, CRCs, resync, fuzzing."""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from gimbal_jax.runtime import protocol as pr
+
+
+def _crc16_bitwise(data: bytes) -> int:
+    c = 0xFFFF
+    for b in data:
+        c ^= b << 8
+        for _ in range(8):
+            c = ((c << 1) ^ 0x1021) & 0xFFFF if c & 0x8000 else (c << 1) & 0xFFFF
+    return c
+
+
+def _crc8_bitwise(data: bytes) -> int:
+    c = 0
+    for b in data:
+        c ^= b
+        for _ in range(8):
+            c = ((c << 1) ^ 0x07) & 0xFF if c & 0x80 else (c << 1) & 0xFF
+    return c
+
+
+def test_crc_check_values():
+    assert pr.crc16(b"123456789") == 0x29B1      # CRC-16/CCITT-FALSE check value
+    assert pr.crc8(b"123456789") == 0xF4         # CRC-8 (poly 0x07) check value
+    data = bytes(range(256)) * 3
+    assert pr.crc16(data) == _crc16_bitwise(data)
+    assert pr.crc8(data[:40]) == _crc8_bitwise(data[:40])
+
+
+def test_documented_byte_examples():
+    assert pr.command(pr.HEARTBEAT, 1).hex(" ").upper() == "A5 5A 01 00 05 01 00 B7 F9 17"
+    sp = pr.set_point(2, 20000, [0.5, -0.25], [1.0, 0.0])
+    assert sp.hex(" ").upper() == ("A5 5A 01 15 01 02 00 0A 20 4E 00 00 02 00 00 00 3F 00 00 80 "
+                                   "BE 00 00 80 3F 00 00 00 00 22 93")
+    assert pr.__doc__.count("B7 F9 17") == 1 and "22 93" in pr.__doc__
+
+
+def test_layout_fields():
+    f = pr.telemetry(0x1234, 123456, pr.FLAG_ENABLED | pr.FLAG_GYRO, 7, [1, -2], [0.1, 0.2],
+                     [1.5, -1.5], [0.01, 0.02])
+    assert f[:2] == pr.START and f[2] == pr.PROTOCOL_VERSION
+    assert f[3] == len(f) - pr.HEADER_SIZE - 2
+    assert f[4] == pr.TELEMETRY and struct.unpack_from("<H", f, 5)[0] == 0x1234
+    assert f[7] == pr.crc8(f[2:7])
+    assert struct.unpack_from("<H", f, len(f) - 2)[0] == pr.crc16(f[2:-2])
+    (frame,) = pr.FrameDecoder().feed(f)
+    m = pr.decode_payload(frame)
+    assert m["t_us"] == 123456 and m["sp_seq"] == 7 and list(m["counts"]) == [1, -2]
+    np.testing.assert_allclose(m["voltage"], [1.5, -1.5])
+
+
+def test_every_message_round_trips():
+    gains = {k: np.array([float(i), float(i) + 0.5]) for i, k in enumerate(pr.GAIN_NAMES)}
+    frames = [pr.set_point(1, 5, [0.1, 0.2], [0.3, 0.4]), pr.set_gains(2, gains),
+              pr.command(pr.ENABLE, 3), pr.command(pr.DISABLE, 4), pr.command(pr.HEARTBEAT, 5),
+              pr.ack(6, pr.ENABLE, 3), pr.nack(7, pr.SET_POINT, 1, pr.NACK_NOT_FINITE),
+              pr.fault(8, pr.FAULT_WATCHDOG, pr.FLAG_HOLD, 99)]
+    dec = pr.FrameDecoder()
+    got = dec.feed(b"".join(frames))
+    assert [f.seq for f in got] == list(range(1, 9))
+    msgs = [pr.decode_payload(f) for f in got]
+    np.testing.assert_allclose(msgs[0]["qd"], [0.3, 0.4], rtol=1e-6)
+    np.testing.assert_allclose(msgs[1]["v_max"], gains["v_max"])
+    assert msgs[6] == {"msg_id": pr.SET_POINT, "seq": 1, "reason": pr.NACK_NOT_FINITE}
+    assert msgs[7] == {"code": pr.FAULT_WATCHDOG, "flags": pr.FLAG_HOLD, "t_us": 99}
+
+
+def test_bad_payload_and_length_bounds():
+    with pytest.raises(pr.ProtocolError):
+        pr.encode_frame(pr.SET_POINT, 0, bytes(pr.MAX_PAYLOAD + 1))
+    with pytest.raises(pr.ProtocolError):
+        pr.decode_payload(pr.Frame(pr.SET_POINT, 0, b"\x00\x00"))
+    with pytest.raises(pr.ProtocolError):
+        pr.decode_payload(pr.Frame(0x7F, 0, b""))
+    # a header with a length above the bound is rejected before the length is used
+    head = bytes([pr.PROTOCOL_VERSION, 0xFF, pr.SET_POINT, 0, 0])
+    bad = pr.START + head + bytes([pr.crc8(head)])
+    good = pr.command(pr.HEARTBEAT, 9)
+    dec = pr.FrameDecoder()
+    assert [f.seq for f in dec.feed(bad + good)] == [9]
+    assert dec.bad_headers == 1
+
+
+def test_resync_after_bad_crc_and_truncation():
+    a, b, c = (pr.command(pr.HEARTBEAT, s) for s in (1, 2, 3))
+    corrupt = bytearray(b)
+    corrupt[-3] ^= 0x40
+    dec = pr.FrameDecoder()
+    got = dec.feed(a + bytes(corrupt) + a[:6] + c)   # bad CRC, then a truncated frame
+    assert [f.seq for f in got] == [1, 3]
+    assert dec.crc_errors >= 2 and dec.resyncs >= 1
+
+
+def test_byte_at_a_time_equals_bulk():
+    stream = b"junk" + pr.set_point(1, 2, [0.1], [0.2]) + b"\xa5" + pr.command(pr.ENABLE, 2)
+    d1, d2 = pr.FrameDecoder(), pr.FrameDecoder()
+    bulk = d1.feed(stream)
+    single = [f for i in range(len(stream)) for f in d2.feed(stream[i:i + 1])]
+    assert bulk == single and len(bulk) == 2
+
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=600), st.integers(1, 64))
+def test_random_bytes_never_raise_nor_yield_bad_frames(data, chunk):
+    dec = pr.FrameDecoder()
+    for i in range(0, len(data), chunk):
+        for f in dec.feed(data[i:i + chunk]):
+            raw = pr.encode_frame(f.msg_id, f.seq, f.payload)
+            # every yielded frame is a CRC-valid frame that occurs in the input
+            assert raw in data
+            assert pr.crc16(raw[2:-2]) == struct.unpack_from("<H", raw, len(raw) - 2)[0]
+            try:
+                pr.decode_payload(f)
+            except pr.ProtocolError:
+                pass
+
+
+frames_st = st.builds(lambda mid, seq, payload: pr.encode_frame(mid, seq, payload),
+                      st.sampled_from(sorted(pr.MESSAGE_NAMES)), st.integers(0, 0xFFFF),
+                      st.binary(max_size=pr.MAX_PAYLOAD))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=300), frames_st, st.binary(max_size=300), st.integers(1, 97))
+def test_valid_frame_survives_garbage_around_it(before, frame, after, chunk):
+    # A false header inside the garbage may claim up to MAX_PAYLOAD bytes; the scan
+    # resumes after that many, so MAX_FRAME more bytes always flush the frame out.
+    stream = before + frame + after + bytes(pr.MAX_FRAME)
+    dec = pr.FrameDecoder()
+    got = []
+    for i in range(0, len(stream), chunk):
+        got += dec.feed(stream[i:i + chunk])
+    want = next(iter(pr.FrameDecoder().feed(frame)))
+    assert want in got
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 0xFFFF), st.lists(st.booleans(), min_size=1, max_size=200))
+def test_sequence_gaps_are_detected(start, keep):
+    seqs = [(start + i) & 0xFFFF for i in range(len(keep) + 1)]
+    received = [seqs[0]] + [s for s, k in zip(seqs[1:], keep) if k]
+    dropped_inside = sum(1 for k in keep[:max(i for i, k in enumerate(keep) if k) + 1]
+                         if not k) if any(keep) else 0
+    stream = b"".join(pr.command(pr.HEARTBEAT, s) for s in received)
+    tr = pr.SeqTracker()
+    for f in pr.FrameDecoder().feed(stream):
+        tr.update(f.seq)
+    assert tr.missing == dropped_inside
+    runs = 0
+    prev = True
+    for k in (keep[:max(i for i, k in enumerate(keep) if k) + 1] if any(keep) else []):
+        if not k and prev:
+            runs += 1
+        prev = k
+    assert tr.gaps == runs
+
+
+def test_seq_tracker_wraps_and_ignores_duplicates():
+    tr = pr.SeqTracker()
+    for s in (65534, 65535, 0, 1, 1, 3):
+        tr.update(s)
+    assert tr.missing == 1 and tr.gaps == 1 and tr.duplicates == 1
+    assert tr.unwrapped(3) == 65536 + 3
