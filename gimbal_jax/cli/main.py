@@ -9,7 +9,7 @@ import importlib
 
 #: subcommand modules (``gimbal_jax.cli.<name>``, each with ``add_parser(sub)``), in
 #: help order; a module not (yet) present is skipped.
-COMMANDS = ("solve", "simulate", "sweep", "report", "reproduce", "export", "bench")
+COMMANDS = ("solve", "simulate", "sweep", "report", "reproduce", "export", "bench", "hil")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,213 @@
+"""``gimbal-jax hil``, ``gimbal-jax virtual-device`` and ``gimbal-jax hil-report``:
+the hardware loop over serial (no JAX in any of them)."""
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+from .common import UserError, default_config_path, print_json
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("hil", help="drive a gimbal over serial with an exported solver",
+                       description="Host loop of the hardware setup: reads telemetry, runs the "
+                                   "exported solver at --ik-rate on the named trajectory, sends "
+                                   "setpoints with rate feed-forward and heartbeats, logs every "
+                                   "sample and command (JSON lines).  Exit status 2 when the "
+                                   "port cannot be opened or does not come back after a loss.")
+    p.add_argument("--port", required=True,
+                   help="anything pyserial opens: /dev/ttyACM0, socket://host:port, a pty")
+    p.add_argument("--solver", required=True, help="exported solver artifact (.npz)")
+    p.add_argument("--trajectory", default="circular",
+                   help="sinusoidal, circular, step, moving20 or moving45")
+    p.add_argument("--duration", type=float, default=5.0, help="s of device time (default 5)")
+    p.add_argument("--ik-rate", type=float, default=50.0, help="Hz (default 50)")
+    p.add_argument("--log", default=None, help="append the JSON-lines log to FILE")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--config", default=None, help="gimbal config YAML (default two_axis.yaml)")
+    p.add_argument("--baud", type=int, default=None, help="default: hardware.serial_baud")
+    p.add_argument("--max-slew", type=float, default=3.0, help="rad/s command slew limit")
+    p.add_argument("--reconnect-timeout", type=float, default=5.0,
+                   help="s to wait for a lost port to come back (default 5)")
+    p.add_argument("--telemetry-timeout", type=float, default=0.5,
+                   help="s without telemetry before the link counts as lost")
+    p.set_defaults(func=run_hil_cmd)
+
+    v = sub.add_parser("virtual-device", help="a virtual gimbal on a pseudo-terminal",
+                       description="Open a pseudo-terminal pair, print the port path as the "
+                                   "first line of standard output, and serve the device "
+                                   "firmware (NumPy plant twin + cascaded PI at 1 kHz) on it "
+                                   "until SIGINT/SIGTERM or --max-seconds.")
+    v.add_argument("--config", default=None, help="config YAML (default two_axis.yaml)")
+    v.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
+    v.add_argument("--link", default=None,
+                   help="keep a symlink PATH to the pty (removed on a simulated unplug)")
+    v.add_argument("--plant", default="twin", choices=("twin", "kinematic"),
+                   help="twin: the NumPy plant twin; kinematic: ideal actuators (link tests)")
+    v.add_argument("--substeps", type=int, default=None,
+                   help="override plant.substeps (fewer is faster, less accurate)")
+    v.add_argument("--corrupt-rate", type=float, default=0.0, help="fraction of frames corrupted")
+    v.add_argument("--drop-rate", type=float, default=0.0, help="fraction of bytes dropped")
+    v.add_argument("--jitter-ms", type=float, default=0.0, help="max added latency per frame")
+    v.add_argument("--disconnect-after", type=float, default=None,
+                   help="s of wall time after which the port vanishes")
+    v.add_argument("--reconnect-after", type=float, default=None,
+                   help="s the port stays away (default: never returns)")
+    v.add_argument("--stuck-encoder-after", type=float, default=None,
+                   help="device s after which joint 0's encoder freezes")
+    v.add_argument("--seed", type=int, default=0, help="fault-injection seed")
+    v.add_argument("--max-seconds", type=float, default=None, help="stop after S wall seconds")
+    v.add_argument("--stats", default=None, help="write device counters (JSON) here on exit")
+    v.set_defaults(func=run_device_cmd)
+
+    r = sub.add_parser("hil-report", help="report of a hardware-loop log (markdown)",
+                       description="Tracking error over time, loop rate and jitter, latency "
+                                   "histograms, fault counts, and the same scenario in the "
+                                   "simulator (plant twin + controller, ideal link) beside it.")
+    r.add_argument("log", help="a log written by gimbal-jax hil --log")
+    r.add_argument("--out", default=None, help="write the markdown here (default: stdout)")
+    r.add_argument("--no-sim", action="store_true", help="skip the simulator comparison")
+    r.add_argument("--json", action="store_true", help="print the figures as JSON")
+    r.set_defaults(func=run_report_cmd)
+
+
+def _finite(name, value, lo, hi):
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and lo < value <= hi):
+        raise UserError(f"{name} {value!r}: expected a number in ({lo:g}, {hi:g}]")
+    return float(value)
+
+
+def _config(path):
+    from ..config import load_config
+
+    return load_config(path or default_config_path())
+
+
+def _load_solver(path, cfg):
+    from ..runtime import load_solver
+    from ..runtime.kinematics import chain_arrays_from_config
+
+    if not os.path.exists(path):
+        raise UserError(f"--solver {path}: file not found (make one with gimbal-jax export)")
+    return load_solver(path, chain_arrays_from_config(cfg.gimbal))
+
+
+def run_hil_cmd(args) -> int:
+    from ..runtime import hil
+    from ..runtime.virtual_device import encoder_scale
+
+    if args.trajectory not in hil.TRAJECTORIES:
+        import difflib
+        hint = difflib.get_close_matches(args.trajectory, hil.TRAJECTORIES, n=1)
+        extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+        raise UserError(f"--trajectory {args.trajectory!r}: unknown{extra}; expected one of "
+                        f"{', '.join(hil.TRAJECTORIES)}")
+    duration = _finite("--duration", args.duration, 0.0, 24 * 3600.0)
+    ik_rate = _finite("--ik-rate", args.ik_rate, 0.0, 1000.0)
+    slew = _finite("--max-slew", args.max_slew, 0.0, 100.0)
+    reconnect = _finite("--reconnect-timeout", args.reconnect_timeout, -1e-9, 3600.0)
+    tel_timeout = _finite("--telemetry-timeout", args.telemetry_timeout, 0.0, 60.0)
+    cfg = _config(args.config)
+    baud = args.baud if args.baud is not None else int(cfg.hardware.serial_baud)
+    if baud <= 0:
+        raise UserError(f"--baud {baud}: expected a positive integer")
+    solver = _load_solver(args.solver, cfg)
+    if args.log:
+        folder = os.path.dirname(os.path.abspath(args.log))
+        if not os.path.isdir(folder):
+            raise UserError(f"--log {args.log}: folder {folder} does not exist")
+    opts = hil.HilOptions(port=args.port, trajectory=args.trajectory, duration_s=duration,
+                          ik_rate_hz=ik_rate, log_path=args.log, baud=baud,
+                          max_slew_rad_s=slew, reconnect_timeout_s=reconnect,
+                          telemetry_timeout_s=tel_timeout, status=sys.stderr.isatty())
+    header = {"config": os.path.abspath(args.config or default_config_path()),
+              "solver": os.path.abspath(args.solver),
+              "solver_checksum": str(solver.metadata.get("checksum", ""))}
+    summary, error = hil.run_hil(opts, solver, encoder_scale(cfg), header)
+    if args.json:
+        print_json(summary)
+    else:
+        _print_summary(summary)
+    if error is not None:
+        raise UserError(str(error))
+    return 0
+
+
+def _print_summary(s):
+    e = s["los_error_deg"]
+    fmt = lambda x, f=".4f": "n/a" if x is None else format(x, f)
+    print(f"hil · {s['trajectory']} · {s['duration_s']:g} s · {s['stopped']}")
+    print(f"  LOS error        mean {fmt(e['mean'])} deg, p95 {fmt(e['p95'])} deg")
+    print(f"  rates            setpoints {fmt(s['setpoint_rate_hz'], '.1f')} Hz, telemetry "
+          f"{fmt(s['telemetry_rate_hz'], '.0f')} Hz")
+    print(f"  link             {s['telemetry_samples']} samples, {s['crc_errors']} CRC errors, "
+          f"{s['resyncs']} resyncs, {s['sequence_gaps']} gaps, {s['reconnects']} reconnects")
+    print(f"  safety           {s['out_of_limit_commands']} out-of-limit commands, "
+          f"{s['faults']} faults")
+    print(f"  latency          compute p50 {fmt(s['host_compute_ms']['p50'], '.3f')} ms, "
+          f"round trip p50 {fmt(s['round_trip_ms']['p50'], '.2f')} ms")
+    if s["log"]:
+        print(f"  log              {s['log']}")
+
+
+def run_device_cmd(args) -> int:
+    from ..runtime.virtual_device import (Faults, Firmware, KinematicPlant, PlantTwin,
+                                          VirtualDevice, write_stats)
+
+    speed = _finite("--speed", args.speed, 0.0, 1000.0)
+    for name in ("corrupt_rate", "drop_rate"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+            raise UserError(f"--{name.replace('_', '-')} {v!r}: expected a fraction in [0, 1]")
+    for name in ("jitter_ms", "disconnect_after", "reconnect_after", "stuck_encoder_after",
+                 "max_seconds"):
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise UserError(f"--{name.replace('_', '-')} {v!r}: expected a number ≥ 0")
+    if args.substeps is not None and not 1 <= args.substeps <= 1000:
+        raise UserError(f"--substeps {args.substeps}: expected 1 … 1000")
+    if args.link and not os.path.isdir(os.path.dirname(os.path.abspath(args.link))):
+        raise UserError(f"--link {args.link}: its folder does not exist")
+    cfg = _config(args.config)
+    cls = KinematicPlant if args.plant == "kinematic" else PlantTwin
+    plant = cls(cfg, substeps=args.substeps, seed=args.seed)
+    fw = Firmware(plant, dt=1.0 / cfg.hardware.control_rate_hz,
+                  stuck_encoder_after_s=args.stuck_encoder_after)
+    faults = Faults(args.corrupt_rate, args.drop_rate, args.jitter_ms, args.disconnect_after,
+                    args.reconnect_after, args.stuck_encoder_after, args.seed)
+    dev = VirtualDevice(fw, speed=speed, faults=faults, link=args.link, max_s=args.max_seconds)
+    dev.install_signal_handlers()
+    path = dev.open()
+    print(path, flush=True)
+    try:
+        stats = dev.serve()
+    finally:
+        dev.close()
+        if args.stats:
+            write_stats(args.stats, dev.stats, fw)
+    print(f"virtual-device: {stats.ticks} ticks in {stats.wall_s:.2f} s "
+          f"({stats.ticks / max(stats.wall_s, 1e-9):.0f}/s), {stats.telemetry_sent} telemetry "
+          f"frames, {stats.corrupted_frames} corrupted, {stats.dropped_bytes} bytes dropped",
+          file=sys.stderr)
+    return 0
+
+
+def run_report_cmd(args) -> int:
+    from ..runtime.hil_report import build_report
+
+    if not os.path.isfile(args.log):
+        raise UserError(f"{args.log}: no such log file")
+    try:
+        rep, md = build_report(args.log, simulate=not args.no_sim)
+    except (ValueError, KeyError, OSError) as e:
+        raise UserError(f"{args.log}: cannot report ({e})") from None
+    if args.json:
+        print_json(rep)
+    elif args.out:
+        with open(args.out, "w") as fh:
+            fh.write(md)
+        print(f"wrote {args.out}")
+    else:
+        sys.stdout.write(md)
+    return 0

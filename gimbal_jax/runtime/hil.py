@@ -1,0 +1,677 @@
+"""Host side of the hardware loop (no JAX): the exported solver drives a gimbal over serial.
+
+:func:`run_hil` opens a port (anything ``serial.serial_for_url`` opens: a device
+path, ``socket://host:port``, a pseudo-terminal), homes the gimbal to the start
+of the trajectory, then tracks it for ``duration_s`` of device time:
+
+* every cycle it reads and logs the telemetry (1 kHz from the device);
+* every 1/ik_rate s of device time it solves the IK of the trajectory's target at
+  that time (and 2 ms later, for the rate feed-forward), clamps the command to the
+  joint limits (less ``limit_margin``) and to ``max_slew``, and sends SET_POINT;
+* a HEARTBEAT at least every 20 ms;
+* on exit, a fault, Ctrl-C or a lost link it sends DISABLE (best effort);
+* a lost link (port error, or no telemetry for ``telemetry_timeout_s``) is logged,
+  and the port reopened every 0.1 s; if it does not come back within
+  ``reconnect_timeout_s``, :class:`LinkError` is raised (after the log and the
+  summary are written).
+
+The trajectory clock is the device's clock (telemetry ``t_us``), so a device
+running slower or faster than real time is tracked consistently, and each
+SET_POINT carries the device time it is valid at (the device extrapolates it with
+the rate feed-forward, which compensates the link latency).
+
+The log (:class:`JsonLog`) is JSON lines, append-only, flushed per record: a
+``header`` (configuration, units), then ``telemetry``, ``command``, ``event``
+records as they happen, and a final ``summary``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from . import protocol as pr
+from .closed_loop import target_point
+from .kinematics import pointing_error
+
+__all__ = ["HilOptions", "JsonLog", "LinkError", "Planner", "TRAJECTORIES", "run_hil",
+           "simulate_reference"]
+
+TRAJECTORIES = ("sinusoidal", "circular", "step", "moving20", "moving45")
+LOG_FORMAT = "gimbal_jax.hil.log"
+LOG_VERSION = 1
+UNITS = {"t_host": "s (host monotonic clock since start)", "t_dev": "s (device clock)",
+         "t_traj": "s (trajectory time)", "q": "rad", "qd": "rad/s", "gyro": "rad/s",
+         "voltage": "V", "current": "A", "counts": "encoder counts", "err_deg": "deg",
+         "compute_ms": "ms", "rtt_ms": "ms"}
+
+
+class LinkError(Exception):
+    """The port could not be opened, vanished, or the device stopped answering."""
+
+
+class DeviceFault(Exception):
+    """The device reported a fault the loop cannot continue through."""
+
+
+@dataclass
+class HilOptions:
+    port: str
+    trajectory: str = "circular"
+    duration_s: float = 5.0
+    ik_rate_hz: float = 50.0
+    log_path: str | None = None
+    baud: int = 1_000_000
+    max_slew_rad_s: float = 3.0
+    limit_margin_rad: float = 1e-4
+    heartbeat_s: float = 0.02
+    telemetry_timeout_s: float = 0.5
+    reconnect_timeout_s: float = 5.0
+    home_timeout_s: float = 20.0
+    home_slew_rad_s: float = 0.5
+    settle_s: float = 0.2
+    home_tolerance_deg: float = 0.5
+    recover_s: float = 0.5
+    status: bool = False
+
+
+# --------------------------------------------------------------------------- log
+
+class JsonLog:
+    """Append-only JSON-lines log, one flushed line per record."""
+
+    def __init__(self, path: str | None):
+        self.path = path
+        self.fh = open(path, "a", encoding="utf-8") if path else None
+        self.records = 0
+
+    def write(self, rec: dict) -> None:
+        if self.fh is None:
+            return
+        self.fh.write(json.dumps(rec, separators=(",", ":"), allow_nan=False) + "\n")
+        self.fh.flush()
+        self.records += 1
+
+    def close(self) -> None:
+        if self.fh is not None:
+            self.fh.close()
+            self.fh = None
+
+
+def read_log(path: str) -> list[dict]:
+    """The records of a log; a torn last line (crash mid-write) is skipped."""
+    out = []
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+    return out
+
+
+def _r(a, k=7):
+    return [round(float(x), k) for x in a]
+
+
+# --------------------------------------------------------------------------- planner
+
+class Planner:
+    """Setpoints: IK of the trajectory target, rate feed-forward, limit and slew clamps
+    (the same code for the hardware loop and :func:`simulate_reference`)."""
+
+    def __init__(self, solver, trajectory: int, ik_rate_hz: float, max_slew: float,
+                 margin: float, ff_dt: float = 2e-3):
+        self.solver = solver
+        self.trajectory = trajectory
+        self.period = 1.0 / ik_rate_hz
+        self.max_slew = max_slew
+        lim = solver.chain["limits"]
+        self.lo, self.hi = lim[:, 0] + margin, lim[:, 1] - margin
+        self.ff_dt = ff_dt
+        self.q_ik = None
+        self.q_cmd = None
+
+    def ik(self, t: float, q_prev) -> np.ndarray:
+        q, _ = self.solver.solve(target_point(self.trajectory, t), q_prev)
+        return q
+
+    def plan(self, t: float, q_meas) -> tuple[np.ndarray, np.ndarray]:
+        """(q_cmd, qd_ff) for trajectory time t: in limits, slew-limited from the last."""
+        prev = self.q_ik if self.q_ik is not None else np.asarray(q_meas, float)
+        q = self.ik(t, prev)
+        q2 = self.ik(t + self.ff_dt, q)
+        self.q_ik = q
+        ff = (q2 - q) / self.ff_dt
+        base = self.q_cmd if self.q_cmd is not None else np.asarray(q_meas, float)
+        step = self.max_slew * self.period
+        q_cmd = np.clip(base + np.clip(q - base, -step, step), self.lo, self.hi)
+        slewed = np.abs(q - base) > step
+        ff = np.where(slewed, np.sign(q - base) * self.max_slew, ff)
+        ff = np.clip(ff, -self.max_slew, self.max_slew)
+        ff = np.where((q_cmd <= self.lo) & (ff < 0) | (q_cmd >= self.hi) & (ff > 0), 0.0, ff)
+        self.q_cmd = q_cmd
+        return q_cmd, ff
+
+    def restart(self, q_meas):
+        """After a reconnect: slew from where the gimbal is."""
+        self.q_cmd = np.asarray(q_meas, float)
+
+    def in_limits(self, q, ff) -> bool:
+        """The check every outgoing command gets (after float32 rounding)."""
+        lim = self.solver.chain["limits"]
+        return bool(np.all(q >= lim[:, 0]) and np.all(q <= lim[:, 1])
+                    and np.all(np.abs(ff) <= self.max_slew * (1 + 1e-6)))
+
+
+def minimum_jerk(q0, q1, T: float, s: float):
+    """(q, q̇) at phase s ∈ [0, 1] of a minimum-jerk move q0 → q1 lasting T s."""
+    d = np.asarray(q1, float) - np.asarray(q0, float)
+    q = q0 + d * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5)
+    qd = d / T * (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4)
+    return q, qd
+
+
+# --------------------------------------------------------------------------- host loop
+
+class _Link:
+    def __init__(self, opts: HilOptions):
+        self.opts = opts
+        self.ser = None
+        self.decoder = pr.FrameDecoder()
+        self.seq = 0
+        self.crc_errors = self.resyncs = 0
+
+    def open(self):
+        import serial
+
+        try:
+            self.ser = serial.serial_for_url(self.opts.port, baudrate=self.opts.baud,
+                                             timeout=0.002, write_timeout=0.5)
+        except (serial.SerialException, OSError, ValueError) as e:
+            self.ser = None
+            raise LinkError(f"cannot open port {self.opts.port!r}: {_short(e)}") from None
+        try:
+            self.ser.reset_input_buffer()
+        except Exception:
+            pass
+        self._fold()
+        self.decoder = pr.FrameDecoder()
+
+    def _fold(self):
+        self.crc_errors += self.decoder.crc_errors
+        self.resyncs += self.decoder.resyncs
+        self.decoder.crc_errors = self.decoder.resyncs = 0
+
+    def close(self):
+        if self.ser is not None:
+            try:
+                self.ser.close()
+            except Exception:
+                pass
+            self.ser = None
+
+    def send(self, data: bytes):
+        import serial
+
+        if self.ser is None:
+            raise LinkError("port closed")
+        try:
+            self.ser.write(data)
+        except (serial.SerialException, OSError) as e:
+            raise LinkError(f"write failed: {_short(e)}") from None
+
+    def next_seq(self):
+        s = self.seq
+        self.seq = (self.seq + 1) & 0xFFFF
+        return s
+
+    def read(self) -> list[pr.Frame]:
+        import serial
+
+        if self.ser is None:
+            raise LinkError("port closed")
+        try:
+            n = self.ser.in_waiting
+            data = self.ser.read(n if n else 1)
+        except (serial.SerialException, OSError, TypeError) as e:
+            raise LinkError(f"read failed: {_short(e)}") from None
+        return self.decoder.feed(data) if data else []
+
+    def counters(self):
+        return (self.crc_errors + self.decoder.crc_errors, self.resyncs + self.decoder.resyncs)
+
+
+def _short(e) -> str:
+    return " ".join(str(e).split()) or type(e).__name__
+
+
+class _Host:
+    def __init__(self, opts: HilOptions, solver, counts_to_rad, log: JsonLog):
+        self.o = opts
+        self.solver = solver
+        self.scale = np.asarray(counts_to_rad, float)
+        self.log = log
+        self.link = _Link(opts)
+        traj = TRAJECTORIES.index(opts.trajectory)
+        self.planner = Planner(solver, traj, opts.ik_rate_hz, opts.max_slew_rad_s,
+                               opts.limit_margin_rad)
+        self.traj = traj
+        self.t_start = time.perf_counter()
+        self.seqs = pr.SeqTracker()
+        self.telemetry_samples = 0
+        self.setpoints = 0
+        self.heartbeats = 0
+        self.out_of_limit = 0
+        self.reconnects = 0
+        self.faults = 0
+        self.fault_names = {}
+        self.nacks = 0
+        self.errors = []          # tracking samples (deg)
+        self.err_t = []
+        self.recovering = 0
+        self.compute_ms = []
+        self.rtt_ms = []
+        self.sent_at = {}         # setpoint seq -> host time
+        self.last_echo = None
+        self.q_meas = None
+        self.t_dev = None
+        self.last_tel_wall = None
+        self.t0_dev = None        # device time at trajectory t = 0
+        self.next_ik = 0.0
+        self.last_hb = -1.0
+        self.last_hb_dev = -1.0
+        self.track_wall = [None, None]
+        self.track_tel = 0
+        self.track_sp = 0
+        self.recover_until = -1.0
+        self.stopped = "completed"
+        self.dev_unwrap = 0
+        self.last_status = 0.0
+
+    def now(self):
+        return time.perf_counter() - self.t_start
+
+    # ---------------------------------------------------------------- sending
+    def _command(self, kind, data, **extra):
+        self.link.send(data)
+        self.log.write({"type": "command", "kind": kind, "t_host": round(self.now(), 6),
+                        **extra})
+
+    def simple(self, msg_id):
+        seq = self.link.next_seq()
+        self._command(pr.MESSAGE_NAMES[msg_id].lower(), pr.command(msg_id, seq), seq=seq)
+        if msg_id == pr.HEARTBEAT:
+            self.heartbeats += 1
+
+    def setpoint(self, t_traj):
+        c0 = time.perf_counter()
+        q, ff = self.planner.plan(t_traj, self.q_meas)
+        t_us = int(round((self.t0_dev + t_traj) * 1e6))
+        if self._send_setpoint(q, ff, t_us, c0=c0, t_traj=round(t_traj, 6)):
+            self.track_sp += 1
+
+    def _send_setpoint(self, q, ff, t_us, c0=None, **extra) -> bool:
+        """Encode, check what leaves (float32) against the limits, send, log."""
+        seq = self.link.next_seq()
+        data = pr.set_point(seq, t_us, q, ff)
+        sent = pr.decode_payload(pr.FrameDecoder().feed(data)[0])
+        if not self.planner.in_limits(sent["q"], sent["qd"]):
+            self.out_of_limit += 1
+            self.log.write({"type": "event", "kind": "blocked_out_of_limit",
+                            "t_host": round(self.now(), 6), "q": _r(sent["q"]),
+                            "qd": _r(sent["qd"])})
+            return False
+        if c0 is not None:
+            compute = (time.perf_counter() - c0) * 1e3
+            self.compute_ms.append(compute)
+            extra["compute_ms"] = round(compute, 4)
+        self.sent_at[seq] = time.perf_counter()
+        if len(self.sent_at) > 256:
+            self.sent_at.pop(next(iter(self.sent_at)))
+        self._command("set_point", data, seq=seq, q=_r(q), qd=_r(ff), **extra)
+        self.setpoints += 1
+        return True
+
+    def disable(self, why):
+        try:
+            if self.link.ser is not None:
+                self.simple(pr.DISABLE)
+                self.link.ser.flush()
+        except Exception:
+            pass
+        self.log.write({"type": "event", "kind": "motors_disabled", "reason": why,
+                        "t_host": round(self.now(), 6)})
+
+    # ---------------------------------------------------------------- receiving
+    def poll(self):
+        frames = self.link.read()
+        for f in frames:
+            gap = self.seqs.update(f.seq)
+            useq = self.seqs.unwrapped(f.seq)
+            if gap:
+                self.log.write({"type": "event", "kind": "sequence_gap", "missing": gap,
+                                "seq": useq, "t_host": round(self.now(), 6)})
+            try:
+                msg = pr.decode_payload(f)
+            except pr.ProtocolError as e:
+                self.log.write({"type": "event", "kind": "bad_payload", "detail": str(e),
+                                "t_host": round(self.now(), 6)})
+                continue
+            if f.msg_id == pr.TELEMETRY:
+                self._telemetry(msg, useq)
+            elif f.msg_id == pr.FAULT:
+                self.faults += 1
+                name = pr.FAULT_NAMES.get(msg["code"], f"code {msg['code']}")
+                self.fault_names[name] = self.fault_names.get(name, 0) + 1
+                self.log.write({"type": "event", "kind": "fault", "code": msg["code"],
+                                "name": name, "t_dev": msg["t_us"] * 1e-6,
+                                "t_host": round(self.now(), 6)})
+                if msg["code"] == pr.FAULT_WATCHDOG:
+                    self.simple(pr.ENABLE)  # we are alive: resume
+                    self.planner.restart(self.q_meas)
+                    self.recover_until = (self.t_dev or 0.0) + self.o.recover_s
+                else:
+                    raise DeviceFault(f"device fault: {name}")
+            elif f.msg_id in (pr.ACK, pr.NACK):
+                if f.msg_id == pr.NACK:
+                    self.nacks += 1
+                self.log.write({"type": "event", "kind": pr.MESSAGE_NAMES[f.msg_id].lower(),
+                                **{k: int(v) for k, v in msg.items()},
+                                "t_host": round(self.now(), 6)})
+        return frames
+
+    def _telemetry(self, m, useq):
+        now = time.perf_counter()
+        t_dev = m["t_us"] * 1e-6
+        if self.t_dev is not None and t_dev + 1000.0 < self.t_dev:  # u32 µs wrap
+            self.dev_unwrap += 2 ** 32 * 1e-6
+        t_dev += self.dev_unwrap
+        self.t_dev = t_dev
+        self.last_tel_wall = now
+        q = m["counts"] * self.scale
+        self.q_meas = q
+        self.telemetry_samples += 1
+        rtt = None
+        if m["sp_seq"] != self.last_echo:
+            self.last_echo = m["sp_seq"]
+            t_sent = self.sent_at.pop(m["sp_seq"], None)
+            if t_sent is not None:
+                rtt = (now - t_sent) * 1e3
+                self.rtt_ms.append(rtt)
+        rec = {"type": "telemetry", "t_host": round(now - self.t_start, 6), "seq": useq,
+               "t_dev": round(t_dev, 6), "flags": m["flags"], "sp_seq": m["sp_seq"],
+               "counts": [int(c) for c in m["counts"]], "q": _r(q), "gyro": _r(m["gyro"], 5),
+               "voltage": _r(m["voltage"], 4), "current": _r(m["current"], 5)}
+        if self.t0_dev is not None:
+            t = t_dev - self.t0_dev
+            err = math.degrees(pointing_error(self.solver.chain, q,
+                                              target_point(self.traj, t)))
+            rec["t_traj"] = round(t, 6)
+            rec["err_deg"] = round(err, 6)
+            if t_dev < self.recover_until:
+                rec["recovering"] = True
+                self.recovering += 1
+            elif 0.0 <= t <= self.o.duration_s:
+                self.errors.append(err)
+                self.err_t.append(t)
+            self.track_tel += 1
+        if rtt is not None:
+            rec["rtt_ms"] = round(rtt, 4)
+        self.log.write(rec)
+
+    # ---------------------------------------------------------------- phases
+    def wait_telemetry(self, timeout):
+        t_end = time.perf_counter() + timeout
+        while time.perf_counter() < t_end:
+            self.poll()
+            if self.last_tel_wall is not None:
+                return
+        raise LinkError(f"no telemetry from {self.o.port!r} within {timeout:g} s "
+                        f"(is a gimbal on that port?)")
+
+    def connect(self, first: bool):
+        self.link.open()
+        self.seqs.reset()
+        self.last_tel_wall = None
+        self.simple(pr.DISABLE)
+        self.simple(pr.HEARTBEAT)
+        self.wait_telemetry(max(self.o.telemetry_timeout_s, 1.0))
+        self.planner.restart(self.q_meas)
+        self.simple(pr.ENABLE)
+        self.last_hb = self.now()
+        if not first:
+            self.recover_until = self.t_dev + self.o.recover_s
+
+    def cycle(self):
+        """One pass: read, heartbeat, setpoint when due."""
+        self.poll()
+        now = self.now()
+        if self.last_tel_wall is not None and \
+                time.perf_counter() - self.last_tel_wall > self.o.telemetry_timeout_s:
+            raise LinkError(f"device on {self.o.port!r} stopped answering (no telemetry "
+                            f"for {self.o.telemetry_timeout_s:g} s)")
+        if now - self.last_hb >= self.o.heartbeat_s or (
+                self.t_dev is not None and self.t_dev - self.last_hb_dev >= self.o.heartbeat_s):
+            self.simple(pr.HEARTBEAT)
+            self.last_hb = now
+            self.last_hb_dev = self.t_dev if self.t_dev is not None else -1.0
+        self.status_line()
+
+    def home(self):
+        """Move to the trajectory's start pose on a minimum-jerk profile (peak rate
+        ``home_slew_rad_s``, with its rate feed-forward: steps and abrupt stops excite
+        the drive's backlash), settle for ``settle_s``; the trajectory clock starts
+        there."""
+        goal = np.clip(self.planner.ik(0.0, self.q_meas), self.planner.lo, self.planner.hi)
+        start = self.q_meas.copy()
+        t_begin = self.t_dev
+        span = max(float(np.max(np.abs(goal - start))), 1e-6)
+        T = max(1.875 * span / min(self.o.home_slew_rad_s, self.planner.max_slew), 0.05)
+        t_end = time.perf_counter() + self.o.home_timeout_s
+        next_sp = self.t_dev
+        tol = math.radians(self.o.home_tolerance_deg)
+        arrived = None
+        while True:
+            self.cycle()
+            if self.t_dev >= next_sp:
+                s_ = min(max((self.t_dev - t_begin) / T, 0.0), 1.0)
+                q, ff = minimum_jerk(start, goal, T, s_)
+                q = np.clip(q, self.planner.lo, self.planner.hi)
+                self._send_setpoint(q, ff, int(round(self.t_dev * 1e6)), phase="home")
+                next_sp = self.t_dev + self.planner.period
+                if s_ >= 1.0 and arrived is None and np.all(np.abs(self.q_meas - goal) < tol):
+                    arrived = self.t_dev
+            if arrived is not None and self.t_dev - arrived >= self.o.settle_s:
+                break
+            if time.perf_counter() > t_end:
+                raise DeviceFault(
+                    f"the gimbal did not reach the start pose within "
+                    f"{self.o.home_timeout_s:g} s (error "
+                    f"{np.degrees(np.max(np.abs(self.q_meas - goal))):.2f} deg)")
+        self.planner.q_ik = goal
+        self.planner.q_cmd = goal.copy()
+        self.t0_dev = self.t_dev
+        self.next_ik = 0.0
+        self.track_wall[0] = time.perf_counter()
+        self.log.write({"type": "event", "kind": "tracking_start", "t_dev": self.t_dev,
+                        "t_host": round(self.now(), 6)})
+
+    def track(self):
+        while True:
+            self.cycle()
+            t = self.t_dev - self.t0_dev
+            if t > self.o.duration_s:
+                break
+            if t >= self.next_ik:
+                k = math.floor(t / self.planner.period + 1e-9)
+                self.setpoint(k * self.planner.period)
+                self.next_ik = (k + 1) * self.planner.period
+        self.track_wall[1] = time.perf_counter()
+
+    def reconnect(self, why: str):
+        self.log.write({"type": "event", "kind": "link_lost", "detail": why,
+                        "t_host": round(self.now(), 6)})
+        self.disable(f"link lost: {why}")
+        self.link.close()
+        t_end = time.perf_counter() + self.o.reconnect_timeout_s
+        last = why
+        while time.perf_counter() < t_end:
+            time.sleep(0.1)
+            try:
+                self.connect(first=False)
+            except LinkError as e:
+                last = str(e)
+                self.link.close()
+                continue
+            self.reconnects += 1
+            self.log.write({"type": "event", "kind": "reconnected",
+                            "t_host": round(self.now(), 6), "t_dev": self.t_dev})
+            return
+        raise LinkError(f"link lost ({why}); the port did not come back within "
+                        f"{self.o.reconnect_timeout_s:g} s (last: {last}); motors disabled")
+
+    def status_line(self):
+        if not self.o.status:
+            return
+        now = time.perf_counter()
+        if now - self.last_status < 0.25:
+            return
+        self.last_status = now
+        wall = now - self.t_start
+        crc, _ = self.link.counters()
+        err = self.errors[-1] if self.errors else float("nan")
+        rtt = self.rtt_ms[-1] if self.rtt_ms else float("nan")
+        sys.stderr.write(f"\r t_dev {self.t_dev or 0:7.2f} s  sp {self.setpoints / wall:5.1f} Hz"
+                         f"  tel {self.telemetry_samples / wall:6.0f} Hz  err {err:7.4f} deg"
+                         f"  crc {crc}  rtt {rtt:5.2f} ms  ")
+        sys.stderr.flush()
+
+    # ---------------------------------------------------------------- summary
+    def summary(self) -> dict:
+        crc, resyncs = self.link.counters()
+        e = np.asarray(self.errors, float)
+        track_wall = ((self.track_wall[1] or time.perf_counter()) - self.track_wall[0]
+                      if self.track_wall[0] else float("nan"))
+        pct = lambda a, p: float(np.percentile(a, p)) if len(a) else None
+        return {
+            "trajectory": self.o.trajectory,
+            "duration_s": self.o.duration_s,
+            "ik_rate_hz": self.o.ik_rate_hz,
+            "stopped": self.stopped,
+            "los_error_deg": {"mean": float(e.mean()) if e.size else None,
+                              "p95": pct(e, 95), "max": float(e.max()) if e.size else None},
+            "setpoint_rate_hz": self.track_sp / track_wall if track_wall > 0 else None,
+            "telemetry_rate_hz": self.track_tel / track_wall if track_wall > 0 else None,
+            "device_time_per_wall_s": (self.t_dev - self.t0_dev) / track_wall
+            if self.t0_dev is not None and track_wall > 0 else None,
+            "telemetry_samples": self.telemetry_samples,
+            "tracking_samples": int(e.size),
+            "recovering_samples": self.recovering,
+            "setpoints": self.setpoints,
+            "heartbeats": self.heartbeats,
+            "crc_errors": crc,
+            "resyncs": resyncs,
+            "sequence_gaps": self.seqs.gaps,
+            "missing_frames": self.seqs.missing,
+            "out_of_limit_commands": self.out_of_limit,
+            "reconnects": self.reconnects,
+            "faults": self.faults,
+            "fault_kinds": self.fault_names,
+            "nacks": self.nacks,
+            "host_compute_ms": {"p50": pct(self.compute_ms, 50), "p99": pct(self.compute_ms, 99)},
+            "round_trip_ms": {"p50": pct(self.rtt_ms, 50), "p99": pct(self.rtt_ms, 99)},
+            "log": self.o.log_path,
+        }
+
+
+def run_hil(opts: HilOptions, solver, counts_to_rad, header_extra: dict | None = None):
+    """Run the loop; returns ``(summary, error)`` where error is None or the
+    :class:`LinkError` / :class:`DeviceFault` that ended it (motors disabled)."""
+    if opts.trajectory not in TRAJECTORIES:
+        raise ValueError(f"unknown trajectory {opts.trajectory!r}")
+    log = JsonLog(opts.log_path)
+    log.write({"type": "header", "format": LOG_FORMAT, "version": LOG_VERSION,
+               "options": asdict(opts), "joint_limits_rad": solver.chain["limits"].tolist(),
+               "counts_to_rad": [float(x) for x in counts_to_rad], "units": UNITS,
+               "protocol_version": pr.PROTOCOL_VERSION, **(header_extra or {})})
+    host = _Host(opts, solver, counts_to_rad, log)
+    error = None
+    try:
+        try:
+            host.connect(first=True)
+        except LinkError as e:
+            raise LinkError(str(e)) from None
+        while True:
+            try:
+                if host.t0_dev is None:
+                    host.home()
+                host.track()
+                break
+            except LinkError as e:
+                host.reconnect(str(e))
+        host.disable("finished")
+    except (LinkError, DeviceFault) as e:
+        error = e
+        host.stopped = str(e)
+        host.disable(str(e))
+    except KeyboardInterrupt:
+        host.stopped = "interrupted"
+        host.disable("interrupted")
+        summary = host.summary()
+        log.write({"type": "summary", **summary})
+        log.close()
+        host.link.close()
+        raise
+    finally:
+        if opts.status:
+            sys.stderr.write("\n")
+    summary = host.summary()
+    log.write({"type": "summary", **summary})
+    log.close()
+    host.link.close()
+    return summary, error
+
+
+# --------------------------------------------------------------------------- reference
+
+def simulate_reference(solver, firmware, trajectory: str, duration_s: float,
+                       ik_rate_hz: float = 50.0, max_slew: float = 3.0,
+                       margin: float = 1e-4) -> dict:
+    """The same scenario in simulation: the same planner and firmware (plant twin +
+    controller) in lockstep over an ideal link (no latency, no loss), starting at
+    the trajectory's start pose.  Returns LOS error stats (deg) and the trace."""
+    traj = TRAJECTORIES.index(trajectory)
+    pl = Planner(solver, traj, ik_rate_hz, max_slew, margin)
+    q0 = pl.ik(0.0, np.zeros(firmware.n))
+    pl.q_ik = q0
+    pl.q_cmd = np.clip(q0, pl.lo, pl.hi)
+    fw = firmware
+    plant = fw.plant
+    plant.state = plant.state._replace(q=q0.copy(), theta=q0 * plant.params["gear_ratio"])
+    fw.handle(pr.Frame(pr.ENABLE, 0, b""))
+    steps = int(round(duration_s / fw.dt))
+    every = max(1, int(round(1.0 / (ik_rate_hz * fw.dt))))
+    t0 = fw.t
+    errs, ts = [], []
+    _, q_meas = plant.encoder()
+    for s in range(steps):
+        t = fw.t - t0
+        if s % every == 0:
+            q, ff = pl.plan(s * fw.dt, q_meas)
+            fw.sp = (fw.t, q, ff)
+        fw.last_heartbeat = fw.t
+        out = fw.tick()
+        counts = out[0][1][3]
+        q_meas = plant.counts_to_angle(counts)
+        t = fw.t - t0
+        errs.append(math.degrees(pointing_error(solver.chain, q_meas, target_point(traj, t))))
+        ts.append(t)
+    e = np.asarray(errs)
+    return {"los_error_deg": {"mean": float(e.mean()), "p95": float(np.percentile(e, 95)),
+                              "max": float(e.max())}, "t": ts, "err_deg": errs}

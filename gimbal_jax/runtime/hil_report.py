@@ -1,0 +1,188 @@
+"""Report of a hardware-loop log (``gimbal-jax hil-report LOG``), no JAX.
+
+Markdown with: the tracking error over time (0.25 s bins), the loop rate and its
+jitter (setpoints and telemetry, host clock), histograms of the host compute time
+and of the round trip (SET_POINT sent → first telemetry echoing it), the fault
+counts, and the same scenario in the simulator (:func:`hil.simulate_reference`:
+the same planner, firmware, plant twin and controller over an ideal link) beside it.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from . import hil
+
+__all__ = ["build_report"]
+
+
+def _stats(a):
+    a = np.asarray(a, float)
+    if not a.size:
+        return {"n": 0, "mean": None, "p50": None, "p95": None, "p99": None, "max": None}
+    return {"n": int(a.size), "mean": float(a.mean()), "p50": float(np.percentile(a, 50)),
+            "p95": float(np.percentile(a, 95)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max())}
+
+
+def _rate(times):
+    t = np.asarray(times, float)
+    if t.size < 3:
+        return {"rate_hz": None, "interval_ms": _stats([]), "jitter_ms": None}
+    d = np.diff(t) * 1e3
+    return {"rate_hz": float((t.size - 1) / (t[-1] - t[0])), "interval_ms": _stats(d),
+            "jitter_ms": float(d.std())}
+
+
+def _hist(values, bins=10):
+    a = np.asarray(values, float)
+    if not a.size:
+        return "(no samples)\n"
+    hi = float(np.percentile(a, 99.5))
+    lo = float(a.min())
+    if hi <= lo:
+        hi = lo + 1e-3
+    edges = np.linspace(lo, hi, bins + 1)
+    counts, _ = np.histogram(np.clip(a, lo, hi), edges)
+    width = 40
+    top = max(int(counts.max()), 1)
+    lines = []
+    for k, c in enumerate(counts):
+        label = f"{edges[k]:8.3f} – {edges[k + 1]:8.3f}"
+        if k == bins - 1 and a.max() > hi:
+            label += "+"
+        lines.append(f"    {label:22s} {'#' * int(round(width * c / top)):40s} {c}")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(x, f=".4f"):
+    return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, f)
+
+
+def build_report(path: str, simulate: bool = True):
+    """(figures dict, markdown) for the log at ``path``."""
+    recs = hil.read_log(path)
+    header = next((r for r in recs if r.get("type") == "header"), None)
+    if header is None or header.get("format") != hil.LOG_FORMAT:
+        raise ValueError(f"{path}: not a gimbal-jax hil log (no header record)")
+    opts = header.get("options", {})
+    summary = next((r for r in reversed(recs) if r.get("type") == "summary"), None)
+    tel = [r for r in recs if r.get("type") == "telemetry"]
+    track = [r for r in tel if "err_deg" in r and not r.get("recovering")
+             and 0.0 <= r["t_traj"] <= opts.get("duration_s", math.inf)]
+    sps = [r for r in recs if r.get("type") == "command" and r.get("kind") == "set_point"
+           and "t_traj" in r]
+    events = [r for r in recs if r.get("type") == "event"]
+    err = np.array([r["err_deg"] for r in track])
+    t = np.array([r["t_traj"] for r in track])
+    bins = []
+    if t.size:
+        edges = np.arange(0.0, t.max() + 0.25, 0.25)
+        for a in edges:
+            m = (t >= a) & (t < a + 0.25)
+            if m.any():
+                bins.append({"t0": float(a), "mean": float(err[m].mean()),
+                             "max": float(err[m].max())})
+    kinds = {}
+    for e in events:
+        kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
+    rep = {
+        "log": os.path.abspath(path),
+        "trajectory": opts.get("trajectory"), "duration_s": opts.get("duration_s"),
+        "complete": summary is not None,
+        "los_error_deg": _stats(err),
+        "error_over_time": bins,
+        "setpoints": _rate([r["t_host"] for r in sps]),
+        "telemetry": _rate([r["t_host"] for r in track]),
+        "device_clock": _rate([r["t_dev"] for r in track]),
+        "host_compute_ms": _stats([r["compute_ms"] for r in sps if "compute_ms" in r]),
+        "round_trip_ms": _stats([r["rtt_ms"] for r in tel if "rtt_ms" in r]),
+        "events": kinds,
+        "summary": summary,
+    }
+    sim = None
+    if simulate and track:
+        sim = _simulate(header, opts)
+        rep["simulation"] = sim
+    return rep, _markdown(rep, header, sps, tel, sim)
+
+
+def _simulate(header, opts):
+    from ..config import load_config
+    from .solver import load_solver
+    from .virtual_device import Firmware, PlantTwin
+
+    cfg = load_config(header["config"])
+    solver = load_solver(header["solver"])
+    fw = Firmware(PlantTwin(cfg), dt=1.0 / cfg.hardware.control_rate_hz)
+    r = hil.simulate_reference(solver, fw, opts["trajectory"], opts["duration_s"],
+                               opts["ik_rate_hz"], opts["max_slew_rad_s"],
+                               opts["limit_margin_rad"])
+    return {"los_error_deg": r["los_error_deg"], "samples": len(r["err_deg"])}
+
+
+def _markdown(rep, header, sps, tel, sim):
+    L = []
+    s = rep["summary"] or {}
+    L.append(f"# Hardware-loop report: {rep['trajectory']}, {rep['duration_s']} s\n")
+    L.append(f"- log: `{rep['log']}`{'' if rep['complete'] else ' (no summary record: run was cut short)'}")
+    L.append(f"- port: `{header['options'].get('port')}`, IK {header['options'].get('ik_rate_hz')} Hz, "
+             f"solver `{header.get('solver')}`")
+    if s:
+        L.append(f"- stopped: {s.get('stopped')}")
+    L.append("")
+    e = rep["los_error_deg"]
+    L.append("## Tracking error (LOS, device-reported angles vs. target)\n")
+    L.append(f"mean {_fmt(e['mean'])}°, p95 {_fmt(e['p95'])}°, max {_fmt(e['max'])}° "
+             f"over {e['n']} telemetry samples\n")
+    L.append("| t (s) | mean (°) | max (°) |\n|---:|---:|---:|")
+    for b in rep["error_over_time"]:
+        L.append(f"| {b['t0']:.2f} | {b['mean']:.4f} | {b['max']:.4f} |")
+    L.append("")
+    L.append("## Loop rate and jitter (host clock)\n")
+    L.append("| stream | rate (Hz) | interval p50 (ms) | p99 (ms) | max (ms) | jitter SD (ms) |")
+    L.append("|---|---:|---:|---:|---:|---:|")
+    for name in ("setpoints", "telemetry"):
+        r = rep[name]
+        iv = r["interval_ms"]
+        L.append(f"| {name} | {_fmt(r['rate_hz'], '.1f')} | {_fmt(iv['p50'], '.3f')} | "
+                 f"{_fmt(iv['p99'], '.3f')} | {_fmt(iv['max'], '.3f')} | "
+                 f"{_fmt(r['jitter_ms'], '.3f')} |")
+    dc = rep["device_clock"]
+    tr = rep["telemetry"]
+    if dc["rate_hz"] and tr["rate_hz"]:
+        L.append(f"\nDevice time per host second: {tr['rate_hz'] / dc['rate_hz']:.3f} "
+                 f"(1.0 = real time).")
+    L.append("")
+    L.append("## Latency\n")
+    c, r = rep["host_compute_ms"], rep["round_trip_ms"]
+    L.append(f"Host compute (IK + feed-forward + clamps + encode) per setpoint: p50 "
+             f"{_fmt(c['p50'], '.3f')} ms, p99 {_fmt(c['p99'], '.3f')} ms\n")
+    L.append("```\n" + _hist([x["compute_ms"] for x in sps if "compute_ms" in x]) + "```\n")
+    L.append(f"Round trip (SET_POINT written → first telemetry echoing it): p50 "
+             f"{_fmt(r['p50'], '.3f')} ms, p99 {_fmt(r['p99'], '.3f')} ms\n")
+    L.append("```\n" + _hist([x["rtt_ms"] for x in tel if "rtt_ms" in x]) + "```\n")
+    L.append("## Faults and link events\n")
+    if s:
+        L.append("| counter | value |\n|---|---:|")
+        for k in ("telemetry_samples", "crc_errors", "resyncs", "sequence_gaps",
+                  "missing_frames", "out_of_limit_commands", "reconnects", "faults", "nacks"):
+            L.append(f"| {k} | {s.get(k)} |")
+        L.append("")
+    if rep["events"]:
+        L.append("Events in the log: " + ", ".join(f"{k} × {v}" for k, v in
+                                                   sorted(rep["events"].items())) + "\n")
+    if sim:
+        L.append("## Simulator beside it\n")
+        L.append("Same planner, firmware, plant twin and controller, in lockstep over an "
+                 "ideal link (no latency, no loss), starting at rest at the start pose.\n")
+        he, se = rep["los_error_deg"], sim["los_error_deg"]
+        L.append("| | mean LOS error (°) | p95 (°) | max (°) |\n|---|---:|---:|---:|")
+        L.append(f"| simulator | {se['mean']:.4f} | {se['p95']:.4f} | {se['max']:.4f} |")
+        L.append(f"| hardware loop | {_fmt(he['mean'])} | {_fmt(he['p95'])} | {_fmt(he['max'])} |")
+        if he["mean"] is not None:
+            L.append(f"\nSimulation → hardware loop: {se['mean']:.3f}° → {he['mean']:.3f}° "
+                     f"(paper: 0.05° → 0.10°).\n")
+    return "\n".join(L) + "\n"
