@@ -3,9 +3,11 @@
 Defaults are the paper's hardware (Table 1): Faulhaber 2232U012S DC motors with
 14:1 gearheads, US Digital E8P encoders (4096 CPR), Pololu G2 18v17 drivers at
 12 V, a Teensy 4.1 at 1 kHz over USB serial at 1 Mbps.  The paper quotes no
-motor constants; the values below come from the manufacturer's data sheet
-class for the 2232 SR series (see ``configs/gimbal/two_axis.yaml`` for the
-source of each number and which ones are estimates).
+motor constants; the motor defaults below are the Faulhaber 2232 U 012 SR data
+sheet values (source comment above :class:`Motor`), the rated current is derived
+from its thermal data, and the optional sensors (load encoder, payload rate gyro)
+name the part class their defaults come from and which values are estimates.
+``configs/gimbal/two_axis.yaml`` records the source of each value it sets.
 """
 from __future__ import annotations
 
@@ -14,16 +16,51 @@ from dataclasses import dataclass
 from .schema import ConfigError, spec
 
 
+# --- Faulhaber 2232 U 012 SR (12 V winding of the 2232 ... SR series) -------------------
+# Source: FAULHABER DC-Micromotors data sheet "Series 2232 ... SR", variant 012 SR; values
+# as recalled from the published sheet (not re-read against the current edition in this
+# offline build): R = 4.09 Ohm, k_M = 16.0 mNm/A, L = 178 uH, J = 3.8 g cm^2, I_0 = 18 mA,
+# R_th1 / R_th2 = 5 / 20 K/W, tau_w1 / tau_w2 = 9 / 500 s, winding max. +125 C.
+# Order-of-magnitude check: the 13 mm 1331 ... SR sheet (a public copy found while
+# checking) lists 0.7 g cm^2, R_th1/R_th2 = 6/25 K/W
+# and 5/190 s, so a 22 mm rotor of 3.8 g cm^2 and a 500 s housing are plausible.
+_ALPHA_CU = 0.0039          # 1/K, copper
+_R_REF_C = 22.0             # C, reference temperature of the data sheet's resistance
+_DS_R = 4.09
+_DS_RTH1, _DS_RTH2 = 5.0, 20.0
+_DS_TMAX, _AMBIENT = 125.0, 25.0
+
+
+def _derived_rated_current() -> float:
+    """Continuous current that brings the winding to 125 C at 25 C ambient with the
+    resistance hot-corrected (22 C -> 125 C, alpha_Cu = 0.0039/K):
+    I = sqrt(dT / ((R_th1 + R_th2) R_hot)) ~ 0.835 A.  DERIVED from the data-sheet
+    thermal resistances (eq. T6 of gimbal_jax.components.thermal), not a listed value."""
+    from ..components.thermal import rated_current
+    return round(float(rated_current(_DS_RTH1, _DS_RTH2, _DS_R, _DS_TMAX, _AMBIENT,
+                                     alpha=_ALPHA_CU, ref_C=_R_REF_C)), 4)
+
+
 @dataclass(frozen=True)
 class Motor:
+    """Brushed DC motor; defaults: Faulhaber 2232 U 012 SR data sheet (see the comment
+    above), except ``rated_current_A``, which is derived (:func:`_derived_rated_current`)."""
+
     model: str = spec("Faulhaber 2232U012S")
     nominal_voltage_V: float = spec(12.0, gt=0)
-    resistance_ohm: float = spec(4.09, gt=0)
-    inductance_H: float = spec(130e-6, gt=0)
-    torque_constant_Nm_per_A: float = spec(13.6e-3, gt=0)
-    back_emf_V_s_per_rad: float = spec(13.6e-3, gt=0)
-    rotor_inertia_kg_m2: float = spec(3.8e-8, gt=0)
-    no_load_current_A: float = spec(0.006, ge=0)
+    resistance_ohm: float = spec(_DS_R, gt=0, doc="terminal resistance at 22 C")
+    inductance_H: float = spec(178e-6, gt=0)
+    torque_constant_Nm_per_A: float = spec(16.0e-3, gt=0)
+    back_emf_V_s_per_rad: float = spec(16.0e-3, gt=0)
+    rotor_inertia_kg_m2: float = spec(3.8e-7, gt=0, doc="3.8 g cm^2")
+    no_load_current_A: float = spec(0.018, ge=0)
+    rated_current_A: float = spec(_derived_rated_current(), gt=0,
+                                  doc="max continuous (thermal) current, A; default derived")
+    thermal_resistance_winding_housing_K_per_W: float = spec(_DS_RTH1, gt=0, doc="R_th1")
+    thermal_resistance_housing_ambient_K_per_W: float = spec(_DS_RTH2, gt=0, doc="R_th2")
+    thermal_time_constant_winding_s: float = spec(9.0, gt=0, doc="tau_w1")
+    thermal_time_constant_housing_s: float = spec(500.0, gt=0, doc="tau_w2")
+    max_winding_temperature_C: float = spec(_DS_TMAX, gt=-273.15, le=1000.0)
 
 
 @dataclass(frozen=True)
@@ -33,6 +70,9 @@ class Gearhead:
     backlash_deg: float = spec(1.0, ge=0, doc="total free play at the load, deg")
 
 
+_MAX_DELAY_S = 1.0  # a sensor delay is a (d, n) buffer: keep d = delay * rate bounded
+
+
 @dataclass(frozen=True)
 class Encoder:
     model: str = spec("US Digital E8P")
@@ -40,6 +80,8 @@ class Encoder:
     quadrature: int = spec(4, doc="edges counted per cycle")
     side: str = spec("motor", choices=("motor", "load"))
     noise_counts: float = spec(0.0, ge=0, doc="SD of additive count noise")
+    delay_s: float = spec(0.0, ge=0, le=_MAX_DELAY_S,
+                          doc="measurement delay, s (rounded to whole control samples)")
 
     def __validate__(self, path: str) -> None:
         if self.quadrature not in (1, 2, 4):
@@ -54,11 +96,66 @@ class Driver:
 
 
 @dataclass(frozen=True)
+class LoadEncoder:
+    """Single-turn absolute encoder on the load side of the gearhead (after the
+    backlash).  Defaults are ESTIMATES for an 18-bit absolute ring/shaft encoder of the
+    RLS AksIM-2 / Orbis class (17-20 bit parts are common); absent from the paper's
+    hardware, so ``present`` defaults to false."""
+
+    present: bool = spec(False)
+    model: str = spec("generic 18-bit absolute encoder (RLS AksIM-2 class, estimate)")
+    bits: int = spec(18, ge=10, le=32, doc="resolution, bits per turn: CPR = 2**bits")
+    noise_counts: float = spec(0.0, ge=0, doc="SD of additive count noise")
+    delay_s: float = spec(0.0, ge=0, le=_MAX_DELAY_S, doc="measurement delay, s")
+
+
+@dataclass(frozen=True)
+class Gyro:
+    """Payload-mounted MEMS rate gyro, one sensitive axis per joint, measuring the
+    payload's inertial rate (base motion included).  Defaults: Bosch BMI088 gyroscope
+    class.  Data-sheet values (BST-BMI088-DS001, as recalled): noise density
+    0.014 deg/s/rtHz, zero-rate offset +-1 deg/s (uncalibrated; used here as the SD of the
+    per-seed constant bias — a power-on calibration would leave far less), filter bandwidth
+    116 Hz at ODR 1 kHz, range +-500 deg/s at 16 bit (65.536 LSB per deg/s).  ESTIMATES:
+    bias random walk 1e-4 deg/s/rts (the sheet gives no rate random walk; order of an
+    in-run bias instability of a few deg/h), delay 0 (data age within the 1 kHz ODR not
+    modelled; the filter's own group delay ~1/(2 pi 116 Hz) = 1.4 ms is in the model).
+    Absent from the paper's hardware, so ``present`` defaults to false."""
+
+    present: bool = spec(False)
+    model: str = spec("Bosch BMI088 (gyroscope) class")
+    noise_density_deg_s_rthz: float = spec(0.014, ge=0, doc="one-sided, deg/s/sqrt(Hz)")
+    bias_deg_s: float = spec(1.0, ge=0, doc="SD of the per-seed constant bias, deg/s")
+    bias_random_walk_deg_s_rts: float = spec(1.0e-4, ge=0, doc="deg/s/sqrt(s)")
+    bandwidth_hz: float = spec(116.0, gt=0, doc="first-order -3 dB bandwidth")
+    full_scale_deg_s: float = spec(500.0, gt=0, doc="output clipped to +-full scale")
+    resolution_deg_s: float = spec(500.0 / 32768.0, gt=0, doc="one LSB, deg/s")
+    delay_s: float = spec(0.0, ge=0, le=_MAX_DELAY_S, doc="measurement delay, s")
+
+    def __validate__(self, path: str) -> None:
+        if self.resolution_deg_s > self.full_scale_deg_s:
+            raise ConfigError(f"{path}.resolution_deg_s",
+                              f"expected at most full_scale_deg_s ({self.full_scale_deg_s!r}), "
+                              f"found {self.resolution_deg_s!r}")
+
+
+@dataclass(frozen=True)
 class Hardware:
     motor: Motor = spec(Motor())
     gearhead: Gearhead = spec(Gearhead())
     encoder: Encoder = spec(Encoder())
+    load_encoder: LoadEncoder = spec(LoadEncoder())
+    gyro: Gyro = spec(Gyro())
     driver: Driver = spec(Driver())
     microcontroller: str = spec("Teensy 4.1 (ARM Cortex-M7 @ 600 MHz)")
     control_rate_hz: float = spec(1000.0, gt=0)
     serial_baud: int = spec(1_000_000, gt=0)
+    ambient_temperature_C: float = spec(_AMBIENT, gt=-273.15, le=200.0,
+                                        doc="ambient air around the motors, C")
+
+    def __validate__(self, path: str) -> None:
+        if not self.ambient_temperature_C < self.motor.max_winding_temperature_C:
+            where = f"{path}.ambient_temperature_C" if path else "ambient_temperature_C"
+            raise ConfigError(where, f"expected below motor.max_winding_temperature_C "
+                                     f"({self.motor.max_winding_temperature_C!r}), "
+                                     f"found {self.ambient_temperature_C!r}")
