@@ -71,6 +71,16 @@ def add_parser(sub) -> None:
     r.add_argument("--json", action="store_true", help="print the figures as JSON")
     r.set_defaults(func=run_report_cmd)
 
+    b = sub.add_parser("hil-bench", help="benchmark the hardware loop on virtual devices",
+                       description="Sustained setpoint/telemetry rates, host compute and "
+                                   "round-trip latency, the plant twin beside the simulator, "
+                                   "fault injection and a vanishing port; writes markdown.")
+    b.add_argument("--solver", required=True, help="exported solver artifact (.npz)")
+    b.add_argument("--config", default=None, help="config YAML (default two_axis.yaml)")
+    b.add_argument("--seconds", type=float, default=10.0, help="s per capacity run")
+    b.add_argument("--out", default="reports/benchmarks/hil.md")
+    b.set_defaults(func=run_bench_cmd)
+
 
 def _finite(name, value, lo, hi):
     if not (isinstance(value, (int, float)) and math.isfinite(value) and lo < value <= hi):
@@ -210,4 +220,16 @@ def run_report_cmd(args) -> int:
         print(f"wrote {args.out}")
     else:
         sys.stdout.write(md)
+    return 0
+
+
+def run_bench_cmd(args) -> int:
+    from ..runtime.hil_bench import run_benchmark
+
+    seconds = _finite("--seconds", args.seconds, 0.0, 600.0)
+    cfg_path = args.config or default_config_path()
+    _load_solver(args.solver, _config(cfg_path))
+    run_benchmark(args.solver, cfg_path, args.out, seconds,
+                  progress=lambda m: print(m, file=sys.stderr))
+    print(f"wrote {args.out}")
     return 0

@@ -10,6 +10,8 @@ of the trajectory, then tracks it for ``duration_s`` of device time:
   joint limits (less ``limit_margin``) and to ``max_slew``, and sends SET_POINT;
 * a HEARTBEAT at least every 20 ms;
 * on exit, a fault, Ctrl-C or a lost link it sends DISABLE (best effort);
+* on (re)connecting it drains 0.1 s of what the device queued while nobody listened;
+  link events in that window are counted apart (``startup_link_events``);
 * a lost link (port error, or no telemetry for ``telemetry_timeout_s``) is logged,
   and the port reopened every 0.1 s; if it does not come back within
   ``reconnect_timeout_s``, :class:`LinkError` is raised (after the log and the
@@ -72,6 +74,7 @@ class HilOptions:
     heartbeat_s: float = 0.02
     telemetry_timeout_s: float = 0.5
     reconnect_timeout_s: float = 5.0
+    drain_s: float = 0.1
     home_timeout_s: float = 20.0
     home_slew_rad_s: float = 0.5
     settle_s: float = 0.2
@@ -291,6 +294,8 @@ class _Host:
         self.track_sp = 0
         self.recover_until = -1.0
         self.stopped = "completed"
+        self.connecting = False
+        self.startup = {"sequence_gaps": 0, "missing_frames": 0, "crc_errors": 0, "resyncs": 0}
         self.dev_unwrap = 0
         self.last_status = 0.0
 
@@ -373,6 +378,8 @@ class _Host:
                                 "name": name, "t_dev": msg["t_us"] * 1e-6,
                                 "t_host": round(self.now(), 6)})
                 if msg["code"] == pr.FAULT_WATCHDOG:
+                    if self.connecting:
+                        continue            # connect() enables once it is done
                     self.simple(pr.ENABLE)  # we are alive: resume
                     self.planner.restart(self.q_meas)
                     self.recover_until = (self.t_dev or 0.0) + self.o.recover_s
@@ -414,7 +421,7 @@ class _Host:
                                               target_point(self.traj, t)))
             rec["t_traj"] = round(t, 6)
             rec["err_deg"] = round(err, 6)
-            if t_dev < self.recover_until:
+            if t_dev < self.recover_until or not m["flags"] & pr.FLAG_ENABLED:
                 rec["recovering"] = True
                 self.recovering += 1
             elif 0.0 <= t <= self.o.duration_s:
@@ -436,14 +443,33 @@ class _Host:
                         f"(is a gimbal on that port?)")
 
     def connect(self, first: bool):
+        if not first:
+            self.recover_until = math.inf  # until re-enabled and settled
+        self.connecting = True
         self.link.open()
         self.seqs.reset()
         self.last_tel_wall = None
         self.simple(pr.DISABLE)
         self.simple(pr.HEARTBEAT)
+        g0, m0 = self.seqs.gaps, self.seqs.missing
+        crc0, rs0 = self.link.counters()
         self.wait_telemetry(max(self.o.telemetry_timeout_s, 1.0))
+        t_end = time.perf_counter() + self.o.drain_s
+        while time.perf_counter() < t_end:  # whatever the device queued before we opened
+            self.poll()
+            if self.now() - self.last_hb >= self.o.heartbeat_s:
+                self.simple(pr.HEARTBEAT)
+                self.last_hb = self.now()
+        crc1, rs1 = self.link.counters()
+        self.startup = {k: self.startup[k] + v for k, v in (
+            ("sequence_gaps", self.seqs.gaps - g0), ("missing_frames", self.seqs.missing - m0),
+            ("crc_errors", crc1 - crc0), ("resyncs", rs1 - rs0))}
+        self.seqs.gaps, self.seqs.missing = g0, m0
+        self.link.crc_errors -= crc1 - crc0
+        self.link.resyncs -= rs1 - rs0
         self.planner.restart(self.q_meas)
         self.simple(pr.ENABLE)
+        self.connecting = False
         self.last_hb = self.now()
         if not first:
             self.recover_until = self.t_dev + self.o.recover_s
@@ -579,6 +605,7 @@ class _Host:
             "resyncs": resyncs,
             "sequence_gaps": self.seqs.gaps,
             "missing_frames": self.seqs.missing,
+            "startup_link_events": self.startup,
             "out_of_limit_commands": self.out_of_limit,
             "reconnects": self.reconnects,
             "faults": self.faults,

@@ -361,6 +361,7 @@ class VirtualDevice:
         self.stats = DeviceStats()
         self.queue = []           # [release_time, bytes, intact telemetry seq or None]
         self.pending = b""
+        self.unsent = []
         self._stop = False
 
     # ---------------------------------------------------------------- port
@@ -435,7 +436,7 @@ class VirtualDevice:
     def _flush(self, now):
         while self.queue and self.queue[0][0] <= now:
             _, data, tel = self.queue.pop(0)
-            if len(self.pending) > 16384:  # nobody reading: drop, count
+            if len(self.pending) > 2048:  # nobody reading: drop (and count) what is stale
                 self.stats.tx_overflow_frames += 1
                 continue
             self.pending += data
@@ -458,7 +459,12 @@ class VirtualDevice:
                 return
             if not data:
                 return
-            for frame in self.decoder.feed(data):
+            frames = self.decoder.feed(data)
+            if frames and self.unsent:  # the host talks again: report latched faults
+                for builder, args in self.unsent:
+                    self._send(builder, args, time.perf_counter())
+                self.unsent.clear()
+            for frame in frames:
                 self.stats.rx_frames += 1
                 for builder, args in self.fw.handle(frame):
                     self._send(builder, args, time.perf_counter())
@@ -487,11 +493,14 @@ class VirtualDevice:
                 self.decoder = pr.FrameDecoder()
                 self.open()
                 unplugged_at = None
+
             if self.master is not None:
                 self._receive()
             for builder, args in self.fw.tick():
                 if self.master is not None:
                     self._send(builder, args, now)
+                elif builder is pr.fault:  # latched: reported once the port is back
+                    self.unsent.append((builder, args))
             self.stats.ticks += 1
             if self.master is not None:
                 self._flush(time.perf_counter())

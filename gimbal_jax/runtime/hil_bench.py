@@ -1,0 +1,167 @@
+"""``gimbal-jax hil-bench``: the hardware loop's benchmark (``reports/benchmarks/hil.md``).
+
+Each run starts ``gimbal-jax virtual-device`` as a separate process on a fresh
+pseudo-terminal and runs the host loop (this process) against it in real time:
+
+1. link and host capacity — ideal actuators (``--plant kinematic``), so the device
+   keeps 1 kHz: sustained setpoint and telemetry rates, host compute p50/p99,
+   round trip p50/p99;
+2. the plant twin (``--plant twin``), as fast as this machine steps it, with the
+   simulator's LOS error on the same scenario beside it;
+3. fault injection: 1 % of frames corrupted, 0.5 % of bytes dropped, 2 ms jitter;
+4. a port that vanishes and returns.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from . import hil
+from .hil_report import build_report
+
+__all__ = ["run_benchmark"]
+
+
+def _device(folder, name, *args):
+    link = os.path.join(folder, f"tty-{name}")
+    stats = os.path.join(folder, f"{name}.json")
+    proc = subprocess.Popen([sys.executable, "-m", "gimbal_jax.cli.main", "virtual-device",
+                             "--link", link, "--stats", stats, "--max-seconds", "600", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    port = proc.stdout.readline().strip()
+    return proc, port, stats
+
+
+def _stop(proc, stats):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=30)
+    with open(stats) as fh:
+        d = json.load(fh)
+    d.pop("intact_telemetry_runs", None)
+    return d
+
+
+def _run(folder, name, solver, scale, duration, dev_args, header, trajectory="circular"):
+    proc, port, stats = _device(folder, name, *dev_args)
+    log = os.path.join(folder, f"{name}.log")
+    try:
+        o = hil.HilOptions(port=port, trajectory=trajectory, duration_s=duration, log_path=log)
+        summary, err = hil.run_hil(o, solver, scale, header)
+    finally:
+        dev = _stop(proc, stats)
+    return summary, err, dev, log
+
+
+def _f(x, fmt=".3f"):
+    return "n/a" if x is None else format(x, fmt)
+
+
+def run_benchmark(solver_path: str, config_path: str, out: str, seconds: float = 10.0,
+                  progress=print) -> str:
+    from ..config import load_config
+    from .solver import load_solver
+    from .virtual_device import encoder_scale
+    from .kinematics import chain_arrays_from_config
+
+    cfg = load_config(config_path)
+    h = {"config": os.path.abspath(config_path), "solver": os.path.abspath(solver_path)}
+    solver = load_solver(solver_path, chain_arrays_from_config(cfg.gimbal))
+    scale = encoder_scale(cfg)
+    rows = {}
+    with tempfile.TemporaryDirectory() as folder:
+        progress(f"1/4 link capacity: kinematic device, {seconds:g} s")
+        s, e, d, _ = _run(folder, "kinematic", solver, scale, seconds,
+                          ["--plant", "kinematic", "--config", config_path], h)
+        rows["kinematic"] = (s, e, d)
+        twin_s = max(2.0, seconds / 2)
+        progress(f"2/4 plant twin: {twin_s:g} s of device time, and the simulator")
+        s, e, d, log = _run(folder, "twin", solver, scale, twin_s, ["--config", config_path], h)
+        rep, _ = build_report(log, simulate=True)
+        rows["twin"] = (s, e, d, rep)
+        progress(f"3/4 fault injection (kinematic device), {seconds:g} s")
+        s, e, d, _ = _run(folder, "faults", solver, scale, seconds,
+                          ["--plant", "kinematic", "--config", config_path, "--corrupt-rate",
+                           "0.01", "--drop-rate", "0.005", "--jitter-ms", "2", "--seed", "1"], h)
+        rows["faults"] = (s, e, d)
+        progress("3b/4 fault injection on the plant twin, 3 s of device time")
+        s, e, d, _ = _run(folder, "faults_twin", solver, scale, 3.0,
+                          ["--config", config_path, "--corrupt-rate", "0.01", "--drop-rate",
+                           "0.005", "--jitter-ms", "2", "--seed", "2"], h)
+        rows["faults_twin"] = (s, e, d)
+        progress("4/4 port vanishes for 1 s and returns (kinematic device)")
+        s, e, d, _ = _run(folder, "unplug", solver, scale, 6.0,
+                          ["--plant", "kinematic", "--config", config_path,
+                           "--disconnect-after", "4", "--reconnect-after", "1"], h)
+        rows["unplug"] = (s, e, d)
+    md = _markdown(rows, seconds)
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    with open(out, "w") as fh:
+        fh.write(md)
+    return md
+
+
+def _markdown(rows, seconds):
+    L = ["# Hardware-loop benchmark (serial link, virtual gimbal on a pseudo-terminal)\n",
+         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+         f"Python {platform.python_version()}, {platform.system()} {platform.release()}. "
+         f"Written by `gimbal-jax hil-bench` on {time.strftime('%Y-%m-%d')}. The device is "
+         "`gimbal-jax virtual-device`, a separate process serving the master side of a real "
+         "pty; the host is `gimbal-jax hil`'s loop, opening the pty slave (through a "
+         "symlink) with pyserial. All rates are per host (wall-clock) second.\n"]
+    L.append("## Sustained rates and latency\n")
+    L.append("| run | device | setpoints (Hz) | telemetry (Hz) | device s per wall s | "
+             "host compute p50 / p99 (ms) | round trip p50 / p99 (ms) | LOS error mean / p95 (°) |")
+    L.append("|---|---|---:|---:|---:|---:|---:|---:|")
+    names = {"kinematic": "ideal actuators", "twin": "plant twin", "faults": "ideal, faults",
+             "faults_twin": "plant twin, faults", "unplug": "ideal, unplugged 1 s"}
+    for k, label in names.items():
+        s, e, d = rows[k][:3]
+        c, r, err = s["host_compute_ms"], s["round_trip_ms"], s["los_error_deg"]
+        L.append(f"| {k} | {label} | {_f(s['setpoint_rate_hz'], '.1f')} | "
+                 f"{_f(s['telemetry_rate_hz'], '.0f')} | {_f(s['device_time_per_wall_s'])} | "
+                 f"{_f(c['p50'])} / {_f(c['p99'])} | {_f(r['p50'])} / {_f(r['p99'])} | "
+                 f"{_f(err['mean'], '.4f')} / {_f(err['p95'], '.4f')} |")
+    L.append("")
+    L.append("Host compute = IK at t and t + 2 ms (rate feed-forward), limit and slew clamps, "
+             "encode, float32 check of what leaves. Round trip = SET_POINT written → first "
+             "telemetry frame whose echo field carries its sequence number (includes up to "
+             "one device period).\n")
+    s, e, d, rep = rows["twin"]
+    sim = rep.get("simulation", {}).get("los_error_deg", {})
+    L.append("## Plant twin: real-time factor and the simulator beside it\n")
+    L.append(f"The device steps the NumPy plant twin (config substeps) and the cascaded PI "
+             f"at {_f(d.get('tick_rate_hz'), '.0f')} ticks per wall second on this machine: "
+             f"device time runs at {_f(s['device_time_per_wall_s'])}× real time. The host "
+             "clocks the trajectory and the IK on the device's clock, so the loop is the same "
+             "loop, slowed down; with ideal actuators (first row) the link and host sustain "
+             "1 kHz telemetry and 50 Hz setpoints in real time.\n")
+    L.append("| | mean LOS error (°) | p95 (°) |\n|---|---:|---:|")
+    L.append(f"| simulator (same planner, firmware, plant, ideal link) | {_f(sim.get('mean'), '.4f')}"
+             f" | {_f(sim.get('p95'), '.4f')} |")
+    L.append(f"| hardware loop over the pty | {_f(s['los_error_deg']['mean'], '.4f')} | "
+             f"{_f(s['los_error_deg']['p95'], '.4f')} |\n")
+    L.append("Paper: 0.05° (simulation) → 0.10° (experiment).\n")
+    L.append("## Fault injection\n")
+    L.append("| run | frames corrupted (device) | bytes dropped (device) | CRC errors (host) | "
+             "resyncs | sequence gaps | missing frames | out-of-limit commands | faults |")
+    L.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for k in ("faults", "faults_twin"):
+        s, e, d = rows[k][:3]
+        L.append(f"| {k} | {d['corrupted_frames']} | {d['dropped_bytes']} | {s['crc_errors']} | "
+                 f"{s['resyncs']} | {s['sequence_gaps']} | {s['missing_frames']} | "
+                 f"{s['out_of_limit_commands']} | {s['faults']} |")
+    L.append("")
+    s, e, d = rows["unplug"]
+    L.append("## Port that vanishes and returns\n")
+    L.append(f"The device removed its port symlink after 4 s and re-created it (a new pty) 1 s "
+             f"later: the host logged the loss, disabled the motors, reconnected "
+             f"{s['reconnects']} time(s), re-homed and finished with '{s['stopped']}'; "
+             f"device faults reported: {s['faults']} ({', '.join(s['fault_kinds']) or 'none'}).\n")
+    return "\n".join(L) + "\n"
