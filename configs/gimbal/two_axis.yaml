@@ -2,11 +2,21 @@
 # shared reference targets) and the paper's hardware (Table 1).
 #
 # Sources: [T1] paper Table 1 (components, rates, algorithm parameters);
-#          [DS]  Faulhaber 2232 ... SR series data sheet, variant 012 (12 V).  The values
-#                were transcribed from the manufacturer's published data, not re-checked
-#                against the current sheet in this offline build: treat them as ESTIMATES
-#                until verified on the bench;
-#          [E]   engineering estimate (no published value for this build).
+#          [DS]  FAULHABER DC-Micromotors data sheet, series 2232 ... SR, winding 012 SR
+#                (12 V).  This offline build could not open the current sheet: the values
+#                are as recalled from the published sheet and CHECKED for consistency:
+#                  - mechanical time constant R J / k_M^2 = 4.09 * 3.8e-7 / 0.016^2
+#                    = 6.1 ms, the sheet's 6 ms (the old 0.38 g cm^2 / 13.6 mNm/A gave
+#                    0.84 ms: a transcription slip);
+#                  - back-EMF 1.68 mV/rpm = 16.0e-3 V s/rad = k_M (SI identity);
+#                  - neighbour of the family: the 13 mm 1331 ... SR sheet (public copy,
+#                    paperzz.com "3,2 mNm DC-Micromotors") lists J = 0.71 g cm^2,
+#                    R_th1/R_th2 = 6/25 K/W, tau_w1/tau_w2 = 5/190 s: a 22 mm rotor of
+#                    3.8 g cm^2 with 5/20 K/W and 9/500 s is the right order;
+#                [DSP] FAULHABER product index (public copy, vdocuments.us "DC-Motors"):
+#                      "2232 ... SR Precious Metal Commutation 10 mNm" rated torque;
+#          [E]   engineering estimate (no published value for this build);
+#          [D]   derived from the values above (formula given).
 gimbal:
   joints:
     - {name: azimuth,   axis: [0, 0, 1], origin: [0.0, 0.0, 0.0],   limits_deg: [-170, 170]}
@@ -17,12 +27,19 @@ hardware:
   motor:                              # [T1] Faulhaber 2232U012S
     model: Faulhaber 2232U012S
     nominal_voltage_V: 12.0           # [DS]
-    resistance_ohm: 4.09              # [DS] terminal resistance (estimate)
-    inductance_H: 1.3e-4              # [DS] rotor inductance 130 uH (estimate)
-    torque_constant_Nm_per_A: 0.0136  # [DS] 13.6 mNm/A (estimate)
-    back_emf_V_s_per_rad: 0.0136      # [DS] 1.43 mV/rpm = 0.0136 V s/rad (estimate)
-    rotor_inertia_kg_m2: 3.8e-8       # [DS] 0.38 g cm^2 (estimate)
-    no_load_current_A: 0.006          # [DS] (estimate)
+    resistance_ohm: 4.09              # [DS] terminal resistance at 22 C
+    inductance_H: 1.78e-4             # [DS] rotor inductance 178 uH
+    torque_constant_Nm_per_A: 0.016   # [DS] k_M 16.0 mNm/A
+    back_emf_V_s_per_rad: 0.016       # [DS] k_E 1.68 mV/rpm = 16.0e-3 V s/rad
+    rotor_inertia_kg_m2: 3.8e-7       # [DS] 3.8 g cm^2 (was 3.8e-8: a slip, see above)
+    no_load_current_A: 0.018          # [DS] I_0 18 mA (friction torque k_M I_0 = 0.29 mNm)
+    rated_current_A: 0.64             # [D] rated torque 10 mNm [DSP] / k_M + I_0; the
+                                      # two-node limit below allows 0.84 A at 25 C ambient
+    thermal_resistance_winding_housing_K_per_W: 5.0    # [DS] R_th1
+    thermal_resistance_housing_ambient_K_per_W: 20.0   # [DS] R_th2
+    thermal_time_constant_winding_s: 9.0               # [DS] tau_w1
+    thermal_time_constant_housing_s: 500.0             # [DS] tau_w2
+    max_winding_temperature_C: 125.0                   # [DS] rotor/winding max. permissible
   gearhead:                           # [T1] 14:1 gearhead
     ratio: 14.0                       # [T1]
     efficiency: 0.8                   # [E] typical planetary stage efficiency
@@ -32,11 +49,14 @@ hardware:
     cpr: 4096                         # [T1]
     quadrature: 4                     # [E] x4 decoding on the Teensy
     side: motor                       # [E] encoder on the motor shaft
-    noise_counts: 0.0
+    noise_counts: 0.0                 # [E] ideal quantiser (reconstructed at mid-count)
+    delay_s: 0.0                      # [E] read at the start of each control period
   driver:                             # [T1] Pololu G2 High-Power Motor Driver 18v17
     model: Pololu G2 High-Power Motor Driver 18v17
     supply_V: 12.0                    # [T1] 12 V supply (motor nominal voltage)
-    current_limit_A: 17.0             # Pololu: 17 A continuous rating of the 18v17
+    current_limit_A: 17.0             # Pololu: 17 A continuous rating of the 18v17 (the
+                                      # driver's limit; the motor's is rated_current_A)
+  ambient_temperature_C: 25.0         # [E] laboratory
   microcontroller: Teensy 4.1 (ARM Cortex-M7 @ 600 MHz)   # [T1]
   control_rate_hz: 1000               # [T1]
   serial_baud: 1000000                # [T1] USB serial at 1 Mbps
@@ -60,11 +80,15 @@ plant:
     smooth_width_rad_s: 1.0e-3        # [E] tanh width when smooth
   backlash:                           # width: hardware.gearhead.backlash_deg
     stiffness_Nm_per_rad: 30.0        # [E] torsional stiffness of a 22 mm planetary head at its output
-    damping_Nm_s_per_rad: 2.0e-3      # [E] ~7 % of critical on the reflected rotor inertia N^2 J_m
+    damping_Nm_s_per_rad: 2.0e-3      # [E] ~2 % of critical on the reflected rotor inertia
+                                      # N^2 J_m = 7.4e-5 kg m^2 (contact mode sqrt(k/N^2 J_m)
+                                      # = 636 rad/s = 101 Hz, inside the control band)
   gravity_m_s2: [0.0, 0.0, -9.81]     # standard gravity, base z up (DESIGN.md)
   base_motion:
     kind: none                        # fixed base; 'sinusoid' for a moving platform
-  substeps: 10                        # h = 0.1 ms at 1 kHz: h*omega_n ~ 0.2 for the contact mode;
-                                      # NOT converged for the backlash rattle (LOS error grows to
-                                      # ~1.7x at 160): reports/benchmarks/sim.md, convergence
-                                      # (stability needs < 2); measured in tests/test_plant.py
+  substeps: 10                        # h = 0.1 ms at 1 kHz; the contact is implicit
+                                      # (components/backlash.py) and converged: mean/max LOS
+                                      # error and electrical energy within 1 % of 160
+                                      # sub-steps, also for a light rotor (3.8e-8) with a
+                                      # 10x stiffer mesh (reports/benchmarks/sim.md,
+                                      # tests/test_convergence.py)

@@ -72,7 +72,8 @@ JOINT_FIELDS = (
     "motor_coulomb", "gear_ratio", "efficiency", "backlash_width", "backlash_stiffness",
     "backlash_damping", "viscous", "coulomb", "stribeck", "stribeck_velocity",
     "supply_voltage", "current_limit", "encoder_counts_per_rev", "encoder_on_motor",
-    "encoder_noise_counts")
+    "encoder_noise_counts", "rated_current", "thermal_r1", "thermal_r2", "thermal_tau1",
+    "thermal_tau2", "winding_margin")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,6 +94,9 @@ class PlantModel:
     supply_voltage (V), current_limit (A): (n,) driver
     encoder_counts_per_rev (C·Q), encoder_on_motor (1.0 motor / 0.0 load),
     encoder_noise_counts (SD): (n,)
+    rated_current (A, max continuous), thermal_r1 / thermal_r2 (K/W winding–housing /
+        housing–ambient), thermal_tau1 / thermal_tau2 (s), winding_margin (K, max
+        winding temperature − ambient): (n,) motor thermal data (components/thermal.py)
     substeps: static int, sub-steps per control period
     rigid_every: static int, sub-steps per rigid-body evaluation (divides substeps;
         the config default is substeps, i.e. once per control period; 1 = exact)
@@ -125,6 +129,12 @@ class PlantModel:
     encoder_counts_per_rev: jnp.ndarray
     encoder_on_motor: jnp.ndarray
     encoder_noise_counts: jnp.ndarray
+    rated_current: jnp.ndarray
+    thermal_r1: jnp.ndarray
+    thermal_r2: jnp.ndarray
+    thermal_tau1: jnp.ndarray
+    thermal_tau2: jnp.ndarray
+    winding_margin: jnp.ndarray
     substeps: int = 10
     rigid_every: int = 1
 
@@ -184,6 +194,7 @@ class StepInfo(NamedTuple):
     elec_energy_J:    J, ∫V i dt at the motor terminals (negative when regenerating)
     elec_energy_pos_J: J, ∫max(V i, 0) dt (drawn from the supply)
     current_mean:     A, mean armature current
+    current_sq_mean:  A², mean of the squared sub-step mean currents (copper loss R·this)
     voltage:          V, terminal voltage after saturation
     voltage_saturated: bool, |command| > supply
     current_limited:   bool, the current limit acted in some sub-step
@@ -195,6 +206,7 @@ class StepInfo(NamedTuple):
     elec_energy_J: jnp.ndarray
     elec_energy_pos_J: jnp.ndarray
     current_mean: jnp.ndarray
+    current_sq_mean: jnp.ndarray
     voltage: jnp.ndarray
     voltage_saturated: jnp.ndarray
     current_limited: jnp.ndarray
@@ -246,6 +258,12 @@ def plant_model_from_config(config, dtype=None) -> PlantModel:
         encoder_counts_per_rev=per_joint(enc.cpr * enc.quadrature),
         encoder_on_motor=per_joint(1.0 if enc.side == "motor" else 0.0),
         encoder_noise_counts=per_joint(enc.noise_counts),
+        rated_current=per_joint(m.rated_current_A),
+        thermal_r1=per_joint(m.thermal_resistance_winding_housing_K_per_W),
+        thermal_r2=per_joint(m.thermal_resistance_housing_ambient_K_per_W),
+        thermal_tau1=per_joint(m.thermal_time_constant_winding_s),
+        thermal_tau2=per_joint(m.thermal_time_constant_housing_s),
+        winding_margin=per_joint(m.max_winding_temperature_C - hw.ambient_temperature_C),
         substeps=int(pl.substeps),
         rigid_every=pl.rigid_every_resolved,
     )
@@ -404,7 +422,7 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, 
     p_mech = tau_c * qd_new
     p_elec = v_term * i_mean
     diag = (tau_c, jnp.abs(p_mech) * h, jnp.maximum(p_mech, 0.0) * h, p_elec * h,
-            jnp.maximum(p_elec, 0.0) * h, i_mean, limited)
+            jnp.maximum(p_elec, 0.0) * h, i_mean, i_mean * i_mean, limited)
     return new, diag
 
 
@@ -428,7 +446,7 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
                          f"({model.substeps})")
     # Per-sub-step diagnostics are summed in the carry (no (substeps, n) outputs).
     zero = jnp.zeros_like(state.q)
-    acc0 = (zero, zero, zero, zero, zero, zero, jnp.zeros(state.q.shape, bool))
+    acc0 = (zero, zero, zero, zero, zero, zero, zero, jnp.zeros(state.q.shape, bool))
 
     def add(acc, d):
         return tuple(a | b if a.dtype == bool else a + b for a, b in zip(acc, d))
@@ -461,10 +479,11 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
         (state, acc), _ = jax.lax.scan(group, (state, acc0), starts)
     t_hi, t_lo = two_sum(state.t, state.t_lo, jnp.asarray(dt, dtype))  # t ← t + dt
     state = state._replace(t=t_hi, t_lo=t_lo)
-    tau_c, w_abs, w_pos, e_el, e_pos, i_mean, limited = acc
+    tau_c, w_abs, w_pos, e_el, e_pos, i_mean, i_sq, limited = acc
     inv_k = 1.0 / model.substeps
     info = StepInfo(tau_drive=tau_c * inv_k, work_abs_J=w_abs, work_pos_J=w_pos,
                     elec_energy_J=e_el, elec_energy_pos_J=e_pos, current_mean=i_mean * inv_k,
+                    current_sq_mean=i_sq * inv_k,
                     voltage=v_sat, voltage_saturated=jnp.abs(voltage) > model.supply_voltage,
                     current_limited=limited)
     return state, info

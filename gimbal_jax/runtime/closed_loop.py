@@ -1,7 +1,8 @@
 """NumPy twin of the closed loop (``gimbal_jax.sim.loop``) — the sim benchmark's baseline.
 
-The same controller, trajectories, disturbances (with the same counter-based
-hash for S2) and a NumPy closed-form IK drive the NumPy plant twin
+The same controller, trajectories, disturbances, hash RNG and replicate initial
+conditions (one implementation each, in gimbal_jax/components/, run here under
+NumPy) and a NumPy closed-form IK drive the NumPy plant twin
 (``runtime.plant``) in a plain Python loop, one case at a time.  No JAX.
 Supports the analytic IK (the bench's "analytic" baseline); other solvers
 are the JAX loop's business.
@@ -12,59 +13,31 @@ import math
 
 import numpy as np
 
+from ..components import controller as _ctl
+from ..components import disturbances as _dist
+from ..components import rng as _rng
+from ..components import trajectories as _traj
+from ..components.replicates import initial_conditions
 from . import plant as P
 from .kinematics import pointing_error
 
-# ---------------------------------------------------------------- hash RNG (solvers/rng.py)
-_M1, _M2, _GOLD = np.uint32(0x7FEB352D), np.uint32(0x846CA68B), np.uint32(0x9E3779B9)
-
-
-def _mix(x):
-    x = x ^ (x >> np.uint32(16))
-    x = x * _M1
-    x = x ^ (x >> np.uint32(15))
-    x = x * _M2
-    return x ^ (x >> np.uint32(16))
-
+# ---------------------------------------------------------------- shared elementwise code
 
 def hash_uniform(seed: int, stream: int, n: int) -> np.ndarray:
-    with np.errstate(over="ignore"):
-        counter = np.arange(n, dtype=np.uint32)
-        s = np.uint32(seed) + _GOLD * (np.uint32(stream & 0xFFFFFFFF) + np.uint32(1))
-        x = _mix(counter ^ _mix(s))
-    return (x >> np.uint32(8)).astype(np.float64) * 2.0 ** -24
+    """(n,) uniform [0, 1) numbers of the shared hash generator (components/rng.py)."""
+    return _rng.uniform(np.uint32(seed), stream, (n,), np.float64, np)
 
 
-# ---------------------------------------------------------------- scenario & trajectory
-
-def disturbance(scenario: int, t: float, step: int, seed: int, n: int) -> np.ndarray:
-    """Paper Table 2 (sim/disturbances.py)."""
-    if scenario == 3:
-        return np.full(n, 0.10 if 2.0 <= t < 2.1 else 0.0)
-    if not 1.0 <= t < 5.0:
-        return np.zeros(n)
-    if scenario == 1:
-        return np.full(n, 0.05 * math.sin(2 * math.pi * 0.5 * t))
-    if scenario == 2:
-        return 0.08 * (2.0 * hash_uniform(seed, step, n) - 1.0)
-    return np.zeros(n)
-
-
-def _triangle(t, rate, amp):
-    period = 4.0 * amp / rate
-    phase = (t / period + 0.25) % 1.0
-    return -amp * (4.0 * abs(phase - 0.5) - 1.0)
+def disturbance(scenario: int, t: float, step: int, seed: int, n: int,
+                dt: float = 1e-3) -> np.ndarray:
+    """Paper Table 2, S2 by its PSD (components/disturbances.py)."""
+    return _dist.disturbance_torque(np.int32(scenario), np.float64(t), step, np.uint32(seed),
+                                    n, dt, 1.0, np)
 
 
 def target_point(trajectory: int, t: float, distance: float = 10.0) -> np.ndarray:
-    """sim/trajectories.py, NumPy."""
-    w_s, w_c = 2 * math.pi * 0.25, 2 * math.pi * 0.2
-    a, e = [(30.0 * math.sin(w_s * t), 10.0),
-            (20.0 * math.cos(w_c * t), 10.0 + 20.0 * math.sin(w_c * t)),
-            (10.0 if t >= 0.5 else 0.0, 5.0),
-            (_triangle(t, 20.0, 60.0), 5.0), (_triangle(t, 45.0, 60.0), 5.0)][trajectory]
-    a, e = math.radians(a), math.radians(e)
-    return distance * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+    """Target (3,) m at time t (components/trajectories.py)."""
+    return _traj.target_point(np.int32(trajectory), np.float64(t), distance, np)
 
 
 # ---------------------------------------------------------------- closed-form IK (two-axis)
@@ -111,47 +84,46 @@ def _rot(axis, angle):
     return rotation(axis, angle)
 
 
-# ---------------------------------------------------------------- controller (sim/controller.py)
+# ---------------------------------------------------------------- controller
 
 def controller_step(g, s, q_meas, q_ref, omega_ff, dt, gear_ratio, back_emf):
-    alpha = 1.0 - np.exp(-2.0 * np.pi * g["vel_filter_hz"] * dt)
-    omega_hat = s["omega_hat"] + alpha * ((q_meas - s["q_prev"]) / dt - s["omega_hat"])
-    e = q_ref - q_meas
-    w_unsat = g["kp_pos"] * e + g["ki_pos"] * s["int_pos"] + g["k_ff"] * omega_ff
-    w_ref = np.clip(w_unsat, -g["omega_max"], g["omega_max"])
-    pos_sat = (w_unsat != w_ref) & (np.sign(e) == np.sign(w_unsat))
-    int_pos = np.where(pos_sat, s["int_pos"], s["int_pos"] + e * dt)
-    ev = w_ref - omega_hat
-    v_unsat = (g["kp_vel"] * ev + g["ki_vel"] * s["int_vel"]
-               + g["k_emf"] * gear_ratio * back_emf * w_ref)
-    v = np.clip(v_unsat, -g["v_max"], g["v_max"])
-    vel_sat = (v_unsat != v) & (np.sign(ev) == np.sign(v_unsat))
-    int_vel = np.where(vel_sat, s["int_vel"], s["int_vel"] + ev * dt)
-    return v, {"q_prev": q_meas, "omega_hat": omega_hat, "int_pos": int_pos, "int_vel": int_vel}
+    """components/controller.py on dicts of (n,) arrays: returns (voltage, state dict)."""
+    v, st, _ = _ctl.controller_step(_ctl.Gains(**{k: g[k] for k in _ctl.Gains._fields}),
+                                    _ctl.ControllerState(**s), q_meas, q_ref, omega_ff, dt,
+                                    gear_ratio, back_emf, np)
+    return v, st._asdict()
 
 
 def simulate(params: dict, gains: dict, *, scenario: int, trajectory: int, seed: int,
-             n_steps: int, dt: float = 1e-3, ik_every: int = 20) -> dict:
+             n_steps: int, dt: float = 1e-3, ik_every: int = 20, random_phase: bool = True,
+             random_gap: bool = True, initial_error_deg: float = 0.05) -> dict:
     """One closed-loop run with the analytic IK held over each IK period (no
-    prediction, no delay).  params: NumPy plant params (runtime.plant);
-    gains: dict of (n,) arrays.  Returns mean LOS error (deg) and the error trace (rad)."""
+    prediction, no delay), the replicate's initial conditions drawn from the seed as
+    in sim/loop.py.  params: NumPy plant params (runtime.plant); gains: dict of (n,)
+    arrays.  Returns mean LOS error (deg) and the error trace (rad)."""
     chain = {k: params[k] for k in ("origins", "axes", "limits", "cam_origin", "cam_los")}
     n = chain["axes"].shape[0]
-    q = analytic_ik(chain, target_point(trajectory, 0.0), np.zeros(n))
-    st = P.init(params, q)
+    ic = initial_conditions(np.uint32(seed), n, _traj.PERIODS_S[trajectory],
+                            params["backlash_width"], random_phase=random_phase,
+                            random_gap=random_gap, initial_error_deg=initial_error_deg,
+                            dtype=np.float64, xp=np)
+    phase = float(ic.phase_s)
+    q_ref = analytic_ik(chain, target_point(trajectory, phase), np.zeros(n))
+    q0 = q_ref + ic.error_rad
+    st = P.init(params, q0)
+    st = st._replace(theta=params["gear_ratio"] * (q0 + ic.gap_rad))
     _, q_meas = P.encoder_reading(params, st)
-    cs = {"q_prev": q_meas, "omega_hat": np.zeros(n), "int_pos": np.zeros(n),
-          "int_vel": np.zeros(n)}
-    q_ref = q
+    cs = _ctl.controller_init(q_meas, np)._asdict()
     errs = np.empty(n_steps)
     for s in range(n_steps):
         t = s * dt
         if s % ik_every == 0:
-            tgt = st.base_rotation.T @ target_point(trajectory, t)
+            tgt = st.base_rotation.T @ target_point(trajectory, t + phase)
             q_ref = analytic_ik(chain, tgt, q_ref)
         _, q_meas = P.encoder_reading(params, st)
         v, cs = controller_step(gains, cs, q_meas, q_ref, np.zeros(n), dt,
                                 params["gear_ratio"], params["back_emf"])
-        st, _ = P.step_info(params, st, v, disturbance(scenario, t, s, seed, n), dt)
-        errs[s] = pointing_error(chain, st.q, st.base_rotation.T @ target_point(trajectory, t + dt))
+        st, _ = P.step_info(params, st, v, disturbance(scenario, t, s, seed, n, dt), dt)
+        errs[s] = pointing_error(chain, st.q,
+                                 st.base_rotation.T @ target_point(trajectory, t + dt + phase))
     return {"los_error_deg": float(np.degrees(errs.mean())), "errors_rad": errs}

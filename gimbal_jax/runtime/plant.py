@@ -25,6 +25,7 @@ from typing import Mapping, NamedTuple
 
 import numpy as np
 
+from ..components import sensors as _sensors
 from ..components.backlash import contact_midpoint, contact_torque
 from .kinematics import chain_arrays_from_config, forward
 
@@ -60,6 +61,7 @@ class StepInfo(NamedTuple):
     elec_energy_J: np.ndarray
     elec_energy_pos_J: np.ndarray
     current_mean: np.ndarray
+    current_sq_mean: np.ndarray
     voltage: np.ndarray
     voltage_saturated: np.ndarray
     current_limited: np.ndarray
@@ -100,6 +102,12 @@ def params_from_config(config) -> dict:
         encoder_counts_per_rev=full(enc.cpr * enc.quadrature),
         encoder_on_motor=full(1.0 if enc.side == "motor" else 0.0),
         encoder_noise_counts=full(enc.noise_counts),
+        rated_current=full(m.rated_current_A),
+        thermal_r1=full(m.thermal_resistance_winding_housing_K_per_W),
+        thermal_r2=full(m.thermal_resistance_housing_ambient_K_per_W),
+        thermal_tau1=full(m.thermal_time_constant_winding_s),
+        thermal_tau2=full(m.thermal_time_constant_housing_s),
+        winding_margin=full(m.max_winding_temperature_C - hw.ambient_temperature_C),
         substeps=int(pl.substeps), rigid_every=pl.rigid_every_resolved,
     )
     return p
@@ -404,7 +412,7 @@ def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k, rigid=None):
     p_mech = tau_c * qd_new
     p_elec = v_term * i_mean
     return new, (tau_c, np.abs(p_mech) * h, np.maximum(p_mech, 0.0) * h, p_elec * h,
-                 np.maximum(p_elec, 0.0) * h, i_mean, limited)
+                 np.maximum(p_elec, 0.0) * h, i_mean, i_mean * i_mean, limited)
 
 
 def step_info(p: Params, state: PlantState, voltage, disturbance_torque, dt):
@@ -431,9 +439,9 @@ def step_info(p: Params, state: PlantState, voltage, disturbance_torque, dt):
         acc.append(d)
     t_hi, t_lo = _two_sum(state.t, state.t_lo, float(dt))  # compensated t ← t + dt
     state = state._replace(t=t_hi, t_lo=t_lo)
-    tau_c, w_abs, w_pos, e_el, e_pos, i_mean, limited = (np.array(x) for x in zip(*acc))
+    tau_c, w_abs, w_pos, e_el, e_pos, i_mean, i_sq, limited = (np.array(x) for x in zip(*acc))
     info = StepInfo(tau_c.mean(0), w_abs.sum(0), w_pos.sum(0), e_el.sum(0), e_pos.sum(0),
-                    i_mean.mean(0), v_sat, np.abs(voltage) > p["supply_voltage"],
+                    i_mean.mean(0), i_sq.mean(0), v_sat, np.abs(voltage) > p["supply_voltage"],
                     limited.any(0))
     return state, info
 
@@ -471,13 +479,13 @@ def plant_energy(p: Params, s: PlantState) -> float:
 
 
 def encoder_reading(p: Params, s: PlantState, rng: np.random.Generator | None = None):
-    """(counts (n,) int32, inferred load angle (n,) rad); noise only with ``rng``."""
+    """(counts (n,), inferred load angle (n,) rad, mid-count reconstruction as the
+    simulator: components/sensors.py); noise only with ``rng``."""
     on_motor = p["encoder_on_motor"] > 0.5
     shaft = np.where(on_motor, s.theta, s.q)
-    x = shaft * p["encoder_counts_per_rev"] / (2.0 * np.pi)
-    if rng is not None:
-        x = x + p["encoder_noise_counts"] * rng.standard_normal(x.shape)
-    counts = np.floor(x).astype(np.int32)
-    angle = counts * (2.0 * np.pi / p["encoder_counts_per_rev"]) / np.where(
-        on_motor, p["gear_ratio"], 1.0)
-    return counts, angle
+    normals = None if rng is None else rng.standard_normal(shaft.shape)
+    counts = _sensors.encoder_counts(shaft, p["encoder_counts_per_rev"],
+                                     p["encoder_noise_counts"], normals, np)
+    angle = _sensors.counts_to_angle(counts, p["encoder_counts_per_rev"],
+                                     np.where(on_motor, p["gear_ratio"], 1.0), np)
+    return counts.astype(np.int64), angle

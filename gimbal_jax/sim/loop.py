@@ -16,7 +16,9 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..model.encoders import encoder_counts
+from ..components import thermal
+from ..components.replicates import initial_conditions
+from ..components.sensors import counts_to_angle, encoder_counts
 from ..model.geometry import angle_between, camera_ray
 from ..model.plant import PlantModel, plant_init, plant_step_info
 from ..model.smallmat import matvec
@@ -26,7 +28,7 @@ from ..solvers.base import Problem
 from ..solvers.rng import lane_seed, normal
 from .controller import Gains, controller_init, controller_step
 from .disturbances import WINDOW_S, disturbance_torque
-from .trajectories import STEP_TIME_S, target_point
+from .trajectories import STEP_TIME_S, period_s, target_point
 
 PREDICTIONS = ("none", "constant_velocity")
 
@@ -42,6 +44,14 @@ class SimSpec:
     over the IK period) or ``constant_velocity`` (reference extrapolated at the
     last IK rate, which is also fed forward); trace_every: steps between kept
     trace samples; settle_band_deg / settle_hold_s: settling criterion.
+
+    Replicates (DESIGN.md "Replicates are distinct"): each seed draws the
+    physical initial conditions — the phase of a periodic target
+    (``random_phase``: the target starts at a uniform point of its period), the
+    rotor's position in the backlash gap (``random_gap``: uniform over the free
+    play) and an initial joint error (``initial_error_deg``: SD per joint, an
+    estimate [E] of the residual after acquisition; 0 starts on the IK
+    solution), besides the S2 draws and the sensor noise.
     """
 
     solver: str = "hybrid"
@@ -54,6 +64,9 @@ class SimSpec:
     trace_every: int = 10
     settle_band_deg: float = 0.1
     settle_hold_s: float = 0.1
+    random_phase: bool = True
+    random_gap: bool = True
+    initial_error_deg: float = 0.05
 
     def __post_init__(self):
         steps = round(self.duration_s / self.dt)
@@ -66,6 +79,8 @@ class SimSpec:
             raise ValueError("trace_every must divide ik_every or be a multiple of it")
         if self.delay_steps not in (0, 1) or self.delay_steps >= self.ik_every:
             raise ValueError(f"delay_steps must be 0 or 1 (< ik_every), got {self.delay_steps}")
+        if not (self.initial_error_deg >= 0.0 and self.initial_error_deg < 90.0):
+            raise ValueError(f"initial_error_deg must be in [0, 90), got {self.initial_error_deg}")
         if self.prediction not in PREDICTIONS:
             raise ValueError(f"prediction must be one of {PREDICTIONS}, got {self.prediction!r}")
 
@@ -121,6 +136,13 @@ class RunMetrics(NamedTuple):
     ik_iterations: jnp.ndarray        # mean per IK call
     ik_error_rad: jnp.ndarray         # mean IK pointing error (solver's own)
     saturated_steps: jnp.ndarray      # control steps with a saturated voltage
+    encoder_los_error_deg: jnp.ndarray  # mean LOS error as the encoders see it (paper's metric)
+    current_peak_A: jnp.ndarray       # max over joints and 1 ms periods of |mean current|
+    current_rms_A: jnp.ndarray        # max over joints of the run's RMS current
+    current_rms_over_rated: jnp.ndarray  # max over joints of I_rms / I_rated (I²t)
+    electrical_power_W: jnp.ndarray   # mean power drawn from the supply, all motors
+    winding_rise_max_K: jnp.ndarray   # peak winding temperature rise (two-node model)
+    winding_over_limit: jnp.ndarray   # 1.0 when a winding would pass its rated temperature
     trace_deg: jnp.ndarray            # (n_trace,) LOS error samples
     los_azel_deg: jnp.ndarray         # (n_trace, 2) LOS azimuth/elevation (base frame), deg
 
@@ -128,10 +150,11 @@ class RunMetrics(NamedTuple):
 TRACES = ("trace_deg", "los_azel_deg")
 
 
-def _target_base(case: Case, plant_state, t):
-    """Target in the base frame: R_bᵀ T_inertial (elementwise, see smallmat.py)."""
+def _target_base(case: Case, plant_state, t, phase=0.0):
+    """Target in the base frame: R_bᵀ T_inertial at trajectory time t + phase
+    (elementwise, see smallmat.py)."""
     return matvec(plant_state.base_rotation.T,
-                  target_point(case.trajectory, t, case.distance))
+                  target_point(case.trajectory, t + phase, case.distance))
 
 
 def simulate(spec: SimSpec, case: Case) -> RunMetrics:
@@ -146,36 +169,51 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     root = jax.random.key(seed)
     t_ik = spec.ik_every * spec.dt
 
-    # Start at the solver's solution for the initial target (tracking, not acquisition).
+    # Replicate initial conditions from the seed: target phase, gap position, joint error.
+    ic = initial_conditions(seed, n, period_s(case.trajectory), model.backlash_width,
+                            random_phase=spec.random_phase, random_gap=spec.random_gap,
+                            initial_error_deg=spec.initial_error_deg, dtype=dt_arr, xp=jnp)
+    phase = ic.phase_s
+
+    # Start near the solver's solution for the initial target (tracking, not acquisition).
     st0 = plant_init(model)
-    target0 = _target_base(case, st0, jnp.zeros((), dt_arr))
+    target0 = _target_base(case, st0, jnp.zeros((), dt_arr), phase)
     first = solver.solve(Problem(chain, target0, jnp.zeros(n, dt_arr)),
                          jax.random.fold_in(root, 1 << 20), case.solver_params)
-    st0 = plant_init(model, first.q)
+    q0 = first.q + ic.error_rad
+    st0 = plant_init(model, q0)
+    st0 = st0._replace(theta=model.gear_ratio * (q0 + ic.gap_rad))
     enc_seed = lane_seed(jax.random.fold_in(root, 1 << 21))
+    reduction = jnp.where(model.encoder_on_motor > 0.5, model.gear_ratio, 1.0)
 
     def measure(ps, step):
+        """Load angle from the encoder, mid-count reconstruction (components/sensors.py)."""
         on_motor = model.encoder_on_motor > 0.5
         shaft = jnp.where(on_motor, ps.theta, ps.q)
-        per_count = 2.0 * jnp.pi / model.encoder_counts_per_rev
+        noise = None
         if not is_zero(model.encoder_noise_counts):  # skipped when known to be 0
-            shaft = shaft + model.encoder_noise_counts * normal(enc_seed, step, (n,),
-                                                                dt_arr) * per_count
-        counts = encoder_counts(shaft, model.encoder_counts_per_rev)
-        return counts.astype(dt_arr) * per_count / jnp.where(on_motor, model.gear_ratio, 1.0)
+            noise = normal(enc_seed, step, (n,), dt_arr)
+        counts = encoder_counts(shaft, model.encoder_counts_per_rev,
+                                model.encoder_noise_counts, noise, jnp)
+        return counts_to_angle(counts, model.encoder_counts_per_rev, reduction, jnp)
 
+    th_coef = jax.tree.map(lambda x: jnp.asarray(x, dt_arr), thermal.thermal_discretise(
+        thermal.thermal_params(model.thermal_r1, model.thermal_r2, model.thermal_tau1,
+                               model.thermal_tau2, jnp), dt, jnp))
     q_meas0 = measure(st0, jnp.int32(-1))
     band = jnp.deg2rad(jnp.asarray(spec.settle_band_deg, dt_arr))
     hold_steps = round(spec.settle_hold_s / spec.dt)
     zero = jnp.zeros((), dt_arr)
     acc0 = dict(s1=zero, s2=zero, mx=zero, ws=zero, wn=zero, e_abs=zero, e_pos=zero,
                 e_el=zero, sat=jnp.int32(0), run=jnp.int32(0),
-                settle=jnp.asarray(jnp.nan, dt_arr), it=zero, ik_err=zero)
+                settle=jnp.asarray(jnp.nan, dt_arr), it=zero, ik_err=zero, enc=zero,
+                i_pk=jnp.zeros(n, dt_arr), i_sq=jnp.zeros(n, dt_arr),
+                th=thermal.ThermalState(jnp.zeros(n, dt_arr), jnp.zeros(n, dt_arr)), th_pk=jnp.zeros(n, dt_arr))
 
     def period(carry, k):
         ps, cs, q_hold, q_hold_prev, acc = carry
         t_k = k.astype(dt_arr) * (spec.ik_every * dt)
-        res = solver.solve(Problem(chain, _target_base(case, ps, t_k), q_hold),
+        res = solver.solve(Problem(chain, _target_base(case, ps, t_k, phase), q_hold),
                            jax.random.fold_in(root, k), case.solver_params)
         q_new = res.q
         rate = (q_new - q_hold) / t_ik if spec.prediction == "constant_velocity" else 0.0 * q_new
@@ -193,11 +231,18 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
             q_meas = measure(ps, s)
             v, cs, sat = controller_step(case.gains, cs, q_meas, q_ref, r, dt,
                                          model.gear_ratio, model.back_emf)
-            tau = disturbance_torque(case.scenario, t, s, seed, n, case.disturbance_scale)
+            tau = disturbance_torque(case.scenario, t, s, seed, n, spec.dt,
+                                     case.disturbance_scale)
             ps, info = plant_step_info(model, ps, v, tau, dt)
             t1 = t + dt
+            tgt = _target_base(case, ps, t1, phase)
             cam, los = camera_ray(chain, ps.q)
-            err = angle_between(los, _target_base(case, ps, t1) - cam)
+            err = angle_between(los, tgt - cam)
+            # as the encoders see it: the camera ray at the measured angles (paper's metric)
+            cam_e, los_e = camera_ray(chain, measure(ps, s + 1))
+            err_enc = angle_between(los_e, tgt - cam_e)
+            th = jax.tree.map(lambda x: x.astype(dt_arr), thermal.thermal_step(
+                th_coef, acc["th"], model.resistance * info.current_sq_mean, jnp))
             in_win = (t1 > WINDOW_S[0]) & (t1 <= WINDOW_S[1])
             after = t1 > STEP_TIME_S
             run = jnp.where(after & (err < band), acc["run"] + 1, 0)
@@ -211,7 +256,10 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                        e_pos=acc["e_pos"] + jnp.sum(info.work_pos_J),
                        e_el=acc["e_el"] + jnp.sum(info.elec_energy_pos_J),
                        sat=acc["sat"] + jnp.any(sat | info.voltage_saturated).astype(jnp.int32),
-                       run=run, settle=settle)
+                       run=run, settle=settle, enc=acc["enc"] + err_enc,
+                       i_pk=jnp.maximum(acc["i_pk"], jnp.abs(info.current_mean)),
+                       i_sq=acc["i_sq"] + info.current_sq_mean, th=th,
+                       th_pk=jnp.maximum(acc["th_pk"], th.winding))
             return (ps, cs, acc), (err, los)  # LOS → az/el after decimation
 
         (ps, cs, acc), out = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
@@ -229,6 +277,7 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     var = jnp.maximum(acc["s2"] / N - mean * mean, 0.0)
     deg = jnp.rad2deg
     is_step = case.trajectory == 2
+    i_rms = jnp.sqrt(acc["i_sq"] / N)
     return RunMetrics(
         los_error_deg=deg(mean), los_error_sd_deg=deg(jnp.sqrt(var)),
         los_error_rms_deg=deg(jnp.sqrt(acc["s2"] / N)),
@@ -238,4 +287,11 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
         settling_time_s=jnp.where(is_step, acc["settle"], jnp.nan),
         energy_abs_J=acc["e_abs"], energy_pos_J=acc["e_pos"], electrical_energy_J=acc["e_el"],
         ik_iterations=acc["it"] / spec.n_periods, ik_error_rad=acc["ik_err"] / spec.n_periods,
-        saturated_steps=acc["sat"], trace_deg=trace, los_azel_deg=azel)
+        saturated_steps=acc["sat"],
+        encoder_los_error_deg=deg(acc["enc"] / N),
+        current_peak_A=jnp.max(acc["i_pk"]), current_rms_A=jnp.max(i_rms),
+        current_rms_over_rated=jnp.max(i_rms / model.rated_current),
+        electrical_power_W=acc["e_el"] / spec.duration_s,
+        winding_rise_max_K=jnp.max(acc["th_pk"]),
+        winding_over_limit=jnp.any(acc["th_pk"] > model.winding_margin).astype(dt_arr),
+        trace_deg=trace, los_azel_deg=azel)

@@ -1,65 +1,23 @@
-"""Target trajectories as 3-D points (m, inertial frame = base frame at rest).
-
-A target at distance R moves in geometric azimuth α(t) and elevation ε(t)
-(ε up-positive, so the gimbal's elevation joint — positive down — turns by
-about −ε):  T = R (cos ε cos α, cos ε sin α, sin ε).
-
-- ``sinusoidal``  α = 30° sin(2π·0.25 t), ε = 10°                    (peak 47 deg/s)
-- ``circular``    α = 20° cos(2π·0.2 t), ε = 10° + 20° sin(2π·0.2 t)   (25 deg/s)
-- ``step``        α = 0 before 0.5 s, 10° after; ε = 5°        (abrupt target change)
-- ``moving20`` / ``moving45``: α a triangle wave between ±60° at 20 / 45 deg/s, ε = 5°
-"""
+"""Target trajectories: the shared implementation (components/trajectories.py)
+under ``jax.numpy``; see there for the definitions."""
 from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..model.static import concrete
-
-TRAJECTORIES = ("sinusoidal", "circular", "step", "moving20", "moving45")
-STEP_TIME_S = 0.5
-DEFAULT_DISTANCE_M = 10.0
+from ..components import trajectories as _shared
+from ..components.trajectories import (DEFAULT_DISTANCE_M, PERIODS_S, STEP_TIME_S,  # noqa: F401
+                                       TRAJECTORIES, trajectory_index)
 
 
-def trajectory_index(name: str) -> int:
-    try:
-        return TRAJECTORIES.index(name)
-    except ValueError:
-        raise ValueError(f"unknown trajectory {name!r}; expected one of "
-                         f"{', '.join(TRAJECTORIES)}") from None
+def angles_deg(trajectory, t):
+    """(α, ε) deg of trajectory index at time t (s)."""
+    return _shared.angles_deg(trajectory, t, jnp)
 
 
-def _triangle(t, rate_deg_s, amp_deg):
-    """Triangle wave of amplitude amp and slope ±rate, starting at 0 going up (deg)."""
-    period = 4.0 * amp_deg / rate_deg_s
-    phase = jnp.mod(t / period + 0.25, 1.0)            # 0.25 ↔ value 0, rising
-    return amp_deg * (4.0 * jnp.abs(phase - 0.5) - 1.0) * -1.0
+def period_s(trajectory):
+    return _shared.period_s(trajectory, jnp)
 
 
-def _candidates(t):
-    w_s, w_c = 2 * jnp.pi * 0.25, 2 * jnp.pi * 0.2
-    return [(lambda: 30.0 * jnp.sin(w_s * t), lambda: 10.0 + 0 * t),
-            (lambda: 20.0 * jnp.cos(w_c * t), lambda: 10.0 + 20.0 * jnp.sin(w_c * t)),
-            (lambda: jnp.where(t >= STEP_TIME_S, 10.0, 0.0) + 0 * t, lambda: 5.0 + 0 * t),
-            (lambda: _triangle(t, 20.0, 60.0), lambda: 5.0 + 0 * t),
-            (lambda: _triangle(t, 45.0, 60.0), lambda: 5.0 + 0 * t)]
-
-
-def angles_deg(trajectory: jnp.ndarray, t: jnp.ndarray):
-    """(α, ε) in degrees of trajectory index at time t (s).  An index known at trace
-    time (model/static.py) computes only its own trajectory."""
-    cands = _candidates(t)
-    k = concrete(trajectory)
-    if k is not None and k.ndim == 0:
-        a, e = cands[int(k)]
-        return a(), e()
-    cand_a = jnp.stack([a() for a, _ in cands])
-    cand_e = jnp.stack([e() for _, e in cands])
-    return cand_a[trajectory], cand_e[trajectory]
-
-
-def target_point(trajectory: jnp.ndarray, t: jnp.ndarray,
-                 distance: jnp.ndarray = DEFAULT_DISTANCE_M) -> jnp.ndarray:
+def target_point(trajectory, t, distance=DEFAULT_DISTANCE_M):
     """Target (3,) m in the inertial frame at time t (s)."""
-    a, e = angles_deg(trajectory, t)
-    a, e = jnp.deg2rad(a), jnp.deg2rad(e)
-    return distance * jnp.stack([jnp.cos(e) * jnp.cos(a), jnp.cos(e) * jnp.sin(a), jnp.sin(e)])
+    return _shared.target_point(trajectory, t, distance, jnp)
