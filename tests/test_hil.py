@@ -3,8 +3,6 @@ pseudo-terminal (pyserial, no mocks), fault injection, link loss, CLI errors, re
 from __future__ import annotations
 
 import json
-import math
-import os
 import signal
 import socket
 import subprocess
@@ -259,6 +257,19 @@ def test_port_that_does_not_return_exits_2(tmp_path, run_cli, artifact):
     assert any(r["type"] == "event" and r["kind"] == "motors_disabled" for r in recs)
 
 
+def test_stuck_encoder_stops_the_loop(tmp_path, run_cli, artifact):
+    dev = Device(tmp_path, "--stuck-encoder-after", "0")
+    log = str(tmp_path / "hil.log")
+    try:
+        rc, s, err = _hil(run_cli, dev.port, artifact, log, "--duration", "3")
+    finally:
+        dev.stop()
+    assert_one_line_error(rc, err, "device fault: encoder stuck")
+    assert s["faults"] == 1 and s["fault_kinds"] == {"encoder stuck": 1}
+    recs = _log(log)
+    assert [r for r in recs if r["type"] == "command"][-1]["kind"] == "disable"
+
+
 def test_silent_device_exits_2(tmp_path, run_cli, artifact):
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
@@ -279,7 +290,7 @@ def test_ctrl_c_leaves_a_readable_log_and_disables(tmp_path, artifact):
                                  dev.port, "--solver", str(artifact), "--config", str(CONFIG),
                                  "--duration", "30", "--log", log],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(2.5)
+        time.sleep(1.5)
         host.send_signal(signal.SIGINT)
         _, err = host.communicate(timeout=10)
     finally:

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -669,10 +668,11 @@ def run_hil(opts: HilOptions, solver, counts_to_rad, header_extra: dict | None =
 
 def simulate_reference(solver, firmware, trajectory: str, duration_s: float,
                        ik_rate_hz: float = 50.0, max_slew: float = 3.0,
-                       margin: float = 1e-4) -> dict:
+                       margin: float = 1e-4, settle_s: float = 0.2) -> dict:
     """The same scenario in simulation: the same planner and firmware (plant twin +
     controller) in lockstep over an ideal link (no latency, no loss), starting at
-    the trajectory's start pose.  Returns LOS error stats (deg) and the trace."""
+    rest at the trajectory's start pose, held there for ``settle_s`` (as the host
+    loop settles after homing).  Returns LOS error stats (deg) and the trace."""
     traj = TRAJECTORIES.index(trajectory)
     pl = Planner(solver, traj, ik_rate_hz, max_slew, margin)
     q0 = pl.ik(0.0, np.zeros(firmware.n))
@@ -682,11 +682,15 @@ def simulate_reference(solver, firmware, trajectory: str, duration_s: float,
     plant = fw.plant
     plant.state = plant.state._replace(q=q0.copy(), theta=q0 * plant.params["gear_ratio"])
     fw.handle(pr.Frame(pr.ENABLE, 0, b""))
+    fw.sp = (fw.t, pl.q_cmd.copy(), np.zeros(fw.n))
+    for _ in range(int(round(settle_s / fw.dt))):
+        fw.last_heartbeat = fw.t
+        fw.tick()
     steps = int(round(duration_s / fw.dt))
     every = max(1, int(round(1.0 / (ik_rate_hz * fw.dt))))
     t0 = fw.t
     errs, ts = [], []
-    _, q_meas = plant.encoder()
+    q_meas = plant.counts_to_angle(fw.last_counts)
     for s in range(steps):
         t = fw.t - t0
         if s % every == 0:

@@ -43,9 +43,19 @@ def _stop(proc, stats):
         proc.send_signal(signal.SIGTERM)
     proc.wait(timeout=30)
     with open(stats) as fh:
-        d = json.load(fh)
-    d.pop("intact_telemetry_runs", None)
-    return d
+        return json.load(fh)
+
+
+def _lost_valid(dev: dict, log: str) -> int:
+    """Telemetry frames the device wrote intact, within the logged range, that are
+    missing from the log (must be 0)."""
+    logged = {r["seq"] for r in hil.read_log(log) if r.get("type") == "telemetry"}
+    if not logged:
+        return 0
+    lo, hi = min(logged), max(logged)
+    return sum(1 for a, b in dev["intact_telemetry_runs"] for q in range(max(a, lo),
+                                                                         min(b, hi) + 1)
+               if q not in logged)
 
 
 def _run(folder, name, solver, scale, duration, dev_args, header, trajectory="circular"):
@@ -56,6 +66,8 @@ def _run(folder, name, solver, scale, duration, dev_args, header, trajectory="ci
         summary, err = hil.run_hil(o, solver, scale, header)
     finally:
         dev = _stop(proc, stats)
+    dev["lost_valid_telemetry"] = _lost_valid(dev, log)
+    dev.pop("intact_telemetry_runs", None)
     return summary, err, dev, log
 
 
@@ -117,7 +129,8 @@ def _markdown(rows, seconds):
          "symlink) with pyserial. All rates are per host (wall-clock) second.\n"]
     L.append("## Sustained rates and latency\n")
     L.append("| run | device | setpoints (Hz) | telemetry (Hz) | device s per wall s | "
-             "host compute p50 / p99 (ms) | round trip p50 / p99 (ms) | LOS error mean / p95 (°) |")
+             "host compute p50 / p99 (ms) | round trip p50 / p99 (ms) | "
+             "LOS error mean / p95 (°) |")
     L.append("|---|---|---:|---:|---:|---:|---:|---:|")
     names = {"kinematic": "ideal actuators", "twin": "plant twin", "faults": "ideal, faults",
              "faults_twin": "plant twin, faults", "unplug": "ideal, unplugged 1 s"}
@@ -143,25 +156,33 @@ def _markdown(rows, seconds):
              "loop, slowed down; with ideal actuators (first row) the link and host sustain "
              "1 kHz telemetry and 50 Hz setpoints in real time.\n")
     L.append("| | mean LOS error (°) | p95 (°) |\n|---|---:|---:|")
-    L.append(f"| simulator (same planner, firmware, plant, ideal link) | {_f(sim.get('mean'), '.4f')}"
+    L.append(f"| simulator (same planner, firmware, plant, ideal link) | "
+             f"{_f(sim.get('mean'), '.4f')}"
              f" | {_f(sim.get('p95'), '.4f')} |")
     L.append(f"| hardware loop over the pty | {_f(s['los_error_deg']['mean'], '.4f')} | "
              f"{_f(s['los_error_deg']['p95'], '.4f')} |\n")
     L.append("Paper: 0.05° (simulation) → 0.10° (experiment).\n")
     L.append("## Fault injection\n")
-    L.append("| run | frames corrupted (device) | bytes dropped (device) | CRC errors (host) | "
-             "resyncs | sequence gaps | missing frames | out-of-limit commands | faults |")
-    L.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    L.append("1 % of frames get one bit flipped, 0.5 % of bytes are dropped, every frame is "
+             "delayed by U(0, 2 ms), order kept (device transmit side).\n")
+    L.append("| run | frames corrupted (device) | bytes dropped (device) | telemetry frames "
+             "damaged (device) | CRC errors (host) | resyncs | sequence gaps | missing frames | "
+             "intact frames not in the log | out-of-limit commands | faults |")
+    L.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for k in ("faults", "faults_twin"):
         s, e, d = rows[k][:3]
-        L.append(f"| {k} | {d['corrupted_frames']} | {d['dropped_bytes']} | {s['crc_errors']} | "
+        L.append(f"| {k} | {d['corrupted_frames']} | {d['dropped_bytes']} | "
+                 f"{d['damaged_telemetry']} | {s['crc_errors']} | "
                  f"{s['resyncs']} | {s['sequence_gaps']} | {s['missing_frames']} | "
-                 f"{s['out_of_limit_commands']} | {s['faults']} |")
+                 f"{d['lost_valid_telemetry']} | {s['out_of_limit_commands']} | {s['faults']} |")
     L.append("")
+    L.append("CRC errors count header-check and CRC-16 failures, including those of false "
+             "start markers met while resynchronising, so they exceed the damaged frames.\n")
     s, e, d = rows["unplug"]
     L.append("## Port that vanishes and returns\n")
     L.append(f"The device removed its port symlink after 4 s and re-created it (a new pty) 1 s "
              f"later: the host logged the loss, disabled the motors, reconnected "
-             f"{s['reconnects']} time(s), re-homed and finished with '{s['stopped']}'; "
+             f"{s['reconnects']} time(s), slewed back onto the trajectory and finished with "
+             f"'{s['stopped']}'; "
              f"device faults reported: {s['faults']} ({', '.join(s['fault_kinds']) or 'none'}).\n")
     return "\n".join(L) + "\n"

@@ -127,8 +127,10 @@ def _markdown(rep, header, sps, tel, sim):
     L = []
     s = rep["summary"] or {}
     L.append(f"# Hardware-loop report: {rep['trajectory']}, {rep['duration_s']} s\n")
-    L.append(f"- log: `{rep['log']}`{'' if rep['complete'] else ' (no summary record: run was cut short)'}")
-    L.append(f"- port: `{header['options'].get('port')}`, IK {header['options'].get('ik_rate_hz')} Hz, "
+    cut = "" if rep["complete"] else " (no summary record: the run was cut short)"
+    L.append(f"- log: `{rep['log']}`{cut}")
+    o = header["options"]
+    L.append(f"- port: `{o.get('port')}`, IK {o.get('ik_rate_hz')} Hz, "
              f"solver `{header.get('solver')}`")
     if s:
         L.append(f"- stopped: {s.get('stopped')}")
@@ -177,7 +179,8 @@ def _markdown(rep, header, sps, tel, sim):
     if sim:
         L.append("## Simulator beside it\n")
         L.append("Same planner, firmware, plant twin and controller, in lockstep over an "
-                 "ideal link (no latency, no loss), starting at rest at the start pose.\n")
+                 "ideal link (no latency, no loss), starting at rest at the start pose and "
+                 "settled there for 0.2 s, as the host loop does after homing.\n")
         he, se = rep["los_error_deg"], sim["los_error_deg"]
         L.append("| | mean LOS error (°) | p95 (°) | max (°) |\n|---|---:|---:|---:|")
         L.append(f"| simulator | {se['mean']:.4f} | {se['p95']:.4f} | {se['max']:.4f} |")
