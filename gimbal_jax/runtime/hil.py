@@ -415,10 +415,10 @@ class _Host:
                "counts": [int(c) for c in m["counts"]], "q": _r(q), "gyro": _r(m["gyro"], 5),
                "voltage": _r(m["voltage"], 4), "current": _r(m["current"], 5)}
         if self.t0_dev is not None:
-            t = t_dev - self.t0_dev
+            t = round(t_dev - self.t0_dev, 6)  # as logged, so the report selects the same
             err = math.degrees(pointing_error(self.solver.chain, q,
                                               target_point(self.traj, t)))
-            rec["t_traj"] = round(t, 6)
+            rec["t_traj"] = t
             rec["err_deg"] = round(err, 6)
             if t_dev < self.recover_until or not m["flags"] & pr.FLAG_ENABLED:
                 rec["recovering"] = True

@@ -31,9 +31,11 @@ __all__ = ["run_benchmark"]
 def _device(folder, name, *args):
     link = os.path.join(folder, f"tty-{name}")
     stats = os.path.join(folder, f"{name}.json")
+    err = open(os.path.join(folder, f"{name}.stderr"), "w+")
     proc = subprocess.Popen([sys.executable, "-m", "gimbal_jax.cli.main", "virtual-device",
                              "--link", link, "--stats", stats, "--max-seconds", "600", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                            stdout=subprocess.PIPE, stderr=err, text=True)
+    proc.err = err
     port = proc.stdout.readline().strip()
     return proc, port, stats
 
@@ -42,6 +44,12 @@ def _stop(proc, stats):
     if proc.poll() is None:
         proc.send_signal(signal.SIGTERM)
     proc.wait(timeout=30)
+    proc.err.seek(0)
+    tail = proc.err.read()[-2000:]
+    proc.err.close()
+    if not os.path.exists(stats):
+        raise RuntimeError(f"virtual device exited with status {proc.returncode} and no "
+                           f"stats: {tail}")
     with open(stats) as fh:
         return json.load(fh)
 
@@ -176,8 +184,11 @@ def _markdown(rows, seconds):
                  f"{s['resyncs']} | {s['sequence_gaps']} | {s['missing_frames']} | "
                  f"{d['lost_valid_telemetry']} | {s['out_of_limit_commands']} | {s['faults']} |")
     L.append("")
-    L.append("CRC errors count header-check and CRC-16 failures, including those of false "
-             "start markers met while resynchronising, so they exceed the damaged frames.\n")
+    L.append("A damaged frame shows up at the host as a header-check or CRC-16 failure, or "
+             "(a start-marker byte lost) as skipped garbage (a resync); CRC errors also count "
+             "false start markers met while resynchronising. Missing frames (from the sequence "
+             "numbers) match the damaged frames inside the logged window; every frame the "
+             "device wrote intact is in the log.\n")
     s, e, d = rows["unplug"]
     L.append("## Port that vanishes and returns\n")
     L.append(f"The device removed its port symlink after 4 s and re-created it (a new pty) 1 s "
