@@ -1,13 +1,13 @@
 # Which terms dominate the closed-loop LOS error: one term removed at a time (zip mode).
 # The analytic IK isolates the control side (the hybrid's own IK error is < 1e-6 rad).
 # Rows: 1 default; 2 no backlash; 3 encoder on the load; 4 IK at 1 kHz; 5 constant-velocity
-# prediction of the reference; 6 all of 2-5.  Scenarios none and S1 give the disturbance's share.
+# prediction of the reference; 6 all of 2-5.  Scenarios none, S1-S3 give the disturbances' share.
 description: error budget
 base_config: ../configs/gimbal/two_axis.yaml
 solvers: [analytic]
-scenarios: [none, S1]
+scenarios: [none, S1, S2, S3]
 trajectories: [circular]
-seeds: 2
+seeds: 4
 simulation: {duration_s: 8.0}
 mode: zip
 axes:

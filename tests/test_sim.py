@@ -1,6 +1,7 @@
 """Closed loop and batch runner (issue 5): short runs, small batches, shared compiles."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -218,3 +219,35 @@ def test_shared_constants_match_per_case_arrays(plant):
     out = run_batch(spec, varied, chunk_size=4)
     np.testing.assert_allclose(out.los_error_deg[1:], const.los_error_deg[1:], rtol=1e-4)
     assert abs(out.los_error_deg[0] - const.los_error_deg[0]) > 1e-3
+
+
+def test_sensors_in_the_loop(tmp_path):
+    """A load encoder and a payload gyro, when present, run in the loop and report what
+    they see; the motor encoder's delay reaches the controller."""
+    import yaml
+
+    d = yaml.safe_load((CONFIGS / "two_axis.yaml").read_text())
+    d["hardware"]["gyro"] = {"present": True}
+    d["hardware"]["load_encoder"] = {"present": True, "bits": 18}
+    path = tmp_path / "sensors.yaml"
+    path.write_text(yaml.safe_dump(d))
+    pl = plant_model_from_config(load_config(path), dtype=jnp.float32)
+    spec = SimSpec(solver="analytic", duration_s=0.1)
+    params = get_solver("analytic").default_params()
+    r = run_batch(spec, make_cases(pl, params, scenarios=("S1",), seeds=(0, 1)), chunk_size=2)
+    lsb_deg = 360.0 / 2 ** 18
+    np.testing.assert_allclose(r.load_encoder_los_error_deg, r.los_error_deg, atol=2 * lsb_deg)
+    g = np.asarray(r.gyro_error_rms_deg_s)
+    assert np.all(np.isfinite(g)) and np.all(g > 0) and np.all(g < 10.0)   # bias SD 1 deg/s
+    assert g[0] != g[1]                                    # bias and noise drawn per seed
+    # absent sensors report NaN; a one-period encoder delay changes the run
+    base = run_batch(spec, make_cases(plant_model_from_config(load_config(
+        CONFIGS / "two_axis.yaml"), dtype=jnp.float32), params, scenarios=("S1",),
+        seeds=(0, 1)), chunk_size=2)
+    assert np.all(np.isnan(base.gyro_error_rms_deg_s))
+    assert np.all(np.isnan(base.load_encoder_los_error_deg))
+    np.testing.assert_allclose(base.los_error_deg, r.los_error_deg, rtol=1e-6)
+    late = dataclasses.replace(pl, sensors=dataclasses.replace(pl.sensors, encoder_delay_s=1e-3))
+    r2 = run_batch(spec, make_cases(late, params, scenarios=("S1",), seeds=(0, 1)),
+                   chunk_size=2)
+    assert not np.allclose(r2.los_error_deg, r.los_error_deg)

@@ -35,9 +35,10 @@ def add_arguments(p) -> None:
     p.add_argument("--exact-check", type=int, default=128,
                    help="batch size of the full 8 s check of the exact plant, also the "
                         "cases of the fidelity comparison (0: skip)")
-    p.add_argument("--convergence", default="10,20,40,80,160",
+    p.add_argument("--convergence", default="10,40,160",
                    help="plant sub-step counts of the discretisation-convergence check "
-                        "(2 s runs, S1/S2/S3, circular; empty: skip)")
+                        "(2 s runs, S1/S2/S3, circular, default and harsh plant; the "
+                        "contract compares the config's count with 16x it; empty: skip)")
     p.add_argument("--plants", default="default,exact",
                    help="plant variants: default (the config's: rigid-body terms "
                         "linearised once per control period) and/or exact (evaluated at "
@@ -136,18 +137,13 @@ def run(args, out_dir: str) -> int:
                            "max_abs_diff_deg": float(d.max())}
     conv = [int(x) for x in args.convergence.split(",") if x.strip()]
     if conv:
-        rep["convergence"] = []
-        spec2 = SimSpec(solver="analytic", duration_s=2.0)
-        for k in conv:
-            pl = dataclasses.replace(plant, substeps=k, rigid_every=k)
-            cases = _cases(pl, "analytic", 6)
-            res = run_batch(spec2, cases, chunk_size=args.chunk)
-            rep["convergence"].append({
-                "substeps": k, "h_us": 1e3 / k,
-                "los_error_deg": np.asarray(res.los_error_deg, np.float64).tolist(),
-                "energy_abs_J": np.asarray(res.energy_abs_J, np.float64).tolist()})
-            print(f"  convergence: {k} sub-steps, mean LOS error "
-                  f"{np.mean(res.los_error_deg):.4f} deg")
+        from ..sim.convergence import convergence_rows
+        base = plant.substeps
+        counts = sorted(set(conv) | {base, 16 * base})
+        rep["convergence"] = convergence_rows(plant, counts, chunk=args.chunk)
+        for r in rep["convergence"]:
+            print(f"  convergence: {r['variant']} plant, {r['substeps']} sub-steps, mean LOS "
+                  f"error {r['los_error_deg']:.5f} deg, electrical {r['electrical_energy_J']:.5f} J")
     os.makedirs(out_dir, exist_ok=True)
     from ..experiments.store import atomic_write_json
     atomic_write_json(os.path.join(out_dir, "sim.json"), rep)
@@ -198,21 +194,26 @@ def render(rep: dict) -> str:
                       "over 8 s: 4.4e-4 of the exchanged energy (exact 4.0e-4; "
                       "tests/test_plant.py bounds both by 1e-3)."]
     if rep.get("convergence"):
-        ref = rep["convergence"][-1]
+        from ..sim.convergence import CONTRACT_REL, HARSH, contract
         lines += ["", "## Discretisation convergence (plant sub-steps per 1 ms period)", "",
-                  "Same 6 cases (S1/S2/S3 × 2 seeds, circular target, analytic IK, 2 s), "
-                  "default scheme, only the sub-step count changed; differences against the "
-                  f"finest ({ref['substeps']} sub-steps, h = {ref['h_us']:.2g} µs):", "",
-                  "| sub-steps | h (µs) | mean LOS error (deg) | max per-case Δ vs finest (deg) "
-                  "| mean energy_abs (J) |", "|---|---|---|---|---|"]
-        e_ref = np.asarray(ref["los_error_deg"])
+                  "Same 6 cases (S1/S2/S3 × 2 seeds, circular target, analytic IK, 2 s), only "
+                  "the sub-step count changed.  *harsh*: rotor inertia "
+                  f"{HARSH['rotor_inertia']:.1e} kg·m² and contact stiffness "
+                  f"×{HARSH['stiffness_factor']:g} (a light rotor on a stiff mesh).  The "
+                  f"contract (DESIGN.md): within {100 * CONTRACT_REL:g} % of 16× finer "
+                  "sub-steps.", "",
+                  "| plant | sub-steps | h (µs) | mean LOS error (deg) | max LOS error (deg) | "
+                  "electrical energy (J) |", "|---|---|---|---|---|---|"]
         for c in rep["convergence"]:
-            e = np.asarray(c["los_error_deg"])
-            lines.append(f"| {c['substeps']} | {c['h_us']:.3g} | {e.mean():.4f} | "
-                         f"{np.abs(e - e_ref).max():.4f} | {np.mean(c['energy_abs_J']):.4f} |")
-        lines += ["", "Where the error moves with h, the backlash rattle (the light rotor "
-                      "bouncing between the flanks) is not resolved: the drive train needs "
-                      "finer steps than the load; see the issue notes."]
+            lines.append(f"| {c['variant']} | {c['substeps']} | {c['h_us']:.3g} | "
+                         f"{c['los_error_deg']:.5f} | {c['los_error_max_deg']:.5f} | "
+                         f"{c['electrical_energy_J']:.5f} |")
+        lines += ["", "| plant | sub-steps vs 16× | Δ mean | Δ max | Δ energy | within "
+                      f"{100 * CONTRACT_REL:g} % |", "|---|---|---|---|---|---|"]
+        for v, k, d, ok in contract(rep["convergence"], rep["substeps"]):
+            lines.append(f"| {v} | {k} vs {16 * k} | {100 * d['los_error_deg']:.3f} % | "
+                         f"{100 * d['los_error_max_deg']:.3f} % | "
+                         f"{100 * d['electrical_energy_J']:.3f} % | {'yes' if ok else '**no**'} |")
     lines += ["", "The 10,000-run column of the table divides 80 M control steps by the "
                   "measured steps/s of that row (an extrapolation); the full-protocol lines "
                   "above are measured end to end.", ""]

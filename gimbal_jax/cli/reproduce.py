@@ -54,21 +54,28 @@ def error_budget(out: str) -> list[str]:
     rows = _run_fresh_if_changed(spec, os.path.join(out, "budget"))
     keys = ["plant.backlash_width", "plant.encoder_on_motor", "sim.ik_rate_hz", "sim.prediction"]
     variants = list(dict.fromkeys(tuple(r[k] for k in keys) for r in rows))
+    scen = ("none", "S1", "S2", "S3")
     md = ["## Error budget: which terms dominate", "",
           "Mean LOS error (deg) of the closed loop with one term removed at a time "
-          "(`sweeps/error_budget.yaml`: analytic IK, circular trajectory, 2 seeds, 8 s). "
-          "The IK solvers' own errors (< 1e-4 rad = 0.006°) are far below these figures, which is "
-          "why all solvers track alike here.", "",
-          "| variant | none | S1 |", "|---|---|---|"]
+          "(`sweeps/error_budget.yaml`: analytic IK, circular trajectory, 4 seeds, 8 s), true "
+          "and as the encoders see it.  The IK solvers' own errors (< 1e-4 rad = 0.006°) are "
+          "far below these figures, which is why all solvers track alike here.", "",
+          "| variant | " + " | ".join(scen) + " | " + " | ".join(f"{s} (encoder)" for s in scen)
+          + " |", "|---" * (1 + 2 * len(scen)) + "|"]
     for i, v in enumerate(variants):
         cells = []
-        for sc in ("none", "S1"):
-            x = [r["los_error_deg"] for r in rows if tuple(r[k] for k in keys) == v
-                 and r["scenario"] == sc]
-            cells.append(f"{np.mean(x):.3g}" if x else "–")
+        for metric in ("los_error_deg", "encoder_los_error_deg"):
+            for sc in scen:
+                x = [r[metric] for r in rows if tuple(r[k] for k in keys) == v
+                     and r["scenario"] == sc]
+                cells.append(f"{np.mean(x):.3g}" if x else "–")
         label = BUDGET_LABELS[i] if i < len(BUDGET_LABELS) else str(v)
         md.append(f"| {label} | {' | '.join(cells)} |")
-    md.append("")
+    md += ["", "Where a disturbance lowers the *true* error of a row with backlash (S1's slow "
+               "sinusoid, S2's noise), it preloads the gear against one flank: the load stops "
+               "wandering in the free play the motor encoder cannot see.  Without backlash every "
+               "disturbance raises the error, and the encoders see every disturbance raise it "
+               "in every row (tests/test_sim.py checks both).", ""]
     return md
 
 

@@ -82,20 +82,18 @@ def contact_midpoint(delta, s_free, mobility, width, stiffness, damping, h, xp=N
     xp = xp or namespace(delta, s_free, mobility, width)
     beta = 0.5 * h * h * mobility
     kappa = 0.5 * stiffness + damping / h
-    den = 1.0 + kappa * beta
     half = 0.5 * width
-    # Free motion: the law at the free path's midpoint gives no force.
-    tau_free = contact_torque(delta + 0.5 * s_free, s_free / h, width, stiffness, damping, xp)
-    # Flank solutions (B3), upper and lower; bilateral when there is no free play.
-    t_up = (stiffness * (delta - half) + kappa * s_free) / den
-    t_lo = (stiffness * (delta + half) + kappa * s_free) / den
-    s_up = s_free - beta * t_up
-    s_lo = s_free - beta * t_lo
-    # Grazing: the midpoint stops on the flank it is pushed against.
-    g_up = (s_free - 2.0 * (half - delta)) / beta
-    g_lo = (s_free - 2.0 * (-half - delta)) / beta
-    upper = xp.where(delta + 0.5 * s_up >= half, t_up, g_up)
-    lower = xp.where(delta + 0.5 * s_lo <= -half, t_lo, g_lo)
-    tau = xp.where(tau_free > 0, upper, xp.where(tau_free < 0, lower, 0.0))
-    bilateral = (stiffness * delta + kappa * s_free) / den
-    return xp.where(width > 0, tau, bilateral)
+    # Which flank the free path pushes against (the law at its midpoint): +1, −1 or 0.
+    mid = delta + 0.5 * s_free
+    v = s_free / h
+    up = (mid > half) & (stiffness * (mid - half) + damping * v > 0)
+    lo = (mid < -half) & (stiffness * (mid + half) + damping * v < 0)
+    side = xp.where(up, 1.0, xp.where(lo, -1.0, 0.0))
+    edge = side * half
+    # Flank solution (B3); with no free play (edge 0) the bilateral solution.
+    tau = (stiffness * (delta - edge) + kappa * s_free) / (1.0 + kappa * beta)
+    # Grazing: the midpoint would not stay beyond the flank — it stops on it.
+    beyond = side * (delta + 0.5 * (s_free - beta * tau) - edge) >= 0
+    graze = (s_free - 2.0 * (edge - delta)) / beta
+    one_sided = xp.where(side != 0, xp.where(beyond, tau, graze), 0.0)
+    return xp.where(width > 0, one_sided, tau)

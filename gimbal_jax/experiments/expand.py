@@ -71,7 +71,7 @@ def check_axes(sp: SweepSpec, n_joints: int) -> None:
     from ..solvers import get_solver
 
     plant_fields = {f.name for f in dataclasses.fields(PlantModel)} - {
-        "chain", "bodies", "substeps", "rigid_every"}  # structure: set in the base config
+        "chain", "bodies", "substeps", "rigid_every", "sensors"}  # structure: base config
     for i, ax in enumerate(sp.axes):
         where = f"axes[{i}].param"
         ns, name = ax.param.split(".", 1)

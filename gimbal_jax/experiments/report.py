@@ -98,20 +98,28 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
         md += extra_sections
     # ---- per cell tables
     md += ["## LOS error per solver and scenario", "",
-           "Mean LOS error per run (deg), pooled over trajectories and seeds (n runs per cell).",
-           "", "| solver | scenario | n | mean | 95 % CI | SD | median | p95 | energy_pos_J mean "
-           "| IK iterations mean |", "|---|---|---|---|---|---|---|---|---|---|"]
+           "Mean true LOS error per run (deg), pooled over trajectories and seeds (n runs per "
+           "cell; *distinct*: how many of them differ — each seed draws its own initial "
+           "conditions, so deterministic solvers under deterministic disturbances still give "
+           "distinct replicates).  *encoder-seen*: the LOS error computed from the encoder "
+           "angles, as the paper measured it.",
+           "", "| solver | scenario | n | distinct | mean | 95 % CI | SD | median | p95 | "
+           "encoder-seen mean | energy_pos_J mean | IK iterations mean |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in solvers:
         for sc in scenarios:
             sel = [r for r in rows if r["solver"] == s and r["scenario"] == sc]
             if not sel:
                 continue
             d = stats.describe([r["los_error_deg"] for r in sel])
+            distinct = len({float(r["los_error_deg"]) for r in sel})
+            enc = np.nanmean([r.get("encoder_los_error_deg", np.nan) for r in sel])
             e = np.nanmean([r["energy_pos_J"] for r in sel])
             it = np.nanmean([r["ik_iterations"] for r in sel])
-            md.append(f"| {s} | {sc} | {d['n']} | {_fmt(d['mean'])} | [{_fmt(d['ci_low'])}, "
-                      f"{_fmt(d['ci_high'])}] | {_fmt(d['sd'])} | {_fmt(d['median'])} | "
-                      f"{_fmt(d['p95'])} | {_fmt(e)} | {_fmt(it)} |")
+            md.append(f"| {s} | {sc} | {d['n']} | {distinct} | {_fmt(d['mean'])} | "
+                      f"[{_fmt(d['ci_low'])}, {_fmt(d['ci_high'])}] | {_fmt(d['sd'])} | "
+                      f"{_fmt(d['median'])} | {_fmt(d['p95'])} | {_fmt(enc)} | {_fmt(e)} | "
+                      f"{_fmt(it)} |")
     md.append("")
     # ---- paired comparisons
     # Solvers are paired on (scenario, trajectory, seed); with parameter axes a solver

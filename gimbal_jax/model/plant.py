@@ -53,6 +53,7 @@ import jax
 import jax.numpy as jnp
 
 from ..components.backlash import contact_midpoint
+from ..components.plant_arrays import plant_arrays_from_config
 from .chain import Chain, chain_from_config
 from .drivetrain import (backlash_energy, backlash_torque, coulomb_step,
                          coulomb_step_components, friction_damping, friction_level,
@@ -77,6 +78,36 @@ JOINT_FIELDS = (
 
 
 @dataclasses.dataclass(frozen=True)
+class Sensors:
+    """The plant's sensors besides the motor encoder's counts (static structure: a
+    change recompiles).  Delays in s (whole control periods in the loop); the load
+    encoder absent when ``load_encoder_bits`` = 0; the payload rate gyro absent when
+    ``gyro`` is empty, else (noise density rad/s/√Hz, bias SD rad/s, bias random walk
+    rad/s/√s, bandwidth Hz, full scale rad/s, LSB rad/s), components/sensors.py."""
+
+    encoder_delay_s: float = 0.0
+    load_encoder_bits: int = 0
+    load_encoder_noise_counts: float = 0.0
+    load_encoder_delay_s: float = 0.0
+    gyro: tuple = ()
+    gyro_delay_s: float = 0.0
+
+    @classmethod
+    def from_config(cls, hw) -> "Sensors":
+        d = math.pi / 180.0
+        gy, le = hw.gyro, hw.load_encoder
+        gyro = () if not gy.present else (
+            gy.noise_density_deg_s_rthz * d, gy.bias_deg_s * d,
+            gy.bias_random_walk_deg_s_rts * d, gy.bandwidth_hz, gy.full_scale_deg_s * d,
+            gy.resolution_deg_s * d)
+        return cls(encoder_delay_s=float(hw.encoder.delay_s),
+                   load_encoder_bits=int(le.bits) if le.present else 0,
+                   load_encoder_noise_counts=float(le.noise_counts),
+                   load_encoder_delay_s=float(le.delay_s), gyro=tuple(float(x) for x in gyro),
+                   gyro_delay_s=float(gy.delay_s))
+
+
+@dataclasses.dataclass(frozen=True)
 class PlantModel:
     """Physical constants of the plant (arrays) and its static structure.
 
@@ -97,6 +128,7 @@ class PlantModel:
     rated_current (A, max continuous), thermal_r1 / thermal_r2 (K/W winding–housing /
         housing–ambient), thermal_tau1 / thermal_tau2 (s), winding_margin (K, max
         winding temperature − ambient): (n,) motor thermal data (components/thermal.py)
+    sensors: static :class:`Sensors` (delays, load encoder, payload rate gyro)
     substeps: static int, sub-steps per control period
     rigid_every: static int, sub-steps per rigid-body evaluation (divides substeps;
         the config default is substeps, i.e. once per control period; 1 = exact)
@@ -137,6 +169,7 @@ class PlantModel:
     winding_margin: jnp.ndarray
     substeps: int = 10
     rigid_every: int = 1
+    sensors: Sensors = Sensors()
 
     @property
     def n_joints(self) -> int:
@@ -145,12 +178,12 @@ class PlantModel:
     def replace(self, **changes) -> "PlantModel":
         """A copy with some fields replaced (arrays are converted to the model dtype)."""
         dtype = self.gravity.dtype
-        conv = {k: (v if k in ("chain", "bodies", "substeps", "rigid_every") else jnp.asarray(v, dtype))
+        conv = {k: (v if k in ("chain", "bodies") + _META_FIELDS else jnp.asarray(v, dtype))
                 for k, v in changes.items()}
         return dataclasses.replace(self, **conv)
 
 
-_META_FIELDS = ("substeps", "rigid_every")
+_META_FIELDS = ("substeps", "rigid_every", "sensors")
 _DATA_FIELDS = tuple(f.name for f in dataclasses.fields(PlantModel) if f.name not in _META_FIELDS)
 jax.tree_util.register_dataclass(PlantModel, data_fields=list(_DATA_FIELDS),
                                  meta_fields=list(_META_FIELDS))
@@ -215,58 +248,20 @@ class StepInfo(NamedTuple):
 # --------------------------------------------------------------------------- build
 
 def plant_model_from_config(config, dtype=None) -> PlantModel:
-    """Build a :class:`PlantModel` from a validated top-level ``Config``.
+    """Build a :class:`PlantModel` from a validated top-level ``Config`` (the shared
+    config → arrays builder, components/plant_arrays.py).
 
     ``dtype`` defaults to JAX's default float (float32, or float64 under x64).
     Raises ConfigError (``plant.bodies``) when the bodies do not match the joints.
     """
-    g, hw, pl = config.gimbal, config.hardware, config.plant
-    n = g.n_joints
-    bodies_cfg = pl.bodies_for(n)
-    arr = lambda x: jnp.asarray(np.asarray(x, dtype=np.float64), dtype=dtype)
-    per_joint = lambda x: arr(np.full(n, float(x)))
-    m, gh, enc, drv, fr = hw.motor, hw.gearhead, hw.encoder, hw.driver, pl.friction
-    base_on = pl.base_motion.kind == "sinusoid"
-    return PlantModel(
-        chain=chain_from_config(g, dtype=dtype),
-        bodies=Bodies(mass=arr([b.mass_kg for b in bodies_cfg]),
-                      com=arr([b.com_m for b in bodies_cfg]),
-                      inertia=arr([b.inertia_tensor for b in bodies_cfg])),
-        gravity=arr(pl.gravity_m_s2),
-        base_amplitude=arr(np.radians(pl.base_motion.amplitude_deg_s) * base_on),
-        base_frequency=arr(pl.base_motion.frequency_hz),
-        resistance=per_joint(m.resistance_ohm),
-        inductance=per_joint(m.inductance_H),
-        torque_constant=per_joint(m.torque_constant_Nm_per_A),
-        back_emf=per_joint(m.back_emf_V_s_per_rad),
-        rotor_inertia=per_joint(m.rotor_inertia_kg_m2),
-        # Motor friction from the data-sheet no-load current: τ = k_t I_0.
-        motor_coulomb=per_joint(m.torque_constant_Nm_per_A * m.no_load_current_A),
-        gear_ratio=per_joint(gh.ratio),
-        efficiency=per_joint(gh.efficiency),
-        backlash_width=per_joint(math.radians(gh.backlash_deg)),
-        backlash_stiffness=per_joint(pl.backlash.stiffness_Nm_per_rad),
-        backlash_damping=per_joint(pl.backlash.damping_Nm_s_per_rad),
-        viscous=per_joint(fr.viscous_Nm_s_per_rad),
-        coulomb=per_joint(fr.coulomb_Nm),
-        stribeck=per_joint(fr.stribeck_Nm),
-        stribeck_velocity=per_joint(fr.stribeck_velocity_rad_s),
-        friction_smooth=arr(1.0 if fr.smooth else 0.0),
-        friction_width=arr(fr.smooth_width_rad_s),
-        supply_voltage=per_joint(drv.supply_V),
-        current_limit=per_joint(drv.current_limit_A),
-        encoder_counts_per_rev=per_joint(enc.cpr * enc.quadrature),
-        encoder_on_motor=per_joint(1.0 if enc.side == "motor" else 0.0),
-        encoder_noise_counts=per_joint(enc.noise_counts),
-        rated_current=per_joint(m.rated_current_A),
-        thermal_r1=per_joint(m.thermal_resistance_winding_housing_K_per_W),
-        thermal_r2=per_joint(m.thermal_resistance_housing_ambient_K_per_W),
-        thermal_tau1=per_joint(m.thermal_time_constant_winding_s),
-        thermal_tau2=per_joint(m.thermal_time_constant_housing_s),
-        winding_margin=per_joint(m.max_winding_temperature_C - hw.ambient_temperature_C),
-        substeps=int(pl.substeps),
-        rigid_every=pl.rigid_every_resolved,
-    )
+    a = plant_arrays_from_config(config)
+    arr = lambda x: jnp.asarray(x, dtype=dtype)
+    meta = {"substeps": int(a.pop("substeps")), "rigid_every": int(a.pop("rigid_every")),
+            "sensors": Sensors.from_config(config.hardware)}
+    bodies = Bodies(mass=arr(a.pop("mass")), com=arr(a.pop("com")),
+                    inertia=arr(a.pop("inertia")))
+    return PlantModel(chain=chain_from_config(config.gimbal, dtype=dtype), bodies=bodies,
+                      **{k: arr(v) for k, v in a.items()}, **meta)
 
 
 def plant_model_to_numpy(model: PlantModel) -> dict:

@@ -26,6 +26,7 @@ from typing import Mapping, NamedTuple
 import numpy as np
 
 from ..components import sensors as _sensors
+from ..components.plant_arrays import plant_arrays_from_config
 from ..components.backlash import contact_midpoint, contact_torque
 from .kinematics import chain_arrays_from_config, forward
 
@@ -71,45 +72,10 @@ class StepInfo(NamedTuple):
 
 def params_from_config(config) -> dict:
     """The plant constants (float64 dict, keys as ``plant_model_to_numpy``) from a
-    validated top-level ``Config``, without JAX."""
-    g, hw, pl = config.gimbal, config.hardware, config.plant
-    n = g.n_joints
-    bodies = pl.bodies_for(n)
-    m, gh, enc, drv, fr = hw.motor, hw.gearhead, hw.encoder, hw.driver, pl.friction
-    full = lambda x: np.full(n, float(x))
-    p = chain_arrays_from_config(g)
-    base_on = pl.base_motion.kind == "sinusoid"
-    p.update(
-        mass=np.array([b.mass_kg for b in bodies], dtype=np.float64),
-        com=np.array([b.com_m for b in bodies], dtype=np.float64),
-        inertia=np.array([b.inertia_tensor for b in bodies], dtype=np.float64),
-        gravity=np.array(pl.gravity_m_s2, dtype=np.float64),
-        base_amplitude=np.radians(np.array(pl.base_motion.amplitude_deg_s)) * base_on,
-        base_frequency=np.array(pl.base_motion.frequency_hz, dtype=np.float64),
-        resistance=full(m.resistance_ohm), inductance=full(m.inductance_H),
-        torque_constant=full(m.torque_constant_Nm_per_A),
-        back_emf=full(m.back_emf_V_s_per_rad), rotor_inertia=full(m.rotor_inertia_kg_m2),
-        motor_coulomb=full(m.torque_constant_Nm_per_A * m.no_load_current_A),
-        gear_ratio=full(gh.ratio), efficiency=full(gh.efficiency),
-        backlash_width=full(math.radians(gh.backlash_deg)),
-        backlash_stiffness=full(pl.backlash.stiffness_Nm_per_rad),
-        backlash_damping=full(pl.backlash.damping_Nm_s_per_rad),
-        viscous=full(fr.viscous_Nm_s_per_rad), coulomb=full(fr.coulomb_Nm),
-        stribeck=full(fr.stribeck_Nm), stribeck_velocity=full(fr.stribeck_velocity_rad_s),
-        friction_smooth=np.array(1.0 if fr.smooth else 0.0),
-        friction_width=np.array(fr.smooth_width_rad_s),
-        supply_voltage=full(drv.supply_V), current_limit=full(drv.current_limit_A),
-        encoder_counts_per_rev=full(enc.cpr * enc.quadrature),
-        encoder_on_motor=full(1.0 if enc.side == "motor" else 0.0),
-        encoder_noise_counts=full(enc.noise_counts),
-        rated_current=full(m.rated_current_A),
-        thermal_r1=full(m.thermal_resistance_winding_housing_K_per_W),
-        thermal_r2=full(m.thermal_resistance_housing_ambient_K_per_W),
-        thermal_tau1=full(m.thermal_time_constant_winding_s),
-        thermal_tau2=full(m.thermal_time_constant_housing_s),
-        winding_margin=full(m.max_winding_temperature_C - hw.ambient_temperature_C),
-        substeps=int(pl.substeps), rigid_every=pl.rigid_every_resolved,
-    )
+    validated top-level ``Config``, without JAX: the chain's arrays and the shared
+    config → arrays builder (components/plant_arrays.py)."""
+    p = chain_arrays_from_config(config.gimbal)
+    p.update(plant_arrays_from_config(config))
     return p
 
 

@@ -18,9 +18,10 @@ import jax.numpy as jnp
 
 from ..components import thermal
 from ..components.replicates import initial_conditions
+from ..components import sensors as sens
 from ..components.sensors import counts_to_angle, encoder_counts
-from ..model.geometry import angle_between, camera_ray
-from ..model.plant import PlantModel, plant_init, plant_step_info
+from ..model.geometry import angle_between, camera_ray, forward
+from ..model.plant import PlantModel, base_rate, plant_init, plant_step_info
 from ..model.smallmat import matvec
 from ..model.static import is_zero
 from ..solvers import get_solver
@@ -143,6 +144,8 @@ class RunMetrics(NamedTuple):
     electrical_power_W: jnp.ndarray   # mean power drawn from the supply, all motors
     winding_rise_max_K: jnp.ndarray   # peak winding temperature rise (two-node model)
     winding_over_limit: jnp.ndarray   # 1.0 when a winding would pass its rated temperature
+    load_encoder_los_error_deg: jnp.ndarray  # mean LOS error the load encoder sees (NaN: none)
+    gyro_error_rms_deg_s: jnp.ndarray  # RMS gyro reading − true inertial rate (NaN: no gyro)
     trace_deg: jnp.ndarray            # (n_trace,) LOS error samples
     los_azel_deg: jnp.ndarray         # (n_trace, 2) LOS azimuth/elevation (base frame), deg
 
@@ -173,6 +176,11 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     ic = initial_conditions(seed, n, period_s(case.trajectory), model.backlash_width,
                             random_phase=spec.random_phase, random_gap=spec.random_gap,
                             initial_error_deg=spec.initial_error_deg, dtype=dt_arr, xp=jnp)
+    # Barrier: the draws are products with compile-time constants (phase = u·period);
+    # without it XLA's simplifier folds 0 + phase at t = 0 and reassociates the target's
+    # ω·(u·period) into u·(ω·period) in some programs but not in others (1 vs 4
+    # devices), a different float32 rounding.  Values as written, same in every program.
+    ic = jax.lax.optimization_barrier(ic)
     phase = ic.phase_s
 
     # Start near the solver's solution for the initial target (tracking, not acquisition).
@@ -200,7 +208,40 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     th_coef = jax.tree.map(lambda x: jnp.asarray(x, dt_arr), thermal.thermal_discretise(
         thermal.thermal_params(model.thermal_r1, model.thermal_r2, model.thermal_tau1,
                                model.thermal_tau2, jnp), dt, jnp))
-    q_meas0 = measure(st0, jnp.int32(-1))
+    q_meas0 = measure(st0, jnp.int32(0))
+
+    # Sensors besides the motor encoder (static: model.sensors), each with its delay.
+    sn = model.sensors
+    rate = 1.0 / spec.dt
+    d_enc = sens.delay_samples(sn.encoder_delay_s, rate)
+    has_le, has_gyro = sn.load_encoder_bits > 0, len(sn.gyro) > 0
+    d_le = sens.delay_samples(sn.load_encoder_delay_s, rate)
+    d_gy = sens.delay_samples(sn.gyro_delay_s, rate)
+    le_seed = lane_seed(jax.random.fold_in(root, 1 << 22))
+    gy_seed = lane_seed(jax.random.fold_in(root, 1 << 23))
+
+    def load_encoder(ps, step):
+        noise = normal(le_seed, step, (n,), dt_arr) if sn.load_encoder_noise_counts else None
+        return sens.absolute_encoder(ps.q, sn.load_encoder_bits, sn.load_encoder_noise_counts,
+                                     noise, jnp).angle
+
+    if has_gyro:
+        # sensitive axes fixed in the payload: the joint axes of the zero pose
+        rot0 = forward(chain, jnp.zeros(n, dt_arr)).joint_rotations
+        g_axes = jnp.stack([rot0[-1].T @ (rot0[i] @ chain.axes[i]) for i in range(n)])
+        nd, bias_sd, rrw, bw, fs, lsb = sn.gyro
+        gyro_p = sens.gyro_params(nd, bias_sd * normal(gy_seed, -1, (n,), dt_arr), rrw, bw,
+                                  fs, lsb, n=n, xp=jnp)
+        gyro_p = jax.tree.map(lambda x: jnp.asarray(x, dt_arr), gyro_p)
+
+    def gyro_truth(ps):
+        """Payload inertial rate about each gyro axis: ω_b + Σ z_k q̇_k (base axes)."""
+        pose = forward(chain, ps.q)
+        rot = pose.joint_rotations
+        z = [rot[k] @ chain.axes[k] for k in range(n)]
+        w_b = base_rate(model, ps.t + ps.t_lo)[0]
+        w = w_b + sum(z[k] * ps.qd[k] for k in range(n))
+        return jnp.stack([(rot[-1] @ g_axes[i]) @ w for i in range(n)])
     band = jnp.deg2rad(jnp.asarray(spec.settle_band_deg, dt_arr))
     hold_steps = round(spec.settle_hold_s / spec.dt)
     zero = jnp.zeros((), dt_arr)
@@ -208,7 +249,15 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                 e_el=zero, sat=jnp.int32(0), run=jnp.int32(0),
                 settle=jnp.asarray(jnp.nan, dt_arr), it=zero, ik_err=zero, enc=zero,
                 i_pk=jnp.zeros(n, dt_arr), i_sq=jnp.zeros(n, dt_arr),
-                th=thermal.ThermalState(jnp.zeros(n, dt_arr), jnp.zeros(n, dt_arr)), th_pk=jnp.zeros(n, dt_arr))
+                th=thermal.ThermalState(jnp.zeros(n, dt_arr), jnp.zeros(n, dt_arr)),
+                th_pk=jnp.zeros(n, dt_arr), qm=q_meas0,
+                enc_buf=sens.delay_init(d_enc, q_meas0, jnp), le_err=zero, gy_sq=zero)
+    if has_le:
+        acc0["le_buf"] = sens.delay_init(d_le, load_encoder(st0, 0), jnp)
+    if has_gyro:
+        w0 = gyro_truth(st0)
+        acc0["gy"] = sens.gyro_init(w0, jnp)._replace(walk=jnp.zeros(n, dt_arr))
+        acc0["gy_buf"] = sens.delay_init(d_gy, w0, jnp)
 
     def period(carry, k):
         ps, cs, q_hold, q_hold_prev, acc = carry
@@ -228,7 +277,8 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
             q_base = jnp.where(use_new, q_new, q_hold)
             r = jnp.where(use_new, rate, 0.0 * rate)
             q_ref = q_base + r * (t - t_k)
-            q_meas = measure(ps, s)
+            q_meas = acc["qm"]                 # the encoders at the start of step s
+            enc_buf, q_meas = sens.delay_step(acc["enc_buf"], q_meas, jnp)  # ... as delayed
             v, cs, sat = controller_step(case.gains, cs, q_meas, q_ref, r, dt,
                                          model.gear_ratio, model.back_emf)
             tau = disturbance_torque(case.scenario, t, s, seed, n, spec.dt,
@@ -239,7 +289,8 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
             cam, los = camera_ray(chain, ps.q)
             err = angle_between(los, tgt - cam)
             # as the encoders see it: the camera ray at the measured angles (paper's metric)
-            cam_e, los_e = camera_ray(chain, measure(ps, s + 1))
+            qm = measure(ps, s + 1)            # ... and of step s + 1 (carried)
+            cam_e, los_e = camera_ray(chain, qm)
             err_enc = angle_between(los_e, tgt - cam_e)
             th = jax.tree.map(lambda x: x.astype(dt_arr), thermal.thermal_step(
                 th_coef, acc["th"], model.resistance * info.current_sq_mean, jnp))
@@ -259,7 +310,19 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                        run=run, settle=settle, enc=acc["enc"] + err_enc,
                        i_pk=jnp.maximum(acc["i_pk"], jnp.abs(info.current_mean)),
                        i_sq=acc["i_sq"] + info.current_sq_mean, th=th,
-                       th_pk=jnp.maximum(acc["th_pk"], th.winding))
+                       th_pk=jnp.maximum(acc["th_pk"], th.winding), qm=qm, enc_buf=enc_buf)
+            if has_le:  # load-side absolute encoder: what it would show of the pointing
+                le_buf, q_le = sens.delay_step(acc["le_buf"], load_encoder(ps, s + 1), jnp)
+                cam_l, los_l = camera_ray(chain, q_le)
+                acc = dict(acc, le_buf=le_buf, le_err=acc["le_err"] + angle_between(
+                    los_l, tgt - cam_l))
+            if has_gyro:  # payload rate gyro against the true inertial rate
+                truth = gyro_truth(ps)
+                gz = normal(gy_seed, s, (2, n), dt_arr)
+                gy, reading = sens.gyro_step(gyro_p, acc["gy"], truth, gz, dt, jnp)
+                gy_buf, reading = sens.delay_step(acc["gy_buf"], reading, jnp)
+                acc = dict(acc, gy=gy, gy_buf=gy_buf,
+                           gy_sq=acc["gy_sq"] + jnp.mean(jnp.square(reading - truth)))
             return (ps, cs, acc), (err, los)  # LOS → az/el after decimation
 
         (ps, cs, acc), out = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
@@ -278,6 +341,7 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     deg = jnp.rad2deg
     is_step = case.trajectory == 2
     i_rms = jnp.sqrt(acc["i_sq"] / N)
+    nan = jnp.asarray(jnp.nan, dt_arr)
     return RunMetrics(
         los_error_deg=deg(mean), los_error_sd_deg=deg(jnp.sqrt(var)),
         los_error_rms_deg=deg(jnp.sqrt(acc["s2"] / N)),
@@ -294,4 +358,6 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
         electrical_power_W=acc["e_el"] / spec.duration_s,
         winding_rise_max_K=jnp.max(acc["th_pk"]),
         winding_over_limit=jnp.any(acc["th_pk"] > model.winding_margin).astype(dt_arr),
+        load_encoder_los_error_deg=deg(acc["le_err"] / N) if has_le else nan,
+        gyro_error_rms_deg_s=deg(jnp.sqrt(acc["gy_sq"] / N)) if has_gyro else nan,
         trace_deg=trace, los_azel_deg=azel)

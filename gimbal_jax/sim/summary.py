@@ -16,6 +16,7 @@ UNITS = {
     "saturated_steps": "steps", "encoder_los_error_deg": "deg", "current_peak_A": "A",
     "current_rms_A": "A", "current_rms_over_rated": "–", "electrical_power_W": "W",
     "winding_rise_max_K": "K", "winding_over_limit": "flag",
+    "load_encoder_los_error_deg": "deg", "gyro_error_rms_deg_s": "deg/s",
 }
 
 

@@ -5,8 +5,11 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ..components import trajectories as _shared
-from ..components.trajectories import (DEFAULT_DISTANCE_M, PERIODS_S, STEP_TIME_S,  # noqa: F401
+from ..components.trajectories import (DEFAULT_DISTANCE_M, PERIODS_S, STEP_TIME_S,
                                        TRAJECTORIES, trajectory_index)
+
+__all__ = ["DEFAULT_DISTANCE_M", "PERIODS_S", "STEP_TIME_S", "TRAJECTORIES", "angles_deg",
+           "period_s", "target_point", "trajectory_index"]
 
 
 def angles_deg(trajectory, t):

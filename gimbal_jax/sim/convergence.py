@@ -1,0 +1,64 @@
+"""The discretisation-convergence contract (DESIGN.md, "Closed-loop credibility").
+
+A closed-loop figure — mean and max LOS error, electrical energy — must not move by
+more than 1 % when the plant's sub-step is made 16× finer, on the default plant and
+on a harsh one (a light rotor, 3.8e-8 kg·m², on a 10× stiffer mesh: a contact mode
+of several kHz).  :func:`convergence_rows` measures it on 6 cases (S1/S2/S3 × 2
+seeds, circular target, analytic IK); ``gimbal-jax bench sim`` prints the table and
+tests/test_convergence.py enforces it on a short run.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .batch import make_cases, run_batch
+from .loop import SimSpec
+
+CONTRACT_REL = 0.01
+#: the harsh variant: rotor inertia (kg·m²) and contact-stiffness factor
+HARSH = {"rotor_inertia": 3.8e-8, "stiffness_factor": 10.0}
+METRICS = ("los_error_deg", "los_error_max_deg", "electrical_energy_J")
+
+
+def harsh_plant(plant):
+    """The default plant with a light rotor on a stiff mesh."""
+    return plant.replace(rotor_inertia=np.full(plant.n_joints, HARSH["rotor_inertia"]),
+                         backlash_stiffness=np.asarray(plant.backlash_stiffness)
+                         * HARSH["stiffness_factor"])
+
+
+def convergence_rows(plant, counts, *, duration_s: float = 2.0, seeds=(0, 1),
+                     chunk: int = 1008) -> list[dict]:
+    """Mean LOS error, max LOS error (max over the cases) and mean electrical energy for
+    each plant variant (default, harsh) and sub-step count in ``counts``."""
+    from ..solvers import get_solver
+
+    spec = SimSpec(solver="analytic", duration_s=duration_s)
+    rows = []
+    for variant, pl0 in (("default", plant), ("harsh", harsh_plant(plant))):
+        for k in counts:
+            pl = dataclasses.replace(pl0, substeps=int(k), rigid_every=int(k))
+            cases = make_cases(pl, get_solver("analytic").default_params(),
+                               scenarios=("S1", "S2", "S3"), trajectories=("circular",),
+                               seeds=seeds)
+            r = run_batch(spec, cases, chunk_size=chunk)
+            rows.append({"variant": variant, "substeps": int(k), "h_us": 1e3 / k,
+                         "los_error_deg": float(np.mean(r.los_error_deg)),
+                         "los_error_max_deg": float(np.max(r.los_error_max_deg)),
+                         "electrical_energy_J": float(np.mean(r.electrical_energy_J))})
+    return rows
+
+
+def contract(rows: list[dict], base: int):
+    """[(variant, base, {metric: relative change vs 16× base}, within contract)]."""
+    out = []
+    for v in dict.fromkeys(r["variant"] for r in rows):
+        by = {r["substeps"]: r for r in rows if r["variant"] == v}
+        if base not in by or 16 * base not in by:
+            continue
+        a, b = by[base], by[16 * base]
+        d = {m: abs(a[m] - b[m]) / abs(b[m]) for m in METRICS}
+        out.append((v, base, d, all(x <= CONTRACT_REL for x in d.values())))
+    return out
