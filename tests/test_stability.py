@@ -271,3 +271,18 @@ def test_api_on_the_config_params_and_default_gains():
                     "phase_margin_deg"):
             assert key in r
         assert np.isfinite(r["spectral_radius"])
+
+
+def test_shipped_config_is_stable_in_both_drive_modes():
+    """configs/gimbal/two_axis.yaml with the default gains: stable coupled and with the
+    rotor in the gap (issue 11); the harsh light-rotor variant is not, in the gap."""
+    from conftest import CONFIGS
+    from gimbal_jax.bench.sim import stability_rows
+    from gimbal_jax.config import load_config
+
+    rows = stability_rows(load_config(CONFIGS / "two_axis.yaml"))
+    default = [r for r in rows if r["variant"] == "default"]
+    assert {r["mode"] for r in default} == {"coupled", "gap"}
+    assert all(r["stable"] for r in default), default
+    assert all(r["phase_margin_deg"] > 20 for r in default)
+    assert not all(r["stable"] for r in rows if r["variant"] == "harsh")

@@ -144,6 +144,7 @@ def run(args, out_dir: str) -> int:
         for r in rep["convergence"]:
             print(f"  convergence: {r['variant']} plant, {r['substeps']} sub-steps, mean LOS "
                   f"error {r['los_error_deg']:.5f} deg, electrical {r['electrical_energy_J']:.5f} J")
+    rep["stability"] = stability_rows(cfg)
     os.makedirs(out_dir, exist_ok=True)
     from ..experiments.store import atomic_write_json
     atomic_write_json(os.path.join(out_dir, "sim.json"), rep)
@@ -154,6 +155,39 @@ def run(args, out_dir: str) -> int:
     os.replace(tmp, os.path.join(out_dir, "sim.md"))
     print(f"wrote {os.path.join(out_dir, 'sim.md')}")
     return 0
+
+
+def stability_rows(cfg) -> list[dict]:
+    """The linear discrete check of the cascaded loop (analysis/stability.py) in both drive
+    modes, at q = 0, for the config's plant and for the harsh (light-rotor) variant."""
+    from ..analysis.stability import load_inertia_at, loop_modes
+    from ..runtime.plant import params_from_config
+    from ..sim.convergence import HARSH
+
+    p = params_from_config(cfg)
+    gains = {k: np.asarray(v, np.float64) for k, v in _default_gains(p).items()}
+    out = []
+    for variant, pv in (("default", p), ("harsh", dict(
+            p, rotor_inertia=np.full_like(p["rotor_inertia"], HARSH["rotor_inertia"]),
+            backlash_stiffness=p["backlash_stiffness"] * HARSH["stiffness_factor"]))):
+        inertia = load_inertia_at(pv, np.zeros(len(pv["gear_ratio"])))
+        for r in loop_modes(pv, gains, 1e-3, inertia):
+            out.append({"variant": variant, "joint": int(r["joint"]), "mode": r["mode"],
+                        "spectral_radius": float(r["spectral_radius"]),
+                        "oscillatory_radius": _num(r.get("oscillatory_radius")),
+                        "stable": bool(r["stable"]),
+                        "phase_margin_deg": _num(r.get("full_phase_margin_deg")),
+                        "gain_margin_db": _num(r.get("full_gain_margin_db"))})
+    return out
+
+
+def _num(x):
+    return None if x is None else float(x)
+
+
+def _default_gains(p):
+    from ..sim import default_gains
+    return default_gains(len(p["gear_ratio"]))._asdict()
 
 
 def render(rep: dict) -> str:
@@ -214,6 +248,26 @@ def render(rep: dict) -> str:
             lines.append(f"| {v} | {k} vs {16 * k} | {100 * d['los_error_deg']:.3f} % | "
                          f"{100 * d['los_error_max_deg']:.3f} % | "
                          f"{100 * d['electrical_energy_J']:.3f} % | {'yes' if ok else '**no**'} |")
+    if rep.get("stability"):
+        f = lambda v, fmt: "–" if v is None else format(v, fmt)
+        lines += ["", "## Stability of the cascaded loop in both drive modes", "",
+                  "Linear discrete closed loop (analysis/stability.py: the controller's "
+                  "difference equations, the plant discretised exactly under a zero-order "
+                  "hold, 1 ms) at q = 0 with the default gains: *coupled* — rotor and load "
+                  "joined by the contact spring; *gap* — the rotor alone in the free play.  "
+                  "ρ: spectral radius (the slow real pole of the position PI sits near 0.999; "
+                  "ρ_osc: the largest oscillatory mode); margins of the whole cascade broken "
+                  "at the voltage.", "",
+                  "| plant | joint | mode | ρ | ρ_osc | stable | PM (deg) | GM (dB) |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in rep["stability"]:
+            lines.append(f"| {r['variant']} | {r['joint']} | {r['mode']} | "
+                         f"{r['spectral_radius']:.4f} | {f(r['oscillatory_radius'], '.3f')} | "
+                         f"{'yes' if r['stable'] else '**no**'} | "
+                         f"{f(r['phase_margin_deg'], '.1f')} | {f(r['gain_margin_db'], '.1f')} |")
+        lines += ["", "The harsh variant's gap mode is unstable with these gains (the rotor "
+                      "hunts in the free play); its figures still converge because the contact "
+                      "is integrated implicitly, but they describe a rattling drive."]
     lines += ["", "The 10,000-run column of the table divides 80 M control steps by the "
                   "measured steps/s of that row (an extrapolation); the full-protocol lines "
                   "above are measured end to end.", ""]
