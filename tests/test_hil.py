@@ -153,6 +153,30 @@ def test_firmware_detects_a_stuck_encoder(cfg):
     assert not fw.enabled and np.all(fw.v_cmd == 0.0)
 
 
+@pytest.mark.parametrize("seed", [1, 9, 14])
+def test_every_intact_frame_survives_the_fault_model(cfg, seed):
+    """Offline: the device's faulty byte stream (1 % corrupted frames, 0.5 % dropped
+    bytes) fed in random chunks; every frame it counts as intact is decoded."""
+    import random
+
+    from gimbal_jax.runtime.virtual_device import Faults, VirtualDevice
+
+    dev = VirtualDevice(Firmware(KinematicPlant(cfg)), faults=Faults(0.01, 0.005, seed=seed))
+    for i in range(3000):
+        dev._send(pr.telemetry, (i, 17, 0, [i, -i], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]), 0.0)
+    stream = b"".join(q[1] for q in dev.queue)
+    intact = {q[2] for q in dev.queue if q[2] is not None}
+    dec, got, rng, i = pr.FrameDecoder(), set(), random.Random(seed), 0
+    while i < len(stream):
+        k = rng.randint(1, 300)
+        got |= {f.seq for f in dec.feed(stream[i:i + k])}
+        i += k
+    got |= {f.seq for f in dec.feed(bytes(pr.MAX_FRAME))}
+    assert dev.stats.dropped_bytes > 0 and dev.stats.corrupted_frames > 0
+    assert intact and intact <= got
+    assert dec.crc_errors > 0
+
+
 def test_planner_clamps_limits_and_slew(artifact):
     solver = load_solver(artifact)
     pl = hil.Planner(solver, 0, 50.0, max_slew=1.0, margin=1e-4)

@@ -54,16 +54,15 @@ def _stop(proc, stats):
         return json.load(fh)
 
 
-def _lost_valid(dev: dict, log: str) -> int:
+def _lost_valid(dev: dict, log: str) -> list:
     """Telemetry frames the device wrote intact, within the logged range, that are
-    missing from the log (must be 0)."""
+    missing from the log (must be none): [(seq, position after the first logged)]."""
     logged = {r["seq"] for r in hil.read_log(log) if r.get("type") == "telemetry"}
     if not logged:
-        return 0
+        return []
     lo, hi = min(logged), max(logged)
-    return sum(1 for a, b in dev["intact_telemetry_runs"] for q in range(max(a, lo),
-                                                                         min(b, hi) + 1)
-               if q not in logged)
+    return [(q, q - lo) for a, b in dev["intact_telemetry_runs"]
+            for q in range(max(a, lo), min(b, hi) + 1) if q not in logged]
 
 
 def _run(folder, name, solver, scale, duration, dev_args, header, trajectory="circular"):
@@ -182,13 +181,17 @@ def _markdown(rows, seconds):
         L.append(f"| {k} | {d['corrupted_frames']} | {d['dropped_bytes']} | "
                  f"{d['damaged_telemetry']} | {s['crc_errors']} | "
                  f"{s['resyncs']} | {s['sequence_gaps']} | {s['missing_frames']} | "
-                 f"{d['lost_valid_telemetry']} | {s['out_of_limit_commands']} | {s['faults']} |")
+                 f"{len(d['lost_valid_telemetry'])} | {s['out_of_limit_commands']} | "
+                 f"{s['faults']} |")
     L.append("")
+    lost = {k: rows[k][2]["lost_valid_telemetry"] for k in ("faults", "faults_twin")}
+    if any(lost.values()):
+        L.append("Intact frames missing from the log (sequence, frames after the first logged): "
+                 + "; ".join(f"{k}: {v}" for k, v in lost.items() if v) + "\n")
     L.append("A damaged frame shows up at the host as a header-check or CRC-16 failure, or "
              "(a start-marker byte lost) as skipped garbage (a resync); CRC errors also count "
              "false start markers met while resynchronising. Missing frames (from the sequence "
-             "numbers) match the damaged frames inside the logged window; every frame the "
-             "device wrote intact is in the log.\n")
+             "numbers) match the damaged frames inside the logged window.\n")
     s, e, d = rows["unplug"]
     L.append("## Port that vanishes and returns\n")
     L.append(f"The device removed its port symlink after 4 s and re-created it (a new pty) 1 s "

@@ -323,6 +323,7 @@ class DeviceStats:
     dropped_bytes: int = 0
     damaged_telemetry: int = 0
     tx_overflow_frames: int = 0
+    shadowed_frames: int = 0
     rx_frames: int = 0
     rx_crc_errors: int = 0
     rx_resyncs: int = 0
@@ -362,6 +363,7 @@ class VirtualDevice:
         self.queue = []           # [release_time, bytes, intact telemetry seq or None]
         self.pending = b""
         self.unsent = []
+        self._prev_tail = b""
         self._stop = False
 
     # ---------------------------------------------------------------- port
@@ -389,6 +391,7 @@ class VirtualDevice:
         self.master = self.slave = None
         self.queue.clear()
         self.pending = b""
+        self._prev_tail = b""
         if self.link and os.path.lexists(self.link):
             try:
                 os.unlink(self.link)
@@ -414,15 +417,30 @@ class VirtualDevice:
             data = bytes(b)
             self.stats.corrupted_frames += 1
             intact = False
+        tail = b""
         if f.drop_rate:
             keep = bytearray()
-            for byte in data:
+            dropped = []
+            for k, byte in enumerate(data):
                 if self.rng.random() < f.drop_rate:
                     self.stats.dropped_bytes += 1
-                    intact = False
+                    dropped.append(k)
                 else:
                     keep.append(byte)
+            if dropped:
+                m = len(dropped)
+                if intact and dropped == list(range(len(data) - m, len(data))):
+                    tail = data[-m:]  # only its last bytes are gone
+                intact = False
             data = bytes(keep)
+        # A frame whose only damage is its last m bytes, followed by a frame that starts
+        # with those very bytes, reads as that frame intact followed by this one damaged
+        # (the receiver cannot tell): count this one as damaged.
+        if self._prev_tail and data.startswith(self._prev_tail):
+            if intact:
+                self.stats.shadowed_frames += 1
+            intact = False
+        self._prev_tail = tail
         if is_tel:
             self.stats.telemetry_sent += 1
             if not intact:
