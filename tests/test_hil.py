@@ -7,6 +7,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -125,6 +126,13 @@ def test_firmware_moves_only_after_enable_and_holds_on_watchdog(cfg):
     assert np.allclose(fw.hold_q, q_hold)      # a setpoint does not release the hold
     resp = fw.handle(_frame(pr.set_point(5, fw.t_us, [float("nan"), 0.0], [0.0, 0.0])))
     assert resp[0][0] is pr.nack and resp[0][1][2] == pr.NACK_NOT_FINITE
+    gains = {k: np.full(2, v) for k, v in DEFAULT_GAINS.items()}
+    gains["kp_pos"] = np.array([20.0, 30.0])
+    assert fw.handle(_frame(pr.set_gains(6, gains)))[0][0] is pr.ack
+    np.testing.assert_allclose(fw.gains["kp_pos"], [20.0, 30.0])
+    three = {k: np.full(3, v) for k, v in DEFAULT_GAINS.items()}
+    assert fw.handle(_frame(pr.set_gains(7, three)))[0][0] is pr.nack
+    assert fw.handle(pr.Frame(0x42, 8, b""))[0][1][2] == pr.NACK_UNKNOWN
 
 
 def test_firmware_enforces_limits_itself(cfg):
@@ -292,6 +300,23 @@ def test_stuck_encoder_stops_the_loop(tmp_path, run_cli, artifact):
     assert s["faults"] == 1 and s["fault_kinds"] == {"encoder stuck": 1}
     recs = _log(log)
     assert [r for r in recs if r["type"] == "command"][-1]["kind"] == "disable"
+
+
+def test_device_that_stops_answering_exits_2(tmp_path, run_cli, artifact):
+    dev = Device(tmp_path, "--plant", "kinematic")
+    log = str(tmp_path / "hil.log")
+    freeze = threading.Timer(1.0, dev.proc.send_signal, (signal.SIGSTOP,))
+    freeze.start()
+    try:
+        rc, s, err = _hil(run_cli, dev.port, artifact, log, "--duration", "10",
+                          "--reconnect-timeout", "0.5")
+    finally:
+        freeze.cancel()
+        dev.proc.send_signal(signal.SIGCONT)
+        dev.stop()
+    assert_one_line_error(rc, err, "stopped answering", "did not come back", "motors disabled")
+    kinds = [r["kind"] for r in _log(log) if r["type"] == "event"]
+    assert kinds[kinds.index("link_lost") + 1] == "motors_disabled"
 
 
 def test_silent_device_exits_2(tmp_path, run_cli, artifact):

@@ -558,7 +558,7 @@ class _Host:
             self.log.write({"type": "event", "kind": "reconnected",
                             "t_host": round(self.now(), 6), "t_dev": self.t_dev})
             return
-        raise LinkError(f"link lost ({why}); the port did not come back within "
+        raise LinkError(f"link lost ({why}); the link did not come back within "
                         f"{self.o.reconnect_timeout_s:g} s (last: {last}); motors disabled")
 
     def status_line(self):
