@@ -231,6 +231,10 @@ def test_end_to_end_circular_through_a_pty(tmp_path, run_cli, artifact, cfg):
     assert rep["los_error_deg"]["n"] == s["tracking_samples"]
     for head in ("Tracking error", "Loop rate", "Latency", "Faults"):
         assert head in md
+    rc, out, err = run_cli(["hil-report", log, "--no-sim", "--out", tmp_path / "rep.md"])
+    assert rc == 0, err
+    assert (tmp_path / "rep_error.png").stat().st_size > 0
+    assert "rep_latency.png" in (tmp_path / "rep.md").read_text()
 
 
 def test_fault_injection_keeps_tracking_and_loses_no_valid_sample(tmp_path, run_cli,

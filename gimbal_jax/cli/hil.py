@@ -208,16 +208,23 @@ def run_report_cmd(args) -> int:
 
     if not os.path.isfile(args.log):
         raise UserError(f"{args.log}: no such log file")
+    if args.out and not os.path.isdir(os.path.dirname(os.path.abspath(args.out))):
+        raise UserError(f"--out {args.out}: folder does not exist")
     try:
         rep, md = build_report(args.log, simulate=not args.no_sim)
     except (ValueError, KeyError, OSError) as e:
         raise UserError(f"{args.log}: cannot report ({e})") from None
+    traces = {"hil": rep.pop("trace"), "sim": (rep.get("simulation") or {}).pop("trace", None)}
     if args.json:
         print_json(rep)
     elif args.out:
+        figs = _figures(traces, os.path.splitext(args.out)[0])
+        if figs:
+            md += "\n## Figures\n\n" + "".join(
+                f"![{what}]({os.path.basename(p)})\n\n" for what, p in figs)
         with open(args.out, "w") as fh:
             fh.write(md)
-        print(f"wrote {args.out}")
+        print(f"wrote {args.out}" + "".join(f", {p}" for _, p in figs))
     else:
         sys.stdout.write(md)
     return 0
@@ -233,3 +240,45 @@ def run_bench_cmd(args) -> int:
                   progress=lambda m: print(m, file=sys.stderr))
     print(f"wrote {args.out}")
     return 0
+
+
+def _figures(traces, stem):
+    """PNG figures next to the report: tracking error over time (hardware loop and
+    simulator), latency histograms.  [(title, path)]; none without matplotlib."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    out = []
+    h, sim = traces["hil"], traces["sim"]
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.plot(h["t"], h["err_deg"], lw=0.8, label="hardware loop (device-reported angles)")
+    if sim:
+        ax.plot(sim["t"], sim["err_deg"], lw=0.8, alpha=0.8, label="simulator, same scenario")
+    ax.set_xlabel("trajectory time (s)")
+    ax.set_ylabel("LOS error (deg)")
+    ax.set_title("Tracking error over time")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    p = f"{stem}_error.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    out.append(("tracking error over time", p))
+    fig, axes = plt.subplots(1, 2, figsize=(7, 3.0))
+    for ax, key, title in ((axes[0], "compute_ms", "host compute per setpoint"),
+                           (axes[1], "rtt_ms", "round trip")):
+        vals = h[key]
+        if vals:
+            ax.hist(vals, bins=40)
+        ax.set_xlabel("ms")
+        ax.set_ylabel("count")
+        ax.set_title(title)
+    fig.suptitle("Latency")
+    fig.tight_layout()
+    p = f"{stem}_latency.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    out.append(("latency histograms", p))
+    return out

@@ -101,6 +101,9 @@ def build_report(path: str, simulate: bool = True):
         "round_trip_ms": _stats([r["rtt_ms"] for r in tel if "rtt_ms" in r]),
         "events": kinds,
         "summary": summary,
+        "trace": {"t": t.tolist(), "err_deg": err.tolist(),
+                  "compute_ms": [r["compute_ms"] for r in sps if "compute_ms" in r],
+                  "rtt_ms": [r["rtt_ms"] for r in tel if "rtt_ms" in r]},
     }
     sim = None
     if simulate and track:
@@ -120,7 +123,8 @@ def _simulate(header, opts):
     r = hil.simulate_reference(solver, fw, opts["trajectory"], opts["duration_s"],
                                opts["ik_rate_hz"], opts["max_slew_rad_s"],
                                opts["limit_margin_rad"])
-    return {"los_error_deg": r["los_error_deg"], "samples": len(r["err_deg"])}
+    return {"los_error_deg": r["los_error_deg"], "samples": len(r["err_deg"]),
+            "trace": {"t": r["t"][::5], "err_deg": r["err_deg"][::5]}}
 
 
 def _markdown(rep, header, sps, tel, sim):
