@@ -231,6 +231,9 @@ def test_end_to_end_circular_through_a_pty(tmp_path, run_cli, artifact, cfg):
     assert rep["los_error_deg"]["n"] == s["tracking_samples"]
     for head in ("Tracking error", "Loop rate", "Latency", "Faults"):
         assert head in md
+    twice = tmp_path / "twice.log"                  # append-only: the report reads the last run
+    twice.write_text(open(log).read() * 2)
+    assert build_report(str(twice), simulate=False)[0]["los_error_deg"] == rep["los_error_deg"]
     rc, out, err = run_cli(["hil-report", log, "--no-sim", "--out", tmp_path / "rep.md"])
     assert rc == 0, err
     assert (tmp_path / "rep_error.png").stat().st_size > 0

@@ -62,8 +62,10 @@ def _fmt(x, f=".4f"):
 
 
 def build_report(path: str, simulate: bool = True):
-    """(figures dict, markdown) for the log at ``path``."""
+    """(figures dict, markdown) for the last run in the log at ``path``."""
     recs = hil.read_log(path)
+    heads = [i for i, r in enumerate(recs) if r.get("type") == "header"]
+    recs = recs[heads[-1]:] if heads else recs  # the log is append-only: its last run
     header = next((r for r in recs if r.get("type") == "header"), None)
     if header is None or header.get("format") != hil.LOG_FORMAT:
         raise ValueError(f"{path}: not a gimbal-jax hil log (no header record)")
