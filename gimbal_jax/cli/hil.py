@@ -133,7 +133,8 @@ def run_hil_cmd(args) -> int:
                           telemetry_timeout_s=tel_timeout, status=sys.stderr.isatty())
     header = {"config": os.path.abspath(args.config or default_config_path()),
               "solver": os.path.abspath(args.solver),
-              "solver_checksum": str(solver.metadata.get("checksum", ""))}
+              "solver_sha256": _sha256(args.solver),
+              "solver_name": solver.name, "solver_params": solver.params}
     summary, error = hil.run_hil(opts, solver, encoder_scale(cfg), header)
     if args.json:
         print_json(summary)
@@ -142,6 +143,13 @@ def run_hil_cmd(args) -> int:
     if error is not None:
         raise UserError(str(error))
     return 0
+
+
+def _sha256(path) -> str:
+    import hashlib
+
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
 
 
 def _print_summary(s):
