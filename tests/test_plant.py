@@ -133,7 +133,8 @@ def _motor_step_response():
     """12 V step on a motor with its gearhead output free (contact stiffness 0)."""
     z = jnp.zeros(2)
     m = M32.replace(backlash_stiffness=z, backlash_damping=z)
-    dt = 2.5e-6  # 8000 × 2.5 µs = 20 ms ≈ 24 τ_m, sampled every 2.5 µs
+    R, _, kt, ke, J, _ = _motor_constants()
+    dt = 24.0 * R * J / (kt * ke) / T_STEPS  # 8000 steps = 24 τ_m (τ_m ≈ 6.1 ms: 18 µs)
     volts = np.full((T_STEPS, 2), 12.0)
     _, states, info = _run(m, plant_init(m), volts, _zeros(), dt)
     return m, dt, np.asarray(states.omega[:, 0], np.float64), info
@@ -147,7 +148,7 @@ def _motor_constants():
 
 def test_voltage_step_no_load_speed():
     """ω_∞ = (V − R I_0)/k_e (steady state: k_t i = k_t I_0, V = R I_0 + k_e ω);
-    2232U012S: (12 − 4.09·0.006)/0.0136 ≈ 880.6 rad/s ≈ 8409 rpm.  Tol 0.1 %."""
+    2232U012S: (12 − 4.09·0.018)/0.016 ≈ 745.4 rad/s ≈ 7118 rpm.  Tol 0.1 %."""
     R, L, kt, ke, J, I0 = _motor_constants()
     _, _, omega, _ = _motor_step_response()
     w_inf = (12.0 - R * I0) / ke
@@ -157,7 +158,7 @@ def test_voltage_step_no_load_speed():
 def test_voltage_step_mechanical_time_constant():
     """L di/dt = V − R i − k_e ω, J ω̇ = k_t (i − I_0): poles of L J s² + R J s + k_t k_e,
     ω/ω_∞ = 1 − (s₂e^{s₁t} − s₁e^{s₂t})/(s₂ − s₁).  The 63.2 % time matches that
-    solution within 1 % and the data-sheet τ_m = R J/(k_t k_e) ≈ 0.84 ms within 5 %
+    solution within 1 % and the data-sheet τ_m = R J/(k_t k_e) ≈ 6.1 ms within 5 %
     (τ_m is the sum of the two pole time constants)."""
     R, L, kt, ke, J, I0 = _motor_constants()
     _, dt, omega, _ = _motor_step_response()
@@ -196,7 +197,7 @@ def test_backlash_load_still_until_contact():
     while the motor crosses the free half-play b/2, then contact drives it."""
     z = jnp.zeros(2)
     m = M32.replace(viscous=z, coulomb=z, gravity=jnp.zeros(3))
-    volts = np.full((T_STEPS, 2), 0.03)  # ω_m ≈ (0.03 − R I_0)/k_e ≈ 0.4 rad/s
+    volts = np.full((T_STEPS, 2), 0.1)  # ω_m ≈ (0.1 − R I_0)/k_e ≈ 1.65 rad/s
     _, states, info = _run(m, plant_init(m), volts, _zeros())
     tau = np.asarray(info.tau_drive[:, 0])
     q = np.asarray(states.q[:, 0], np.float64)
@@ -212,11 +213,11 @@ def test_backlash_load_still_until_contact():
 
 def test_backlash_dead_band_width():
     """Load held by its Coulomb friction, no gravity: the motor (geared down)
-    travels between the two tooth flanks; the travel between the first contact
-    on each side equals the configured width b within 0.5 %."""
+    travels between the two tooth flanks; contact begins on each side in the
+    period where the wind-up crosses ±b/2."""
     m = M32.replace(gravity=jnp.zeros(3))
     t = np.arange(T_STEPS) * DT
-    v = np.where(t < 1.0, 0.03, -0.03)
+    v = np.where(t < 1.0, 0.1, -0.1)  # above the motor's breakaway R I_0 = 0.074 V
     volts = np.stack([v, v], 1)
     _, states, info = _run(m, plant_init(m), volts, _zeros())
     tau = np.asarray(info.tau_drive[:, 0])
@@ -226,10 +227,16 @@ def test_backlash_dead_band_width():
     k_neg = int(np.argmax(tau < 0))
     b = math.radians(CFG.hardware.gearhead.backlash_deg)
     assert 0 < k_pos < 1000 < k_neg
-    assert np.all(q == 0.0)                      # the load never moved
-    assert wind[k_pos] - wind[k_neg] == pytest.approx(b, rel=5e-3)
-    # in contact until the reversal at step 1000 (its mean still holds the release)
-    assert np.all(tau[k_pos:1000] > 0) and np.all(tau[1001:k_neg] == 0)
+    # the load stays put but for the rotor's impacts on the flanks: N²J_m = 7.4e-5 kg m²
+    # hitting at 0.12 rad/s kicks the 1e-3 kg m² load to ~0.02 rad/s, which its 4 mN m
+    # of friction stops within ~4e-5 rad (measured 6.8e-5): far less than the play
+    assert np.max(np.abs(q)) < 1e-2 * b
+    # contact begins where the wind-up crosses ±b/2: the flanks are b apart
+    assert wind[k_pos - 1] <= 0.5 * b <= wind[k_pos]
+    assert wind[k_neg] <= -0.5 * b <= wind[k_neg - 1]
+    # in contact until the reversal at step 1000; the rotor (τ_m ≈ 6 ms) keeps the mesh
+    # loaded for a few more periods, then it crosses the gap free
+    assert np.all(tau[k_pos:1000] > 0) and np.all(tau[1010:k_neg] == 0)
 
 
 # --------------------------------------------------------------------------- integration

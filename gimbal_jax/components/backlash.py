@@ -21,11 +21,12 @@ Scheme (one sub-step of length h, per joint).  The contact impulse P = h τ̄
 changes the rotor's speed (seen at the load) by −μ_r P and the load's by +μ_l P
 (μ_r = a/(N² J_m'), μ_l = (M + hD)⁻¹_jj, the mobilities per unit impulse).  The
 plant advances the rotor angle with the mean of its old and new speeds
-(trapezoidal) and the load with its new speed (symplectic Euler, which keeps the
-rigid-body scheme energy-consistent), so the relative path over the sub-step is
-linear in τ̄:
+(trapezoidal) and the load with its new speed less half the contact's kick
+(symplectic Euler for the rigid-body forces, which keeps that scheme
+energy-consistent, the kick at its midpoint), so the relative path over the
+sub-step is that of the midpoint rule, linear in τ̄:
 
-    s = δ⁺ − δ = s_free − β τ̄,   β = h² (μ_r/2 + μ_l) = h² μ / 2            (B1)
+    s = δ⁺ − δ = s_free − β τ̄,   β = h² (μ_r + μ_l)/2 = h² μ / 2            (B1)
     s_free = h ((ω + ω*)/(2N) − q̇*)   (ω*, q̇* the speeds without the contact)
     τ̄ = τ_c(δ + s/2, s/h)        (force at the midpoint of the path)          (B2)
 
@@ -74,8 +75,7 @@ def contact_midpoint(delta, s_free, mobility, width, stiffness, damping, h, xp=N
 
     delta (n,) rad wind-up at the start of the sub-step; s_free (n,) rad the
     relative path the sub-step would take without the contact; mobility (n,)
-    rad/s per N m s, μ = 2β/h² of (B1) (μ_r + 2 μ_l for the plant's scheme; the
-    summed mobilities μ_r + μ_l for a fully trapezoidal one); width, stiffness, damping as
+    rad/s per N m s, μ = μ_r + μ_l = 2β/h² of (B1); width, stiffness, damping as
     :func:`contact_torque`; h (s) the sub-step.  The contact impulse is h·τ̄; the
     wind-up after the step is δ + s_free − β τ̄, β = h²μ/2.
     """

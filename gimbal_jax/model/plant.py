@@ -18,8 +18,10 @@ paper) in ``model.substeps`` sub-steps of h = dt/substeps:
    joints through (M + hD)⁻¹) and −a h τ̄/N to the rotor;
 5. then the implicit Coulomb impulses (stiction) in hard-friction mode, the
    gear efficiency's switch η^(−s) treated as load-dependent motor friction;
-6. positions: load q⁺ = q + h q̇⁺ (symplectic Euler), rotor θ⁺ = θ + h(ω + ω⁺)/2
-   (trapezoidal, the contact's path); stable whatever h·ω_contact;
+6. positions: load q⁺ = q + h (q̇⁺ − Δq̇_c/2) (symplectic Euler for the rigid-body
+   forces, the contact's kick Δq̇_c at its midpoint), rotor θ⁺ = θ + h(ω + ω⁺)/2
+   (trapezoidal): the contact's path is that of the midpoint rule, which keeps the
+   spring's energy and is stable whatever h·ω_contact;
 7. base attitude R_b⁺ = R_b · exp(h [ω_b(t + h/2)]×), gravity in base axes
    g_b = R_bᵀ g; ω_b, ω̇_b of the sub-step taken at its midpoint t + h/2.
 
@@ -387,7 +389,7 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, 
 
     # Backlash contact, implicit midpoint (components/backlash.py): mean torque τ̄.
     A_diag = jnp.stack([A[a][a] for a in range(n)], axis=-1)
-    mobility = pc.a_rev * inv_jh * pc.inv_ratio * pc.inv_ratio + 2.0 * A_diag
+    mobility = pc.a_rev * inv_jh * pc.inv_ratio * pc.inv_ratio + A_diag
     s_free = h * (0.5 * (om + w_free) * pc.inv_ratio - v_free)
     tau_c = contact_midpoint(delta, s_free, mobility, model.backlash_width,
                              model.backlash_stiffness, model.backlash_damping, h, jnp)
@@ -395,7 +397,8 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, 
     # Contact impulse h τ̄ on the load (all joints through A), then the Coulomb impulse.
     imp = col(h * tau_c)
     vc = col(v_free)
-    v_star = [vc[a] + sum(A[a][b] * imp[b] for b in range(n)) for a in range(n)]
+    kick = [sum(A[a][b] * imp[b] for b in range(n)) for a in range(n)]  # Δq̇ of the contact
+    v_star = [vc[a] + kick[a] for a in range(n)]
     level = col(friction_level(qd, model.coulomb, model.stribeck, model.stribeck_velocity))
     qd_new = jnp.stack(coulomb_step_components(v_star, level, h, A, smooth), axis=-1)
     # ... and −a h τ̄/N on the rotor, with the gear's Coulomb-like loss at |τ̄|.
@@ -403,9 +406,10 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, 
     w_star = w_free - h * pc.a_rev * tau_c * pc.inv_ratio * inv_jh
     om_new = coulomb_step(w_star, level_m, h, inv_jh, smooth)
 
-    # Positions: load symplectic Euler, rotor trapezoidal (the contact's path, backlash
-    # (B1)); base attitude at the midpoint rate.
-    q_new, q_lo = two_sum(q, state.q_lo, h * qd_new)
+    # Positions: load symplectic Euler for the rigid-body forces with the contact's kick
+    # at its midpoint, rotor trapezoidal (the contact's path, backlash (B1)); base
+    # attitude at the midpoint rate.
+    q_new, q_lo = two_sum(q, state.q_lo, h * (qd_new - 0.5 * jnp.stack(kick, axis=-1)))
     th_new, th_lo = two_sum(th, state.theta_lo, 0.5 * h * (om + om_new))
     if is_zero(model.base_amplitude):   # fixed base known at trace time (static.py)
         rot = state.base_rotation

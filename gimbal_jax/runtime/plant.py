@@ -358,19 +358,21 @@ def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k, rigid=None):
     w_free = om + h * (p["torque_constant"] * i_mean - Dm * om) / Jh
 
     # Backlash contact, implicit midpoint (components/backlash.py), shared with JAX.
-    mobility = a_rev / (Jh * N * N) + 2.0 * np.diagonal(A)
+    mobility = a_rev / (Jh * N * N) + np.diagonal(A)
     s_free = h * (0.5 * (om + w_free) / N - v_free)
     tau_c = contact_midpoint(delta, s_free, mobility, p["backlash_width"],
                              p["backlash_stiffness"], p["backlash_damping"], h, np)
 
     level = _friction_level(qd, p["coulomb"], p["stribeck"], p["stribeck_velocity"])
-    qd_new = _coulomb_step(v_free + A @ (h * tau_c), level, h, np.diagonal(A), A, smooth)
+    kick = A @ (h * tau_c)          # Δq̇ of the contact impulse
+    qd_new = _coulomb_step(v_free + kick, level, h, np.diagonal(A), A, smooth)
     level_m = p["motor_coulomb"] + b_loss * np.abs(tau_c) / N
     w_star = w_free - h * a_rev * tau_c / (N * Jh)
     om_new = _coulomb_step(w_star, level_m, h, 1.0 / Jh, np.diag(1.0 / Jh), smooth)
 
-    # Positions: load symplectic Euler, rotor trapezoidal (components/backlash.py (B1)).
-    q_new, q_lo = _two_sum(q, s.q_lo, h * qd_new)
+    # Positions: load symplectic Euler with the contact's kick at its midpoint, rotor
+    # trapezoidal (components/backlash.py (B1)).
+    q_new, q_lo = _two_sum(q, s.q_lo, h * (qd_new - 0.5 * kick))
     th_new, th_lo = _two_sum(th, s.theta_lo, 0.5 * h * (om + om_new))
     new = s._replace(q=q_new, qd=qd_new, theta=th_new, omega=om_new, current=i_new,
                      base_rotation=s.base_rotation @ _so3_exp(h * wb), q_lo=q_lo,
