@@ -238,6 +238,10 @@ def test_end_to_end_circular_through_a_pty(tmp_path, run_cli, artifact, cfg):
     assert rc == 0, err
     assert (tmp_path / "rep_error.png").stat().st_size > 0
     assert "rep_latency.png" in (tmp_path / "rep.md").read_text()
+    # `gimbal-jax report LOG` (issue 13's name) is the same report
+    rc, out, err = run_cli(["report", log, "--no-sim", "--json"])
+    assert rc == 0, err
+    assert json.loads(out)["los_error_deg"] == json.loads(json.dumps(rep["los_error_deg"]))
 
 
 def test_fault_injection_keeps_tracking_and_loses_no_valid_sample(tmp_path, run_cli,

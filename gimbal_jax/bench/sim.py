@@ -224,9 +224,10 @@ def render(rep: dict) -> str:
                       f"once per 1 ms period, continued to first order) against the exact one "
                       f"(re-evaluated every sub-step) on the first {f['cases']} of those runs: "
                       f"mean |Δ LOS error| {f['mean_abs_diff_deg']:.3g} deg, max "
-                      f"{f['max_abs_diff_deg']:.3g} deg.  Energy of the free lossless plant "
-                      "over 8 s: 4.4e-4 of the exchanged energy (exact 4.0e-4; "
-                      "tests/test_plant.py bounds both by 1e-3)."]
+                      f"{f['max_abs_diff_deg']:.3g} deg (with the motor encoder the load's "
+                      "place in the free play is unobserved, so small force differences "
+                      "move it).  The free lossless plant keeps its energy within 1e-3 of "
+                      "the exchanged energy over 8 s with either (tests/test_plant.py)."]
     if rep.get("convergence"):
         from ..sim.convergence import CONTRACT_REL, HARSH, contract
         lines += ["", "## Discretisation convergence (plant sub-steps per 1 ms period)", "",
