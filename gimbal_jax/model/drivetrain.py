@@ -9,7 +9,8 @@ wind-up, δ̇ = ω/N − q̇.
     τ_m = k_t i                         (motor torque)
     J_m θ̈ = τ_m − τ_gear − τ_fm(ω)     (rotor; J_m seen at the motor shaft,
                                          i.e. N² J_m reflected to the load)
-    τ_c = backlash contact torque on the load, τ_gear = τ_c/N · η^(−s)
+    τ_c = backlash contact torque on the load (components/backlash.py, implicit
+    midpoint), τ_gear = τ_c/N · η^(−s)
     s = sign(τ_c · ω): +1 motor drives (it must supply τ_c/(N η), so the
     load sees N η τ_m), −1 load back-drives (the motor receives η τ_c/N);
     either way the gear dissipates, never creates, energy (see
@@ -57,20 +58,6 @@ def backlash_deadzone(delta: jnp.ndarray, width: jnp.ndarray) -> jnp.ndarray:
     return delta - jnp.clip(delta, -half, half)
 
 
-def backlash_torque(delta, delta_dot, width, stiffness, damping):
-    """Contact torque on the load (N m): 0 in the gap, k·(δ ∓ b/2) + c·δ̇ in contact.
-
-    With a gap (b > 0) the contact only pushes (a tooth cannot pull away from
-    the flank it touches): the torque is clipped at zero on its side.
-    """
-    pen = backlash_deadzone(delta, width)
-    contact = pen != 0.0
-    raw = stiffness * pen + jnp.where(contact, damping * delta_dot, 0.0)
-    one_sided = jnp.where(pen > 0, jnp.maximum(raw, 0.0),
-                          jnp.where(pen < 0, jnp.minimum(raw, 0.0), 0.0))
-    return jnp.where(width > 0, one_sided, raw)
-
-
 def backlash_energy(delta, width, stiffness):
     """Elastic energy of the contact (J): ½ k (δ ∓ b/2)² in contact, 0 in the gap."""
     pen = backlash_deadzone(delta, width)
@@ -108,7 +95,7 @@ def friction_damping(v, viscous, coulomb, stribeck, stribeck_velocity, smooth, w
 
     Viscous part always; in smooth mode also the tanh Coulomb/Stribeck part
     (bounded by level/width, so the step (M + h·D) v⁺ = … stays stable).  In
-    hard mode the Coulomb/Stribeck part is handled by :func:`coulomb_impulse`.
+    hard mode the Coulomb/Stribeck part is handled by :func:`coulomb_step` (set-valued).
     """
     if static_flag(smooth) is False:
         return viscous + jnp.zeros_like(v)

@@ -54,10 +54,10 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 
-from ..components.backlash import contact_midpoint
+from ..components.backlash import contact_midpoint, contact_torque
 from ..components.plant_arrays import plant_arrays_from_config
 from .chain import Chain, chain_from_config
-from .drivetrain import (backlash_energy, backlash_torque, coulomb_step,
+from .drivetrain import (backlash_energy, coulomb_step,
                          coulomb_step_components, friction_damping, friction_level,
                          gear_loss_split, rl_coefficients, rl_step)
 from .smallmat import inv_components, matvec
@@ -380,8 +380,8 @@ def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, 
     # η^(−s) = a + b·sgn(τ_c ω) is a Coulomb level b|τ_c|/N on the motor; its smooth
     # (tanh) secant uses the start-of-step contact torque.
     delta = th * pc.inv_ratio - q
-    tau_c0 = backlash_torque(delta, om * pc.inv_ratio - qd, model.backlash_width,
-                             model.backlash_stiffness, model.backlash_damping)
+    tau_c0 = contact_torque(delta, om * pc.inv_ratio - qd, model.backlash_width,
+                            model.backlash_stiffness, model.backlash_damping, jnp)
     Dm = friction_damping(om, 0.0, model.motor_coulomb + pc.b_loss * jnp.abs(tau_c0) *
                           pc.inv_ratio, 0.0, 1.0, smooth, width * model.gear_ratio)
     inv_jh = 1.0 / (model.rotor_inertia + h * Dm)
