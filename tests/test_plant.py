@@ -383,24 +383,28 @@ def test_float64_preserved():
 # --------------------------------------------------------------------------- encoders
 
 def test_encoder_quantisation_motor_and_load_side():
-    """4096 CPR × 4 = 16384 counts per shaft revolution, floor quantisation; on the
-    motor side one count is 2π/(16384·14) rad at the load."""
+    """4096 CPR × 4 = 16384 counts per shaft revolution, floor counts, the angle
+    reconstructed at mid-count; on the motor side one count is 2π/(16384·14) rad at
+    the load."""
     s = plant_init(M32)._replace(q=jnp.asarray([0.30, -0.20], F32),
                                  theta=jnp.asarray([0.30 * 14 + 1e-3, -0.20 * 14], F32))
     r = ENCODER(M32, s, None)
     cpr = 16384
-    np.testing.assert_array_equal(np.asarray(r.counts),
-                                  np.floor(np.array([4.201, -2.8]) * cpr / (2 * np.pi)))
+    counts = np.floor(np.array([4.201, -2.8]) * cpr / (2 * np.pi))
+    np.testing.assert_array_equal(np.asarray(r.counts), counts)
     lsb = 2 * np.pi / (cpr * 14)
-    assert np.all(np.abs(np.asarray(r.angle) - np.array([0.30 + 1e-3 / 14, -0.20])) <= lsb)
+    np.testing.assert_allclose(np.asarray(r.angle), (counts + 0.5) * lsb, rtol=1e-6)
+    assert np.all(np.abs(np.asarray(r.angle) - np.array([0.30 + 1e-3 / 14, -0.20]))
+                  <= 0.5 * lsb * (1 + 1e-4))
     load = M32.replace(encoder_on_motor=jnp.zeros(2))
     r2 = ENCODER(load, s, None)
     np.testing.assert_array_equal(np.asarray(r2.counts),
                                   np.floor(np.array([0.30, -0.20]) * cpr / (2 * np.pi)))
     noisy = M32.replace(encoder_noise_counts=jnp.full(2, 50.0))
-    r3 = ENCODER(noisy, s, jax.random.key(0))
-    assert np.any(np.asarray(r3.counts) != np.asarray(r.counts))
-    assert np.all(np.abs(np.asarray(r3.counts) - np.asarray(r.counts)) < 50 * 6)
+    r3 = ENCODER(noisy, s, jnp.asarray([1.0, -2.0], F32))
+    np.testing.assert_array_equal(np.asarray(r3.counts) - np.asarray(r.counts),
+                                  np.floor(np.array([4.201, -2.8]) * cpr / (2 * np.pi)
+                                           + np.array([50.0, -100.0])) - counts)
 
 
 # --------------------------------------------------------------------------- config

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from ..components import thermal
 from ..components.replicates import initial_conditions
 from ..components import sensors as sens
-from ..components.sensors import counts_to_angle, encoder_counts
+from ..model.encoders import encoder_reading
 from ..model.geometry import angle_between, camera_ray, forward
 from ..model.plant import PlantModel, base_rate, plant_init, plant_step_info
 from ..model.smallmat import matvec
@@ -192,18 +192,12 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     st0 = plant_init(model, q0)
     st0 = st0._replace(theta=model.gear_ratio * (q0 + ic.gap_rad))
     enc_seed = lane_seed(jax.random.fold_in(root, 1 << 21))
-    reduction = jnp.where(model.encoder_on_motor > 0.5, model.gear_ratio, 1.0)
-
     def measure(ps, step):
-        """Load angle from the encoder, mid-count reconstruction (components/sensors.py)."""
-        on_motor = model.encoder_on_motor > 0.5
-        shaft = jnp.where(on_motor, ps.theta, ps.q)
+        """Load angle from the encoder, mid-count reconstruction (model/encoders.py)."""
         noise = None
         if not is_zero(model.encoder_noise_counts):  # skipped when known to be 0
             noise = normal(enc_seed, step, (n,), dt_arr)
-        counts = encoder_counts(shaft, model.encoder_counts_per_rev,
-                                model.encoder_noise_counts, noise, jnp)
-        return counts_to_angle(counts, model.encoder_counts_per_rev, reduction, jnp)
+        return encoder_reading(model, ps, noise).angle
 
     th_coef = jax.tree.map(lambda x: jnp.asarray(x, dt_arr), thermal.thermal_discretise(
         thermal.thermal_params(model.thermal_r1, model.thermal_r2, model.thermal_tau1,
