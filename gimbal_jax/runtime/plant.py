@@ -17,6 +17,11 @@ inputs; the rigid-body terms are derived independently:
 The plant constants are a dict of float64 arrays: ``plant_model_to_numpy`` of a
 JAX ``PlantModel``, or :func:`params_from_config` (NumPy only).  Randomness
 (encoder noise) through a NumPy ``Generator``.
+
+Two paths, one set of equations: :func:`step_info_general` (NumPy on (n,) arrays,
+any n, the reference) and, for two joints, :func:`step_info_two_axis` (the same
+sub-step on Python floats, ~6x faster, for the 1 kHz virtual gimbal); they agree to
+round-off (tests/test_plant_twin_fast.py).  :func:`step_info` picks by n.
 """
 from __future__ import annotations
 
@@ -28,11 +33,11 @@ import numpy as np
 from ..components import sensors as _sensors
 from ..components.plant_arrays import plant_arrays_from_config
 from ..components.backlash import contact_midpoint, contact_torque
-from .kinematics import chain_arrays_from_config, forward
+from .kinematics import _mm9, _mv9, _rot9, chain_arrays_from_config, forward
 
 __all__ = ["PlantState", "StepInfo", "base_rate", "bias_torque", "encoder_reading",
            "init", "inverse_dynamics", "mass_matrix", "params_from_config", "plant_energy",
-           "rollout", "step", "step_info"]
+           "rollout", "step", "step_info", "step_info_general", "step_info_two_axis"]
 
 Params = Mapping[str, np.ndarray]
 
@@ -385,7 +390,18 @@ def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k, rigid=None):
 
 def step_info(p: Params, state: PlantState, voltage, disturbance_torque, dt):
     """Advance one control period dt (s): voltage (n,) V commanded, disturbance_torque
-    (n,) N m on the load axes.  Returns (state, :class:`StepInfo`)."""
+    (n,) N m on the load axes.  Returns (state, :class:`StepInfo`).
+
+    Two joints take the scalar fast path (:func:`step_info_two_axis`, same equations
+    on Python floats, equal to round-off); any other n the NumPy path
+    (:func:`step_info_general`)."""
+    if np.shape(p["origins"])[0] == 2:
+        return step_info_two_axis(p, state, voltage, disturbance_torque, dt)
+    return step_info_general(p, state, voltage, disturbance_torque, dt)
+
+
+def step_info_general(p: Params, state: PlantState, voltage, disturbance_torque, dt):
+    """:func:`step_info` for any n, NumPy on (n,) arrays: the reference of the fast path."""
     voltage = np.asarray(voltage, dtype=np.float64)
     v_sat = np.clip(voltage, -p["supply_voltage"], p["supply_voltage"])
     tau_d = np.asarray(disturbance_torque, dtype=np.float64)
@@ -412,6 +428,449 @@ def step_info(p: Params, state: PlantState, voltage, disturbance_torque, dt):
                     i_mean.mean(0), i_sq.mean(0), v_sat, np.abs(voltage) > p["supply_voltage"],
                     limited.any(0))
     return state, info
+
+
+# --------------------------------------------------------------------------- fast path (n = 2)
+#
+# The equations of the general path above (:func:`_substep`, :func:`linearisation`,
+# :func:`linearised_terms`, :func:`_rnea`, :func:`_mass_derivatives`), on Python
+# floats: a NumPy call on a 2-vector costs ~1 µs, a float operation ~30 ns, and the
+# virtual gimbal (virtual_device.py) runs a period of 10 sub-steps at 1 kHz.
+# 3-vectors are tuples, 3×3 matrices row-major 9-tuples (kinematics._mm9, _mv9),
+# per-joint quantities lists.  Only the 2×2 solve ties it to n = 2.  Per-period
+# constants (e^{−hR/L}, the gear-loss split a, b of η^(−s), 2π f of the base) are
+# computed once per period by the same NumPy expressions as in :func:`_substep`;
+# the contact law is components/backlash.py itself, called per joint on floats
+# (:data:`_FLOAT_XP`); the 2×2 inverse is rounded as np.linalg.inv (:func:`_inv2`) and
+# a moving base's attitude kept in NumPy, because a rattling backlash amplifies an ulp
+# per sub-step to ~1e-12 over a few hundred periods.  Equal to the general path up
+# to round-off otherwise (summation order and FMA of the rigid-body matrix products,
+# libm vs NumPy transcendentals): tests/test_plant_twin_fast.py checks ≤ 1e-12.
+
+_Z3 = (0.0, 0.0, 0.0)
+
+
+def _where(cond, a, b):
+    return a if cond else b
+
+
+class _FloatNamespace:
+    """The array functions components/backlash.py uses, for Python floats."""
+
+    where = staticmethod(_where)
+    maximum = staticmethod(max)
+    minimum = staticmethod(min)
+
+
+_FLOAT_XP = _FloatNamespace()
+
+
+def _add3(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _sub3(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _scale3(a, s):
+    return (a[0] * s, a[1] * s, a[2] * s)
+
+
+def _dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross3(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _sgn(x: float) -> float:
+    """np.sign for a float."""
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else x)
+
+
+class _FastPlant:
+    """The constants of ``p`` for one period of :func:`step_info_two_axis` as floats.
+
+    Built per call (a few µs), so that edits of ``p`` between periods hold."""
+
+    def __init__(self, p: Params, h: float):
+        f = lambda key: p[key].tolist()
+        self.n = n = p["origins"].shape[0]
+        self.origins = [tuple(o) for o in f("origins")]
+        self.axes = [tuple(a) for a in f("axes")]
+        self.com = [tuple(c) for c in f("com")]
+        self.inertia = [tuple(I) for I in np.reshape(p["inertia"], (n, 9)).tolist()]
+        self.mass = f("mass")
+        self.gravity = tuple(f("gravity"))
+        # base rate ω_b = A sin(w t), ω̇_b = (A w) cos(w t), w = 2π f (as base_rate)
+        w = 2.0 * np.pi * p["base_frequency"]
+        self.base_w = w.tolist()
+        self.base_a = f("base_amplitude")
+        self.base_aw = (p["base_amplitude"] * w).tolist()
+        self.base_still = not any(self.base_a)   # ω_b ≡ 0: exp(h ω_b) = I exactly
+        self.smooth = bool(p["friction_smooth"] > 0.5)
+        self.width = float(p["friction_width"])
+        R_, L_ = p["resistance"], p["inductance"]
+        a = h * R_ / L_   # the per-period armature constants of _substep
+        self.arm_exp = np.exp(-a).tolist()
+        self.arm_frac = np.where(a > 1e-6, -np.expm1(-a) / np.where(a > 1e-6, a, 1.0),
+                                 1.0 - 0.5 * a).tolist()
+        eta = p["efficiency"]
+        self.a_rev = (0.5 * (eta + 1.0 / eta)).tolist()
+        self.b_loss = (0.5 * (1.0 / eta - eta)).tolist()
+        for key in ("resistance", "back_emf", "torque_constant", "rotor_inertia",
+                    "motor_coulomb", "gear_ratio", "backlash_width", "backlash_stiffness",
+                    "backlash_damping", "viscous", "coulomb", "stribeck",
+                    "stribeck_velocity", "current_limit"):
+            setattr(self, key, f(key))
+
+    def friction_level(self, j: int, v: float) -> float:
+        """:func:`_friction_level` of joint j: τ_C + τ_S e^{−(v/v_s)²}."""
+        u = v / self.stribeck_velocity[j]
+        return self.coulomb[j] + self.stribeck[j] * math.exp(-(u * u))
+
+    def base_rate(self, t: float):
+        """(ω_b, ω̇_b) 3-tuples at t, as :func:`base_rate`."""
+        if self.base_still:
+            return _Z3, _Z3
+        w, A, Aw = self.base_w, self.base_a, self.base_aw
+        return (tuple(A[c] * math.sin(w[c] * t) for c in range(3)),
+                tuple(Aw[c] * math.cos(w[c] * t) for c in range(3)))
+
+    # ---- rigid body (loops over the links; any n)
+    def geometry(self, q):
+        """(P, a, pc, r, I_w) per link as :func:`_link_geometry` (forward kinematics
+        T = Π Trans(o_i) Rot(axis_i, q_i))."""
+        P, A, PC, Rc, IW = [], [], [], [], []
+        R = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        pos = _Z3
+        for i in range(self.n):
+            pos = _add3(pos, _mv9(R, self.origins[i]))
+            R = _mm9(R, _rot9(self.axes[i], math.cos(q[i]), math.sin(q[i])))
+            r = _mv9(R, self.com[i])
+            P.append(pos)
+            A.append(_mv9(R, self.axes[i]))
+            PC.append(_add3(pos, r))
+            Rc.append(r)
+            IW.append(_mm9(_mm9(R, self.inertia[i]), (R[0], R[3], R[6], R[1], R[4], R[7],
+                                                      R[2], R[5], R[8])))
+        return P, A, PC, Rc, IW
+
+    def jacobians(self, geom):
+        """Jv[i][j] = a_j × (p_ci − P_j) (3-tuples, j ≤ i); J_ω,i[:, j] = a_j."""
+        P, A, PC, _, _ = geom
+        return [[_cross3(A[j], _sub3(PC[i], P[j])) for j in range(i + 1)]
+                for i in range(self.n)]
+
+    def mass_matrix(self, geom, Jv, IWa):
+        """M (list of rows): Σ_i m_i J_v,iᵀ J_v,i + J_ω,iᵀ I_w,i J_ω,i, IWa[i][k] = I_w,i a_k."""
+        n, A, m = self.n, geom[1], self.mass
+        Mv = [[0.0] * n for _ in range(n)]
+        Mw = [[0.0] * n for _ in range(n)]
+        for i in range(n):
+            for j in range(i + 1):
+                for k in range(i + 1):
+                    Mv[j][k] += m[i] * _dot3(Jv[i][j], Jv[i][k])
+                    Mw[j][k] += _dot3(A[j], IWa[i][k])
+        return [[Mv[j][k] + Mw[j][k] for k in range(n)] for j in range(n)]
+
+    def rnea(self, geom, qd, wb, wbd, g_base):
+        """h(q, q̇, t) (list) by :func:`_rnea` with q̈ = 0."""
+        P, A, _, Rc, IW = geom
+        n, m = self.n, self.mass
+        w, wd = wb, wbd
+        acc = (-g_base[0], -g_base[1], -g_base[2])  # gravity as upward base acceleration
+        prev = _Z3
+        F, Nm = [], []
+        for i in range(n):
+            d = _sub3(P[i], prev)
+            acc = _add3(_add3(acc, _cross3(wd, d)), _cross3(w, _cross3(w, d)))
+            aq = _scale3(A[i], qd[i])
+            wd = _add3(wd, _cross3(w, aq))
+            w = _add3(w, aq)
+            r = Rc[i]
+            a_c = _add3(_add3(acc, _cross3(wd, r)), _cross3(w, _cross3(w, r)))
+            F.append(_scale3(a_c, m[i]))
+            Nm.append(_add3(_mv9(IW[i], wd), _cross3(w, _mv9(IW[i], w))))
+            prev = P[i]
+        tau = [0.0] * n
+        f = nm = _Z3
+        for i in range(n - 1, -1, -1):
+            arm = _sub3(P[i + 1], P[i]) if i + 1 < n else _Z3
+            nm = _add3(_add3(_add3(Nm[i], _cross3(Rc[i], F[i])), nm), _cross3(arm, f))
+            f = _add3(F[i], f)
+            tau[i] = _dot3(A[i], nm)
+        return tau
+
+    def rigid_terms(self, q, qd, wb, wbd, g_base):
+        """(M, h) at (q, q̇), as :func:`_rigid_body_terms`."""
+        geom = self.geometry(q)
+        IWa = [[_mv9(Iw, a) for a in geom[1]] for Iw in geom[4]]
+        return self.mass_matrix(geom, self.jacobians(geom), IWa), \
+            self.rnea(geom, qd, wb, wbd, g_base)
+
+    def linearisation(self, q, qd, wb, wbd, g_base) -> dict:
+        """:func:`linearisation` (same keys, nested lists; plus ``c0`` = c(q̇₀))."""
+        n, m = self.n, self.mass
+        geom = self.geometry(q)
+        P, A, PC, _, IW = geom
+        Jv = self.jacobians(geom)
+        IWa = [[_mv9(Iw, a) for a in A] for Iw in IW]
+        M = self.mass_matrix(geom, Jv, IWa)
+        h = self.rnea(geom, qd, wb, wbd, g_base)
+        # ∂M/∂q_k (dM[i][j][k]) and ∂Jv/∂q_k as _mass_derivatives; links i < k do not
+        # move with q_k (all their terms vanish), so the loop starts at i = k.
+        dM = [[[0.0] * n for _ in range(n)] for _ in range(n)]
+        K = [[0.0] * n for _ in range(n)]
+        for k in range(n):
+            ak, Pk = A[k], P[k]
+            da = [_cross3(ak, A[j]) if j > k else _Z3 for j in range(n)]
+            dP = [_cross3(ak, _sub3(P[j], Pk)) if j > k else _Z3 for j in range(n)]
+            S = (0.0, -ak[2], ak[1], ak[2], 0.0, -ak[0], -ak[1], ak[0], 0.0)
+            for i in range(k, n):
+                dpc = _cross3(ak, _sub3(PC[i], Pk))
+                dJv = [_add3(_cross3(da[j], _sub3(PC[i], P[j])),
+                             _cross3(A[j], _sub3(dpc, dP[j]))) for j in range(i + 1)]
+                SI, IS = _mm9(S, IW[i]), _mm9(IW[i], S)
+                dI = tuple(SI[e] - IS[e] for e in range(9))
+                Jvi, mi, Iwa = Jv[i], m[i], IWa[i]
+                Iwda = [_mv9(IW[i], da[l]) for l in range(i + 1)]
+                for j in range(i + 1):
+                    for l in range(i + 1):
+                        dM[j][l][k] += (mi * (_dot3(dJv[j], Jvi[l]) + _dot3(Jvi[j], dJv[l]))
+                                        + _dot3(da[j], Iwa[l]) + _dot3(A[j], _mv9(dI, A[l]))
+                                        + _dot3(A[j], Iwda[l]))
+                    # G_j = −Σ_i m_i gᵀ Jv_i[:, j]  ⇒  K_jk = −Σ_i m_i gᵀ ∂Jv_i[:, j]/∂q_k
+                    K[j][k] -= mi * _dot3(g_base, dJv[j])
+        E = [[[dM[i][j][k] - 0.5 * dM[j][k][i] for k in range(n)] for j in range(n)]
+             for i in range(n)]
+        # q̇–ω_b cross terms: B[:, k] = h(e_k) − h(0) − E[:, k, k] (RNEA, q̈ = 0)
+        zero = [0.0] * n
+        h0 = self.rnea(geom, zero, wb, wbd, g_base)
+        B = [[0.0] * n for _ in range(n)]
+        for k in range(n):
+            hk = self.rnea(geom, [1.0 if j == k else 0.0 for j in range(n)], wb, wbd, g_base)
+            for i in range(n):
+                B[i][k] = hk[i] - h0[i] - E[i][k][k]
+        qd = list(qd)
+        return dict(q0=list(q), qd0=qd, mass=M, dmass=dM, bias=h, coriolis_coef=E,
+                    stiffness=K, gyroscopic=B, c0=_coriolis(E, qd))
+
+
+def _coriolis(E, v):
+    """c(v)_i = Σ_jk E_ijk v_j v_k (two joints written out)."""
+    v0, v1 = v
+    return [((E[i][0][0] * v0 * v0 + E[i][0][1] * v0 * v1) + E[i][1][0] * v1 * v0)
+            + E[i][1][1] * v1 * v1 for i in (0, 1)]
+
+
+def _linearised_terms_fast(lin, q, qd):
+    """(M, h) to first order about ``lin`` (:meth:`_FastPlant.linearisation`), as
+    :func:`linearised_terms`: M = M₀ + ∂M/∂q d, h = h₀ + (c(q̇) − c(q̇₀))
+    + B (q̇ − q̇₀) + K d, d = q − q₀ (two joints written out)."""
+    (q00, q01), (v00, v01) = lin["q0"], lin["qd0"]
+    d0, d1 = q[0] - q00, q[1] - q01
+    e0, e1 = qd[0] - v00, qd[1] - v01
+    M0, dM, B, K, h0 = lin["mass"], lin["dmass"], lin["gyroscopic"], lin["stiffness"], lin["bias"]
+    M = [[M0[i][j] + (dM[i][j][0] * d0 + dM[i][j][1] * d1) for j in (0, 1)] for i in (0, 1)]
+    c, c0 = _coriolis(lin["coriolis_coef"], qd), lin["c0"]
+    h = [((h0[i] + (c[i] - c0[i])) + (B[i][0] * e0 + B[i][1] * e1)) + (K[i][0] * d0 + K[i][1] * d1)
+         for i in (0, 1)]
+    return M, h
+
+
+def _fma(a: float, b: float, c: float) -> float:
+    """a·b + c rounded once (fused multiply-add): the exact product as p + e (Dekker's
+    TwoProduct, Veltkamp split), then the correctly rounded sum ``math.fsum``."""
+    p = a * b
+    t = 134217729.0 * a   # 2^27 + 1
+    ah = t - (t - a)
+    al = a - ah
+    t = 134217729.0 * b
+    bh = t - (t - b)
+    bl = b - bh
+    e = ((ah * bh - p) + ah * bl + al * bh) + al * bl
+    return math.fsum((p, e, c))
+
+
+def _inv2(a00: float, a01: float, a10: float, a11: float):
+    """(A00, A01, A10, A11) of the inverse of [[a00, a01], [a10, a11]], computed as
+    ``np.linalg.inv`` does: LAPACK gesv of A X = I, i.e. LU with partial pivoting
+    (reciprocal pivots, as OpenBLAS's getf2) and the two triangular solves (reciprocal
+    diagonal, fused multiply-add update, as its trsm kernels).  Same rounding, so the
+    closed loop follows the general path to ~1e-14, where the textbook adj(A)/det(A)
+    differs by an ulp per sub-step and the backlash rattle grows that to ~1e-12 over
+    300 periods.  (Bit for bit with the Haswell/AVX-512 OpenBLAS kernels this was
+    checked on; elsewhere the usual ulp-level agreement.)"""
+    swap = abs(a10) > abs(a00)       # partial pivoting: row 1 first
+    if swap:
+        a00, a01, a10, a11 = a10, a11, a00, a01
+    r0 = 1.0 / a00                   # L = [[1, 0], [l, 1]], U = [[a00, a01], [0, u11]]
+    l = a10 * r0
+    u11 = a11 - l * a01
+    r1 = 1.0 / u11
+    x1 = -l * r1                     # right-hand side (1, 0): L y = (1, −l), U x = y
+    x0 = _fma(-a01, x1, 1.0) * r0
+    z1 = r1                          # right-hand side (0, 1): y = (0, 1)
+    z0 = (-a01 * z1) * r0
+    if swap:                         # P I: the columns of I swapped
+        return z0, x0, z1, x1
+    return x0, z0, x1, z1
+
+
+def _friction_damping_fast(v, viscous, level, smooth, width):
+    """:func:`_friction_damping` for one float, the level given."""
+    if not smooth:
+        return viscous
+    x = v / width
+    t_over_x = 1.0 - x * x / 3.0 if abs(x) < 1e-3 else math.tanh(x) / x
+    return viscous + level * t_over_x / width
+
+
+def step_info_two_axis(p: Params, state: PlantState, voltage, disturbance_torque, dt):
+    """:func:`step_info` for n = 2 on Python floats: :func:`step_info_general` with
+    the sub-step (:func:`_substep`) written out per joint and a closed-form 2×2 solve."""
+    voltage = np.asarray(voltage, dtype=np.float64)
+    v_sat_arr = np.clip(voltage, -p["supply_voltage"], p["supply_voltage"])
+    v_sat = v_sat_arr.tolist()
+    tau_d = np.asarray(disturbance_torque, dtype=np.float64).tolist()
+    n_sub = int(p["substeps"])
+    h = float(dt) / n_sub
+    r = min(int(p.get("rigid_every", 1)), n_sub)  # as the JAX plant
+    if n_sub % r:
+        raise ValueError(f"rigid_every ({p['rigid_every']}) must divide substeps ({n_sub})")
+    c = _FastPlant(p, h)
+    if c.n != 2:
+        raise ValueError("step_info_two_axis: two joints only")
+    J = (0, 1)
+    f = lambda x: np.asarray(x, dtype=np.float64).tolist()
+    q, qd, th, om, cur = f(state.q), f(state.qd), f(state.theta), f(state.omega), f(state.current)
+    q_lo, th_lo = f(state.q_lo), f(state.theta_lo)
+    Rb_arr = np.asarray(state.base_rotation, dtype=np.float64)
+    t0, t_lo0 = state.t, state.t_lo
+    g_base = tuple((Rb_arr.T @ p["gravity"]).tolist())
+    N, Jm, kt, ke, Rw = c.gear_ratio, c.rotor_inertia, c.torque_constant, c.back_emf, c.resistance
+    a_rev, b_loss, smooth, width = c.a_rev, c.b_loss, c.smooth, c.width
+    bw, bk, bc = c.backlash_width, c.backlash_stiffness, c.backlash_damping
+    # per-period sums and means of the sub-steps (StepInfo)
+    s_tau, s_wabs, s_wpos, s_el, s_elpos, s_i, s_isq = ([0.0, 0.0] for _ in range(7))
+    any_lim = [False, False]
+    lin = None
+    for k in range(n_sub):
+        t_mid = t0 + (t_lo0 + (k + 0.5) * h)  # sub-step midpoint
+        wb, wbd = c.base_rate(t_mid)
+        if r > 1:   # multirate: linearised rigid terms (as the JAX plant)
+            if k % r == 0:
+                wl, wld = c.base_rate(t0 + (t_lo0 + (k + 0.5 * r) * h))
+                lin = c.linearisation(q, qd, wl, wld, g_base)
+            M, bias = _linearised_terms_fast(lin, q, qd)
+        else:
+            M, bias = c.rigid_terms(q, qd, wb, wbd, g_base)
+
+        i_new, i_mean, v_term, limited = [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [False, False]
+        D = [0.0, 0.0]
+        for j in J:
+            # Armature, exact RL step: i(h) = i_ss + (i − i_ss) e^{−hR/L}, i_ss = (V − k_e ω)/R.
+            i_ss = (v_sat[j] - ke[j] * om[j]) / Rw[j]
+            i_n = i_ss + (cur[j] - i_ss) * c.arm_exp[j]
+            i_m = i_ss + (cur[j] - i_ss) * c.arm_frac[j]
+            lim = c.current_limit[j]
+            limited[j] = abs(i_n) > lim
+            i_new[j] = i_n = min(max(i_n, -lim), lim)
+            i_mean[j] = min(max(i_m, -lim), lim)
+            v_term[j] = Rw[j] * i_n + ke[j] * om[j] if limited[j] else v_sat[j]
+            # load friction: secant damping (smooth) or viscous (hard, Coulomb below)
+            D[j] = _friction_damping_fast(qd[j], c.viscous[j], c.friction_level(j, qd[j])
+                                          if smooth else 0.0, smooth, width)
+
+        # Load, free of the contact: (M + h D) q̇* = M q̇ + h (τ_d − h_bias − D q̇);
+        # A = (M + h D)⁻¹ by a 2×2 LU rounded as np.linalg.inv (_inv2).
+        A00, A01, A10, A11 = _inv2(M[0][0] + h * D[0], M[0][1], M[1][0], M[1][1] + h * D[1])
+        b0 = h * (tau_d[0] - bias[0] - D[0] * qd[0])
+        b1 = h * (tau_d[1] - bias[1] - D[1] * qd[1])
+        v_free = (qd[0] + (A00 * b0 + A01 * b1), qd[1] + (A10 * b0 + A11 * b1))
+        A_diag = (A00, A11)
+
+        # Rotor, free of the contact (gear loss b|τ_c|/N a Coulomb level on the motor,
+        # its smooth secant at the start-of-step contact torque); backlash contact,
+        # implicit midpoint (components/backlash.py).
+        tau_c, w_free, Jh, delta = [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]
+        for j in J:
+            delta[j] = dj = th[j] / N[j] - q[j]
+            if smooth:
+                tau_c0 = contact_torque(dj, om[j] / N[j] - qd[j], bw[j], bk[j], bc[j],
+                                        _FLOAT_XP)
+                Dm = _friction_damping_fast(om[j], 0.0, c.motor_coulomb[j]
+                                            + b_loss[j] * abs(tau_c0) / N[j], True, width * N[j])
+            else:
+                Dm = 0.0
+            Jh[j] = jh = Jm[j] + h * Dm
+            w_free[j] = wf = om[j] + h * (kt[j] * i_mean[j] - Dm * om[j]) / jh
+            mobility = a_rev[j] / (jh * N[j] * N[j]) + A_diag[j]
+            s_free = h * (0.5 * (om[j] + wf) / N[j] - v_free[j])
+            tau_c[j] = contact_midpoint(dj, s_free, mobility, bw[j], bk[j], bc[j], h, _FLOAT_XP)
+
+        # Load: the contact's kick, then implicit Coulomb friction (hard mode): stick
+        # at 0 where |v*| ≤ μ h τ_F, coupled through A (as _coulomb_step).
+        p0, p1 = h * tau_c[0], h * tau_c[1]
+        kick = (A00 * p0 + A01 * p1, A10 * p0 + A11 * p1)
+        v_trial = (v_free[0] + kick[0], v_free[1] + kick[1])
+        if smooth:
+            qd_new = list(v_trial)
+        else:
+            stick, imp = [False, False], [0.0, 0.0]
+            for j in J:
+                level = c.friction_level(j, qd[j])
+                stick[j] = abs(v_trial[j]) <= A_diag[j] * h * level
+                imp[j] = -v_trial[j] / A_diag[j] if stick[j] else -_sgn(v_trial[j]) * h * level
+            qd_new = [0.0 if stick[0] else v_trial[0] + (A00 * imp[0] + A01 * imp[1]),
+                      0.0 if stick[1] else v_trial[1] + (A10 * imp[0] + A11 * imp[1])]
+
+        # Rotor: the contact's reaction, then its Coulomb friction (uncoupled).
+        om_new = [0.0, 0.0]
+        for j in J:
+            w_star = w_free[j] - h * a_rev[j] * tau_c[j] / (N[j] * Jh[j])
+            if smooth:
+                om_new[j] = w_star
+            else:
+                level_m = c.motor_coulomb[j] + b_loss[j] * abs(tau_c[j]) / N[j]
+                mob = 1.0 / Jh[j]
+                if abs(w_star) <= mob * h * level_m:
+                    om_new[j] = 0.0
+                else:
+                    om_new[j] = w_star + mob * (-_sgn(w_star) * h * level_m)
+
+        # Positions: load symplectic Euler with the contact's kick at its midpoint, rotor
+        # trapezoidal (components/backlash.py (B1)); compensated sums.
+        for j in J:
+            q[j], q_lo[j] = _two_sum(q[j], q_lo[j], h * (qd_new[j] - 0.5 * kick[j]))
+            th[j], th_lo[j] = _two_sum(th[j], th_lo[j], 0.5 * h * (om[j] + om_new[j]))
+            p_mech = tau_c[j] * qd_new[j]
+            p_elec = v_term[j] * i_mean[j]
+            s_tau[j] += tau_c[j]
+            s_wabs[j] += abs(p_mech) * h
+            s_wpos[j] += max(p_mech, 0.0) * h
+            s_el[j] += p_elec * h
+            s_elpos[j] += max(p_elec, 0.0) * h
+            s_i[j] += i_mean[j]
+            s_isq[j] += i_mean[j] * i_mean[j]
+            any_lim[j] = any_lim[j] or limited[j]
+        qd, om, cur = qd_new, om_new, i_new
+        if not c.base_still:   # base attitude R_b ← R_b exp(h ω_b), in NumPy as _substep
+            Rb_arr = Rb_arr @ _so3_exp(h * np.array(wb))   # (its rounding: the attitude
+            g_base = tuple((Rb_arr.T @ p["gravity"]).tolist())   # accumulates over a run)
+
+    t_hi, t_lo = _two_sum(state.t, state.t_lo, float(dt))  # compensated t ← t + dt
+    arr = np.array
+    new = state._replace(q=arr(q), qd=arr(qd), theta=arr(th), omega=arr(om), current=arr(cur),
+                         t=t_hi, base_rotation=Rb_arr.copy(), q_lo=arr(q_lo),
+                         theta_lo=arr(th_lo), t_lo=t_lo)
+    info = StepInfo(arr(s_tau) / n_sub, arr(s_wabs), arr(s_wpos), arr(s_el), arr(s_elpos),
+                    arr(s_i) / n_sub, arr(s_isq) / n_sub, v_sat_arr,
+                    np.abs(voltage) > p["supply_voltage"], arr(any_lim))
+    return new, info
 
 
 def step(p: Params, state: PlantState, voltage, disturbance_torque, dt) -> PlantState:
