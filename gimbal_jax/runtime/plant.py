@@ -30,6 +30,7 @@ from typing import Mapping, NamedTuple
 
 import numpy as np
 
+from ..components import drivetrain as DT
 from ..components import sensors as _sensors
 from ..components.plant_arrays import plant_arrays_from_config
 from ..components.backlash import contact_midpoint, contact_torque
@@ -261,32 +262,14 @@ def linearised_terms(lin: dict, q, qd):
 
 # --------------------------------------------------------------------------- drive train
 
-def _sign(x, width, smooth):
-    return np.tanh(x / width) if smooth else np.sign(x)
-
-
-def _friction_level(v, coulomb, stribeck, v_s):
-    return coulomb + stribeck * np.exp(-np.square(v / v_s))
-
-
-def _friction_damping(v, viscous, coulomb, stribeck, v_s, smooth, width):
-    """Secant damping τ_f(v)/v: viscous, plus level·tanh(v/w)/v in smooth mode."""
-    if not smooth:
-        return viscous + 0.0 * v
-    x = v / width
-    small = np.abs(x) < 1e-3
-    t_over_x = np.where(small, 1.0 - x * x / 3.0, np.tanh(np.where(small, 1.0, x))
-                        / np.where(small, 1.0, x))
-    return viscous + _friction_level(v, coulomb, stribeck, v_s) * t_over_x / width
-
-
 def _coulomb_step(v_trial, level, h, mobility, coupling, smooth):
-    """Implicit Coulomb friction (hard mode): stick at 0 where |v*| ≤ μ h τ_F."""
-    if smooth:
-        return v_trial
-    stick = np.abs(v_trial) <= mobility * h * level
-    impulse = np.where(stick, -v_trial / mobility, -np.sign(v_trial) * h * level)
-    return np.where(stick, 0.0, v_trial + coupling @ impulse)
+    """Implicit Coulomb friction (hard mode) of coupled joints, (n,) arrays and the
+    (n, n) coupling: components/drivetrain.coulomb_step_components."""
+    n = v_trial.shape[0]
+    out = DT.coulomb_step_components(list(v_trial), list(level), h,
+                                     [list(row) for row in np.broadcast_to(coupling, (n, n))],
+                                     smooth, np)
+    return np.array(out, dtype=np.float64)
 
 
 def _backlash_pen(delta, width):
@@ -324,18 +307,14 @@ def base_rate(p: Params, t: float):
 def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k, rigid=None):
     q, qd, th, om, i = s.q, s.qd, s.theta, s.omega, s.current
     N = p["gear_ratio"]
-    smooth = bool(p["friction_smooth"] > 0.5)
     width = float(p["friction_width"])
     wb, wbd = base_rate(p, s.t + (s.t_lo + (k + 0.5) * h))  # sub-step midpoint
     g_base = s.base_rotation.T @ p["gravity"]
 
     # Armature, exact RL step: i(h) = i_ss + (i − i_ss) e^{−hR/L}, i_ss = (V − k_e ω)/R.
     R_, L_ = p["resistance"], p["inductance"]
-    a = h * R_ / L_
-    i_ss = (voltage - p["back_emf"] * om) / R_
-    frac = np.where(a > 1e-6, -np.expm1(-a) / np.where(a > 1e-6, a, 1.0), 1.0 - 0.5 * a)
-    i_new = i_ss + (i - i_ss) * np.exp(-a)
-    i_mean = i_ss + (i - i_ss) * frac
+    decay, frac = DT.rl_coefficients(R_, L_, h, np)
+    i_new, i_mean = DT.rl_step(i, voltage - p["back_emf"] * om, R_, decay, frac)
     lim = p["current_limit"]
     limited = np.abs(i_new) > lim
     i_new = np.clip(i_new, -lim, lim)
@@ -344,8 +323,8 @@ def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k, rigid=None):
 
     # Load, free of the contact: (M + h D) q̇* = M q̇ + h (τ_d − h_bias − D q̇).
     M, bias = _rigid_body_terms(p, q, qd, wb, wbd, g_base) if rigid is None else rigid
-    D = _friction_damping(qd, p["viscous"], p["coulomb"], p["stribeck"],
-                          p["stribeck_velocity"], smooth, width)
+    D = DT.friction_damping(qd, p["viscous"], p["coulomb"], p["stribeck"],
+                            p["stribeck_velocity"], p["friction_smooth"], width, np)
     A = np.linalg.inv(M + h * np.diag(D))
     v_free = qd + A @ (h * (tau_dist - bias - D * qd))
 
@@ -357,8 +336,8 @@ def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k, rigid=None):
     delta = th / N - q
     tau_c0 = contact_torque(delta, om / N - qd, p["backlash_width"], p["backlash_stiffness"],
                             p["backlash_damping"], np)
-    Dm = _friction_damping(om, 0.0, p["motor_coulomb"] + b_loss * np.abs(tau_c0) / N, 0.0,
-                           1.0, smooth, width * N)
+    Dm = DT.friction_damping(om, 0.0, p["motor_coulomb"] + b_loss * np.abs(tau_c0) / N, 0.0,
+                             1.0, p["friction_smooth"], width * N, np)
     Jh = p["rotor_inertia"] + h * Dm
     w_free = om + h * (p["torque_constant"] * i_mean - Dm * om) / Jh
 
@@ -368,12 +347,12 @@ def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k, rigid=None):
     tau_c = contact_midpoint(delta, s_free, mobility, p["backlash_width"],
                              p["backlash_stiffness"], p["backlash_damping"], h, np)
 
-    level = _friction_level(qd, p["coulomb"], p["stribeck"], p["stribeck_velocity"])
+    level = DT.friction_level(qd, p["coulomb"], p["stribeck"], p["stribeck_velocity"], np)
     kick = A @ (h * tau_c)          # Δq̇ of the contact impulse
-    qd_new = _coulomb_step(v_free + kick, level, h, np.diagonal(A), A, smooth)
+    qd_new = _coulomb_step(v_free + kick, level, h, np.diagonal(A), A, p["friction_smooth"])
     level_m = p["motor_coulomb"] + b_loss * np.abs(tau_c) / N
     w_star = w_free - h * a_rev * tau_c / (N * Jh)
-    om_new = _coulomb_step(w_star, level_m, h, 1.0 / Jh, np.diag(1.0 / Jh), smooth)
+    om_new = DT.coulomb_step(w_star, level_m, h, 1.0 / Jh, p["friction_smooth"], np)
 
     # Positions: load symplectic Euler with the contact's kick at its midpoint, rotor
     # trapezoidal (components/backlash.py (B1)).
@@ -527,7 +506,7 @@ class _FastPlant:
             setattr(self, key, f(key))
 
     def friction_level(self, j: int, v: float) -> float:
-        """:func:`_friction_level` of joint j: τ_C + τ_S e^{−(v/v_s)²}."""
+        """components/drivetrain.friction_level of joint j: τ_C + τ_S e^{−(v/v_s)²}."""
         u = v / self.stribeck_velocity[j]
         return self.coulomb[j] + self.stribeck[j] * math.exp(-(u * u))
 
@@ -721,7 +700,7 @@ def _inv2(a00: float, a01: float, a10: float, a11: float):
 
 
 def _friction_damping_fast(v, viscous, level, smooth, width):
-    """:func:`_friction_damping` for one float, the level given."""
+    """components/drivetrain.friction_damping for one float, the level given."""
     if not smooth:
         return viscous
     x = v / width
