@@ -9,7 +9,9 @@ from __future__ import annotations
 import importlib
 import os
 
-from .common import UserError, add_jax_flags, setup_jax
+from .. import limits
+from .common import UserError, add_jax_flags, check_chunk, check_duration, check_int, \
+    check_out_dir, setup_jax
 
 BENCHES = ("ik", "runtime", "sim")
 
@@ -44,8 +46,30 @@ def _missing(args):
     raise UserError(f"bench needs one of: {', '.join(n for n, _ in _available())}")
 
 
+#: integer flags of the benchmarks (name → accepted range), checked before any work
+_COUNTS = {"targets": (1, limits.MAX_TARGET_ROWS), "scipy_targets": (1, 10 ** 5),
+           "repeats": (1, 1000), "cold": (1, 10 ** 6), "numpy_runs": (1, 1000),
+           "full_check": (0, limits.MAX_CASES), "exact_check": (0, limits.MAX_CASES)}
+
+
+def check_bench_args(args) -> None:
+    """Sizes and the output folder of any benchmark, before it measures anything."""
+    check_out_dir("--out", args.out)
+    for name, (lo, hi) in _COUNTS.items():
+        if isinstance(getattr(args, name, None), int):
+            check_int("--" + name.replace("_", "-"), getattr(args, name), lo, hi)
+    for text in str(getattr(args, "sizes", "") or "").split(","):
+        if text.strip().lstrip("-").isdigit():
+            check_int("--sizes", int(text), 1, limits.MAX_CASES, "a batch size")
+    if getattr(args, "duration", None) is not None:
+        check_duration("--duration", args.duration)
+    if getattr(args, "chunk", None) is not None:
+        check_chunk("--chunk", args.chunk)
+
+
 def _runner(mod):
     def run(args):
+        check_bench_args(args)
         setup_jax(args)
         return mod.run(args, args.out or default_out())
     return run

@@ -2,8 +2,12 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import secrets
 import sys
+
+from .. import limits
 
 
 class UserError(Exception):
@@ -19,6 +23,183 @@ def user_error_types() -> tuple[type, ...]:
     from ..experiments.store import StoreError
     return (UserError, ConfigError, InputFileError, UnknownSolver, UnsupportedGeometry,
             ArtifactError, StoreError)
+
+
+# --- sizes and output paths: checked before any work (bounds in gimbal_jax/limits.py) ---
+
+def _num(x) -> str:
+    if isinstance(x, float) and x.is_integer() and abs(x) < 1e15:
+        x = int(x)
+    return f"{x}"
+
+
+def check_int(flag: str, value, lo: int, hi: int, what: str = "an integer"):
+    """``lo ≤ value ≤ hi`` or a one-line :class:`UserError` naming the flag and the range."""
+    if value is None:
+        return value
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise UserError(f"{flag} {value}: expected {what} from {_num(lo)} to {_num(hi)}")
+    return value
+
+
+def check_float(flag: str, value, lo: float, hi: float, *, lo_open: bool = True,
+                unit: str = ""):
+    """A finite ``value`` in ``(lo, hi]`` (``[lo, hi]`` with ``lo_open=False``)."""
+    if value is None:
+        return value
+    u = f" {unit}" if unit else ""
+    rng = f"{'(' if lo_open else '['}{_num(lo)}, {_num(hi)}]"
+    ok = (isinstance(value, (int, float)) and math.isfinite(value)
+          and (value > lo if lo_open else value >= lo) and value <= hi)
+    if not ok:
+        raise UserError(f"{flag} {value}: expected a finite number{u} in {rng}")
+    return value
+
+
+def check_seeds(flag: str, seeds: int, lo: int = 1) -> int:
+    return check_int(flag, seeds, lo, limits.MAX_SEEDS, "a seed count")
+
+
+def check_duration(flag: str, seconds: float) -> float:
+    return check_float(flag, seconds, 0.0, limits.MAX_DURATION_S, unit="of seconds")
+
+
+def check_chunk(flag: str, chunk) -> int:
+    return check_int(flag, chunk, 1, limits.MAX_CHUNK, "a number of cases")
+
+
+def check_ik_rate(flag: str, rate_hz: float, control_hz: float) -> int:
+    """IK rate → control steps per IK refresh; the rate must divide the control rate."""
+    check_float(flag, rate_hz, 0.0, control_hz, unit="of Hz")
+    every = control_hz / rate_hz
+    if abs(every - round(every)) > 1e-9 * max(1.0, every):
+        raise UserError(f"{flag} {rate_hz}: expected a rate in Hz that divides the control "
+                        f"rate {control_hz:g} Hz (e.g. {control_hz / 20:g} or {control_hz:g})")
+    return int(round(every))
+
+
+def check_steps(duration_s: float, control_hz: float, ik_every: int) -> int:
+    """``--duration`` must be a whole number of IK periods, at least one; returns steps."""
+    steps = round(duration_s * control_hz)
+    period = ik_every / control_hz
+    if steps < ik_every or steps % ik_every or abs(steps - duration_s * control_hz) > 1e-6:
+        raise UserError(f"--duration {duration_s:g}: expected a whole number of IK periods "
+                        f"({period:g} s at --ik-rate {control_hz / ik_every:g}), at least one, "
+                        f"up to {limits.MAX_DURATION_S:g} s")
+    return steps
+
+
+def check_workload(n_cases: int, duration_s: float, what: str) -> None:
+    """Cases and cases × duration of one command against MAX_CASES / MAX_CASE_SECONDS."""
+    if n_cases > limits.MAX_CASES:
+        raise UserError(f"{what}: {_num(n_cases)} cases, more than the maximum "
+                        f"{_num(limits.MAX_CASES)} of one command; ask for fewer")
+    if n_cases * duration_s > limits.MAX_CASE_SECONDS:
+        raise UserError(f"{what}: {_num(n_cases)} cases × {duration_s:g} s = "
+                        f"{_num(n_cases * duration_s)} simulated seconds, more than the "
+                        f"maximum {_num(limits.MAX_CASE_SECONDS)} of one command; ask for "
+                        f"fewer seeds or a shorter --duration")
+
+
+def _existing_ancestor(path: str) -> str:
+    """The nearest existing ancestor of ``path`` (``path`` itself if it exists)."""
+    p = os.path.abspath(path)
+    while not os.path.lexists(p):
+        parent = os.path.dirname(p)
+        if parent == p:
+            break
+        p = parent
+    return p
+
+
+def check_out_dir(flag: str, path, *, must_exist: bool = False) -> str:
+    """A folder to write into: an existing folder, or a path ``os.makedirs`` can create.
+
+    An existing regular file, a path below one, or an unwritable parent is a
+    one-line :class:`UserError` (before any work starts)."""
+    if path is None:
+        return path
+    path = os.fspath(path)
+    if not path:
+        raise UserError(f"{flag}: expected a folder, found an empty path")
+    if os.path.lexists(path) and not os.path.isdir(path):
+        raise UserError(f"{flag} {path}: is an existing file, not a folder; expected a folder")
+    if os.path.isdir(path):
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise UserError(f"{flag} {path}: folder is not writable")
+        return path
+    if must_exist:
+        raise UserError(f"{flag} {path}: folder does not exist")
+    anc = _existing_ancestor(path)
+    if not os.path.isdir(anc):
+        raise UserError(f"{flag} {path}: {anc} is a file, not a folder; expected a folder path")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise UserError(f"{flag} {path}: cannot create it, folder {anc} is not writable")
+    return path
+
+
+def check_out_file(flag: str, path, ext: str | None = None) -> str:
+    """A file to (over)write: not a folder, in an existing writable folder, ending in ``ext``."""
+    if path is None:
+        return path
+    path = os.fspath(path)
+    want = f"a file path ending in {ext}" if ext else "a file path"
+    if not path:
+        raise UserError(f"{flag}: expected {want}, found an empty path")
+    if os.path.isdir(path):
+        raise UserError(f"{flag} {path}: is an existing folder; expected {want}")
+    if path.endswith(os.sep) or (os.altsep and path.endswith(os.altsep)):
+        raise UserError(f"{flag} {path}: names a folder; expected {want}")
+    if ext and not path.endswith(ext):
+        raise UserError(f"{flag} {path}: expected {want}")
+    if os.path.lexists(path) and not os.path.isfile(path):
+        raise UserError(f"{flag} {path}: exists and is not a regular file")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        anc = _existing_ancestor(folder)
+        if os.path.lexists(anc) and not os.path.isdir(anc):
+            raise UserError(f"{flag} {path}: {anc} is a file, not a folder")
+        raise UserError(f"{flag} {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UserError(f"{flag} {path}: folder {folder} is not writable")
+    return path
+
+
+def check_out_tree(flag: str, folder, files=(), dirs=()) -> str:
+    """``check_out_dir(folder)``, and where it exists already, every file and sub-folder
+    the command will write there (a folder where a file goes is refused up front)."""
+    check_out_dir(flag, folder)
+    if folder is not None and os.path.isdir(folder):
+        for name in files:
+            check_out_file(flag, os.path.join(folder, name))
+        for name in dirs:
+            check_out_dir(flag, os.path.join(folder, name))
+    return folder
+
+
+def atomic_write(path: str, write, *, text: bool = False) -> None:
+    """Write ``path`` through ``write(fh)`` into a temporary file of the same folder, then
+    ``os.replace``; on any failure the temporary file is removed and ``path`` is left as
+    it was.  An OSError becomes a one-line :class:`UserError`."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}."
+                               f"{secrets.token_hex(4)}.tmp")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        with os.fdopen(fd, "w" if text else "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException as e:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        if isinstance(e, OSError):
+            raise UserError(f"{path}: cannot write ({e.strerror or e})") from None
+        raise
 
 
 def host_device_count() -> int:

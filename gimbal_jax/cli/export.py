@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import os
 
-from .common import UserError, default_config_path, print_json
+from .common import UserError, check_out_file, default_config_path, print_json
 
 
 def add_parser(sub) -> None:
@@ -57,11 +57,7 @@ def run(args) -> int:
         return _verify(args)
     if not args.out:
         raise UserError("export needs --out PATH (or --verify ARTIFACT)")
-    if not args.out.endswith(".npz"):
-        raise UserError(f"--out {args.out}: expected a path ending in .npz")
-    folder = os.path.dirname(os.path.abspath(args.out))
-    if not os.path.isdir(folder):
-        raise UserError(f"--out {args.out}: folder {folder} does not exist")
+    check_out_file("--out", args.out, ".npz")
     if args.metric is not None and not args.from_sweep:
         raise UserError("--metric only applies with --from-sweep")
     args.x64 = True  # the artifact and its self-test vectors are float64

@@ -4,7 +4,9 @@ from __future__ import annotations
 import os
 import shutil
 
-from .common import UserError, add_jax_flags, setup_jax
+from .common import UserError, add_jax_flags, atomic_write, check_out_tree, check_seeds, \
+    setup_jax
+from .sweep import OUT_DIRS, OUT_FILES
 
 #: embedded default size: finishes in ≤ 10 min on a 2-core CPU (bench sim)
 DEFAULT_SEEDS = 3
@@ -79,7 +81,32 @@ def error_budget(out: str) -> list[str]:
     return md
 
 
+def _check_size(data: dict, spec_path: str, seeds: int) -> None:
+    """The spec with ``--seeds`` must be valid and within the case limits (limits.py),
+    checked before the output folder or the generated spec is written."""
+    from ..config.schema import ConfigError, parse
+    from ..experiments.expand import count_cases
+    from ..experiments.spec import SweepSpec
+
+    try:
+        sp = parse(SweepSpec, data)
+    except ConfigError as e:
+        raise e.with_file(spec_path) from None
+    try:
+        count_cases(sp)
+    except ConfigError as e:
+        raise UserError(f"--seeds {seeds}: {e.detail}") from None
+
+
 def run(args) -> int:
+    check_seeds("--seeds", args.seeds, lo=2)  # ≥ 2: paired statistics
+    out = args.out or os.path.join(_repo(), "reports", "paper")
+    run_dir = os.path.join(out, f"run-seeds{args.seeds}")
+    spec_file = os.path.join(out, f"paper-seeds{args.seeds}.yaml")
+    check_out_tree("--out", out, (os.path.basename(spec_file), "report.md"),
+                   (os.path.basename(run_dir), "budget"))
+    for sweep_dir in (run_dir, os.path.join(out, "budget")):
+        check_out_tree("--out", sweep_dir, OUT_FILES + ("report.md",), OUT_DIRS)
     setup_jax(args)
     import yaml
 
@@ -87,26 +114,24 @@ def run(args) -> int:
     from ..experiments.report import latency, write_report
     from ..experiments.store import load_results
 
-    if args.seeds < 2:
-        raise UserError(f"--seeds must be ≥ 2 (paired statistics), got {args.seeds}")
     spec_path = args.spec or os.path.join(_repo(), "sweeps", "paper.yaml")
-    out = args.out or os.path.join(_repo(), "reports", "paper")
     from ..config.loader import read_yaml
     data = read_yaml(spec_path)
     if not isinstance(data, dict):
         raise UserError(f"{spec_path}: expected a mapping")
     data["seeds"] = args.seeds
-    os.makedirs(out, exist_ok=True)
+    _check_size(data, spec_path, args.seeds)
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"--out {out}: cannot create it ({e.strerror or e})") from None
     base = data.get("base_config", "")
     if base and not os.path.isabs(base):
         # keep it relative (to the generated spec's folder): the sweep's fingerprint then
         # does not depend on where the checkout lives
         absolute = os.path.join(os.path.dirname(os.path.abspath(spec_path)), base)
         data["base_config"] = os.path.relpath(absolute, os.path.abspath(out))
-    run_dir = os.path.join(out, f"run-seeds{args.seeds}")
-    spec_file = os.path.join(out, f"paper-seeds{args.seeds}.yaml")
-    with open(spec_file, "w") as fh:
-        yaml.safe_dump(data, fh, sort_keys=False)
+    atomic_write(spec_file, lambda fh: yaml.safe_dump(data, fh, sort_keys=False), text=True)
     print(f"reproduce: {spec_path} with {args.seeds} seeds → {run_dir}")
     _run_fresh_if_changed(spec_file, run_dir)
     rows = load_results(run_dir)

@@ -6,7 +6,9 @@ import os
 
 import numpy as np
 
-from .common import UserError, add_jax_flags, default_config_path, print_json, setup_jax
+from .common import UserError, add_jax_flags, atomic_write, check_chunk, check_duration, \
+    check_ik_rate, check_out_tree, check_seeds, check_steps, check_workload, default_config_path, \
+    print_json, setup_jax
 
 
 def add_parser(sub) -> None:
@@ -45,6 +47,11 @@ def _names(text, allowed, what):
 
 
 def run(args) -> int:
+    # sizes and the output folder first: nothing is loaded, allocated or compiled before
+    check_seeds("--seeds", args.seeds)
+    check_duration("--duration", args.duration)
+    check_chunk("--chunk", args.chunk)
+    check_out_tree("--save", args.save, ("runs.npz", "summary.json"))
     setup_jax(args)
     from ..config import load_config
     from ..model.plant import plant_model_from_config
@@ -54,23 +61,20 @@ def run(args) -> int:
 
     scenarios = _names(args.scenario, SCENARIOS, "scenario")
     trajectories = _names(args.trajectory, TRAJECTORIES, "trajectory")
-    if args.seeds < 1:
-        raise UserError(f"--seeds must be ≥ 1, got {args.seeds}")
-    if args.duration <= 0 or args.ik_rate <= 0:
-        raise UserError("--duration and --ik-rate must be positive")
+    check_workload(args.seeds * len(scenarios) * len(trajectories), args.duration,
+                   f"--seeds {args.seeds} × {len(scenarios)} scenarios × "
+                   f"{len(trajectories)} trajectories")
     cfg = load_config(args.config or default_config_path())
     solver = get_solver(args.solver)
     control_hz = cfg.hardware.control_rate_hz
-    ik_every = control_hz / args.ik_rate
-    if abs(ik_every - round(ik_every)) > 1e-9:
-        raise UserError(f"--ik-rate {args.ik_rate} Hz must divide the control rate "
-                        f"{control_hz:g} Hz")
+    ik_every = check_ik_rate("--ik-rate", args.ik_rate, control_hz)
+    check_steps(args.duration, control_hz, ik_every)
     try:
         spec = SimSpec(solver=solver.name, duration_s=args.duration, dt=1.0 / control_hz,
-                       ik_every=int(round(ik_every)), delay_steps=args.delay,
+                       ik_every=ik_every, delay_steps=args.delay,
                        prediction=args.prediction)
     except ValueError as e:
-        raise UserError(str(e)) from None
+        raise UserError(f"--duration {args.duration} / --ik-rate {args.ik_rate}: {e}") from None
     if solver.name == "analytic":
         from ..model import chain_from_config
         from ..solvers import check_supported
@@ -100,17 +104,18 @@ def run(args) -> int:
 
 
 def _save(folder, metrics, scenarios, trajectories, seeds, summary, argv) -> None:
-    os.makedirs(folder, exist_ok=True)
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"--save {folder}: cannot create it ({e.strerror or e})") from None
     arrays = {k: np.asarray(v) for k, v in metrics._asdict().items()}
     sc = [s for s in scenarios for _ in trajectories for _ in range(seeds)]
     tr = [t for _ in scenarios for t in trajectories for _ in range(seeds)]
     arrays["scenario"] = np.asarray(sc)
     arrays["trajectory"] = np.asarray(tr)
     arrays["seed"] = np.tile(np.arange(seeds), len(scenarios) * len(trajectories))
-    tmp = os.path.join(folder, "runs.tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, os.path.join(folder, "runs.npz"))
-    with open(os.path.join(folder, "summary.json.tmp"), "w") as fh:
-        json.dump({"args": {k: v for k, v in argv.items() if k != "func"},
-                   "summary": summary}, fh, indent=2)
-    os.replace(os.path.join(folder, "summary.json.tmp"), os.path.join(folder, "summary.json"))
+    atomic_write(os.path.join(folder, "runs.npz"),
+                 lambda fh: np.savez_compressed(fh, **arrays))
+    doc = {"args": {k: v for k, v in argv.items() if k != "func"}, "summary": summary}
+    atomic_write(os.path.join(folder, "summary.json"),
+                 lambda fh: json.dump(doc, fh, indent=2), text=True)

@@ -1,12 +1,11 @@
 """``gimbal-jax solve``: IK for a file of targets."""
 from __future__ import annotations
 
-import os
 
 import numpy as np
 
-from .common import UserError, add_jax_flags, default_config_path, example_targets_path, \
-    print_json, setup_jax
+from .common import add_jax_flags, atomic_write, check_out_file, default_config_path, \
+    example_targets_path, print_json, setup_jax
 
 
 def add_parser(sub) -> None:
@@ -44,6 +43,7 @@ def summarize(errors_rad: np.ndarray, statuses: np.ndarray, iterations=None) -> 
 
 
 def run(args) -> int:
+    check_out_file("--out", args.out, ".npy")  # before any work
     setup_jax(args)
     from ..config import load_config
     from ..io.targets import load_targets
@@ -53,10 +53,6 @@ def run(args) -> int:
     config_path = args.config or default_config_path()
     cfg = load_config(config_path)
     targets = load_targets(args.targets or example_targets_path())
-    if args.out and not args.out.endswith(".npy"):
-        raise UserError(f"--out {args.out}: expected a path ending in .npy")
-    if args.out and os.path.dirname(args.out) and not os.path.isdir(os.path.dirname(args.out)):
-        raise UserError(f"--out {args.out}: folder {os.path.dirname(args.out)} does not exist")
     chain = chain_from_config(cfg.gimbal)
     solver = get_solver(args.solver)
     if solver.name == "analytic":
@@ -64,9 +60,7 @@ def run(args) -> int:
     res = solve_batch(solver, chain, targets, seed=args.seed)
     q = np.asarray(res.q, dtype=np.float64)
     if args.out:
-        tmp = args.out + ".tmp.npy"
-        np.save(tmp, q)
-        os.replace(tmp, args.out)
+        atomic_write(args.out, lambda fh: np.save(fh, q))
     summary = summarize(np.asarray(res.error), np.asarray(res.status), np.asarray(res.iterations))
     summary["solver"] = solver.name
     if args.json:

@@ -1,7 +1,11 @@
 """``gimbal-jax sweep SPEC --out DIR``: run a sweep specification, resumably."""
 from __future__ import annotations
 
-from .common import UserError, add_jax_flags, setup_jax
+from .common import UserError, add_jax_flags, check_chunk, check_out_tree, setup_jax
+
+#: what a sweep writes into --out (experiments/store.py)
+OUT_FILES = ("manifest.json", "results.csv", "results.json", "traces.npz")
+OUT_DIRS = ("chunks",)
 
 
 def add_parser(sub) -> None:
@@ -20,11 +24,11 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    check_chunk("--chunk", args.chunk)
+    check_out_tree("--out", args.out, OUT_FILES, OUT_DIRS)
     setup_jax(args)
     from ..experiments.run import estimate_seconds, plan, run_sweep
 
-    if args.chunk is not None and args.chunk < 1:
-        raise UserError(f"--chunk must be ≥ 1, got {args.chunk}")
     if args.dry_run:
         sp, base, cfg, groups = plan(args.spec)
         n = sum(len(g.rows) for g in groups)

@@ -122,6 +122,30 @@ def _combos(axes, mode: str) -> list[dict]:
     return [dict(zip([a.param for a in axes], vals)) for vals in itertools.product(*pts)]
 
 
+def count_cases(sp: SweepSpec) -> int:
+    """The sweep's case count, without building a row; more than ``limits.MAX_CASES``
+    cases, or ``limits.MAX_CASE_SECONDS`` simulated seconds, is a ConfigError."""
+    from .. import limits
+
+    per_combo = len(sp.scenarios) * len(sp.trajectories) * len(sp.seed_list)
+    total = 0
+    for solver in sp.solvers:
+        lens = [len(a.points()) for a in sp.axes if applies(a, solver)]
+        combos = (min(lens) if sp.mode == "zip" else int(np.prod(lens, dtype=object))) \
+            if lens else 1
+        total += combos * per_combo
+    if total > limits.MAX_CASES:
+        raise ConfigError("", f"the sweep has {total} cases, more than the maximum "
+                          f"{limits.MAX_CASES}; use fewer seeds or axis points")
+    if total * sp.simulation.duration_s > limits.MAX_CASE_SECONDS:
+        raise ConfigError("simulation.duration_s",
+                          f"{total} cases × {sp.simulation.duration_s:g} s = "
+                          f"{total * sp.simulation.duration_s:g} simulated seconds, more than "
+                          f"the maximum {limits.MAX_CASE_SECONDS}; use fewer cases or a "
+                          f"shorter duration")
+    return total
+
+
 def expand(sp: SweepSpec, control_rate_hz: float, n_joints: int) -> list[Group]:
     """All groups of the sweep, in their deterministic order."""
     check_axes(sp, n_joints)
@@ -129,6 +153,7 @@ def expand(sp: SweepSpec, control_rate_hz: float, n_joints: int) -> list[Group]:
                 "ik_every": _ik_every(sp.simulation.ik_rate_hz, control_rate_hz),
                 "prediction": sp.simulation.prediction,
                 "delay_steps": sp.simulation.delay_steps}
+    count_cases(sp)
     groups: list[Group] = []
     for solver in sp.solvers:
         axes = [a for a in sp.axes if applies(a, solver)]
@@ -154,7 +179,24 @@ def expand(sp: SweepSpec, control_rate_hz: float, n_joints: int) -> list[Group]:
         groups.extend(by_static.values())
     for i, g in enumerate(groups):
         g.index = i
+        _check_sim(g.sim)
     return groups
+
+
+def _check_sim(sim: dict) -> None:
+    """A group's simulation settings must make a valid SimSpec: a duration of a whole
+    number of IK periods, at least one (else the run would fail after the planning)."""
+    from ..sim.loop import SimSpec
+
+    steps = round(sim["duration_s"] / sim["dt"])
+    if steps < sim["ik_every"]:
+        raise ConfigError("simulation.duration_s",
+                          f"expected at least one IK period ({sim['ik_every'] * sim['dt']:g} "
+                          f"s), found {sim['duration_s']:g}")
+    try:
+        SimSpec(**sim)
+    except (TypeError, ValueError) as e:
+        raise ConfigError("simulation", str(e)) from None
 
 
 def _ik_every(rate_hz: float, control_rate_hz: float) -> int:

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import limits
 from ..config.loader import read_yaml
 from ..config.schema import ConfigError, parse, spec, to_dict
 
@@ -44,7 +45,7 @@ CASE_KEYS = ("distance", "disturbance_scale")
 class RandomAxis:
     low: float = spec()
     high: float = spec()
-    n: int = spec(gt=0)
+    n: int = spec(gt=0, le=limits.MAX_CASES)
     seed: int = spec(0)
     log: bool = spec(False)
 
@@ -76,9 +77,10 @@ class Axis:
         for key in ("range", "log_range"):
             r = getattr(self, key)
             if r is not None:
-                if not float(r[2]).is_integer() or r[2] < 1:
+                if not float(r[2]).is_integer() or not 1 <= r[2] <= limits.MAX_CASES:
                     raise ConfigError(f"{path}.{key}", f"expected [start, stop, num] with an integer "
-                                                       f"num ≥ 1, found {list(r)}")
+                                                       f"num from 1 to {limits.MAX_CASES}, "
+                                                       f"found {list(r)}")
                 if key == "log_range" and (r[0] <= 0 or r[1] <= 0):
                     raise ConfigError(f"{path}.{key}", f"expected positive bounds, found {list(r)}")
         if self.values is not None and len(self.values) == 0:
@@ -101,7 +103,7 @@ class Axis:
 
 @dataclass(frozen=True)
 class Simulation:
-    duration_s: float = spec(8.0, gt=0)
+    duration_s: float = spec(8.0, gt=0, le=limits.MAX_DURATION_S)
     ik_rate_hz: float = spec(50.0, gt=0)
     prediction: str = spec("none", choices=("none", "constant_velocity"))
     delay_steps: int = spec(0, ge=0, le=1)
@@ -117,7 +119,7 @@ class SweepSpec:
     simulation: Simulation = spec(Simulation())
     axes: tuple[Axis, ...] = spec(())
     mode: str = spec("grid", choices=("grid", "zip"))
-    chunk_size: int = spec(256, gt=0)
+    chunk_size: int = spec(256, gt=0, le=limits.MAX_CHUNK)
     description: str = spec("")
 
     def __validate__(self, path):
@@ -140,6 +142,9 @@ class SweepSpec:
                     isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in s))):
             raise ConfigError("seeds", f"expected a positive count or a list of non-negative "
                                        f"integers, found {s!r}")
+        if (s if isinstance(s, int) else len(s)) > limits.MAX_SEEDS:
+            raise ConfigError("seeds", f"expected at most {limits.MAX_SEEDS} seeds, found "
+                                       f"{s if isinstance(s, int) else len(s)}")
         if self.mode == "zip" and self.axes:
             lens = {len(a.points()) for a in self.axes}
             if len(lens) > 1:

@@ -7,6 +7,8 @@ import zlib
 
 import numpy as np
 
+from .. import limits
+
 
 class InputFileError(ValueError):
     """A user-supplied data file is missing, unreadable or has the wrong shape."""
@@ -23,14 +25,25 @@ def load_targets(path: str | os.PathLike) -> np.ndarray:
     ext = os.path.splitext(path)[1].lower()
     if not os.path.exists(path):
         raise InputFileError(f"{path}: file not found")
+    if os.path.isdir(path):
+        raise InputFileError(f"{path}: cannot read (a folder, not a file; expected a .npy, "
+                             f".npz or .csv file)")
     try:
         if ext == ".npy":
+            with open(path, "rb") as fh:
+                check_npy_header(fh, os.fstat(fh.fileno()).st_size, path)
             arr = np.load(path, allow_pickle=False)
         elif ext == ".npz":
-            with np.load(path, allow_pickle=False) as z:
-                if "targets" not in z.files:
+            with zipfile.ZipFile(path) as zf:
+                names = [n[:-4] if n.endswith(".npy") else n for n in zf.namelist()]
+                if "targets" not in names:
                     raise InputFileError(f"{path}: expected an array named 'targets', "
-                                         f"found {', '.join(z.files) or 'no arrays'}")
+                                         f"found {', '.join(names) or 'no arrays'}")
+                member = zf.namelist()[names.index("targets")]
+                info = zf.getinfo(member)
+                with zf.open(info) as fh:
+                    check_npy_header(fh, info.file_size, f"{path}: member {member}")
+            with np.load(path, allow_pickle=False) as z:
                 arr = z["targets"]
         elif ext == ".csv":
             arr = _read_csv(path)
@@ -39,7 +52,8 @@ def load_targets(path: str | os.PathLike) -> np.ndarray:
                                  f"expected .npy, .npz or .csv")
     except InputFileError:
         raise
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error,
+            NotImplementedError, RuntimeError, KeyError, MemoryError) as e:
         raise InputFileError(f"{path}: cannot read ({e})") from None
     if not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
         raise InputFileError(f"{path}: expected real numbers, found dtype {arr.dtype}")
@@ -52,6 +66,50 @@ def load_targets(path: str | os.PathLike) -> np.ndarray:
     if arr.shape[0] == 0:
         raise InputFileError(f"{path}: expected at least one target, found none")
     return arr
+
+
+def check_npy_header(fh, size: int, where: str, max_rows: int = limits.MAX_TARGET_ROWS,
+                     max_bytes: int = limits.MAX_ARRAY_BYTES):
+    """Read a ``.npy`` header from ``fh`` (at the start of the array) and check the sizes
+    it claims before anything is allocated: rows ≤ ``max_rows``, rows × cols × item
+    size ≤ ``max_bytes`` and ≤ the ``size`` bytes the file (or zip member) holds.
+    Returns (shape, dtype)."""
+    fmt = np.lib.format
+    try:
+        version = fmt.read_magic(fh)
+        if version == (1, 0):
+            shape, _, dtype = fmt.read_array_header_1_0(fh)
+        elif version == (2, 0):
+            shape, _, dtype = fmt.read_array_header_2_0(fh)
+        elif version == (3, 0) and hasattr(fmt, "_read_array_header"):
+            shape, _, dtype = fmt._read_array_header(fh, version)
+        else:
+            raise InputFileError(f"{where}: unsupported .npy format version {version}")
+    except InputFileError:
+        raise
+    except (ValueError, OSError, EOFError, TypeError, SyntaxError, zipfile.BadZipFile,
+            zlib.error) as e:
+        raise InputFileError(f"{where}: cannot read (not a valid .npy array: "
+                             f"{' '.join(str(e).split())})") from None
+    if dtype.hasobject:
+        raise InputFileError(f"{where}: cannot read (dtype {dtype}: Python objects are never "
+                             f"loaded; expected real numbers)")
+    count = 1
+    for n in shape:
+        count *= int(n)
+    rows = int(shape[0]) if len(shape) else 1
+    nbytes = count * dtype.itemsize
+    if rows > max_rows:
+        raise InputFileError(f"{where}: header claims {rows} rows (shape {tuple(shape)}); "
+                             f"the maximum is {max_rows}")
+    if nbytes > max_bytes:
+        raise InputFileError(f"{where}: header claims {nbytes} bytes of data (shape "
+                             f"{tuple(shape)}, {dtype}); the maximum is {max_bytes}")
+    held = size - fh.tell()
+    if nbytes > held:
+        raise InputFileError(f"{where}: truncated: header claims {nbytes} bytes of data "
+                             f"(shape {tuple(shape)}, {dtype}), the file holds {max(held, 0)}")
+    return tuple(shape), dtype
 
 
 def _read_csv(path: str) -> np.ndarray:

@@ -1,0 +1,37 @@
+"""Documented maxima of every size a user can ask for (flags, sweep specs, input files).
+
+Each is checked *before* anything is allocated, compiled or written, so a typo
+such as ``--seeds 1000000000`` or a file whose header claims 10¹² rows is
+refused on one line (exit status 2) instead of ending in a MemoryError, an
+OverflowError or a run that never finishes.  The command-line checks live in
+``gimbal_jax.cli.common`` (``check_int``, ``check_float``, ``check_out_file``,
+``check_out_dir``); sweep specs check the same numbers in
+``gimbal_jax.experiments.spec``; target files in ``gimbal_jax.io.targets``.
+
+==========================  ==========  ==============================================
+name                        value       what it bounds
+==========================  ==========  ==============================================
+``MAX_SEEDS``               10⁶         ``--seeds`` (simulate, reproduce), a spec's ``seeds``
+``MAX_CASES``               10⁶         cases of one command (seeds × scenarios ×
+                                        trajectories × axis points), an axis's points
+``MAX_DURATION_S``          3600 s      ``--duration``, a spec's ``simulation.duration_s``
+``MAX_CASE_SECONDS``        10⁶ s       cases × duration of one command (the traces kept
+                                        are about 1.2 kB per simulated second per case)
+``MAX_CHUNK``               65536       ``--chunk``, a spec's ``chunk_size``
+``MAX_TARGET_ROWS``         10⁷         rows of a targets file (``solve --targets``)
+``MAX_ARRAY_BYTES``         1 GiB       rows × columns × item size of an array read from
+                                        a ``.npy``/``.npz`` (checked on its header)
+==========================  ==========  ==============================================
+
+``--ik-rate`` must lie in (0, control rate] and divide the control rate (1 kHz
+in the shipped configs).
+"""
+from __future__ import annotations
+
+MAX_SEEDS = 10 ** 6
+MAX_CASES = 10 ** 6
+MAX_DURATION_S = 3600.0
+MAX_CASE_SECONDS = 10 ** 6
+MAX_CHUNK = 65536
+MAX_TARGET_ROWS = 10 ** 7
+MAX_ARRAY_BYTES = 1 << 30
