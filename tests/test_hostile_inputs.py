@@ -111,6 +111,26 @@ def test_npz_member_sizes_are_checked_before_reading(tmp_path, run_cli, case):
             folder=tmp_path)
 
 
+def test_csv_rows_and_size_are_bounded(tmp_path, run_cli, monkeypatch):
+    path = tmp_path / "t.csv"
+    path.write_text("x, y, z\n" + "5, 0, 0.06\n" * 12)
+    monkeypatch.setattr(limits, "MAX_TARGET_ROWS", 10)
+    refused(run_cli, ["solve", "--config", CONFIG, "--targets", path], "t.csv", "line 12",
+            "maximum is 10", folder=tmp_path)
+    monkeypatch.setattr(limits, "MAX_ARRAY_BYTES", 64)
+    refused(run_cli, ["solve", "--config", CONFIG, "--targets", path], "t.csv", "bytes",
+            "maximum", folder=tmp_path)
+
+
+def test_npy_within_a_lowered_limit_is_refused(tmp_path, run_cli, monkeypatch):
+    """The limits are read at call time: one place to change them."""
+    path = tmp_path / "t.npy"
+    np.save(path, np.zeros((20, 3)))
+    monkeypatch.setattr(limits, "MAX_TARGET_ROWS", 10)
+    refused(run_cli, ["solve", "--config", CONFIG, "--targets", path], "20 rows",
+            "maximum is 10", folder=tmp_path)
+
+
 def test_targets_folder_is_refused(tmp_path, run_cli):
     (tmp_path / "d.npz").mkdir()
     refused(run_cli, ["solve", "--config", CONFIG, "--targets", tmp_path / "d.npz"],

@@ -68,12 +68,14 @@ def load_targets(path: str | os.PathLike) -> np.ndarray:
     return arr
 
 
-def check_npy_header(fh, size: int, where: str, max_rows: int = limits.MAX_TARGET_ROWS,
-                     max_bytes: int = limits.MAX_ARRAY_BYTES):
+def check_npy_header(fh, size: int, where: str, max_rows: int | None = None,
+                     max_bytes: int | None = None):
     """Read a ``.npy`` header from ``fh`` (at the start of the array) and check the sizes
     it claims before anything is allocated: rows ≤ ``max_rows``, rows × cols × item
     size ≤ ``max_bytes`` and ≤ the ``size`` bytes the file (or zip member) holds.
     Returns (shape, dtype)."""
+    max_rows = limits.MAX_TARGET_ROWS if max_rows is None else max_rows
+    max_bytes = limits.MAX_ARRAY_BYTES if max_bytes is None else max_bytes
     fmt = np.lib.format
     try:
         version = fmt.read_magic(fh)
@@ -113,6 +115,10 @@ def check_npy_header(fh, size: int, where: str, max_rows: int = limits.MAX_TARGE
 
 
 def _read_csv(path: str) -> np.ndarray:
+    size = os.path.getsize(path)
+    if size > limits.MAX_ARRAY_BYTES:
+        raise InputFileError(f"{path}: {size} bytes; the maximum for a .csv of targets is "
+                             f"{limits.MAX_ARRAY_BYTES}")
     rows = []
     first = True  # only the first content line may be a header
     with open(path, encoding="utf-8") as fh:
@@ -129,6 +135,9 @@ def _read_csv(path: str) -> np.ndarray:
                     continue  # header line
                 raise InputFileError(f"{path}: line {lineno}: expected 3 numbers, "
                                      f"found {text!r}") from None
+            if len(rows) > limits.MAX_TARGET_ROWS:
+                raise InputFileError(f"{path}: line {lineno}: more than {limits.MAX_TARGET_ROWS} "
+                                     f"rows; the maximum is {limits.MAX_TARGET_ROWS}")
             if len(rows[-1]) != 3:
                 raise InputFileError(f"{path}: line {lineno}: expected 3 columns "
                                      f"(x, y, z in metres), found {len(rows[-1])}")
