@@ -20,7 +20,9 @@ name                        value       what it bounds
 ``MAX_CHUNK``               65536       ``--chunk``, a spec's ``chunk_size``
 ``MAX_TARGET_ROWS``         10⁷         rows of a targets file (``solve --targets``)
 ``MAX_ARRAY_BYTES``         1 GiB       rows × columns × item size of an array read from
-                                        a ``.npy``/``.npz`` (checked on its header)
+                                        a ``.npy``/``.npz`` (checked on its header); a .csv
+``MAX_SEED``                2³² − 1     ``solve --seed`` (0 … MAX_SEED)
+``MAX_SUBSTEPS``            10⁴         ``bench sim --convergence`` plant sub-step counts
 ==========================  ==========  ==============================================
 
 ``--ik-rate`` must lie in (0, control rate] and divide the control rate (1 kHz
@@ -35,3 +37,5 @@ MAX_CASE_SECONDS = 10 ** 6
 MAX_CHUNK = 65536
 MAX_TARGET_ROWS = 10 ** 7
 MAX_ARRAY_BYTES = 1 << 30
+MAX_SEED = 2 ** 32 - 1
+MAX_SUBSTEPS = 10 ** 4

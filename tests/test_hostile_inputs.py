@@ -131,6 +131,12 @@ def test_npy_within_a_lowered_limit_is_refused(tmp_path, run_cli, monkeypatch):
             "maximum is 10", folder=tmp_path)
 
 
+@pytest.mark.parametrize("seed", ["99999999999999999999", "-1", str(2 ** 32)])
+def test_solve_seed_range(tmp_path, run_cli, seed):
+    refused(run_cli, ["solve", "--config", CONFIG, "--seed", seed], f"--seed {seed}",
+            f"0 to {limits.MAX_SEED}", folder=tmp_path)
+
+
 def test_targets_folder_is_refused(tmp_path, run_cli):
     (tmp_path / "d.npz").mkdir()
     refused(run_cli, ["solve", "--config", CONFIG, "--targets", tmp_path / "d.npz"],
@@ -263,6 +269,9 @@ def test_sweep_dry_run_within_limits_still_plans(tmp_path, run_cli):
     (["ik", "--targets", "1000000000"], ["--targets 1000000000"]),
     (["ik", "--repeats", "0"], ["--repeats 0"]),
     (["runtime", "--cold", "1000000000"], ["--cold 1000000000"]),
+    (["sim", "--convergence", "10,1000000000"], ["--convergence 1000000000",
+                                                 str(limits.MAX_SUBSTEPS)]),
+    (["sim", "--convergence", "ten"], ["--convergence 'ten'"]),
 ])
 def test_bench_sizes(tmp_path, run_cli, flags, fragments):
     refused(run_cli, ["bench", flags[0], "--out", tmp_path / "b", *flags[1:]], *fragments,

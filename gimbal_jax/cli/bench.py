@@ -61,6 +61,14 @@ def check_bench_args(args) -> None:
     for text in str(getattr(args, "sizes", "") or "").split(","):
         if text.strip().lstrip("-").isdigit():
             check_int("--sizes", int(text), 1, limits.MAX_CASES, "a batch size")
+    for text in str(getattr(args, "convergence", "") or "").split(","):
+        if text.strip():
+            try:
+                n = int(text)
+            except ValueError:
+                raise UserError(f"--convergence {text.strip()!r}: expected a comma list of "
+                                f"sub-step counts from 1 to {limits.MAX_SUBSTEPS}") from None
+            check_int("--convergence", n, 1, limits.MAX_SUBSTEPS, "a sub-step count")
     if getattr(args, "duration", None) is not None:
         check_duration("--duration", args.duration)
     if getattr(args, "chunk", None) is not None:

@@ -1,10 +1,10 @@
 """``gimbal-jax solve``: IK for a file of targets."""
 from __future__ import annotations
 
-
 import numpy as np
 
-from .common import add_jax_flags, atomic_write, check_out_file, default_config_path, \
+from .. import limits
+from .common import add_jax_flags, atomic_write, check_int, check_out_file, default_config_path, \
     example_targets_path, print_json, setup_jax
 
 
@@ -44,6 +44,7 @@ def summarize(errors_rad: np.ndarray, statuses: np.ndarray, iterations=None) -> 
 
 def run(args) -> int:
     check_out_file("--out", args.out, ".npy")  # before any work
+    check_int("--seed", args.seed, 0, limits.MAX_SEED, "a seed")
     setup_jax(args)
     from ..config import load_config
     from ..io.targets import load_targets
