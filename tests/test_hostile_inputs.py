@@ -208,6 +208,9 @@ chunk_size: {chunk}
 SPEC_CASES = {
     "seeds-1e9": ({"seeds": 1000000000}, ["seeds", f"at most {limits.MAX_SEEDS}"]),
     "seeds-zero": ({"seeds": 0}, ["seeds"]),
+    "seed-value-1e30": ({"seeds": "[1, 1000000000000000000000000000000]"},
+                        ["seeds", f"0 to {limits.MAX_SEED}"]),
+    "seed-value-negative": ({"seeds": "[1, -2]"}, ["seeds"]),
     "cases-over": ({"seeds": 400000}, ["1200000 cases", str(limits.MAX_CASES)]),
     "case-seconds-over": ({"seeds": 200, "duration": 3600}, ["simulated seconds"]),
     "duration-1e9": ({"duration": "1.0e+9"}, ["simulation.duration_s", "3600"]),

@@ -142,6 +142,9 @@ class SweepSpec:
                     isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in s))):
             raise ConfigError("seeds", f"expected a positive count or a list of non-negative "
                                        f"integers, found {s!r}")
+        if isinstance(s, (list, tuple)) and max(s) > limits.MAX_SEED:
+            raise ConfigError("seeds", f"expected seeds from 0 to {limits.MAX_SEED}, found "
+                                       f"{max(s)}")
         if (s if isinstance(s, int) else len(s)) > limits.MAX_SEEDS:
             raise ConfigError("seeds", f"expected at most {limits.MAX_SEEDS} seeds, found "
                                        f"{s if isinstance(s, int) else len(s)}")
