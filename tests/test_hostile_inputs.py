@@ -201,7 +201,7 @@ trajectories: [circular]
 seeds: {seeds}
 simulation: {{duration_s: {duration}{sim_extra}}}
 axes:
-  - {{param: params.de.F, {axis}}}
+  - {{param: {axis_param}, {axis}}}
 chunk_size: {chunk}
 """
 
@@ -228,6 +228,12 @@ SPEC_CASES = {
                              ["axes[0].log_range", str(limits.MAX_CASES)]),
     "random-1e9-draws": ({"axis": "random: {low: 0.1, high: 0.9, n: 1000000000}"},
                          ["axes[0].random.n", str(limits.MAX_CASES)]),
+    "pop-size-1e9": ({"axis_param": "solver.pop_size", "axis": "values: [50, 1000000000]"},
+                     ["axes[0].param", "pop_size from 0 to 10000"]),
+    "generations-1e9": ({"axis_param": "solver.generations", "axis": "values: [1000000000]"},
+                        ["generations from 0 to 10000"]),
+    "polish-1e9": ({"axis_param": "solver.polish_steps", "axis": "values: [1000000000]"},
+                   ["polish_steps from 0 to 100"]),
     "chunk-zero": ({"chunk": 0}, ["chunk_size"]),
     "chunk-1e9": ({"chunk": 1000000000}, ["chunk_size", str(limits.MAX_CHUNK)]),
 }
@@ -235,7 +241,8 @@ SPEC_CASES = {
 
 def write_spec(folder, **over):
     fields = {"base": CONFIG, "seeds": 2, "duration": 0.2, "sim_extra": "",
-              "axis": "values: [0.5, 0.8]", "chunk": 4, **over}
+              "axis": "values: [0.5, 0.8]", "axis_param": "params.de.F",
+              "chunk": 4, **over}
     path = folder / "spec.yaml"
     path.write_text(SPEC.format(**fields))
     return path
@@ -254,6 +261,14 @@ def test_sweep_chunk_flag(tmp_path, run_cli, chunk):
     for extra in (["--dry-run"], ["--out", tmp_path / "out"]):
         refused(run_cli, ["sweep", spec, "--chunk", chunk, *extra], f"--chunk {chunk}",
                 f"1 to {limits.MAX_CHUNK}", folder=tmp_path)
+
+
+def test_sweep_fabrik_iterations_bounded(tmp_path, run_cli):
+    spec = write_spec(tmp_path, axis_param="solver.max_iterations", axis="values: [10**9]")
+    spec.write_text(spec.read_text().replace("[analytic, hybrid]", "[fabrik]")
+                    .replace("10**9", "1000000000"))
+    refused(run_cli, ["sweep", spec, "--dry-run"], "max_iterations from 0 to 1000",
+            folder=tmp_path)
 
 
 def test_sweep_dry_run_within_limits_still_plans(tmp_path, run_cli):

@@ -105,6 +105,12 @@ def check_axes(sp: SweepSpec, n_joints: int) -> None:
                 raise ConfigError(where, f"{ax.param!r} is a parameter of none of the solvers "
                                          f"{list(sp.solvers)}{hint}")
         if ns == "solver":
+            from .. import limits
+
+            hi = limits.SOLVER_STATIC_MAX.get(name)
+            for v in ax.points() if hi is not None else ():
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= hi:
+                    raise ConfigError(where, f"value {v!r}: expected {name} from 0 to {hi}")
             for v in ax.points():
                 try:
                     get_solver(ax.solvers[0] if ax.solvers else
