@@ -276,6 +276,30 @@ def test_config_objects_are_frozen():
 
 def test_parse_accepts_near_unit_axis_and_integers_as_floats():
     g = parse(Gimbal, {"joints": [{"name": "a", "axis": [0, 0, 1.0000001]}]})
-    assert g.joints[0].axis == (0.0, 0.0, 1.0000001)
+    assert g.joints[0].axis == (0.0, 0.0, 1.0)          # normalised
     assert all(isinstance(v, float) for v in g.joints[0].axis)
     assert g.camera.los == (1.0, 0.0, 0.0)
+
+
+def test_geometry_input_is_tolerant_within_stated_bounds():
+    """A measured axis of norm 1.00001 is normalised (as MuJoCo and URDF parsers do); a
+    camera LOS tilted by 0.002 rad with ``up`` not written gets the z axis made
+    perpendicular to it; a written ``up`` within 1° of perpendicular is orthogonalised,
+    beyond it refused."""
+    import math
+    tilt = 0.002
+    los = [math.cos(tilt), 0.0, math.sin(tilt)]
+    g = parse(Gimbal, {"joints": [{"name": "a", "axis": [0, 0, 1.00001]}],
+                       "camera": {"los": los}})
+    assert math.isclose(sum(x * x for x in g.joints[0].axis), 1.0, rel_tol=1e-15)
+    up = g.camera.up
+    assert abs(sum(a * b for a, b in zip(up, g.camera.los))) < 1e-15
+    assert up[2] > 0.999
+    g2 = parse(Gimbal, {"joints": [{"name": "a", "axis": [0, 0, 1]}],
+                        "camera": {"los": [1, 0, 0], "up": [0.01, 0, 1]}})
+    assert abs(g2.camera.up[0]) < 1e-15 and math.isclose(g2.camera.up[2], 1.0)
+    with pytest.raises(ConfigError, match="within 1 deg"):
+        parse(Gimbal, {"joints": [{"name": "a", "axis": [0, 0, 1]}],
+                       "camera": {"los": [1, 0, 0], "up": [0.1, 0, 1]}})
+    with pytest.raises(ConfigError, match="norm 1.02"):
+        parse(Gimbal, {"joints": [{"name": "a", "axis": [0, 0, 1.02]}]})

@@ -24,20 +24,47 @@ class Joint:
                                          ge=-360.0, le=360.0, doc="deg, [lo, hi]")
 
 
+#: largest |los·up| accepted (sin 1°); within it, up is made exactly perpendicular to los
+UP_TOLERANCE = math.sin(math.radians(1.0))
+
+
+def _unit(v):
+    n = math.sqrt(sum(x * x for x in v))
+    return tuple(x / n for x in v)
+
+
+def _perpendicular(up, los):
+    """up minus its component along los (Gram–Schmidt), normalised."""
+    d = sum(a * b for a, b in zip(up, los))
+    return _unit(tuple(u - d * lv for u, lv in zip(up, los)))
+
+
 @dataclass(frozen=True)
 class Camera:
     origin: Vec3 = spec((0.0, 0.0, 0.0), length=3, doc="m, last joint frame")
     los: Vec3 = spec((1.0, 0.0, 0.0), length=3, unit_vector=True,
                      doc="line of sight, last joint frame")
-    up: Vec3 = spec((0.0, 0.0, 1.0), length=3, unit_vector=True,
-                    doc="image up direction, last joint frame (roll reference)")
+    up: Vec3 | None = spec(None, length=3, unit_vector=True,
+                           doc="image up direction, last joint frame (roll reference); "
+                               "default: the frame's z axis made perpendicular to los")
+
+    def __post_init__(self) -> None:
+        if self.up is None:
+            # not written: z (or x for a camera looking along z) made perpendicular to los
+            ref = (0.0, 0.0, 1.0) if abs(self.los[2]) < 0.9 else (1.0, 0.0, 0.0)
+            object.__setattr__(self, "up", _perpendicular(ref, self.los))
+        elif abs(self._dot()) <= UP_TOLERANCE:
+            object.__setattr__(self, "up", _perpendicular(self.up, self.los))
+
+    def _dot(self) -> float:
+        return sum(a * b for a, b in zip(self.los, self.up))
 
     def __validate__(self, path: str) -> None:
-        dot = sum(a * b for a, b in zip(self.los, self.up))
-        if abs(dot) > 1e-6:
+        dot = self._dot()
+        if abs(dot) > UP_TOLERANCE:
             raise ConfigError(f"{path}.up" if path else "up",
-                              f"expected a direction perpendicular to camera.los, "
-                              f"found {list(self.up)} (los·up = {dot:.3g})")
+                              f"expected a direction perpendicular to camera.los (within "
+                              f"1 deg), found {list(self.up)} (los·up = {dot:.3g})")
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,10 @@ import types
 import typing
 from typing import Any, Mapping
 
-__all__ = ["ConfigError", "spec", "parse", "to_dict"]
+__all__ = ["ConfigError", "spec", "parse", "to_dict", "UNIT_TOLERANCE"]
+
+#: a ``unit_vector`` may be off norm 1 by this much (it is normalised)
+UNIT_TOLERANCE = 1e-2
 
 
 class ConfigError(ValueError):
@@ -54,7 +57,8 @@ def spec(
     """A dataclass field with validation metadata.
 
     ``gt/ge/le/lt`` bound every number of the value; ``length`` fixes the length
-    of a vector; ``unit_vector`` requires norm 1 (within 1e-6, rejecting zero);
+    of a vector; ``unit_vector`` requires norm 1 within ``UNIT_TOLERANCE`` (1 %) and
+    normalises it (rejecting zero);
     ``increasing`` requires a strictly increasing vector (``[lo, hi]`` limits);
     ``choices`` restricts a string.
     """
@@ -185,9 +189,13 @@ def _convert(tp: Any, value: Any, path: str, meta: Mapping) -> Any:
             norm = math.sqrt(sum(x * x for x in out))
             if norm < 1e-12:
                 raise ConfigError(path, f"expected a unit vector, found the zero vector {list(out)}")
-            if abs(norm - 1.0) > 1e-6:
-                raise ConfigError(path, f"expected a unit vector, found {list(out)} "
-                                        f"with norm {norm:.6g}")
+            if abs(norm - 1.0) > UNIT_TOLERANCE:
+                raise ConfigError(path, f"expected a unit vector (norm within "
+                                        f"{UNIT_TOLERANCE:g} of 1, then normalised), found "
+                                        f"{list(out)} with norm {norm:.6g}")
+            # a hand-written measured axis (norm 1.00001) is normalised, as MuJoCo and
+            # URDF parsers do
+            out = tuple(x / norm for x in out)
         if meta.get("increasing"):
             if any(not a < b for a, b in zip(out, out[1:])):
                 raise ConfigError(path, f"expected [lo, hi] with lo < hi, found {list(out)}")

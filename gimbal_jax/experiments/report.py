@@ -67,6 +67,17 @@ def ik_histories(solvers, n: int = 500) -> dict:
             for s in solvers if s != "analytic"}
 
 
+def _shown_path(path, out_dir) -> str:
+    """The spec's path as the report shows it: relative to the report's folder (no
+    machine-specific absolute path in a committed report)."""
+    if not path:
+        return "?"
+    try:
+        return os.path.relpath(path, os.path.abspath(out_dir))
+    except ValueError:  # another drive (Windows)
+        return os.path.basename(path)
+
+
 def _fmt(x, p=3):
     if x is None or (isinstance(x, float) and not np.isfinite(x)):
         return "–"
@@ -84,7 +95,8 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
     trajs = list(dict.fromkeys(r["trajectory"] for r in rows))
     fig_dir = out_dir
     md = [f"# {title}", "",
-          f"- sweep: `{manifest.get('spec_path', '?')}`; {len(rows)} runs; solvers "
+          f"- sweep: `{_shown_path(manifest.get('spec_path'), out_dir)}`; {len(rows)} runs; "
+          f"solvers "
           f"{', '.join(solvers)}; scenarios {', '.join(scenarios)}; trajectories "
           f"{', '.join(trajs)}; package {manifest.get('gimbal_jax')}, JAX {manifest.get('jax')} "
           f"on {', '.join(manifest.get('devices', []))}",
