@@ -17,8 +17,11 @@ BENCHES = ("ik", "runtime", "sim")
 
 
 def default_out() -> str:
-    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    return os.path.join(here, "reports", "benchmarks")
+    """The checkout's reports/benchmarks/, or ./reports/benchmarks for an installed package."""
+    from .common import checkout_root
+    root = checkout_root()
+    return os.path.join(root if root is not None else os.path.abspath("."), "reports",
+                        "benchmarks")
 
 
 def _available():

@@ -273,10 +273,28 @@ def print_json(obj) -> None:
     sys.stdout.write("\n")
 
 
-def default_config_path() -> str:
-    """configs/gimbal/two_axis.yaml of the checkout, if run from it."""
+def checkout_root() -> str | None:
+    """The source checkout this package runs from (it holds configs/ and sweeps/), or
+    None for an installed wheel."""
     here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    return os.path.join(here, "configs", "gimbal", "two_axis.yaml")
+    ok = all(os.path.isdir(os.path.join(here, d)) for d in ("configs", "sweeps", "gimbal_jax"))
+    return here if ok else None
+
+
+def shipped_path(*parts: str) -> str:
+    """A file of the shipped ``configs/`` or ``sweeps/``: the checkout's when run from one,
+    else the copy inside the installed package (gimbal_jax/data/, the same files: the
+    wheel packs them through the symlinks gimbal_jax/data/configs, gimbal_jax/data/sweeps)."""
+    root = checkout_root()
+    if root is not None:
+        return os.path.join(root, *parts)
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data",
+                        *parts)
+
+
+def default_config_path() -> str:
+    """configs/gimbal/two_axis.yaml, of the checkout or shipped in the package."""
+    return shipped_path("configs", "gimbal", "two_axis.yaml")
 
 
 def example_targets_path() -> str:

@@ -4,16 +4,19 @@ from __future__ import annotations
 import os
 import shutil
 
-from .common import UserError, add_jax_flags, atomic_write, check_out_tree, check_seeds, \
-    setup_jax
+from .common import (UserError, add_jax_flags, atomic_write, check_out_tree, check_seeds,
+                     checkout_root, setup_jax, shipped_path)
 from .sweep import OUT_DIRS, OUT_FILES
 
 #: embedded default size: finishes in ≤ 10 min on a 2-core CPU (bench sim)
 DEFAULT_SEEDS = 3
 
 
-def _repo() -> str:
-    return os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+def _reports_root() -> str:
+    """Where the paper report goes by default: the checkout's reports/, or ./reports for
+    an installed package run from elsewhere."""
+    root = checkout_root()
+    return os.path.join(root, "reports") if root is not None else os.path.abspath("reports")
 
 
 def add_parser(sub) -> None:
@@ -52,7 +55,7 @@ def error_budget(out: str) -> list[str]:
     """Run sweeps/error_budget.yaml and tabulate which terms dominate the LOS error."""
     import numpy as np
 
-    spec = os.path.join(_repo(), "sweeps", "error_budget.yaml")
+    spec = shipped_path("sweeps", "error_budget.yaml")
     rows = _run_fresh_if_changed(spec, os.path.join(out, "budget"))
     keys = ["plant.backlash_width", "plant.encoder_on_motor", "sim.ik_rate_hz", "sim.prediction"]
     variants = list(dict.fromkeys(tuple(r[k] for k in keys) for r in rows))
@@ -100,7 +103,7 @@ def _check_size(data: dict, spec_path: str, seeds: int) -> None:
 
 def run(args) -> int:
     check_seeds("--seeds", args.seeds, lo=2)  # ≥ 2: paired statistics
-    out = args.out or os.path.join(_repo(), "reports", "paper")
+    out = args.out or os.path.join(_reports_root(), "paper")
     run_dir = os.path.join(out, f"run-seeds{args.seeds}")
     spec_file = os.path.join(out, f"paper-seeds{args.seeds}.yaml")
     check_out_tree("--out", out, (os.path.basename(spec_file), "report.md"),
@@ -114,7 +117,7 @@ def run(args) -> int:
     from ..experiments.report import latency, write_report
     from ..experiments.store import load_results
 
-    spec_path = args.spec or os.path.join(_repo(), "sweeps", "paper.yaml")
+    spec_path = args.spec or shipped_path("sweeps", "paper.yaml")
     from ..config.loader import read_yaml
     data = read_yaml(spec_path)
     if not isinstance(data, dict):
