@@ -9,7 +9,7 @@ import zipfile
 import pytest
 
 from conftest import REPO
-from gimbal_jax.cli import common
+from gimbal_jax import base as common
 
 
 def test_shipped_files_resolve_in_the_checkout_and_in_the_package(monkeypatch):

@@ -25,7 +25,7 @@ def add_arguments(p) -> None:
 
 
 def run(args, out_dir: str) -> int:
-    from ..cli.common import UserError
+    from ..base import UserError
 
     if args.targets < 10 or args.scipy_targets < 1 or args.repeats < 1:
         raise UserError("--targets must be ≥ 10, --scipy-targets and --repeats ≥ 1")
@@ -156,7 +156,7 @@ def evosax_anchor(chain, targets, generations=25, pop=50, F=0.8, CR=0.9, repeats
 def run_bench(out_dir: str, n_targets: int = 2000, n_scipy: int = 100, repeats: int = 3,
               progress=print) -> dict:
 
-    from ..cli.common import default_config_path, example_targets_path
+    from ..base import default_config_path, example_targets_path
     from ..config import load_config
     from ..io.targets import load_targets
     from ..model import chain_from_config

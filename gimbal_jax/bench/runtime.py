@@ -129,7 +129,7 @@ def scipy_anchor(fc, targets, lim) -> dict:
 def run(args, out_dir: str) -> int:
     import jax
 
-    from ..cli.common import UserError, default_config_path, example_targets_path
+    from ..base import UserError, default_config_path, example_targets_path
     from ..config import load_config, parse
     from ..config.solver import SolverParams
     from ..deploy.export import export_artifact

@@ -58,7 +58,7 @@ def _cases(plant, solver, n):
 
 
 def run(args, out_dir: str) -> int:
-    from ..cli.common import UserError, default_config_path
+    from ..base import UserError, default_config_path
     from ..config import load_config
     from ..model.plant import plant_model_from_config, plant_model_to_numpy
     from ..runtime import closed_loop as npl

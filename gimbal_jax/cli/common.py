@@ -8,10 +8,8 @@ import secrets
 import sys
 
 from .. import limits
-
-
-class UserError(Exception):
-    """An error caused by the user's input; printed on one line, exit status 2."""
+from ..base import (UserError, checkout_root, default_config_path,  # noqa: F401
+                    example_targets_path, json_safe, shipped_path)
 
 
 def user_error_types() -> tuple[type, ...]:
@@ -253,50 +251,6 @@ def add_jax_flags(p) -> None:
                    help="do not use the persistent JAX compilation cache")
 
 
-def json_safe(obj):
-    """NaN/inf → None (strict JSON), recursively; NumPy scalars → Python."""
-    import math
-
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def print_json(obj) -> None:
     json.dump(json_safe(obj), sys.stdout, indent=2, sort_keys=False, allow_nan=False)
     sys.stdout.write("\n")
-
-
-def checkout_root() -> str | None:
-    """The source checkout this package runs from (it holds configs/ and sweeps/), or
-    None for an installed wheel."""
-    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    ok = all(os.path.isdir(os.path.join(here, d)) for d in ("configs", "sweeps", "gimbal_jax"))
-    return here if ok else None
-
-
-def shipped_path(*parts: str) -> str:
-    """A file of the shipped ``configs/`` or ``sweeps/``: the checkout's when run from one,
-    else the copy inside the installed package (gimbal_jax/data/, the same files: the
-    wheel packs them through the symlinks gimbal_jax/data/configs, gimbal_jax/data/sweeps)."""
-    root = checkout_root()
-    if root is not None:
-        return os.path.join(root, *parts)
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data",
-                        *parts)
-
-
-def default_config_path() -> str:
-    """configs/gimbal/two_axis.yaml, of the checkout or shipped in the package."""
-    return shipped_path("configs", "gimbal", "two_axis.yaml")
-
-
-def example_targets_path() -> str:
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                        "data", "targets_2axis.npz")

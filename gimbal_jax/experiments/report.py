@@ -26,7 +26,7 @@ def latency(solvers, n_calls: int = 200) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from ..cli.common import default_config_path, example_targets_path
+    from ..base import default_config_path, example_targets_path
     from ..config import load_config
     from ..io.targets import load_targets
     from ..model import chain_from_config
@@ -55,7 +55,7 @@ def latency(solvers, n_calls: int = 200) -> dict:
 
 
 def ik_histories(solvers, n: int = 500) -> dict:
-    from ..cli.common import default_config_path, example_targets_path
+    from ..base import default_config_path, example_targets_path
     from ..config import load_config
     from ..io.targets import load_targets
     from ..model import chain_from_config

@@ -40,7 +40,7 @@ def _atomic_write_bytes(path: str, data: bytes) -> None:
 
 
 def atomic_write_json(path: str, obj) -> None:
-    from ..cli.common import json_safe
+    from ..base import json_safe
 
     _atomic_write_bytes(path, json.dumps(json_safe(obj), indent=2, allow_nan=False).encode())
 

@@ -1,0 +1,57 @@
+"""Lower-layer helpers every layer may use (below ``cli/``, so ``experiments/`` and
+``bench/`` need not import the command line): the user-error type, strict-JSON
+conversion, and where the shipped files (configs/, sweeps/, reference targets) are."""
+from __future__ import annotations
+
+import math
+import os
+
+__all__ = ["UserError", "json_safe", "checkout_root", "shipped_path", "default_config_path",
+           "example_targets_path"]
+
+_PACKAGE = os.path.dirname(os.path.abspath(__file__))
+
+
+class UserError(Exception):
+    """An error caused by the user's input; printed on one line, exit status 2."""
+
+
+def json_safe(obj):
+    """NaN/inf → None (strict JSON), recursively; NumPy scalars → Python."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def checkout_root() -> str | None:
+    """The source checkout this package runs from (it holds configs/ and sweeps/), or
+    None for an installed wheel."""
+    here = os.path.dirname(_PACKAGE)
+    ok = all(os.path.isdir(os.path.join(here, d)) for d in ("configs", "sweeps", "gimbal_jax"))
+    return here if ok else None
+
+
+def shipped_path(*parts: str) -> str:
+    """A file of the shipped ``configs/`` or ``sweeps/``: the checkout's when run from one,
+    else the copy inside the installed package (gimbal_jax/data/, the same files: the
+    wheel packs them through the symlinks gimbal_jax/data/configs, gimbal_jax/data/sweeps)."""
+    root = checkout_root()
+    if root is not None:
+        return os.path.join(root, *parts)
+    return os.path.join(_PACKAGE, "data", *parts)
+
+
+def default_config_path() -> str:
+    """configs/gimbal/two_axis.yaml, of the checkout or shipped in the package."""
+    return shipped_path("configs", "gimbal", "two_axis.yaml")
+
+
+def example_targets_path() -> str:
+    """The reference targets shipped in the package (gimbal_jax/data/)."""
+    return os.path.join(_PACKAGE, "data", "targets_2axis.npz")
