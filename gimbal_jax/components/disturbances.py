@@ -21,6 +21,7 @@ from . import rng
 from .xp import concrete, resolve
 
 SCENARIOS = ("none", "S1", "S2", "S3", "base")
+NONE, S1, S2, S3, BASE = range(len(SCENARIOS))  # the indices of SCENARIOS
 
 S1_AMPLITUDE_NM, S1_FREQUENCY_HZ = 0.05, 0.5
 S2_PAPER_AMPLITUDE_NM, S2_PAPER_RATE_HZ = 0.08, 1000.0
@@ -56,18 +57,18 @@ def disturbance_torque(scenario, t, step, seed, n_joints: int, dt, scale=1.0, xp
     ft = xp.asarray(t).dtype
     k = concrete(scenario)
     ones = xp.ones(n_joints, ft)
-    if k is not None and k.ndim == 0 and int(k) in (0, 4):   # none / base: no torque
+    if k is not None and k.ndim == 0 and int(k) in (NONE, BASE):   # no torque
         return xp.zeros(n_joints, ft)
     active = (t >= WINDOW_S[0]) & (t < WINDOW_S[1])
     s3 = xp.where((t >= S3_START_S) & (t < S3_END_S), S3_AMPLITUDE_NM, 0.0) * ones
-    if k is not None and k.ndim == 0 and int(k) == 3:  # only what the scenario uses
+    if k is not None and k.ndim == 0 and int(k) == S3:  # only what the scenario uses
         return (scale * s3).astype(ft)
     s1 = S1_AMPLITUDE_NM * xp.sin(2 * math.pi * S1_FREQUENCY_HZ * t) * ones
-    if k is not None and k.ndim == 0 and int(k) == 1:
+    if k is not None and k.ndim == 0 and int(k) == S1:
         return (scale * xp.where(active, s1, 0.0)).astype(ft)
     s2 = s2_amplitude(dt) * (2.0 * rng.uniform(seed, S2_STREAM + step, (n_joints,), ft, xp) - 1.0)
-    tau = xp.where(scenario == 1, s1, 0.0)
-    tau = xp.where(scenario == 2, s2, tau)
+    tau = xp.where(scenario == S1, s1, 0.0)
+    tau = xp.where(scenario == S2, s2, tau)
     tau = xp.where(active, tau, 0.0)
-    tau = xp.where(scenario == 3, s3, tau)
+    tau = xp.where(scenario == S3, s3, tau)
     return (scale * tau).astype(ft)

@@ -20,6 +20,7 @@ import math
 from .xp import concrete, resolve
 
 TRAJECTORIES = ("sinusoidal", "circular", "step", "moving20", "moving45")
+STEP = TRAJECTORIES.index("step")
 STEP_TIME_S = 0.5
 DEFAULT_DISTANCE_M = 10.0
 #: period (s) of each trajectory, 0 for the aperiodic step

@@ -29,6 +29,7 @@ from ..solvers.base import Problem
 from ..solvers.rng import lane_seed, normal
 from .controller import Gains, controller_init, controller_step
 from .disturbances import WINDOW_S, disturbance_torque
+from ..components.trajectories import STEP
 from .trajectories import STEP_TIME_S, period_s, target_point
 
 PREDICTIONS = ("none", "constant_velocity")
@@ -333,7 +334,7 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     mean = acc["s1"] / N
     var = jnp.maximum(acc["s2"] / N - mean * mean, 0.0)
     deg = jnp.rad2deg
-    is_step = case.trajectory == 2
+    is_step = case.trajectory == STEP
     i_rms = jnp.sqrt(acc["i_sq"] / N)
     nan = jnp.asarray(jnp.nan, dt_arr)
     return RunMetrics(
