@@ -1,7 +1,7 @@
 """Pick the best parameter setting of a finished sweep (``export --from-sweep DIR``).
 
-Minimal contract (provisional — to be re-checked when the sweep result store
-of issue 6 lands): DIR holds ``results.csv`` (header row) or ``results.json``
+Contract (the sweep result store, experiments/store.py, writes it): DIR holds
+``results.csv`` (header row) or ``results.json``
 (a list of row objects, or ``{"rows": [...]}``; nested objects are flattened
 with dots).  Columns named ``param.<path>`` (or ``params.<path>``) are solver
 parameters, ``<path>`` a dotted key of the ``solver:`` section
