@@ -20,8 +20,8 @@ from ..components import thermal
 from ..components.replicates import initial_conditions
 from ..components import sensors as sens
 from ..model.encoders import encoder_reading
-from ..model.geometry import angle_between, camera_ray, forward
-from ..model.plant import PlantModel, base_rate, plant_init, plant_step_info
+from ..model.geometry import angle_between, camera_ray
+from ..model.plant import PlantModel, plant_init, plant_step_info
 from ..model.smallmat import matvec
 from ..model.static import is_zero
 from ..solvers import get_solver
@@ -29,6 +29,7 @@ from ..solvers.base import Problem
 from ..solvers.rng import lane_seed, normal
 from .controller import Gains, controller_init, controller_step
 from .disturbances import WINDOW_S, disturbance_torque
+from .sensing import AuxSensors
 from ..components.trajectories import STEP
 from .trajectories import STEP_TIME_S, period_s, target_point
 
@@ -205,38 +206,9 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                                model.thermal_tau2, jnp), dt, jnp))
     q_meas0 = measure(st0, jnp.int32(0))
 
-    # Sensors besides the motor encoder (static: model.sensors), each with its delay.
-    sn = model.sensors
-    rate = 1.0 / spec.dt
-    d_enc = sens.delay_samples(sn.encoder_delay_s, rate)
-    has_le, has_gyro = sn.load_encoder_bits > 0, len(sn.gyro) > 0
-    d_le = sens.delay_samples(sn.load_encoder_delay_s, rate)
-    d_gy = sens.delay_samples(sn.gyro_delay_s, rate)
-    le_seed = lane_seed(jax.random.fold_in(root, 1 << 22))
-    gy_seed = lane_seed(jax.random.fold_in(root, 1 << 23))
-
-    def load_encoder(ps, step):
-        noise = normal(le_seed, step, (n,), dt_arr) if sn.load_encoder_noise_counts else None
-        return sens.absolute_encoder(ps.q, sn.load_encoder_bits, sn.load_encoder_noise_counts,
-                                     noise, jnp).angle
-
-    if has_gyro:
-        # sensitive axes fixed in the payload: the joint axes of the zero pose
-        rot0 = forward(chain, jnp.zeros(n, dt_arr)).joint_rotations
-        g_axes = jnp.stack([rot0[-1].T @ (rot0[i] @ chain.axes[i]) for i in range(n)])
-        nd, bias_sd, rrw, bw, fs, lsb = sn.gyro
-        gyro_p = sens.gyro_params(nd, bias_sd * normal(gy_seed, -1, (n,), dt_arr), rrw, bw,
-                                  fs, lsb, n=n, xp=jnp)
-        gyro_p = jax.tree.map(lambda x: jnp.asarray(x, dt_arr), gyro_p)
-
-    def gyro_truth(ps):
-        """Payload inertial rate about each gyro axis: ω_b + Σ z_k q̇_k (base axes)."""
-        pose = forward(chain, ps.q)
-        rot = pose.joint_rotations
-        z = [rot[k] @ chain.axes[k] for k in range(n)]
-        w_b = base_rate(model, ps.t + ps.t_lo)[0]
-        w = w_b + sum(z[k] * ps.qd[k] for k in range(n))
-        return jnp.stack([(rot[-1] @ g_axes[i]) @ w for i in range(n)])
+    # The motor encoder's delay; the other sensors (static: model.sensors) in AuxSensors.
+    d_enc = sens.delay_samples(model.sensors.encoder_delay_s, 1.0 / spec.dt)
+    aux = AuxSensors(model, root, spec.dt, dt_arr)
     band = jnp.deg2rad(jnp.asarray(spec.settle_band_deg, dt_arr))
     hold_steps = round(spec.settle_hold_s / spec.dt)
     zero = jnp.zeros((), dt_arr)
@@ -246,13 +218,7 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                 i_pk=jnp.zeros(n, dt_arr), i_sq=jnp.zeros(n, dt_arr),
                 th=thermal.ThermalState(jnp.zeros(n, dt_arr), jnp.zeros(n, dt_arr)),
                 th_pk=jnp.zeros(n, dt_arr), qm=q_meas0,
-                enc_buf=sens.delay_init(d_enc, q_meas0, jnp), le_err=zero, gy_sq=zero)
-    if has_le:
-        acc0["le_buf"] = sens.delay_init(d_le, load_encoder(st0, 0), jnp)
-    if has_gyro:
-        w0 = gyro_truth(st0)
-        acc0["gy"] = sens.gyro_init(w0, jnp)._replace(walk=jnp.zeros(n, dt_arr))
-        acc0["gy_buf"] = sens.delay_init(d_gy, w0, jnp)
+                enc_buf=sens.delay_init(d_enc, q_meas0, jnp), **aux.init(st0))
 
     def period(carry, k):
         ps, cs, q_hold, q_hold_prev, acc = carry
@@ -306,18 +272,7 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                        i_pk=jnp.maximum(acc["i_pk"], jnp.abs(info.current_mean)),
                        i_sq=acc["i_sq"] + info.current_sq_mean, th=th,
                        th_pk=jnp.maximum(acc["th_pk"], th.winding), qm=qm, enc_buf=enc_buf)
-            if has_le:  # load-side absolute encoder: what it would show of the pointing
-                le_buf, q_le = sens.delay_step(acc["le_buf"], load_encoder(ps, s + 1), jnp)
-                cam_l, los_l = camera_ray(chain, q_le)
-                acc = dict(acc, le_buf=le_buf, le_err=acc["le_err"] + angle_between(
-                    los_l, tgt - cam_l))
-            if has_gyro:  # payload rate gyro against the true inertial rate
-                truth = gyro_truth(ps)
-                gz = normal(gy_seed, s, (2, n), dt_arr)
-                gy, reading = sens.gyro_step(gyro_p, acc["gy"], truth, gz, dt, jnp)
-                gy_buf, reading = sens.delay_step(acc["gy_buf"], reading, jnp)
-                acc = dict(acc, gy=gy, gy_buf=gy_buf,
-                           gy_sq=acc["gy_sq"] + jnp.mean(jnp.square(reading - truth)))
+            acc = aux.step(acc, ps, s, tgt, dt)
             return (ps, cs, acc), (err, los)  # LOS → az/el after decimation
 
         (ps, cs, acc), out = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
@@ -336,7 +291,7 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     deg = jnp.rad2deg
     is_step = case.trajectory == STEP
     i_rms = jnp.sqrt(acc["i_sq"] / N)
-    nan = jnp.asarray(jnp.nan, dt_arr)
+    aux_le, aux_gyro = aux.metrics(acc, N)
     return RunMetrics(
         los_error_deg=deg(mean), los_error_sd_deg=deg(jnp.sqrt(var)),
         los_error_rms_deg=deg(jnp.sqrt(acc["s2"] / N)),
@@ -353,6 +308,5 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
         electrical_power_W=acc["e_el"] / spec.duration_s,
         winding_rise_max_K=jnp.max(acc["th_pk"]),
         winding_over_limit=jnp.any(acc["th_pk"] > model.winding_margin).astype(dt_arr),
-        load_encoder_los_error_deg=deg(acc["le_err"] / N) if has_le else nan,
-        gyro_error_rms_deg_s=deg(jnp.sqrt(acc["gy_sq"] / N)) if has_gyro else nan,
+        load_encoder_los_error_deg=aux_le, gyro_error_rms_deg_s=aux_gyro,
         trace_deg=trace, los_azel_deg=azel)

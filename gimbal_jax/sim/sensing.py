@@ -1,0 +1,92 @@
+"""Sensors of the closed loop besides the motor encoder the controller reads.
+
+:class:`AuxSensors` runs what ``PlantModel.sensors`` declares present — the
+load-side absolute encoder and the payload rate gyro (components/sensors.py),
+each through its delay line — and accumulates what they see: the LOS error the
+load encoder would show, and the gyro's RMS error against the payload's true
+inertial rate.  Absent sensors cost nothing (decided at trace time) and report NaN.
+Their randomness comes from their own hash streams of the case's key.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ..components import sensors as sens
+from ..model.geometry import angle_between, camera_ray, forward
+from ..model.plant import base_rate
+from ..solvers.rng import lane_seed, normal
+
+
+class AuxSensors:
+    """model: PlantModel; root: the case's JAX key; dt (s, float): control period;
+    dtype: the loop's float dtype."""
+
+    def __init__(self, model, root, dt: float, dtype):
+        self.model, self.chain, self.n, self.dtype = model, model.chain, model.n_joints, dtype
+        sn = self.sn = model.sensors
+        rate = 1.0 / dt
+        self.has_le, self.has_gyro = sn.load_encoder_bits > 0, len(sn.gyro) > 0
+        self.d_le = sens.delay_samples(sn.load_encoder_delay_s, rate)
+        self.d_gy = sens.delay_samples(sn.gyro_delay_s, rate)
+        self.le_seed = lane_seed(jax.random.fold_in(root, 1 << 22))
+        self.gy_seed = lane_seed(jax.random.fold_in(root, 1 << 23))
+        if self.has_gyro:
+            n = self.n
+            # sensitive axes fixed in the payload: the joint axes of the zero pose
+            rot0 = forward(self.chain, jnp.zeros(n, dtype)).joint_rotations
+            self.g_axes = jnp.stack([rot0[-1].T @ (rot0[i] @ self.chain.axes[i])
+                                     for i in range(n)])
+            nd, bias_sd, rrw, bw, fs, lsb = sn.gyro
+            p = sens.gyro_params(nd, bias_sd * normal(self.gy_seed, -1, (n,), dtype), rrw, bw,
+                                 fs, lsb, n=n, xp=jnp)
+            self.gyro_p = jax.tree.map(lambda x: jnp.asarray(x, dtype), p)
+
+    def _load_encoder(self, ps, step):
+        sn = self.sn
+        noise = (normal(self.le_seed, step, (self.n,), self.dtype)
+                 if sn.load_encoder_noise_counts else None)
+        return sens.absolute_encoder(ps.q, sn.load_encoder_bits, sn.load_encoder_noise_counts,
+                                     noise, jnp).angle
+
+    def _gyro_truth(self, ps):
+        """Payload inertial rate about each gyro axis: ω_b + Σ z_k q̇_k (base axes)."""
+        rot = forward(self.chain, ps.q).joint_rotations
+        z = [rot[k] @ self.chain.axes[k] for k in range(self.n)]
+        w = base_rate(self.model, ps.t + ps.t_lo)[0] + sum(z[k] * ps.qd[k]
+                                                           for k in range(self.n))
+        return jnp.stack([(rot[-1] @ self.g_axes[i]) @ w for i in range(self.n)])
+
+    def init(self, st0) -> dict:
+        """The accumulator entries (a dict merged into the loop's carry)."""
+        zero = jnp.zeros((), self.dtype)
+        acc = dict(le_err=zero, gy_sq=zero)
+        if self.has_le:
+            acc["le_buf"] = sens.delay_init(self.d_le, self._load_encoder(st0, 0), jnp)
+        if self.has_gyro:
+            w0 = self._gyro_truth(st0)
+            acc["gy"] = sens.gyro_init(w0, jnp)._replace(walk=jnp.zeros(self.n, self.dtype))
+            acc["gy_buf"] = sens.delay_init(self.d_gy, w0, jnp)
+        return acc
+
+    def step(self, acc: dict, ps, s, target, dt) -> dict:
+        """After control step s: ps the plant state at its end, target (3,) m base frame."""
+        if self.has_le:  # load-side absolute encoder: what it would show of the pointing
+            buf, q_le = sens.delay_step(acc["le_buf"], self._load_encoder(ps, s + 1), jnp)
+            cam, los = camera_ray(self.chain, q_le)
+            acc = dict(acc, le_buf=buf, le_err=acc["le_err"] + angle_between(los, target - cam))
+        if self.has_gyro:  # payload rate gyro against the true inertial rate
+            truth = self._gyro_truth(ps)
+            gz = normal(self.gy_seed, s, (2, self.n), self.dtype)
+            gy, reading = sens.gyro_step(self.gyro_p, acc["gy"], truth, gz, dt, jnp)
+            buf, reading = sens.delay_step(acc["gy_buf"], reading, jnp)
+            acc = dict(acc, gy=gy, gy_buf=buf,
+                       gy_sq=acc["gy_sq"] + jnp.mean(jnp.square(reading - truth)))
+        return acc
+
+    def metrics(self, acc: dict, n_steps: int):
+        """(load-encoder LOS error deg, gyro RMS error deg/s), NaN where absent."""
+        nan = jnp.asarray(jnp.nan, self.dtype)
+        le = jnp.rad2deg(acc["le_err"] / n_steps) if self.has_le else nan
+        gy = jnp.rad2deg(jnp.sqrt(acc["gy_sq"] / n_steps)) if self.has_gyro else nan
+        return le, gy
