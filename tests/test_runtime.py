@@ -102,6 +102,73 @@ def test_fast_chain_equals_forward(n):
     np.testing.assert_allclose(e, e_ref, atol=1e-14)
 
 
+@pytest.mark.parametrize("n", [2, 3])
+def test_closed_form_scalar_kinematics_equals_frames(n):
+    """The generated closed forms (ray, error, joint frames, ray Jacobian) against the
+    generic rotation-matrix frames and the analytic LOS Jacobian."""
+    from gimbal_jax.runtime.kinematics import angle3
+
+    rng = np.random.default_rng(10 + n)
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    chain = {"origins": rng.normal(size=(n, 3)) * 0.05, "axes": axes,
+             "limits": np.tile([-3.0, 3.0], (n, 1)), "cam_origin": np.array([0.02, 0.01, 0.0]),
+             "cam_los": np.array([1.0, 0.0, 0.0]), "cam_up": np.array([0.0, 0.0, 1.0])}
+    fc = FastChain(chain)
+    t = (1.0, -2.0, 0.5)
+    for _ in range(20):
+        q = list(rng.uniform(-3, 3, n))
+        pos, rots, cam, los = fc.frames(q)
+        c2, l2 = fc.ray(q)
+        np.testing.assert_allclose(c2, cam, atol=1e-14)
+        np.testing.assert_allclose(l2, los, atol=1e-14)
+        d = (t[0] - cam[0], t[1] - cam[1], t[2] - cam[2])
+        assert abs(fc.error(q, t) - angle3(los, d)) <= 1e-14
+        p3, w3, c3, l3 = fc.joint_frames(q)
+        for j in range(n):
+            np.testing.assert_allclose(p3[j], pos[j], atol=1e-14)
+            np.testing.assert_allclose(w3[j], np.reshape(rots[j], (3, 3)) @ axes[j], atol=1e-14)
+        cj, lj, dc, dl = fc.ray_jacobian(q)
+        pose = forward(chain, np.array(q))
+        for j in range(n):
+            w = pose.joint_rotations[j] @ axes[j]
+            np.testing.assert_allclose(dl[j], np.cross(w, pose.los), atol=1e-13)
+            np.testing.assert_allclose(dc[j], np.cross(w, pose.camera - pose.joint_positions[j]),
+                                       atol=1e-13)
+
+
+@pytest.mark.parametrize("strategy,bound_rule", [
+    ("best1bin", "reinit"), ("rand1bin", "reflect"), ("current_to_best1bin", "clip"),
+    ("best1bin", "midpoint")])
+def test_run_de_equals_one_draw_per_generation(example_gimbal, strategy, bound_rule):
+    """run_de draws the budget's uniforms in one block and hands back the unused ones:
+    the same numbers, and the same stream afterwards, as de_generation once a generation
+    with rng.random((4 + 2n, P))."""
+    from gimbal_jax.runtime.de import de_generation, run_de
+
+    for weights in ({}, {"motion": 0.1, "smooth": 0.2}):
+        rt = _rt(example_gimbal, "de", de={"strategy": strategy, "bound_rule": bound_rule},
+                 weights=weights)
+        obj = rt.objective
+        for k, (target, tol) in enumerate([((2.0, -1.0, 0.4), 1e-4), ((0.5, 3.0, -0.2), 0.0),
+                                           ((3.0, 0.2, 1.0), 1e-2)]):
+            obj.set_target(target, (0.1, 0.0))
+            x0 = rt.lo[:, None] + np.random.default_rng(k).random((2, 50)) * \
+                (rt.hi - rt.lo)[:, None]
+            a, b = np.random.default_rng(k + 7), np.random.default_rng(k + 7)
+            x1, f1, e1, g1 = run_de(obj, x0.copy(), 0.8, 0.9, tol, 12, strategy, bound_rule, a)
+            x, (f, e), g = x0.copy(), obj(x0), 0
+            while g < 12 and e[int(np.argmin(f))] > tol:
+                x, f, e = de_generation(obj, x, f, e, 0.8, 0.9, strategy, bound_rule,
+                                        b.random((8, 50)))
+                g += 1
+            assert g1 == g
+            np.testing.assert_allclose(x1, x, atol=1e-12)
+            np.testing.assert_allclose(f1, f, atol=1e-12)
+            np.testing.assert_allclose(e1, e, atol=1e-12)
+            np.testing.assert_array_equal(a.random(8), b.random(8))
+
+
 def test_los_jacobian_matches_finite_differences(example_gimbal):
     chain = chain_arrays_from_config(example_gimbal)
     q, t, h = np.array([0.4, -0.3]), np.array([2.0, 1.0, 0.7]), 1e-6

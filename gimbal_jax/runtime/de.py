@@ -100,10 +100,11 @@ class Objective:
         t = np.asarray(target, np.float64)
         self._t = t
         self._t9 = np.concatenate([t[[2, 0, 1]], t[[1, 2, 0]], t]).reshape(9, 1)
+        self._M = self.fc.error_matrix(self._t9)
         self._q_prev = np.asarray(q_prev, np.float64).reshape(-1, 1)
 
     def __call__(self, x: np.ndarray):
-        e = self.fc.population_error9(x, self._t9)
+        e = self.fc.population_error_w(x, self._M)
         if self.pure:
             return e, e
         dq = x - self._q_prev
@@ -154,17 +155,87 @@ def de_generation(objective: Objective, x, f, e, F: float, CR: float, strategy: 
             f_new if objective.pure else np.where(better, e_t, e))
 
 
+def _block_draws(u: np.ndarray, pop: int, n: int, CR: float, need_r3: bool):
+    """Donor indices (G, k, P), crossover masks (G, n, P) for G generations' uniforms
+    u (G, 4 + 2n, P): :func:`distinct_indices` and the crossover of
+    :func:`de_generation`, on a whole block in a few NumPy calls."""
+    G = u.shape[0]
+    k = 3 if need_r3 else 2
+    o = 1 + (u[:, :k] * _SPAN[pop][:k]).astype(np.int64)   # u·span ≥ 0: trunc = floor
+    o[:, 1] += o[:, 1] >= o[:, 0]
+    if need_r3:
+        a, b = np.minimum(o[:, 0], o[:, 1]), np.maximum(o[:, 0], o[:, 1])
+        o[:, 2] += o[:, 2] >= a
+        o[:, 2] += o[:, 2] >= b
+    r = (_ARANGE[pop] + o) % pop
+    j_rand = (u[:, 3] * n).astype(np.int64)
+    cross = u[:, 4:4 + n] <= CR
+    cross[np.arange(G)[:, None], j_rand, _ARANGE[pop]] = True
+    return r, cross
+
+
 def run_de(objective: Objective, x, F: float, CR: float, tol: float, generations: int,
            strategy: str, bound_rule: str, rng: np.random.Generator):
     """Generations until the best member's pointing error ≤ tol (or the budget).
 
     Returns (x, f, e, generations run); the initial population x (n, P) is evaluated here.
+
+    Same numbers as calling :func:`de_generation` once per generation with
+    ``rng.random((4 + 2n, P))``: the uniforms of the whole budget are drawn in one
+    call (the same stream, generation after generation) and the generator is moved
+    back by the draws of the generations an early exit leaves unused, so the next
+    solve sees the same stream as before.
     """
+    if strategy not in STRATEGIES:
+        raise ValueError(f"unknown DE strategy {strategy!r}; expected one of {STRATEGIES}")
+    if bound_rule not in BOUND_RULES:
+        raise ValueError(f"unknown bound rule {bound_rule!r}; expected one of {BOUND_RULES}")
     n, pop = x.shape
     f, e = objective(x)
+    b = int(f.argmin())
+    if generations <= 0 or not e[b] > tol:
+        return x, f, e, 0
+    rows = 4 + 2 * n
+    u = rng.random((generations, rows, pop))
+    r, cross = _block_draws(u, pop, n, CR, strategy == "rand1bin")
+    lo, hi = objective.fc.lo_col, objective.fc.hi_col
+    reinit = bound_rule == "reinit"
+    if reinit:
+        fresh = lo + u[:, 4 + n:] * (hi - lo)               # (G, n, P)
+        lo_p = np.ascontiguousarray(np.broadcast_to(lo, (n, pop)))
+        hi_p = np.ascontiguousarray(np.broadcast_to(hi, (n, pop)))
+    pure = objective.pure
+    if pure:        # f = e: the pointing error alone, without the call through __call__
+        error, M = objective.fc.population_error_w, objective._M
+    where = np.where
     gen = 0
-    while gen < generations and e[int(np.argmin(f))] > tol:
-        x, f, e = de_generation(objective, x, f, e, F, CR, strategy, bound_rule,
-                                rng.random((4 + 2 * n, pop)))
+    while True:
+        xr = x.take(r[gen], axis=1)                         # (n, k, P) donors
+        if strategy == "best1bin":
+            v = x[:, b:b + 1] + F * (xr[:, 0] - xr[:, 1])
+        elif strategy == "rand1bin":
+            v = xr[:, 0] + F * (xr[:, 1] - xr[:, 2])
+        else:
+            v = x + F * (x[:, b:b + 1] - x) + F * (xr[:, 0] - xr[:, 1])
+        trial = where(cross[gen], v, x)
+        if reinit:
+            out = trial < lo_p
+            out |= trial > hi_p
+            np.copyto(trial, fresh[gen], where=out)
+        else:
+            trial = apply_bounds(bound_rule, trial, x, lo, hi, None)
+        if pure:
+            f_t = e_t = error(trial, M)
+        else:
+            f_t, e_t = objective(trial)
+        better = f_t <= f
+        x = where(better, trial, x)
+        f = where(better, f_t, f)
+        e = f if pure else where(better, e_t, e)
         gen += 1
+        b = int(f.argmin())
+        if gen >= generations or not e[b] > tol:
+            break
+    if gen < generations:   # hand back the unused draws (same stream as one block a generation)
+        rng.bit_generator.advance(-(generations - gen) * rows * pop)
     return x, f, e, gen

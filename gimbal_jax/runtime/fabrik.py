@@ -37,19 +37,19 @@ def hinge_angle(axis, pivot, points, goals) -> float:
 
 
 def _points(fc: FastChain, q, d: float):
-    """(joint rotations, points [J_1…J_n, C, E]) for q and LOS link length d (m)."""
-    pos, rots, cam, los = fc.frames(q)
+    """(world joint axes, points [J_1…J_n, C, E]) for q and LOS link length d (m)."""
+    pos, axes, cam, los = fc.joint_frames(q)
     end = (cam[0] + d * los[0], cam[1] + d * los[1], cam[2] + d * los[2])
-    return rots, pos + [cam, end]
+    return axes, pos + [cam, end]
 
 
 def fabrik_sweep(fc: FastChain, q, target, gain) -> list:
     """One forward + backward reaching iteration; q (n floats, rad) → list of n floats."""
     n = fc.n
     q = [float(v) for v in q]
-    _, _, cam, _ = fc.frames(q)
+    pos, axes, cam, los = fc.joint_frames(q)
     d = norm3((target[0] - cam[0], target[1] - cam[1], target[2] - cam[2]))
-    rots, pts = _points(fc, q, d)
+    pts = pos + [cam, (cam[0] + d * los[0], cam[1] + d * los[1], cam[2] + d * los[2])]
     lengths = [norm3((pts[k + 1][0] - pts[k][0], pts[k + 1][1] - pts[k][1],
                       pts[k + 1][2] - pts[k][2])) for k in range(n + 1)]
     # 1. forward reaching, end → base (Alg. 1 l.6–7)
@@ -60,14 +60,12 @@ def fabrik_sweep(fc: FastChain, q, target, gain) -> list:
         u = (pts[k][0] - nx[0], pts[k][1] - nx[1], pts[k][2] - nx[2])
         scale = lengths[k] / max(norm3(u), 1e-30)
         reached[k] = (nx[0] + scale * u[0], nx[1] + scale * u[1], nx[2] + scale * u[2])
-    # 2. backward reaching with hinge projection, base → end (Alg. 1 l.9–11)
+    # 2. backward reaching with hinge projection, base → end (Alg. 1 l.9–11); the
+    # world axis of joint i is R_1…R_{i−1} a_i (= R_i a_i)
     for i in range(n):
         if i:
-            rots, pts = _points(fc, q, d)
-        R, a = rots[i], fc.axes[i]
-        axis = (R[0] * a[0] + R[1] * a[1] + R[2] * a[2], R[3] * a[0] + R[4] * a[1] + R[5] * a[2],
-                R[6] * a[0] + R[7] * a[1] + R[8] * a[2])       # R_i a_i, base frame
-        delta = hinge_angle(axis, pts[i], pts[i + 1:], reached[i + 1:])
+            axes, pts = _points(fc, q, d)
+        delta = hinge_angle(axes[i], pts[i], pts[i + 1:], reached[i + 1:])
         q[i] = min(max(q[i] + gain[i] * delta, fc.lo[i]), fc.hi[i])
     return q
 

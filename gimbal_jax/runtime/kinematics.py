@@ -168,7 +168,9 @@ class FastChain:
         self.up = as_t(chain.get("cam_up", (0.0, 0.0, 1.0)))
         self.lo_col = lim[:, :1].copy()
         self.hi_col = lim[:, 1:].copy()
+        self._beta_buf = {}
         self._expand(chain)
+        self._compile_scalar(chain)
 
     # ---- scalar (one configuration)
     def frames(self, q):
@@ -194,14 +196,114 @@ class FastChain:
 
     def ray(self, q):
         """(camera centre, unit LOS) as 3-tuples, base frame."""
-        _, _, camera, los = self.frames(q)
-        return camera, los
+        r = self._ray_fn(q)
+        return r[0:3], r[3:6]
 
     def error(self, q, target) -> float:
         """Pointing error (rad) of q for target (3-tuple, m)."""
-        camera, los = self.ray(q)
-        return angle3(los, (target[0] - camera[0], target[1] - camera[1],
-                            target[2] - camera[2]))
+        return self._err_fn(q, target[0], target[1], target[2])
+
+    def ray_jacobian(self, q):
+        """(camera, LOS, [∂camera/∂q_j], [∂LOS/∂q_j]) as 3-tuples, closed form."""
+        r = self._jac_fn(q)
+        n = self.n
+        return (r[0:3], r[3:6], [r[6 + 3 * j:9 + 3 * j] for j in range(n)],
+                [r[6 + 3 * (n + j):9 + 3 * (n + j)] for j in range(n)])
+
+    def joint_frames(self, q):
+        """(joint positions [n × 3-tuple], world joint axes ω_j [n × 3-tuple], camera,
+        LOS), closed form: what FABRIK needs of :meth:`frames`."""
+        r = self._fab_fn(q)
+        n = self.n
+        return ([r[3 * j:3 * j + 3] for j in range(n)],
+                [r[3 * (n + j):3 * (n + j) + 3] for j in range(n)],
+                r[6 * n:6 * n + 3], r[6 * n + 3:6 * n + 6])
+
+    # ---- closed form on floats, generated from the trigonometric-polynomial form
+    def _compile_scalar(self, chain) -> None:
+        """Scalar closed-form kinematics: every output (camera, LOS, joint positions,
+        world axes and their derivatives) is Σ_b w_b φ_b(q) over the products
+        φ_b = Π_i β_{b_i}(q_i), β = (1, cos, sin) (:meth:`_expand`); only the non-zero
+        w_b are kept, and the sums are written out as Python float arithmetic once
+        per chain (a two-axis gimbal's LOS is a handful of products of cos and sin)."""
+        import itertools
+
+        n = self.n
+        G = []
+        for a in np.asarray(chain["axes"], np.float64):
+            P = np.outer(a, a)
+            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            G.append((P, np.eye(3) - P, K))
+        origins = np.asarray(chain["origins"], np.float64)
+        axes = np.asarray(chain["axes"], np.float64)
+        combos = list(itertools.product(range(3), repeat=n))
+        npos = np.zeros((n, 3, len(combos)))
+        nax = np.zeros((n, 3, len(combos)))
+        for col, b in enumerate(combos):
+            M = np.eye(3)
+            acc = np.zeros(3)
+            for k in range(n):
+                if all(bj == 0 for bj in b[k:]):
+                    acc = acc + M @ origins[k]
+                    npos[k, :, col] = acc
+                    nax[k, :, col] = M @ axes[k]
+                M = M @ G[k][b[k]]
+        W6 = self._W[0:6]
+
+        def term(b, d=None):
+            """(factor names, sign) of ∂φ_b/∂q_d (d None: φ_b), or None if it is 0."""
+            f, sign = [], 1.0
+            for i, bi in enumerate(b):
+                if i == d:
+                    if bi == 0:
+                        return None
+                    if bi == 1:
+                        f.append(f"s{i}")
+                        sign = -sign
+                    else:
+                        f.append(f"c{i}")
+                elif bi == 1:
+                    f.append(f"c{i}")
+                elif bi == 2:
+                    f.append(f"s{i}")
+            return f, sign
+
+        def expr(row, d=None):
+            parts = []
+            for col, w in enumerate(row):
+                if w == 0.0:
+                    continue
+                t = term(combos[col], d)
+                if t is None:
+                    continue
+                f, sign = t
+                coef = float(w) * sign
+                parts.append("*".join([repr(coef)] + f))
+            return " + ".join(parts) if parts else "0.0"
+
+        head = ["def _f(q, *t):"] + [f"    q{i} = q[{i}]" for i in range(n)] + \
+               [f"    c{i} = _cos(q{i}); s{i} = _sin(q{i})" for i in range(n)]
+        ray = [expr(W6[r]) for r in range(6)]
+        src_ray = "\n".join(head + [f"    return ({', '.join(ray)},)"])
+        src_err = "\n".join(head + [f"    cx = {ray[0]}", f"    cy = {ray[1]}",
+                                     f"    cz = {ray[2]}", f"    lx = {ray[3]}",
+                                     f"    ly = {ray[4]}", f"    lz = {ray[5]}",
+                                     "    dx = t[0] - cx; dy = t[1] - cy; dz = t[2] - cz",
+                                     "    return _atan2(_hypot(ly * dz - lz * dy, lz * dx - lx * dz,"
+                                     " lx * dy - ly * dx), lx * dx + ly * dy + lz * dz)"])
+        jac = ray + [expr(W6[r], d) for d in range(n) for r in range(3)] + \
+            [expr(W6[r], d) for d in range(n) for r in range(3, 6)]
+        src_jac = "\n".join(head + [f"    return ({', '.join(jac)},)"])
+        fab = [expr(npos[k, r]) for k in range(n) for r in range(3)] + \
+            [expr(nax[k, r]) for k in range(n) for r in range(3)] + ray
+        src_fab = "\n".join(head + [f"    return ({', '.join(fab)},)"])
+        env = {"_cos": math.cos, "_sin": math.sin, "_atan2": math.atan2, "_hypot": math.hypot}
+        fns = []
+        for src in (src_ray, src_err, src_jac, src_fab):
+            ns = dict(env)
+            exec(compile(src, "<gimbal_jax.runtime.kinematics closed form>", "exec"), ns)
+            fns.append(ns["_f"])
+        self._ray_fn, self._err_fn, self._jac_fn, self._fab_fn = fns
 
     # ---- population (n, P), structure of arrays
     def _expand(self, chain) -> None:
@@ -297,10 +399,53 @@ class FastChain:
 
     def population_error9(self, x: np.ndarray, t9: np.ndarray) -> np.ndarray:
         """:meth:`population_error` with the target given as t9 = [T_zxy; T_yzx; T] (9, 1)."""
-        out = self._V_err @ self.trig(x)                     # (18, P)
-        prod = out[0:9] * (t9 - out[9:18])                  # [l_yzx d_zxy; l_zxy d_yzx; l d]
-        cross = prod[0:3] - prod[3:6]                       # l × d
-        return np.arctan2(np.sqrt(np.einsum("ij,ij->j", cross, cross)), prod[6:9].sum(axis=0))
+        return self.population_error_w(x, self.error_matrix(t9))
+
+    # products φ(x) of (1, cos x_i, sin x_i) and the error for a fixed target in few
+    # NumPy calls (the DE objective: one call per generation)
+    def error_matrix(self, t9: np.ndarray) -> np.ndarray:
+        """(18, 3ⁿ) matrix M with M φ(q) = [l_yzx; −l_zxy; l; d_zxy; d_yzx; d], d = T − C,
+        for the target t9 = [T_zxy; T_yzx; T] (9, 1) (the constant φ_0 = 1 carries T)."""
+        M = np.empty((18, self._W_err.shape[1]))
+        M[0:9] = self._W_err[0:9]
+        M[3:6] *= -1.0
+        M[9:18] = -self._W_err[9:18]
+        M[9:18, 0] += np.asarray(t9, np.float64).reshape(9)
+        return M
+
+    def phi(self, x: np.ndarray) -> np.ndarray:
+        """φ(x) (3ⁿ, P): Π_i β_{b_i}(x_i), β = (1, cos, sin), b in ``itertools.product``
+        order (first joint major), for x (n, P) rad.  For n = 2 the result is this
+        chain's scratch buffer, overwritten by the next call (not thread-safe)."""
+        n, pop = x.shape
+        views = self._beta_buf.get(pop)
+        if views is None:
+            buf = np.ones((3, n, pop))
+            out = np.empty((9, pop)) if n == 2 else None
+            views = self._beta_buf[pop] = (buf, buf[1:], buf[:, 0, None, :],
+                                           buf[None, :, 1, :] if n == 2 else None, out,
+                                           None if out is None else out.reshape(3, 3, pop))
+        buf, trig, b0, b1, out, out33 = views
+        np.cos(x - _HALF_PI2, out=trig)                     # cos x, sin x = cos(x − π/2)
+        if n == 2:
+            np.multiply(b0, b1, out=out33)                  # φ[b0, b1] = β0[b0] β1[b1]
+            return out
+        out = buf[:, 0]
+        for i in range(1, n):
+            out = (out[:, None, :] * buf[None, :, i]).reshape(-1, pop)
+        return out
+
+    def population_error_w(self, x: np.ndarray, M: np.ndarray) -> np.ndarray:
+        """Pointing error (P,) rad for x (n, P), M from :meth:`error_matrix`."""
+        out = M @ self.phi(x)                               # (18, P)
+        c = _CROSS_DOT @ (out[0:9] * out[9:18])             # [l × d; l · d] (4, P)
+        return np.arctan2(np.hypot(np.hypot(c[0], c[1]), c[2]), c[3])
+
+
+_HALF_PI2 = np.array([0.0, np.pi / 2]).reshape(2, 1, 1)
+# rows of [l_yzx d_zxy; −l_zxy d_yzx; l d] summed into l × d (3 rows) and l · d (1 row)
+_CROSS_DOT = np.array([[1, 0, 0, 1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 1, 0, 0, 0, 0],
+                       [0, 0, 1, 0, 0, 1, 0, 0, 0], [0, 0, 0, 0, 0, 0, 1, 1, 1]], np.float64)
 
 
 def population_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:

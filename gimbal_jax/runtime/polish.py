@@ -24,23 +24,18 @@ POLISH_FLOOR = 1e-9
 
 
 def residual_jacobian(fc: FastChain, q, target):
-    """(r 3-tuple, J as n columns of 3-tuples, pointing error rad) at q."""
-    pos, rots, cam, los = fc.frames(q)
+    """(r 3-tuple, J as n columns of 3-tuples, pointing error rad) at q.
+
+    ∂LOS/∂q_j and ∂C/∂q_j (= ω_j × LOS and ω_j × (C − P_j)) in closed form
+    (:meth:`FastChain.ray_jacobian`)."""
+    cam, los, dcs, dls = fc.ray_jacobian(q)
     d = (target[0] - cam[0], target[1] - cam[1], target[2] - cam[2])
     dist = max(math.hypot(*d), 1e-30)
     u = (d[0] / dist, d[1] / dist, d[2] / dist)
     r = (los[0] - u[0], los[1] - u[1], los[2] - u[2])
     cols = []
-    for j in range(fc.n):
-        R, a = rots[j], fc.axes[j]
-        w = (R[0] * a[0] + R[1] * a[1] + R[2] * a[2], R[3] * a[0] + R[4] * a[1] + R[5] * a[2],
-             R[6] * a[0] + R[7] * a[1] + R[8] * a[2])
-        p = pos[j]
-        v = (cam[0] - p[0], cam[1] - p[1], cam[2] - p[2])
-        dc = (w[1] * v[2] - w[2] * v[1], w[2] * v[0] - w[0] * v[2], w[0] * v[1] - w[1] * v[0])
+    for dc, dl in zip(dcs, dls):
         k = u[0] * dc[0] + u[1] * dc[1] + u[2] * dc[2]
-        dl = (w[1] * los[2] - w[2] * los[1], w[2] * los[0] - w[0] * los[2],
-              w[0] * los[1] - w[1] * los[0])
         cols.append((dl[0] + (dc[0] - k * u[0]) / dist, dl[1] + (dc[1] - k * u[1]) / dist,
                      dl[2] + (dc[2] - k * u[2]) / dist))
     return r, cols, angle3(los, d)
@@ -71,6 +66,8 @@ def lm_step(fc: FastChain, target, q, err: float, lam: float):
     """One damped Gauss–Newton step; returns (q, err, lam, accepted)."""
     n = fc.n
     r, cols, _ = residual_jacobian(fc, q, target)
+    if n == 2:
+        return _lm_step2(fc, target, q, err, lam, r, cols)
     JtJ = [[ci[0] * cj[0] + ci[1] * cj[1] + ci[2] * cj[2] for cj in cols] for ci in cols]
     g = [ci[0] * r[0] + ci[1] * r[1] + ci[2] * r[2] for ci in cols]
     A = [[JtJ[i][j] + (lam * (JtJ[i][i] + 1e-9) if i == j else 0.0) for j in range(n)]
@@ -90,10 +87,47 @@ def lm_step(fc: FastChain, target, q, err: float, lam: float):
     return q, err, min(max(lam, 1e-12), 1e8), ok
 
 
-def lm_polish(fc: FastChain, target, q, steps: int, lam0: float = 1e-3, floor: float = 0.0):
-    """At most ``steps`` LM iterations from q (fewer once error ≤ floor); (q list, error rad)."""
+def _lm_step2(fc: FastChain, target, q, err: float, lam: float, r, cols):
+    """:func:`lm_step` for two joints, written out (the same operations)."""
+    (p0, p1, p2), (k0, k1, k2) = cols
+    r0, r1, r2 = r
+    a00 = p0 * p0 + p1 * p1 + p2 * p2
+    a01 = p0 * k0 + p1 * k1 + p2 * k2
+    a10 = k0 * p0 + k1 * p1 + k2 * p2
+    a11 = k0 * k0 + k1 * k1 + k2 * k2
+    g0 = p0 * r0 + p1 * r1 + p2 * r2
+    g1 = k0 * r0 + k1 * r1 + k2 * r2
+    a = a00 + lam * (a00 + 1e-9)
+    dd = a11 + lam * (a11 + 1e-9)
+    det = a * dd - a01 * a10
+    try:
+        d0 = (dd * g0 - a01 * g1) / det
+        d1 = (a * g1 - a10 * g0) / det
+    except ZeroDivisionError:
+        d0 = d1 = math.nan
+    isfinite = math.isfinite
+    ok = False
+    if isfinite(d0) and isfinite(d1):
+        lo, hi = fc.lo, fc.hi
+        q_new = [min(max(q[0] - d0, lo[0]), hi[0]), min(max(q[1] - d1, lo[1]), hi[1])]
+        if isfinite(q_new[0]) and isfinite(q_new[1]):
+            err_new = fc.error(q_new, target)
+            ok = isfinite(err_new) and err_new < err
+    if ok:
+        q, err, lam = q_new, err_new, lam * 0.3
+    else:
+        lam = lam * 10.0
+    return q, err, min(max(lam, 1e-12), 1e8), ok
+
+
+def lm_polish(fc: FastChain, target, q, steps: int, lam0: float = 1e-3, floor: float = 0.0,
+              err: float | None = None):
+    """At most ``steps`` LM iterations from q (fewer once error ≤ floor); (q list, error rad).
+
+    err: the pointing error of q if the caller has it (else computed here)."""
     q = [float(v) for v in q]
-    err = fc.error(q, target)
+    if err is None:
+        err = fc.error(q, target)
     lam = lam0
     for _ in range(steps):
         if err <= floor:

@@ -151,7 +151,7 @@ class RuntimeSolver:
         """
         n = self.n_joints
         try:
-            t = [float(v) for v in np.asarray(target, np.float64).reshape(-1)]
+            t = np.asarray(target, np.float64).reshape(-1).tolist()
         except (TypeError, ValueError):
             t = []
         finite = len(t) == 3 and all(map(math.isfinite, t))
@@ -168,7 +168,7 @@ class RuntimeSolver:
             qp = [0.0] * n
         else:
             try:
-                qp = [float(v) for v in np.asarray(q_prev, np.float64).reshape(-1)]
+                qp = np.asarray(q_prev, np.float64).reshape(-1).tolist()
             except (TypeError, ValueError):
                 qp = []
             if len(qp) != n:
@@ -232,13 +232,15 @@ class RuntimeSolver:
         else:
             q, err, f_it = self.fabrik_stage(target, qp)
             evals = f_it * (n + 1)
+            err_q = err                     # fc.error(q, target), exactly (FABRIK's own)
             if not (self.objective.pure and err <= self.de_tol):
                 q, err, gen = self._de_stage(target, qp, self._population(qp, q))
                 evals += self.pop * (gen + 1)
+                err_q = None
             iterations = gen
             if self.polish_steps:
                 q_p, err_p = lm_polish(self.fc, target, q, self.polish_steps,
-                                       floor=POLISH_FLOOR)
+                                       floor=POLISH_FLOOR, err=err_q)
                 if err_p < err:
                     q, err = q_p, err_p
                 evals += self.polish_steps * (n + 1)
