@@ -167,6 +167,9 @@ def test_run_de_equals_one_draw_per_generation(example_gimbal, strategy, bound_r
             np.testing.assert_allclose(f1, f, atol=1e-12)
             np.testing.assert_allclose(e1, e, atol=1e-12)
             np.testing.assert_array_equal(a.random(8), b.random(8))
+            m = np.random.Generator(np.random.MT19937(k))     # no advance(): per generation
+            x2, f2, e2, g2 = run_de(obj, x0.copy(), 0.8, 0.9, tol, 12, strategy, bound_rule, m)
+            assert g2 <= 12 and np.all(np.isfinite(f2))
 
 
 def test_los_jacobian_matches_finite_differences(example_gimbal):

@@ -196,6 +196,13 @@ def run_de(objective: Objective, x, F: float, CR: float, tol: float, generations
     if generations <= 0 or not e[b] > tol:
         return x, f, e, 0
     rows = 4 + 2 * n
+    if not hasattr(rng.bit_generator, "advance"):   # cannot hand draws back: one a generation
+        gen = 0
+        while gen < generations and e[int(np.argmin(f))] > tol:
+            x, f, e = de_generation(objective, x, f, e, F, CR, strategy, bound_rule,
+                                    rng.random((rows, pop)))
+            gen += 1
+        return x, f, e, gen
     u = rng.random((generations, rows, pop))
     r, cross = _block_draws(u, pop, n, CR, strategy == "rand1bin")
     lo, hi = objective.fc.lo_col, objective.fc.hi_col

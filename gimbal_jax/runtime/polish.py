@@ -65,9 +65,9 @@ def solve_small(A, b):
 def lm_step(fc: FastChain, target, q, err: float, lam: float):
     """One damped Gauss–Newton step; returns (q, err, lam, accepted)."""
     n = fc.n
-    r, cols, _ = residual_jacobian(fc, q, target)
     if n == 2:
-        return _lm_step2(fc, target, q, err, lam, r, cols)
+        return _lm_step2(fc, target, q, err, lam)
+    r, cols, _ = residual_jacobian(fc, q, target)
     JtJ = [[ci[0] * cj[0] + ci[1] * cj[1] + ci[2] * cj[2] for cj in cols] for ci in cols]
     g = [ci[0] * r[0] + ci[1] * r[1] + ci[2] * r[2] for ci in cols]
     A = [[JtJ[i][j] + (lam * (JtJ[i][i] + 1e-9) if i == j else 0.0) for j in range(n)]
@@ -87,10 +87,21 @@ def lm_step(fc: FastChain, target, q, err: float, lam: float):
     return q, err, min(max(lam, 1e-12), 1e8), ok
 
 
-def _lm_step2(fc: FastChain, target, q, err: float, lam: float, r, cols):
-    """:func:`lm_step` for two joints, written out (the same operations)."""
-    (p0, p1, p2), (k0, k1, k2) = cols
-    r0, r1, r2 = r
+def _lm_step2(fc: FastChain, target, q, err: float, lam: float):
+    """:func:`lm_step` for two joints, written out (the operations of
+    :func:`residual_jacobian` and :func:`solve_small`, on the closed-form Jacobian)."""
+    (cx, cy, cz, lx, ly, lz, ax, ay, az, bx, by, bz,
+     ex, ey, ez, gx, gy, gz) = fc._jac_fn(q)        # camera, LOS, ∂C/∂q_0,1, ∂LOS/∂q_0,1
+    dx, dy, dz = target[0] - cx, target[1] - cy, target[2] - cz
+    dist = max(math.hypot(dx, dy, dz), 1e-30)
+    ux, uy, uz = dx / dist, dy / dist, dz / dist
+    r0, r1, r2 = lx - ux, ly - uy, lz - uz
+    k = ux * ax + uy * ay + uz * az
+    p0, p1, p2 = (ex + (ax - k * ux) / dist, ey + (ay - k * uy) / dist,
+                  ez + (az - k * uz) / dist)
+    k = ux * bx + uy * by + uz * bz
+    k0, k1, k2 = (gx + (bx - k * ux) / dist, gy + (by - k * uy) / dist,
+                  gz + (bz - k * uz) / dist)
     a00 = p0 * p0 + p1 * p1 + p2 * p2
     a01 = p0 * k0 + p1 * k1 + p2 * k2
     a10 = k0 * p0 + k1 * p1 + k2 * p2
