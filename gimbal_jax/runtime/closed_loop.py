@@ -15,18 +15,12 @@ import numpy as np
 
 from ..components import controller as _ctl
 from ..components import disturbances as _dist
-from ..components import rng as _rng
 from ..components import trajectories as _traj
 from ..components.replicates import initial_conditions
 from . import plant as P
 from .kinematics import pointing_error
 
 # ---------------------------------------------------------------- shared elementwise code
-
-def hash_uniform(seed: int, stream: int, n: int) -> np.ndarray:
-    """(n,) uniform [0, 1) numbers of the shared hash generator (components/rng.py)."""
-    return _rng.uniform(np.uint32(seed), stream, (n,), np.float64, np)
-
 
 def disturbance(scenario: int, t: float, step: int, seed: int, n: int,
                 dt: float = 1e-3) -> np.ndarray:

@@ -111,6 +111,17 @@ def los_jacobian(chain: Mapping[str, np.ndarray], q: np.ndarray, target: np.ndar
     return J
 
 
+def _rotation_factors(axes) -> list:
+    """Per joint (P, Q, K) with Rot(a, q) = P + cos q · Q + sin q · K: P = a aᵀ, Q = I − P,
+    K = [a]× (Rodrigues, split by the trigonometric factor)."""
+    out = []
+    for a in np.asarray(axes, np.float64):
+        P = np.outer(a, a)
+        K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+        out.append((P, np.eye(3) - P, K))
+    return out
+
+
 def _rot9(a, c, s):
     """Rodrigues R = cI + s[a]× + (1 − c) a aᵀ as a row-major 9-tuple of floats."""
     x, y, z = a
@@ -229,11 +240,7 @@ class FastChain:
         import itertools
 
         n = self.n
-        G = []
-        for a in np.asarray(chain["axes"], np.float64):
-            P = np.outer(a, a)
-            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-            G.append((P, np.eye(3) - P, K))
+        G = _rotation_factors(chain["axes"])
         origins = np.asarray(chain["origins"], np.float64)
         axes = np.asarray(chain["axes"], np.float64)
         combos = list(itertools.product(range(3), repeat=n))
@@ -317,11 +324,7 @@ class FastChain:
         import itertools
 
         n = self.n
-        G = []
-        for a in np.asarray(chain["axes"], np.float64):
-            P = np.outer(a, a)
-            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-            G.append((P, np.eye(3) - P, K))
+        G = _rotation_factors(chain["axes"])
         origins = np.asarray(chain["origins"], np.float64)
         cam, los, up = (np.asarray(v, np.float64) for v in (self.cam, self.los, self.up))
         W = np.zeros((9, 3 ** n))

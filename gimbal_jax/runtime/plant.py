@@ -272,11 +272,6 @@ def _coulomb_step(v_trial, level, h, mobility, coupling, smooth):
     return np.array(out, dtype=np.float64)
 
 
-def _backlash_pen(delta, width):
-    half = 0.5 * width
-    return delta - np.clip(delta, -half, half)
-
-
 def _two_sum(hi, lo, inc):
     """Compensated hi + lo + inc → (hi', lo') (TwoSum, Knuth), as the JAX plant."""
     b = lo + inc
@@ -879,8 +874,8 @@ def plant_energy(p: Params, s: PlantState) -> float:
     t_links = 0.5 * np.sum(p["mass"] * np.sum(v * v, axis=1)) \
         + 0.5 * np.einsum("ia,iab,ib->", w, I_w, w)
     v_links = -np.sum(p["mass"] * (pc @ g_base))
-    pen = _backlash_pen(s.theta / p["gear_ratio"] - s.q, p["backlash_width"])
-    spring = 0.5 * np.sum(p["backlash_stiffness"] * pen * pen)
+    spring = np.sum(DT.backlash_energy(s.theta / p["gear_ratio"] - s.q, p["backlash_width"],
+                                       p["backlash_stiffness"], np))
     return float(t_links + v_links + 0.5 * np.sum(p["rotor_inertia"] * s.omega ** 2) + spring)
 
 
