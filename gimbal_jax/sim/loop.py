@@ -136,7 +136,10 @@ class RunMetrics(NamedTuple):
     energy_abs_J: jnp.ndarray         # Σ|τ q̇|Δt (paper's formula as written)
     energy_pos_J: jnp.ndarray         # Σ max(τ q̇, 0)Δt (positive power only)
     electrical_energy_J: jnp.ndarray  # Σ max(V i, 0)Δt drawn from the supply
-    ik_iterations: jnp.ndarray        # mean per IK call
+    ik_iterations: jnp.ndarray        # mean per IK call, total over the solver's stages
+    ik_fabrik_iterations: jnp.ndarray  # mean per IK call: FABRIK iterations (stage 0)
+    ik_de_generations: jnp.ndarray    # mean per IK call: DE/PSO/GA generations (stage 1)
+    ik_polish_steps: jnp.ndarray      # mean per IK call: LM polish steps (stage 2)
     ik_error_rad: jnp.ndarray         # mean IK pointing error (solver's own)
     saturated_steps: jnp.ndarray      # control steps with a saturated voltage
     encoder_los_error_deg: jnp.ndarray  # mean LOS error as the encoders see it (paper's metric)
@@ -214,7 +217,8 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     zero = jnp.zeros((), dt_arr)
     acc0 = dict(s1=zero, s2=zero, mx=zero, ws=zero, wn=zero, e_abs=zero, e_pos=zero,
                 e_el=zero, sat=jnp.int32(0), run=jnp.int32(0),
-                settle=jnp.asarray(jnp.nan, dt_arr), it=zero, ik_err=zero, enc=zero,
+                settle=jnp.asarray(jnp.nan, dt_arr), it=zero, it_st=jnp.zeros(3, dt_arr),
+                ik_err=zero, enc=zero,
                 i_pk=jnp.zeros(n, dt_arr), i_sq=jnp.zeros(n, dt_arr),
                 th=thermal.ThermalState(jnp.zeros(n, dt_arr), jnp.zeros(n, dt_arr)),
                 th_pk=jnp.zeros(n, dt_arr), qm=q_meas0,
@@ -228,6 +232,7 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
         q_new = res.q
         rate = (q_new - q_hold) / t_ik if spec.prediction == "constant_velocity" else 0.0 * q_new
         acc = dict(acc, it=acc["it"] + res.iterations.astype(dt_arr),
+                   it_st=acc["it_st"] + res.stage_iterations.astype(dt_arr),
                    ik_err=acc["ik_err"] + res.error)
 
         def step_fn(c, j):
@@ -301,6 +306,9 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
         settling_time_s=jnp.where(is_step, acc["settle"], jnp.nan),
         energy_abs_J=acc["e_abs"], energy_pos_J=acc["e_pos"], electrical_energy_J=acc["e_el"],
         ik_iterations=acc["it"] / spec.n_periods, ik_error_rad=acc["ik_err"] / spec.n_periods,
+        ik_fabrik_iterations=acc["it_st"][0] / spec.n_periods,
+        ik_de_generations=acc["it_st"][1] / spec.n_periods,
+        ik_polish_steps=acc["it_st"][2] / spec.n_periods,
         saturated_steps=acc["sat"],
         encoder_los_error_deg=deg(acc["enc"] / N),
         current_peak_A=jnp.max(acc["i_pk"]), current_rms_A=jnp.max(i_rms),

@@ -30,7 +30,7 @@ import numpy as np
 from ..model.chain import Chain
 from ..model.geometry import pointing_error, rotation
 from ..status import Status
-from .base import Problem, Solver, SolveResult
+from .base import Problem, Solver, SolveResult, stage_counts
 
 
 class UnsupportedGeometry(ValueError):
@@ -151,6 +151,7 @@ def make_analytic() -> Solver:
         err = pointing_error(problem.chain, q, problem.target)
         err = jnp.where(jnp.isfinite(err), err, jnp.pi)
         return SolveResult(q=q, error=err, iterations=jnp.int32(1), history=err[None],
-                           evaluations=jnp.int32(1), status=status)
+                           evaluations=jnp.int32(1), status=status,
+                           stage_iterations=stage_counts(geometric=1))
 
     return Solver("analytic", (), 1, default_params, init, step, solve)

@@ -33,16 +33,36 @@ class Problem(NamedTuple):
     q_prev: jnp.ndarray
 
 
+#: The slots of ``SolveResult.stage_iterations``, by kind of stage.  A solver counts
+#: each of its stages in the slot of its kind and leaves the other slots 0:
+#: geometric = FABRIK / CCD iterations (the analytic solver's one evaluation),
+#: population = DE / PSO / GA generations, lm = Levenberg–Marquardt steps (DLS,
+#: the hybrid's polish).  The hybrid fills all three.
+STAGES = ("geometric", "population", "lm")
+GEOMETRIC, POPULATION, LM = range(len(STAGES))
+
+
+def stage_counts(geometric=0, population=0, lm=0) -> jnp.ndarray:
+    """``SolveResult.stage_iterations`` from per-stage counts: (3,) int32."""
+    return jnp.stack([jnp.asarray(c, jnp.int32) for c in (geometric, population, lm)])
+
+
 class SolveResult(NamedTuple):
     """What every solver returns for one target.
 
     q:           (n,) rad, joint angles, always finite and inside the limits
     error:       () rad, final pointing error
-    iterations:  () int32, iterations (generations) until the error first fell
-                 below tolerance (the budget if it never did)
-    history:     (max_iterations,) rad, best error after each iteration
-    evaluations: () int32, objective / FK evaluations spent
+    iterations:  () int32, total iterations over all stages: ``sum(stage_iterations)``.
+                 For a single-stage solver, its iterations (generations) until the
+                 error first fell below tolerance (the budget if it never did); for
+                 the hybrid, FABRIK iterations + DE generations + polish steps.
+    history:     (max_iterations,) rad, best error after each iteration (of the
+                 solver's main stage: for the hybrid, DE generations)
+    evaluations: () int32, objective / FK evaluations spent, all stages
     status:      () int32, a :class:`gimbal_jax.status.Status` code
+    stage_iterations: (3,) int32, iterations per stage in the slots of
+                 :data:`STAGES` (geometric, population, lm); fixed shape, so it
+                 vmaps and scans like the other fields
     """
 
     q: jnp.ndarray
@@ -51,6 +71,7 @@ class SolveResult(NamedTuple):
     history: jnp.ndarray
     evaluations: jnp.ndarray
     status: jnp.ndarray
+    stage_iterations: jnp.ndarray
 
 
 class Solver(NamedTuple):

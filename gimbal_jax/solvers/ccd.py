@@ -13,7 +13,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from ..model.geometry import forward
-from .base import Problem, Solver, SolveResult
+from .base import Problem, Solver, SolveResult, stage_counts
 from .common import finish, iterate_to_tolerance, sanitize
 from .hinge import hinge_angle, world_axes
 from .least_squares import _error
@@ -58,6 +58,7 @@ def make_ccd(max_iterations: int = 15) -> Solver:
         q0 = problem.q_prev
         q, err, it, hist = iterate_to_tolerance(body, q0, _error(chain, q0, problem.target),
                                                 params.tol, max_iterations)
-        return finish(problem, finite, q, err, it, hist, it * chain.n_joints, params.tol)
+        return finish(problem, finite, q, err, stage_counts(geometric=it), hist,
+                      it * chain.n_joints, params.tol)
 
     return Solver("ccd", (max_iterations,), max_iterations, default_params, init, step, solve)

@@ -32,9 +32,13 @@ def fill_history(history: jnp.ndarray, iterations_run: jnp.ndarray) -> jnp.ndarr
 
 
 def finish(problem: Problem, finite: jnp.ndarray, q: jnp.ndarray, error: jnp.ndarray,
-           iterations: jnp.ndarray, history: jnp.ndarray, evaluations: jnp.ndarray,
+           stages: jnp.ndarray, history: jnp.ndarray, evaluations: jnp.ndarray,
            tol: jnp.ndarray) -> SolveResult:
-    """Assemble a :class:`SolveResult` with the status code of the lane."""
+    """Assemble a :class:`SolveResult` with the status code of the lane.
+
+    stages: (3,) per-stage iteration counts (:func:`base.stage_counts`); the
+    result's ``iterations`` is their sum.
+    """
     chain = problem.chain
     q = clamp_to_limits(chain, q)
     at_limit = jnp.any((q <= chain.limits[:, 0] + 1e-6) | (q >= chain.limits[:, 1] - 1e-6))
@@ -43,9 +47,10 @@ def finish(problem: Problem, finite: jnp.ndarray, q: jnp.ndarray, error: jnp.nda
     status = jnp.where(finite, status, Status.INVALID).astype(jnp.int32)
     q = jnp.where(finite, q, problem.q_prev)
     error = jnp.where(finite, error, jnp.asarray(jnp.pi, error.dtype))
-    return SolveResult(q=q, error=error, iterations=iterations.astype(jnp.int32),
+    stages = jnp.asarray(stages, jnp.int32)
+    return SolveResult(q=q, error=error, iterations=jnp.sum(stages).astype(jnp.int32),
                        history=history, evaluations=evaluations.astype(jnp.int32),
-                       status=status)
+                       status=status, stage_iterations=stages)
 
 
 def first_below(history: jnp.ndarray, tol: jnp.ndarray) -> jnp.ndarray:

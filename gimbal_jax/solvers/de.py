@@ -22,6 +22,7 @@ import jax.numpy as jnp
 
 from .base import Problem, Solver, SolveResult
 from .bounds import BOUND_RULES, apply_bounds
+from .base import stage_counts
 from .common import finish, iterate_to_tolerance, sanitize
 from .objective import Weights, default_weights, population_objective
 from .rng import lane_seed, uniform
@@ -169,7 +170,8 @@ def make_de(pop_size: int = 50, generations: int = 25,
         state, hist = run_de(problem, state, params, generations, strategy, bound_rule)
         best = jnp.argmin(state.f)
         evals = pop_size * (state.gen + 1)
-        return finish(problem, finite, state.x[:, best], state.e[best], state.gen, hist,
+        return finish(problem, finite, state.x[:, best], state.e[best],
+                      stage_counts(population=state.gen), hist,
                       evals, params.tol)
 
     return Solver("de", (pop_size, generations, strategy, bound_rule), generations,

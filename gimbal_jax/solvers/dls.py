@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from .base import Problem, Solver, SolveResult
+from .base import Problem, Solver, SolveResult, stage_counts
 from .common import finish, iterate_to_tolerance, sanitize
 from .least_squares import _error, lm_step
 
@@ -45,7 +45,8 @@ def make_dls(max_iterations: int = 20) -> Solver:
 
         (q, err, _), _, it, hist = iterate_to_tolerance(body, s, s[1], params.tol,
                                                         max_iterations)
-        return finish(problem, finite, q, err, it, hist, it * (problem.chain.n_joints + 1),
+        return finish(problem, finite, q, err, stage_counts(lm=it), hist,
+                      it * (problem.chain.n_joints + 1),
                       params.tol)
 
     return Solver("dls", (max_iterations,), max_iterations, default_params, init, step, solve)

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 
 from ..model.chain import Chain
 from ..model.geometry import angle_between, forward
-from .base import Problem, Solver, SolveResult
+from .base import Problem, Solver, SolveResult, stage_counts
 from .common import finish, iterate_to_tolerance, sanitize
 from .hinge import hinge_angle, world_axes
 
@@ -114,7 +114,7 @@ def make_fabrik(max_iterations: int = 15) -> Solver:
         q, err, it, hist = run_fabrik(chain, problem.target, problem.q_prev, params,
                                       max_iterations)
         evals = it * (chain.n_joints + 1)
-        return finish(problem, finite, q, err, it, hist, evals, params.tol)
+        return finish(problem, finite, q, err, stage_counts(geometric=it), hist, evals, params.tol)
 
     return Solver("fabrik", (max_iterations,), max_iterations, default_params, init,
                   step, solve)

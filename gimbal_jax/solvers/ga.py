@@ -15,7 +15,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .base import Problem, Solver, SolveResult
+from .base import Problem, Solver, SolveResult, stage_counts
 from .common import finish, iterate_to_tolerance, sanitize
 from .de import random_population
 from .objective import Weights, default_weights, population_objective
@@ -137,7 +137,8 @@ def make_ga(pop_size: int = 50, generations: int = 28, crossover: str = "sbx",
 
         s, _, it, hist = iterate_to_tolerance(body, s, best_err(s), params.tol, generations)
         best = jnp.argmin(s.f)
-        return finish(problem, finite, s.x[:, best], s.e[best], it, hist,
+        return finish(problem, finite, s.x[:, best], s.e[best],
+                      stage_counts(population=it), hist,
                       pop_size * (it + 1), params.tol)
 
     return Solver("ga", (pop_size, generations, crossover, mutation, n_elite), generations,

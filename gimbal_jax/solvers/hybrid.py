@@ -8,8 +8,12 @@
 4. Optional (our improvement, off for the paper's version): ``polish_steps``
    Levenberg–Marquardt steps on the LOS residual from the DE best.
 
-``iterations`` counts DE generations (the paper's Table 3 measure); FABRIK and
-polish evaluations are included in ``evaluations``.
+Every stage is counted: ``stage_iterations`` = (FABRIK iterations run until its
+tolerance, DE generations until tol, polish steps until tol: 0 when DE already met
+it), and ``iterations`` is their total, the figure set beside the paper's Table 3
+(whose hybrid count, 12, may be DE generations alone: the text is ambiguous, so
+reports show each stage beside the total).  ``history`` is per DE generation;
+``evaluations`` covers all stages.
 """
 from __future__ import annotations
 
@@ -19,8 +23,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from ..model.geometry import clamp_to_limits
-from .base import Problem, Solver, SolveResult
-from .common import finish, sanitize
+from .base import Problem, Solver, SolveResult, stage_counts
+from .common import finish, first_below, sanitize
 from .de import DEParams, _check, de_generation, de_params, evaluate_population, \
     random_population, run_de
 from .fabrik import FabrikParams, run_fabrik
@@ -83,12 +87,17 @@ def make_hybrid(pop_size: int = 50, generations: int = 25, fabrik_iterations: in
         best = jnp.argmin(state.f)
         q, err = state.x[:, best], state.e[best]
         evals = f_it * (chain.n_joints + 1) + pop_size * (state.gen + 1)
+        p_it = jnp.int32(0)
         if polish_steps:
-            q_p, err_p, _ = lm_polish(chain, problem.target, q, polish_steps)
+            q_p, err_p, hist_p = lm_polish(chain, problem.target, q, polish_steps)
+            # steps until the error first fell below tol, as for the other stages
+            # (the polish itself always runs its fixed number of steps)
+            p_it = jnp.where(err <= params.de.tol, 0, first_below(hist_p, params.de.tol))
             better = err_p < err
             q, err = jnp.where(better, q_p, q), jnp.where(better, err_p, err)
             evals = evals + polish_steps * (chain.n_joints + 1)
-        return finish(problem, finite, q, err, state.gen, hist, evals, params.de.tol)
+        return finish(problem, finite, q, err, stage_counts(f_it, state.gen, p_it), hist, evals,
+                      params.de.tol)
 
     static = (pop_size, generations, fabrik_iterations, polish_steps, n_spread, strategy,
               bound_rule)

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from .base import Problem, Solver, SolveResult
+from .base import Problem, Solver, SolveResult, stage_counts
 from .common import finish, iterate_to_tolerance, sanitize
 from .de import random_population
 from .objective import Weights, default_weights, population_objective
@@ -97,7 +97,8 @@ def make_pso(pop_size: int = 50, iterations: int = 30) -> Solver:
         s, err, it, hist = iterate_to_tolerance(body, s, s.pe[jnp.argmin(s.pf)], params.tol,
                                                 iterations)
         best = jnp.argmin(s.pf)
-        return finish(problem, finite, s.p[:, best], s.pe[best], it, hist,
+        return finish(problem, finite, s.p[:, best], s.pe[best],
+                      stage_counts(population=it), hist,
                       pop_size * (it + 1), params.tol)
 
     return Solver("pso", (pop_size, iterations), iterations, default_params, init, step, solve)
