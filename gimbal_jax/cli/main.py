@@ -9,7 +9,8 @@ import importlib
 
 #: subcommand modules (``gimbal_jax.cli.<name>``, each with ``add_parser(sub)``), in
 #: help order; a module not (yet) present is skipped.
-COMMANDS = ("solve", "simulate", "sweep", "report", "reproduce", "export", "bench", "hil")
+COMMANDS = ("solve", "simulate", "sweep", "tune", "report", "reproduce", "export", "bench",
+            "hil")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,7 +48,7 @@ def main(argv=None) -> int:
     except user_error_types() as e:
         msg = " ".join(str(e).split())
         print(f"gimbal-jax: error: {msg}", file=sys.stderr)
-        return 2
+        return int(getattr(e, "exit_code", 2))
     except BrokenPipeError:  # output piped into e.g. `head`
         try:
             sys.stdout = open(os.devnull, "w")

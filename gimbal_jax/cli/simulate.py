@@ -23,7 +23,11 @@ def add_parser(sub) -> None:
     p.add_argument("--seeds", type=int, default=10, help="number of seeds (0..N-1)")
     p.add_argument("--duration", type=float, default=8.0, help="s (paper: 8)")
     p.add_argument("--ik-rate", type=float, default=50.0, help="Hz (paper: 50)")
-    p.add_argument("--prediction", default="none", choices=("none", "constant_velocity"))
+    p.add_argument("--prediction", default=None,
+                   choices=("none", "hold", "constant_velocity", "constant_acceleration",
+                            "alpha_beta", "kalman"),
+                   help="setpoint predictor between IK updates (default: the config's "
+                        "controller.predictor)")
     p.add_argument("--delay", type=int, default=0, choices=(0, 1),
                    help="one-step computation delay of the IK result")
     p.add_argument("--chunk", type=int, default=504, help="cases per compiled batch")
@@ -69,10 +73,17 @@ def run(args) -> int:
     control_hz = cfg.hardware.control_rate_hz
     ik_every = check_ik_rate("--ik-rate", args.ik_rate, control_hz)
     check_steps(args.duration, control_hz, ik_every)
+    from ..sim.controller import controller_from_config
+    from ..sim.loop import sim_controller_keywords
+    ctl_kw = sim_controller_keywords(cfg.controller, 1.0 / control_hz)
+    if args.prediction is not None:
+        ctl_kw["prediction"] = args.prediction
+    if cfg.controller.kind == "stabilised" and not cfg.hardware.gyro.present:
+        raise UserError(f"{args.config}: controller.kind stabilised reads a payload rate "
+                        f"gyro: set hardware.gyro.present: true")
     try:
         spec = SimSpec(solver=solver.name, duration_s=args.duration, dt=1.0 / control_hz,
-                       ik_every=ik_every, delay_steps=args.delay,
-                       prediction=args.prediction)
+                       ik_every=ik_every, delay_steps=args.delay, **ctl_kw)
     except ValueError as e:
         raise UserError(f"--duration {args.duration} / --ik-rate {args.ik_rate}: {e}") from None
     if solver.name == "analytic":
@@ -80,8 +91,10 @@ def run(args) -> int:
         from ..solvers import check_supported
         check_supported(chain_from_config(cfg.gimbal))
     plant = plant_model_from_config(cfg)
+    ctl = controller_from_config(cfg, plant, 1.0 / control_hz)
     cases = make_cases(plant, solver.default_params(), scenarios=scenarios,
-                       trajectories=trajectories, seeds=range(args.seeds))
+                       trajectories=trajectories, seeds=range(args.seeds), gains=ctl.gains,
+                       predictor=ctl.predictor_params)
     metrics = run_batch(spec, cases, chunk_size=args.chunk)
     groups = {}
     k = 0

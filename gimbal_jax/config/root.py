@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .controller import Controller
 from .gimbal import Gimbal
 from .hardware import Hardware
 from .plant import Plant
@@ -14,6 +15,7 @@ class Config:
     gimbal: Gimbal = spec(doc="kinematic chain and camera (required)")
     hardware: Hardware = spec(Hardware())
     plant: Plant = spec(Plant())
+    controller: Controller = spec(Controller())
 
     def __validate__(self, path: str) -> None:
         # One rigid body per joint, checked where both sections are known.
@@ -22,3 +24,5 @@ class Config:
             raise ConfigError(f"{where}.bodies",
                               f"expected {self.gimbal.n_joints} bodies (one per joint of "
                               f"gimbal.joints), found {len(self.plant.bodies)}")
+        self.controller.gain_values(self.gimbal.n_joints,
+                                    f"{path}.controller" if path else "controller")

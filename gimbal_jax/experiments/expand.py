@@ -64,10 +64,10 @@ def applies(axis, solver: str) -> bool:
     return True
 
 
-def check_axes(sp: SweepSpec, n_joints: int) -> None:
+def check_axes(sp: SweepSpec, n_joints: int, controller_kind: str = "cascaded_pi") -> None:
     """Every axis must name a real parameter of at least one listed solver."""
     from ..model.plant import PlantModel
-    from ..sim.controller import Gains
+    from ..sim.controller import gain_fields
     from ..solvers import get_solver
 
     plant_fields = {f.name for f in dataclasses.fields(PlantModel)} - {
@@ -75,8 +75,10 @@ def check_axes(sp: SweepSpec, n_joints: int) -> None:
     for i, ax in enumerate(sp.axes):
         where = f"axes[{i}].param"
         ns, name = ax.param.split(".", 1)
-        if ns == "gains" and name not in Gains._fields:
-            raise ConfigError(where, f"unknown gain {name!r}; expected one of {', '.join(Gains._fields)}")
+        fields = gain_fields(controller_kind)
+        if ns == "gains" and name not in fields:
+            raise ConfigError(where, f"unknown gain {name!r} of the {controller_kind} controller; "
+                                     f"expected one of {', '.join(fields)}")
         if ns == "plant" and name not in plant_fields:
             raise ConfigError(where, f"unknown plant constant {name!r}; expected one of "
                                      f"{', '.join(sorted(plant_fields))}")
@@ -152,13 +154,21 @@ def count_cases(sp: SweepSpec) -> int:
     return total
 
 
-def expand(sp: SweepSpec, control_rate_hz: float, n_joints: int) -> list[Group]:
-    """All groups of the sweep, in their deterministic order."""
-    check_axes(sp, n_joints)
+def expand(sp: SweepSpec, control_rate_hz: float, n_joints: int, controller=None
+           ) -> list[Group]:
+    """All groups of the sweep, in their deterministic order.  controller: the base
+    config's ``controller:`` section (kind, predictor, computation delay)."""
+    from ..config.controller import Controller
+    from ..sim.loop import sim_controller_keywords
+
+    controller = controller or Controller()
+    check_axes(sp, n_joints, controller.kind)
     base_sim = {"duration_s": sp.simulation.duration_s, "dt": 1.0 / control_rate_hz,
                 "ik_every": _ik_every(sp.simulation.ik_rate_hz, control_rate_hz),
-                "prediction": sp.simulation.prediction,
-                "delay_steps": sp.simulation.delay_steps}
+                "delay_steps": sp.simulation.delay_steps,
+                **sim_controller_keywords(controller, 1.0 / control_rate_hz)}
+    if sp.simulation.prediction is not None:
+        base_sim["prediction"] = sp.simulation.prediction
     count_cases(sp)
     groups: list[Group] = []
     for solver in sp.solvers:
@@ -227,8 +237,10 @@ def _get_path(tree, path):
     return tree
 
 
-def build_cases(group: Group, rows: list[dict], plant, base_params=None):
-    """The batched :class:`~gimbal_jax.sim.loop.Case` for ``rows`` of ``group``."""
+def build_cases(group: Group, rows: list[dict], plant, base_params=None, controller=None):
+    """The batched :class:`~gimbal_jax.sim.loop.Case` for ``rows`` of ``group``;
+    controller: a :class:`~gimbal_jax.sim.controller.ControllerSetup` (gains and
+    predictor parameters; default the cascaded PI's defaults)."""
     from ..sim.disturbances import scenario_index
     from ..sim.trajectories import trajectory_index
     from ..solvers import get_solver
@@ -241,7 +253,9 @@ def build_cases(group: Group, rows: list[dict], plant, base_params=None):
     batched = broadcast_cases(plant, params,
                               [scenario_index(r["scenario"]) for r in rows],
                               [trajectory_index(r["trajectory"]) for r in rows],
-                              [r["seed"] for r in rows])
+                              [r["seed"] for r in rows],
+                              gains=None if controller is None else controller.gains,
+                              predictor=None if controller is None else controller.predictor_params)
     keys = [k for k in rows[0] if "." in k] if rows else []
     for k in keys:
         ns, name = k.split(".", 1)

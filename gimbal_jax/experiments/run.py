@@ -24,7 +24,7 @@ def plan(spec_path: str):
     sp, base = load_spec(spec_path)
     cfg = load_config(base)
     try:
-        groups = expand(sp, cfg.hardware.control_rate_hz, cfg.gimbal.n_joints)
+        groups = expand(sp, cfg.hardware.control_rate_hz, cfg.gimbal.n_joints, cfg.controller)
     except ConfigError as e:
         raise e.with_file(spec_path) from None
     case = 0
@@ -91,6 +91,8 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
     open_store(out_dir, manifest)
     chunk = chunk_size or sp.chunk_size
     plant = plant_model_from_config(cfg)
+    from ..sim.controller import controller_from_config
+    ctl = controller_from_config(cfg, plant, 1.0 / cfg.hardware.control_rate_hz)
     todo = [(g, ci, g.rows[s:s + chunk]) for g in groups
             for ci, s in enumerate(range(0, len(g.rows), chunk))]
     done = sum(len(rows) for g, ci, rows in todo if os.path.exists(chunk_path(out_dir, g.index, ci)))
@@ -105,8 +107,8 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
             continue
         spec = SimSpec(solver=g.solver, solver_static=tuple(sorted(g.static.items())), **g.sim)
         if g.index not in shared:
-            shared[g.index] = shared_leaves(build_cases(g, g.rows, plant))
-        cases = build_cases(g, rows, plant)
+            shared[g.index] = shared_leaves(build_cases(g, g.rows, plant, controller=ctl))
+        cases = build_cases(g, rows, plant, controller=ctl)
         metrics = run_batch(spec, cases, chunk_size=chunk, shared=shared[g.index])
         write_chunk(out_dir, g.index, ci, [r["case"] for r in rows], metrics)
         if bar:

@@ -105,7 +105,10 @@ class Axis:
 class Simulation:
     duration_s: float = spec(8.0, gt=0, le=limits.MAX_DURATION_S)
     ik_rate_hz: float = spec(50.0, gt=0)
-    prediction: str = spec("none", choices=("none", "constant_velocity"))
+    prediction: str | None = spec(None, choices=("none", "hold", "constant_velocity",
+                                          "constant_acceleration", "alpha_beta", "kalman"),
+                           doc="setpoint predictor; default: the base config's "
+                               "controller.predictor")
     delay_steps: int = spec(0, ge=0, le=1)
 
 

@@ -103,8 +103,12 @@ def simulate(params: dict, gains: dict, *, scenario: int, trajectory: int, seed:
                             dtype=np.float64, xp=np)
     phase = float(ic.phase_s)
     q_ref = analytic_ik(chain, target_point(trajectory, phase), np.zeros(n))
+    # moving with the target at t = 0, as sim/loop.py: (3 z₀ − 4 z₋₁ + z₋₂)/(2T)
+    t_ik = ik_every * dt
+    z_m2 = analytic_ik(chain, target_point(trajectory, phase - 2.0 * t_ik), q_ref)
+    z_m1 = analytic_ik(chain, target_point(trajectory, phase - t_ik), z_m2)
     q0 = q_ref + ic.error_rad
-    st = P.init(params, q0)
+    st = P.init(params, q0, (3.0 * q_ref - 4.0 * z_m1 + z_m2) / (2.0 * t_ik))
     st = st._replace(theta=params["gear_ratio"] * (q0 + ic.gap_rad))
     _, q_meas = P.encoder_reading(params, st)
     cs = _ctl.controller_init(q_meas, np)._asdict()

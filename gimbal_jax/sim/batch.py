@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from ..components.predictor import default_predictor_params
 from .controller import Gains, default_gains
 from .disturbances import SCENARIOS, scenario_index
 from .loop import Case, RunMetrics, SimSpec, simulate
@@ -151,19 +152,25 @@ BASE_FREQUENCY_HZ = (1.0, 1.5, 0.0)
 
 
 def broadcast_cases(plant, solver_params, scenario, trajectory, seed, *, gains=None,
-                    distance=DEFAULT_DISTANCE_M, disturbance_scale=1.0,
+                    predictor=None, distance=DEFAULT_DISTANCE_M, disturbance_scale=1.0,
                     base_amplitude_deg_s=BASE_AMPLITUDE_DEG_S,
                     base_frequency_hz=BASE_FREQUENCY_HZ) -> Case:
     """A batched :class:`Case` from per-case index arrays (N,), built with NumPy
     broadcasting (no per-case pytrees): scenario/trajectory indices, seeds.
     Every other leaf is the shared value repeated; ``base`` scenario rows get the
-    plant's base-rate profile switched on."""
+    plant's base-rate profile switched on.  gains: the controller's (default: the
+    cascaded PI's :func:`default_gains`); predictor: :class:`PredictorParams`
+    (default :func:`default_predictor_params`)."""
     dtype = plant.gravity.dtype
-    gains = default_gains(plant.n_joints, dtype) if gains is None else gains
+    n_j = plant.n_joints
+    gains = default_gains(n_j, dtype) if gains is None else gains
+    if predictor is None:
+        predictor = jax.tree.map(lambda x: jnp.full((n_j,), x, dtype),
+                                 default_predictor_params())
     sc = np.asarray(scenario, np.int32)
     n = sc.shape[0]
     base = Case(scenario=jnp.int32(0), trajectory=jnp.int32(0), seed=jnp.uint32(0),
-                solver_params=solver_params, gains=gains, plant=plant,
+                solver_params=solver_params, gains=gains, predictor=predictor, plant=plant,
                 distance=jnp.asarray(distance, dtype),
                 disturbance_scale=jnp.asarray(disturbance_scale, dtype))
     out = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(), base)
@@ -182,7 +189,8 @@ def broadcast_cases(plant, solver_params, scenario, trajectory, seed, *, gains=N
 
 
 def make_cases(plant, solver_params, *, scenarios=("S1",), trajectories=("circular",),
-               seeds=(0,), gains: Gains | None = None, distance=DEFAULT_DISTANCE_M,
+               seeds=(0,), gains: Gains | None = None, predictor=None,
+               distance=DEFAULT_DISTANCE_M,
                disturbance_scale=1.0, base_amplitude_deg_s=BASE_AMPLITUDE_DEG_S,
                base_frequency_hz=BASE_FREQUENCY_HZ) -> Case:
     """The full grid scenarios × trajectories × seeds as one batched :class:`Case`.
@@ -195,7 +203,8 @@ def make_cases(plant, solver_params, *, scenarios=("S1",), trajectories=("circul
     grid = [(scenario_index(sc), trajectory_index(tr), sd)
             for sc in scenarios for tr in trajectories for sd in seeds]
     sc, tr, sd = (np.array(col) for col in zip(*grid))
-    return broadcast_cases(plant, solver_params, sc, tr, sd, gains=gains, distance=distance,
+    return broadcast_cases(plant, solver_params, sc, tr, sd, gains=gains, predictor=predictor,
+                           distance=distance,
                            disturbance_scale=disturbance_scale,
                            base_amplitude_deg_s=base_amplitude_deg_s,
                            base_frequency_hz=base_frequency_hz)

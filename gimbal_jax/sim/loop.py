@@ -21,19 +21,30 @@ from ..components.replicates import initial_conditions
 from ..components import sensors as sens
 from ..model.encoders import encoder_reading
 from ..model.geometry import angle_between, camera_ray
+from ..model.dynamics import potential_energy
 from ..model.plant import PlantModel, plant_init, plant_step_info
 from ..model.smallmat import matvec
 from ..model.static import is_zero
 from ..solvers import get_solver
 from ..solvers.base import Problem
 from ..solvers.rng import lane_seed, normal
-from .controller import Gains, controller_init, controller_step
+from ..components import predictor as pred
+from ..components.stabilised import stab_init, stab_step
+from .controller import KINDS, Gains, controller_init, controller_step
 from .disturbances import WINDOW_S, disturbance_torque
 from .sensing import AuxSensors
 from ..components.trajectories import STEP
 from .trajectories import STEP_TIME_S, period_s, target_point
 
-PREDICTIONS = ("none", "constant_velocity")
+PREDICTIONS = ("none",) + pred.PREDICTORS   # "none" = "hold" (the paper's held setpoint)
+
+
+def sim_controller_keywords(controller, dt: float) -> dict:
+    """The SimSpec keywords of a config's ``controller:`` section (kind, predictor,
+    computation delay in whole control periods of dt s)."""
+    return {"controller": controller.kind,
+            "prediction": controller.predictor,
+            "control_delay_steps": sens.delay_samples(controller.computation_delay_s, 1.0 / dt)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,10 +54,16 @@ class SimSpec:
     solver / solver_static: registry name and its static configuration as a
     tuple of (key, value) pairs; duration_s, dt (s); ik_every: control steps
     per IK refresh (20 → 50 Hz at 1 kHz); delay_steps: 0, or 1 for a one-step
-    computation delay of the IK result; prediction: ``none`` (reference held
-    over the IK period) or ``constant_velocity`` (reference extrapolated at the
-    last IK rate, which is also fed forward); trace_every: steps between kept
-    trace samples; settle_band_deg / settle_hold_s: settling criterion.
+    computation delay of the IK result (the previous prediction continues over
+    it); prediction: the setpoint predictor between IK updates
+    (components/predictor.py: ``none``/``hold`` — the reference held over the IK
+    period —, ``constant_velocity``, ``constant_acceleration``, ``alpha_beta``,
+    ``kalman``; its rate and acceleration are fed forward); controller:
+    ``cascaded_pi`` (Case.gains a :class:`Gains`) or ``stabilised`` (a
+    :class:`~gimbal_jax.components.stabilised.StabGains`; needs a payload gyro);
+    control_delay_steps: control periods between reading the sensors and
+    applying the voltage (the device's computation delay); trace_every: steps
+    between kept trace samples; settle_band_deg / settle_hold_s: settling criterion.
 
     Replicates (DESIGN.md "Replicates are distinct"): each seed draws the
     physical initial conditions — the phase of a periodic target
@@ -64,6 +81,8 @@ class SimSpec:
     ik_every: int = 20
     delay_steps: int = 0
     prediction: str = "none"
+    controller: str = "cascaded_pi"
+    control_delay_steps: int = 0
     trace_every: int = 10
     settle_band_deg: float = 0.1
     settle_hold_s: float = 0.1
@@ -86,6 +105,11 @@ class SimSpec:
             raise ValueError(f"initial_error_deg must be in [0, 90), got {self.initial_error_deg}")
         if self.prediction not in PREDICTIONS:
             raise ValueError(f"prediction must be one of {PREDICTIONS}, got {self.prediction!r}")
+        if self.controller not in KINDS:
+            raise ValueError(f"controller must be one of {KINDS}, got {self.controller!r}")
+        if not 0 <= self.control_delay_steps <= 1000:
+            raise ValueError(f"control_delay_steps must be in [0, 1000], got "
+                             f"{self.control_delay_steps}")
 
     @property
     def n_steps(self) -> int:
@@ -108,7 +132,8 @@ class Case(NamedTuple):
 
     scenario, trajectory: () int32 indices (disturbances.SCENARIOS, trajectories.TRAJECTORIES)
     seed: () uint32 — the case's randomness (IK keys, S2 draws, encoder noise)
-    solver_params: the solver's parameter pytree; gains: :class:`Gains`
+    solver_params: the solver's parameter pytree; gains: :class:`Gains` or
+    :class:`StabGains` (SimSpec.controller); predictor: :class:`PredictorParams`
     plant: :class:`PlantModel`; distance: () m, target distance
     disturbance_scale: () – multiplies the scenario's amplitudes (1 = paper)
     """
@@ -117,7 +142,8 @@ class Case(NamedTuple):
     trajectory: jnp.ndarray
     seed: jnp.ndarray
     solver_params: Any
-    gains: Gains
+    gains: Any
+    predictor: Any
     plant: PlantModel
     distance: jnp.ndarray
     disturbance_scale: jnp.ndarray
@@ -176,6 +202,11 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     seed = case.seed.astype(jnp.uint32)
     root = jax.random.key(seed)
     t_ik = spec.ik_every * spec.dt
+    stab = spec.controller == "stabilised"
+    if stab and not model.sensors.gyro:
+        raise ValueError("the stabilised controller reads a payload rate gyro: set "
+                         "hardware.gyro.present: true in the config")
+    p_kind = pred.predictor_index(spec.prediction)
 
     # Replicate initial conditions from the seed: target phase, gap position, joint error.
     ic = initial_conditions(seed, n, period_s(case.trajectory), model.backlash_width,
@@ -188,13 +219,20 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     ic = jax.lax.optimization_barrier(ic)
     phase = ic.phase_s
 
-    # Start near the solver's solution for the initial target (tracking, not acquisition).
+    # Start near the solver's solution for the initial target, moving with it (tracking
+    # under way, not acquisition): the joint rate is the second-order backward
+    # difference of the IK of the target at −2T, −T and 0, (3 z₀ − 4 z₋₁ + z₋₂)/(2T).
     st0 = plant_init(model)
-    target0 = _target_base(case, st0, jnp.zeros((), dt_arr), phase)
-    first = solver.solve(Problem(chain, target0, jnp.zeros(n, dt_arr)),
-                         jax.random.fold_in(root, 1 << 20), case.solver_params)
+    def solve_at(tk, warm, key):
+        tgt = _target_base(case, st0, jnp.asarray(tk, dt_arr), phase)
+        return solver.solve(Problem(chain, tgt, warm), jax.random.fold_in(root, key),
+                            case.solver_params)
+    first = solve_at(0.0, jnp.zeros(n, dt_arr), 1 << 20)
+    z_m2 = solve_at(-2.0 * t_ik, first.q, (1 << 20) + 1).q
+    z_m1 = solve_at(-t_ik, z_m2, (1 << 20) + 2).q
+    qd0 = (3.0 * first.q - 4.0 * z_m1 + z_m2) / (2.0 * t_ik)
     q0 = first.q + ic.error_rad
-    st0 = plant_init(model, q0)
+    st0 = plant_init(model, q0, qd0)
     st0 = st0._replace(theta=model.gear_ratio * (q0 + ic.gap_rad))
     enc_seed = lane_seed(jax.random.fold_in(root, 1 << 21))
     def measure(ps, step):
@@ -222,15 +260,42 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                 i_pk=jnp.zeros(n, dt_arr), i_sq=jnp.zeros(n, dt_arr),
                 th=thermal.ThermalState(jnp.zeros(n, dt_arr), jnp.zeros(n, dt_arr)),
                 th_pk=jnp.zeros(n, dt_arr), qm=q_meas0,
-                enc_buf=sens.delay_init(d_enc, q_meas0, jnp), **aux.init(st0))
+                enc_buf=sens.delay_init(d_enc, q_meas0, jnp),
+                v_buf=sens.delay_init(spec.control_delay_steps, jnp.zeros(n, dt_arr), jnp),
+                **aux.init(st0))
+    if stab:
+        cs0 = stab_init(aux.joint_rate(acc0, st0, q_meas0), jnp)
+    else:
+        cs0 = controller_init(q_meas0)
+
+    def predictor0():
+        """The predictor before the first update: for every kind but hold, its history
+        is the IK of the target at −2T and −T (tracking is under way at t = 0, so a
+        constant-velocity or -acceleration estimate starts from the motion, not from rest)."""
+        pst = pred.predictor_init(first.q, jnp)
+        if p_kind == pred.HOLD:
+            return pst
+        z2, z1 = z_m2, z_m1   # a consistent state at −T: x = z(−T), v = (z(−T) − z(−2T))/T
+        return pred.PredictorState(x=z1, v=(z1 - z2) / t_ik, a=0.0 * z1, z1=z1, z2=z2)
+
+    def reference(pst, tau):
+        """(q_r, q̇_r, q̈_r) of predictor state pst at τ s after its update."""
+        return pred.predictor_output(pst, tau)
+
+    def gravity_hold(ps, q_hat):
+        """τ_g(q̂) = ∂V/∂q: the torque that holds the payload (controller's model)."""
+        if is_zero(case.gains.k_grav):
+            return jnp.zeros(n, dt_arr)
+        g_b = matvec(ps.base_rotation.T, model.gravity)
+        return jax.grad(potential_energy, argnums=2)(chain, model.bodies, q_hat, g_b)
 
     def period(carry, k):
-        ps, cs, q_hold, q_hold_prev, acc = carry
+        ps, cs, pst, acc = carry
         t_k = k.astype(dt_arr) * (spec.ik_every * dt)
-        res = solver.solve(Problem(chain, _target_base(case, ps, t_k, phase), q_hold),
+        res = solver.solve(Problem(chain, _target_base(case, ps, t_k, phase), pst.z1),
                            jax.random.fold_in(root, k), case.solver_params)
         q_new = res.q
-        rate = (q_new - q_hold) / t_ik if spec.prediction == "constant_velocity" else 0.0 * q_new
+        pst_new = pred.predictor_update(p_kind, case.predictor, pst, q_new, t_ik, jnp)
         acc = dict(acc, it=acc["it"] + res.iterations.astype(dt_arr),
                    it_st=acc["it_st"] + res.stage_iterations.astype(dt_arr),
                    ik_err=acc["ik_err"] + res.error)
@@ -239,14 +304,24 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
             ps, cs, acc = c
             s = k * spec.ik_every + j
             t = s.astype(dt_arr) * dt
-            use_new = j >= spec.delay_steps
-            q_base = jnp.where(use_new, q_new, q_hold)
-            r = jnp.where(use_new, rate, 0.0 * rate)
-            q_ref = q_base + r * (t - t_k)
+            q_ref, qd_ref, qdd_ref = reference(pst_new, t - t_k)
+            if spec.delay_steps:   # the IK result arrives late: the old prediction goes on
+                use_new = j >= spec.delay_steps
+                old = reference(pst, t - t_k + t_ik)
+                q_ref, qd_ref, qdd_ref = (jnp.where(use_new, a, b) for a, b in
+                                          zip((q_ref, qd_ref, qdd_ref), old))
             q_meas = acc["qm"]                 # the encoders at the start of step s
             enc_buf, q_meas = sens.delay_step(acc["enc_buf"], q_meas, jnp)  # ... as delayed
-            v, cs, sat = controller_step(case.gains, cs, q_meas, q_ref, r, dt,
-                                         model.gear_ratio, model.back_emf)
+            if stab:
+                w = aux.joint_rate(acc, ps, q_meas)   # the gyro, as joint rates
+                v, cs, sat = stab_step(case.gains, cs, q_meas, w, q_ref, qd_ref, qdd_ref,
+                                       gravity_hold(ps, q_meas), dt, model.gear_ratio,
+                                       model.resistance, model.torque_constant,
+                                       model.back_emf, jnp)
+            else:
+                v, cs, sat = controller_step(case.gains, cs, q_meas, q_ref, qd_ref, dt,
+                                             model.gear_ratio, model.back_emf)
+            v_buf, v = sens.delay_step(acc["v_buf"], v, jnp)   # computation delay
             tau = disturbance_torque(case.scenario, t, s, seed, n, spec.dt,
                                      case.disturbance_scale)
             ps, info = plant_step_info(model, ps, v, tau, dt)
@@ -276,15 +351,16 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                        run=run, settle=settle, enc=acc["enc"] + err_enc,
                        i_pk=jnp.maximum(acc["i_pk"], jnp.abs(info.current_mean)),
                        i_sq=acc["i_sq"] + info.current_sq_mean, th=th,
-                       th_pk=jnp.maximum(acc["th_pk"], th.winding), qm=qm, enc_buf=enc_buf)
+                       th_pk=jnp.maximum(acc["th_pk"], th.winding), qm=qm, enc_buf=enc_buf,
+                       v_buf=v_buf)
             acc = aux.step(acc, ps, s, tgt, dt)
             return (ps, cs, acc), (err, los)  # LOS → az/el after decimation
 
         (ps, cs, acc), out = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
-        return (ps, cs, q_new, q_hold, acc), out
+        return (ps, cs, pst_new, acc), out
 
-    carry0 = (st0, controller_init(q_meas0), first.q, first.q, acc0)
-    (_, _, _, _, acc), (errs, los) = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
+    carry0 = (st0, cs0, predictor0(), acc0)
+    (_, _, _, acc), (errs, los) = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
     errs = errs.reshape(-1)                                  # (n_steps,) rad, per step
     trace = jnp.rad2deg(errs[spec.trace_every - 1::spec.trace_every])
     los = los.reshape(-1, 3)[spec.trace_every - 1::spec.trace_every]

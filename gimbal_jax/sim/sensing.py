@@ -6,6 +6,10 @@ each through its delay line — and accumulates what they see: the LOS error the
 load encoder would show, and the gyro's RMS error against the payload's true
 inertial rate.  Absent sensors cost nothing (decided at trace time) and report NaN.
 Their randomness comes from their own hash streams of the case's key.
+
+The gyro's delayed reading is also what the stabilised controller reads
+(:meth:`AuxSensors.joint_rate`): the sample taken at the end of step s is the
+controller's input at step s + 1, as for the encoders.
 """
 from __future__ import annotations
 
@@ -15,6 +19,7 @@ import jax.numpy as jnp
 from ..components import sensors as sens
 from ..model.geometry import angle_between, camera_ray, forward
 from ..model.plant import base_rate
+from ..model.smallmat import inv_components
 from ..solvers.rng import lane_seed, normal
 
 
@@ -67,6 +72,7 @@ class AuxSensors:
             w0 = self._gyro_truth(st0)
             acc["gy"] = sens.gyro_init(w0, jnp)._replace(walk=jnp.zeros(self.n, self.dtype))
             acc["gy_buf"] = sens.delay_init(self.d_gy, w0, jnp)
+            acc["gy_read"] = w0 + self.gyro_p.bias   # the reading before the first sample
         return acc
 
     def step(self, acc: dict, ps, s, target, dt) -> dict:
@@ -80,9 +86,25 @@ class AuxSensors:
             gz = normal(self.gy_seed, s, (2, self.n), self.dtype)
             gy, reading = sens.gyro_step(self.gyro_p, acc["gy"], truth, gz, dt, jnp)
             buf, reading = sens.delay_step(acc["gy_buf"], reading, jnp)
-            acc = dict(acc, gy=gy, gy_buf=buf,
+            acc = dict(acc, gy=gy, gy_buf=buf, gy_read=reading,
                        gy_sq=acc["gy_sq"] + jnp.mean(jnp.square(reading - truth)))
         return acc
+
+    def joint_rate(self, acc: dict, ps, q_hat):
+        """The joint rates (n,) rad/s the gyro reading gives at the measured angles q̂:
+        ω_g = G(q̂) q̇ + P(q̂) ω_b  with  G_ij = a_i·z_j,  P_i = a_i·ω_b  (a_i the sensitive
+        axis i and z_j the joint axes in base axes at q̂), solved for q̇.  The base
+        rate ω_b comes from the platform's attitude reference (the same ideal
+        source that gives the IK its base attitude)."""
+        rot = forward(self.chain, q_hat).joint_rotations
+        z = [rot[k] @ self.chain.axes[k] for k in range(self.n)]
+        a = [rot[-1] @ self.g_axes[i] for i in range(self.n)]
+        w_b = base_rate(self.model, ps.t + ps.t_lo)[0]
+        rhs = [acc["gy_read"][i] - jnp.dot(a[i], w_b) for i in range(self.n)]
+        G_inv = inv_components([[jnp.dot(a[i], z[j]) for j in range(self.n)]
+                                for i in range(self.n)])
+        return jnp.stack([sum(G_inv[i][j] * rhs[j] for j in range(self.n))
+                          for i in range(self.n)])
 
     def metrics(self, acc: dict, n_steps: int):
         """(load-encoder LOS error deg, gyro RMS error deg/s), NaN where absent."""

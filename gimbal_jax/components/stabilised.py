@@ -1,0 +1,123 @@
+"""The stabilised controller: a payload-gyro rate loop inside a load-angle track loop,
+once for NumPy and ``jax.numpy`` (Hilkert, "Inertially stabilized platform
+technology", IEEE Control Systems Magazine 28(1), 2008: the rate loop on an
+inertial rate sensor on the payload, the track loop outside it, fed the
+commanded line-of-sight rate).
+
+Per joint, every control period Δt, on what the sensors give:
+  q̂   the load angle from the encoder (rad), w the joint rate the payload gyro
+  gives (rad/s: the loop removes the base-rate part and the projection, see
+  sim/loop.py), and the reference (q_r, q̇_r, q̈_r) of the setpoint predictor.
+
+  track loop   e = q_r − q̂,  q̇_c = sat_ωmax(k_ff q̇_r + Kp_p e + Ki_p ∫e dt)        (C1)
+  rate loop    e_w = q̇_c − w,  a_c = Kp_w e_w + Ki_w ∫e_w dt + k_acc q̈_r           (C2)
+  torque       τ_c = J_n a_c + τ_ff − d̂,
+               τ_ff = k_grav τ_g(q̂) + k_fric (F_c tanh(q̇_c / w_f) + b_n q̇_c)         (C3)
+  voltage      V = sat_Vmax( R τ_c / (N k_t) + k_emf N k_e w )                    (C4)
+  observer     d̂ ← d̂ + β (J_n (w − w₋)/Δt − τ₋ − d̂),  β = 1 − exp(−2π f_dob Δt)   (C5)
+               τ₋ = N k_t (V₋ − N k_e w₋)/R − τ_ff,₋ : last period's applied torque
+               beyond the feed-forward (what the nominal model J_n q̈ = τ expects),
+               so d̂ estimates what the feed-forward missed; f_dob = 0 switches it off.
+
+Gains are in bandwidth form (Kp_w in 1/s, Ki_w in 1/s² …): with J_n the true
+inertia, the rate loop's crossover is ≈ Kp_w.  Anti-windup by conditional
+integration as in components/controller.py (an integrator holds while its
+output is saturated in the direction that would grow it).  The computation
+delay (the voltage applied a whole number of periods later) is the loop's
+delay line, not this function's.  τ_g(q̂) (the torque that holds the payload
+against gravity) is computed by the caller from its plant model.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+from .xp import resolve
+
+__all__ = ["StabGains", "StabState", "STAB_GAIN_FIELDS", "TUNABLE", "stab_init", "stab_step"]
+
+
+class StabGains(NamedTuple):
+    """Gains and the controller's own plant model, each (n,) per joint.
+
+    kp_pos 1/s, ki_pos 1/s², k_ff –            track loop (C1)
+    kp_rate 1/s, ki_rate 1/s², k_acc –         rate loop (C2)
+    dob_hz Hz (0: no observer)                 (C5)
+    k_grav –, k_fric –                         feed-forward switches/scales (C3)
+    inertia_n kg m², coulomb_n N m, viscous_n N m s/rad, fric_width rad/s:
+        the nominal load-side inertia and friction the controller assumes (C3)
+    omega_max rad/s, v_max V                   limits (C1), (C4)
+    """
+
+    kp_pos: Any
+    ki_pos: Any
+    k_ff: Any
+    kp_rate: Any
+    ki_rate: Any
+    k_acc: Any
+    dob_hz: Any
+    k_grav: Any
+    k_fric: Any
+    inertia_n: Any
+    coulomb_n: Any
+    viscous_n: Any
+    fric_width: Any
+    omega_max: Any
+    v_max: Any
+
+
+STAB_GAIN_FIELDS = StabGains._fields
+#: the gains ``gimbal-jax tune`` adjusts (log-parametrised, positive)
+TUNABLE = ("kp_pos", "ki_pos", "kp_rate", "ki_rate", "dob_hz")
+
+
+class StabState(NamedTuple):
+    int_pos: Any    #: (n,) rad·s
+    int_rate: Any   #: (n,) rad
+    d_hat: Any      #: (n,) N m, disturbance estimate
+    w_prev: Any     #: (n,) rad/s, last period's gyro joint rate
+    tau_prev: Any   #: (n,) N m, last period's applied torque beyond the feed-forward
+
+
+def stab_init(w0, xp=None) -> StabState:
+    """At rest: integrators and observer zero; w0 (n,) the first gyro joint rate."""
+    xp = resolve(xp, w0)
+    z = xp.zeros_like(w0)
+    return StabState(int_pos=z, int_rate=z, d_hat=z, w_prev=w0, tau_prev=z)
+
+
+def stab_step(g: StabGains, s: StabState, q_meas, w_meas, q_r, qd_r, qdd_r, tau_grav, dt,
+              gear_ratio, resistance, torque_constant, back_emf, xp=None):
+    """One control period, eqs. (C1)–(C5).  Returns (voltage (n,) V, state, saturated (n,) bool).
+
+    q_meas, w_meas: (n,) rad, rad/s; q_r, qd_r, qdd_r: (n,) reference; tau_grav (n,) N m
+    the holding torque τ_g(q̂) (zeros when unknown); dt s; motor constants (n,) SI.
+    """
+    xp = resolve(xp, q_meas, w_meas, s)
+    N, R, kt, ke = gear_ratio, resistance, torque_constant, back_emf
+    # (C5) the observer first: it uses last period's command and this period's rate
+    beta = -xp.expm1(-2.0 * math.pi * g.dob_hz * dt)
+    d_raw = g.inertia_n * (w_meas - s.w_prev) / dt - s.tau_prev
+    d_hat = s.d_hat + beta * (d_raw - s.d_hat)
+
+    # (C1) track loop
+    e = q_r - q_meas
+    w_unsat = g.k_ff * qd_r + g.kp_pos * e + g.ki_pos * s.int_pos
+    w_cmd = xp.clip(w_unsat, -g.omega_max, g.omega_max)
+    pos_sat = (w_unsat != w_cmd) & (xp.sign(e) == xp.sign(w_unsat))
+    int_pos = xp.where(pos_sat, s.int_pos, s.int_pos + e * dt)
+
+    # (C2)–(C4) rate loop, torque, voltage
+    ew = w_cmd - w_meas
+    a_cmd = g.kp_rate * ew + g.ki_rate * s.int_rate + g.k_acc * qdd_r
+    tau_ff = g.k_grav * tau_grav + g.k_fric * (
+        g.coulomb_n * xp.tanh(w_cmd / g.fric_width) + g.viscous_n * w_cmd)
+    tau_cmd = g.inertia_n * a_cmd + tau_ff - d_hat
+    v_emf = N * ke * w_meas
+    v_unsat = R * tau_cmd / (N * kt) + v_emf
+    v = xp.clip(v_unsat, -g.v_max, g.v_max)
+    sat = v_unsat != v
+    rate_sat = sat & (xp.sign(ew) == xp.sign(v_unsat - v_emf))
+    int_rate = xp.where(rate_sat, s.int_rate, s.int_rate + ew * dt)
+    tau_app = N * kt * (v - v_emf) / R - tau_ff
+    return v, StabState(int_pos, int_rate, d_hat, w_meas, tau_app), sat
