@@ -86,10 +86,14 @@ def _err(e) -> dict:
             "max": float(np.max(e))}
 
 
+def _f2(x) -> str:
+    return "–" if x is None else f"{x:.2f}"
+
+
 def _run_sequence(solver, targets, warm: bool):
     from ..status import status_names
 
-    lat, err, st, gens, fits = [], [], [], [], []
+    lat, err, st, gens, fits, pols = [], [], [], [], [], []
     q = None
     gc.collect()
     for t in targets:
@@ -101,9 +105,11 @@ def _run_sequence(solver, targets, warm: bool):
         st.append(info.status)
         gens.append(info.generations)
         fits.append(info.fabrik_iterations)
+        pols.append(info.polish_steps)
     return {"n": len(lat), "latency_ms": _stats_ms(lat), "error_rad": _err(err),
             "status": status_names(st), "generations_mean": float(np.mean(gens)),
-            "fabrik_iterations_mean": float(np.mean(fits))}
+            "fabrik_iterations_mean": float(np.mean(fits)),
+            "polish_steps_mean": float(np.mean(pols))}
 
 
 def scipy_anchor(fc, targets, lim) -> dict:
@@ -265,15 +271,24 @@ def render_markdown(rep: dict) -> str:
                          f"{L['max']:.3f} |")
     lines += [""]
     lines += ["", "## Per trajectory (tracking, measured)", "",
+              "Iterations per solve, every stage: FABRIK iterations and DE generations until "
+              "their tolerance, LM polish steps as configured (the runtime reports the "
+              "polish's step budget, not the steps it ran: it may stop early at "
+              "`polish.POLISH_FLOOR`), and their total (an upper bound by that budget).  "
+              "–: not in this stored report (recorded before the polish count).", "",
               "| solver | trajectory | median ms | p99 ms | p95 err rad | FABRIK it. mean | "
-              "DE gen. mean | status |", "|---|---|---|---|---|---|---|---|"]
+              "DE gen. mean | polish steps mean | total mean | status |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for label, r in rep["solvers"].items():
         for name, s in list(r["tracking"].items()) + [("cold", r["cold"])]:
             st = ", ".join(f"{k} {v}" for k, v in s["status"].items())
+            pol = s.get("polish_steps_mean")
+            tot = (s["fabrik_iterations_mean"] + s["generations_mean"] + pol
+                   if pol is not None else None)
             lines.append(f"| {label} | {name} | {s['latency_ms']['median']:.3f} | "
                          f"{s['latency_ms']['p99']:.3f} | {s['error_rad']['p95']:.2e} | "
                          f"{s['fabrik_iterations_mean']:.2f} | {s['generations_mean']:.2f} | "
-                         f"{st} |")
+                         f"{_f2(pol)} | {_f2(tot)} | {st} |")
     lines += ["", "## The paper's Table 3 (QUOTED from the paper, not measured here)", "",
               "| algorithm | mean iterations | mean ms | SD ms |", "|---|---|---|---|"]
     for k, (it, ms, sd) in rep["paper_table3_quoted"].items():

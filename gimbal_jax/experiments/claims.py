@@ -17,6 +17,57 @@ from . import stats
 
 PAPER_MEAN_ERROR = {"fabrik": (0.12, 0.04), "de": (0.08, 0.03), "hybrid": (0.05, 0.02)}
 
+#: Per-stage IK counts per run (RunMetrics; slots of solvers.base.STAGES) with their
+#: labels: geometric iterations (FABRIK, CCD), population generations (DE, PSO, GA),
+#: Levenberg–Marquardt steps (the hybrid's polish, DLS).  ``ik_iterations`` is their total.
+STAGE_METRICS = (("ik_fabrik_iterations", "FABRIK/CCD it."),
+                 ("ik_de_generations", "DE/PSO/GA gen."),
+                 ("ik_polish_steps", "LM/polish steps"))
+#: Solvers with more than one stage: their ``ik_iterations`` in results stored before
+#: per-stage counting (no stage columns) counted the main stage only (hybrid: DE).
+MULTI_STAGE = ("hybrid",)
+#: Paper Table 3, mean iterations per solve.  For the hybrid the paper does not say
+#: what its 12 counts: "convergence time … (mean=12 iterations)" reads as all of it,
+#: "the number of generations required is … reduced (by approximately 50 %)" as DE
+#: generations alone.  We set it beside our total over stages and show each stage.
+PAPER_ITERATIONS = {"fabrik": 4.2, "de": 25.0, "hybrid": 12.0, "pso": 30.0, "ga": 28.0}
+
+
+def _num(r, metric) -> float:
+    """r[metric] as a float; NaN when the column is missing or empty (older results)."""
+    v = r.get(metric)
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def has_stages(rows) -> bool:
+    """Whether every row carries the per-stage IK counts (results stored after them)."""
+    return bool(rows) and all(np.isfinite(_num(r, m)) for r in rows for m, _ in STAGE_METRICS)
+
+
+def stage_means(rows) -> dict:
+    """{metric: mean per IK call over the rows (NaN where not stored)} for the total
+    (``ik_iterations``; NaN for a multi-stage solver stored before stage counting)
+    and for each stage."""
+    staged = has_stages(rows)
+    out = {}
+    for m in ("ik_iterations",) + tuple(m for m, _ in STAGE_METRICS):
+        x = np.array([_num(r, m) for r in rows], float)
+        x = x[np.isfinite(x)]
+        out[m] = float(x.mean()) if x.size and (staged or m == "ik_iterations") else float("nan")
+    if not staged and any(r.get("solver") in MULTI_STAGE for r in rows):
+        out["ik_iterations"] = float("nan")
+    return out
+
+
+def stage_text(means: dict) -> str:
+    """'FABRIK/CCD it. a + DE/PSO/GA gen. b + LM/polish steps c' (– where not stored)."""
+    def f(x):
+        return f"{x:.3g}" if np.isfinite(x) else "–"
+    return " + ".join(f"{label} {f(means[m])}" for m, label in STAGE_METRICS)
+
 
 def _vals(rows, **sel):
     return [r["los_error_deg"] if "metric" not in sel else r[sel["metric"]]
@@ -70,12 +121,29 @@ def evaluate(rows, latency=None) -> list[list[str]]:
         for metric in ("energy_pos_J", "energy_abs_J"):
             out.append(_rel_claim(f"DE energy vs FABRIK ({metric})", -12.0,
                                   _paired(rows, "de", "fabrik", metric)))
-        out.append(_rel_claim("hybrid generations vs DE (≈ 50 % fewer)", -50.0,
-                              _paired(rows, "hybrid", "de", "ik_iterations")))
-    for s, it in (("fabrik", 4.2), ("de", 25.0), ("hybrid", 12.0), ("pso", 30.0), ("ga", 28.0)):
-        d = stats.describe([r["ik_iterations"] for r in rows if r["solver"] == s])
-        if d["n"]:
-            out.append(_abs_claim(f"{s} mean iterations per solve (Table 3)", it, d, "it."))
+    if any(r["solver"] == "de" for r in rows) and any(r["solver"] == "hybrid" for r in rows):
+        # DE generations alone, like for like (results stored before stage counting:
+        # ik_iterations, which then counted DE generations for both)
+        gen = "ik_de_generations" if has_stages(rows) else "ik_iterations"
+        out.append(_rel_claim("hybrid DE generations vs DE (≈ 50 % fewer)", -50.0,
+                              _paired(rows, "hybrid", "de", gen)))
+    for s, it in PAPER_ITERATIONS.items():
+        sel = [r for r in rows if r["solver"] == s]
+        if not sel:
+            continue
+        label = f"{s} mean iterations per solve, total over stages (Table 3)"
+        means = stage_means(sel)
+        if s in MULTI_STAGE and not has_stages(sel):
+            out.append([label, f"{it} it.", "stored without per-stage counts (re-run the "
+                        "sweep)", "not tested"])
+            continue
+        row = _abs_claim(label, it, stats.describe([_num(r, "ik_iterations") for r in sel]),
+                         "it.")
+        if s in MULTI_STAGE:
+            row[2] += f"; {stage_text(means)}"
+            row[3] += ("; the paper's count is ambiguous (total or DE generations only), "
+                       "compared here with our total")
+        out.append(row)
     fab45 = stats.describe([r["los_error_deg"] for r in rows
                             if r["solver"] == "fabrik" and r["trajectory"] == "moving45"])
     if fab45["n"]:

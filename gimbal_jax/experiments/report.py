@@ -8,6 +8,7 @@ import time
 import numpy as np
 
 from . import figures, stats
+from .claims import STAGE_METRICS, has_stages, stage_means
 from .store import load_results
 
 PAPER_TABLE3 = {"fabrik": (4.2, 2.1, 0.4), "de": (25.0, 12.5, 2.6), "hybrid": (12.0, 6.0, 1.1),
@@ -65,6 +66,45 @@ def ik_histories(solvers, n: int = 500) -> dict:
     targets = load_targets(example_targets_path())[:n]
     return {s: np.asarray(solve_batch(get_solver(s), chain, targets).history)
             for s in solvers if s != "analytic"}
+
+
+def table3(rows, solvers, lat) -> list[str]:
+    """Markdown of the Table 3 analogue: mean IK iterations per call, total over stages
+    and each stage, beside single-solve latency ``lat`` ({solver: median_ms, mean_ms,
+    sd_ms}) and the paper's quoted values.  Results stored before per-stage counting
+    show "–" for the stages (and for a multi-stage solver's total)."""
+    heads = " | ".join(label for _, label in STAGE_METRICS)
+    md = ["## Table 3 analogue: iterations and time per solve", "",
+          "Mean IK iterations per call in the closed loop (warm-started tracking, all runs), "
+          "total over the solver's stages and per stage: FABRIK/CCD iterations, DE/PSO/GA "
+          "generations, Levenberg–Marquardt steps (the hybrid's polish, DLS), each counted "
+          "until the stage met its tolerance; time per solve from a single-solve latency "
+          "benchmark (jit, one target per call, cold start from q = 0, 200 reference "
+          "targets) on this machine — not derived from the batch.  The paper's values "
+          "(MATLAB, its own machine) are quoted, not measured; what its hybrid count (12) "
+          "covers is ambiguous (all stages, or DE generations alone: it also says the hybrid "
+          "needs about 50 % fewer generations than DE's 25), so set it beside our total and "
+          "our DE generations both.",
+          "", f"| solver | iterations total (ours, tracking) | {heads} | paper iterations | "
+          "time median ms | time mean ± SD ms | paper mean ± SD ms |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    old = False
+    for s in solvers:
+        sel = [r for r in rows if r["solver"] == s]
+        means = stage_means(sel)
+        old = old or not has_stages(sel)
+        stages = " | ".join(_fmt(means[m]) for m, _ in STAGE_METRICS)
+        p = PAPER_TABLE3.get(s)
+        L = lat.get(s, {})
+        md.append(f"| {s} | {_fmt(means['ik_iterations'])} | {stages} | "
+                  f"{p[0] if p else '–'} | {_fmt(L.get('median_ms'))} | "
+                  f"{_fmt(L.get('mean_ms'))} ± {_fmt(L.get('sd_ms'))} | "
+                  f"{f'{p[1]} ± {p[2]}' if p else '–'} |")
+    if old:
+        md += ["", "–: not in these stored results (recorded before per-stage counting; a "
+               "multi-stage solver's total then counted its main stage only) — re-run the "
+               "sweep for them."]
+    return md
 
 
 def _shown_path(path, out_dir) -> str:
@@ -245,21 +285,10 @@ def figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure)
         if hist:
             name = figures.convergence(hist, os.path.join(out_dir, "fig2_convergence.png"))
             md += [f"**Figure 2 analogue.** ![convergence]({name})", ""]
-        md += ["## Table 3 analogue: iterations and time per solve", "",
-               "Mean IK iterations per call in the closed loop (warm-started tracking, all runs); "
-               "time per solve from a single-solve latency benchmark (jit, one target per call, "
-               "cold start from q = 0, 200 reference targets) on this machine — not derived from "
-               "the batch.  The paper's values (MATLAB, its own machine) are quoted, not measured.",
-               "", "| solver | iterations (ours, tracking) | paper iterations | time median ms | "
-               "time mean ± SD ms | paper mean ± SD ms |", "|---|---|---|---|---|---|"]
+        md += table3(rows, solvers, lat)
         points = {}
         for s in solvers:
-            it = np.nanmean([r["ik_iterations"] for r in rows if r["solver"] == s])
-            p = PAPER_TABLE3.get(s)
             L = lat[s]
-            md.append(f"| {s} | {_fmt(it)} | {p[0] if p else '–'} | {_fmt(L['median_ms'])} | "
-                      f"{_fmt(L['mean_ms'])} ± {_fmt(L['sd_ms'])} | "
-                      f"{f'{p[1]} ± {p[2]}' if p else '–'} |")
             points[s] = (L["median_ms"], np.nanmean([r["los_error_deg"] for r in rows
                                                      if r["solver"] == s]))
         name = figures.tradeoff(points, os.path.join(out_dir, "tradeoff.png"))

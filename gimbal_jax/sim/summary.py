@@ -13,6 +13,8 @@ UNITS = {
     "los_error_p95_deg": "deg", "los_error_max_deg": "deg", "window_error_deg": "deg",
     "settling_time_s": "s", "energy_abs_J": "J", "energy_pos_J": "J",
     "electrical_energy_J": "J", "ik_iterations": "iterations", "ik_error_rad": "rad",
+    "ik_fabrik_iterations": "iterations", "ik_de_generations": "generations",
+    "ik_polish_steps": "steps",
     "saturated_steps": "steps", "encoder_los_error_deg": "deg", "current_peak_A": "A",
     "current_rms_A": "A", "current_rms_over_rated": "–", "electrical_power_W": "W",
     "winding_rise_max_K": "K", "winding_over_limit": "flag",
