@@ -1,0 +1,121 @@
+"""``gimbal-jax tune SPEC --out DIR``: gains of the stabilised controller by gradients
+(optax) through the linearised closed loop, validated in the full simulator."""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+
+from .common import (UserError, add_jax_flags, atomic_write, check_out_tree, print_json,
+                     setup_jax)
+
+OUT_FILES = ("tuned.yaml", "report.md", "loss.png", "history.json", "validation.json",
+             "checkpoint.npz")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("tune", help="tune the stabilised controller's gains (optax)",
+                       description="Minimise the design loss of the linearised discrete "
+                                   "closed loop over log-gains with optax, then validate the "
+                                   "tuned, hand-set and random-search gains on fresh seeds "
+                                   "in the full simulator.  Writes DIR/tuned.yaml (a config "
+                                   "simulate/sweep/export accept), DIR/report.md, "
+                                   "DIR/loss.png; resumes from DIR/checkpoint.npz.")
+    p.add_argument("spec", help="tune spec YAML (e.g. sweeps/tune_stabilised.yaml)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--restart", action="store_true",
+                   help="discard DIR/checkpoint.npz and start from the config's gains")
+    p.add_argument("--no-validate", action="store_true",
+                   help="stop after the optimisation (writes tuned.yaml and history.json)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    add_jax_flags(p)
+    p.set_defaults(func=run)
+
+
+def _fingerprint(*paths) -> str:
+    h = hashlib.sha256()
+    for p in paths:
+        with open(p, "rb") as fh:
+            h.update(fh.read())
+    return h.hexdigest()[:16]
+
+
+def run(args, stop_after=None) -> int:
+    check_out_tree("--out", args.out, OUT_FILES)
+    from ..tune.spec import load_tune_spec
+    spec, base = load_tune_spec(args.spec)
+    from ..config import load_config
+    cfg = load_config(base)
+    if cfg.controller.kind != "stabilised":
+        raise UserError(f"{args.spec}: base_config {os.path.basename(base)} has controller.kind "
+                        f"{cfg.controller.kind!r}; gimbal-jax tune tunes the stabilised "
+                        f"controller (set controller.kind: stabilised)")
+    if not cfg.hardware.gyro.present:
+        raise UserError(f"{base}: the stabilised controller needs hardware.gyro.present: true")
+    setup_jax(args)
+    import numpy as np
+
+    from ..model.plant import plant_model_from_config
+    from ..sim.controller import controller_from_config
+    from ..sim.loop import sim_controller_keywords
+    from ..tune import design, validate
+    from ..tune.optimise import optimise
+
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"--out {args.out}: cannot create it ({e.strerror or e})") from None
+    plant = plant_model_from_config(cfg)
+    dt = 1.0 / cfg.hardware.control_rate_hz
+    ctl = controller_from_config(cfg, plant, dt)
+    if spec.start == "hand_set":   # the tuned gains start from the design rule
+        from ..sim.controller import default_stab_gains
+        hand = default_stab_gains(plant, dt, plant.gravity.dtype)
+        ctl = dataclasses.replace(ctl, gains=ctl.gains._replace(
+            **{k: getattr(hand, k) for k in spec.parameters}))
+    delay = sim_controller_keywords(cfg.controller, dt)["control_delay_steps"]
+    try:
+        prob, figs_of, rho_step = design.build(spec, cfg, plant, ctl.gains, dt, delay)
+    except ValueError as e:
+        raise UserError(f"{args.spec}: {e}") from None
+    fp = _fingerprint(args.spec, base)
+    theta, history = optimise(prob, spec.optimizer, args.out, fingerprint=fp,
+                              checkpoint_every=spec.checkpoint_every, restart=args.restart,
+                              stop_after=stop_after)
+    tuned = design.gains_of(prob, theta)
+    text = validate.tuned_config_text(base, tuned, prob.names, args.spec)
+    atomic_write(os.path.join(args.out, "tuned.yaml"), lambda fh: fh.write(text), text=True)
+    load_config(os.path.join(args.out, "tuned.yaml"))   # what we wrote must load
+    atomic_write(os.path.join(args.out, "history.json"),
+                 lambda fh: json.dump(history, fh, indent=1), text=True)
+    summary = {"steps": len(history), "loss_first": history[0]["loss"] if history else None,
+               "loss_last": history[-1]["loss"] if history else None,
+               "tuned": {k: np.asarray(getattr(tuned, k)).tolist() for k in prob.names},
+               "hand_set": {k: np.asarray(getattr(ctl.gains, k)).tolist() for k in prob.names}}
+    if not args.no_validate:
+        budget = spec.optimizer.steps
+        rs_theta, rs_loss, rs_losses = validate.random_search(prob, budget, spec.baseline_seed)
+        if rs_theta is None:
+            raise UserError("the random-search baseline found no finite loss in its budget; "
+                            "narrow bounds_factor")
+        cands = {"hand-set": ctl.gains, "tuned": tuned,
+                 "random search": design.gains_of(prob, rs_theta)}
+        figs = {"hand-set": figs_of(prob.theta0), "tuned": figs_of(theta),
+                "random search": figs_of(rs_theta)}
+        print(f"tune: validating {len(cands)} gain sets in the full simulator ...")
+        rows = validate.run_validation(cfg, plant, ctl, cands, spec.validation)
+        md, verdicts = validate.report_markdown(spec, args.spec, base, prob, history, cands,
+                                                figs, rs_loss, rows, spec.validation, budget)
+        atomic_write(os.path.join(args.out, "report.md"), lambda fh: fh.write(md), text=True)
+        atomic_write(os.path.join(args.out, "validation.json"),
+                     lambda fh: json.dump(rows, fh, indent=1), text=True)
+        validate.loss_plot(os.path.join(args.out, "loss.png"), history, rs_losses)
+        summary.update(random_search_loss=rs_loss, verdicts=verdicts)
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"tune: loss {summary['loss_first']:.4g} → {summary['loss_last']:.4g} in "
+              f"{summary['steps']} steps; wrote {os.path.join(args.out, 'tuned.yaml')}"
+              + ("" if args.no_validate else f" and {os.path.join(args.out, 'report.md')}"))
+    return 0
