@@ -210,7 +210,10 @@ def test_shared_constants_match_per_case_arrays(plant):
     per_case = run_batch(spec, cases, chunk_size=4,
                          shared=(tuple(False for _ in mask), tuple(None for _ in mask)))
     np.testing.assert_allclose(const.los_error_deg, per_case.los_error_deg, rtol=1e-4)
-    np.testing.assert_allclose(const.energy_abs_J, per_case.energy_abs_J, rtol=1e-3)
+    # (an absolute floor of 1 µJ: a run that coasts in the free play does ~70 µJ of
+    # mechanical work, a sum of terms that nearly cancel, where float32 round-off of
+    # the contact's timing reaches 0.1 %)
+    np.testing.assert_allclose(const.energy_abs_J, per_case.energy_abs_J, rtol=1e-3, atol=1e-6)
     # a varying plant constant: each case still gets its own value
     import dataclasses
     bl = np.asarray(cases.plant.backlash_width).copy()

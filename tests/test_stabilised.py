@@ -65,7 +65,7 @@ def test_alpha_beta_converges_on_a_ramp_and_kalman_gains():
 def _gains(n=2, **kw):
     base = dict(kp_pos=60.0, ki_pos=400.0, k_ff=1.0, kp_rate=250.0, ki_rate=8000.0, k_acc=1.0,
                 dob_hz=50.0, k_grav=1.0, k_fric=1.0, inertia_n=3e-4, coulomb_n=5e-3,
-                viscous_n=1e-3, fric_width=1e-3, omega_max=4.0, v_max=12.0)
+                viscous_n=1e-3, fric_width=1e-3, omega_max=4.0, accel_max=1e6, v_max=12.0)
     base.update(kw)
     return StabGains(**{k: np.full(n, v) for k, v in base.items()})
 
@@ -75,13 +75,15 @@ def test_stab_step_numpy_equals_jax_and_anti_windup():
     rng = np.random.default_rng(0)
     g = _gains()
     s = stab_init(np.zeros(2), np)
-    sj = stab_init(jnp.zeros(2), jnp)
-    for k in range(20):
+    for k in range(20):   # the same state into both (float32 JAX against float64 NumPy)
         q, w, r, rd, rdd, tg = (rng.normal(size=2) * 1e-2 for _ in range(6))
-        v, s, sat = stab_step(g, s, q, w, r, rd, rdd, tg, 2.5e-4, 1.0, 10.0, 0.3, 0.3, np)
+        sj = type(s)(*(jnp.asarray(x, jnp.float32) for x in s))
         vj, sj, _ = stab_step(g, sj, jnp.asarray(q, jnp.float32), jnp.asarray(w, jnp.float32),
                               r, rd, rdd, tg, 2.5e-4, 1.0, 10.0, 0.3, 0.3, jnp)
-        np.testing.assert_allclose(np.asarray(vj), v, rtol=2e-4, atol=1e-5)
+        v, s, sat = stab_step(g, s, q, w, r, rd, rdd, tg, 2.5e-4, 1.0, 10.0, 0.3, 0.3, np)
+        np.testing.assert_allclose(np.asarray(vj), v, rtol=1e-4, atol=1e-4)
+        for a_, b_ in zip(sj, s):
+            np.testing.assert_allclose(np.asarray(a_), b_, rtol=1e-4, atol=1e-6)
     # a large error saturates the voltage; the rate integrator then holds
     s0 = stab_init(np.zeros(2), np)
     args = (np.zeros(2), np.zeros(2), np.full(2, 1.0), np.zeros(2), np.zeros(2), np.zeros(2),
@@ -90,6 +92,10 @@ def test_stab_step_numpy_equals_jax_and_anti_windup():
     assert not np.any(sat) and np.all(s1.int_pos == 0.0) and np.all(s1.int_rate > 0)
     v, s1, sat = stab_step(g._replace(omega_max=np.full(2, 40.0)), s0, *args)
     assert np.all(sat) and np.all(v == 12.0) and np.all(s1.int_rate == 0.0)
+    # the slew limit: the rate command moves by at most a_max Δt per period
+    v, s1, sat = stab_step(g._replace(accel_max=np.full(2, 400.0)), s0, *args)
+    np.testing.assert_allclose(s1.w_cmd, 400.0 * 2.5e-4)
+    assert not np.any(sat) and np.all(s1.int_pos == 0.0)
 
 
 # ----------------------------------------------------------------------------- linear model

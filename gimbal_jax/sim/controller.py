@@ -53,16 +53,25 @@ def nominal_model(plant) -> dict:
                 fric_width=np.full(n, max(width, 1e-4)))
 
 
+def stall_torque(plant) -> np.ndarray:
+    """(n,) N m at the load: N k_t V_supply / R (the motor at rest, full voltage)."""
+    f = lambda k: np.asarray(getattr(plant, k), float)
+    return f("gear_ratio") * f("torque_constant") * f("supply_voltage") / f("resistance")
+
+
 def default_stab_gains(plant, dt: float, dtype=None) -> StabGains:
-    """The hand-set stabilised gains (HAND_SET_RATE_HZ scaled with the control rate)."""
+    """The hand-set stabilised gains: HAND_SET_RATE_HZ, and a slew limit of half the
+    stall acceleration (stall torque over the nominal inertia)."""
     n = plant.n_joints
+    nom = nominal_model(plant)
     w_r = 2.0 * math.pi * HAND_SET_RATE_HZ
     w_p = w_r / 4.0
     f = lambda x: np.full(n, x, float)
     vals = dict(kp_pos=f(w_p), ki_pos=f(w_p * w_p / 8.0), k_ff=f(1.0),
                 kp_rate=f(w_r), ki_rate=f(w_r * w_r / 8.0), k_acc=f(1.0), dob_hz=f(0.0),
                 k_grav=f(1.0), k_fric=f(1.0), omega_max=f(4.0),
-                v_max=np.asarray(plant.supply_voltage, float) + 0.0, **nominal_model(plant))
+                v_max=np.asarray(plant.supply_voltage, float) + 0.0, **nom,
+                accel_max=0.5 * stall_torque(plant) / nom["inertia_n"])
     return StabGains(**{k: jnp.asarray(vals[k], dtype) for k in StabGains._fields})
 
 

@@ -9,7 +9,7 @@ with its limits at ±∞ and the Coulomb feed-forward off (the only non-linear
 terms); the gyro is eq. (G3) of components/sensors.py; the computation delay is
 a ``d``-sample delay line on the voltage.  The loop's state map
 z_{k+1} = Φ z_k + Γ u_k is then *exactly* linear and ``jax.jacfwd`` of one step
-gives Φ and Γ.  State z = (i, θ, ω, q, q̇ | y | ∫e, ∫e_w, d̂, w₋, τ₋ | V buffer);
+gives Φ and Γ.  State z = (i, θ, ω, q, q̇ | y | ∫e, ∫e_w, d̂, w₋, τ₋, q̇_c₋ | V buffer);
 inputs u = (τ_d, n_g, n_e, q_r, q̇_r, q̈_r): load torque (N m), gyro white noise
 (rad/s), encoder noise (rad) and the reference.
 
@@ -40,7 +40,7 @@ from ..components.stabilised import StabGains, StabState, stab_step
 
 N_X = st.N_PLANT
 I_Y = N_X
-N_CTL = 5
+N_CTL = 6
 N_U = 6
 U_TAU, U_GYRO, U_ENC, U_R, U_RD, U_RDD = range(N_U)
 TRACK_AMPLITUDE_RAD, TRACK_FREQUENCY_HZ = math.radians(20.0), 0.2  # circular target, ε
@@ -89,14 +89,14 @@ def plant_samples(params: dict, dt: float, load_inertia, spread: float = 0.2,
 def _linear_gains(g: StabGains) -> StabGains:
     inf = jnp.inf
     return g._replace(coulomb_n=0.0 * g.coulomb_n, omega_max=inf + 0.0 * g.omega_max,
-                      v_max=inf + 0.0 * g.v_max)
+                      accel_max=inf + 0.0 * g.accel_max, v_max=inf + 0.0 * g.v_max)
 
 
 def loop_step(g: StabGains, plant: JointPlant, alpha_gyro, dt: float, delay: int, z, u):
     """One control period of the linear loop of one joint: (z_next, V).  g: scalar gains."""
     x, y_prev = z[:N_X], z[I_Y]
     c0 = I_Y + 1
-    s = StabState(z[c0], z[c0 + 1], z[c0 + 2], z[c0 + 3], z[c0 + 4])
+    s = StabState(*(z[c0 + i] for i in range(N_CTL)))
     vbuf = z[c0 + N_CTL:]
     y = y_prev + alpha_gyro * (x[st.I_QD] + u[U_GYRO] - y_prev)           # (G3)
     v, s2, _ = stab_step(_linear_gains(g), s, x[st.I_Q] + u[U_ENC], y, u[U_R], u[U_RD],
