@@ -65,7 +65,7 @@ def test_alpha_beta_converges_on_a_ramp_and_kalman_gains():
 def _gains(n=2, **kw):
     base = dict(kp_pos=60.0, ki_pos=400.0, k_ff=1.0, kp_rate=250.0, ki_rate=8000.0, k_acc=1.0,
                 dob_hz=50.0, k_grav=1.0, k_fric=1.0, inertia_n=3e-4, coulomb_n=5e-3,
-                viscous_n=1e-3, fric_width=1e-3, omega_max=4.0, accel_max=1e6, v_max=12.0)
+                viscous_n=1e-3, fric_width=1e-3, omega_max=4.0, ref_hz=50.0, accel_max=1e6, v_max=12.0)
     base.update(kw)
     return StabGains(**{k: np.full(n, v) for k, v in base.items()})
 
@@ -74,7 +74,7 @@ def test_stab_step_numpy_equals_jax_and_anti_windup():
     import jax.numpy as jnp
     rng = np.random.default_rng(0)
     g = _gains()
-    s = stab_init(np.zeros(2), np)
+    s = stab_init(np.zeros(2), np.zeros(2), np.zeros(2), np)
     for k in range(20):   # the same state into both (float32 JAX against float64 NumPy)
         q, w, r, rd, rdd, tg = (rng.normal(size=2) * 1e-2 for _ in range(6))
         sj = type(s)(*(jnp.asarray(x, jnp.float32) for x in s))
@@ -85,17 +85,21 @@ def test_stab_step_numpy_equals_jax_and_anti_windup():
         for a_, b_ in zip(sj, s):
             np.testing.assert_allclose(np.asarray(a_), b_, rtol=1e-4, atol=1e-6)
     # a large error saturates the voltage; the rate integrator then holds
-    s0 = stab_init(np.zeros(2), np)
+    s0 = stab_init(np.zeros(2), np.full(2, 1.0), np.zeros(2), np)
     args = (np.zeros(2), np.zeros(2), np.full(2, 1.0), np.zeros(2), np.zeros(2), np.zeros(2),
             2.5e-4, 1.0, 10.0, 0.3, 0.3, np)
     v, s1, sat = stab_step(g, s0, *args)      # ω_max clamps the track loop: ∫e holds
     assert not np.any(sat) and np.all(s1.int_pos == 0.0) and np.all(s1.int_rate > 0)
     v, s1, sat = stab_step(g._replace(omega_max=np.full(2, 40.0)), s0, *args)
     assert np.all(sat) and np.all(v == 12.0) and np.all(s1.int_rate == 0.0)
-    # the slew limit: the rate command moves by at most a_max Δt per period
+    # the reference governor: a setpoint step is followed at no more than a_max
+    s0 = stab_init(np.zeros(2), np.zeros(2), np.zeros(2), np)
     v, s1, sat = stab_step(g._replace(accel_max=np.full(2, 400.0)), s0, *args)
-    np.testing.assert_allclose(s1.w_cmd, 400.0 * 2.5e-4)
-    assert not np.any(sat) and np.all(s1.int_pos == 0.0)
+    np.testing.assert_allclose(s1.ref_rate, 400.0 * 2.5e-4)
+    np.testing.assert_allclose(s1.ref, 0.5 * 400.0 * 2.5e-4 ** 2)
+    # r = q̂ this period: only the acceleration feed-forward J_n a_max acts (C3)–(C4)
+    assert not np.any(sat)
+    np.testing.assert_allclose(v, 10.0 * 3e-4 * 400.0 / 0.3 + 0.3 * 0.0, rtol=1e-9)
 
 
 # ----------------------------------------------------------------------------- linear model
@@ -229,3 +233,40 @@ def test_tune_interrupt_then_resume_equals_one_run(tmp_path, capsys):
     from gimbal_jax.config import load_config
     c = load_config(tmp_path / "b" / "tuned.yaml")
     assert c.controller.kind == "stabilised" and c.controller.given()["kp_rate"]
+
+
+# ----------------------------------------------------------------------------- report sections
+
+def _rows(solver, sc, tr, base, n=8, **extra):
+    import zlib
+    rng = np.random.default_rng(zlib.crc32(f"{solver}/{sc}/{tr}".encode()))
+    return [dict(solver=solver, scenario=sc, trajectory=tr, seed=s,
+                 los_error_deg=base * (1 + 0.05 * rng.normal()), electrical_energy_J=1.0,
+                 saturated_steps=extra.get("sat", 0), winding_over_limit=0.0,
+                 current_rms_over_rated=0.2, ik_error_rad=extra.get("ik", 1e-7),
+                 ik_iterations=3.0) for s in range(n)]
+
+
+def test_stabilised_sections_from_rows():
+    from gimbal_jax.experiments import stabilised as st
+    stab = (_rows("hybrid", "none", "circular", 0.001) + _rows("hybrid", "S2", "circular", 0.02)
+            + _rows("hybrid", "S1", "circular", 0.02)            # above its 0.01 target
+            + _rows("hybrid", "S3", "circular", 0.004, sat=2)    # below, but saturates
+            + _rows("de", "none", "circular", 0.004, ik=3e-5) + _rows("de", "S2", "circular", 0.021, ik=3e-5)
+            + _rows("de", "S1", "circular", 0.02, ik=3e-5) + _rows("de", "S3", "circular", 0.0045, ik=3e-5))
+    paper = _rows("hybrid", "S2", "circular", 1.1, n=3)
+    md, res = st.targets(stab)
+    verdict = {(r["scenario"], r["trajectory"]): r["ok"] for r in res}
+    assert verdict[("none", "circular")] and verdict[("S2", "circular")]
+    assert not verdict[("S1", "circular")] and not verdict[("S3", "circular")]
+    assert "2 of 4 targets met" in "\n".join(md)
+    side = "\n".join(st.side_by_side(paper, stab))
+    assert "| S2 | circular |" in side and "× |" in side and "(n=3)" in side
+    comp = "\n".join(st.solver_comparison(stab))
+    assert "| none | circular | de |" in comp and "**de**" in comp
+    assert "visible part of the loop's error budget" in comp      # DE: 3e-5 rad vs 0.004°
+    rows = [dict(r, **{"plant.backlash_width": bw}) for bw, base in ((0.0, 0.001), (0.017, 0.5))
+            for r in _rows("analytic", "S2", "circular", base, n=4)]
+    b = "\n".join(st.budget(rows, ["plant.backlash_width"], ["designed", "free play"],
+                            scenarios=("S2",)))
+    assert b.count("| designed | 0.00") == 1 and b.count("| free play | 0.4") + b.count("| free play | 0.5") == 1

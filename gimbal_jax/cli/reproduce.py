@@ -25,6 +25,8 @@ def add_parser(sub) -> None:
                    help=f"seeds per cell (default {DEFAULT_SEEDS}; more = tighter intervals)")
     p.add_argument("--spec", default=None, help="sweep spec (default sweeps/paper.yaml)")
     p.add_argument("--out", default=None, help="report folder (default reports/paper)")
+    p.add_argument("--no-stabilised", action="store_true",
+                   help="skip the stabilised design (two_axis_stabilised.yaml) sections")
     add_jax_flags(p)
     p.set_defaults(func=run)
 
@@ -101,40 +103,80 @@ def _check_size(data: dict, spec_path: str, seeds: int) -> None:
         raise UserError(f"--seeds {seeds}: {e.detail}") from None
 
 
+#: seeds per cell of the stabilised design's sweep (issue 12: ≥ 8 distinct seeds)
+STABILISED_MIN_SEEDS = 8
+STAB_BUDGET_LABELS = ["as designed (stabilised, tuned)", "1° free play at the axis (a gearhead)",
+                      "paper's encoder resolution (4096 × 4) on the axis",
+                      "setpoint held between IK updates", "no rate/acceleration feed-forward",
+                      "no gravity/friction feed-forward"]
+
+
+def _prepare_spec(spec_path: str, seeds: int, out: str, spec_file: str) -> None:
+    """Write ``spec_file``: the shipped spec with ``seeds``, its base config relative to
+    ``out`` (the sweep's fingerprint then does not depend on where the checkout lives)."""
+    import yaml
+
+    from ..config.loader import read_yaml
+    data = read_yaml(spec_path)
+    if not isinstance(data, dict):
+        raise UserError(f"{spec_path}: expected a mapping")
+    data["seeds"] = seeds
+    _check_size(data, spec_path, seeds)
+    base = data.get("base_config", "")
+    if base and not os.path.isabs(base):
+        absolute = os.path.join(os.path.dirname(os.path.abspath(spec_path)), base)
+        data["base_config"] = os.path.relpath(absolute, os.path.abspath(out))
+    atomic_write(spec_file, lambda fh: yaml.safe_dump(data, fh, sort_keys=False), text=True)
+
+
+def stabilised_sections(out: str, seeds: int, paper_rows) -> list[str]:
+    """Run the stabilised design's sweeps and return its report sections."""
+    from ..experiments import stabilised as stab
+    from ..experiments.store import load_results
+
+    n = max(seeds, STABILISED_MIN_SEEDS)
+    spec_file = os.path.join(out, f"paper_stabilised-seeds{n}.yaml")
+    run_dir = os.path.join(out, f"stabilised-seeds{n}")
+    _prepare_spec(shipped_path("sweeps", "paper_stabilised.yaml"), n, out, spec_file)
+    print(f"reproduce: the stabilised design, {n} seeds → {run_dir}")
+    _run_fresh_if_changed(spec_file, run_dir)
+    rows = load_results(run_dir)
+    md = stab.side_by_side(paper_rows, rows)
+    tmd, _ = stab.targets(rows)
+    md += tmd + stab.solver_comparison(rows)
+    brows = _run_fresh_if_changed(shipped_path("sweeps", "error_budget_stabilised.yaml"),
+                                  os.path.join(out, "budget-stabilised"))
+    keys = ["plant.backlash_width", "plant.encoder_counts_per_rev", "sim.prediction",
+            "gains.k_ff", "gains.k_grav"]
+    md += stab.budget(brows, keys, STAB_BUDGET_LABELS)
+    return md
+
+
 def run(args) -> int:
     check_seeds("--seeds", args.seeds, lo=2)  # ≥ 2: paired statistics
     out = args.out or os.path.join(_reports_root(), "paper")
     run_dir = os.path.join(out, f"run-seeds{args.seeds}")
     spec_file = os.path.join(out, f"paper-seeds{args.seeds}.yaml")
-    check_out_tree("--out", out, (os.path.basename(spec_file), "report.md"),
-                   (os.path.basename(run_dir), "budget"))
-    for sweep_dir in (run_dir, os.path.join(out, "budget")):
+    n_stab = max(args.seeds, STABILISED_MIN_SEEDS)
+    stab_dir = f"stabilised-seeds{n_stab}"
+    check_out_tree("--out", out, (os.path.basename(spec_file), "report.md",
+                                  f"paper_stabilised-seeds{n_stab}.yaml"),
+                   (os.path.basename(run_dir), "budget", stab_dir, "budget-stabilised"))
+    for sweep_dir in (run_dir, os.path.join(out, "budget"), os.path.join(out, stab_dir),
+                      os.path.join(out, "budget-stabilised")):
         check_out_tree("--out", sweep_dir, OUT_FILES + ("report.md",), OUT_DIRS)
     setup_jax(args)
-    import yaml
 
     from ..experiments.claims import evaluate
     from ..experiments.report import latency, write_report
     from ..experiments.store import load_results
 
     spec_path = args.spec or shipped_path("sweeps", "paper.yaml")
-    from ..config.loader import read_yaml
-    data = read_yaml(spec_path)
-    if not isinstance(data, dict):
-        raise UserError(f"{spec_path}: expected a mapping")
-    data["seeds"] = args.seeds
-    _check_size(data, spec_path, args.seeds)
     try:
         os.makedirs(out, exist_ok=True)
     except OSError as e:
         raise UserError(f"--out {out}: cannot create it ({e.strerror or e})") from None
-    base = data.get("base_config", "")
-    if base and not os.path.isabs(base):
-        # keep it relative (to the generated spec's folder): the sweep's fingerprint then
-        # does not depend on where the checkout lives
-        absolute = os.path.join(os.path.dirname(os.path.abspath(spec_path)), base)
-        data["base_config"] = os.path.relpath(absolute, os.path.abspath(out))
-    atomic_write(spec_file, lambda fh: yaml.safe_dump(data, fh, sort_keys=False), text=True)
+    _prepare_spec(spec_path, args.seeds, out, spec_file)
     print(f"reproduce: {spec_path} with {args.seeds} seeds → {run_dir}")
     _run_fresh_if_changed(spec_file, run_dir)
     rows = load_results(run_dir)
@@ -150,6 +192,8 @@ def run(args) -> int:
     sec += [f"| {' | '.join(c)} |" for c in claims]
     sec.append("")
     sec += error_budget(out)
+    if not args.no_stabilised:
+        sec += stabilised_sections(out, args.seeds, rows)
     write_report(run_dir, title="Reproduction of the paper's simulation study",
                  extra_sections=sec)
     for name in os.listdir(run_dir):

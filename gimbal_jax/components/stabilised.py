@@ -9,9 +9,10 @@ Per joint, every control period Δt, on what the sensors give:
   gives (rad/s: the loop removes the base-rate part and the projection, see
   sim/loop.py), and the reference (q_r, q̇_r, q̈_r) of the setpoint predictor.
 
-  track loop   e = q_r − q̂,  u = sat_ωmax(k_ff q̇_r + Kp_p e + Ki_p ∫e dt),
-               q̇_c = q̇_c₋ + sat_{a_max Δt}(u − q̇_c₋)  (slew limit)                   (C1)
-  rate loop    e_w = q̇_c − w,  a_c = Kp_w e_w + Ki_w ∫e_w dt + sat_{a_max}(k_acc q̈_r)   (C2)
+  reference    a_f = sat_amax(ω_f² (q_r − r) + 2 ω_f (q̇_r − ṙ) + q̈_r),
+               r ← r + ṙ Δt + a_f Δt²/2,  ṙ ← ṙ + a_f Δt                            (C0)
+  track loop   e = r − q̂,  q̇_c = sat_ωmax(k_ff ṙ + Kp_p e + Ki_p ∫e dt)              (C1)
+  rate loop    e_w = q̇_c − w,  a_c = Kp_w e_w + Ki_w ∫e_w dt + k_acc a_f              (C2)
   torque       τ_c = J_n a_c + τ_ff − d̂,
                τ_ff = k_grav τ_g(q̂) + k_fric (F_c tanh(q̇_c / w_f) + b_n q̇_c)         (C3)
   voltage      V = sat_Vmax( R τ_c / (N k_t) + k_emf N k_e w )                    (C4)
@@ -20,10 +21,15 @@ Per joint, every control period Δt, on what the sensors give:
                beyond the feed-forward (what the nominal model J_n q̈ = τ expects),
                so d̂ estimates what the feed-forward missed; f_dob = 0 switches it off.
 
-The slew limit a_max keeps the commanded acceleration inside what the motor can
-give (default: half the stall torque over the nominal inertia): a target that
-reverses instantly (the triangle waves) is then followed along a feasible path
-instead of driving the voltage into its limit.  Gains are in bandwidth form (Kp_w in 1/s, Ki_w in 1/s² …): with J_n the true
+(C0) is a reference governor outside the feedback loop: a critically damped
+second-order filter of the predictor's setpoint whose acceleration is limited to
+a_max (default: a quarter of the stall torque over the nominal inertia).  While the
+setpoint is feasible it follows it (a_f = q̈_r when r = q_r, ṙ = q̇_r); a target
+that reverses instantly (the triangle waves) is followed along a feasible path
+instead of driving the voltage into its limit — a saturated PD law on a double
+integrator, globally stable, and no nonlinearity inside the loop (a limit on the
+loop's own rate command would be, and makes high-gain loops limit-cycle).
+Gains are in bandwidth form (Kp_w in 1/s, Ki_w in 1/s² …): with J_n the true
 inertia, the rate loop's crossover is ≈ Kp_w.  Anti-windup by conditional
 integration as in components/controller.py (an integrator holds while its
 output is saturated in the direction that would grow it).  The computation
@@ -50,7 +56,8 @@ class StabGains(NamedTuple):
     k_grav –, k_fric –                         feed-forward switches/scales (C3)
     inertia_n kg m², coulomb_n N m, viscous_n N m s/rad, fric_width rad/s:
         the nominal load-side inertia and friction the controller assumes (C3)
-    omega_max rad/s, accel_max rad/s², v_max V  limits (C1), (C2), (C4)
+    ref_hz Hz, accel_max rad/s²                reference governor (C0)
+    omega_max rad/s, v_max V                   limits (C1), (C4)
     """
 
     kp_pos: Any
@@ -66,8 +73,9 @@ class StabGains(NamedTuple):
     coulomb_n: Any
     viscous_n: Any
     fric_width: Any
-    omega_max: Any
+    ref_hz: Any
     accel_max: Any
+    omega_max: Any
     v_max: Any
 
 
@@ -82,15 +90,17 @@ class StabState(NamedTuple):
     d_hat: Any      #: (n,) N m, disturbance estimate
     w_prev: Any     #: (n,) rad/s, last period's gyro joint rate
     tau_prev: Any   #: (n,) N m, last period's applied torque beyond the feed-forward
-    w_cmd: Any      #: (n,) rad/s, last period's rate command (slew limit)
+    ref: Any        #: (n,) rad, the governed reference r (C0)
+    ref_rate: Any   #: (n,) rad/s, ṙ
 
 
-def stab_init(w0, xp=None) -> StabState:
-    """Integrators and observer zero; w0 (n,) the first gyro joint rate (also the
-    rate command the slew limit starts from)."""
-    xp = resolve(xp, w0)
+def stab_init(w0, r0, rd0, xp=None) -> StabState:
+    """Integrators and observer zero; w0 (n,) the first gyro joint rate; the reference
+    governor on the setpoint r0 (n,) rad moving at rd0 (n,) rad/s."""
+    xp = resolve(xp, w0, r0, rd0)
     z = xp.zeros_like(w0)
-    return StabState(int_pos=z, int_rate=z, d_hat=z, w_prev=w0, tau_prev=z, w_cmd=w0 + 0.0)
+    return StabState(int_pos=z, int_rate=z, d_hat=z, w_prev=w0, tau_prev=z, ref=r0 + z,
+                     ref_rate=rd0 + z)
 
 
 def stab_step(g: StabGains, s: StabState, q_meas, w_meas, q_r, qd_r, qdd_r, tau_grav, dt,
@@ -107,19 +117,24 @@ def stab_step(g: StabGains, s: StabState, q_meas, w_meas, q_r, qd_r, qdd_r, tau_
     d_raw = g.inertia_n * (w_meas - s.w_prev) / dt - s.tau_prev
     d_hat = s.d_hat + beta * (d_raw - s.d_hat)
 
+    # (C0) reference governor: this period's reference, then its state for the next
+    wf = 2.0 * math.pi * g.ref_hz
+    a_f = xp.clip(wf * wf * (q_r - s.ref) + 2.0 * wf * (qd_r - s.ref_rate) + qdd_r,
+                  -g.accel_max, g.accel_max)
+    r, rd = s.ref, s.ref_rate
+    ref_next = r + rd * dt + 0.5 * a_f * dt * dt
+    rate_next = rd + a_f * dt
+
     # (C1) track loop
-    e = q_r - q_meas
-    w_unsat = g.k_ff * qd_r + g.kp_pos * e + g.ki_pos * s.int_pos
-    step = g.accel_max * dt
-    # (clip to a moving window: exactly the unclamped value whenever no limit acts)
-    w_cmd = xp.clip(xp.clip(w_unsat, -g.omega_max, g.omega_max), s.w_cmd - step, s.w_cmd + step)
-    pos_sat = (w_unsat != w_cmd) & (xp.sign(e) == xp.sign(w_unsat - w_cmd))
+    e = r - q_meas
+    w_unsat = g.k_ff * rd + g.kp_pos * e + g.ki_pos * s.int_pos
+    w_cmd = xp.clip(w_unsat, -g.omega_max, g.omega_max)
+    pos_sat = (w_unsat != w_cmd) & (xp.sign(e) == xp.sign(w_unsat))
     int_pos = xp.where(pos_sat, s.int_pos, s.int_pos + e * dt)
 
     # (C2)–(C4) rate loop, torque, voltage
     ew = w_cmd - w_meas
-    a_cmd = g.kp_rate * ew + g.ki_rate * s.int_rate + xp.clip(g.k_acc * qdd_r, -g.accel_max,
-                                                               g.accel_max)
+    a_cmd = g.kp_rate * ew + g.ki_rate * s.int_rate + g.k_acc * a_f
     tau_ff = g.k_grav * tau_grav + g.k_fric * (
         g.coulomb_n * xp.tanh(w_cmd / g.fric_width) + g.viscous_n * w_cmd)
     tau_cmd = g.inertia_n * a_cmd + tau_ff - d_hat
@@ -130,4 +145,4 @@ def stab_step(g: StabGains, s: StabState, q_meas, w_meas, q_r, qd_r, qdd_r, tau_
     rate_sat = sat & (xp.sign(ew) == xp.sign(v_unsat - v_emf))
     int_rate = xp.where(rate_sat, s.int_rate, s.int_rate + ew * dt)
     tau_app = N * kt * (v - v_emf) / R - tau_ff
-    return v, StabState(int_pos, int_rate, d_hat, w_meas, tau_app, w_cmd), sat
+    return v, StabState(int_pos, int_rate, d_hat, w_meas, tau_app, ref_next, rate_next), sat

@@ -29,7 +29,7 @@ GAIN_NAMES = {
                     "omega_max", "v_max"),
     "stabilised": ("kp_pos", "ki_pos", "k_ff", "kp_rate", "ki_rate", "k_acc", "dob_hz",
                    "k_grav", "k_fric", "inertia_n", "coulomb_n", "viscous_n", "fric_width",
-                   "omega_max", "accel_max", "v_max"),
+                   "ref_hz", "accel_max", "omega_max", "v_max"),
 }
 _MAX_DELAY_S = 0.05
 

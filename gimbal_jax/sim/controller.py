@@ -34,6 +34,13 @@ def default_gains(n_joints: int = 2, dtype=None) -> Gains:
 #: filter and a one-period delay), track loop a quarter of it, PI zeros a factor 8
 #: below each crossover; feed-forward of rate, acceleration, gravity and friction on.
 HAND_SET_RATE_HZ = 40.0
+#: the reference governor's bandwidth (components/stabilised.py (C0)): it smooths the
+#: setpoint's steps at the 50 Hz IK updates within ~1/(2π·50 Hz) = 3 ms
+HAND_SET_REF_HZ = 50.0
+#: the governor's acceleration limit as a fraction of the stall acceleration: the rest
+#: is the feedback's headroom (measured on moving45's instant reversals, two_axis_
+#: stabilised.yaml: 0.5 left ~250 saturated steps per 8 s run, 0.25 about 30)
+ACCEL_FRACTION = 0.25
 
 
 def nominal_model(plant) -> dict:
@@ -60,8 +67,9 @@ def stall_torque(plant) -> np.ndarray:
 
 
 def default_stab_gains(plant, dt: float, dtype=None) -> StabGains:
-    """The hand-set stabilised gains: HAND_SET_RATE_HZ, and a slew limit of half the
-    stall acceleration (stall torque over the nominal inertia)."""
+    """The hand-set stabilised gains: HAND_SET_RATE_HZ, and a reference governor of
+    HAND_SET_REF_HZ limited to ACCEL_FRACTION of the stall acceleration (stall torque
+    over the nominal inertia)."""
     n = plant.n_joints
     nom = nominal_model(plant)
     w_r = 2.0 * math.pi * HAND_SET_RATE_HZ
@@ -71,7 +79,8 @@ def default_stab_gains(plant, dt: float, dtype=None) -> StabGains:
                 kp_rate=f(w_r), ki_rate=f(w_r * w_r / 8.0), k_acc=f(1.0), dob_hz=f(0.0),
                 k_grav=f(1.0), k_fric=f(1.0), omega_max=f(4.0),
                 v_max=np.asarray(plant.supply_voltage, float) + 0.0, **nom,
-                accel_max=0.5 * stall_torque(plant) / nom["inertia_n"])
+                ref_hz=f(HAND_SET_REF_HZ),
+                accel_max=ACCEL_FRACTION * stall_torque(plant) / nom["inertia_n"])
     return StabGains(**{k: jnp.asarray(vals[k], dtype) for k in StabGains._fields})
 
 

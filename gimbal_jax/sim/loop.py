@@ -264,7 +264,7 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                 v_buf=sens.delay_init(spec.control_delay_steps, jnp.zeros(n, dt_arr), jnp),
                 **aux.init(st0))
     if stab:
-        cs0 = stab_init(aux.joint_rate(acc0, st0, q_meas0), jnp)
+        cs0 = stab_init(aux.joint_rate(acc0, st0, q_meas0), first.q, qd0, jnp)
     else:
         cs0 = controller_init(q_meas0)
 

@@ -9,7 +9,7 @@ with its limits at ±∞ and the Coulomb feed-forward off (the only non-linear
 terms); the gyro is eq. (G3) of components/sensors.py; the computation delay is
 a ``d``-sample delay line on the voltage.  The loop's state map
 z_{k+1} = Φ z_k + Γ u_k is then *exactly* linear and ``jax.jacfwd`` of one step
-gives Φ and Γ.  State z = (i, θ, ω, q, q̇ | y | ∫e, ∫e_w, d̂, w₋, τ₋, q̇_c₋ | V buffer);
+gives Φ and Γ.  State z = (i, θ, ω, q, q̇ | y | ∫e, ∫e_w, d̂, w₋, τ₋, r, ṙ | V buffer);
 inputs u = (τ_d, n_g, n_e, q_r, q̇_r, q̈_r): load torque (N m), gyro white noise
 (rad/s), encoder noise (rad) and the reference.
 
@@ -40,7 +40,7 @@ from ..components.stabilised import StabGains, StabState, stab_step
 
 N_X = st.N_PLANT
 I_Y = N_X
-N_CTL = 6
+N_CTL = 7
 N_U = 6
 U_TAU, U_GYRO, U_ENC, U_R, U_RD, U_RDD = range(N_U)
 TRACK_AMPLITUDE_RAD, TRACK_FREQUENCY_HZ = math.radians(20.0), 0.2  # circular target, ε

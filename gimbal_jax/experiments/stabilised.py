@@ -1,0 +1,171 @@
+"""Report sections on the stabilised design (issue 12), from sweep rows (no JAX).
+
+* :func:`side_by_side`: the paper's hardware with the paper's controller beside the
+  stabilised design, same solver and protocol, mean LOS error with CIs;
+* :func:`targets`: the stabilised design against the issue's targets (true LOS
+  error, mean over seeds), with saturation and the motor's thermal limit;
+* :func:`solver_comparison`: every solver against the hybrid on the stabilised
+  design — paired differences with CIs — set beside the IK error each leaves;
+* :func:`budget`: what each element of the design buys (one taken back per row).
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from .stats import compare_paired, describe
+
+#: the issue's targets (mean true LOS error, deg): (scenario, trajectory) → limit
+TARGETS = (("none", "circular", 0.005), ("S1", "circular", 0.01), ("S3", "circular", 0.01),
+           ("S2", "circular", 0.03), ("none", "moving45", 0.05), ("S1", "moving45", 0.05),
+           ("S2", "moving45", 0.05), ("S3", "moving45", 0.05))
+
+
+def _cell(rows, **match):
+    return [r for r in rows if all(r.get(k) == v for k, v in match.items())]
+
+
+def _vals(rows, metric):
+    return np.array([np.nan if r.get(metric) is None else float(r[metric]) for r in rows])
+
+
+def _ci(d: dict, digits: int = 3) -> str:
+    if not np.isfinite(d.get("mean", np.nan)):
+        return "–"
+    if not np.isfinite(d.get("ci_low", np.nan)):
+        return f"{d['mean']:.{digits}g}"
+    return f"{d['mean']:.{digits}g} [{d['ci_low']:.{digits}g}, {d['ci_high']:.{digits}g}]"
+
+
+def side_by_side(paper_rows: Sequence[dict], stab_rows: Sequence[dict], solver: str = "hybrid"
+                 ) -> list[str]:
+    cells = [(sc, tr) for sc in ("none", "S1", "S2", "S3")
+             for tr in ("circular", "sinusoidal", "step", "moving45")
+             if _cell(paper_rows, solver=solver, scenario=sc, trajectory=tr)
+             and _cell(stab_rows, solver=solver, scenario=sc, trajectory=tr)]
+    md = ["## Paper hardware and the stabilised design, side by side", "",
+          f"The same protocol ({solver} IK at 50 Hz, 8 s runs, true LOS error, mean over "
+          f"seeds with a 95 % BCa interval).  *Paper*: `two_axis.yaml` — the paper's "
+          f"hardware (14:1 gearhead with 1° free play, 4096-CPR motor encoder) and its "
+          f"cascaded PI at 1 kHz.  *Stabilised*: `two_axis_stabilised.yaml` — direct drive, "
+          f"20-bit axis encoder, payload MEMS gyro, the stabilised controller at 4 kHz with "
+          f"constant-acceleration setpoints and the gains of `gimbal-jax tune` "
+          f"(reports/tune/report.md).", "",
+          "| scenario | trajectory | paper: LOS (deg) | stabilised: LOS (deg) | ratio | "
+          "paper: energy (J) | stabilised: energy (J) |", "|---|---|---|---|---|---|---|"]
+    for sc, tr in cells:
+        a = _cell(paper_rows, solver=solver, scenario=sc, trajectory=tr)
+        b = _cell(stab_rows, solver=solver, scenario=sc, trajectory=tr)
+        da, db = describe(_vals(a, "los_error_deg")), describe(_vals(b, "los_error_deg"))
+        ea, eb = (describe(_vals(x, "electrical_energy_J")) for x in (a, b))
+        md.append(f"| {sc} | {tr} | {_ci(da)} (n={da['n']}) | {_ci(db)} (n={db['n']}) | "
+                  f"{da['mean'] / db['mean']:.0f}× | {_ci(ea)} | {_ci(eb)} |")
+    return md + [""]
+
+
+def targets(stab_rows: Sequence[dict], solver: str = "hybrid") -> tuple[list[str], list[dict]]:
+    md = ["## The stabilised design against the targets of issue 12", "",
+          f"{solver} IK at 50 Hz, `two_axis_stabilised.yaml`, true LOS error (mean over "
+          f"distinct seeds; CI 95 % BCa).  *Saturated*: control steps with the voltage "
+          f"at its limit, summed over the seeds; *I_rms/I_rated*: the worst seed's RMS "
+          f"current over the motor's rated current; *winding*: seeds whose winding would "
+          f"pass its rated temperature.", "",
+          "| scenario | trajectory | target (deg) | mean LOS (deg) | seeds (distinct) | "
+          "saturated | I_rms/I_rated | winding over | verdict |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    results = []
+    for sc, tr, limit in TARGETS:
+        rows = _cell(stab_rows, solver=solver, scenario=sc, trajectory=tr)
+        if not rows:
+            continue
+        d = describe(_vals(rows, "los_error_deg"))
+        distinct = len(set(round(float(r["los_error_deg"]), 12) for r in rows))
+        sat = int(np.nansum(_vals(rows, "saturated_steps")))
+        irms = float(np.nanmax(_vals(rows, "current_rms_over_rated")))
+        hot = int(np.nansum(_vals(rows, "winding_over_limit")))
+        ok = d["mean"] <= limit and sat == 0 and hot == 0 and d["n"] >= 8 and distinct >= 8
+        verdict = "meets" if ok else "misses"
+        results.append(dict(scenario=sc, trajectory=tr, limit=limit, mean=d["mean"],
+                            n=d["n"], distinct=distinct, saturated=sat, hot=hot, ok=ok))
+        md.append(f"| {sc} | {tr} | ≤ {limit:g} | {_ci(d)} | {d['n']} ({distinct}) | {sat} | "
+                  f"{irms:.3f} | {hot} | {verdict} |")
+    n_ok = sum(r["ok"] for r in results)
+    md += ["", f"{n_ok} of {len(results)} targets met (mean below the limit, ≥ 8 distinct "
+               f"seeds, no saturated step, winding inside its limit).", ""]
+    return md, results
+
+
+def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid") -> list[str]:
+    """Paired LOS-error differences of every solver against ``baseline`` per cell, and
+    each solver's own IK error (what it leaves the loop to live with)."""
+    solvers = list(dict.fromkeys(r["solver"] for r in stab_rows))
+    comp = compare_paired(stab_rows, by="solver", metric="los_error_deg", baseline=baseline,
+                          match=("scenario", "trajectory", "seed"),
+                          within=("scenario", "trajectory"))
+    md = ["## Solver comparison on the stabilised design", "",
+          "On the paper's hardware every solver tracks alike (the loop's own error, ~1°, "
+          "hides any IK error below 0.006°).  On the stabilised design the loop's error is "
+          "hundreds of times smaller, so an IK error becomes visible.  Mean IK pointing error "
+          "(the solver's own, at each 50 Hz solve) against the mean true LOS error, over all "
+          "cells:", "",
+          "| solver | IK error (deg) | LOS error (deg) | IK error / LOS error | "
+          "iterations per solve |", "|---|---|---|---|---|"]
+    ik = {}
+    for s in solvers:
+        rows = _cell(stab_rows, solver=s)
+        e_ik = float(np.nanmean(_vals(rows, "ik_error_rad"))) * 180.0 / math.pi
+        e_los = float(np.nanmean(_vals(rows, "los_error_deg")))
+        it = float(np.nanmean(_vals(rows, "ik_iterations")))
+        ik[s] = (e_ik, e_los)
+        md.append(f"| {s} | {e_ik:.3g} | {e_los:.3g} | {e_ik / e_los:.2g} | {it:.3g} |")
+    md += ["", f"Paired differences against `{baseline}` (same scenario, trajectory and seed; "
+               f"relative change with a paired 95 % BCa interval; Wilcoxon signed-rank, Holm "
+               f"over the table):", "",
+           "| scenario | trajectory | solver | mean LOS (deg) | "
+           f"{baseline} (deg) | difference (deg) | relative change [95 % CI] | verdict |",
+           "|---|---|---|---|---|---|---|---|"]
+    for c in comp:
+        md.append(f"| {c['scenario']} | {c['trajectory']} | {c['a']} | {c['mean_a']:.4g} | "
+                  f"{c['mean_b']:.4g} | {c['mean_diff']:+.3g} | {100 * c['rel_change']:+.1f} % "
+                  f"[{100 * c['rel_ci_low']:+.1f}, {100 * c['rel_ci_high']:+.1f}] | "
+                  f"{c['verdict']} |")
+    md += ["", "What it shows (generated from the figures above):", ""]
+    for s in solvers:
+        if s == baseline:
+            continue
+        rows = [c for c in comp if c["a"] == s]
+        worse = [c for c in rows if c["p_holm"] < 0.05 and c["mean_diff"] > 0]
+        better = [c for c in rows if c["p_holm"] < 0.05 and c["mean_diff"] < 0]
+        e_ik, e_los = ik[s]
+        b_ik, b_los = ik[baseline]
+        md.append(f"- **{s}**: IK error {e_ik:.2g}° ({e_ik / e_los:.0%} of its LOS error; "
+                  f"{baseline}: {b_ik:.2g}°).  Worse than {baseline} in {len(worse)} of "
+                  f"{len(rows)} cells, better in {len(better)}, no detectable difference in "
+                  f"the rest (Holm-adjusted 5 %)."
+                  + (" Its IK error is a visible part of the loop's error budget here."
+                     if e_ik > 0.1 * e_los else
+                     " Its IK error is below a tenth of the loop's error: differences come "
+                     "from the loop, not the solve."))
+    return md + [""]
+
+
+def budget(rows: Sequence[dict], keys: Sequence[str], labels: Sequence[str],
+           scenarios=("none", "S1", "S2", "S3")) -> list[str]:
+    variants = list(dict.fromkeys(tuple(r[k] for k in keys) for r in rows))
+    md = ["## Error budget of the stabilised design: what each element buys", "",
+          "Mean true LOS error (deg) with one element of the design taken back per row "
+          "(`sweeps/error_budget_stabilised.yaml`: analytic IK, circular target, 4 seeds, "
+          "8 s).  The paper's hardware rows are the error budget above.", "",
+          "| variant | " + " | ".join(scenarios) + " | saturated steps |",
+          "|---" * (2 + len(scenarios)) + "|"]
+    for i, v in enumerate(variants):
+        sel = [r for r in rows if tuple(r[k] for k in keys) == v]
+        cells = []
+        for sc in scenarios:
+            x = _vals([r for r in sel if r["scenario"] == sc], "los_error_deg")
+            cells.append(f"{np.nanmean(x):.3g}" if x.size else "–")
+        sat = int(np.nansum(_vals(sel, "saturated_steps")))
+        md.append(f"| {labels[i] if i < len(labels) else v} | {' | '.join(cells)} | {sat} |")
+    return md + [""]
