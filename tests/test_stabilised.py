@@ -270,3 +270,26 @@ def test_stabilised_sections_from_rows():
     b = "\n".join(st.budget(rows, ["plant.backlash_width"], ["designed", "free play"],
                             scenarios=("S2",)))
     assert b.count("| designed | 0.00") == 1 and b.count("| free play | 0.4") + b.count("| free play | 0.5") == 1
+
+
+def test_predictor_parameters_tuned_by_gradients():
+    """alpha-beta on the circular target: Adam lowers the reference error, and the
+    gradient agrees with a finite difference."""
+    import jax
+    import jax.numpy as jnp
+    from gimbal_jax.config import load_config
+    from gimbal_jax.model.chain import chain_from_config
+    from gimbal_jax.tune import predictor as tp
+    from gimbal_jax.config.controller import PredictorParams
+    chain = chain_from_config(load_config(STAB_CFG).gimbal)
+    dt, ik_every = 1e-3, 20
+    q = tp.reference_angles(chain, ("circular",), 2.0, dt, 10.0)
+    th = jnp.asarray(tp.initial_theta("alpha_beta", PredictorParams(0.3, 0.05)), jnp.float32)
+    f = lambda t: tp.reference_error("alpha_beta", t, q, ik_every, dt)
+    g = np.asarray(jax.grad(f)(th))
+    h = 1e-2
+    fd = (float(f(th.at[0].add(h))) - float(f(th.at[0].add(-h)))) / (2 * h)
+    assert abs(g[0] - fd) <= 0.05 * abs(fd) + 1e-12
+    before, after, (e0, e1) = tp.tune_predictor("alpha_beta", PredictorParams(0.3, 0.05), q,
+                                                ik_every, dt, steps=40)
+    assert e1 < 0.5 * e0 and 0 < after["alpha"] <= 1 and after["beta"] < 4 - 2 * after["alpha"]

@@ -84,7 +84,32 @@ def run(args, stop_after=None) -> int:
                               checkpoint_every=spec.checkpoint_every, restart=args.restart,
                               stop_after=stop_after)
     tuned = design.gains_of(prob, theta)
-    text = validate.tuned_config_text(base, tuned, prob.names, args.spec)
+    # the predictor's parameters (outside the loop): gradients of its reference error
+    from ..tune import predictor as tp
+    kind = ctl.predictor
+    pred_vals, pred_note, pred_tuned = None, "", None
+    if kind in tp.TUNED:
+        from ..sim.trajectories import DEFAULT_DISTANCE_M
+        vs = spec.validation
+        ik_every = int(round(cfg.hardware.control_rate_hz / vs.ik_rate_hz))
+        q_star = tp.reference_angles(plant.chain, vs.trajectories, vs.duration_s, dt,
+                                     DEFAULT_DISTANCE_M)
+        pp0 = cfg.controller.predictor_params
+        before, pred_vals, (e0, e1) = tp.tune_predictor(kind, pp0, q_star, ik_every, dt)
+        pred_note = (f"`{kind}` parameters tuned by Adam on the mean squared reference error "
+                     f"over the validation trajectories ({', '.join(vs.trajectories)}; exact "
+                     f"IK of the target every control period, updates at {vs.ik_rate_hz:g} Hz): "
+                     f"{before} → {pred_vals}, RMS reference error {e0 * 180 / 3.141592653589793:.4g}° "
+                     f"→ {e1 * 180 / 3.141592653589793:.4g}°.")
+        import jax.numpy as jnp
+        n = plant.n_joints
+        dtp = plant.gravity.dtype
+        pred_tuned = ctl.predictor_params._replace(
+            **{k: jnp.full(n, v, dtp) for k, v in pred_vals.items()})
+    else:
+        pred_note = (f"`{kind}` has no parameters to tune (alpha_beta and kalman do); "
+                     f"the same predictor runs for every candidate.")
+    text = validate.tuned_config_text(base, tuned, prob.names, args.spec, pred_vals)
     atomic_write(os.path.join(args.out, "tuned.yaml"), lambda fh: fh.write(text), text=True)
     load_config(os.path.join(args.out, "tuned.yaml"))   # what we wrote must load
     atomic_write(os.path.join(args.out, "history.json"),
@@ -92,7 +117,8 @@ def run(args, stop_after=None) -> int:
     summary = {"steps": len(history), "loss_first": history[0]["loss"] if history else None,
                "loss_last": history[-1]["loss"] if history else None,
                "tuned": {k: np.asarray(getattr(tuned, k)).tolist() for k in prob.names},
-               "hand_set": {k: np.asarray(getattr(ctl.gains, k)).tolist() for k in prob.names}}
+               "hand_set": {k: np.asarray(getattr(ctl.gains, k)).tolist() for k in prob.names},
+               "predictor": kind, "predictor_params": pred_vals}
     if not args.no_validate:
         budget = spec.optimizer.steps
         rs_theta, rs_loss, rs_losses = validate.random_search(prob, budget, spec.baseline_seed)
@@ -104,9 +130,11 @@ def run(args, stop_after=None) -> int:
         figs = {"hand-set": figs_of(prob.theta0), "tuned": figs_of(theta),
                 "random search": figs_of(rs_theta)}
         print(f"tune: validating {len(cands)} gain sets in the full simulator ...")
-        rows = validate.run_validation(cfg, plant, ctl, cands, spec.validation)
+        rows = validate.run_validation(cfg, plant, ctl, cands, spec.validation,
+                                       predictors={"tuned": pred_tuned} if pred_tuned else None)
         md, verdicts = validate.report_markdown(spec, args.spec, base, prob, history, cands,
-                                                figs, rs_loss, rows, spec.validation, budget)
+                                                figs, rs_loss, rows, spec.validation, budget,
+                                                pred_note)
         atomic_write(os.path.join(args.out, "report.md"), lambda fh: fh.write(md), text=True)
         atomic_write(os.path.join(args.out, "validation.json"),
                      lambda fh: json.dump(rows, fh, indent=1), text=True)

@@ -10,7 +10,7 @@ Per joint, every control period Δt, on what the sensors give:
   sim/loop.py), and the reference (q_r, q̇_r, q̈_r) of the setpoint predictor.
 
   reference    a_f = sat_amax(ω_f² (q_r − r) + 2 ω_f (q̇_r − ṙ) + q̈_r),
-               r ← r + ṙ Δt + a_f Δt²/2,  ṙ ← ṙ + a_f Δt                            (C0)
+               ṙ⁺ = sat_ωmax(ṙ + a_f Δt),  r ← r + (ṙ + ṙ⁺) Δt / 2,  ṙ ← ṙ⁺           (C0)
   track loop   e = r − q̂,  q̇_c = sat_ωmax(k_ff ṙ + Kp_p e + Ki_p ∫e dt)              (C1)
   rate loop    e_w = q̇_c − w,  a_c = Kp_w e_w + Ki_w ∫e_w dt + k_acc a_f              (C2)
   torque       τ_c = J_n a_c + τ_ff − d̂,
@@ -23,7 +23,10 @@ Per joint, every control period Δt, on what the sensors give:
 
 (C0) is a reference governor outside the feedback loop: a critically damped
 second-order filter of the predictor's setpoint whose acceleration is limited to
-a_max (default: a quarter of the stall torque over the nominal inertia).  While the
+a_max (default: a quarter of the stall torque over the nominal inertia) and its
+rate to ω_max (default: 80 % of the gyro's full scale — a rate loop whose sensor
+clips is blind, and a constant-acceleration setpoint extrapolated past a target's
+instant reversal asks for several times the target's rate).  While the
 setpoint is feasible it follows it (a_f = q̈_r when r = q_r, ṙ = q̇_r); a target
 that reverses instantly (the triangle waves) is followed along a feasible path
 instead of driving the voltage into its limit — a saturated PD law on a double
@@ -122,8 +125,8 @@ def stab_step(g: StabGains, s: StabState, q_meas, w_meas, q_r, qd_r, qdd_r, tau_
     a_f = xp.clip(wf * wf * (q_r - s.ref) + 2.0 * wf * (qd_r - s.ref_rate) + qdd_r,
                   -g.accel_max, g.accel_max)
     r, rd = s.ref, s.ref_rate
-    ref_next = r + rd * dt + 0.5 * a_f * dt * dt
-    rate_next = rd + a_f * dt
+    rate_next = xp.clip(rd + a_f * dt, -g.omega_max, g.omega_max)
+    ref_next = r + 0.5 * (rd + rate_next) * dt
 
     # (C1) track loop
     e = r - q_meas

@@ -60,6 +60,13 @@ def nominal_model(plant) -> dict:
                 fric_width=np.full(n, max(width, 1e-4)))
 
 
+def rate_limit(plant) -> float:
+    """rad/s: 80 % of the payload gyro's full scale (the rate loop's sensor must not
+    clip), or 4 rad/s without a gyro."""
+    gy = plant.sensors.gyro
+    return 0.8 * float(gy[4]) if gy else 4.0
+
+
 def stall_torque(plant) -> np.ndarray:
     """(n,) N m at the load: N k_t V_supply / R (the motor at rest, full voltage)."""
     f = lambda k: np.asarray(getattr(plant, k), float)
@@ -77,7 +84,7 @@ def default_stab_gains(plant, dt: float, dtype=None) -> StabGains:
     f = lambda x: np.full(n, x, float)
     vals = dict(kp_pos=f(w_p), ki_pos=f(w_p * w_p / 8.0), k_ff=f(1.0),
                 kp_rate=f(w_r), ki_rate=f(w_r * w_r / 8.0), k_acc=f(1.0), dob_hz=f(0.0),
-                k_grav=f(1.0), k_fric=f(1.0), omega_max=f(4.0),
+                k_grav=f(1.0), k_fric=f(1.0), omega_max=f(rate_limit(plant)),
                 v_max=np.asarray(plant.supply_voltage, float) + 0.0, **nom,
                 ref_hz=f(HAND_SET_REF_HZ),
                 accel_max=ACCEL_FRACTION * stall_torque(plant) / nom["inertia_n"])

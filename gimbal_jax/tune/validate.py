@@ -30,9 +30,11 @@ def random_search(prob, budget: int, seed: int):
     return best, best_loss, losses
 
 
-def run_validation(cfg, plant, ctl, candidates: dict, vs, progress=None) -> list[dict]:
+def run_validation(cfg, plant, ctl, candidates: dict, vs, progress=None, predictors=None
+                   ) -> list[dict]:
     """Full-model runs of every candidate on fresh seeds, in one batch (one compilation:
-    the gains vary per case).  Returns one row per run."""
+    the gains vary per case).  predictors: name → PredictorParams (default the config's).
+    Returns one row per run."""
     import jax
     import jax.numpy as jnp
 
@@ -52,7 +54,7 @@ def run_validation(cfg, plant, ctl, candidates: dict, vs, progress=None) -> list
         gains = jax.tree.map(lambda x: jnp.asarray(x, dtype), g)
         parts.append(make_cases(plant, solver.default_params(), scenarios=vs.scenarios,
                                 trajectories=vs.trajectories, seeds=seeds, gains=gains,
-                                predictor=ctl.predictor_params))
+                                predictor=(predictors or {}).get(name, ctl.predictor_params)))
         rows += [dict(candidate=name, scenario=sc, trajectory=tr, seed=sd)
                  for sc in vs.scenarios for tr in vs.trajectories for sd in seeds]
     cases = jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
@@ -73,8 +75,10 @@ def paired(rows, a: str, b: str, scenario: str, trajectory: str, metric: str) ->
     return describe(np.array([x[s] - y[s] for s in seeds]))
 
 
-def tuned_config_text(base_path: str, gains, names, spec_path: str) -> str:
-    """The base config with the tuned gains set (every other key as it was)."""
+def tuned_config_text(base_path: str, gains, names, spec_path: str,
+                      predictor_params: dict | None = None) -> str:
+    """The base config with the tuned gains (and predictor parameters) set, every other
+    key as it was."""
     import yaml
     with open(base_path, encoding="utf-8") as fh:
         data = yaml.safe_load(fh)
@@ -83,6 +87,9 @@ def tuned_config_text(base_path: str, gains, names, spec_path: str) -> str:
     for k in names:
         g[k] = [float(f"{v:.6g}") for v in np.asarray(getattr(gains, k)).tolist()]
     ctl["gains"] = g
+    if predictor_params:
+        ctl["predictor_params"] = {**dict(ctl.get("predictor_params") or {}),
+                                   **{k: float(f"{v:.6g}") for k, v in predictor_params.items()}}
     ctl["source"] = (f"tuned by gimbal-jax tune {os.path.basename(spec_path)} on "
                      f"{datetime.date.today().isoformat()} (linearised loop, optax)")
     data["controller"] = ctl
@@ -99,7 +106,7 @@ def _fmt(d: dict, scale=1.0, digits=4) -> str:
 
 
 def report_markdown(spec, spec_path, base_path, prob, history, gains: dict, figs: dict,
-                    rs_loss, rows, vs, budget: int) -> tuple[str, dict]:
+                    rs_loss, rows, vs, budget: int, predictor_note: str = "") -> tuple[str, dict]:
     """(report text, verdicts) for DIR/report.md."""
     L = [f"# Tuning report: `{os.path.basename(spec_path)}`", "",
          f"Base config `{os.path.basename(base_path)}`; tuned gains {', '.join(prob.names)} "
@@ -121,6 +128,7 @@ def report_markdown(spec, spec_path, base_path, prob, history, gains: dict, figs
     L += ["", f"Random search with the same budget ({budget} loss evaluations, log-uniform "
               f"inside the same bounds, seed {spec.baseline_seed}): best loss {rs_loss:.4g} "
               f"(the tuner: {history[-1]['loss']:.4g} at its last step).", "",
+          "## Setpoint predictor", "", predictor_note, "",
           "## Gains (per joint: azimuth, elevation)", "",
           "| gain | " + " | ".join(gains) + " |", "|---" * (1 + len(gains)) + "|"]
     for k in prob.names:
