@@ -78,7 +78,14 @@ controller:
   predictor: constant_acceleration    # second-order extrapolation between 50 Hz IK updates
   computation_delay_s: 2.5e-4         # [E] one control period: sensors read, voltage applied
                                       # at the next period's start
-  source: hand-set (sim/controller.py default_stab_gains); `gimbal-jax tune` writes tuned gains
+  source: "tuned by gimbal-jax tune sweeps/tune_stabilised.yaml --out reports/tune (reports/tune/report.md)"
+  # The gains not listed keep the design rule of sim/controller.default_stab_gains
+  # (feed-forward on, reference governor, limits); the tuner starts from that rule too.
+  gains:                              # per joint: azimuth, elevation
+    kp_pos: [143.413, 86.2787]
+    ki_pos: [3601.7, 1678.11]
+    kp_rate: [969.653, 1065.49]
+    ki_rate: [63716.9, 157914]
 
 plant:
   bodies:                             # the payload of two_axis.yaml (same yoke and camera) [E]

@@ -188,6 +188,10 @@ def run_device_cmd(args) -> int:
     if args.link and not os.path.isdir(os.path.dirname(os.path.abspath(args.link))):
         raise UserError(f"--link {args.link}: its folder does not exist")
     cfg = _config(args.config)
+    if cfg.controller.kind != "cascaded_pi":
+        raise UserError(f"--config {args.config}: controller.kind {cfg.controller.kind!r}; the "
+                        f"virtual device's firmware runs the paper's cascaded PI (the "
+                        f"stabilised controller runs in the simulator: gimbal-jax simulate)")
     cls = KinematicPlant if args.plant == "kinematic" else PlantTwin
     plant = cls(cfg, substeps=args.substeps, seed=args.seed)
     fw = Firmware(plant, dt=1.0 / cfg.hardware.control_rate_hz,
