@@ -110,4 +110,6 @@ plant:
   gravity_m_s2: [0.0, 0.0, -9.81]
   base_motion:
     kind: none
-  substeps: 4                         # h = 62.5 us at 4 kHz (two_axis.yaml: 100 us)
+  substeps: 8                         # h = 31 us at 4 kHz: mean/max LOS error within ~1 % of
+                                      # 128 sub-steps (S2: 0.00991 vs 0.00981 deg, S3 0.00202
+                                      # vs 0.00204, max 0.0837 vs 0.0827; 4 sub-steps: 2-3 %)

@@ -141,6 +141,13 @@ def run(args, out_dir: str) -> int:
         base = plant.substeps
         counts = sorted(set(conv) | {base, 16 * base})
         rep["convergence"] = convergence_rows(plant, counts, chunk=args.chunk)
+        from ..sim.convergence import stabilised_convergence_rows
+        from ..config import load_config as _load
+        from ..base import shipped_path as _shipped
+        sbase = _load(_shipped("configs", "gimbal", "two_axis_stabilised.yaml")).plant.substeps
+        rep["stabilised_substeps"] = sbase
+        rep["convergence"] += stabilised_convergence_rows(
+            sorted({sbase, 4 * sbase, 16 * sbase}), chunk=args.chunk)
         for r in rep["convergence"]:
             print(f"  convergence: {r['variant']} plant, {r['substeps']} sub-steps, mean LOS "
                   f"error {r['los_error_deg']:.5f} deg, electrical {r['electrical_energy_J']:.5f} J")
@@ -230,11 +237,13 @@ def render(rep: dict) -> str:
                       "the exchanged energy over 8 s with either (tests/test_plant.py)."]
     if rep.get("convergence"):
         from ..sim.convergence import CONTRACT_REL, HARSH, contract
-        lines += ["", "## Discretisation convergence (plant sub-steps per 1 ms period)", "",
+        lines += ["", "## Discretisation convergence (plant sub-steps per control period)", "",
                   "Same 6 cases (S1/S2/S3 × 2 seeds, circular target, analytic IK, 2 s), only "
                   "the sub-step count changed.  *harsh*: rotor inertia "
                   f"{HARSH['rotor_inertia']:.1e} kg·m² and contact stiffness "
-                  f"×{HARSH['stiffness_factor']:g} (a light rotor on a stiff mesh).  The "
+                  f"×{HARSH['stiffness_factor']:g} (a light rotor on a stiff mesh).  "
+                  "*stabilised*: two_axis_stabilised.yaml (4 kHz control period of 250 µs, "
+                  "its controller and tuned gains, direct drive on a 1e4 N·m/rad hub).  The "
                   f"contract (DESIGN.md): within {100 * CONTRACT_REL:g} % of 16× finer "
                   "sub-steps.", "",
                   "| plant | sub-steps | h (µs) | mean LOS error (deg) | max LOS error (deg) | "
@@ -245,7 +254,8 @@ def render(rep: dict) -> str:
                          f"{c['electrical_energy_J']:.5f} |")
         lines += ["", "| plant | sub-steps vs 16× | Δ mean | Δ max | Δ energy | within "
                       f"{100 * CONTRACT_REL:g} % |", "|---|---|---|---|---|---|"]
-        for v, k, d, ok in contract(rep["convergence"], rep["substeps"]):
+        for v, k, d, ok in contract(rep["convergence"], rep["substeps"],
+                                    {"stabilised": rep.get("stabilised_substeps")}):
             lines.append(f"| {v} | {k} vs {16 * k} | {100 * d['los_error_deg']:.3f} % | "
                          f"{100 * d['los_error_max_deg']:.3f} % | "
                          f"{100 * d['electrical_energy_J']:.3f} % | {'yes' if ok else '**no**'} |")

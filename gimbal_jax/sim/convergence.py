@@ -51,14 +51,48 @@ def convergence_rows(plant, counts, *, duration_s: float = 2.0, seeds=(0, 1),
     return rows
 
 
-def contract(rows: list[dict], base: int):
-    """[(variant, base, {metric: relative change vs 16× base}, within contract)]."""
+def stabilised_convergence_rows(counts, *, duration_s: float = 2.0, seeds=(0, 1),
+                                chunk: int = 1008) -> list[dict]:
+    """The same 6 cases on the stabilised design (configs/gimbal/two_axis_stabilised.yaml:
+    4 kHz, its controller and gains) for each sub-step count (variant ``stabilised``)."""
+    from ..base import shipped_path
+    from ..config import load_config
+    from ..model.plant import plant_model_from_config
+    from ..solvers import get_solver
+    from .controller import controller_from_config
+    from .loop import sim_controller_keywords
+
+    cfg = load_config(shipped_path("configs", "gimbal", "two_axis_stabilised.yaml"))
+    plant = plant_model_from_config(cfg)
+    dt = 1.0 / cfg.hardware.control_rate_hz
+    ctl = controller_from_config(cfg, plant, dt)
+    spec = SimSpec(solver="analytic", duration_s=duration_s, dt=dt,
+                   ik_every=int(round(cfg.hardware.control_rate_hz / 50.0)),
+                   **sim_controller_keywords(cfg.controller, dt))
+    rows = []
+    for k in counts:
+        pl = dataclasses.replace(plant, substeps=int(k), rigid_every=int(k))
+        cases = make_cases(pl, get_solver("analytic").default_params(),
+                           scenarios=("S1", "S2", "S3"), trajectories=("circular",),
+                           seeds=seeds, gains=ctl.gains, predictor=ctl.predictor_params)
+        r = run_batch(spec, cases, chunk_size=chunk)
+        rows.append({"variant": "stabilised", "substeps": int(k), "h_us": 1e6 * dt / k,
+                     "los_error_deg": float(np.mean(r.los_error_deg)),
+                     "los_error_max_deg": float(np.max(r.los_error_max_deg)),
+                     "electrical_energy_J": float(np.mean(r.electrical_energy_J))})
+    return rows
+
+
+def contract(rows: list[dict], base: int, bases: dict | None = None):
+    """[(variant, base, {metric: relative change vs 16× base}, within contract)];
+    bases: a different base sub-step count per variant (default ``base``)."""
     out = []
     for v in dict.fromkeys(r["variant"] for r in rows):
+        base_v = (bases or {}).get(v, base)
         by = {r["substeps"]: r for r in rows if r["variant"] == v}
-        if base not in by or 16 * base not in by:
+        if base_v not in by or 16 * base_v not in by:
             continue
-        a, b = by[base], by[16 * base]
+        a, b = by[base_v], by[16 * base_v]
         d = {m: abs(a[m] - b[m]) / abs(b[m]) for m in METRICS}
-        out.append((v, base, d, all(x <= CONTRACT_REL for x in d.values())))
+        out.append((v, base_v, d, all(x <= CONTRACT_REL for x in d.values())))
     return out
