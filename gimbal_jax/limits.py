@@ -23,6 +23,8 @@ name                        value       what it bounds
                                         a ``.npy``/``.npz`` (checked on its header); a .csv
 ``MAX_SEED``                2³² − 1     ``solve --seed`` (0 … MAX_SEED)
 ``MAX_SUBSTEPS``            10⁴         ``bench sim --convergence`` plant sub-step counts
+``MAX_YAML_BYTES``          4 MiB       a config, sweep or tune spec file
+``MAX_YAML_DEPTH``          64          nesting of mappings/lists in such a file
 ``SOLVER_STATIC_MAX``       see below   a sweep axis over a solver's static size option
                                         (``solver.pop_size`` …), as in config/solver.py
 ==========================  ==========  ==============================================
@@ -41,6 +43,8 @@ MAX_TARGET_ROWS = 10 ** 7
 MAX_ARRAY_BYTES = 1 << 30
 MAX_SEED = 2 ** 32 - 1
 MAX_SUBSTEPS = 10 ** 4
+MAX_YAML_BYTES = 4 << 20
+MAX_YAML_DEPTH = 64
 #: static solver options that size the work (factory keyword → maximum)
 SOLVER_STATIC_MAX = {"pop_size": 10_000, "generations": 10_000, "iterations": 10_000,
                      "max_iterations": 1000, "fabrik_iterations": 1000, "polish_steps": 100,

@@ -35,12 +35,37 @@ _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
                                  _construct_mapping)
 
 
+def _check_depth(text: str, path: str, max_depth: int) -> None:
+    """Refuse nesting deeper than ``max_depth`` before the parser recurses into it
+    (PyYAML's composer is recursive: 10⁵ levels end in RecursionError)."""
+    depth = 0
+    try:
+        for ev in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                depth += 1
+                if depth > max_depth:
+                    mark = ev.start_mark
+                    raise ConfigError("", f"line {mark.line + 1}: nested deeper than "
+                                          f"{max_depth} levels", file=path)
+            elif isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                depth -= 1
+    except yaml.YAMLError:
+        return   # the parse proper reports it, with its position
+
+
 def read_yaml(path: str | os.PathLike) -> Any:
     """Parse a YAML file; any I/O or syntax problem becomes a :class:`ConfigError`."""
+    from .. import limits
     path = os.fspath(path)
     try:
+        size = os.path.getsize(path) if os.path.isfile(path) else 0
+        if size > limits.MAX_YAML_BYTES:
+            raise ConfigError("", f"{size} bytes: larger than the maximum "
+                                  f"{limits.MAX_YAML_BYTES} for a YAML config or spec", file=path)
         with open(path, encoding="utf-8") as fh:
-            return yaml.load(fh, Loader=_UniqueKeyLoader)
+            text = fh.read(limits.MAX_YAML_BYTES + 1)
+        _check_depth(text, path, limits.MAX_YAML_DEPTH)
+        return yaml.load(text, Loader=_UniqueKeyLoader)
     except FileNotFoundError:
         raise ConfigError("", "file not found", file=path) from None
     except IsADirectoryError:
