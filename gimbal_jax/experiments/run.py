@@ -95,6 +95,20 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
     ctl = controller_from_config(cfg, plant, 1.0 / cfg.hardware.control_rate_hz)
     todo = [(g, ci, g.rows[s:s + chunk]) for g in groups
             for ci, s in enumerate(range(0, len(g.rows), chunk))]
+    from .store import chunk_problem, remove_stale_temps
+    remove_stale_temps(out_dir)
+    for g, ci, rows in todo:   # a corrupt chunk (disk full, kill mid-write …) is recomputed
+        path = chunk_path(out_dir, g.index, ci)
+        if os.path.exists(path):
+            why = chunk_problem(path, [r["case"] for r in rows], list(SCALAR_METRICS))
+            if why:
+                print(f"sweep: {why}; recomputing it")
+                os.remove(path)
+    import glob
+    keep = {chunk_path(out_dir, g.index, ci) for g, ci, _ in todo}
+    for path in glob.glob(os.path.join(out_dir, "chunks", "g*-c*.npz")):
+        if path not in keep:   # left by a run with another chunk size
+            os.remove(path)
     done = sum(len(rows) for g, ci, rows in todo if os.path.exists(chunk_path(out_dir, g.index, ci)))
     bar = Progress(manifest["n_cases"], done) if progress else None
     if bar:

@@ -77,8 +77,41 @@ def write_chunk(out_dir: str, group: int, chunk: int, case_ids, metrics) -> None
 
 
 def read_chunk(path: str) -> dict:
-    with np.load(path, allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}
+    """A chunk's arrays; a truncated or corrupt file raises :class:`StoreError` naming it."""
+    import zipfile
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
+        raise StoreError(f"{path}: corrupt or truncated chunk ({type(e).__name__}: {e}); rerun "
+                         f"the sweep command on this folder to recompute it") from None
+
+
+def chunk_problem(path: str, case_ids, metric_names) -> str | None:
+    """Why the chunk at ``path`` cannot be used for the cases ``case_ids`` (None if it can):
+    unreadable, other cases (a resume with another --chunk), or metrics missing."""
+    try:
+        ch = read_chunk(path)
+    except StoreError as e:
+        return str(e).split(";")[0]
+    if "case_id" not in ch or [int(c) for c in ch["case_id"]] != [int(c) for c in case_ids]:
+        return f"{path}: holds other cases than this chunk"
+    n = len(case_ids)
+    bad = [m for m in metric_names if m not in ch or len(ch[m]) != n]
+    return f"{path}: lacks {bad[0]}" if bad else None
+
+
+def remove_stale_temps(out_dir: str) -> int:
+    """Delete temporary files a killed writer left (``*.tmp-PID``); returns how many."""
+    import glob
+    n = 0
+    for p in glob.glob(os.path.join(out_dir, "**", "*.tmp-*"), recursive=True):
+        try:
+            os.remove(p)
+            n += 1
+        except OSError:
+            pass
+    return n
 
 
 def assemble(out_dir: str, rows: list[dict], metric_names: list[str]) -> list[dict]:
@@ -120,8 +153,16 @@ def load_results(out_dir: str) -> list[dict]:
     if not os.path.exists(path):
         raise StoreError(f"{out_dir}: no results.json (run `gimbal-jax sweep SPEC --out "
                          f"{out_dir}` to finish the sweep first)")
-    with open(path) as fh:
-        return json.load(fh)
+    try:
+        with open(path) as fh:
+            rows = json.load(fh)
+    except (OSError, ValueError) as e:
+        raise StoreError(f"{path}: unreadable ({type(e).__name__}); rerun the sweep command on "
+                         f"this folder to rebuild it from its chunks") from None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise StoreError(f"{path}: expected a list of result rows; rerun the sweep command on "
+                         f"this folder to rebuild it")
+    return rows
 
 
 def now() -> str:

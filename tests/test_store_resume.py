@@ -1,0 +1,67 @@
+"""Sweep folders that went wrong: a truncated chunk, another --chunk on resume, a stale
+temp file, a truncated results.json (issue 14, "Sweep folders" and "Resume")."""
+from __future__ import annotations
+
+import glob
+import json
+import os
+
+import pytest
+
+SPEC = """base_config: {base}
+solvers: [analytic]
+scenarios: [S1]
+trajectories: [circular]
+seeds: 4
+simulation: {{duration_s: 0.1}}
+chunk_size: 2
+"""
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    from gimbal_jax.experiments.run import run_sweep
+    d = tmp_path_factory.mktemp("sw")
+    base = os.path.join(os.path.dirname(__file__), "..", "configs", "gimbal", "two_axis.yaml")
+    spec = d / "s.yaml"
+    spec.write_text(SPEC.format(base=os.path.abspath(base)))
+    out = d / "out"
+    rows = run_sweep(str(spec), str(out), progress=False)
+    return spec, out, [r["los_error_deg"] for r in rows]
+
+
+def test_truncated_chunk_is_recomputed(swept, capsys):
+    from gimbal_jax.experiments.run import run_sweep
+    spec, out, ref = swept
+    chunk = sorted(glob.glob(str(out / "chunks" / "*.npz")))[0]
+    data = open(chunk, "rb").read()
+    open(chunk, "wb").write(data[: len(data) // 3])              # the disk filled up
+    open(str(out / "chunks" / "g000-c00001.npz.tmp-999"), "wb").write(b"x")   # a kill mid-write
+    rows = run_sweep(str(spec), str(out), progress=False)
+    assert "recomputing it" in capsys.readouterr().out
+    assert [r["los_error_deg"] for r in rows] == ref
+    assert not glob.glob(str(out / "chunks" / "*.tmp-*"))
+
+
+def test_resume_with_another_chunk_size_completes(swept):
+    from gimbal_jax.experiments.run import run_sweep
+    spec, out, ref = swept
+    rows = run_sweep(str(spec), str(out), progress=False, chunk_size=3)
+    assert [r["los_error_deg"] for r in rows] == ref
+    rows = run_sweep(str(spec), str(out), progress=False)       # and back
+    assert [r["los_error_deg"] for r in rows] == ref
+
+
+def test_truncated_results_json_is_one_error(swept, tmp_path):
+    from gimbal_jax.experiments.store import StoreError, load_results
+    import shutil
+    _, out, _ = swept
+    d = tmp_path / "copy"
+    shutil.copytree(out, d)
+    text = (d / "results.json").read_text()
+    (d / "results.json").write_text(text[: len(text) // 2])
+    with pytest.raises(StoreError, match="results.json: unreadable"):
+        load_results(str(d))
+    (d / "results.json").write_text(json.dumps({}))
+    with pytest.raises(StoreError, match="expected a list"):
+        load_results(str(d))
