@@ -65,3 +65,12 @@ def test_truncated_results_json_is_one_error(swept, tmp_path):
     (d / "results.json").write_text(json.dumps({}))
     with pytest.raises(StoreError, match="expected a list"):
         load_results(str(d))
+
+
+def test_precision_is_in_the_fingerprint():
+    from gimbal_jax.config.schema import parse
+    from gimbal_jax.experiments.spec import SweepSpec, spec_fingerprint
+    sp = parse(SweepSpec, {"base_config": "x.yaml", "solvers": ["analytic"]})
+    f32 = spec_fingerprint(sp, "text")
+    assert f32 == spec_fingerprint(sp, "text", "float32")
+    assert f32 != spec_fingerprint(sp, "text", "float64")

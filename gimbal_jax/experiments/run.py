@@ -82,7 +82,8 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
         base_text = fh.read()
     manifest = {
         "created": now(), "spec_path": os.path.abspath(spec_path), "spec": to_dict(sp),
-        "base_config": base, "fingerprint": spec_fingerprint(sp, base_text),
+        "base_config": base, "fingerprint": spec_fingerprint(
+            sp, base_text, "float64" if jax.config.jax_enable_x64 else "float32"),
         "gimbal_jax": __version__, "jax": jax.__version__,
         "devices": [str(d) for d in jax.devices()],
         "groups": [{"index": g.index, "label": g.label, "cases": len(g.rows)} for g in groups],

@@ -177,7 +177,11 @@ def load_spec(path: str) -> tuple[SweepSpec, str]:
     return sp, base
 
 
-def spec_fingerprint(sp: SweepSpec, base_config_text: str) -> str:
-    """sha256 of the spec and the base config's text: a resumed sweep must match it."""
-    blob = json.dumps({"spec": to_dict(sp), "base": base_config_text}, sort_keys=True)
+def spec_fingerprint(sp: SweepSpec, base_config_text: str, precision: str = "float32") -> str:
+    """sha256 of the spec, the base config's text and (when not the default float32) the
+    precision: a resumed sweep must match it, so float32 and float64 chunks never mix."""
+    doc = {"spec": to_dict(sp), "base": base_config_text}
+    if precision != "float32":
+        doc["precision"] = precision
+    blob = json.dumps(doc, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
