@@ -31,3 +31,13 @@ def test_cli_gives_one_line(tmp_path, capsys):
     rc = main(["simulate", "--config", str(p), "--seeds", "2", "--duration", "0.02"])
     err = capsys.readouterr().err
     assert rc == 2 and "nested deeper" in err and err.count("\n") == 1
+
+
+def test_usage_mistakes_are_one_line(capsys):
+    from gimbal_jax.cli.main import main
+    for argv, frag in ((["simulate", "--seeds", "abc"], "--seeds"),
+                       (["tune"], "required"), (["no-such-command"], "invalid choice")):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and frag in err and err.count("\n") == 1, (argv, err)

@@ -13,10 +13,17 @@ COMMANDS = ("solve", "simulate", "sweep", "tune", "report", "reproduce", "export
             "hil")
 
 
+class _Parser(argparse.ArgumentParser):
+    """One line for a usage mistake (what is wrong and where to look), not the usage dump."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
 
-    p = argparse.ArgumentParser(prog="gimbal-jax",
+    p = _Parser(prog="gimbal-jax",
                                 description="IK, dynamics and closed-loop simulation of "
                                             "two-axis gimbals in JAX")
     p.add_argument("--version", action="version", version=f"gimbal-jax {__version__}")
