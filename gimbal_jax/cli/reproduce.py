@@ -60,7 +60,8 @@ def error_budget(out: str) -> list[str]:
     spec = shipped_path("sweeps", "error_budget.yaml")
     rows = _run_fresh_if_changed(spec, os.path.join(out, "budget"))
     keys = ["plant.backlash_width", "plant.encoder_on_motor", "sim.ik_rate_hz", "sim.prediction"]
-    variants = list(dict.fromkeys(tuple(r[k] for k in keys) for r in rows))
+    from ..experiments.stabilised import _same, zip_variants
+    variants = zip_variants(spec, keys)   # the spec's order (rows come by compiled group)
     scen = ("none", "S1", "S2", "S3")
     md = ["## Error budget: which terms dominate", "",
           "Mean LOS error (deg) of the closed loop with one term removed at a time "
@@ -73,7 +74,7 @@ def error_budget(out: str) -> list[str]:
         cells = []
         for metric in ("los_error_deg", "encoder_los_error_deg"):
             for sc in scen:
-                x = [r[metric] for r in rows if tuple(r[k] for k in keys) == v
+                x = [r[metric] for r in rows if all(_same(r[k], a) for k, a in zip(keys, v))
                      and r["scenario"] == sc]
                 cells.append(f"{np.mean(x):.3g}" if x else "–")
         label = BUDGET_LABELS[i] if i < len(BUDGET_LABELS) else str(v)
@@ -144,11 +145,12 @@ def stabilised_sections(out: str, seeds: int, paper_rows) -> list[str]:
     md = stab.side_by_side(paper_rows, rows)
     tmd, _ = stab.targets(rows)
     md += tmd + stab.solver_comparison(rows)
-    brows = _run_fresh_if_changed(shipped_path("sweeps", "error_budget_stabilised.yaml"),
-                                  os.path.join(out, "budget-stabilised"))
+    bspec = shipped_path("sweeps", "error_budget_stabilised.yaml")
+    brows = _run_fresh_if_changed(bspec, os.path.join(out, "budget-stabilised"))
     keys = ["plant.backlash_width", "plant.encoder_counts_per_rev", "sim.prediction",
             "gains.k_ff", "gains.k_grav"]
-    md += stab.budget(brows, keys, STAB_BUDGET_LABELS)
+    md += stab.budget(brows, keys, STAB_BUDGET_LABELS,
+                      variants=stab.zip_variants(bspec, keys))
     return md
 
 

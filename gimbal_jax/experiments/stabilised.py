@@ -124,26 +124,35 @@ def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid") -> li
                f"relative change with a paired 95 % BCa interval; Wilcoxon signed-rank, Holm "
                f"over the table):", "",
            "| scenario | trajectory | solver | mean LOS (deg) | "
-           f"{baseline} (deg) | difference (deg) | relative change [95 % CI] | verdict |",
-           "|---|---|---|---|---|---|---|---|"]
+           f"{baseline} (deg) | difference (deg) | relative change [95 % CI] | p (Holm) | "
+           "verdict |", "|---|---|---|---|---|---|---|---|---|"]
     for c in comp:
+        c["ci_verdict"] = ("higher" if c["rel_ci_low"] > 0 else
+                           "lower" if c["rel_ci_high"] < 0 else "no difference shown")
         md.append(f"| {c['scenario']} | {c['trajectory']} | {c['a']} | {c['mean_a']:.4g} | "
                   f"{c['mean_b']:.4g} | {c['mean_diff']:+.3g} | {100 * c['rel_change']:+.1f} % "
                   f"[{100 * c['rel_ci_low']:+.1f}, {100 * c['rel_ci_high']:+.1f}] | "
-                  f"{c['verdict']} |")
+                  f"{c['p_holm']:.2g} | {c['ci_verdict']} than {baseline} |")
+    n_pairs = min((c["n_pairs"] for c in comp), default=0)
+    md += ["", f"The verdict reads the paired 95 % CI of the relative change.  With "
+               f"{n_pairs} pairs per cell the exact signed-rank test cannot go below "
+               f"p = 2/2^{n_pairs} = {2 / 2 ** n_pairs:.2g}, so over {len(comp)} comparisons "
+               f"Holm's adjustment cannot reach 5 % whatever the effect: more seeds "
+               f"(`reproduce --seeds N`) are what the test needs."
+               if n_pairs and 2 / 2 ** n_pairs * len(comp) > 0.05 else ""]
     md += ["", "What it shows (generated from the figures above):", ""]
     for s in solvers:
         if s == baseline:
             continue
         rows = [c for c in comp if c["a"] == s]
-        worse = [c for c in rows if c["p_holm"] < 0.05 and c["mean_diff"] > 0]
-        better = [c for c in rows if c["p_holm"] < 0.05 and c["mean_diff"] < 0]
+        worse = [c for c in rows if c["rel_ci_low"] > 0]
+        better = [c for c in rows if c["rel_ci_high"] < 0]
         e_ik, e_los = ik[s]
         b_ik, b_los = ik[baseline]
         md.append(f"- **{s}**: IK error {e_ik:.2g}° ({e_ik / e_los:.0%} of its LOS error; "
                   f"{baseline}: {b_ik:.2g}°).  Worse than {baseline} in {len(worse)} of "
-                  f"{len(rows)} cells, better in {len(better)}, no detectable difference in "
-                  f"the rest (Holm-adjusted 5 %)."
+                  f"{len(rows)} cells, better in {len(better)}, no difference shown in the "
+                  f"rest (paired 95 % CI of the relative change)."
                   + (" Its IK error is a visible part of the loop's error budget here."
                      if e_ik > 0.1 * e_los else
                      " Its IK error is below a tenth of the loop's error: differences come "
@@ -151,9 +160,30 @@ def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid") -> li
     return md + [""]
 
 
+def zip_variants(spec_path: str, keys: Sequence[str]) -> list[tuple]:
+    """The variants of a zip-mode sweep spec in the spec's order: one tuple of the
+    ``keys`` axes' values per point (rows come grouped by compiled group, not in this
+    order, so labels must be matched by value)."""
+    from .spec import load_spec
+    sp, _ = load_spec(spec_path)
+    axes = {a.param: a.points() for a in sp.axes}
+    n = min(len(axes[k]) for k in keys)
+    return [tuple(axes[k][i] for k in keys) for i in range(n)]
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+    return a == b
+
+
 def budget(rows: Sequence[dict], keys: Sequence[str], labels: Sequence[str],
-           scenarios=("none", "S1", "S2", "S3")) -> list[str]:
-    variants = list(dict.fromkeys(tuple(r[k] for k in keys) for r in rows))
+           scenarios=("none", "S1", "S2", "S3"), variants: Sequence[tuple] | None = None
+           ) -> list[str]:
+    """variants: the axis values of each label, in the labels' order (zip_variants);
+    default: the order in which the rows show them."""
+    if variants is None:
+        variants = list(dict.fromkeys(tuple(r[k] for k in keys) for r in rows))
     md = ["## Error budget of the stabilised design: what each element buys", "",
           "Mean true LOS error (deg) with one element of the design taken back per row "
           "(`sweeps/error_budget_stabilised.yaml`: analytic IK, circular target, 4 seeds, "
@@ -161,7 +191,7 @@ def budget(rows: Sequence[dict], keys: Sequence[str], labels: Sequence[str],
           "| variant | " + " | ".join(scenarios) + " | saturated steps |",
           "|---" * (2 + len(scenarios)) + "|"]
     for i, v in enumerate(variants):
-        sel = [r for r in rows if tuple(r[k] for k in keys) == v]
+        sel = [r for r in rows if all(_same(r[k], x) for k, x in zip(keys, v))]
         cells = []
         for sc in scenarios:
             x = _vals([r for r in sel if r["scenario"] == sc], "los_error_deg")
