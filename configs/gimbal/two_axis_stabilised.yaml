@@ -110,6 +110,6 @@ plant:
   gravity_m_s2: [0.0, 0.0, -9.81]
   base_motion:
     kind: none
-  substeps: 8                         # h = 31 us at 4 kHz: mean/max LOS error within ~1 % of
-                                      # 128 sub-steps (S2: 0.00991 vs 0.00981 deg, S3 0.00202
-                                      # vs 0.00204, max 0.0837 vs 0.0827; 4 sub-steps: 2-3 %)
+  substeps: 16                        # h = 15.6 us at 4 kHz: within the 1 % contract of 16x finer
+                                      # sub-steps (bench sim: 16 vs 256 mean 0.55 %, max 0.31 %,
+                                      # energy 0.10 %; 8 vs 128 was 1.16 % on the mean)
