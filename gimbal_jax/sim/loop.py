@@ -30,7 +30,7 @@ from ..solvers.base import Problem
 from ..solvers.rng import lane_seed, normal
 from ..components import predictor as pred
 from ..components.stabilised import stab_init, stab_step
-from .controller import KINDS, Gains, controller_init, controller_step
+from .controller import KINDS, controller_init, controller_step
 from .disturbances import WINDOW_S, disturbance_torque
 from .sensing import AuxSensors
 from ..components.trajectories import STEP
@@ -361,6 +361,13 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
 
     carry0 = (st0, cs0, predictor0(), acc0)
     (_, _, _, acc), (errs, los) = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
+    return _run_metrics(spec, model, case, acc, errs, los, aux)
+
+
+def _run_metrics(spec: SimSpec, model, case: Case, acc: dict, errs, los, aux) -> RunMetrics:
+    """The run's metrics from the accumulators and the per-step error/LOS outputs
+    (errs (n_periods, ik_every) rad, los (n_periods, ik_every, 3))."""
+    dt_arr = model.gravity.dtype
     errs = errs.reshape(-1)                                  # (n_steps,) rad, per step
     trace = jnp.rad2deg(errs[spec.trace_every - 1::spec.trace_every])
     los = los.reshape(-1, 3)[spec.trace_every - 1::spec.trace_every]

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..components.sensors import gyro_alpha, gyro_white_sd, absolute_cpr
+from ..components.sensors import gyro_alpha, gyro_white_sd
 from . import linear
 
 

@@ -35,7 +35,6 @@ import numpy as np
 
 from ..analysis import stability as st
 from ..components.disturbances import S1_AMPLITUDE_NM, S1_FREQUENCY_HZ, S2_PSD_NM2_PER_HZ
-from ..components.sensors import gyro_alpha
 from ..components.stabilised import StabGains, StabState, stab_step
 
 N_X = st.N_PLANT
