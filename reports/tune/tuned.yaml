@@ -144,4 +144,4 @@ plant:
   - -9.81
   base_motion:
     kind: none
-  substeps: 8
+  substeps: 16
