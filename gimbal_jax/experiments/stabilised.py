@@ -155,8 +155,10 @@ def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid") -> li
                   f"rest (paired 95 % CI of the relative change)."
                   + (" Its IK error is a visible part of the loop's error budget here."
                      if e_ik > 0.1 * e_los else
-                     " Its IK error is below a tenth of the loop's error: differences come "
-                     "from the loop, not the solve."))
+                     f" Its IK error is below a tenth of the loop's error, and the two track "
+                     f"alike to within {100 * max(abs(c['rel_change']) for c in rows):.1f} % "
+                     f"of the LOS error (a systematic difference of that size is not explained by "
+                     f"the IK errors' magnitudes alone; its cause is not investigated here)."))
     return md + [""]
 
 
