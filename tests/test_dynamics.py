@@ -27,9 +27,12 @@ CONFIGS = pathlib.Path(__file__).resolve().parent.parent / "configs" / "gimbal"
 PRESETS = ("two_axis", "three_axis")
 N_Q = 8  # configurations per check (one compile per preset and dtype)
 
-# jit once per module; vmapped over a small batch of configurations
+# jit once per module; vmapped over a small batch of configurations.  The bias h is
+# evaluated op by op (XLA compiles the second-order autodiff of the three-joint
+# Lagrangian for ~5 s, eager dispatch takes ~1 s for the batch); the plant runs it
+# jitted (rigid_body_terms, test_plant.py's exact-rigid energy test)
 _M = jax.jit(jax.vmap(mass_matrix, in_axes=(None, None, 0)))
-_H = jax.jit(jax.vmap(bias_torque, in_axes=(None, None, 0, 0, 0, 0, 0)))
+_H = jax.vmap(bias_torque, in_axes=(None, None, 0, 0, 0, 0, 0))
 _T = jax.jit(jax.vmap(kinetic_energy, in_axes=(None, None, 0, 0, 0)))
 _FK = jax.jit(jax.vmap(forward, in_axes=(None, 0)))
 
@@ -136,14 +139,14 @@ def test_runtime_imports_no_jax():
 
 # --------------------------------------------------------------------------- closed form
 
-_LIN = {}
-
-
-def _lin_fn():
+def _lin(chain, bodies, *args):
+    """The closed-form linearisation as arrays, evaluated op by op (not jitted): XLA
+    takes ~20 s to compile the unrolled three-joint closed form on the 2-core CPU,
+    eager dispatch ~1 s for the three samples.  The jitted path is what the plant
+    runs (``plant_rollout``, test_plant.py, test_multirate.py); JAX's jit/eager
+    equivalence is checked in test_plant.py::test_jit_equals_no_jit."""
     from gimbal_jax.model.dynamics import linearisation_arrays, rigid_linearisation
-    if "f" not in _LIN:
-        _LIN["f"] = jax.jit(lambda ch, bo, *a: linearisation_arrays(rigid_linearisation(ch, bo, *a)))
-    return _LIN["f"]
+    return linearisation_arrays(rigid_linearisation(chain, bodies, *args))
 
 
 @pytest.mark.parametrize("preset", ("two_axis", "three_axis", "misaligned"))
@@ -160,7 +163,7 @@ def test_closed_form_linearisation_matches_lagrangian_and_twin(preset):
         q, qd = rng.normal(size=n), rng.normal(size=n)
         wb, wbd, g = 0.3 * rng.normal(size=3), rng.normal(size=3), np.array([0.4, -1.0, -9.7])
         args = [jnp.asarray(x) for x in (q, qd, wb, wbd, g)]
-        lin = _lin_fn()(m.chain, m.bodies, *args)
+        lin = _lin(m.chain, m.bodies, *args)
         M, h = rigid_body_terms(m.chain, m.bodies, *args)
         np.testing.assert_allclose(lin["mass"], M, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(lin["bias"], h, rtol=1e-10, atol=1e-11)

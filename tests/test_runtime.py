@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from conftest import REPO, assert_one_line_error, make_gimbal
+from conftest import N_SMALL, REPO, assert_one_line_error, make_gimbal
 from gimbal_jax.config import parse
 from gimbal_jax.config.solver import SolverParams
 from gimbal_jax.deploy.export import export_artifact, resolved_params
@@ -27,7 +27,26 @@ from gimbal_jax.runtime.kinematics import FastChain, chain_arrays_from_config, f
     los_jacobian, los_residual
 from gimbal_jax.status import Status
 
-N_TWIN = 64  # reference targets for the twin comparisons (one compile per solver)
+N_TWIN = 64  # reference targets for the twin comparisons
+
+
+def _solve_blocks(name, chain, targets, q_prev=None):
+    """``solve_batch(get_solver(name), chain, targets, q_prev)`` (seed 0), solved in
+    blocks of N_SMALL targets: the batch shape test_solvers.py compiles, so no
+    second compile per solver for 64 targets.  Each block gets the keys that
+    solve_batch gives those targets in the whole batch: the same per-target result."""
+    from gimbal_jax.solvers import get_solver, solve_batch
+
+    n = len(targets)
+    assert n % N_SMALL == 0
+    root = jax.random.key(0)
+    keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.arange(n))
+    if q_prev is None:
+        q_prev = np.zeros((n, chain.n_joints))
+    parts = [solve_batch(get_solver(name), chain, targets[k:k + N_SMALL],
+                         q_prev[k:k + N_SMALL], keys=keys[k:k + N_SMALL])
+             for k in range(0, n, N_SMALL)]
+    return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
 
 
 @pytest.fixture(scope="module")
@@ -184,14 +203,12 @@ def test_los_jacobian_matches_finite_differences(example_gimbal):
 # ------------------------------------------------------------------ twin, stage by stage
 
 def test_fabrik_seed_equals_jax(chain64, example_gimbal, reference):
-    from gimbal_jax.solvers import get_solver, solve_batch
-
     targets = reference["targets"][:N_TWIN]
     rng = np.random.default_rng(3)
     q_prev = np.clip(reference["q_ref"][:N_TWIN] + np.radians(rng.normal(0, 3, (N_TWIN, 2))),
                      np.radians([-170, -45]), np.radians([170, 90]))
     q_prev[::2] = 0.0  # half cold, half warm
-    jres = solve_batch(get_solver("fabrik"), chain64, targets, q_prev)
+    jres = _solve_blocks("fabrik", chain64, targets, q_prev)
     rt = _rt(example_gimbal, "fabrik")
     q_rt = np.array([rt.solve(t, qp)[0] for t, qp in zip(targets, q_prev)])
     assert np.max(np.abs(q_rt - np.asarray(jres.q))) <= 1e-6
@@ -272,10 +289,8 @@ def test_lm_step_equals_jax(chain64, example_gimbal, reference):
 
 
 def test_final_errors_within_tolerance_both(chain64, example_gimbal, reference):
-    from gimbal_jax.solvers import get_solver, solve_batch
-
     targets = reference["targets"][:N_TWIN]
-    jres = solve_batch(get_solver("hybrid"), chain64, targets)
+    jres = _solve_blocks("hybrid", chain64, targets)
     rt = _rt(example_gimbal, "hybrid")
     err_rt = np.array([rt.solve(t)[1].error for t in targets])
     assert np.percentile(np.asarray(jres.error), 95) <= 1e-6

@@ -36,6 +36,23 @@ def scenario_runs(plant):
     return run_batch(SPEC, cases, chunk_size=8)
 
 
+#: the short runs shared by the batch-runner tests below: one compile for all of them
+SHORT = SimSpec(solver="analytic", duration_s=0.1)
+
+
+def _short_cases(plant):
+    """S1 and S2 × seeds 0, 1 (scenario-major: S1/0, S1/1, S2/0, S2/1), circular target."""
+    return make_cases(plant, get_solver("analytic").default_params(), scenarios=("S1", "S2"),
+                      trajectories=("circular",), seeds=(0, 1))
+
+
+@pytest.fixture(scope="module")
+def short_runs(plant):
+    """(cases, metrics) of the default plant over :func:`_short_cases`, chunks of 4."""
+    cases = _short_cases(plant)
+    return cases, run_batch(SHORT, cases, chunk_size=4)
+
+
 def test_every_disturbance_raises_the_error_over_none(plant, scenario_runs):
     """The encoders see every disturbance raise the error (paired by seed: same initial
     conditions); without backlash so does the true LOS error.  With backlash a steady
@@ -106,23 +123,22 @@ def test_s2_is_specified_by_its_psd():
         assert 2.0 * dt * var == pytest.approx(S2_PSD_NM2_PER_HZ, rel=0.03), dt
 
 
-def test_results_do_not_depend_on_chunk_size(plant):
-    spec = SimSpec(solver="hybrid", duration_s=0.2)
-    cases = make_cases(plant, get_solver("hybrid").default_params(), scenarios=("S2",),
-                       trajectories=("circular", "step"), seeds=(0, 1, 2))
-    a = run_batch(spec, cases, chunk_size=6)
-    b = run_batch(spec, cases, chunk_size=4)       # 4 + 2 (padded)
-    for x, y in zip(a, b):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+def test_results_do_not_depend_on_chunk_size(device_runs):
+    """The same 8 hybrid cases (S2, circular and step targets, 4 seeds) in one chunk of 8
+    and in chunks of 3 (3 + 3 + 2 padded), on one device: every metric identical.
+    (The runs are those of ``device_runs``: one process per chunking.)"""
+    a, b = device_runs[(1, 8)], device_runs[(1, 3)]
+    assert set(a) == set(b) and "los_error_deg" in a
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
-def test_vmap_equals_loop(plant):
-    spec = SimSpec(solver="analytic", duration_s=0.2)
-    cases = make_cases(plant, get_solver("analytic").default_params(), scenarios=("S2",),
-                       trajectories=("sinusoidal",), seeds=(5, 6))
-    batched = run_batch(spec, cases, chunk_size=2)
-    one = jax.jit(lambda c: simulate(spec, c))
-    for i in range(2):
+def test_vmap_equals_loop(short_runs):
+    """Each lane of the batched runs (S1 and S2, two seeds) against the same case run
+    alone, unbatched, with every leaf an argument."""
+    cases, batched = short_runs
+    one = jax.jit(lambda c: simulate(SHORT, c))
+    for i in range(4):
         r = one(jax.tree.map(lambda x: x[i], cases))
         # float32 round-off (a one-lane program compiles differently) can flip an
         # encoder count; the stable loop keeps it inside the 0.1 % reproducibility
@@ -131,33 +147,64 @@ def test_vmap_equals_loop(plant):
                                    rtol=1e-3)
 
 
+#: (device count, chunk size) of the processes of ``device_runs``
+DEVICE_RUNS = ((1, 8), (4, 8), (1, 3))
+
+_DEVICE_SCRIPT = """\
+import sys, numpy as np, jax
+from gimbal_jax.config import load_config
+from gimbal_jax.model.plant import plant_model_from_config
+from gimbal_jax.sim import SimSpec, make_cases, run_batch
+from gimbal_jax.solvers import get_solver
+config, n, chunk, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+assert len(jax.devices()) == n, jax.devices()
+p = plant_model_from_config(load_config(config))
+c = make_cases(p, get_solver('hybrid').default_params(), scenarios=('S2',),
+               trajectories=('circular', 'step'), seeds=range(4))
+r = run_batch(SimSpec(solver='hybrid', duration_s=0.2), c, chunk_size=chunk)
+np.savez(out, **{k: np.asarray(v) for k, v in r._asdict().items()})
+"""
+
+
+@pytest.fixture(scope="module")
+def device_runs(tmp_path_factory):
+    """The same 8 hybrid cases run by separate processes (default float32, 1 or 4 forced
+    host devices, chunks of 8 or 3), side by side: {(devices, chunk): {metric: array}}.
+    One set of processes serves the device-count and the chunk-size tests."""
+    d = tmp_path_factory.mktemp("device_runs")
+    script = d / "run.py"
+    script.write_text(_DEVICE_SCRIPT)
+    procs = {}
+    try:
+        for n, chunk in DEVICE_RUNS:
+            env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}",
+                       JAX_PLATFORMS="cpu", GIMBAL_JAX_NO_CACHE="1",
+                       PYTHONPATH=os.pathsep.join(
+                           [str(REPO)] + [x for x in [os.environ.get("PYTHONPATH")] if x]))
+            procs[n, chunk] = subprocess.Popen(
+                [sys.executable, str(script), str(CONFIGS / "two_axis.yaml"), str(n),
+                 str(chunk), str(d / f"n{n}_c{chunk}.npz")],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+        out = {}
+        for key, proc in procs.items():
+            _, stderr = proc.communicate(timeout=600)
+            assert proc.returncode == 0, stderr[-2000:]
+            with np.load(d / f"n{key[0]}_c{key[1]}.npz") as z:
+                out[key] = {k: z[k] for k in z.files}
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return out
+
+
 @pytest.mark.slow
-def test_bit_identical_across_device_counts(tmp_path):
+def test_bit_identical_across_device_counts(device_runs):
     """The same cases on 1 and on 4 (forced host) devices give identical results."""
-    script = tmp_path / "run.py"
-    script.write_text(
-        "import sys, json, numpy as np, jax.numpy as jnp\n"
-        "from gimbal_jax.config import load_config\n"
-        "from gimbal_jax.model.plant import plant_model_from_config\n"
-        "from gimbal_jax.sim import SimSpec, make_cases, run_batch\n"
-        "from gimbal_jax.solvers import get_solver\n"
-        f"p = plant_model_from_config(load_config({str(CONFIGS / 'two_axis.yaml')!r}))\n"
-        "c = make_cases(p, get_solver('hybrid').default_params(), scenarios=('S2',),\n"
-        "               trajectories=('circular',), seeds=range(8))\n"
-        "r = run_batch(SimSpec(solver='hybrid', duration_s=0.1), c, chunk_size=8)\n"
-        "import jax; print(json.dumps({'n': len(jax.devices()),\n"
-        "  'err': np.asarray(r.los_error_deg).tolist(), 'tr': np.asarray(r.trace_deg).tolist()}))\n")
-    out = {}
-    for n in (1, 4):
-        env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}",
-                   JAX_PLATFORMS="cpu")
-        proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                              env=env, cwd=REPO, timeout=600)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-        out[n] = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert out[1]["n"] == 1 and out[4]["n"] == 4
-    assert out[1]["err"] == out[4]["err"]
-    assert out[1]["tr"] == out[4]["tr"]
+    one, four = device_runs[(1, 8)], device_runs[(4, 8)]
+    np.testing.assert_array_equal(one["los_error_deg"], four["los_error_deg"])
+    np.testing.assert_array_equal(one["trace_deg"], four["trace_deg"])
 
 
 def test_simulate_cli_json_and_errors(run_cli, tmp_path):
@@ -197,16 +244,14 @@ def test_numpy_closed_loop_twin_matches_jax():
                                rtol=1e-6, atol=1e-9)
 
 
-def test_shared_constants_match_per_case_arrays(plant):
+def test_shared_constants_match_per_case_arrays(short_runs):
     """run_batch compiles leaves equal in every case in as constants; that must not
     change results beyond float round-off, and a leaf that varies stays per case."""
     from gimbal_jax.sim.batch import shared_leaves
-    spec = SimSpec(solver="analytic", duration_s=0.1)
-    cases = make_cases(plant, get_solver("analytic").default_params(), scenarios=("S1", "S2"),
-                       trajectories=("circular",), seeds=(0, 1))
+    spec = SHORT
+    cases, const = short_runs                       # run_batch(spec, cases, chunk_size=4)
     mask, values = shared_leaves(cases)
     assert any(mask) and not all(mask)              # seeds/scenarios vary, the plant does not
-    const = run_batch(spec, cases, chunk_size=4)
     per_case = run_batch(spec, cases, chunk_size=4,
                          shared=(tuple(False for _ in mask), tuple(None for _ in mask)))
     np.testing.assert_allclose(const.los_error_deg, per_case.los_error_deg, rtol=1e-4)
@@ -224,9 +269,10 @@ def test_shared_constants_match_per_case_arrays(plant):
     assert abs(out.los_error_deg[0] - const.los_error_deg[0]) > 1e-3
 
 
-def test_sensors_in_the_loop(tmp_path):
+def test_sensors_in_the_loop(tmp_path, short_runs):
     """A load encoder and a payload gyro, when present, run in the loop and report what
-    they see; the motor encoder's delay reaches the controller."""
+    they see; the motor encoder's delay reaches the controller.  The same cases as
+    ``short_runs`` (S1 and S2 × seeds 0, 1), whose default plant has neither sensor."""
     import yaml
 
     d = yaml.safe_load((CONFIGS / "two_axis.yaml").read_text())
@@ -235,22 +281,19 @@ def test_sensors_in_the_loop(tmp_path):
     path = tmp_path / "sensors.yaml"
     path.write_text(yaml.safe_dump(d))
     pl = plant_model_from_config(load_config(path), dtype=jnp.float32)
-    spec = SimSpec(solver="analytic", duration_s=0.1)
-    params = get_solver("analytic").default_params()
-    r = run_batch(spec, make_cases(pl, params, scenarios=("S1",), seeds=(0, 1)), chunk_size=2)
+    spec = SHORT
+    r = run_batch(spec, _short_cases(pl), chunk_size=4)
     lsb_deg = 360.0 / 2 ** 18
     np.testing.assert_allclose(r.load_encoder_los_error_deg, r.los_error_deg, atol=2 * lsb_deg)
     g = np.asarray(r.gyro_error_rms_deg_s)
     assert np.all(np.isfinite(g)) and np.all(g > 0) and np.all(g < 10.0)   # bias SD 1 deg/s
-    assert g[0] != g[1]                                    # bias and noise drawn per seed
+    assert g[0] != g[1] and g[2] != g[3]                   # bias and noise drawn per seed
     # absent sensors report NaN; a one-period encoder delay changes the run
-    base = run_batch(spec, make_cases(plant_model_from_config(load_config(
-        CONFIGS / "two_axis.yaml"), dtype=jnp.float32), params, scenarios=("S1",),
-        seeds=(0, 1)), chunk_size=2)
+    _, base = short_runs
     assert np.all(np.isnan(base.gyro_error_rms_deg_s))
     assert np.all(np.isnan(base.load_encoder_los_error_deg))
     np.testing.assert_allclose(base.los_error_deg, r.los_error_deg, rtol=1e-6)
     late = dataclasses.replace(pl, sensors=dataclasses.replace(pl.sensors, encoder_delay_s=1e-3))
-    r2 = run_batch(spec, make_cases(late, params, scenarios=("S1",), seeds=(0, 1)),
-                   chunk_size=2)
-    assert not np.allclose(r2.los_error_deg, r.los_error_deg)
+    r2 = run_batch(spec, _short_cases(late), chunk_size=4)
+    assert not np.allclose(r2.los_error_deg[:2], r.los_error_deg[:2])   # S1, as before
+    assert not np.allclose(r2.los_error_deg[2:], r.los_error_deg[2:])

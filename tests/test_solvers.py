@@ -105,20 +105,25 @@ def test_jit_equals_no_jit(name, chain64, small):
 
 
 def _vary(name, params):
-    """The same params pytree with a leading axis of 3 values of one continuous parameter."""
+    """The same params pytree with a leading axis of 3 values of one continuous parameter.
+
+    The values are set into the stacked leaves (``.at[:].set``), which keeps each
+    leaf's dtype and weak type: a lane ``x[i]`` then has exactly the avals of
+    ``default_params()``, so the one-target ``jit(solver.solve)`` below is the
+    program test_jit_equals_no_jit compiled (no second compile per solver)."""
     stack = lambda tree: jax.tree.map(lambda x: jnp.stack([x, x, x]), tree)
     p = stack(params)
-    tol = jnp.array([1e-2, 1e-4, 1e-6])
+    put = lambda x, values: x.at[:].set(jnp.asarray(values, x.dtype))
     if name == "hybrid":
-        return p._replace(de=p.de._replace(F=jnp.array([0.5, 0.8, 0.9])),
-                          spread=jnp.array([0.001, 0.01, 0.1]))
+        return p._replace(de=p.de._replace(F=put(p.de.F, [0.5, 0.8, 0.9])),
+                          spread=put(p.spread, [0.001, 0.01, 0.1]))
     if name == "de":
-        return p._replace(F=jnp.array([0.5, 0.8, 0.9]), CR=jnp.array([0.3, 0.9, 1.0]))
+        return p._replace(F=put(p.F, [0.5, 0.8, 0.9]), CR=put(p.CR, [0.3, 0.9, 1.0]))
     if name == "pso":
-        return p._replace(inertia=jnp.array([0.4, 0.7298, 0.9]))
+        return p._replace(inertia=put(p.inertia, [0.4, 0.7298, 0.9]))
     if name == "ga":
-        return p._replace(eta_c=jnp.array([2.0, 15.0, 30.0]))
-    return p._replace(tol=tol)
+        return p._replace(eta_c=put(p.eta_c, [2.0, 15.0, 30.0]))
+    return p._replace(tol=put(p.tol, [1e-2, 1e-4, 1e-6]))
 
 
 @pytest.mark.parametrize("name", ITERATIVE)

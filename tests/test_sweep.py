@@ -93,18 +93,27 @@ def test_shipped_sweeps_are_valid(run_cli):
         assert rc == 0, (name, err)
 
 
-def _run_sweep(spec, out):
+def _run_sweep(spec, out, cache=None):
+    """``gimbal-jax sweep`` in its own process; with ``cache``, the persistent
+    compilation cache in that (test-private) folder, else none."""
+    env = dict(os.environ, GIMBAL_JAX_NO_CACHE="1")
+    if cache is not None:
+        del env["GIMBAL_JAX_NO_CACHE"]
+        env["GIMBAL_JAX_CACHE_DIR"] = str(cache)
     return subprocess.Popen([sys.executable, "-m", "gimbal_jax", "sweep", str(spec), "--out",
-                             str(out), "--quiet"], cwd=REPO,
-                            env=dict(os.environ, GIMBAL_JAX_NO_CACHE="1"),
+                             str(out), "--quiet"], cwd=REPO, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 @pytest.mark.slow
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     spec = _write(tmp_path, GOOD)
-    ref = _run_sweep(spec, tmp_path / "ref")
-    assert ref.wait(timeout=600) == 0, ref.stderr.read()
+    # The uninterrupted reference runs beside the interrupted run (both are mostly JAX
+    # import and compilation) and fills a private compilation cache that the resumed
+    # run reads; the interrupted run uses no cache (it compiles for itself, so the kill
+    # still lands part-way through its chunks).
+    cache = tmp_path / "jax-cache"
+    ref = _run_sweep(spec, tmp_path / "ref", cache=cache)
     # interrupted: kill -9 once the first chunk has landed
     proc = _run_sweep(spec, tmp_path / "cut")
     chunks = tmp_path / "cut" / "chunks"
@@ -119,11 +128,13 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     if killed:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
+    _, ref_err = ref.communicate(timeout=600)
+    assert ref.returncode == 0, ref_err
     done_before = sorted(p.name for p in chunks.iterdir() if p.suffix == ".npz")
     assert done_before, "no chunk finished before the kill"
     assert not any(".tmp" in p.name for p in chunks.iterdir() if p.suffix == ".npz")
     stamps = {n: (chunks / n).stat().st_mtime_ns for n in done_before}
-    again = _run_sweep(spec, tmp_path / "cut")
+    again = _run_sweep(spec, tmp_path / "cut", cache=cache)
     assert again.wait(timeout=600) == 0, again.stderr.read()
     # finished chunks were not recomputed
     for n, st in stamps.items():
@@ -187,8 +198,12 @@ def test_reproduce_replaces_a_stale_output_folder(tmp_path):
     recomputed, not refused."""
     from gimbal_jax.cli.reproduce import _run_fresh_if_changed
 
-    a = _write(tmp_path, GOOD.replace("seeds: 3", "seeds: 1").replace("[S1, S2]", "[S1]"), "a.yaml")
-    b = _write(tmp_path, GOOD.replace("seeds: 3", "seeds: 2").replace("[S1, S2]", "[S1]"), "b.yaml")
+    one_seed = GOOD.replace("seeds: 3", "seeds: 1").replace("[S1, S2]", "[S1]")
+    a = _write(tmp_path, one_seed, "a.yaml")
+    # b differs from a in one more gain value: the same compiled program (same chunk
+    # shape, same leaves varying), so the recomputation costs no compile
+    b = _write(tmp_path, one_seed.replace("values: [30.0, 50.0]", "values: [30.0, 50.0, 70.0]"),
+               "b.yaml")
     out = tmp_path / "run"
     assert len(_run_fresh_if_changed(str(a), str(out))) == 2
-    assert len(_run_fresh_if_changed(str(b), str(out))) == 4
+    assert len(_run_fresh_if_changed(str(b), str(out))) == 3
