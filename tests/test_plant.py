@@ -255,10 +255,12 @@ def test_halving_the_step_changes_8s_trajectory_little():
 
 
 def _stiffest_backlash():
+    """The stiffest mesh among the configs with a free play (a direct drive's hub, as in
+    two_axis_stabilised.yaml, has none and its own sub-step: bench sim's contract)."""
     ks = []
     for path in sorted(CONFIGS.glob("*.yaml")):
         cfg = load_config(path)
-        if cfg.plant.bodies is not None:
+        if cfg.plant.bodies is not None and cfg.hardware.gearhead.backlash_deg > 0:
             ks.append(cfg.plant.backlash.stiffness_Nm_per_rad)
     return max(ks)
 

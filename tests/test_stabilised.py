@@ -200,10 +200,11 @@ def test_tune_rejects_malformed_specs(tmp_path, capsys):
 
 def test_tune_nan_stops_with_the_step_and_parameters(tmp_path, capsys):
     """Start from gains that make the loop unstable: the loss is not finite at step 0."""
+    import yaml
     cfg = tmp_path / "unstable.yaml"
-    text = open(STAB_CFG).read().replace(
-        "  source: hand-set", "  gains: {kp_rate: 200000.0}\n  source: hand-set")
-    cfg.write_text(text)
+    data = yaml.safe_load(open(STAB_CFG))
+    data["controller"]["gains"]["kp_rate"] = 200000.0
+    cfg.write_text(yaml.safe_dump(data))
     spec = _spec(tmp_path, f"base_config: {cfg}\noptimizer: {{steps: 3}}\n")
     rc, _, err = _main(["tune", spec, "--out", str(tmp_path / "o"), "--no-validate"], capsys)
     assert rc == 2 and "step 0" in err and "kp_rate" in err and "Traceback" not in err

@@ -112,17 +112,23 @@ STAB_BUDGET_LABELS = ["as designed (stabilised, tuned)", "1° free play at the a
                       "no gravity/friction feed-forward"]
 
 
-def _prepare_spec(spec_path: str, seeds: int, out: str, spec_file: str) -> None:
-    """Write ``spec_file``: the shipped spec with ``seeds``, its base config relative to
-    ``out`` (the sweep's fingerprint then does not depend on where the checkout lives)."""
-    import yaml
-
+def _spec_data(spec_path: str, seeds: int) -> dict:
+    """The spec with ``seeds``, checked (valid, within the size limits)."""
     from ..config.loader import read_yaml
     data = read_yaml(spec_path)
     if not isinstance(data, dict):
         raise UserError(f"{spec_path}: expected a mapping")
     data["seeds"] = seeds
     _check_size(data, spec_path, seeds)
+    return data
+
+
+def _prepare_spec(spec_path: str, seeds: int, out: str, spec_file: str) -> None:
+    """Write ``spec_file``: the shipped spec with ``seeds``, its base config relative to
+    ``out`` (the sweep's fingerprint then does not depend on where the checkout lives)."""
+    import yaml
+
+    data = _spec_data(spec_path, seeds)
     base = data.get("base_config", "")
     if base and not os.path.isabs(base):
         absolute = os.path.join(os.path.dirname(os.path.abspath(spec_path)), base)
@@ -174,6 +180,10 @@ def run(args) -> int:
     from ..experiments.store import load_results
 
     spec_path = args.spec or shipped_path("sweeps", "paper.yaml")
+    # every spec checked (sizes included) before anything is written
+    _spec_data(spec_path, args.seeds)
+    if not args.no_stabilised:
+        _spec_data(shipped_path("sweeps", "paper_stabilised.yaml"), n_stab)
     try:
         os.makedirs(out, exist_ok=True)
     except OSError as e:
