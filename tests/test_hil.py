@@ -3,6 +3,7 @@ pseudo-terminal (pyserial, no mocks), fault injection, link loss, CLI errors, re
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 import subprocess
@@ -350,9 +351,15 @@ def test_ctrl_c_leaves_a_readable_log_and_disables(tmp_path, artifact):
                                  dev.port, "--solver", str(artifact), "--config", str(CONFIG),
                                  "--duration", "30", "--log", log],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(1.5)
+        # interrupt once the loop runs (its log has records), not after a fixed time: a
+        # loaded machine can take longer than that to start the interpreter
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and host.poll() is None and not (
+                os.path.exists(log) and os.path.getsize(log) > 200):
+            time.sleep(0.1)
+        time.sleep(0.5)
         host.send_signal(signal.SIGINT)
-        _, err = host.communicate(timeout=10)
+        _, err = host.communicate(timeout=30)
     finally:
         dev.stop()
     assert host.returncode == 130 and "Traceback" not in err
