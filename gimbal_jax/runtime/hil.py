@@ -345,8 +345,9 @@ class _Host:
     def disable(self, why):
         try:
             if self.link.ser is not None:
+                # written, not drained: flush() is tcdrain, which blocks for good when the
+                # device has stopped reading (a Ctrl-C must still end the run)
                 self.simple(pr.DISABLE)
-                self.link.ser.flush()
         except Exception:
             pass
         self.log.write({"type": "event", "kind": "motors_disabled", "reason": why,
