@@ -350,7 +350,11 @@ def test_ctrl_c_leaves_a_readable_log_and_disables(tmp_path, artifact):
         host = subprocess.Popen([sys.executable, "-m", "gimbal_jax.cli.main", "hil", "--port",
                                  dev.port, "--solver", str(artifact), "--config", str(CONFIG),
                                  "--duration", "30", "--log", log],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                # a user's Ctrl-C reaches a foreground process with SIGINT at
+                                # its default; a suite run as a background job (bash ignores
+                                # SIGINT there) would hand the host SIG_IGN
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         # interrupt once the loop runs (its log has records), not after a fixed time: a
         # loaded machine can take longer than that to start the interpreter
         deadline = time.monotonic() + 60
