@@ -15,7 +15,6 @@ host the same ``cases`` (the runner shards them; each host computes its shard).
 """
 from __future__ import annotations
 
-from collections import OrderedDict
 from typing import Iterable
 
 import jax
@@ -23,15 +22,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from ..compiled import cached
 from ..components.predictor import default_predictor_params
 from .controller import Gains, default_gains
 from .disturbances import SCENARIOS, scenario_index
 from .loop import Case, RunMetrics, SimSpec, simulate
 from .trajectories import DEFAULT_DISTANCE_M, TRAJECTORIES, trajectory_index
-
-_COMPILED: "OrderedDict" = OrderedDict()
-_MAX_COMPILED = 32
-
 
 def shared_leaves(cases: Case) -> tuple[tuple[bool, ...], tuple]:
     """Which leaves of a batched case pytree hold the same value in every case.
@@ -58,13 +54,12 @@ def _compiled(spec: SimSpec, treedef, mask, values, mesh: Mesh):
     disabled base motion or Stribeck term, unit gains …): measured ~3× faster on
     the 2-core CPU than passing every plant constant as a per-case array.
     """
-    key = (spec, treedef, mask, mesh,
+    key = ("run_batch", spec, treedef, mask, mesh,
            tuple(None if v is None else (v.dtype.str, v.shape, v.tobytes()) for v in values))
-    fn = _COMPILED.get(key)
-    if fn is not None:
-        _COMPILED.move_to_end(key)
-        return fn
+    return cached(key, lambda: _build(spec, treedef, values, mesh))
 
+
+def _build(spec: SimSpec, treedef, values, mesh: Mesh):
     def one(varying):
         it = iter(varying)
         # shared values stay NumPy: concrete at trace time (model/static.py)
@@ -75,11 +70,8 @@ def _compiled(spec: SimSpec, treedef, mask, values, mesh: Mesh):
     # lanes (automatic SPMD partitioning of the vmapped program changed float32
     # round-off between 1 and 4 devices; this keeps results bit-identical).
     spec_b = PartitionSpec("batch")
-    fn = _COMPILED[key] = jax.jit(jax.shard_map(jax.vmap(one), mesh=mesh, in_specs=spec_b,
-                                                out_specs=spec_b, check_vma=False))
-    while len(_COMPILED) > _MAX_COMPILED:
-        _COMPILED.popitem(last=False)
-    return fn
+    return jax.jit(jax.shard_map(jax.vmap(one), mesh=mesh, in_specs=spec_b,
+                                 out_specs=spec_b, check_vma=False))
 
 
 def batch_size(cases: Case) -> int:

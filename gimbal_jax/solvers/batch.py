@@ -5,9 +5,8 @@ import jax
 import jax.numpy as jnp
 
 from ..model.chain import Chain
+from ..compiled import cached
 from .base import Problem, Solver, SolveResult
-
-_COMPILED: dict[tuple, callable] = {}
 
 
 def batched_solve(solver: Solver, *, params_batched: bool = False,
@@ -17,16 +16,14 @@ def batched_solve(solver: Solver, *, params_batched: bool = False,
     Signature of the returned function:
     ``(chain, targets (N,3), q_prev (N,n), keys (N,2 uint32 or key array), params)``.
     """
-    cache_key = (solver.key, params_batched, chain_batched)
-    fn = _COMPILED.get(cache_key)
-    if fn is None:
+    def build():
         def one(chain, target, q_prev, key, params):
             return solver.solve(Problem(chain, target, q_prev), key, params)
 
         axes = (0 if chain_batched else None, 0, 0, 0, 0 if params_batched else None)
-        fn = jax.jit(jax.vmap(one, in_axes=axes))
-        _COMPILED[cache_key] = fn
-    return fn
+        return jax.jit(jax.vmap(one, in_axes=axes))
+
+    return cached(("solve_batch", solver.key, params_batched, chain_batched), build)
 
 
 def solve_batch(solver: Solver, chain: Chain, targets, q_prev=None, *, seed: int = 0,

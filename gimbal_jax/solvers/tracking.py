@@ -5,9 +5,8 @@ import jax
 import jax.numpy as jnp
 
 from ..model.chain import Chain
+from ..compiled import cached
 from .base import Problem, Solver, SolveResult
-
-_COMPILED: dict[tuple, callable] = {}
 
 
 def track(solver: Solver, chain: Chain, targets: jnp.ndarray, q0: jnp.ndarray, key,
@@ -30,12 +29,11 @@ def track(solver: Solver, chain: Chain, targets: jnp.ndarray, q0: jnp.ndarray, k
 def tracker(solver: Solver, *, batched: bool = False):
     """Jitted :func:`track` for ``solver``; ``batched`` vmaps over trajectories
     (targets (B, T, 3), q0 (B, n), keys (B,)), sharing chain and params."""
-    cache_key = (solver.key, batched)
-    fn = _COMPILED.get(cache_key)
-    if fn is None:
+    def build():
         def run(chain, targets, q0, key, params):
             return track(solver, chain, targets, q0, key, params)
         if batched:
             run = jax.vmap(run, in_axes=(None, 0, 0, 0, None))
-        fn = _COMPILED[cache_key] = jax.jit(run)
-    return fn
+        return jax.jit(run)
+
+    return cached(("tracker", solver.key, batched), build)
