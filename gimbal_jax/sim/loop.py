@@ -191,6 +191,113 @@ def _target_base(case: Case, plant_state, t, phase=0.0):
                   target_point(case.trajectory, t + phase, case.distance))
 
 
+class _Start(NamedTuple):
+    """A run's starting point: the plant state, the IK solution at t = 0 and at −2T, −T."""
+
+    plant: Any          # PlantState, moving with the target
+    q_ik: jnp.ndarray   # (n,) rad, the solver's solution for the target at t = 0
+    z_m2: jnp.ndarray   # (n,) rad, ... at −2T
+    z_m1: jnp.ndarray   # (n,) rad, ... at −T
+    qd0: jnp.ndarray    # (n,) rad/s, the joint rate the run starts with
+
+
+def _start(spec: SimSpec, case: Case, solver, root, ic, dt_arr) -> _Start:
+    """Start near the solver's solution for the initial target, moving with it (tracking
+    under way, not acquisition): the joint rate is the second-order backward
+    difference of the IK of the target at −2T, −T and 0, (3 z₀ − 4 z₋₁ + z₋₂)/(2T);
+    the replicate's joint error and rotor gap position (``ic``) are added."""
+    model = case.plant
+    n = model.n_joints
+    t_ik = spec.ik_every * spec.dt
+    st0 = plant_init(model)
+
+    def solve_at(tk, warm, key):
+        tgt = _target_base(case, st0, jnp.asarray(tk, dt_arr), ic.phase_s)
+        return solver.solve(Problem(model.chain, tgt, warm), jax.random.fold_in(root, key),
+                            case.solver_params)
+
+    first = solve_at(0.0, jnp.zeros(n, dt_arr), 1 << 20)
+    z_m2 = solve_at(-2.0 * t_ik, first.q, (1 << 20) + 1).q
+    z_m1 = solve_at(-t_ik, z_m2, (1 << 20) + 2).q
+    qd0 = (3.0 * first.q - 4.0 * z_m1 + z_m2) / (2.0 * t_ik)
+    q0 = first.q + ic.error_rad
+    st0 = plant_init(model, q0, qd0)
+    st0 = st0._replace(theta=model.gear_ratio * (q0 + ic.gap_rad))
+    return _Start(st0, first.q, z_m2, z_m1, qd0)
+
+
+def _predictor0(p_kind: int, start: _Start, t_ik: float):
+    """The predictor before the first update: for every kind but hold, its history
+    is the IK of the target at −2T and −T (tracking is under way at t = 0, so a
+    constant-velocity or -acceleration estimate starts from the motion, not from rest)."""
+    pst = pred.predictor_init(start.q_ik, jnp)
+    if p_kind == pred.HOLD:
+        return pst
+    z2, z1 = start.z_m2, start.z_m1   # consistent at −T: x = z(−T), v = (z(−T) − z(−2T))/T
+    return pred.PredictorState(x=z1, v=(z1 - z2) / t_ik, a=0.0 * z1, z1=z1, z2=z2)
+
+
+def _accumulators(model, q_meas0, d_enc: int, control_delay_steps: int, aux, st0) -> dict:
+    """The run's accumulators at t = 0 (sums, maxima, settling, thermal state) and the
+    carried sensor state (encoder reading, delay lines, the auxiliary sensors)."""
+    n, dt_arr = model.n_joints, model.gravity.dtype
+    zero = jnp.zeros((), dt_arr)
+    zn = jnp.zeros(n, dt_arr)
+    return dict(s1=zero, s2=zero, mx=zero, ws=zero, wn=zero, e_abs=zero, e_pos=zero,
+                e_el=zero, sat=jnp.int32(0), run=jnp.int32(0),
+                settle=jnp.asarray(jnp.nan, dt_arr), it=zero, it_st=jnp.zeros(3, dt_arr),
+                ik_err=zero, enc=zero, i_pk=zn, i_sq=zn,
+                th=thermal.ThermalState(zn, zn), th_pk=zn, qm=q_meas0,
+                enc_buf=sens.delay_init(d_enc, q_meas0, jnp),
+                v_buf=sens.delay_init(control_delay_steps, zn, jnp),
+                **aux.init(st0))
+
+
+def _accumulate(spec: SimSpec, acc: dict, t1, err, err_enc, info, sat, th, band,
+                hold_steps: int) -> dict:
+    """Add one control step to the accumulators: the true LOS error err (rad) at t1 s,
+    the encoder-seen one, the plant's work/energy/current (``info``), saturation,
+    the thermal state th, and the settling run (band rad held ``hold_steps``)."""
+    dt_arr = err.dtype
+    in_win = (t1 > WINDOW_S[0]) & (t1 <= WINDOW_S[1])
+    after = t1 > STEP_TIME_S
+    run = jnp.where(after & (err < band), acc["run"] + 1, 0)
+    newly = (run == hold_steps) & jnp.isnan(acc["settle"])
+    settle = jnp.where(newly, t1 - hold_steps * spec.dt - STEP_TIME_S, acc["settle"])
+    return dict(acc, s1=acc["s1"] + err, s2=acc["s2"] + err * err,
+                mx=jnp.maximum(acc["mx"], err),
+                ws=acc["ws"] + jnp.where(in_win, err, 0.0),
+                wn=acc["wn"] + in_win.astype(dt_arr),
+                e_abs=acc["e_abs"] + jnp.sum(info.work_abs_J),
+                e_pos=acc["e_pos"] + jnp.sum(info.work_pos_J),
+                e_el=acc["e_el"] + jnp.sum(info.elec_energy_pos_J),
+                sat=acc["sat"] + jnp.any(sat | info.voltage_saturated).astype(jnp.int32),
+                run=run, settle=settle, enc=acc["enc"] + err_enc,
+                i_pk=jnp.maximum(acc["i_pk"], jnp.abs(info.current_mean)),
+                i_sq=acc["i_sq"] + info.current_sq_mean, th=th,
+                th_pk=jnp.maximum(acc["th_pk"], th.winding))
+
+
+def _reference(spec: SimSpec, pst_new, pst_old, tau, j, t_ik):
+    """(q_r, q̇_r, q̈_r) τ s after the IK update of this period; with a delayed IK
+    result (``spec.delay_steps``) the previous prediction continues over the delay."""
+    ref = pred.predictor_output(pst_new, tau)
+    if not spec.delay_steps:
+        return ref
+    use_new = j >= spec.delay_steps
+    old = pred.predictor_output(pst_old, tau + t_ik)
+    return tuple(jnp.where(use_new, a, b) for a, b in zip(ref, old))
+
+
+def _gravity_hold(case: Case, ps, q_hat):
+    """τ_g(q̂) = ∂V/∂q: the torque that holds the payload (controller's model)."""
+    model = case.plant
+    if is_zero(case.gains.k_grav):
+        return jnp.zeros(model.n_joints, model.gravity.dtype)
+    g_b = matvec(ps.base_rotation.T, model.gravity)
+    return jax.grad(potential_energy, argnums=2)(model.chain, model.bodies, q_hat, g_b)
+
+
 def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     """Run one case (pure; jit/vmap at the edge — see batch.run_batch)."""
     solver = spec.make_solver()
@@ -218,23 +325,11 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     # devices), a different float32 rounding.  Values as written, same in every program.
     ic = jax.lax.optimization_barrier(ic)
     phase = ic.phase_s
+    start = _start(spec, case, solver, root, ic, dt_arr)
+    st0 = start.plant
 
-    # Start near the solver's solution for the initial target, moving with it (tracking
-    # under way, not acquisition): the joint rate is the second-order backward
-    # difference of the IK of the target at −2T, −T and 0, (3 z₀ − 4 z₋₁ + z₋₂)/(2T).
-    st0 = plant_init(model)
-    def solve_at(tk, warm, key):
-        tgt = _target_base(case, st0, jnp.asarray(tk, dt_arr), phase)
-        return solver.solve(Problem(chain, tgt, warm), jax.random.fold_in(root, key),
-                            case.solver_params)
-    first = solve_at(0.0, jnp.zeros(n, dt_arr), 1 << 20)
-    z_m2 = solve_at(-2.0 * t_ik, first.q, (1 << 20) + 1).q
-    z_m1 = solve_at(-t_ik, z_m2, (1 << 20) + 2).q
-    qd0 = (3.0 * first.q - 4.0 * z_m1 + z_m2) / (2.0 * t_ik)
-    q0 = first.q + ic.error_rad
-    st0 = plant_init(model, q0, qd0)
-    st0 = st0._replace(theta=model.gear_ratio * (q0 + ic.gap_rad))
     enc_seed = lane_seed(jax.random.fold_in(root, 1 << 21))
+
     def measure(ps, step):
         """Load angle from the encoder, mid-count reconstruction (model/encoders.py)."""
         noise = None
@@ -252,50 +347,29 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     aux = AuxSensors(model, root, spec.dt, dt_arr)
     band = jnp.deg2rad(jnp.asarray(spec.settle_band_deg, dt_arr))
     hold_steps = round(spec.settle_hold_s / spec.dt)
-    zero = jnp.zeros((), dt_arr)
-    acc0 = dict(s1=zero, s2=zero, mx=zero, ws=zero, wn=zero, e_abs=zero, e_pos=zero,
-                e_el=zero, sat=jnp.int32(0), run=jnp.int32(0),
-                settle=jnp.asarray(jnp.nan, dt_arr), it=zero, it_st=jnp.zeros(3, dt_arr),
-                ik_err=zero, enc=zero,
-                i_pk=jnp.zeros(n, dt_arr), i_sq=jnp.zeros(n, dt_arr),
-                th=thermal.ThermalState(jnp.zeros(n, dt_arr), jnp.zeros(n, dt_arr)),
-                th_pk=jnp.zeros(n, dt_arr), qm=q_meas0,
-                enc_buf=sens.delay_init(d_enc, q_meas0, jnp),
-                v_buf=sens.delay_init(spec.control_delay_steps, jnp.zeros(n, dt_arr), jnp),
-                **aux.init(st0))
+    acc0 = _accumulators(model, q_meas0, d_enc, spec.control_delay_steps, aux, st0)
     if stab:
-        cs0 = stab_init(aux.joint_rate(acc0, st0, q_meas0), first.q, qd0, jnp)
+        cs0 = stab_init(aux.joint_rate(acc0, st0, q_meas0), start.q_ik, start.qd0, jnp)
     else:
         cs0 = controller_init(q_meas0)
 
-    def predictor0():
-        """The predictor before the first update: for every kind but hold, its history
-        is the IK of the target at −2T and −T (tracking is under way at t = 0, so a
-        constant-velocity or -acceleration estimate starts from the motion, not from rest)."""
-        pst = pred.predictor_init(first.q, jnp)
-        if p_kind == pred.HOLD:
-            return pst
-        z2, z1 = z_m2, z_m1   # a consistent state at −T: x = z(−T), v = (z(−T) − z(−2T))/T
-        return pred.PredictorState(x=z1, v=(z1 - z2) / t_ik, a=0.0 * z1, z1=z1, z2=z2)
-
-    def reference(pst, tau):
-        """(q_r, q̇_r, q̈_r) of predictor state pst at τ s after its update."""
-        return pred.predictor_output(pst, tau)
-
-    def gravity_hold(ps, q_hat):
-        """τ_g(q̂) = ∂V/∂q: the torque that holds the payload (controller's model)."""
-        if is_zero(case.gains.k_grav):
-            return jnp.zeros(n, dt_arr)
-        g_b = matvec(ps.base_rotation.T, model.gravity)
-        return jax.grad(potential_energy, argnums=2)(chain, model.bodies, q_hat, g_b)
+    def control(cs, acc, ps, q_meas, ref):
+        """The controller's voltage from the (delayed) encoder angles and the gyro."""
+        q_ref, qd_ref, qdd_ref = ref
+        if stab:
+            w = aux.joint_rate(acc, ps, q_meas)   # the gyro, as joint rates
+            return stab_step(case.gains, cs, q_meas, w, q_ref, qd_ref, qdd_ref,
+                             _gravity_hold(case, ps, q_meas), dt, model.gear_ratio,
+                             model.resistance, model.torque_constant, model.back_emf, jnp)
+        return controller_step(case.gains, cs, q_meas, q_ref, qd_ref, dt,
+                               model.gear_ratio, model.back_emf)
 
     def period(carry, k):
         ps, cs, pst, acc = carry
         t_k = k.astype(dt_arr) * (spec.ik_every * dt)
         res = solver.solve(Problem(chain, _target_base(case, ps, t_k, phase), pst.z1),
                            jax.random.fold_in(root, k), case.solver_params)
-        q_new = res.q
-        pst_new = pred.predictor_update(p_kind, case.predictor, pst, q_new, t_ik, jnp)
+        pst_new = pred.predictor_update(p_kind, case.predictor, pst, res.q, t_ik, jnp)
         acc = dict(acc, it=acc["it"] + res.iterations.astype(dt_arr),
                    it_st=acc["it_st"] + res.stage_iterations.astype(dt_arr),
                    ik_err=acc["ik_err"] + res.error)
@@ -304,23 +378,10 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
             ps, cs, acc = c
             s = k * spec.ik_every + j
             t = s.astype(dt_arr) * dt
-            q_ref, qd_ref, qdd_ref = reference(pst_new, t - t_k)
-            if spec.delay_steps:   # the IK result arrives late: the old prediction goes on
-                use_new = j >= spec.delay_steps
-                old = reference(pst, t - t_k + t_ik)
-                q_ref, qd_ref, qdd_ref = (jnp.where(use_new, a, b) for a, b in
-                                          zip((q_ref, qd_ref, qdd_ref), old))
-            q_meas = acc["qm"]                 # the encoders at the start of step s
-            enc_buf, q_meas = sens.delay_step(acc["enc_buf"], q_meas, jnp)  # ... as delayed
-            if stab:
-                w = aux.joint_rate(acc, ps, q_meas)   # the gyro, as joint rates
-                v, cs, sat = stab_step(case.gains, cs, q_meas, w, q_ref, qd_ref, qdd_ref,
-                                       gravity_hold(ps, q_meas), dt, model.gear_ratio,
-                                       model.resistance, model.torque_constant,
-                                       model.back_emf, jnp)
-            else:
-                v, cs, sat = controller_step(case.gains, cs, q_meas, q_ref, qd_ref, dt,
-                                             model.gear_ratio, model.back_emf)
+            ref = _reference(spec, pst_new, pst, t - t_k, j, t_ik)
+            # the encoders at the start of step s, as delayed
+            enc_buf, q_meas = sens.delay_step(acc["enc_buf"], acc["qm"], jnp)
+            v, cs, sat = control(cs, acc, ps, q_meas, ref)
             v_buf, v = sens.delay_step(acc["v_buf"], v, jnp)   # computation delay
             tau = disturbance_torque(case.scenario, t, s, seed, n, spec.dt,
                                      case.disturbance_scale)
@@ -335,31 +396,14 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
             err_enc = angle_between(los_e, tgt - cam_e)
             th = jax.tree.map(lambda x: x.astype(dt_arr), thermal.thermal_step(
                 th_coef, acc["th"], model.resistance * info.current_sq_mean, jnp))
-            in_win = (t1 > WINDOW_S[0]) & (t1 <= WINDOW_S[1])
-            after = t1 > STEP_TIME_S
-            run = jnp.where(after & (err < band), acc["run"] + 1, 0)
-            newly = (run == hold_steps) & jnp.isnan(acc["settle"])
-            settle = jnp.where(newly, t1 - hold_steps * spec.dt - STEP_TIME_S, acc["settle"])
-            acc = dict(acc, s1=acc["s1"] + err, s2=acc["s2"] + err * err,
-                       mx=jnp.maximum(acc["mx"], err),
-                       ws=acc["ws"] + jnp.where(in_win, err, 0.0),
-                       wn=acc["wn"] + in_win.astype(dt_arr),
-                       e_abs=acc["e_abs"] + jnp.sum(info.work_abs_J),
-                       e_pos=acc["e_pos"] + jnp.sum(info.work_pos_J),
-                       e_el=acc["e_el"] + jnp.sum(info.elec_energy_pos_J),
-                       sat=acc["sat"] + jnp.any(sat | info.voltage_saturated).astype(jnp.int32),
-                       run=run, settle=settle, enc=acc["enc"] + err_enc,
-                       i_pk=jnp.maximum(acc["i_pk"], jnp.abs(info.current_mean)),
-                       i_sq=acc["i_sq"] + info.current_sq_mean, th=th,
-                       th_pk=jnp.maximum(acc["th_pk"], th.winding), qm=qm, enc_buf=enc_buf,
-                       v_buf=v_buf)
-            acc = aux.step(acc, ps, s, tgt, dt)
+            acc = _accumulate(spec, acc, t1, err, err_enc, info, sat, th, band, hold_steps)
+            acc = aux.step(dict(acc, qm=qm, enc_buf=enc_buf, v_buf=v_buf), ps, s, tgt, dt)
             return (ps, cs, acc), (err, los)  # LOS → az/el after decimation
 
         (ps, cs, acc), out = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
         return (ps, cs, pst_new, acc), out
 
-    carry0 = (st0, cs0, predictor0(), acc0)
+    carry0 = (st0, cs0, _predictor0(p_kind, start, t_ik), acc0)
     (_, _, _, acc), (errs, los) = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
     return _run_metrics(spec, model, case, acc, errs, los, aux)
 
