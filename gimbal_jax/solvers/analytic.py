@@ -22,6 +22,7 @@ geometries get a clear error (use an iterative solver).
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -133,21 +134,27 @@ def analytic_ik(chain: Chain, target: jnp.ndarray, q_prev: jnp.ndarray):
     return q, status.astype(jnp.int32)
 
 
+class AnalyticState(NamedTuple):
+    q: jnp.ndarray       #: (2,) rad, the closed-form solution
+    status: jnp.ndarray  #: () int32, its :class:`Status` code
+
+
 @functools.lru_cache(maxsize=None)
 def make_analytic() -> Solver:
-    """The closed-form solver in the common protocol (one "iteration")."""
+    """The closed-form solver in the common protocol (one "iteration"): ``init``
+    solves, ``step`` is the identity, and ``solve`` returns ``init``'s answer."""
 
     def default_params():
         return {}
 
-    def init(problem: Problem, key, params):
-        return analytic_ik(problem.chain, problem.target, problem.q_prev)
+    def init(problem: Problem, key, params) -> AnalyticState:
+        return AnalyticState(*analytic_ik(problem.chain, problem.target, problem.q_prev))
 
     def step(problem: Problem, state, params):
         return state
 
     def solve(problem: Problem, key, params) -> SolveResult:
-        q, status = analytic_ik(problem.chain, problem.target, problem.q_prev)
+        q, status = init(problem, key, params)
         err = pointing_error(problem.chain, q, problem.target)
         err = jnp.where(jnp.isfinite(err), err, jnp.pi)
         return SolveResult(q=q, error=err, iterations=jnp.int32(1), history=err[None],

@@ -10,6 +10,18 @@ the edge (:func:`gimbal_jax.solvers.batch.solve_batch`).
 * ``init(problem, key, params) -> state``
 * ``step(problem, state, params) -> state``   (one iteration / generation)
 * ``solve(problem, key, params) -> SolveResult``  (to tolerance or budget)
+
+An iterative solver also names the pieces its ``solve`` is made of, so that
+``solve`` is exactly sanitise → ``init`` → :func:`common.iterate` (``step``
+while ``error(state) > tolerance(params)``, at most ``max_iterations``) →
+``finish`` (:func:`common.iterative_solver` builds that ``solve``); the test
+suite replays it as a Python loop of ``init`` and ``step``:
+
+* ``error(state) -> ()`` rad, the error the stopping rule watches
+* ``tolerance(params) -> ()`` rad
+* ``finish(problem, finite, run, params) -> SolveResult`` from a :class:`common.Run`
+
+The states are NamedTuples.
 """
 from __future__ import annotations
 
@@ -82,6 +94,8 @@ class Solver(NamedTuple):
     max_iterations: length of ``SolveResult.history``
     default_params: () -> params pytree of arrays
     init, step, solve: see module docstring
+    error, tolerance, finish: the pieces of an iterative ``solve`` (module
+                    docstring); None for a closed-form solver (``analytic``)
     """
 
     name: str
@@ -91,6 +105,9 @@ class Solver(NamedTuple):
     init: Callable
     step: Callable
     solve: Callable
+    error: Callable | None = None
+    tolerance: Callable | None = None
+    finish: Callable | None = None
 
     @property
     def key(self) -> tuple:

@@ -14,7 +14,8 @@ import jax.numpy as jnp
 
 from ..model.geometry import forward
 from .base import Problem, Solver, SolveResult, stage_counts
-from .common import finish, iterate_to_tolerance, sanitize
+from .common import Run, iterative_solver
+from .common import finish as finish_result
 from .hinge import hinge_angle, world_axes
 from .least_squares import _error
 
@@ -35,30 +36,28 @@ def ccd_sweep(chain, q, target):
     return q
 
 
+class CCDState(NamedTuple):
+    q: jnp.ndarray      #: (n,) rad
+    error: jnp.ndarray  #: () rad, pointing error of q
+
+
 @functools.lru_cache(maxsize=None)
 def make_ccd(max_iterations: int = 15) -> Solver:
 
     def default_params():
         return CCDParams(jnp.asarray(1e-4))
 
-    def init(problem, key, params):
-        return problem.q_prev
+    def init(problem, key, params) -> CCDState:
+        return CCDState(problem.q_prev, _error(problem.chain, problem.q_prev, problem.target))
 
-    def step(problem, q, params):
-        return ccd_sweep(problem.chain, q, problem.target)
+    def step(problem, state, params) -> CCDState:
+        q = ccd_sweep(problem.chain, state.q, problem.target)
+        return CCDState(q, _error(problem.chain, q, problem.target))
 
-    def solve(problem: Problem, key, params) -> SolveResult:
-        problem, finite = sanitize(problem)
-        chain = problem.chain
+    def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
+        return finish_result(problem, finite, run.state.q, run.error,
+                             stage_counts(geometric=run.iterations), run.history,
+                             run.iterations * problem.chain.n_joints, params.tol)
 
-        def body(q):
-            q = ccd_sweep(chain, q, problem.target)
-            return q, _error(chain, q, problem.target)
-
-        q0 = problem.q_prev
-        q, err, it, hist = iterate_to_tolerance(body, q0, _error(chain, q0, problem.target),
-                                                params.tol, max_iterations)
-        return finish(problem, finite, q, err, stage_counts(geometric=it), hist,
-                      it * chain.n_joints, params.tol)
-
-    return Solver("ccd", (max_iterations,), max_iterations, default_params, init, step, solve)
+    return iterative_solver("ccd", (max_iterations,), max_iterations, default_params, init,
+                            step, lambda s: s.error, lambda p: p.tol, finish)

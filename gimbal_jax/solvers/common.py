@@ -1,11 +1,15 @@
-"""Pieces every iterative solver shares: input sanitising, status, history."""
+"""Pieces every iterative solver shares: input sanitising, the one iteration loop,
+status, history."""
 from __future__ import annotations
 
+from typing import Any, Callable, NamedTuple
+
+import jax
 import jax.numpy as jnp
 
 from ..model.geometry import clamp_to_limits
 from ..status import Status
-from .base import Problem, SolveResult
+from .base import Problem, Solver, SolveResult
 
 
 def sanitize(problem: Problem) -> tuple[Problem, jnp.ndarray]:
@@ -59,26 +63,60 @@ def first_below(history: jnp.ndarray, tol: jnp.ndarray) -> jnp.ndarray:
     return jnp.where(jnp.any(hit), jnp.argmax(hit) + 1, history.shape[0])
 
 
-def iterate_to_tolerance(body, state, err0: jnp.ndarray, tol: jnp.ndarray,
-                         max_iterations: int):
-    """Run ``state, err = body(state)`` until err ≤ tol or ``max_iterations``.
+class Run(NamedTuple):
+    """What :func:`iterate` hands back.
 
-    One ``lax.while_loop`` shared by every iterative solver.  Under vmap the
-    loop runs while any lane is unfinished; finished lanes are frozen.
-    Returns (state, err, iterations run (), history (max_iterations,)).
+    state:      the solver's state after the last step
+    error:      () rad, ``error(state)``
+    iterations: () int32, steps run (until the error first fell to tolerance,
+                the budget if it never did)
+    history:    (max_iterations,) rad, the error after each step, the last value
+                carried forward past an early stop (:func:`fill_history`)
     """
-    import jax
 
+    state: Any
+    error: jnp.ndarray
+    iterations: jnp.ndarray
+    history: jnp.ndarray
+
+
+def iterate(step: Callable, error: Callable, problem: Problem, state, params,
+            tol: jnp.ndarray, max_iterations: int) -> Run:
+    """``state = step(problem, state, params)`` while ``error(state) > tol``, at most
+    ``max_iterations`` times: the one loop of every iterative solver.
+
+    One ``lax.while_loop``.  Under vmap it runs while any lane is unfinished, and
+    a finished lane's carry (its state included) is frozen, so every lane ends
+    exactly where a loop over that lane alone would.
+    """
+    err0 = error(state)
     hist0 = jnp.full((max_iterations,), err0)
 
     def cond(c):
         _, err, it, _ = c
         return (it < max_iterations) & (err > tol)
 
-    def step(c):
+    def body(c):
         s, _, it, hist = c
-        s, err = body(s)
+        s = step(problem, s, params)
+        err = error(s)
         return s, err, it + 1, hist.at[it].set(err)
 
-    state, err, it, hist = jax.lax.while_loop(cond, step, (state, err0, jnp.int32(0), hist0))
-    return state, err, it, fill_history(hist, it)
+    state, err, it, hist = jax.lax.while_loop(cond, body, (state, err0, jnp.int32(0), hist0))
+    return Run(state, err, it, fill_history(hist, it))
+
+
+def iterative_solver(name: str, static: tuple, max_iterations: int, default_params: Callable,
+                     init: Callable, step: Callable, error: Callable, tolerance: Callable,
+                     finish: Callable) -> Solver:
+    """A :class:`Solver` whose ``solve`` is sanitise → ``init`` → :func:`iterate` of
+    ``step`` → ``finish(problem, finite, run, params)``."""
+
+    def solve(problem: Problem, key, params) -> SolveResult:
+        problem, finite = sanitize(problem)
+        state = init(problem, key, params)
+        run = iterate(step, error, problem, state, params, tolerance(params), max_iterations)
+        return finish(problem, finite, run, params)
+
+    return Solver(name, static, max_iterations, default_params, init, step, solve,
+                  error, tolerance, finish)

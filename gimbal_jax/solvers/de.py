@@ -20,10 +20,10 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from .base import Problem, Solver, SolveResult
+from .base import Problem, Solver, SolveResult, stage_counts
 from .bounds import BOUND_RULES, apply_bounds
-from .base import stage_counts
-from .common import finish, iterate_to_tolerance, sanitize
+from .common import Run, iterative_solver
+from .common import finish as finish_result
 from .objective import Weights, default_weights, population_objective
 from .rng import lane_seed, uniform
 
@@ -112,25 +112,9 @@ def random_population(problem: Problem, seed, pop: int, stream: int = -1) -> jnp
 
 
 def best_error(state) -> jnp.ndarray:
-    """Pointing error of the member with the best objective."""
+    """Pointing error of the member with the best objective (the error DE's stopping
+    rule watches)."""
     return state.e[jnp.argmin(state.f)]
-
-
-def run_de(problem: Problem, state: DEState, params: DEParams, generations: int,
-           strategy: str, bound_rule: str):
-    """Generations until the best pointing error ≤ tol (or the budget).
-
-    Returns (state, history (generations,) best error per generation); the
-    generations run are ``state.gen`` (counted from the incoming state's 0).
-    """
-    def body(s):
-        s = de_generation(problem, s, params, strategy, bound_rule)
-        return s, best_error(s)
-
-    state = state._replace(gen=jnp.int32(0))
-    state, _, it, hist = iterate_to_tolerance(body, state, best_error(state), params.tol,
-                                              generations)
-    return state._replace(gen=it), hist
 
 
 def _check(strategy, bound_rule, pop_size):
@@ -164,15 +148,12 @@ def make_de(pop_size: int = 50, generations: int = 25,
     def step(problem: Problem, state, params) -> DEState:
         return de_generation(problem, state, params, strategy, bound_rule)
 
-    def solve(problem: Problem, key, params) -> SolveResult:
-        problem, finite = sanitize(problem)
-        state = init(problem, key, params)
-        state, hist = run_de(problem, state, params, generations, strategy, bound_rule)
+    def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
+        state = run.state
         best = jnp.argmin(state.f)
-        evals = pop_size * (state.gen + 1)
-        return finish(problem, finite, state.x[:, best], state.e[best],
-                      stage_counts(population=state.gen), hist,
-                      evals, params.tol)
+        return finish_result(problem, finite, state.x[:, best], state.e[best],
+                             stage_counts(population=run.iterations), run.history,
+                             pop_size * (run.iterations + 1), params.tol)
 
-    return Solver("de", (pop_size, generations, strategy, bound_rule), generations,
-                  default_params, init, step, solve)
+    return iterative_solver("de", (pop_size, generations, strategy, bound_rule), generations,
+                            default_params, init, step, best_error, lambda p: p.tol, finish)

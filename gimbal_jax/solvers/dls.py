@@ -12,7 +12,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from .base import Problem, Solver, SolveResult, stage_counts
-from .common import finish, iterate_to_tolerance, sanitize
+from .common import Run, iterative_solver
+from .common import finish as finish_result
 from .least_squares import _error, lm_step
 
 
@@ -21,32 +22,31 @@ class DLSParams(NamedTuple):
     lambda0: jnp.ndarray  #: () initial damping
 
 
+class DLSState(NamedTuple):
+    q: jnp.ndarray       #: (n,) rad
+    error: jnp.ndarray   #: () rad, pointing error of q
+    lam: jnp.ndarray     #: () current damping λ
+
+
 @functools.lru_cache(maxsize=None)
 def make_dls(max_iterations: int = 20) -> Solver:
 
     def default_params():
         return DLSParams(jnp.asarray(1e-4), jnp.asarray(1e-2))
 
-    def init(problem, key, params):
+    def init(problem, key, params) -> DLSState:
         q = problem.q_prev
-        return q, _error(problem.chain, q, problem.target), params.lambda0.astype(q.dtype)
+        return DLSState(q, _error(problem.chain, q, problem.target),
+                        params.lambda0.astype(q.dtype))
 
-    def step(problem, s, params):
+    def step(problem, s, params) -> DLSState:
         q, err, lam, _ = lm_step(problem.chain, problem.target, *s)
-        return q, err, lam
+        return DLSState(q, err, lam)
 
-    def solve(problem: Problem, key, params) -> SolveResult:
-        problem, finite = sanitize(problem)
-        s = init(problem, key, params)
+    def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
+        return finish_result(problem, finite, run.state.q, run.error,
+                             stage_counts(lm=run.iterations), run.history,
+                             run.iterations * (problem.chain.n_joints + 1), params.tol)
 
-        def body(s):
-            s = step(problem, s, params)
-            return s, s[1]
-
-        (q, err, _), _, it, hist = iterate_to_tolerance(body, s, s[1], params.tol,
-                                                        max_iterations)
-        return finish(problem, finite, q, err, stage_counts(lm=it), hist,
-                      it * (problem.chain.n_joints + 1),
-                      params.tol)
-
-    return Solver("dls", (max_iterations,), max_iterations, default_params, init, step, solve)
+    return iterative_solver("dls", (max_iterations,), max_iterations, default_params, init,
+                            step, lambda s: s.error, lambda p: p.tol, finish)

@@ -30,7 +30,8 @@ import jax.numpy as jnp
 from ..model.chain import Chain
 from ..model.geometry import angle_between, forward
 from .base import Problem, Solver, SolveResult, stage_counts
-from .common import finish, iterate_to_tolerance, sanitize
+from .common import Run, iterative_solver
+from .common import finish as finish_result
 from .hinge import hinge_angle, world_axes
 
 
@@ -84,15 +85,13 @@ def _error(chain, q, target):
     return angle_between(pose.los, target - pose.camera)
 
 
-def run_fabrik(chain: Chain, target: jnp.ndarray, q0: jnp.ndarray, params: FabrikParams,
-               max_iterations: int):
-    """Iterate to tolerance; returns (q, err, iterations, history (max_iterations,))."""
-    def body(q):
-        q = fabrik_sweep(chain, q, target, params.joint_gain)
-        return q, _error(chain, q, target)
+class FabrikState(NamedTuple):
+    q: jnp.ndarray      #: (n,) rad
+    error: jnp.ndarray  #: () rad, pointing error of q
 
-    return iterate_to_tolerance(body, q0, _error(chain, q0, target), params.tol,
-                                max_iterations)
+
+def fabrik_state(chain: Chain, q: jnp.ndarray, target: jnp.ndarray) -> FabrikState:
+    return FabrikState(q, _error(chain, q, target))
 
 
 @functools.lru_cache(maxsize=None)
@@ -102,19 +101,18 @@ def make_fabrik(max_iterations: int = 15) -> Solver:
     def default_params():
         return FabrikParams(tol=jnp.asarray(1e-4), joint_gain=jnp.asarray(1.0))
 
-    def init(problem: Problem, key, params):
-        return problem.q_prev
+    def init(problem: Problem, key, params) -> FabrikState:
+        return fabrik_state(problem.chain, problem.q_prev, problem.target)
 
-    def step(problem: Problem, q, params):
-        return fabrik_sweep(problem.chain, q, problem.target, params.joint_gain)
+    def step(problem: Problem, state, params) -> FabrikState:
+        q = fabrik_sweep(problem.chain, state.q, problem.target, params.joint_gain)
+        return fabrik_state(problem.chain, q, problem.target)
 
-    def solve(problem: Problem, key, params) -> SolveResult:
-        problem, finite = sanitize(problem)
-        chain = problem.chain
-        q, err, it, hist = run_fabrik(chain, problem.target, problem.q_prev, params,
-                                      max_iterations)
-        evals = it * (chain.n_joints + 1)
-        return finish(problem, finite, q, err, stage_counts(geometric=it), hist, evals, params.tol)
+    def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
+        evals = run.iterations * (problem.chain.n_joints + 1)
+        return finish_result(problem, finite, run.state.q, run.error,
+                             stage_counts(geometric=run.iterations), run.history, evals,
+                             params.tol)
 
-    return Solver("fabrik", (max_iterations,), max_iterations, default_params, init,
-                  step, solve)
+    return iterative_solver("fabrik", (max_iterations,), max_iterations, default_params, init,
+                            step, lambda s: s.error, lambda p: p.tol, finish)

@@ -16,8 +16,9 @@ import jax
 import jax.numpy as jnp
 
 from .base import Problem, Solver, SolveResult, stage_counts
-from .common import finish, iterate_to_tolerance, sanitize
-from .de import random_population
+from .common import Run, iterative_solver
+from .common import finish as finish_result
+from .de import best_error, random_population
 from .objective import Weights, default_weights, population_objective
 from .rng import lane_seed, normal, uniform
 
@@ -126,20 +127,13 @@ def make_ga(pop_size: int = 50, generations: int = 28, crossover: str = "sbx",
     def step(problem, s, params):
         return ga_generation(problem, s, params, crossover, mutation, n_elite)
 
-    def solve(problem: Problem, key, params) -> SolveResult:
-        problem, finite = sanitize(problem)
-        s = init(problem, key, params)
-        best_err = lambda s: s.e[jnp.argmin(s.f)]
-
-        def body(s):
-            s = ga_generation(problem, s, params, crossover, mutation, n_elite)
-            return s, best_err(s)
-
-        s, _, it, hist = iterate_to_tolerance(body, s, best_err(s), params.tol, generations)
+    def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
+        s = run.state
         best = jnp.argmin(s.f)
-        return finish(problem, finite, s.x[:, best], s.e[best],
-                      stage_counts(population=it), hist,
-                      pop_size * (it + 1), params.tol)
+        return finish_result(problem, finite, s.x[:, best], s.e[best],
+                             stage_counts(population=run.iterations), run.history,
+                             pop_size * (run.iterations + 1), params.tol)
 
-    return Solver("ga", (pop_size, generations, crossover, mutation, n_elite), generations,
-                  default_params, init, step, solve)
+    return iterative_solver("ga", (pop_size, generations, crossover, mutation, n_elite),
+                            generations, default_params, init, step, best_error,
+                            lambda p: p.tol, finish)

@@ -24,10 +24,11 @@ import jax.numpy as jnp
 
 from ..model.geometry import clamp_to_limits
 from .base import Problem, Solver, SolveResult, stage_counts
-from .common import finish, first_below, sanitize
-from .de import DEParams, _check, de_generation, de_params, evaluate_population, \
-    random_population, run_de
-from .fabrik import FabrikParams, run_fabrik
+from .common import Run, first_below, iterate, iterative_solver
+from .common import finish as finish_result
+from .de import DEParams, DEState, _check, best_error, de_params, evaluate_population, make_de, \
+    random_population
+from .fabrik import FabrikParams, make_fabrik
 from .least_squares import lm_polish
 from .rng import lane_seed, normal
 
@@ -36,6 +37,11 @@ class HybridParams(NamedTuple):
     fabrik: FabrikParams   #: FABRIK stage (tolerance, joint gains)
     de: DEParams           #: DE stage (F, CR, tol, objective weights)
     spread: jnp.ndarray    #: () rad, SD of the members seeded around the FABRIK solution
+
+
+class HybridState(NamedTuple):
+    de: DEState                    #: the DE population (stage 3)
+    fabrik_iterations: jnp.ndarray  #: () int32, FABRIK iterations of the seed (stage 1)
 
 
 def hybrid_params(n_joints: int = 2, spread_deg: float = 0.5) -> HybridParams:
@@ -53,6 +59,9 @@ def make_hybrid(pop_size: int = 50, generations: int = 25, fabrik_iterations: in
     if not 0 <= n_spread <= pop_size - 2:
         raise ValueError(f"n_spread must be in [0, pop_size - 2], got {n_spread}")
 
+    fabrik = make_fabrik(fabrik_iterations)
+    de = make_de(pop_size, generations, strategy, bound_rule)
+
     def default_params():
         return hybrid_params()
 
@@ -65,30 +74,28 @@ def make_hybrid(pop_size: int = 50, generations: int = 25, fabrik_iterations: in
         x = x.at[:, 1].set(problem.q_prev.astype(x.dtype))
         return x.at[:, 0].set(q_seed.astype(x.dtype))
 
-    def init(problem: Problem, key, params):
+    def init(problem: Problem, key, params) -> HybridState:
+        # 1. FABRIK through its protocol: init, then its step to tolerance
+        seeded = fabrik.init(problem, key, params.fabrik)
+        seeded = iterate(fabrik.step, fabrik.error, problem, seeded, params.fabrik,
+                         fabrik.tolerance(params.fabrik), fabrik_iterations)
+        # 2. the DE population around its solution (Alg. 1 l.2–3)
         seed = lane_seed(key)
-        q_seed, *_ = run_fabrik(problem.chain, problem.target, problem.q_prev,
-                                params.fabrik, fabrik_iterations)
-        return evaluate_population(problem, seeded_population(problem, seed, q_seed, params),
-                                   params.de, seed)
+        x = seeded_population(problem, seed, seeded.state.q, params)
+        return HybridState(evaluate_population(problem, x, params.de, seed), seeded.iterations)
 
-    def step(problem: Problem, state, params):
-        return de_generation(problem, state, params.de, strategy, bound_rule)
+    def step(problem: Problem, state, params) -> HybridState:
+        # 3. DE generations: DE's own step
+        return state._replace(de=de.step(problem, state.de, params.de))
 
-    def solve(problem: Problem, key, params) -> SolveResult:
-        problem, finite = sanitize(problem)
+    def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
         chain = problem.chain
-        seed = lane_seed(key)
-        q_seed, _, f_it, _ = run_fabrik(chain, problem.target, problem.q_prev,
-                                        params.fabrik, fabrik_iterations)
-        state = evaluate_population(problem, seeded_population(problem, seed, q_seed, params),
-                                    params.de, seed)
-        state, hist = run_de(problem, state, params.de, generations, strategy, bound_rule)
+        state, f_it = run.state.de, run.state.fabrik_iterations
         best = jnp.argmin(state.f)
         q, err = state.x[:, best], state.e[best]
-        evals = f_it * (chain.n_joints + 1) + pop_size * (state.gen + 1)
+        evals = f_it * (chain.n_joints + 1) + pop_size * (run.iterations + 1)
         p_it = jnp.int32(0)
-        if polish_steps:
+        if polish_steps:  # 4. the LM polish
             q_p, err_p, hist_p = lm_polish(chain, problem.target, q, polish_steps)
             # steps until the error first fell below tol, as for the other stages
             # (the polish itself always runs its fixed number of steps)
@@ -96,9 +103,11 @@ def make_hybrid(pop_size: int = 50, generations: int = 25, fabrik_iterations: in
             better = err_p < err
             q, err = jnp.where(better, q_p, q), jnp.where(better, err_p, err)
             evals = evals + polish_steps * (chain.n_joints + 1)
-        return finish(problem, finite, q, err, stage_counts(f_it, state.gen, p_it), hist, evals,
-                      params.de.tol)
+        return finish_result(problem, finite, q, err,
+                             stage_counts(f_it, run.iterations, p_it), run.history, evals,
+                             params.de.tol)
 
     static = (pop_size, generations, fabrik_iterations, polish_steps, n_spread, strategy,
               bound_rule)
-    return Solver("hybrid", static, generations, default_params, init, step, solve)
+    return iterative_solver("hybrid", static, generations, default_params, init, step,
+                            lambda s: best_error(s.de), lambda p: p.de.tol, finish)

@@ -14,7 +14,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from .base import Problem, Solver, SolveResult, stage_counts
-from .common import finish, iterate_to_tolerance, sanitize
+from .common import Run, iterative_solver
+from .common import finish as finish_result
 from .de import random_population
 from .objective import Weights, default_weights, population_objective
 from .rng import lane_seed, uniform
@@ -66,6 +67,11 @@ def pso_iteration(problem: Problem, s: PSOState, params: PSOParams) -> PSOState:
                     jnp.where(better, e, s.pe), s.it + 1, s.seed)
 
 
+def best_error(s: PSOState) -> jnp.ndarray:
+    """Pointing error of the best personal best (the error the stopping rule watches)."""
+    return s.pe[jnp.argmin(s.pf)]
+
+
 @functools.lru_cache(maxsize=None)
 def make_pso(pop_size: int = 50, iterations: int = 30) -> Solver:
     if pop_size < 2:
@@ -86,19 +92,12 @@ def make_pso(pop_size: int = 50, iterations: int = 30) -> Solver:
     def step(problem: Problem, s, params):
         return pso_iteration(problem, s, params)
 
-    def solve(problem: Problem, key, params) -> SolveResult:
-        problem, finite = sanitize(problem)
-        s = init(problem, key, params)
-
-        def body(s):
-            s = pso_iteration(problem, s, params)
-            return s, s.pe[jnp.argmin(s.pf)]
-
-        s, err, it, hist = iterate_to_tolerance(body, s, s.pe[jnp.argmin(s.pf)], params.tol,
-                                                iterations)
+    def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
+        s = run.state
         best = jnp.argmin(s.pf)
-        return finish(problem, finite, s.p[:, best], s.pe[best],
-                      stage_counts(population=it), hist,
-                      pop_size * (it + 1), params.tol)
+        return finish_result(problem, finite, s.p[:, best], s.pe[best],
+                             stage_counts(population=run.iterations), run.history,
+                             pop_size * (run.iterations + 1), params.tol)
 
-    return Solver("pso", (pop_size, iterations), iterations, default_params, init, step, solve)
+    return iterative_solver("pso", (pop_size, iterations), iterations, default_params, init,
+                            step, best_error, lambda p: p.tol, finish)
