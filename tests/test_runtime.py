@@ -451,7 +451,7 @@ def test_runtime_in_fresh_venv_with_only_numpy(artifact, tmp_path):
     src = tmp_path / "src" / "gimbal_jax"
     (src / "runtime").mkdir(parents=True)
     pkg = REPO / "gimbal_jax"
-    for f in ("__init__.py", "status.py"):
+    for f in ("__init__.py", "status.py", "limits.py"):
         shutil.copy(pkg / f, src / f)
     for f in (pkg / "runtime").glob("*.py"):
         shutil.copy(f, src / "runtime" / f.name)

@@ -189,6 +189,9 @@ def export_artifact(gimbal, sp: SolverParams, out: str, source: dict,
     from ..runtime.selftest import run_selftest
     from ..runtime.solver import RuntimeSolver
 
+    chain_np = chain_arrays_from_config(gimbal)
+    # the runtime's bounds (limits.py) first: refused before anything is compiled
+    RuntimeSolver(chain_np, resolved_params(sp, chain_np["origins"].shape[0]))
     chain, arrays, metadata = build_artifact(gimbal, sp, source, config_file)
     rt = RuntimeSolver(chain, metadata["solver"])
     failures = run_selftest(rt, arrays)

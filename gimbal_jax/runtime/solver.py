@@ -28,6 +28,7 @@ from typing import Mapping, NamedTuple
 
 import numpy as np
 
+from .. import limits
 from ..status import Status
 from .artifact import ArtifactError, read_artifact
 from .de import BOUND_RULES, STRATEGIES, Objective, run_de
@@ -61,18 +62,53 @@ class SolveInfo(NamedTuple):
     time_s: float
 
 
-def _num(d: Mapping, key: str, kind=float, where="solver"):
+def _num(d: Mapping, key: str, kind=float, where="solver", lo=None, hi=None):
+    """``d[key]`` as a finite float (or int), within ``[lo, hi]`` where given; else a
+    one-line :class:`ArtifactError` naming the parameter and its bounds."""
     try:
         v = d[key]
-    except (KeyError, TypeError):
+    except (KeyError, TypeError, IndexError):
         raise ArtifactError(f"artifact parameters: missing {where}.{key}") from None
     if kind is int:
         if isinstance(v, bool) or not isinstance(v, int):
             raise ArtifactError(f"artifact parameters: {where}.{key} must be an integer")
-        return int(v)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        v = int(v)
+    elif isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ArtifactError(f"artifact parameters: {where}.{key} must be a finite number")
-    return float(v)
+    else:
+        v = float(v)
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise ArtifactError(f"artifact parameters: {where}.{key} = {v}, expected "
+                            f"{lo if lo is not None else '-inf'} … "
+                            f"{hi if hi is not None else 'inf'}")
+    return v
+
+
+def _section(params: Mapping, key: str) -> dict:
+    v = params.get(key)
+    if v is None:
+        return {}
+    if not isinstance(v, dict):
+        raise ArtifactError(f"artifact parameters: {key} must be a mapping")
+    return v
+
+
+def _per_joint(d: Mapping, key: str, n: int, where: str, lo: float, hi: float) -> list:
+    """1 or n finite numbers in (lo, hi] (``fabrik.joint_gain``, ``weights.inertia``)."""
+    v = d.get(key, 1.0)
+    vals = v if isinstance(v, list) else [v]
+    ok = len(vals) in (1, n) and all(
+        not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x)
+        and lo < x <= hi for x in vals)
+    if not ok:
+        raise ArtifactError(f"artifact parameters: {where}.{key} must be 1 or {n} numbers "
+                            f"in ({lo}, {hi}]")
+    return [float(x) for x in np.broadcast_to(np.asarray(vals, np.float64), (n,))]
+
+
+_MAX = limits.SOLVER_STATIC_MAX
+#: tolerances (rad), as in the solver: section (config/solver.py)
+_TOL = (0.0, 0.1)
 
 
 class RuntimeSolver:
@@ -96,40 +132,52 @@ class RuntimeSolver:
         self.n_joints = n
         self.lo = np.array(fc.lo)
         self.hi = np.array(fc.hi)
-        fab, de, hyb, w = (params.get(k) or {} for k in ("fabrik", "de", "hybrid", "weights"))
+        fab, de, hyb, w = (_section(params, k) for k in ("fabrik", "de", "hybrid", "weights"))
         self.has_fabrik = self.name in ("fabrik", "hybrid")
         self.has_de = self.name in ("de", "hybrid")
         if self.has_fabrik:
-            self.fabrik_tol = _num(fab, "tol", where="fabrik")
-            self.fabrik_iterations = _num(fab, "max_iterations", int, "fabrik")
-            gain = np.broadcast_to(np.asarray(fab.get("joint_gain", 1.0), np.float64), (n,))
-            self.gain = [float(g) for g in gain]
+            self.fabrik_tol = _num(fab, "tol", float, "fabrik", *_TOL)
+            self.fabrik_iterations = _num(fab, "max_iterations", int, "fabrik", 1,
+                                          _MAX["max_iterations"])
+            self.gain = _per_joint(fab, "joint_gain", n, "fabrik", 0.0, 2.0)
         if self.has_de:
             self.strategy = de.get("strategy")
             self.bound_rule = de.get("bound_rule")
             if self.strategy not in STRATEGIES or self.bound_rule not in BOUND_RULES:
                 raise ArtifactError(f"artifact parameters: unknown DE strategy "
                                     f"{self.strategy!r} or bound rule {self.bound_rule!r}")
-            self.pop = _num(de, "pop_size", int, "de")
-            self.generations = _num(de, "generations", int, "de")
-            self.F = _num(de, "F", where="de")
-            self.CR = _num(de, "CR", where="de")
-            self.de_tol = _num(de, "tol", where="de")
-            if self.pop < 4:
-                raise ArtifactError("artifact parameters: de.pop_size must be ≥ 4")
+            self.pop = _num(de, "pop_size", int, "de", 4, _MAX["pop_size"])
+            self.generations = _num(de, "generations", int, "de", 0, _MAX["generations"])
+            evals = self.pop * (self.generations + 1)
+            if evals > limits.MAX_RUNTIME_EVALUATIONS:
+                raise ArtifactError(f"artifact parameters: de.pop_size × (de.generations + 1)"
+                                    f" = {evals} evaluations per solve, more than the "
+                                    f"maximum {limits.MAX_RUNTIME_EVALUATIONS}")
+            self.F = _num(de, "F", float, "de", 0.0, 2.0)
+            self.CR = _num(de, "CR", float, "de", 0.0, 1.0)
+            self.de_tol = _num(de, "tol", float, "de", *_TOL)
+            if self.F <= 0.0:
+                raise ArtifactError("artifact parameters: de.F must be > 0")
+            for k in ("motion", "smooth", "limit", "roll"):
+                if k in w:
+                    _num(w, k, float, "weights", 0.0)
+            if "margin" in w:
+                _num(w, "margin", float, "weights", 0.0, math.pi)
+            if "inertia" in w:
+                _per_joint(w, "inertia", n, "weights", 0.0, math.inf)
             try:
                 self.objective = Objective(fc, w)
             except (TypeError, ValueError) as e:
                 raise ArtifactError(f"artifact parameters: bad objective weights ({e})") from None
         self.polish_steps = 0
         if self.name == "hybrid":
-            self.n_spread = _num(hyb, "n_spread", int, "hybrid")
-            self.spread = _num(hyb, "spread", where="hybrid")
-            self.polish_steps = _num(hyb, "polish_steps", int, "hybrid")
-            if not 0 <= self.n_spread <= self.pop - 2:
-                raise ArtifactError("artifact parameters: hybrid.n_spread out of range")
+            self.n_spread = _num(hyb, "n_spread", int, "hybrid", 0, self.pop - 2)
+            self.spread = _num(hyb, "spread", float, "hybrid", 0.0, math.pi)
+            self.polish_steps = _num(hyb, "polish_steps", int, "hybrid", 0,
+                                     _MAX["polish_steps"])
         self.tol = self.de_tol if self.has_de else self.fabrik_tol
-        self.seed = int(params.get("seed", 0)) if seed is None else int(seed)
+        self.seed = (_num(params, "seed", int, "solver", 0, 2 ** 63 - 1) if "seed" in params
+                     else 0) if seed is None else int(seed)
         self.reset()
         o = self.chain["origins"][0]
         self._base = (float(o[0]), float(o[1]), float(o[2]))
@@ -278,7 +326,15 @@ def load_solver(path: str | os.PathLike, expected_chain: Mapping | None = None, 
     except ArtifactError as e:
         raise ArtifactError(f"{art.path}: {e}") from None
     if self_test:
-        failures = run_selftest(solver, art.arrays)
+        for key in ("selftest_targets", "selftest_fk_q", "selftest_lm_q0"):
+            a = art.arrays.get(key)
+            if a is not None and a.ndim >= 1 and a.shape[0] > limits.MAX_SELFTEST_VECTORS:
+                raise ArtifactError(f"{art.path}: {a.shape[0]} self-test vectors in {key}, "
+                                    f"more than the maximum {limits.MAX_SELFTEST_VECTORS}")
+        try:
+            failures = run_selftest(solver, art.arrays)
+        except Exception as e:  # noqa: BLE001 — vectors of any shape or dtype from the file
+            failures = [f"malformed self-test vectors ({type(e).__name__}: {e})"]
         if failures:
             more = f" (and {len(failures) - 1} more)" if len(failures) > 1 else ""
             raise ArtifactError(f"{art.path}: self-test failed: {failures[0]}{more}")
