@@ -1,7 +1,8 @@
 """``gimbal-jax sweep SPEC --out DIR``: run a sweep specification, resumably."""
 from __future__ import annotations
 
-from .common import UserError, add_jax_flags, check_chunk, check_out_tree, setup_jax
+from .common import (UserError, add_jax_flags, check_chunk, check_int, check_out_tree,
+                     setup_jax)
 
 #: what a sweep writes into --out (experiments/store.py)
 OUT_FILES = ("manifest.json", "results.csv", "results.json", "traces.npz")
@@ -19,29 +20,100 @@ def add_parser(sub) -> None:
                    help="print the case count, groups and an estimated time; run nothing")
     p.add_argument("--chunk", type=int, default=None, help="cases per chunk (default: spec's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    d = p.add_argument_group(
+        "several processes (jax.distributed)",
+        "Start one process per host or GPU, each with the same command, --out on a shared "
+        "folder and these flags; each computes its share of the chunks and process 0 merges "
+        "them. Without the flags, a SLURM (srun) or Open MPI (mpirun) launch of several "
+        "tasks is detected by jax.distributed.initialize() itself.")
+    d.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="address of process 0's coordination service")
+    d.add_argument("--num-processes", type=int, metavar="N", help="number of processes")
+    d.add_argument("--process-id", type=int, metavar="I", help="this process, 0 … N-1")
     add_jax_flags(p)
     p.set_defaults(func=run)
 
 
+#: most processes of one sweep
+MAX_PROCESSES = 65536
+
+
+def check_processes(args) -> None:
+    """--coordinator, --num-processes and --process-id: all three or none (--dry-run
+    needs only --num-processes)."""
+    check_int("--num-processes", args.num_processes, 1, MAX_PROCESSES, "a process count")
+    given = [f for f, v in (("--coordinator", args.coordinator),
+                            ("--num-processes", args.num_processes),
+                            ("--process-id", args.process_id)) if v is not None]
+    if args.dry_run or not given:
+        return
+    if len(given) != 3:
+        missing = [f for f in ("--coordinator", "--num-processes", "--process-id")
+                   if f not in given]
+        raise UserError(f"{given[0]} needs {' and '.join(missing)} too (every process gets "
+                        f"the same --coordinator and --num-processes, and its own --process-id)")
+    host, sep, port = args.coordinator.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UserError(f"--coordinator {args.coordinator}: expected HOST:PORT, e.g. "
+                        f"node0:12345")
+    check_int("--process-id", args.process_id, 0, args.num_processes - 1, "a process index")
+
+
+def _dry_run(args) -> int:
+    import os
+
+    from ..experiments.distributed import cluster_launch
+    from ..experiments.run import (COMPILE_S, _n, chunk_cost, chunk_list, estimate_seconds, plan,
+                                  shares)
+    from ..experiments.store import chunk_path
+
+    sp, base, cfg, groups = plan(args.spec)
+    n = sum(len(g.rows) for g in groups)
+    print(f"{args.spec}: {n} cases in {len(groups)} compiled groups "
+          f"(base config {base})")
+    for g in groups:
+        print(f"  group {g.index}: {g.label}: {len(g.rows)} cases")
+    est = estimate_seconds(groups, sp.simulation.duration_s)
+    print(f"estimated time: about {est / 60:.1f} min on a 2-core CPU, compilation "
+          f"included (a rough model; the progress bar gives the measured rate)")
+    chunk = args.chunk or sp.chunk_size
+    todo = chunk_list(groups, chunk)
+    if args.out and os.path.isdir(args.out):   # a resume: only chunk files not there yet
+        todo = [t for t in todo if not os.path.exists(chunk_path(args.out, t[0].index, t[1]))]
+    count = args.num_processes
+    if count is None:
+        launch = cluster_launch()
+        count = launch[1] if launch else 1
+    print(f"{_n(len(todo), 'chunk')} of up to {chunk} cases to run, on {count} "
+          f"process{'es' if count > 1 else ''}:")
+    owner = shares(todo, sp.simulation.duration_s, count)
+    for i in range(count):
+        part = [t for t, o in zip(todo, owner) if o == i]
+        labels = sorted({t[0].index for t in part})
+        secs = COMPILE_S * len(labels) + sum(chunk_cost(g, len(rows), sp.simulation.duration_s)
+                                             for g, _, rows in part)
+        span = f"g{part[0][0].index}-c{part[0][1]} … g{part[-1][0].index}-c{part[-1][1]}" \
+            if part else "nothing"
+        print(f"  process {i}: {_n(len(part), 'chunk')} ({span}), {sum(len(t[2]) for t in part)} "
+              f"cases, groups {','.join(map(str, labels)) or '-'}; about {secs / 60:.1f} min")
+    return 0
+
+
 def run(args) -> int:
     check_chunk("--chunk", args.chunk)
+    check_processes(args)
     check_out_tree("--out", args.out, OUT_FILES, OUT_DIRS)
     setup_jax(args)
-    from ..experiments.run import estimate_seconds, plan, run_sweep
-
     if args.dry_run:
-        sp, base, cfg, groups = plan(args.spec)
-        n = sum(len(g.rows) for g in groups)
-        print(f"{args.spec}: {n} cases in {len(groups)} compiled groups "
-              f"(base config {base})")
-        for g in groups:
-            print(f"  group {g.index}: {g.label}: {len(g.rows)} cases")
-        est = estimate_seconds(groups, sp.simulation.duration_s)
-        print(f"estimated time: about {est / 60:.1f} min on a 2-core CPU, compilation "
-              f"included (a rough model; the progress bar gives the measured rate)")
-        return 0
+        return _dry_run(args)
     if not args.out:
         raise UserError("--out DIR is required (or use --dry-run)")
-    table = run_sweep(args.spec, args.out, progress=not args.quiet, chunk_size=args.chunk)
-    print(f"{len(table)} cases → {args.out}/results.csv, results.json, traces.npz")
+    from ..experiments.distributed import initialize
+    from ..experiments.run import run_sweep
+
+    procs = initialize(args.coordinator, args.num_processes, args.process_id)
+    table = run_sweep(args.spec, args.out, progress=not args.quiet, chunk_size=args.chunk,
+                      processes=procs)
+    who = f"process {procs.index}/{procs.count}: " if procs.count > 1 else ""
+    print(f"{who}{len(table)} cases → {args.out}/results.csv, results.json, traces.npz")
     return 0

@@ -68,7 +68,62 @@ class Progress:
         self.stream.flush()
 
 
-def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size=None) -> list:
+def chunk_list(groups, chunk: int) -> list:
+    """Every chunk of a sweep, in store order: (group, chunk index, rows)."""
+    return [(g, ci, g.rows[s:s + chunk]) for g in groups
+            for ci, s in enumerate(range(0, len(g.rows), chunk))]
+
+
+def chunk_cost(g, n_rows: int, duration_s: float) -> float:
+    """Estimated seconds of one chunk (the --dry-run cost model, without compilation)."""
+    return n_rows * duration_s * DEFAULT_COST.get(g.solver, OTHER_COST)
+
+
+def shares(todo, duration_s: float, count: int) -> list[int]:
+    """The process that computes each chunk of ``todo`` (``distributed.split`` by cost)."""
+    from .distributed import split
+
+    return split([chunk_cost(g, len(rows), duration_s) for g, _, rows in todo], count)
+
+
+def _n(n: int, what: str) -> str:
+    return f"{n} {what}{'' if n == 1 else 's'}"
+
+
+#: test hook: a process SIGKILLs itself after writing this many chunks (tests of resume)
+_KILL_AFTER = "_GIMBAL_JAX_TEST_KILL_AFTER_CHUNKS"
+
+
+def _prepare_store(out_dir: str, todo, metric_names) -> list[int]:
+    """Remove stale temporaries, corrupt chunks and chunks of another chunk size;
+    returns the indices in ``todo`` of the chunks still to compute."""
+    import glob
+
+    from .store import chunk_problem, remove_stale_temps
+    remove_stale_temps(out_dir)
+    for g, ci, rows in todo:   # a corrupt chunk (disk full, kill mid-write …) is recomputed
+        path = chunk_path(out_dir, g.index, ci)
+        if os.path.exists(path):
+            why = chunk_problem(path, [r["case"] for r in rows], metric_names)
+            if why:
+                print(f"sweep: {why}; recomputing it")
+                os.remove(path)
+    keep = {chunk_path(out_dir, g.index, ci) for g, ci, _ in todo}
+    for path in glob.glob(os.path.join(out_dir, "chunks", "g*-c*.npz")):
+        if path not in keep:   # left by a run with another chunk size
+            os.remove(path)
+    return [k for k, (g, ci, _) in enumerate(todo)
+            if not os.path.exists(chunk_path(out_dir, g.index, ci))]
+
+
+def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size=None,
+              processes=None) -> list:
+    """Run (or resume) a sweep into ``out_dir``; returns the result table.
+
+    processes: this process's :class:`~.distributed.Processes` in a ``jax.distributed``
+    run (default: a one-process run).  Each process computes its share of the missing
+    chunks on its local devices; process 0 writes the manifest first and merges the
+    results last (see :mod:`.distributed`)."""
     import jax
 
     from .. import __version__
@@ -76,7 +131,10 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
     from ..sim.batch import run_batch
     from ..sim.loop import SimSpec
     from ..sim.summary import SCALAR_METRICS
+    from .distributed import (DONE_TIMEOUT_S, MERGE_TIMEOUT_S, PLAN_TIMEOUT_S, SINGLE,
+                              decode_plan, encode_plan)
 
+    procs = processes or SINGLE
     sp, base, cfg, groups = plan(spec_path)
     with open(base) as fh:
         base_text = fh.read()
@@ -89,46 +147,67 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
         "groups": [{"index": g.index, "label": g.label, "cases": len(g.rows)} for g in groups],
         "n_cases": sum(len(g.rows) for g in groups),
     }
-    open_store(out_dir, manifest)
+    if procs.count > 1:
+        manifest["processes"] = procs.count
     chunk = chunk_size or sp.chunk_size
+    todo = chunk_list(groups, chunk)
+    metric_names = list(SCALAR_METRICS)
+    layout = {"fingerprint": manifest["fingerprint"], "chunk": chunk, "chunks": len(todo)}
+    # process 0 alone touches the manifest and cleans the store, before anyone writes
+    if procs.index == 0:
+        try:
+            open_store(out_dir, manifest)
+            missing = _prepare_store(out_dir, todo, metric_names)
+        except BaseException as e:
+            procs.publish("sweep/plan", encode_plan(error=" ".join(str(e).split())
+                                                    or type(e).__name__))
+            raise
+        procs.publish("sweep/plan", encode_plan(missing, layout=layout))
+    else:
+        missing = decode_plan(procs.fetch("sweep/plan", PLAN_TIMEOUT_S, "sweep plan"), layout)
+    owner = shares([todo[k] for k in missing], sp.simulation.duration_s, procs.count)
+    mine = [todo[k] for k, o in zip(missing, owner) if o == procs.index]
+    devices = jax.local_devices() if procs.count > 1 else None
     plant = plant_model_from_config(cfg)
     from ..sim.controller import controller_from_config
     ctl = controller_from_config(cfg, plant, 1.0 / cfg.hardware.control_rate_hz)
-    todo = [(g, ci, g.rows[s:s + chunk]) for g in groups
-            for ci, s in enumerate(range(0, len(g.rows), chunk))]
-    from .store import chunk_problem, remove_stale_temps
-    remove_stale_temps(out_dir)
-    for g, ci, rows in todo:   # a corrupt chunk (disk full, kill mid-write …) is recomputed
-        path = chunk_path(out_dir, g.index, ci)
-        if os.path.exists(path):
-            why = chunk_problem(path, [r["case"] for r in rows], list(SCALAR_METRICS))
-            if why:
-                print(f"sweep: {why}; recomputing it")
-                os.remove(path)
-    import glob
-    keep = {chunk_path(out_dir, g.index, ci) for g, ci, _ in todo}
-    for path in glob.glob(os.path.join(out_dir, "chunks", "g*-c*.npz")):
-        if path not in keep:   # left by a run with another chunk size
-            os.remove(path)
-    done = sum(len(rows) for g, ci, rows in todo if os.path.exists(chunk_path(out_dir, g.index, ci)))
-    bar = Progress(manifest["n_cases"], done) if progress else None
+    total = sum(len(rows) for _, _, rows in mine)
+    if procs.count == 1:
+        total, done = manifest["n_cases"], manifest["n_cases"] - total
+    else:
+        done = 0
+    bar = Progress(total, done) if progress and procs.index == 0 else None
     if bar:
         bar.update(0, "resuming" if done else "compiling")
     from ..sim.batch import shared_leaves
 
+    kill_after = int(os.environ.get(_KILL_AFTER, "0") or 0)
     shared = {}  # per group: which case leaves are constant over the whole group
-    for g, ci, rows in todo:
-        if os.path.exists(chunk_path(out_dir, g.index, ci)):
-            continue
+    for n_done, (g, ci, rows) in enumerate(mine, 1):
         spec = SimSpec(solver=g.solver, solver_static=tuple(sorted(g.static.items())), **g.sim)
         if g.index not in shared:
             shared[g.index] = shared_leaves(build_cases(g, g.rows, plant, controller=ctl))
         cases = build_cases(g, rows, plant, controller=ctl)
-        metrics = run_batch(spec, cases, chunk_size=chunk, shared=shared[g.index])
+        metrics = run_batch(spec, cases, chunk_size=chunk, shared=shared[g.index],
+                            devices=devices)
         write_chunk(out_dir, g.index, ci, [r["case"] for r in rows], metrics)
         if bar:
             bar.update(len(rows), g.label)
+        if kill_after and n_done >= kill_after:
+            import signal
+            os.kill(os.getpid(), signal.SIGKILL)
     if bar:
         bar.close()
     rows = [r for g in groups for r in g.rows]
-    return assemble(out_dir, rows, list(SCALAR_METRICS))
+    if procs.count == 1:
+        return assemble(out_dir, rows, metric_names)
+    print(f"sweep: process {procs.index}/{procs.count}: {_n(len(mine), 'chunk')} "
+          f"({sum(len(r) for _, _, r in mine)} cases) written; waiting for the others",
+          file=sys.stderr, flush=True)
+    procs.barrier("sweep/chunks-done", DONE_TIMEOUT_S, "waiting for the other processes")
+    table = assemble(out_dir, rows, metric_names) if procs.index == 0 else None
+    procs.barrier("sweep/merged", MERGE_TIMEOUT_S, "waiting for process 0's merge")
+    if table is None:
+        from .store import load_results
+        table = load_results(out_dir)
+    return table
