@@ -9,8 +9,8 @@ import importlib
 
 #: subcommand modules (``gimbal_jax.cli.<name>``, each with ``add_parser(sub)``), in
 #: help order; a module not (yet) present is skipped.
-COMMANDS = ("solve", "simulate", "sweep", "tune", "report", "reproduce", "export", "bench",
-            "hil")
+COMMANDS = ("init", "solve", "simulate", "sweep", "tune", "report", "reproduce", "export",
+            "bench", "hil")
 
 
 class _Parser(argparse.ArgumentParser):
