@@ -63,6 +63,23 @@ def _distinct_indices(u: jnp.ndarray, pop: int):
     return (i + o1) % pop, (i + o2) % pop, (i + o3) % pop
 
 
+def _members(x: jnp.ndarray, *indices: jnp.ndarray) -> list[jnp.ndarray]:
+    """``x[:, idx]`` (n, len(idx)) for each index vector, as one gather of whole members.
+
+    The same values as indexing each one; but one gather of rows of ``x.T`` (slices
+    of n joints, indices promised in bounds) instead of one gather per vector and
+    per joint: under vmap over targets, XLA's CPU gather costs per index, and this
+    one was a third of a DE generation (``gimbal-jax bench ik``).
+    """
+    idx = jnp.concatenate(indices)
+    rows = x.T.at[idx].get(mode="promise_in_bounds").T        # (n, Σ len)
+    out, start = [], 0
+    for i in indices:
+        out.append(rows[:, start:start + i.shape[0]])
+        start += i.shape[0]
+    return out
+
+
 def de_generation(problem: Problem, state: DEState, params: DEParams, strategy: str,
                   bound_rule: str) -> DEState:
     """One DE generation for one lane (population (n, P))."""
@@ -72,14 +89,17 @@ def de_generation(problem: Problem, state: DEState, params: DEParams, strategy: 
     dt = x.dtype
     u = uniform(state.seed, state.gen, (4 + 2 * n, pop), dt)
     r1, r2, r3 = _distinct_indices(u[:3], pop)
-    best = jnp.argmin(f)
+    best = jnp.argmin(f)[None]
     F = params.F.astype(dt)
     if strategy == "rand1bin":
-        v = x[:, r1] + F * (x[:, r2] - x[:, r3])
+        x1, x2, x3 = _members(x, r1, r2, r3)
+        v = x1 + F * (x2 - x3)
     elif strategy == "best1bin":
-        v = x[:, best][:, None] + F * (x[:, r1] - x[:, r2])
+        xb, x1, x2 = _members(x, best, r1, r2)
+        v = xb + F * (x1 - x2)
     elif strategy == "current_to_best1bin":
-        v = x + F * (x[:, best][:, None] - x) + F * (x[:, r1] - x[:, r2])
+        xb, x1, x2 = _members(x, best, r1, r2)
+        v = x + F * (xb - x) + F * (x1 - x2)
     else:
         raise ValueError(f"unknown DE strategy {strategy!r}; expected one of {STRATEGIES}")
     j_rand = jnp.floor(u[3] * n).astype(jnp.int32)
