@@ -12,8 +12,8 @@ target").  One iteration:
    turned about the joint axis so that its points best meet their
    forward-reached positions — the new positions projected onto the plane ⊥
    the joint axis, i.e. the least-squares hinge angle (``hinge.hinge_angle``).
-   The angle update is scaled by a per-joint gain (1 by default; the paper's
-   inertia-weighted variant uses gains ∝ 1/inertia, see :func:`inertia_gains`),
+   The angle update is scaled by a per-joint gain (``FabrikParams.gains``, 1 by
+   default; the paper's inertia-weighted variant would set gains ∝ 1/inertia),
    and the joint limits are applied after the update.
 
 Joint positions are converted back to angles through the hinge angles, so the
@@ -38,12 +38,6 @@ from .hinge import hinge_angle, world_axes
 class FabrikParams(NamedTuple):
     tol: jnp.ndarray         #: () rad, pointing-error tolerance
     joint_gain: jnp.ndarray  #: () or (n,), fraction of each hinge update applied
-
-
-def inertia_gains(inertias) -> jnp.ndarray:
-    """Per-joint gains ∝ 1/inertia, normalised to 1 for the lightest joint."""
-    inv = 1.0 / jnp.asarray(inertias)
-    return inv / jnp.max(inv)
 
 
 def _points(chain: Chain, q: jnp.ndarray, d: jnp.ndarray):
