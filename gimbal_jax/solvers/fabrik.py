@@ -12,7 +12,7 @@ target").  One iteration:
    turned about the joint axis so that its points best meet their
    forward-reached positions — the new positions projected onto the plane ⊥
    the joint axis, i.e. the least-squares hinge angle (``hinge.hinge_angle``).
-   The angle update is scaled by a per-joint gain (``FabrikParams.gains``, 1 by
+   The angle update is scaled by a per-joint gain (``FabrikParams.joint_gain``, 1 by
    default; the paper's inertia-weighted variant would set gains ∝ 1/inertia),
    and the joint limits are applied after the update.
 
