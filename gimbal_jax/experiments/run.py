@@ -182,20 +182,47 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
     from ..sim.batch import shared_leaves
 
     kill_after = int(os.environ.get(_KILL_AFTER, "0") or 0)
+    # On an accelerator one call runs as many store chunks (of one group) as fit in device
+    # memory (sim/chunking.py); on CPU one chunk per call, the measured CPU rule.
+    from ..sim.batch import auto_chunk
+    from ..sim.chunking import on_cpu
+    pack = not on_cpu(devices or jax.devices())
     shared = {}  # per group: which case leaves are constant over the whole group
-    for n_done, (g, ci, rows) in enumerate(mine, 1):
+    per_call = {}  # per group: cases per call on an accelerator
+    written, i = 0, 0
+    while i < len(mine):
+        g = mine[i][0]
         spec = SimSpec(solver=g.solver, solver_static=tuple(sorted(g.static.items())), **g.sim)
         if g.index not in shared:
             shared[g.index] = shared_leaves(build_cases(g, g.rows, plant, controller=ctl))
+        part = [mine[i]]
+        if pack:
+            if g.index not in per_call:
+                per_call[g.index] = auto_chunk(spec, build_cases(g, mine[i][2], plant,
+                                                                 controller=ctl),
+                                               devices, shared[g.index])
+            n = len(mine[i][2])
+            while (i + len(part) < len(mine) and mine[i + len(part)][0] is g
+                   and n + len(mine[i + len(part)][2]) <= per_call[g.index]):
+                n += len(mine[i + len(part)][2])
+                part.append(mine[i + len(part)])
+        i += len(part)
+        rows = [r for _, _, rs in part for r in rs]
         cases = build_cases(g, rows, plant, controller=ctl)
-        metrics = run_batch(spec, cases, chunk_size=chunk, shared=shared[g.index],
-                            devices=devices)
-        write_chunk(out_dir, g.index, ci, [r["case"] for r in rows], metrics)
-        if bar:
-            bar.update(len(rows), g.label)
-        if kill_after and n_done >= kill_after:
-            import signal
-            os.kill(os.getpid(), signal.SIGKILL)
+        metrics = run_batch(spec, cases, chunk_size=per_call[g.index] if pack else chunk,
+                            shared=shared[g.index], devices=devices)
+        start = 0
+        for _, ci, rs in part:
+            stop = start + len(rs)
+            write_chunk(out_dir, g.index, ci, [r["case"] for r in rs],
+                        jax.tree.map(lambda x: x[start:stop], metrics))
+            start = stop
+            written += 1
+            if bar:
+                bar.update(len(rs), g.label)
+            if kill_after and written >= kill_after:
+                import signal
+                os.kill(os.getpid(), signal.SIGKILL)
     if bar:
         bar.close()
     rows = [r for g in groups for r in g.rows]

@@ -9,9 +9,12 @@ results.  Each lane depends only on its own case (its randomness on its own
 seed), so results are identical whatever the chunk size or device count.
 
 Same code on a GPU: install ``jax[cuda12]``; ``jax.devices()`` lists the GPUs
-and the mesh spans them.  On several hosts: call ``jax.distributed.initialize()``
-first on every host; ``jax.devices()`` then lists all hosts' devices — give each
-host the same ``cases`` (the runner shards them; each host computes its shard).
+and the mesh spans them; without a ``chunk_size`` a call takes as many cases as
+fit in device memory (``sim/chunking.py``), while the CPU's measured 504-case
+rule applies on CPU only.  Under ``jax.distributed`` (several processes or hosts)
+``jax.devices()`` lists every process's devices, and results must be read back on
+one host: give each process its own cases and ``devices=jax.local_devices()``, as
+the distributed sweep does (``experiments/distributed.py``).
 """
 from __future__ import annotations
 
@@ -93,23 +96,9 @@ def _nudge(chunk: int) -> int:
     return chunk - chunk // 64 if chunk >= 512 and chunk % 512 == 0 else chunk
 
 
-def run_batch(spec: SimSpec, cases: Case, chunk_size: int = DEFAULT_CHUNK,
-              devices: list | None = None, progress=None, shared=None) -> RunMetrics:
-    """Simulate every case; returns :class:`RunMetrics` with a leading batch axis (NumPy).
-
-    chunk_size: cases per compiled call (rounded up to a multiple of the device
-    count); devices: default ``jax.devices()``; progress(done, total) after each chunk.
-    Leaves equal in every case (the plant, the gains … of a seed/scenario grid)
-    are compiled in as constants (:func:`shared_leaves`); ``shared`` passes that
-    decision made over a larger set (a whole sweep group), so results never
-    depend on how the set was split into calls.
-    """
-    total = batch_size(cases)
+def _prepare(spec: SimSpec, cases: Case, devices, shared):
+    """(devices, batch sharding, per-case varying arrays, compiled program) of a batch."""
     devices = list(devices or jax.devices())
-    nd = len(devices)
-    # ≥ 2 lanes per device: XLA compiles a one-lane batch differently (measured
-    # last-bit float32 differences), which would break chunk-size independence.
-    chunk = max(2 * nd, -(-_nudge(min(chunk_size, total)) // nd) * nd)
     mesh = Mesh(np.asarray(devices), ("batch",))
     shard = NamedSharding(mesh, PartitionSpec("batch"))
     leaves, treedef = jax.tree.flatten(cases)
@@ -120,7 +109,59 @@ def run_batch(spec: SimSpec, cases: Case, chunk_size: int = DEFAULT_CHUNK,
         mask = (False,) + tuple(mask[1:])
         values = (None,) + tuple(values[1:])
     varying = [np.asarray(x) for x, m in zip(leaves, mask) if not m]
-    fn = _compiled(spec, treedef, mask, values, mesh)
+    return devices, shard, varying, _compiled(spec, treedef, mask, values, mesh)
+
+
+def _auto_chunk(spec, devices, shard, varying, fn) -> int:
+    """Cases per call when none is asked for (sim/chunking.py): DEFAULT_CHUNK on CPU;
+    on an accelerator, from device memory and the measured bytes per case."""
+    from . import chunking
+
+    if chunking.on_cpu(devices):
+        return DEFAULT_CHUNK
+    key = (spec, len(devices), tuple((x.shape[1:], x.dtype.str) for x in varying))
+    per_case = _BYTES_PER_CASE.get(key)
+    if per_case is None:
+        per_case = _BYTES_PER_CASE[key] = chunking.measured_bytes_per_case(
+            fn, varying, shard, len(devices))
+    return chunking.chunk_for_memory(chunking.device_bytes_limit(devices), per_case,
+                                     len(devices))
+
+
+_BYTES_PER_CASE: dict = {}
+
+
+def auto_chunk(spec: SimSpec, cases: Case, devices: list | None = None, shared=None) -> int:
+    """The cases per compiled call :func:`run_batch` uses without ``chunk_size``:
+    ``DEFAULT_CHUNK`` on CPU, from device memory on GPU (``sim/chunking.py``)."""
+    return _auto_chunk(spec, *_prepare(spec, cases, devices, shared))
+
+
+def run_batch(spec: SimSpec, cases: Case, chunk_size: int | None = None,
+              devices: list | None = None, progress=None, shared=None) -> RunMetrics:
+    """Simulate every case; returns :class:`RunMetrics` with a leading batch axis (NumPy).
+
+    chunk_size: cases per compiled call (rounded up to a multiple of the device
+    count); default :func:`auto_chunk` (504 on CPU, from device memory on GPU);
+    devices: default ``jax.devices()``; progress(done, total) after each chunk.
+    Leaves equal in every case (the plant, the gains … of a seed/scenario grid)
+    are compiled in as constants (:func:`shared_leaves`); ``shared`` passes that
+    decision made over a larger set (a whole sweep group), so results never
+    depend on how the set was split into calls.
+    """
+    from .chunking import on_cpu
+
+    total = batch_size(cases)
+    devices, shard, varying, fn = _prepare(spec, cases, devices, shared)
+    nd = len(devices)
+    if chunk_size is None:
+        chunk_size = _auto_chunk(spec, devices, shard, varying, fn)
+    want = min(chunk_size, total)
+    if on_cpu(devices):   # the CPU cache-aliasing rule (DEFAULT_CHUNK) is CPU-only
+        want = _nudge(want)
+    # ≥ 2 lanes per device: XLA compiles a one-lane batch differently (measured
+    # last-bit float32 differences), which would break chunk-size independence.
+    chunk = max(2 * nd, -(-want // nd) * nd)
     outs = []
     for start in range(0, total, chunk):
         idx = np.arange(start, start + chunk)
@@ -202,6 +243,7 @@ def make_cases(plant, solver_params, *, scenarios=("S1",), trajectories=("circul
                            base_frequency_hz=base_frequency_hz)
 
 
-__all__ = ["Case", "RunMetrics", "SCENARIOS", "SimSpec", "TRAJECTORIES", "batch_size",
+__all__ = ["Case", "RunMetrics", "SCENARIOS", "SimSpec", "TRAJECTORIES", "auto_chunk",
+           "batch_size",
            "broadcast_cases", "make_cases", "run_batch", "shared_leaves", "simulate",
            "stack_cases"]
