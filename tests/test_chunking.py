@@ -1,4 +1,5 @@
-"""Cases per compiled call (issue 15): the CPU rule on CPU, device memory on an accelerator.
+"""The GPU path (issue 15): cases per compiled call (the CPU rule on CPU, device memory on
+an accelerator), the ``[cuda]`` extras, the backend in benchmark reports.
 
 There is no GPU here: the accelerator path is driven on the CPU devices by pretending
 they are not CPUs and by fake memory figures; the rule's arithmetic is checked on its own.
@@ -120,3 +121,33 @@ def test_accelerator_chunks_follow_memory_and_keep_results(tmp_path, monkeypatch
     assert len(got) == len(ref) == 8
     assert (tmp_path / "cpu" / "results.json").read_bytes() == \
         (tmp_path / "gpu" / "results.json").read_bytes()
+
+
+def test_cuda_extras_name_extras_jax_has():
+    """``pip install -e '.[cuda]'``: each ``jax[...]`` of our GPU extras is an extra of the
+    installed jax (jax's own metadata lists cuda12, cuda13 …)."""
+    import re
+    import tomllib
+    from importlib import metadata
+
+    from conftest import REPO
+
+    extras = tomllib.loads((REPO / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"]
+    provided = set(metadata.metadata("jax").get_all("Provides-Extra"))
+    for name in ("cuda", "cuda13"):
+        (req,) = extras[name]
+        m = re.fullmatch(r"jax\[([\w-]+)\](>=[\d.]+)?", req)
+        assert m and m.group(1) in provided, (name, req, sorted(provided))
+
+
+def test_bench_header_names_backend_and_device():
+    from gimbal_jax.bench.machine import backend_line, header_markdown, machine_info
+
+    info = machine_info()
+    assert info["backend"] == "cpu" and info["device_count"] == len(jax.devices())
+    assert f"- backend: cpu: {len(jax.devices())} × cpu" in header_markdown(info)
+    gpu = {"backend": "gpu", "device_count": 1, "device_kind": "NVIDIA H100 80GB HBM3",
+           "device_memory_gb": 79.1}
+    assert backend_line(gpu) == "gpu: 1 × NVIDIA H100 80GB HBM3 (79.1 GB)"
+    assert backend_line({}) == "not recorded"   # a report written before this field

@@ -17,6 +17,24 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def device_info() -> dict:
+    """The JAX backend the benchmark ran on: ``backend`` (cpu, gpu, tpu), ``device_kind``
+    (e.g. "cpu", "NVIDIA H100 80GB HBM3"), ``device_count`` and, where the device reports
+    it, ``device_memory_gb`` (the smallest ``bytes_limit``)."""
+    import jax
+
+    devs = jax.devices()
+    info = {"backend": jax.default_backend(),
+            "device_kind": ", ".join(sorted({d.device_kind for d in devs})),
+            "device_count": len(devs)}
+    from ..sim.chunking import device_bytes_limit
+
+    limit = device_bytes_limit(devs)
+    if limit:
+        info["device_memory_gb"] = round(limit / 1e9, 1)
+    return info
+
+
 def machine_info() -> dict:
     import jax
     import numpy as np
@@ -34,6 +52,7 @@ def machine_info() -> dict:
         "numpy": np.__version__,
         "devices": [str(d) for d in jax.devices()],
         "x64": bool(jax.config.jax_enable_x64),
+        **device_info(),
     }
     from importlib import metadata
 
@@ -45,8 +64,18 @@ def machine_info() -> dict:
     return info
 
 
+def backend_line(info: dict) -> str:
+    """"gpu: 1 × NVIDIA H100 80GB HBM3 (79.1 GB)"; reports written before the backend was
+    recorded say "not recorded"."""
+    if "backend" not in info:
+        return "not recorded"
+    mem = f" ({info['device_memory_gb']:g} GB)" if info.get("device_memory_gb") else ""
+    return f"{info['backend']}: {info['device_count']} × {info['device_kind']}{mem}"
+
+
 def header_markdown(info: dict) -> str:
     return "\n".join([
+        f"- backend: {backend_line(info)}",
         f"- machine: {info['cpu']}, {info['cores']} cores; devices: {', '.join(info['devices'])}",
         f"- versions: gimbal_jax {info['gimbal_jax']}, jax {info['jax']}, numpy {info['numpy']}, "
         f"scipy {info.get('scipy')}, evosax {info.get('evosax')}, Python {info['python']}",

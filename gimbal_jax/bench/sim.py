@@ -25,7 +25,9 @@ def add_arguments(p) -> None:
     p.add_argument("--sizes", default="1,10,100,1000,10000", help="batch sizes (comma list)")
     p.add_argument("--duration", type=float, default=0.2, help="s simulated per run")
     p.add_argument("--solvers", default="analytic,hybrid")
-    p.add_argument("--chunk", type=int, default=1008, help="cases per compiled call")
+    p.add_argument("--chunk", type=int, default=None,
+                   help="cases per compiled call (default: 1008 on CPU, from device memory "
+                        "on GPU)")
     p.add_argument("--numpy-runs", type=int, default=3, help="runs of the NumPy baseline")
     p.add_argument("--full-check", type=int, default=10000,
                    help="batch size of the measured full 8 s protocol runs with the "
@@ -68,7 +70,8 @@ def run(args, out_dir: str) -> int:
         sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     except ValueError:
         raise UserError(f"--sizes {args.sizes!r}: expected a comma list of integers") from None
-    if not sizes or min(sizes) < 1 or args.duration <= 0 or args.chunk < 1:
+    if not sizes or min(sizes) < 1 or args.duration <= 0 or (args.chunk is not None
+                                                              and args.chunk < 1):
         raise UserError("--sizes must be positive integers, --duration and --chunk positive")
     cfg = load_config(default_config_path())
     plant = plant_model_from_config(cfg)
@@ -82,6 +85,9 @@ def run(args, out_dir: str) -> int:
     import jax
 
     full_solvers = [s.strip() for s in args.full_solvers.split(",") if s.strip()]
+    from ..sim.chunking import on_cpu
+    if args.chunk is None and on_cpu(jax.devices()):
+        args.chunk = 1008   # the CPU rule (sim/batch.py); elsewhere run_batch sizes chunks
     rep = {"machine": machine_info(), "duration_s": args.duration, "chunk": args.chunk,
            "devices": len(jax.devices()),
            "substeps": plant.substeps, "rigid_every": plant.rigid_every, "rows": []}
@@ -98,7 +104,7 @@ def run(args, out_dir: str) -> int:
             run_batch(spec, cases, chunk_size=args.chunk)
             el = time.perf_counter() - t0
             from ..sim.batch import _nudge
-            chunk = _nudge(min(args.chunk, n))
+            chunk = _nudge(min(args.chunk, n)) if args.chunk else "from device memory"
             row = {"solver": solver, "plant": vname, "batch": n, "run_s": el,
                    "compile_s": max(first - el, 0.0),
                    "steps_per_s": n * steps / el, "runs_per_s_8s": n * steps / el / 8000.0}
@@ -207,7 +213,9 @@ def render(rep: dict) -> str:
              f"{rep.get('devices', 1)} JAX device(s), the batch sharded across them",
              f"- throughput measured on {rep['duration_s']:g} s runs "
              f"({round(rep['duration_s'] * 1000)} steps), best of one steady run after the "
-             f"compiling one; chunks of {rep['chunk']} cases",
+             f"compiling one; "
+             + (f"chunks of {rep['chunk']} cases" if rep.get("chunk") else
+                "chunks sized from device memory"),
              f"- baseline: the NumPy twin (`runtime.closed_loop`, analytic IK) in a Python loop, "
              f"{rep['numpy']['runs']} runs: **{np_rate:,.0f} steps/s**", "",
              "| solver | plant | batch | steps/s | runs/s (8 s protocol) | compile s | ratio to "

@@ -30,7 +30,9 @@ def add_parser(sub) -> None:
                         "controller.predictor)")
     p.add_argument("--delay", type=int, default=0, choices=(0, 1),
                    help="one-step computation delay of the IK result")
-    p.add_argument("--chunk", type=int, default=504, help="cases per compiled batch")
+    p.add_argument("--chunk", type=int, default=None,
+                   help="cases per compiled batch (default: 504 on CPU, as many as fit in "
+                        "device memory on GPU)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--save", default=None, help="folder to keep per-run metrics and traces")
     add_jax_flags(p)
