@@ -17,7 +17,8 @@ import time
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, REPO
+from conftest import CONFIGS, REPO, assert_one_line_error
+from gimbal_jax.experiments import distributed
 
 SPEC = f"""\
 base_config: {CONFIGS / "two_axis.yaml"}
@@ -119,3 +120,96 @@ def test_two_processes_equal_one_and_resume_after_a_kill(tmp_path):
     assert {n: (chunks / n).stat().st_mtime_ns for n in kept} == stamps
     assert sorted(_share(log) for log in logs) == [0, 1]
     _same_store(tmp_path / "ref", cut)
+
+
+# --- the pieces, without processes -------------------------------------------------------
+
+@pytest.mark.parametrize("costs, count, want", [
+    ([1] * 8, 2, [0, 0, 0, 0, 1, 1, 1, 1]),
+    ([1] * 8, 3, [0, 0, 0, 1, 1, 2, 2, 2]),
+    ([4, 1, 1, 1, 1], 2, [0, 1, 1, 1, 1]),     # by cost, not by count
+    ([1, 1], 4, [1, 3]),                         # more processes than chunks: some idle
+    ([0, 0, 0], 2, [0, 1, 1]),                   # no cost model: by count
+    ([1, 1, 1], 1, [0, 0, 0]),
+    ([], 3, []),
+])
+def test_split_is_contiguous_and_balanced(costs, count, want):
+    got = distributed.split(costs, count)
+    assert got == want
+    assert got == sorted(got) and all(0 <= i < count for i in got)
+
+
+SLURM = {"SLURM_JOB_ID": "7", "SLURM_STEP_NODELIST": "n[1-2]", "SLURM_NTASKS": "4",
+         "SLURM_PROCID": "1", "SLURM_LOCALID": "1"}
+
+
+def test_cluster_launch_is_detected_from_the_launchers_variables(monkeypatch):
+    for k in list(os.environ):
+        if k.startswith(("SLURM_", "OMPI_")) or k == "GIMBAL_JAX_NO_DISTRIBUTED":
+            monkeypatch.delenv(k)
+    assert distributed.cluster_launch() is None
+    for k, v in SLURM.items():
+        monkeypatch.setenv(k, v)
+    assert distributed.cluster_launch() == ("SLURM", 4)
+    monkeypatch.setenv("GIMBAL_JAX_NO_DISTRIBUTED", "1")
+    assert distributed.cluster_launch() is None
+    monkeypatch.delenv("GIMBAL_JAX_NO_DISTRIBUTED")
+    monkeypatch.setenv("SLURM_NTASKS", "1")       # one task: a plain run
+    assert distributed.cluster_launch() is None
+    monkeypatch.delenv("SLURM_STEP_NODELIST")      # salloc shell, not an srun step
+    monkeypatch.setenv("SLURM_NTASKS", "4")
+    assert distributed.cluster_launch() is None
+    monkeypatch.setenv("OMPI_MCA_orte_hnp_uri", "x")
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "3")
+    assert distributed.cluster_launch() == ("Open MPI", 3)
+
+
+def test_no_flags_no_cluster_is_a_plain_run(monkeypatch):
+    import jax
+
+    monkeypatch.setattr(distributed, "cluster_launch", lambda: None)
+    assert distributed.initialize() is distributed.SINGLE
+    assert distributed.initialize("localhost:1", 1, 0) is distributed.SINGLE
+    assert not jax.distributed.is_initialized()
+
+
+def test_plan_messages():
+    layout = {"fingerprint": "f", "chunk": 2, "chunks": 4}
+    assert distributed.decode_plan(distributed.encode_plan([1, 3], layout=layout),
+                                   layout) == [1, 3]
+    with pytest.raises(distributed.DistributedError, match="process 0 stopped: holds a"):
+        distributed.decode_plan(distributed.encode_plan(error="holds a different sweep"))
+    with pytest.raises(distributed.DistributedError, match="same spec, --chunk"):
+        distributed.decode_plan(distributed.encode_plan([0], layout=layout),
+                                dict(layout, chunk=3))
+
+
+@pytest.mark.parametrize("flags, fragments", [
+    (["--coordinator", "localhost:1234"], ("--coordinator needs --num-processes and "
+                                           "--process-id",)),
+    (["--num-processes", "2", "--process-id", "0"], ("needs --coordinator",)),
+    (["--coordinator", "localhost", "--num-processes", "2", "--process-id", "0"],
+     ("--coordinator localhost", "HOST:PORT")),
+    (["--coordinator", "h:1", "--num-processes", "2", "--process-id", "2"],
+     ("--process-id 2", "0 to 1")),
+    (["--coordinator", "h:1", "--num-processes", "0", "--process-id", "0"],
+     ("--num-processes 0",)),
+])
+def test_bad_process_flags_are_one_line_errors(flags, fragments, tmp_path, run_cli):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(SPEC)
+    rc, _, err = run_cli(["sweep", spec, "--out", tmp_path / "o", *flags])
+    assert_one_line_error(rc, err, *fragments)
+    assert not (tmp_path / "o").exists()
+
+
+def test_dry_run_shows_each_process_share(tmp_path, run_cli):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(SPEC)
+    rc, out, err = run_cli(["sweep", spec, "--dry-run", "--num-processes", "3"])
+    assert rc == 0, err
+    assert "4 chunks of up to 2 cases to run, on 3 processes:" in out
+    shares = re.findall(r"process (\d): (\d+) chunks? \((.*?)\), (\d+) cases", out)
+    assert [(p, n) for p, n, _, _ in shares] == [("0", "1"), ("1", "2"), ("2", "1")]
+    assert shares[1][2] == "g0-c1 … g0-c2"
+    assert sum(int(c) for *_, c in shares) == 8
