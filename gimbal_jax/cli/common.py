@@ -224,7 +224,10 @@ def host_device_count() -> int:
 def setup_jax(args) -> None:
     """Host devices, float precision and the persistent compilation cache (DESIGN.md:
     Compilation).  The device count only takes effect before JAX's first computation
-    and only where XLA_FLAGS does not set it already; GPUs are unaffected."""
+    and only where XLA_FLAGS does not set it already.  It is CPU-only tuning: the flag
+    shapes XLA's host platform alone, so on a GPU ``jax.devices()`` lists the GPUs
+    whatever it says (and the batch runner's chunk rule switches to device memory,
+    ``sim/chunking.py``)."""
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_force_host_platform_device_count" not in flags:
         os.environ["XLA_FLAGS"] = (flags + " --xla_force_host_platform_device_count="
