@@ -181,8 +181,7 @@ def test_simulate_sizes(tmp_path, run_cli, flags, fragments):
 
 
 @pytest.mark.parametrize("seeds, fragments", [
-    ("1000000000", ["--seeds 1000000000", f"2 to {limits.MAX_SEEDS}"]),
-    ("1", ["--seeds 1", "2 to"]),
+    ("1000000000", ["--seeds 1000000000", f"1 to {limits.MAX_SEEDS}"]),
     ("0", ["--seeds 0"]),
     ("-7", ["--seeds -7"]),
     ("200000", ["--seeds 200000", "cases", str(limits.MAX_CASES)]),
@@ -191,6 +190,16 @@ def test_simulate_sizes(tmp_path, run_cli, flags, fragments):
 def test_reproduce_seeds(tmp_path, run_cli, seeds, fragments):
     refused(run_cli, ["reproduce", "--seeds", seeds, "--out", tmp_path / "rep"], *fragments,
             folder=tmp_path)
+
+
+@pytest.mark.parametrize("duration, fragments", [
+    ("0", ["--duration 0", "(0, 3600]"]), ("nan", ["--duration nan"]),
+    ("inf", ["--duration inf"]), ("1e9", ["--duration 1000000000"]),
+    ("0.013", ["--duration 0.013", "IK period"]),
+])
+def test_reproduce_duration(tmp_path, run_cli, duration, fragments):
+    refused(run_cli, ["reproduce", "--seeds", "1", "--duration", duration, "--no-stabilised",
+                      "--out", tmp_path / "rep"], *fragments, folder=tmp_path)
 
 
 SPEC = """\
