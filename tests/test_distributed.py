@@ -213,3 +213,19 @@ def test_dry_run_shows_each_process_share(tmp_path, run_cli):
     assert [(p, n) for p, n, _, _ in shares] == [("0", "1"), ("1", "2"), ("2", "1")]
     assert shares[1][2] == "g0-c1 … g0-c2"
     assert sum(int(c) for *_, c in shares) == 8
+
+
+def test_a_refused_store_stops_every_process_on_one_line(tmp_path):
+    """Process 0 finds --out holding another sweep: it says so, and so does process 1
+    (from process 0's plan message) instead of waiting for a plan that never comes."""
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(SPEC)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "manifest.json").write_text('{"fingerprint": "another sweep"}')
+    procs, logs = _two(spec, tmp_path / "out", tmp_path, "refused")
+    for p, log in zip(procs, logs):
+        assert p.wait(timeout=600) == 2, log.read_text()
+    errs = [[ln for ln in log.read_text().splitlines() if ln.startswith("gimbal-jax: error")]
+            for log in logs]
+    assert "holds a different sweep" in errs[0][0]
+    assert "process 0 stopped" in errs[1][0] and "holds a different sweep" in errs[1][0]
