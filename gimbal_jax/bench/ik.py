@@ -1,9 +1,12 @@
 """``gimbal-jax bench ik``: accuracy, iterations and batch throughput of every solver.
 
 On the reference targets of the example geometry and on a misaligned-axes
-geometry (configs/gimbal/misaligned.yaml), with two external anchors measured
-in the same run: scipy.optimize.differential_evolution and evosax's DE under
-jit(vmap), both at pop 50, F 0.8, CR 0.9, 25 generations.
+geometry (configs/gimbal/misaligned.yaml), with anchors measured in the same
+run: scipy.optimize.differential_evolution and evosax's DE under jit(vmap), both
+at pop 50, F 0.8, CR 0.9, 25 generations, and the XLA evaluation floor — the
+same objective evaluations (pop 50 × (25 + 1) per target) under jit(vmap) with
+no DE logic, the most any DE on this objective can reach here.  The report
+gives our DE's throughput over the floor and over evosax.
 """
 from __future__ import annotations
 
@@ -82,18 +85,29 @@ def _stats(res, tol=1e-4) -> dict:
     }
 
 
-def _measure_solver(solver, chain, targets, repeats):
+def _keys(n):
     import jax
+
+    root = jax.random.key(0)
+    return jax.vmap(lambda i: jax.random.fold_in(root, i))(np.arange(n))
+
+
+def _solver_call(solver, chain, targets):
+    """(the jitted batch solve, its arguments) for ``targets``."""
+    import jax.numpy as jnp
 
     from ..solvers.batch import batched_solve
 
     n = targets.shape[0]
-    fn = batched_solve(solver)
     dt = chain.origins.dtype
-    root = jax.random.key(0)
-    keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(np.arange(n))
-    args = (chain, jax.numpy.asarray(targets, dt), jax.numpy.zeros((n, chain.n_joints), dt),
-            keys, solver.default_params())
+    return batched_solve(solver), (chain, jnp.asarray(targets, dt),
+                                   jnp.zeros((n, chain.n_joints), dt), _keys(n),
+                                   solver.default_params())
+
+
+def _measure_solver(solver, chain, targets, repeats):
+    n = targets.shape[0]
+    fn, args = _solver_call(solver, chain, targets)
     first, best, res = timed(fn, *args, repeats=repeats)
     return {"compile_s": max(first - best, 0.0), "run_s": best, "solves_per_s": n / best}, res
 
@@ -112,8 +126,45 @@ def scipy_anchor(chain, targets, generations=25, pop=50, F=0.8, CR=0.9) -> dict:
             "error_rad": res["error_rad"]}
 
 
-def evosax_anchor(chain, targets, generations=25, pop=50, F=0.8, CR=0.9, repeats=3) -> dict:
-    """evosax's DifferentialEvolution under jit(vmap) over targets, lax.scan over generations."""
+def floor_call(chain, targets, pop=50, generations=25):
+    """(jitted fn, args) of the XLA evaluation floor: ``pop × (generations + 1)`` objective
+    evaluations per target, the DE budget, under ``jit(vmap)`` over targets with the
+    solvers' batch arguments (chain, targets, q_prev, keys, params) — no mutation,
+    crossover, selection nor stopping rule.
+
+    The population starts as DE's (uniform inside the limits) and moves by 1e-7 × f
+    after each evaluation, so XLA can neither hoist nor merge the evaluations.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from ..solvers.base import Problem
+    from ..solvers.de import de_params, random_population
+    from ..solvers.objective import population_objective
+    from ..solvers.rng import lane_seed
+
+    def one(chain, target, q_prev, key, params):
+        x = random_population(Problem(chain, target, q_prev), lane_seed(key), pop)
+
+        def evaluation(_, carry):
+            x, best = carry
+            f, e = population_objective(chain, x, target, q_prev, params.weights)
+            x = (x + jnp.asarray(1e-7, x.dtype) * f[None, :]).astype(x.dtype)
+            return x, jnp.minimum(best, jnp.min(e)).astype(x.dtype)
+
+        return jax.lax.fori_loop(0, generations + 1, evaluation,
+                                 (x, jnp.asarray(jnp.inf, x.dtype)))[1]
+
+    n = targets.shape[0]
+    dt = chain.origins.dtype
+    fn = jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, None)))
+    return fn, (chain, jnp.asarray(targets, dt), jnp.zeros((n, chain.n_joints), dt), _keys(n),
+                de_params(chain.n_joints))
+
+
+def evosax_call(chain, targets, generations=25, pop=50, F=0.8, CR=0.9):
+    """(jitted fn, args): evosax's DifferentialEvolution under jit(vmap) over targets,
+    lax.scan over generations; fn returns the pointing error of each target."""
     import jax
     import jax.numpy as jnp
     from evosax.algorithms import DifferentialEvolution
@@ -144,13 +195,29 @@ def evosax_anchor(chain, targets, generations=25, pop=50, F=0.8, CR=0.9, repeats
 
     fn = jax.jit(jax.vmap(one))
     keys = jax.random.split(jax.random.key(0), targets.shape[0])
-    first, best, err = timed(fn, keys, jnp.asarray(targets, chain.origins.dtype),
-                             repeats=repeats)
+    return fn, (keys, jnp.asarray(targets, chain.origins.dtype))
+
+
+def _error_stats(err) -> dict:
     err = np.asarray(err, np.float64)
-    return {"n": int(targets.shape[0]), "compile_s": max(first - best, 0.0), "run_s": best,
-            "solves_per_s": targets.shape[0] / best,
-            "error_rad": {"median": float(np.median(err)), "p95": float(np.percentile(err, 95)),
-                          "max": float(err.max())}}
+    return {"median": float(np.median(err)), "p95": float(np.percentile(err, 95)),
+            "max": float(err.max())}
+
+
+def interleaved(calls: dict, rounds: int) -> dict:
+    """Best wall seconds of each ``name: (fn, args)``, timed in turn, one call each per
+    round, so that every one of them sees the same spells of machine load."""
+    import time
+
+    import jax
+
+    best = {name: float("inf") for name in calls}
+    for _ in range(rounds):
+        for name, (fn, args) in calls.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*args))
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return best
 
 
 def run_bench(out_dir: str, n_targets: int = 2000, n_scipy: int = 100, repeats: int = 3,
@@ -185,18 +252,38 @@ def run_bench(out_dir: str, n_targets: int = 2000, n_scipy: int = 100, repeats: 
             rows[label] = {**_stats(res), **timing, "static": dict(static)}
             progress(f"  {gname}: {label}: p95 {rows[label]['error_rad']['p95']:.3g} rad, "
                      f"{timing['solves_per_s']:.0f} solves/s")
-        anchors = {}
+        anchors, calls = {}, {"de": _solver_call(get_solver("de"), chain, targets)}
+        n = int(targets.shape[0])
+        fn, args = calls["floor"] = floor_call(chain, targets)
+        first, best, _ = timed(fn, *args, repeats=repeats)
+        anchors["XLA evaluation floor"] = {"n": n, "evaluations_per_target": 50 * 26,
+                                           "compile_s": max(first - best, 0.0)}
         try:
             anchors["scipy differential_evolution"] = scipy_anchor(chain, targets[:n_scipy])
             progress(f"  {gname}: scipy DE {anchors['scipy differential_evolution']['ms_per_solve']:.2f} ms/solve")
         except ImportError as e:
             anchors["scipy differential_evolution"] = {"skipped": f"scipy not installed ({e})"}
         try:
-            anchors["evosax DE"] = evosax_anchor(chain, targets, repeats=repeats)
-            progress(f"  {gname}: evosax DE {anchors['evosax DE']['solves_per_s']:.0f} solves/s")
+            fn, args = calls["evosax"] = evosax_call(chain, targets)
+            first, best, err = timed(fn, *args, repeats=repeats)
+            anchors["evosax DE"] = {"n": n, "compile_s": max(first - best, 0.0),
+                                    "error_rad": _error_stats(err)}
         except ImportError as e:
             anchors["evosax DE"] = {"skipped": f"evosax not installed ({e})"}
-        report["geometries"][gname] = {"solvers": rows, "anchors": anchors}
+        # DE, its floor and evosax timed in turn, round after round (the machine is
+        # shared and noisy: each sees the same spells of load)
+        rounds = max(repeats, INTERLEAVED_ROUNDS)
+        sps = {k: n / t for k, t in interleaved(calls, rounds).items()}
+        for key, aname in (("floor", "XLA evaluation floor"), ("evosax", "evosax DE")):
+            if key in sps:
+                anchors[aname].update(run_s=n / sps[key], solves_per_s=sps[key])
+        ratios = de_ratios(sps)
+        report["geometries"][gname] = {"solvers": rows, "anchors": anchors,
+                                       "de_vs_anchors": {"rounds": rounds, "solves_per_s": sps,
+                                                         "ratios": ratios}}
+        progress(f"  {gname}: interleaved, {rounds} rounds: de {sps['de']:.0f}, floor "
+                 f"{sps['floor']:.0f}, evosax {sps.get('evosax', float('nan')):.0f} solves/s; "
+                 f"de / floor {_ratio(ratios['floor'])}, de / evosax {_ratio(ratios['evosax'])}")
     os.makedirs(out_dir, exist_ok=True)
     with open(os.path.join(out_dir, "ik.json.tmp"), "w") as fh:
         json.dump(report, fh, indent=2)
@@ -206,6 +293,25 @@ def run_bench(out_dir: str, n_targets: int = 2000, n_scipy: int = 100, repeats: 
         fh.write(md)
     os.replace(os.path.join(out_dir, "ik.md.tmp"), os.path.join(out_dir, "ik.md"))
     return report
+
+
+#: throughput goals of ``de`` (issue 15): at least this fraction of the evaluation
+#: floor, and this many times evosax's DE
+GOALS = {"floor": 0.6, "evosax": 30.0}
+
+
+#: rounds of the interleaved timing of DE, its floor and evosax (at least ``--repeats``)
+INTERLEAVED_ROUNDS = 5
+
+
+def de_ratios(sps: dict) -> dict:
+    """``de`` solves/s over the floor's and over evosax's (None where one is missing)."""
+    return {key: sps["de"] / sps[key] if sps.get("de") and sps.get(key) else None
+            for key in ("floor", "evosax")}
+
+
+def _ratio(r) -> str:
+    return "n/a" if r is None else (f"{r:.2f}×" if r < 10 else f"{r:.1f}×")
 
 
 def render_markdown(rep: dict) -> str:
@@ -232,14 +338,24 @@ def render_markdown(rep: dict) -> str:
         lines += ["", "External anchors (same budget: pop 50, F 0.8, CR 0.9, 25 generations):", "",
                   "| anchor | n | median err | p95 err | solves/s | ratio ours (de) / anchor |",
                   "|---|---|---|---|---|---|"]
-        ours = g["solvers"].get("de", {}).get("solves_per_s")
+        cmp = g.get("de_vs_anchors", {})
+        ours = cmp.get("solves_per_s", {}).get("de") or g["solvers"].get("de", {}).get(
+            "solves_per_s")
         for aname, a in g["anchors"].items():
             if "skipped" in a:
                 lines.append(f"| {aname} | skipped: {a['skipped']} |||||")
                 continue
-            ratio = f"{ours / a['solves_per_s']:.1f}×" if ours else "n/a"
-            lines.append(f"| {aname} | {a['n']} | {a['error_rad']['median']:.2e} | "
-                         f"{a['error_rad']['p95']:.2e} | {a['solves_per_s']:,.1f} | {ratio} |")
+            ratio = _ratio(ours / a["solves_per_s"] if ours else None)
+            err = a.get("error_rad")
+            med, p95 = (f"{err['median']:.2e}", f"{err['p95']:.2e}") if err else ("—", "—")
+            lines.append(f"| {aname} | {a['n']} | {med} | {p95} | {a['solves_per_s']:,.1f} | "
+                         f"{ratio} |")
+        if cmp:
+            r = cmp["ratios"]
+            lines += ["", f"`de` timed in turn with the floor and evosax, best of {cmp['rounds']} "
+                      f"rounds each: {ours:,.0f} solves/s, {_ratio(r['floor'])} the XLA "
+                      f"evaluation floor (goal ≥ {GOALS['floor']}×), {_ratio(r['evosax'])} "
+                      f"evosax DE (goal ≥ {GOALS['evosax']:.0f}×)."]
         lines.append("")
     lines += ["Notes:", "",
               "- `de` is DE/best/1/bin with re-initialisation of out-of-bounds components; the "
@@ -247,5 +363,11 @@ def render_markdown(rep: dict) -> str:
               "- `hybrid (as published)` is Algorithm 1 of the paper (FABRIK seed → DE) without "
               "our Levenberg–Marquardt polish; `hybrid (polish)` adds 3 LM steps.",
               "- scipy runs one target at a time (its design), vectorised over the population; "
-              "evosax and ours run all targets in one jit(vmap) call.", ""]
+              "evosax and ours run all targets in one jit(vmap) call.",
+              "- XLA evaluation floor: the DE budget's objective evaluations (pop 50 × 26 per "
+              "target) under the same jit(vmap), with no DE logic (no mutation, crossover, "
+              "selection or stopping rule): the most any DE on this objective reaches here. "
+              "It returns no solution, hence no errors.",
+              "- the anchors' ratios divide the `de` throughput timed in turn with the floor "
+              "and evosax (round after round, best of each), not the solver table's.", ""]
     return "\n".join(lines)
