@@ -37,22 +37,41 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _env(**extra):
+def _env(cache=None, **extra):
     env = dict(os.environ, GIMBAL_JAX_NO_CACHE="1", GIMBAL_JAX_HOST_DEVICES="1",
                XLA_FLAGS="", **extra)
+    if cache is not None:   # a test-private persistent compilation cache
+        del env["GIMBAL_JAX_NO_CACHE"]
+        env["GIMBAL_JAX_CACHE_DIR"] = str(cache)
     for k in [k for k in env if k.startswith(("SLURM_", "OMPI_"))]:
         del env[k]   # a test run inside a cluster job must not pick up its launch
     return env
 
 
+_STARTED: list = []
+
+
+@pytest.fixture(autouse=True)
+def _no_leftover_processes():
+    """A failing test must not leave a process waiting for its partner."""
+    yield
+    while _STARTED:
+        p = _STARTED.pop()
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
 def _sweep(spec, out, *extra, env=None, log=None):
-    return subprocess.Popen([sys.executable, "-m", "gimbal_jax", "sweep", str(spec), "--out",
+    p = subprocess.Popen([sys.executable, "-m", "gimbal_jax", "sweep", str(spec), "--out",
                              str(out), "--quiet", *map(str, extra)], cwd=REPO,
                             env=env or _env(), stdout=subprocess.DEVNULL,
                             stderr=log if log is not None else subprocess.PIPE, text=True)
+    _STARTED.append(p)
+    return p
 
 
-def _two(spec, out, tmp_path, tag, kill1_after=None):
+def _two(spec, out, tmp_path, tag, kill1_after=None, cache=None):
     """Processes 0 and 1 of one jax.distributed sweep; stderr into files."""
     port = _free_port()
     procs, logs = [], []
@@ -62,8 +81,8 @@ def _two(spec, out, tmp_path, tag, kill1_after=None):
         log = open(tmp_path / f"{tag}-p{i}.log", "w")
         logs.append(tmp_path / f"{tag}-p{i}.log")
         procs.append(_sweep(spec, out, "--coordinator", f"localhost:{port}",
-                            "--num-processes", 2, "--process-id", i, env=_env(**extra),
-                            log=log))
+                            "--num-processes", 2, "--process-id", i,
+                            env=_env(cache, **extra), log=log))
         log.close()
     return procs, logs
 
@@ -87,34 +106,35 @@ def _same_store(a, b):
 def test_two_processes_equal_one_and_resume_after_a_kill(tmp_path):
     spec = tmp_path / "spec.yaml"
     spec.write_text(SPEC)
-    # the one-process reference and a full two-process sweep, side by side
-    ref = _sweep(spec, tmp_path / "ref")
-    procs, logs = _two(spec, tmp_path / "two", tmp_path, "two")
+    cache = tmp_path / "jax-cache"   # filled by the reference, read by the others
+    ref = _sweep(spec, tmp_path / "ref", env=_env(cache))
     assert ref.wait(timeout=600) == 0, ref.stderr.read()
+    # a full two-process sweep and, beside it, one whose process 1 dies (SIGKILL) after
+    # its first chunk; process 0 of that one finishes its share and waits for process 1
+    # until the job is torn down, as a scheduler would
+    procs, logs = _two(spec, tmp_path / "two", tmp_path, "two", cache=cache)
+    cut = tmp_path / "cut"
+    cprocs, clogs = _two(spec, cut, tmp_path, "cut", kill1_after=1, cache=cache)
     for p, log in zip(procs, logs):
         assert p.wait(timeout=600) == 0, log.read_text()
     assert [_share(log) for log in logs] == [2, 2]   # 4 chunks, 2 per process
     _same_store(tmp_path / "ref", tmp_path / "two")
 
-    # process 1 dies (SIGKILL) after its first chunk; process 0 finishes its share and
-    # waits for it; the job is then torn down, as a scheduler would
-    cut = tmp_path / "cut"
-    procs, logs = _two(spec, cut, tmp_path, "cut", kill1_after=1)
-    assert procs[1].wait(timeout=600) == -9
+    assert cprocs[1].wait(timeout=600) == -9
     t0 = time.time()
-    while "waiting for the others" not in logs[0].read_text():
-        assert procs[0].poll() is None, logs[0].read_text()
+    while "waiting for the others" not in clogs[0].read_text():
+        assert cprocs[0].poll() is None, clogs[0].read_text()
         assert time.time() - t0 < 600
         time.sleep(0.1)
-    procs[0].kill()
-    procs[0].wait()
+    cprocs[0].kill()
+    cprocs[0].wait()
     chunks = cut / "chunks"
     kept = sorted(p.name for p in chunks.glob("g*-c*.npz"))
     assert len(kept) == 3 and not (cut / "results.json").exists()
     stamps = {n: (chunks / n).stat().st_mtime_ns for n in kept}
 
     # the same command again: only the missing chunk is computed
-    procs, logs = _two(spec, cut, tmp_path, "again")
+    procs, logs = _two(spec, cut, tmp_path, "again", cache=cache)
     for p, log in zip(procs, logs):
         assert p.wait(timeout=600) == 0, log.read_text()
     assert {n: (chunks / n).stat().st_mtime_ns for n in kept} == stamps
