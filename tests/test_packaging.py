@@ -24,14 +24,18 @@ def test_shipped_files_resolve_in_the_checkout_and_in_the_package(monkeypatch):
 @pytest.mark.slow
 def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     """pip wheel → the configs and sweeps are in it; installed in a fresh venv and run from
-    another folder, `gimbal-jax simulate` and `sweep --dry-run` find their defaults."""
+    another folder, with defaults: `solve --solver hybrid`, `simulate --solver hybrid
+    --seeds 2`, `export` (and its --verify), `init` + a copied sweep's dry run, and a short
+    `reproduce --seeds 1` (its sweeps, specs and report all from the wheel's files; the
+    stabilised half and 8 s runs are left to CI's own reproduce of the report)."""
     whl = tmp_path / "whl"
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "-w", str(whl), "--no-deps",
                     "-q"], check=True, timeout=300)
     wheel = next(whl.glob("gimbal_jax-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
-    assert "gimbal_jax/data/configs/gimbal/two_axis.yaml" in names
-    assert "gimbal_jax/data/sweeps/paper.yaml" in names
+    for name in ("configs/gimbal/two_axis.yaml", "configs/solver/hybrid.yaml",
+                 "sweeps/paper.yaml", "sweeps/error_budget.yaml", "targets_2axis.npz"):
+        assert f"gimbal_jax/data/{name}" in names, name
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],
                    check=True, timeout=120)
@@ -41,18 +45,42 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     run = tmp_path / "elsewhere"
     run.mkdir()
     env = dict(os.environ, GIMBAL_JAX_NO_CACHE="1")
+    env.pop("PYTHONPATH", None)
+    cli = [str(py), "-m", "gimbal_jax.cli.main"]
+
+    def gj(*args, timeout=300):
+        out = subprocess.run(cli + list(args), cwd=run, env=env, capture_output=True,
+                             text=True, timeout=timeout)
+        assert out.returncode == 0, (args, out.stderr[-2000:])
+        return out.stdout
+
     out = subprocess.run([str(py), "-c", "import gimbal_jax, sys; print(gimbal_jax.__file__)"],
                          cwd=run, env=env, capture_output=True, text=True, timeout=120)
     assert str(venv) in out.stdout, out.stdout + out.stderr
-    sim = subprocess.run([str(py), "-m", "gimbal_jax.cli.main", "simulate", "--solver",
-                          "analytic", "--seeds", "1", "--duration", "0.1", "--json"],
-                         cwd=run, env=env, capture_output=True, text=True, timeout=300)
-    assert sim.returncode == 0, sim.stderr[-2000:]
-    assert "los_error_deg.mean" in sim.stdout
-    dry = subprocess.run([str(py), "-m", "gimbal_jax.cli.main", "sweep",
-                          str(venv / "lib" / f"python{sys.version_info.major}."
-                              f"{sys.version_info.minor}" / "site-packages" / "gimbal_jax" /
-                              "data" / "sweeps" / "smoke.yaml"), "--out", str(run / "s"),
-                          "--dry-run"], cwd=run, env=env, capture_output=True, text=True,
-                         timeout=300)
-    assert dry.returncode == 0, dry.stderr[-2000:]
+    # the longest first, beside the others (compilation is mostly one core each)
+    rep = subprocess.Popen(cli + ["reproduce", "--seeds", "1", "--no-stabilised",
+                                  "--duration", "0.2", "--out", str(run / "paper")],
+                           cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    try:
+        assert "ok" in gj("solve", "--solver", "hybrid")
+        assert "los_error_deg.mean" in gj("simulate", "--solver", "hybrid", "--seeds", "2",
+                                          "--json")
+        gj("export", "--out", str(run / "hybrid.npz"))
+        assert "OK" in gj("export", "--verify", str(run / "hybrid.npz"))
+        assert "Next:" in gj("init", str(run / "work"))
+        for spec in (str(run / "work" / "sweeps" / "smoke.yaml"),
+                     str(venv / "lib" / f"python{sys.version_info.major}."
+                         f"{sys.version_info.minor}" / "site-packages" / "gimbal_jax" /
+                         "data" / "sweeps" / "smoke.yaml")):
+            gj("sweep", spec, "--out", str(run / "s"), "--dry-run")
+        stdout, stderr = rep.communicate(timeout=900)
+    finally:
+        if rep.poll() is None:
+            rep.kill()
+            rep.communicate()
+    assert rep.returncode == 0, stderr[-3000:]
+    report = (run / "paper" / "report.md").read_text()
+    assert "## The paper's claims beside ours" in report and "## Error budget" in report
+    assert "not the paper's 8 s" in report
+    assert str(REPO) not in report
