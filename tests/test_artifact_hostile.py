@@ -363,3 +363,31 @@ def test_the_fixture_is_a_stored_zip_of_npy_members(artifact):
     with zipfile.ZipFile(artifact) as z:
         assert all(i.filename.endswith(".npy") and i.compress_type == zipfile.ZIP_STORED
                    for i in z.infolist())
+
+
+# ------------------------------------------------------------------ one set of bounds
+
+@pytest.mark.parametrize("section, key, factory", [
+    ("de", "pop_size", "pop_size"), ("de", "generations", "generations"),
+    ("fabrik", "max_iterations", "max_iterations"), ("hybrid", "polish_steps", "polish_steps"),
+])
+def test_runtime_and_config_share_the_size_bounds(example_gimbal, section, key, factory):
+    """A parameter file's maximum loads in the runtime; one more is refused by both."""
+    from gimbal_jax.config import ConfigError, parse
+    from gimbal_jax.deploy.export import resolved_params
+    from gimbal_jax.runtime import RuntimeSolver
+    from gimbal_jax.runtime.kinematics import chain_arrays_from_config
+
+    top = limits.SOLVER_STATIC_MAX[factory]
+    chain = chain_arrays_from_config(example_gimbal)
+    small = {"de": {"pop_size": 4, "generations": 0}} if section == "de" else {}
+    body = {"name": "hybrid", **small}
+    body.setdefault(section, {})[key] = top
+    RuntimeSolver(chain, resolved_params(parse(SolverParams, body), 2))
+    body[section][key] = top + 1
+    with pytest.raises(ConfigError):
+        parse(SolverParams, body)
+    p = resolved_params(parse(SolverParams, {**body, section: {**body[section], key: top}}), 2)
+    p[section][key] = top + 1
+    with pytest.raises(ArtifactError, match=f"{section}.{key}"):
+        RuntimeSolver(chain, p)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
+from ..limits import SOLVER_STATIC_MAX as _MAX
 from .schema import ConfigError, spec
 
 __all__ = ["DESection", "FabrikSection", "HybridSection", "SolverFile", "SolverParams",
@@ -26,7 +27,8 @@ BOUND_RULE_CHOICES = ("reinit", "reflect", "midpoint", "clip")
 @dataclass(frozen=True)
 class FabrikSection:
     tol: float = spec(1e-4, gt=0.0, le=0.1, doc="rad, pointing-error tolerance")
-    max_iterations: int = spec(15, ge=1, le=1000, doc="iterations (paper Table 1: 15)")
+    max_iterations: int = spec(15, ge=1, le=_MAX["max_iterations"],
+                               doc="iterations (paper Table 1: 15)")
     joint_gain: tuple[float, ...] = spec((1.0,), min_items=1, gt=0.0, le=2.0,
                                          doc="fraction of each hinge update; 1 or n values")
 
@@ -35,8 +37,8 @@ class FabrikSection:
 class DESection:
     strategy: str = spec("best1bin", choices=STRATEGY_CHOICES)
     bound_rule: str = spec("reinit", choices=BOUND_RULE_CHOICES)
-    pop_size: int = spec(50, ge=4, le=10000)
-    generations: int = spec(25, ge=0, le=10000, doc="maximum generations")
+    pop_size: int = spec(50, ge=4, le=_MAX["pop_size"])
+    generations: int = spec(25, ge=0, le=_MAX["generations"], doc="maximum generations")
     F: float = spec(0.8, gt=0.0, le=2.0, doc="mutation factor")
     CR: float = spec(0.9, ge=0.0, le=1.0, doc="crossover rate")
     tol: float = spec(1e-4, gt=0.0, le=0.1, doc="rad, early exit when the best error ≤ tol")
@@ -46,7 +48,8 @@ class DESection:
 class HybridSection:
     n_spread: int | None = spec(None, ge=0, doc="members seeded around FABRIK (default pop/2)")
     spread_deg: float = spec(0.5, ge=0.0, le=180.0, doc="deg, SD of those members")
-    polish_steps: int = spec(3, ge=0, le=100, doc="LM steps after DE; 0 = the paper's version")
+    polish_steps: int = spec(3, ge=0, le=_MAX["polish_steps"],
+                             doc="LM steps after DE; 0 = the paper's version")
 
 
 @dataclass(frozen=True)
