@@ -65,11 +65,22 @@ def population_objective(chain: Chain, x: jnp.ndarray, target: jnp.ndarray,
     """
     n = chain.n_joints
     e = pointing_error_soa(chain, [x[i] for i in range(n)], target)
-    dq = x - q_prev[:, None]
-    f = (e + w.motion * jnp.sum(jnp.broadcast_to(w.inertia, (n,))[:, None] * dq * dq, axis=0)
-         + w.smooth * jnp.max(dq * dq, axis=0))
-    margin = jnp.minimum(x - chain.limits[:, :1], chain.limits[:, 1:] - x)
-    f = f + w.limit * jnp.sum(jnp.maximum(w.margin - margin, 0.0) ** 2, axis=0)
-    if n >= 3:  # a two-axis gimbal cannot control roll
-        f = f + w.roll * jnp.abs(jax.vmap(lambda q: roll_error(chain, q))(x.T))
-    return f, e
+
+    def weighted(e):
+        dq = x - q_prev[:, None]
+        f = (e + w.motion * jnp.sum(jnp.broadcast_to(w.inertia, (n,))[:, None] * dq * dq,
+                                    axis=0)
+             + w.smooth * jnp.max(dq * dq, axis=0))
+        margin = jnp.minimum(x - chain.limits[:, :1], chain.limits[:, 1:] - x)
+        f = f + w.limit * jnp.sum(jnp.maximum(w.margin - margin, 0.0) ** 2, axis=0)
+        if n >= 3:  # a two-axis gimbal cannot control roll
+            f = f + w.roll * jnp.abs(jax.vmap(lambda q: roll_error(chain, q))(x.T))
+        return f
+
+    # The paper's objective (every weight 0) is e itself — exactly: each term is 0·(finite
+    # ≥ 0) = +0 — so skip the terms then (a real branch when the weights are shared by
+    # the batch; under a batched predicate both sides run and the lane picks one).
+    pointing_only = ((w.motion == 0) & (w.smooth == 0) & (w.limit == 0)
+                     & ((w.roll == 0) | (n < 3)))
+    dtype = jax.eval_shape(weighted, e).dtype   # e's, or wider where a weight is
+    return jax.lax.cond(pointing_only, lambda e: e.astype(dtype), weighted, e), e
