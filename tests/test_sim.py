@@ -128,9 +128,7 @@ def test_results_do_not_depend_on_chunk_size(device_runs):
     and in chunks of 3 (3 + 3 + 2 padded), on one device: every metric identical.
     (The runs are those of ``device_runs``: one process per chunking.)"""
     a, b = device_runs[(1, 8)], device_runs[(1, 3)]
-    assert set(a) == set(b) and "los_error_deg" in a
-    for name in a:
-        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    _assert_every_metric_equal(a, b)
 
 
 def test_vmap_equals_loop(short_runs):
@@ -199,12 +197,20 @@ def device_runs(tmp_path_factory):
     return out
 
 
+def _assert_every_metric_equal(a, b):
+    """Every field of RunMetrics present in both runs and bit-identical (NaN = NaN)."""
+    from gimbal_jax.sim import RunMetrics
+
+    assert set(a) == set(b) == set(RunMetrics._fields)
+    for name in RunMetrics._fields:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
 @pytest.mark.slow
 def test_bit_identical_across_device_counts(device_runs):
-    """The same cases on 1 and on 4 (forced host) devices give identical results."""
-    one, four = device_runs[(1, 8)], device_runs[(4, 8)]
-    np.testing.assert_array_equal(one["los_error_deg"], four["los_error_deg"])
-    np.testing.assert_array_equal(one["trace_deg"], four["trace_deg"])
+    """The same cases on 1 and on 4 (forced host) devices give identical results: every
+    metric (winding_rise_max_K once differed in the last bit, see sim/loop.py)."""
+    _assert_every_metric_equal(device_runs[(1, 8)], device_runs[(4, 8)])
 
 
 def test_simulate_cli_json_and_errors(run_cli, tmp_path):

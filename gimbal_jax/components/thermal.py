@@ -132,8 +132,10 @@ def thermal_time_constants(params: ThermalParams, xp=None):
 
 
 def thermal_discretise(params: ThermalParams, dt, xp=None) -> ThermalCoeffs:
-    """The exact ZOH step (T4) for a step of ``dt`` s.  Compute once per run (it is
-    pure arithmetic, so under ``jit`` it is traced once and folded)."""
+    """The exact ZOH step (T4) for a step of ``dt`` s.  Compute once per run (pure
+    arithmetic, traced once under ``jit``).  On compile-time constants XLA may fold it
+    after rewriting it, differently per program: sim/loop.py passes the parameters
+    through ``jax.lax.optimization_barrier`` so that every program computes it as written."""
     xp = resolve(xp, *params, dt)
     a11, a12, a21, a22, lf, ls = _system(params, xp)
     ef = xp.expm1(lf * dt)

@@ -337,9 +337,16 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
             noise = normal(enc_seed, step, (n,), dt_arr)
         return encoder_reading(model, ps, noise).angle
 
-    th_coef = jax.tree.map(lambda x: jnp.asarray(x, dt_arr), thermal.thermal_discretise(
-        thermal.thermal_params(model.thermal_r1, model.thermal_r2, model.thermal_tau1,
-                               model.thermal_tau2, jnp), dt, jnp))
+    # Barrier: with the plant's thermal constants compiled in (batch.shared_leaves) XLA
+    # folded the discretisation (T4) at compile time after rewriting it (a / c as
+    # a·(1/c), products of constants reassociated) in some programs but not in others:
+    # the folded d12, d21 differed in the last bit between 1 and 4 devices, and so did
+    # winding_rise_max_K.  Behind the barrier every program computes it at run time, the
+    # same unbatched subcomputation (no constants to fold or reassociate).
+    th_par = jax.lax.optimization_barrier(thermal.thermal_params(
+        model.thermal_r1, model.thermal_r2, model.thermal_tau1, model.thermal_tau2, jnp))
+    th_coef = jax.tree.map(lambda x: jnp.asarray(x, dt_arr),
+                           thermal.thermal_discretise(th_par, dt, jnp))
     q_meas0 = measure(st0, jnp.int32(0))
 
     # The motor encoder's delay; the other sensors (static: model.sensors) in AuxSensors.
