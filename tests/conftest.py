@@ -82,6 +82,22 @@ def chain32(example_gimbal):
     return chain_from_config(example_gimbal, dtype=jnp.float32)
 
 
+#: Test files by measured cost, heaviest first (pytest-xdist hands files to the workers in
+#: collection order, so the long ones start early and the workers finish together);
+#: files not listed follow in their usual order.
+HEAVY_FIRST = ("test_packaging.py", "test_sim.py", "test_distributed.py", "test_readme_api.py",
+               "test_plant.py", "test_solvers.py", "test_sweep.py", "test_store_resume.py",
+               "test_chunking.py", "test_convergence.py", "test_dynamics.py",
+               "test_stabilised.py", "test_artifact_hostile.py", "test_hil.py",
+               "test_runtime.py", "test_export.py", "test_multirate.py",
+               "test_solver_protocol.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable within a file
+
+
 def reference_path() -> pathlib.Path:
     """The shared reference when this checkout has ``../shared``, else the shipped copy."""
     return SHARED_REFERENCE if SHARED_REFERENCE.exists() else SHIPPED_REFERENCE

@@ -26,8 +26,10 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     """pip wheel → the configs and sweeps are in it; installed in a fresh venv and run from
     another folder, with defaults: `solve --solver hybrid`, `simulate --solver hybrid
     --seeds 2`, `export` (and its --verify), `init` + a copied sweep's dry run, and a short
-    `reproduce --seeds 1` (its sweeps, specs and report all from the wheel's files; the
-    stabilised half and 8 s runs are left to CI's own reproduce of the report)."""
+    `reproduce --seeds 1` (its sweeps, specs and report all from the wheel's files: the
+    paper spec as `init` copies it, cut to two of its five solvers — each solver is one
+    more closed-loop program to compile, minutes of the suite — and the error budget's
+    spec from inside the package; the stabilised half and 8 s runs are not run here)."""
     whl = tmp_path / "whl"
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "-w", str(whl), "--no-deps",
                     "-q"], check=True, timeout=300)
@@ -57,9 +59,16 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     out = subprocess.run([str(py), "-c", "import gimbal_jax, sys; print(gimbal_jax.__file__)"],
                          cwd=run, env=env, capture_output=True, text=True, timeout=120)
     assert str(venv) in out.stdout, out.stdout + out.stderr
+    assert "Next:" in gj("init", str(run / "work"))
+    paper = run / "work" / "sweeps" / "paper.yaml"
+    text = paper.read_text()
+    assert "solvers: [fabrik, de, hybrid, pso, ga]" in text
+    paper.write_text(text.replace("solvers: [fabrik, de, hybrid, pso, ga]",
+                                  "solvers: [fabrik, hybrid]"))
     # the longest first, beside the others (compilation is mostly one core each)
-    rep = subprocess.Popen(cli + ["reproduce", "--seeds", "1", "--no-stabilised",
-                                  "--duration", "0.2", "--out", str(run / "paper")],
+    rep = subprocess.Popen(cli + ["reproduce", "--spec", str(paper), "--seeds", "1",
+                                  "--no-stabilised", "--duration", "0.2",
+                                  "--out", str(run / "paper")],
                            cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True)
     try:
@@ -68,7 +77,6 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
                                           "--json")
         gj("export", "--out", str(run / "hybrid.npz"))
         assert "OK" in gj("export", "--verify", str(run / "hybrid.npz"))
-        assert "Next:" in gj("init", str(run / "work"))
         for spec in (str(run / "work" / "sweeps" / "smoke.yaml"),
                      str(venv / "lib" / f"python{sys.version_info.major}."
                          f"{sys.version_info.minor}" / "site-packages" / "gimbal_jax" /

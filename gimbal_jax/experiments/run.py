@@ -116,6 +116,15 @@ def _prepare_store(out_dir: str, todo, metric_names) -> list[int]:
             if not os.path.exists(chunk_path(out_dir, g.index, ci))]
 
 
+def _relative(path: str, out_dir: str) -> str:
+    """``path`` relative to the sweep folder (absolute where that is impossible: another
+    drive on Windows)."""
+    try:
+        return os.path.relpath(os.path.abspath(path), os.path.abspath(out_dir))
+    except ValueError:
+        return os.path.abspath(path)
+
+
 def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size=None,
               processes=None) -> list:
     """Run (or resume) a sweep into ``out_dir``; returns the result table.
@@ -139,8 +148,9 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
     with open(base) as fh:
         base_text = fh.read()
     manifest = {
-        "created": now(), "spec_path": os.path.abspath(spec_path), "spec": to_dict(sp),
-        "base_config": base, "fingerprint": spec_fingerprint(
+        # paths relative to the sweep folder: the store names no folder of this machine
+        "created": now(), "spec_path": _relative(spec_path, out_dir), "spec": to_dict(sp),
+        "base_config": _relative(base, out_dir), "fingerprint": spec_fingerprint(
             sp, base_text, "float64" if jax.config.jax_enable_x64 else "float32"),
         "gimbal_jax": __version__, "jax": jax.__version__,
         "devices": [str(d) for d in jax.devices()],
