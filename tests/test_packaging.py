@@ -27,8 +27,8 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     another folder, with defaults: `solve --solver hybrid`, `simulate --solver hybrid
     --seeds 2`, `export` (and its --verify), `init` + a copied sweep's dry run, and a short
     `reproduce --seeds 1` (its sweeps, specs and report all from the wheel's files: the
-    paper spec as `init` copies it, cut to two of its five solvers — each solver is one
-    more closed-loop program to compile, minutes of the suite — and the error budget's
+    paper spec as `init` copies it, cut to the hybrid alone — each solver is one more
+    closed-loop program to compile, minutes of the suite — and the error budget's
     spec from inside the package; the stabilised half and 8 s runs are not run here)."""
     whl = tmp_path / "whl"
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "-w", str(whl), "--no-deps",
@@ -64,7 +64,7 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     text = paper.read_text()
     assert "solvers: [fabrik, de, hybrid, pso, ga]" in text
     paper.write_text(text.replace("solvers: [fabrik, de, hybrid, pso, ga]",
-                                  "solvers: [fabrik, hybrid]"))
+                                  "solvers: [hybrid]"))
     # the longest first, beside the others (compilation is mostly one core each)
     rep = subprocess.Popen(cli + ["reproduce", "--spec", str(paper), "--seeds", "1",
                                   "--no-stabilised", "--duration", "0.2",

@@ -124,7 +124,7 @@ def test_s2_is_specified_by_its_psd():
 
 
 def test_results_do_not_depend_on_chunk_size(device_runs):
-    """The same 8 hybrid cases (S2, circular and step targets, 4 seeds) in one chunk of 8
+    """The same 8 FABRIK cases (S2, circular and step targets, 4 seeds) in one chunk of 8
     and in chunks of 3 (3 + 3 + 2 padded), on one device: every metric identical.
     (The runs are those of ``device_runs``: one process per chunking.)"""
     a, b = device_runs[(1, 8)], device_runs[(1, 3)]
@@ -157,16 +157,16 @@ from gimbal_jax.solvers import get_solver
 config, n, chunk, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 assert len(jax.devices()) == n, jax.devices()
 p = plant_model_from_config(load_config(config))
-c = make_cases(p, get_solver('hybrid').default_params(), scenarios=('S2',),
+c = make_cases(p, get_solver('fabrik').default_params(), scenarios=('S2',),
                trajectories=('circular', 'step'), seeds=range(4))
-r = run_batch(SimSpec(solver='hybrid', duration_s=0.2), c, chunk_size=chunk)
+r = run_batch(SimSpec(solver='fabrik', duration_s=0.2), c, chunk_size=chunk)
 np.savez(out, **{k: np.asarray(v) for k, v in r._asdict().items()})
 """
 
 
 @pytest.fixture(scope="module")
 def device_runs(tmp_path_factory):
-    """The same 8 hybrid cases run by separate processes (default float32, 1 or 4 forced
+    """The same 8 FABRIK cases run by separate processes (default float32, 1 or 4 forced
     host devices, chunks of 8 or 3), side by side: {(devices, chunk): {metric: array}}.
     One set of processes serves the device-count and the chunk-size tests."""
     d = tmp_path_factory.mktemp("device_runs")
