@@ -98,6 +98,31 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable within a file
 
 
+#: the smallest sweep the tests run end to end: 8 analytic cases of 0.06 s, chunks of 2
+TINY_SWEEP_SPEC = f"""\
+base_config: {CONFIGS / "two_axis.yaml"}
+solvers: [analytic]
+scenarios: [S1]
+trajectories: [circular]
+seeds: 8
+simulation: {{duration_s: 0.06}}
+chunk_size: 2
+"""
+
+
+def npy_bytes(shape, descr="<f8", version=(1, 0), data=b"\0" * 96) -> bytes:
+    """A .npy whose header claims ``shape`` (followed by only ``data``)."""
+    import io
+
+    buf = io.BytesIO()
+    header = {"descr": descr, "fortran_order": False, "shape": shape}
+    if version == (1, 0):
+        np.lib.format.write_array_header_1_0(buf, header)
+    else:
+        np.lib.format.write_array_header_2_0(buf, header)
+    return buf.getvalue() + data
+
+
 def reference_path() -> pathlib.Path:
     """The shared reference when this checkout has ``../shared``, else the shipped copy."""
     return SHARED_REFERENCE if SHARED_REFERENCE.exists() else SHIPPED_REFERENCE

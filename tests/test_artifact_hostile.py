@@ -19,7 +19,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, assert_one_line_error
+from conftest import CONFIGS, assert_one_line_error, npy_bytes
 
 from gimbal_jax import limits
 from gimbal_jax.config.solver import SolverParams
@@ -134,32 +134,22 @@ def _write_zip(path, members: dict[str, bytes], compression=zipfile.ZIP_STORED):
     return path
 
 
-def npy_header(shape, descr="<f8", version=(1, 0), data=b"\0" * 96) -> bytes:
-    buf = io.BytesIO()
-    header = {"descr": descr, "fortran_order": False, "shape": shape}
-    if version == (1, 0):
-        np.lib.format.write_array_header_1_0(buf, header)
-    else:
-        np.lib.format.write_array_header_2_0(buf, header)
-    return buf.getvalue() + data
-
-
 MEMBER_CASES = {
     # name: (member replaced or added, its bytes, message fragments)
-    "1e12-elements": ("selftest_targets.npy", npy_header((10 ** 12,)),
+    "1e12-elements": ("selftest_targets.npy", npy_bytes((10 ** 12,)),
                       ("selftest_targets.npy", "(1000000000000,)",
                        f"maximum {limits.MAX_ARTIFACT_MEMBER_BYTES}")),
-    "1e12-rows-v2": ("chain_origins.npy", npy_header((10 ** 12, 3), version=(2, 0)),
+    "1e12-rows-v2": ("chain_origins.npy", npy_bytes((10 ** 12, 3), version=(2, 0)),
                      ("chain_origins.npy", "maximum")),
-    "huge-metadata": ("metadata.npy", npy_header((1 << 40,), "|u1"), ("metadata.npy",)),
-    "claims-more-than-held": ("selftest_q.npy", npy_header((1000, 2)),
+    "huge-metadata": ("metadata.npy", npy_bytes((1 << 40,), "|u1"), ("metadata.npy",)),
+    "claims-more-than-held": ("selftest_q.npy", npy_bytes((1000, 2)),
                               ("selftest_q.npy", "16000 data bytes", "holds 96")),
-    "object-dtype": ("selftest_q.npy", npy_header((2,), "|O"), ("selftest_q.npy",)),
-    "record-dtype": ("selftest_q.npy", npy_header((2,), [("a", "<f8")], data=b"\0" * 16),
+    "object-dtype": ("selftest_q.npy", npy_bytes((2,), "|O"), ("selftest_q.npy",)),
+    "record-dtype": ("selftest_q.npy", npy_bytes((2,), [("a", "<f8")], data=b"\0" * 16),
                      ("selftest_q.npy", "not a plain number type")),
-    "string-dtype": ("selftest_q.npy", npy_header((2,), "<U8", data=b"\0" * 64),
+    "string-dtype": ("selftest_q.npy", npy_bytes((2,), "<U8", data=b"\0" * 64),
                      ("selftest_q.npy", "not a plain number type")),
-    "negative-shape": ("selftest_q.npy", npy_header((-1,)), ("selftest_q.npy",)),
+    "negative-shape": ("selftest_q.npy", npy_bytes((-1,)), ("selftest_q.npy",)),
     "raw-metadata": ("metadata.npy", b'{"format": "gimbal_jax.solver"}', ("metadata.npy",)),
     "raw-member-added": ("notes.txt", b"hello", ("'notes.txt'", "expected NAME.npy")),
     "raw-member-no-suffix": ("metadata", b"{}", ("'metadata'", "expected NAME.npy")),
@@ -187,7 +177,7 @@ def test_deflated_artifact_still_loads(artifact, tmp_path):
 
 def test_too_many_members(artifact, tmp_path):
     members = _members(artifact)
-    tiny = npy_header((1,), data=b"\0" * 8)
+    tiny = npy_bytes((1,), data=b"\0" * 8)
     members.update({f"selftest_pad{i}.npy": tiny for i in range(limits.MAX_ARTIFACT_MEMBERS)})
     refused(_write_zip(tmp_path / "many.npz", members), "members",
             f"maximum {limits.MAX_ARTIFACT_MEMBERS}")
@@ -336,7 +326,7 @@ def _damaged(artifact, tmp_path):
     encrypted = tmp_path / "encrypted.npz"
     encrypted.write_bytes(bytes(enc))
     members = _members(artifact)
-    members["selftest_q.npy"] = npy_header((10 ** 12,))
+    members["selftest_q.npy"] = npy_bytes((10 ** 12,))
     huge = _write_zip(tmp_path / "huge.npz", members)
     steps = _recheck(artifact, tmp_path / "gens.npz",
                      edit_meta=lambda m: _edit(m["solver"], "de.generations", 10 ** 9))

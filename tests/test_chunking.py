@@ -14,7 +14,7 @@ import pytest
 from gimbal_jax import limits
 from gimbal_jax.sim import batch, chunking
 
-from conftest import CONFIGS
+from conftest import TINY_SWEEP_SPEC
 
 
 class FakeDevice(SimpleNamespace):
@@ -55,15 +55,7 @@ def test_chunk_for_memory_refuses_nonsense():
         chunking.chunk_for_memory(1 << 30, 1.0, 0)
 
 
-SPEC = f"""\
-base_config: {CONFIGS / "two_axis.yaml"}
-solvers: [analytic]
-scenarios: [S1]
-trajectories: [circular]
-seeds: 8
-simulation: {{duration_s: 0.06}}
-chunk_size: 2
-"""
+SPEC = TINY_SWEEP_SPEC
 
 
 def _group_cases(spec_path):

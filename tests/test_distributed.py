@@ -17,18 +17,10 @@ import time
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, REPO, assert_one_line_error
+from conftest import REPO, TINY_SWEEP_SPEC, assert_one_line_error
 from gimbal_jax.experiments import distributed
 
-SPEC = f"""\
-base_config: {CONFIGS / "two_axis.yaml"}
-solvers: [analytic]
-scenarios: [S1]
-trajectories: [circular]
-seeds: 8
-simulation: {{duration_s: 0.06}}
-chunk_size: 2
-"""
+SPEC = TINY_SWEEP_SPEC
 
 
 def _free_port() -> int:

@@ -9,7 +9,6 @@ The bounds are those of ``gimbal_jax/limits.py``.
 """
 from __future__ import annotations
 
-import io
 import os
 import signal
 import zipfile
@@ -17,7 +16,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, assert_one_line_error
+from conftest import CONFIGS, assert_one_line_error, npy_bytes
 
 from gimbal_jax import limits
 from gimbal_jax.cli.common import UserError, atomic_write
@@ -54,17 +53,6 @@ def refused(run_cli, args, *fragments, folder=None):
 
 
 # ------------------------------------------------------------------ files claiming sizes
-
-def npy_bytes(shape, descr="<f8", version=(1, 0), data=b"\0" * 96) -> bytes:
-    """A .npy whose header claims ``shape`` (followed by only ``data``)."""
-    buf = io.BytesIO()
-    header = {"descr": descr, "fortran_order": False, "shape": shape}
-    if version == (1, 0):
-        np.lib.format.write_array_header_1_0(buf, header)
-    else:
-        np.lib.format.write_array_header_2_0(buf, header)
-    return buf.getvalue() + data
-
 
 def npz_with(path, member: str, blob: bytes):
     with zipfile.ZipFile(path, "w") as z:
