@@ -61,7 +61,7 @@ from .drivetrain import (backlash_energy, coulomb_step,
                          coulomb_step_components, friction_damping, friction_level,
                          gear_loss_split, rl_coefficients, rl_step)
 from .smallmat import inv_components, matvec
-from .static import is_zero
+from .static import batched_like, is_zero
 from .dynamics import (Bodies, RigidLinearisation, kinetic_energy, linearised_components,
                        potential_energy, rigid_body_terms, rigid_linearisation)
 
@@ -445,7 +445,8 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
                          f"({model.substeps})")
     # Per-sub-step diagnostics are summed in the carry (no (substeps, n) outputs).
     zero = jnp.zeros_like(state.q)
-    acc0 = (zero, zero, zero, zero, zero, zero, zero, jnp.zeros(state.q.shape, bool))
+    acc0 = batched_like((zero, zero, zero, zero, zero, zero, zero,
+                         jnp.zeros(state.q.shape, bool)), state.q)  # one batching pass
 
     def add(acc, d):
         return tuple(a | b if a.dtype == bool else a + b for a, b in zip(acc, d))

@@ -31,3 +31,21 @@ def static_flag(x):
     """True/False when ``x`` (a 0/1 flag) is known at trace time, else None."""
     v = concrete(x)
     return None if v is None else bool(np.all(v > 0.5))
+
+
+def batched_like(tree, anchor):
+    """``tree`` unchanged in value, but data-dependent on ``anchor`` (an array).
+
+    For the initial carry of a ``lax.scan`` inside a function that is vmapped at the
+    edge (``simulate``, ``plant_step_info``).  A carry leaf that starts as a constant
+    (zeros) but is batched after one step makes JAX's scan batching rule trace the
+    body again with that leaf batched — once per such pass and per nesting level,
+    a third of the closed loop's tracing.  Here every leaf depends on ``anchor``
+    through ``where(isnan(anchor) & False, x, x)``: exactly ``x``, folded away by
+    XLA, yet batched wherever ``anchor`` is, so each scan is batched in one pass.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    never = jnp.any(jnp.isnan(anchor)) & False
+    return jax.tree.map(lambda x: jnp.where(never, x, x), tree)

@@ -24,7 +24,7 @@ from ..model.geometry import angle_between, camera_ray
 from ..model.dynamics import potential_energy
 from ..model.plant import PlantModel, plant_init, plant_step_info
 from ..model.smallmat import matvec
-from ..model.static import is_zero
+from ..model.static import batched_like, is_zero
 from ..solvers import get_solver
 from ..solvers.base import Problem
 from ..solvers.rng import lane_seed, normal
@@ -410,7 +410,8 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
         (ps, cs, acc), out = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
         return (ps, cs, pst_new, acc), out
 
-    carry0 = (st0, cs0, _predictor0(p_kind, start, t_ik), acc0)
+    # every leaf batched from the start: one batching pass (static.batched_like)
+    carry0 = batched_like((st0, cs0, _predictor0(p_kind, start, t_ik), acc0), st0.q)
     (_, _, _, acc), (errs, los) = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
     return _run_metrics(spec, model, case, acc, errs, los, aux)
 
