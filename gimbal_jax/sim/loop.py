@@ -211,19 +211,23 @@ def _start(spec: SimSpec, case: Case, solver, root, ic, dt_arr) -> _Start:
     t_ik = spec.ik_every * spec.dt
     st0 = plant_init(model)
 
-    def solve_at(tk, warm, key):
-        tgt = _target_base(case, st0, jnp.asarray(tk, dt_arr), ic.phase_s)
-        return solver.solve(Problem(model.chain, tgt, warm), jax.random.fold_in(root, key),
-                            case.solver_params)
+    def solve_at(warm, tk_key):
+        tk, key = tk_key
+        tgt = _target_base(case, st0, tk, ic.phase_s)
+        q = solver.solve(Problem(model.chain, tgt, warm), jax.random.fold_in(root, key),
+                         case.solver_params).q
+        return q, q
 
-    first = solve_at(0.0, jnp.zeros(n, dt_arr), 1 << 20)
-    z_m2 = solve_at(-2.0 * t_ik, first.q, (1 << 20) + 1).q
-    z_m1 = solve_at(-t_ik, z_m2, (1 << 20) + 2).q
-    qd0 = (3.0 * first.q - 4.0 * z_m1 + z_m2) / (2.0 * t_ik)
-    q0 = first.q + ic.error_rad
+    # the three solves in turn, each warm-started from the last: one scan, so the
+    # solver is traced and compiled once here, not three times
+    times = jnp.asarray([0.0, -2.0 * t_ik, -t_ik], dt_arr)
+    _, (q_ik, z_m2, z_m1) = jax.lax.scan(
+        solve_at, jnp.zeros(n, dt_arr), (times, (1 << 20) + jnp.arange(3, dtype=jnp.uint32)))
+    qd0 = (3.0 * q_ik - 4.0 * z_m1 + z_m2) / (2.0 * t_ik)
+    q0 = q_ik + ic.error_rad
     st0 = plant_init(model, q0, qd0)
     st0 = st0._replace(theta=model.gear_ratio * (q0 + ic.gap_rad))
-    return _Start(st0, first.q, z_m2, z_m1, qd0)
+    return _Start(st0, q_ik, z_m2, z_m1, qd0)
 
 
 def _predictor0(p_kind: int, start: _Start, t_ik: float):
