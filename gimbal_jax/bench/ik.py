@@ -164,19 +164,22 @@ def floor_call(chain, targets, pop=50, generations=25):
 
 def evosax_call(chain, targets, generations=25, pop=50, F=0.8, CR=0.9):
     """(jitted fn, args): evosax's DifferentialEvolution under jit(vmap) over targets,
-    lax.scan over generations; fn returns the pointing error of each target."""
+    lax.scan over generations; fn returns the pointing error of each target.  Its fitness
+    is our population objective's pointing error (``pointing_error_soa``), so both DEs
+    evaluate the same code."""
     import jax
     import jax.numpy as jnp
     from evosax.algorithms import DifferentialEvolution
 
-    from ..model.geometry import pointing_error
+    from ..model.geometry import pointing_error, pointing_error_soa
 
     lim = jnp.asarray(chain.limits)
     lo, hi = lim[:, 0], lim[:, 1]
     es = DifferentialEvolution(population_size=pop, solution=jnp.zeros(chain.n_joints))
     params = es.default_params.replace(crossover_rate=CR, differential_weight=F,
                                        differential_weight_min=F, differential_weight_max=F)
-    fit = jax.vmap(lambda q, t: pointing_error(chain, q, t), in_axes=(0, None))
+    def fit(x, target):  # x (pop, n) → (pop,)
+        return pointing_error_soa(chain, [x[:, i] for i in range(chain.n_joints)], target)
 
     def one(key, target):
         k0, k1 = jax.random.split(key)
@@ -363,7 +366,8 @@ def render_markdown(rep: dict) -> str:
               "- `hybrid (as published)` is Algorithm 1 of the paper (FABRIK seed → DE) without "
               "our Levenberg–Marquardt polish; `hybrid (polish)` adds 3 LM steps.",
               "- scipy runs one target at a time (its design), vectorised over the population; "
-              "evosax and ours run all targets in one jit(vmap) call.",
+              "evosax and ours run all targets in one jit(vmap) call, on the same fitness "
+              "code (the population path `pointing_error_soa`, whose sin/cos are polynomials).",
               "- XLA evaluation floor: the DE budget's objective evaluations (pop 50 × 26 per "
               "target) under the same jit(vmap), with no DE logic (no mutation, crossover, "
               "selection or stopping rule): the most any DE on this objective reaches here. "

@@ -11,6 +11,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ..components import polytrig
 from .chain import Chain
 
 
@@ -68,11 +69,16 @@ class Pose(NamedTuple):
     rotation: jnp.ndarray
 
 
-def _forward_components(chain: Chain, angles):
+def _libm_sincos(x):
+    return jnp.sin(x), jnp.cos(x)
+
+
+def _forward_components(chain: Chain, angles, sincos=_libm_sincos):
     """T = Π_i Trans(origin_i) · Rot(axis_i, q_i), as component lists.
 
     ``angles`` is a sequence of n arrays (one per joint, any common shape): the
-    structure-of-arrays form that keeps every operation elementwise.
+    structure-of-arrays form that keeps every operation elementwise.  ``sincos``:
+    x ↦ (sin x, cos x), libm's by default.
     """
     R = None
     p = None
@@ -80,7 +86,8 @@ def _forward_components(chain: Chain, angles):
     for i in range(chain.n_joints):  # n is static and small: unrolled
         o = [chain.origins[i, k] for k in range(3)]
         p = o if p is None else [a + b for a, b in zip(p, _mv(R, o))]
-        Ri = _rot_components(chain.axes[i], jnp.cos(angles[i]), jnp.sin(angles[i]))
+        s, c = sincos(angles[i])
+        Ri = _rot_components(chain.axes[i], c, s)
         R = Ri if R is None else _mm(R, Ri)
         positions.append(p)
         rotations.append(R)
@@ -94,9 +101,12 @@ def pointing_error_soa(chain: Chain, angles, target: jnp.ndarray) -> jnp.ndarray
     """Pointing error (rad) for joint angles given per joint (n arrays of shape S).
 
     target: (3,) m, or a sequence of 3 arrays broadcastable to S.  Returns (S).
-    This is the fast path for populations: lay them out (n, P), not (P, n).
+    This is the fast path for populations: lay them out (n, P), not (P, n).  Its
+    sin and cos are polynomials (``components.polytrig``, within an ulp of libm's)
+    that XLA vectorises: libm's scalar calls were most of a population
+    evaluation's cost on CPU.
     """
-    _, _, cam, los, _ = _forward_components(chain, angles)
+    _, _, cam, los, _ = _forward_components(chain, angles, lambda x: polytrig.sincos(x, jnp))
     d = [target[k] - cam[k] for k in range(3)]
     cx = los[1] * d[2] - los[2] * d[1]
     cy = los[2] * d[0] - los[0] * d[2]
