@@ -28,12 +28,26 @@ def plant():
     return plant_model_from_config(load_config(CONFIGS / "two_axis.yaml"), dtype=jnp.float32)
 
 
+def _scenario_cases(plant):
+    return make_cases(plant, get_solver("analytic").default_params(),
+                      scenarios=("none", "S1", "S2", "S3"), trajectories=("circular",),
+                      seeds=(0, 1))
+
+
 @pytest.fixture(scope="module")
-def scenario_runs(plant):
-    cases = make_cases(plant, get_solver("analytic").default_params(),
-                       scenarios=("none", "S1", "S2", "S3"), trajectories=("circular",),
-                       seeds=(0, 1))
-    return run_batch(SPEC, cases, chunk_size=8)
+def scenario_pair(plant):
+    """(default plant, no backlash) × none/S1/S2/S3 × seeds 0, 1: one batch, one compile
+    (the backlash width is a per-case leaf); each half as its own RunMetrics."""
+    tight = plant.replace(backlash_width=np.zeros(2))
+    cases = jax.tree.map(lambda *xs: np.concatenate(xs),
+                         _scenario_cases(plant), _scenario_cases(tight))
+    r = run_batch(SPEC, cases, chunk_size=16)
+    return (jax.tree.map(lambda x: x[:8], r), jax.tree.map(lambda x: x[8:], r))
+
+
+@pytest.fixture(scope="module")
+def scenario_runs(scenario_pair):
+    return scenario_pair[0]
 
 
 #: the short runs shared by the batch-runner tests below: one compile for all of them
@@ -53,19 +67,16 @@ def short_runs(plant):
     return cases, run_batch(SHORT, cases, chunk_size=4)
 
 
-def test_every_disturbance_raises_the_error_over_none(plant, scenario_runs):
+def test_every_disturbance_raises_the_error_over_none(scenario_pair):
     """The encoders see every disturbance raise the error (paired by seed: same initial
     conditions); without backlash so does the true LOS error.  With backlash a steady
     torque preloads the gear against one flank, which can lower the true error (the
     load no longer wanders in the gap) — physics, see the paper report."""
+    scenario_runs, tight_runs = scenario_pair
     enc = np.asarray(scenario_runs.encoder_los_error_deg).reshape(4, 2)
     for k, name in enumerate(("S1", "S2", "S3"), start=1):
         assert np.all(enc[k] > enc[0]), (name, enc[k], enc[0])
-    tight = plant.replace(backlash_width=np.zeros(2))
-    cases = make_cases(tight, get_solver("analytic").default_params(),
-                       scenarios=("none", "S1", "S2", "S3"), trajectories=("circular",),
-                       seeds=(0, 1))
-    err = np.asarray(run_batch(SPEC, cases, chunk_size=8).window_error_deg).reshape(4, 2)
+    err = np.asarray(tight_runs.window_error_deg).reshape(4, 2)
     for k, name in enumerate(("S1", "S2", "S3"), start=1):
         assert np.all(err[k] > err[0]), (name, err[k], err[0])
     assert np.all(np.isfinite(np.asarray(scenario_runs.los_error_deg)))
@@ -265,13 +276,22 @@ def test_shared_constants_match_per_case_arrays(short_runs):
     # mechanical work, a sum of terms that nearly cancel, where float32 round-off of
     # the contact's timing reaches 0.1 %)
     np.testing.assert_allclose(const.energy_abs_J, per_case.energy_abs_J, rtol=1e-3, atol=1e-6)
-    # a varying plant constant: each case still gets its own value
+    # a varying plant constant: run_batch keeps it per case (not compiled in from case
+    # 0), and each case gets its own value.  Run with every leaf per case, which is the
+    # program above (one compile fewer); the automatic split is asserted on the mask.
     import dataclasses
     bl = np.asarray(cases.plant.backlash_width).copy()
     bl[0] = 0.0
     varied = cases._replace(plant=dataclasses.replace(cases.plant, backlash_width=bl))
-    out = run_batch(spec, varied, chunk_size=4)
-    np.testing.assert_allclose(out.los_error_deg[1:], const.los_error_deg[1:], rtol=1e-4)
+    vmask, _ = shared_leaves(varied)
+    leaves = jax.tree_util.tree_leaves_with_path(varied)
+    (i_bl,) = [i for i, (path, _) in enumerate(leaves) if "backlash_width" in str(path)]
+    assert mask[i_bl] and not vmask[i_bl]
+    assert [m for i, m in enumerate(vmask) if i != i_bl] == \
+        [m for i, m in enumerate(mask) if i != i_bl]
+    out = run_batch(spec, varied, chunk_size=4,
+                    shared=(tuple(False for _ in mask), tuple(None for _ in mask)))
+    np.testing.assert_allclose(out.los_error_deg[1:], per_case.los_error_deg[1:], rtol=1e-4)
     assert abs(out.los_error_deg[0] - const.los_error_deg[0]) > 1e-3
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import numpy as np
 
 from .batch import make_cases, run_batch
@@ -32,23 +33,32 @@ def harsh_plant(plant):
 def convergence_rows(plant, counts, *, duration_s: float = 2.0, seeds=(0, 1),
                      chunk: int = 1008) -> list[dict]:
     """Mean LOS error, max LOS error (max over the cases) and mean electrical energy for
-    each plant variant (default, harsh) and sub-step count in ``counts``."""
+    each plant variant (default, harsh) and sub-step count in ``counts``.
+
+    Both variants run in one batch per sub-step count (their differing constants are
+    per-case leaves), so each count is one compiled program, not two."""
     from ..solvers import get_solver
 
     spec = SimSpec(solver="analytic", duration_s=duration_s)
+    variants = (("default", plant), ("harsh", harsh_plant(plant)))
     rows = []
-    for variant, pl0 in (("default", plant), ("harsh", harsh_plant(plant))):
-        for k in counts:
-            pl = dataclasses.replace(pl0, substeps=int(k), rigid_every=int(k))
-            cases = make_cases(pl, get_solver("analytic").default_params(),
-                               scenarios=("S1", "S2", "S3"), trajectories=("circular",),
-                               seeds=seeds)
-            r = run_batch(spec, cases, chunk_size=chunk)
+    for k in counts:
+        parts = [make_cases(dataclasses.replace(pl, substeps=int(k), rigid_every=int(k)),
+                            get_solver("analytic").default_params(),
+                            scenarios=("S1", "S2", "S3"), trajectories=("circular",),
+                            seeds=seeds) for _, pl in variants]
+        m = len(parts[0].seed)
+        cases = jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
+        r = run_batch(spec, cases, chunk_size=chunk)
+        for v, (variant, _) in enumerate(variants):
+            part = slice(v * m, (v + 1) * m)
             rows.append({"variant": variant, "substeps": int(k), "h_us": 1e3 / k,
-                         "los_error_deg": float(np.mean(r.los_error_deg)),
-                         "los_error_max_deg": float(np.max(r.los_error_max_deg)),
-                         "electrical_energy_J": float(np.mean(r.electrical_energy_J))})
-    return rows
+                         "los_error_deg": float(np.mean(r.los_error_deg[part])),
+                         "los_error_max_deg": float(np.max(r.los_error_max_deg[part])),
+                         "electrical_energy_J": float(np.mean(
+                             r.electrical_energy_J[part]))})
+    order = {v: i for i, (v, _) in enumerate(variants)}
+    return sorted(rows, key=lambda r: order[r["variant"]])   # variant-major, as before
 
 
 def stabilised_convergence_rows(counts, *, duration_s: float = 2.0, seeds=(0, 1),
