@@ -45,7 +45,10 @@ def uniform(seed, stream, shape: tuple[int, ...], dtype=None, xp=None):
     xp = resolve(xp, seed, stream)
     dtype = xp.float32 if dtype is None else dtype
     x = hash_bits(seed, stream, shape, xp)
-    return (x >> xp.asarray(8, dtype=xp.uint32)).astype(dtype) * xp.asarray(2.0 ** -24, dtype)
+    # the 24 bits fit an int32: converting through it is exact and, unlike uint32 →
+    # float (no such instruction on x86 before AVX-512), one vector instruction
+    top = (x >> xp.asarray(8, dtype=xp.uint32)).astype(xp.int32)
+    return top.astype(dtype) * xp.asarray(2.0 ** -24, dtype)
 
 
 def normal(seed, stream, shape: tuple[int, ...], dtype=None, xp=None):
