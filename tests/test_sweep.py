@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -160,6 +162,10 @@ def test_resume_into_a_folder_of_another_sweep_is_refused(tmp_path, run_cli):
     text = (tmp_path / "o" / "report.md").read_text()
     assert "LOS error per solver and scenario" in text
     assert (tmp_path / "o" / "fig1_error_over_time.png").exists()
+    # the spec is named relative to the sweep folder, and that path leads to it
+    shown = re.search(r"^- sweep: `([^`]+)`", text, re.M).group(1)
+    assert not os.path.isabs(shown)
+    assert (tmp_path / "o" / shown).resolve() == pathlib.Path(spec).resolve()
     rc, out, err = run_cli(["report", tmp_path / "nothing"])
     assert_one_line_error(rc, err, "no results.json")
 

@@ -109,11 +109,13 @@ def table3(rows, solvers, lat) -> list[str]:
 
 def _shown_path(path, out_dir) -> str:
     """The spec's path as the report shows it: relative to the report's folder (no
-    machine-specific absolute path in a committed report)."""
+    machine-specific absolute path in a committed report).  ``path`` comes from the
+    manifest in ``out_dir``: relative to that folder (absolute in older manifests)."""
     if not path:
         return "?"
+    out_dir = os.path.abspath(out_dir)
     try:
-        return os.path.relpath(path, os.path.abspath(out_dir))
+        return os.path.relpath(os.path.join(out_dir, path), out_dir)
     except ValueError:  # another drive (Windows)
         return os.path.basename(path)
 
