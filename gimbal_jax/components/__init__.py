@@ -14,6 +14,7 @@ this package imports only :mod:`.xp`.  Among them:
 ``xp``       :func:`namespace` / ``resolve`` — numpy or jax.numpy from the inputs.
 ``sensors``  encoders (mid-count reconstruction), payload rate gyro, delay line.
 ``thermal``  two-node motor thermal model, winding-temperature flag, I²t / RMS helpers.
+``polytrig`` sin and cos as vectorisable polynomials (the DE population objective).
 """
 from .xp import namespace, resolve
 
