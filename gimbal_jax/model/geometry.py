@@ -97,16 +97,23 @@ def _forward_components(chain: Chain, angles, sincos=_libm_sincos):
     return positions, rotations, camera, _mv(R, l), R
 
 
-def pointing_error_soa(chain: Chain, angles, target: jnp.ndarray) -> jnp.ndarray:
+def _poly_sincos(x):
+    return polytrig.sincos(x, jnp)
+
+
+def pointing_error_soa(chain: Chain, angles, target: jnp.ndarray, *,
+                       fast_trig: bool = True) -> jnp.ndarray:
     """Pointing error (rad) for joint angles given per joint (n arrays of shape S).
 
     target: (3,) m, or a sequence of 3 arrays broadcastable to S.  Returns (S).
     This is the fast path for populations: lay them out (n, P), not (P, n).  Its
     sin and cos are polynomials (``components.polytrig``, within an ulp of libm's)
     that XLA vectorises: libm's scalar calls were most of a population
-    evaluation's cost on CPU.
+    evaluation's cost on CPU.  ``fast_trig=False``: libm's sin and cos (the
+    population solvers report their final error so, independent of the fast path).
     """
-    _, _, cam, los, _ = _forward_components(chain, angles, lambda x: polytrig.sincos(x, jnp))
+    _, _, cam, los, _ = _forward_components(chain, angles,
+                                            _poly_sincos if fast_trig else _libm_sincos)
     d = [target[k] - cam[k] for k in range(3)]
     cx = los[1] * d[2] - los[2] * d[1]
     cy = los[2] * d[0] - los[0] * d[2]

@@ -7,7 +7,7 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..model.geometry import clamp_to_limits
+from ..model.geometry import clamp_to_limits, pointing_error_soa
 from ..status import Status
 from .base import Problem, Solver, SolveResult
 
@@ -55,6 +55,14 @@ def finish(problem: Problem, finite: jnp.ndarray, q: jnp.ndarray, error: jnp.nda
     return SolveResult(q=q, error=error, iterations=jnp.sum(stages).astype(jnp.int32),
                        history=history, evaluations=evaluations.astype(jnp.int32),
                        status=status, stage_iterations=stages)
+
+
+def member_error(problem: Problem, q: jnp.ndarray) -> jnp.ndarray:
+    """Pointing error (rad) of one member q (n,) with libm's sin and cos: what the
+    population solvers report, so the reported error does not depend on the fast
+    polynomial trig their populations are evaluated with (a few ulps apart)."""
+    return pointing_error_soa(problem.chain, [q[i] for i in range(q.shape[0])],
+                              problem.target, fast_trig=False)
 
 
 def first_below(history: jnp.ndarray, tol: jnp.ndarray) -> jnp.ndarray:

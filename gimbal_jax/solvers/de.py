@@ -9,9 +9,11 @@ distinct and ≠ i.  Out-of-bounds trial components follow a named rule
 (``bounds.py``).  Random numbers come from the counter-based hash of
 ``rng.py``, drawn once per generation for the whole population.
 
-The population is laid out joint-major, (n, P), so the objective is elementwise; ``solve`` stops a lane when its best pointing error is
-≤ tol or after ``generations`` (under vmap the batch runs until its last lane
-stops; finished lanes are frozen and their iterations-to-tolerance recorded).
+The population is laid out joint-major, (n, P), so the objective is elementwise;
+``solve`` stops a lane when its best pointing error is ≤ tol or after ``generations``
+(under vmap the batch runs until its last lane stops; finished lanes are frozen and
+their iterations-to-tolerance recorded).  The reported error of the best member is
+recomputed with libm's trig (``common.member_error``).
 """
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ import jax.numpy as jnp
 
 from .base import Problem, Solver, SolveResult, stage_counts
 from .bounds import BOUND_RULES, apply_bounds
-from .common import Run, iterative_solver
+from .common import Run, iterative_solver, member_error
 from .common import finish as finish_result
 from .objective import Weights, default_weights, population_objective
 from .rng import lane_seed, uniform
@@ -171,7 +173,8 @@ def make_de(pop_size: int = 50, generations: int = 25,
     def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
         state = run.state
         best = jnp.argmin(state.f)
-        return finish_result(problem, finite, state.x[:, best], state.e[best],
+        return finish_result(problem, finite, state.x[:, best],
+                             member_error(problem, state.x[:, best]),
                              stage_counts(population=run.iterations), run.history,
                              pop_size * (run.iterations + 1), params.tol)
 

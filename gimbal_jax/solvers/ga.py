@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from .base import Problem, Solver, SolveResult, stage_counts
-from .common import Run, iterative_solver
+from .common import Run, iterative_solver, member_error
 from .common import finish as finish_result
 from .de import best_error, random_population
 from .objective import Weights, default_weights, population_objective
@@ -130,7 +130,7 @@ def make_ga(pop_size: int = 50, generations: int = 28, crossover: str = "sbx",
     def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
         s = run.state
         best = jnp.argmin(s.f)
-        return finish_result(problem, finite, s.x[:, best], s.e[best],
+        return finish_result(problem, finite, s.x[:, best], member_error(problem, s.x[:, best]),
                              stage_counts(population=run.iterations), run.history,
                              pop_size * (run.iterations + 1), params.tol)
 

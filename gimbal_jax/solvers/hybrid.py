@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from ..model.geometry import clamp_to_limits
 from .base import Problem, Solver, SolveResult, stage_counts
-from .common import Run, first_below, iterate, iterative_solver
+from .common import Run, first_below, iterate, iterative_solver, member_error
 from .common import finish as finish_result
 from .de import DEParams, DEState, _check, best_error, de_params, evaluate_population, make_de, \
     random_population
@@ -92,7 +92,8 @@ def make_hybrid(pop_size: int = 50, generations: int = 25, fabrik_iterations: in
         chain = problem.chain
         state, f_it = run.state.de, run.state.fabrik_iterations
         best = jnp.argmin(state.f)
-        q, err = state.x[:, best], state.e[best]
+        q = state.x[:, best]
+        err = member_error(problem, q)   # libm trig, as every solver reports
         evals = f_it * (chain.n_joints + 1) + pop_size * (run.iterations + 1)
         p_it = jnp.int32(0)
         if polish_steps:  # 4. the LM polish

@@ -14,7 +14,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from .base import Problem, Solver, SolveResult, stage_counts
-from .common import Run, iterative_solver
+from .common import Run, iterative_solver, member_error
 from .common import finish as finish_result
 from .de import random_population
 from .objective import Weights, default_weights, population_objective
@@ -95,7 +95,7 @@ def make_pso(pop_size: int = 50, iterations: int = 30) -> Solver:
     def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
         s = run.state
         best = jnp.argmin(s.pf)
-        return finish_result(problem, finite, s.p[:, best], s.pe[best],
+        return finish_result(problem, finite, s.p[:, best], member_error(problem, s.p[:, best]),
                              stage_counts(population=run.iterations), run.history,
                              pop_size * (run.iterations + 1), params.tol)
 
