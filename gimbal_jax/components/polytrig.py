@@ -55,9 +55,14 @@ _SPLIT = {np.dtype(np.float64): _split(33), np.dtype(np.float32): _split(12)}
 # Taylor terms (sin to x^(2·n−1), cos to x^(2·n−2)) on |r| ≤ π/4: truncation < ulp/2
 # (float32: the first omitted cos term, r¹²/12! ≈ 1e-10; float64: r¹⁸/18! ≈ 2e-18)
 _SINCOS_TERMS = {np.dtype(np.float64): 9, np.dtype(np.float32): 6}
+# sin r = r Σ (−z)^j/(2j+1)!,  cos r = Σ (−z)^j/(2j)!,  z = r²  (coefficients low → high)
+_SIN_COEFFS = {dt: [(-1) ** j / math.factorial(2 * j + 1) for j in range(n)]
+               for dt, n in _SINCOS_TERMS.items()}
+_COS_COEFFS = {dt: [(-1) ** j / math.factorial(2 * j) for j in range(n)]
+               for dt, n in _SINCOS_TERMS.items()}
 
 
-def _float_dtype(x, xp):
+def _float_dtype(x):
     dt = np.dtype(getattr(x, "dtype", np.float64))
     if dt not in _SPLIT:
         raise TypeError(f"polytrig: expected float32 or float64 input, got {dt}")
@@ -66,7 +71,7 @@ def _float_dtype(x, xp):
 
 def _poly(z, coeffs, xp):
     """Σ coeffs[k] z^k by Horner's rule (coeffs low → high)."""
-    acc = xp.asarray(coeffs[-1], dtype=z.dtype) * xp.ones_like(z)
+    acc = xp.asarray(coeffs[-1], dtype=z.dtype)
     for c in coeffs[-2::-1]:
         acc = acc * z + xp.asarray(c, dtype=z.dtype)
     return acc
@@ -76,7 +81,7 @@ def sincos(x, xp=None):
     """(sin x, cos x) for x (any shape) rad, float32 or float64."""
     xp = resolve(xp, x)
     x = xp.asarray(x)
-    dt = _float_dtype(x, xp)
+    dt = _float_dtype(x)
     p1, p2, p3 = (xp.asarray(p, dtype=dt) for p in _SPLIT[dt])
     bad = ~xp.isfinite(x)
     with np.errstate(invalid="ignore"):  # a non-finite x: NaN, masked at the end
@@ -84,10 +89,8 @@ def sincos(x, xp=None):
         r = ((x - k * p1) - k * p2) - k * p3          # r ∈ [−π/4, π/4] (Cody–Waite)
         q = xp.where(bad, xp.zeros_like(k), k).astype(xp.int32) & 3  # quadrant, mod 4
     z = r * r
-    n = _SINCOS_TERMS[dt]
-    # sin r = r Σ (−z)^j/(2j+1)!,  cos r = Σ (−z)^j/(2j)!  (Taylor)
-    s = r * _poly(z, [(-1) ** j / math.factorial(2 * j + 1) for j in range(n)], xp)
-    c = _poly(z, [(-1) ** j / math.factorial(2 * j) for j in range(n)], xp)
+    s = r * _poly(z, _SIN_COEFFS[dt], xp)
+    c = _poly(z, _COS_COEFFS[dt], xp)
     # x = r + q·π/2:  sin x = (s, c, −s, −c)[q],  cos x = (c, −s, −c, s)[q]
     swap = (q & 1) == 1
     sin_x = xp.where(swap, c, s)

@@ -9,6 +9,8 @@ zeros, so results are unchanged; with a traced (per-case) value the term stays.
 """
 from __future__ import annotations
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.errors import ConcretizationTypeError, TracerArrayConversionError
 
@@ -44,8 +46,5 @@ def batched_like(tree, anchor):
     through ``where(isnan(anchor) & False, x, x)``: exactly ``x``, folded away by
     XLA, yet batched wherever ``anchor`` is, so each scan is batched in one pass.
     """
-    import jax
-    import jax.numpy as jnp
-
     never = jnp.any(jnp.isnan(anchor)) & False
     return jax.tree.map(lambda x: jnp.where(never, x, x), tree)
