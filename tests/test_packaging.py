@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import os
+import pathlib
+import site
 import subprocess
 import sys
 import zipfile
@@ -42,6 +44,16 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],
                    check=True, timeout=120)
     py = venv / "bin" / "python"
+    # --system-site-packages sees the base interpreter's packages only: when this suite runs
+    # in a venv of its own, its jax & co. live in that venv, so name its site dirs in a .pth
+    # (path lines come after the new venv's own site-packages, where the wheel goes; .pth
+    # files in the named dirs, such as an editable install's finder, are not run)
+    site_dirs = [d for d in (*site.getsitepackages(), site.getusersitepackages())
+                 if os.path.isdir(d)]
+    inner = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()"
+                            "['purelib'])"], check=True, capture_output=True, text=True,
+                           timeout=120).stdout.strip()
+    pathlib.Path(inner, "_outer_env.pth").write_text("\n".join(site_dirs) + "\n")
     subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", "--force-reinstall",
                     str(wheel)], check=True, timeout=300)
     run = tmp_path / "elsewhere"
