@@ -32,6 +32,7 @@ import jax.numpy as jnp
 
 from .chain import Chain
 from .geometry import _forward_components, _mv, forward
+from .static import barrier_traced, diff, mul, total
 
 
 class Bodies(NamedTuple):
@@ -67,13 +68,19 @@ def _link_components(chain: Chain, bodies: Bodies, q: jnp.ndarray):
     n = chain.n_joints
     positions, rotations, _, _, _ = _forward_components(chain, [q[i] for i in range(n)])
     axes = [_mv(rotations[k], [chain.axes[k, a] for a in range(3)]) for k in range(n)]
-    coms = [[positions[k][a] + v for a, v in enumerate(
+    coms = [[total([positions[k][a], v]) for a, v in enumerate(
         _mv(rotations[k], [bodies.com[k, b] for b in range(3)]))] for k in range(n)]
     return positions, rotations, axes, coms
 
 
 def _cross3(a, b):
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    return [diff(mul(a[1], b[2]), mul(a[2], b[1])), diff(mul(a[2], b[0]), mul(a[0], b[2])),
+            diff(mul(a[0], b[1]), mul(a[1], b[0]))]
+
+
+def _dot(a, b):
+    """Σ_r a_r b_r over component lists, known zeros dropped (static.py)."""
+    return total(mul(x, y) for x, y in zip(a, b))
 
 
 def kinetic_energy(chain: Chain, bodies: Bodies, q: jnp.ndarray, qd: jnp.ndarray,
@@ -97,14 +104,14 @@ def _kinetic(chain, bodies, links, qd, omega_base):
         w = list(wb)
         v = _cross3(wb, c[k])
         for j in range(k + 1):
-            arm = [c[k][a] - p[j][a] for a in range(3)]
+            arm = [diff(c[k][a], p[j][a]) for a in range(3)]
             zxr = _cross3(z[j], arm)
-            w = [w[a] + z[j][a] * qd[j] for a in range(3)]
-            v = [v[a] + zxr[a] * qd[j] for a in range(3)]
-        wbody = [R[k][0][a] * w[0] + R[k][1][a] * w[1] + R[k][2][a] * w[2] for a in range(3)]
-        t_rot = sum(wbody[a] * bodies.inertia[k, a, b] * wbody[b]
-                    for a in range(3) for b in range(3))
-        T = T + 0.5 * bodies.mass[k] * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) + 0.5 * t_rot
+            w = [total([w[a], mul(z[j][a], qd[j])]) for a in range(3)]
+            v = [total([v[a], mul(zxr[a], qd[j])]) for a in range(3)]
+        wbody = [_dot([R[k][r][a] for r in range(3)], w) for a in range(3)]
+        t_rot = total(mul(mul(wbody[a], bodies.inertia[k, a, b]), wbody[b])
+                      for a in range(3) for b in range(3))
+        T = T + 0.5 * bodies.mass[k] * _dot(v, v) + 0.5 * t_rot
     return T
 
 
@@ -116,8 +123,8 @@ def potential_energy(chain: Chain, bodies: Bodies, q: jnp.ndarray,
 
 def _potential(chain, bodies, links, gravity_base):
     c = links[3]
-    return -sum(bodies.mass[k] * sum(c[k][a] * gravity_base[a] for a in range(3))
-                for k in range(chain.n_joints))
+    return -total(mul(bodies.mass[k], _dot(c[k], [gravity_base[a] for a in range(3)]))
+                  for k in range(chain.n_joints))
 
 
 def lagrangian(chain: Chain, bodies: Bodies, q, qd, omega_base, gravity_base) -> jnp.ndarray:
@@ -203,7 +210,7 @@ def _mass_gravity_components(chain: Chain, bodies: Bodies, q, gravity_base):
     # Barrier: the link geometry is computed once and stored, not re-fused (and
     # recomputed) into each of the many entries below — XLA on CPU otherwise
     # duplicates it into every consumer (measured several times slower).
-    p, R, z, c = jax.lax.optimization_barrier(_link_components(chain, bodies, q))
+    p, R, z, c = barrier_traced(_link_components(chain, bodies, q))
     g = [gravity_base[a] for a in range(3)]
     e = [[1.0 if a == b else 0.0 for a in range(3)] for b in range(3)]
     size = n + 3
@@ -212,23 +219,23 @@ def _mass_gravity_components(chain: Chain, bodies: Bodies, q, gravity_base):
     for k in range(n):
         v_cols, w_cols = {}, {}
         for j in range(k + 1):
-            v_cols[j] = _cross3(z[j], [c[k][a] - p[j][a] for a in range(3)])
+            v_cols[j] = _cross3(z[j], [diff(c[k][a], p[j][a]) for a in range(3)])
             w_cols[j] = z[j]
-            G[j] = G[j] - bodies.mass[k] * sum(g[a] * v_cols[j][a] for a in range(3))
+            G[j] = diff(G[j], mul(bodies.mass[k], _dot(g, v_cols[j])))
         for b in range(3):
             v_cols[n + b] = _cross3(e[b], c[k])
             w_cols[n + b] = e[b]
         # angular columns in body axes: R_kᵀ w, then I_k (R_kᵀ w)
-        wb = {col: [sum(R[k][a][r] * w[a] for a in range(3)) for r in range(3)]
+        wb = {col: [_dot([R[k][a][r] for a in range(3)], w) for r in range(3)]
               for col, w in w_cols.items()}
-        Iw = {col: [sum(bodies.inertia[k, r, s] * w[s] for s in range(3)) for r in range(3)]
+        Iw = {col: [_dot([bodies.inertia[k, r, s] for s in range(3)], w) for r in range(3)]
               for col, w in wb.items()}
         cols = sorted(v_cols)
         for ia, a_ in enumerate(cols):
             for b_ in cols[ia:]:
-                term = bodies.mass[k] * sum(v_cols[a_][r] * v_cols[b_][r] for r in range(3)) \
-                    + sum(wb[a_][r] * Iw[b_][r] for r in range(3))
-                M[a_][b_] = M[a_][b_] + term
+                term = total([mul(bodies.mass[k], _dot(v_cols[a_], v_cols[b_])),
+                              _dot(wb[a_], Iw[b_])])
+                M[a_][b_] = total([M[a_][b_], term])
     for a_ in range(size):
         for b_ in range(a_):
             M[a_][b_] = M[b_][a_]

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 
 from ..components import polytrig
 from .chain import Chain
+from .static import diff, mul, total
 
 
 # Rotations and products are written out component by component (3×3 as nested
@@ -21,35 +22,39 @@ from .chain import Chain
 # (measured ~15× faster on CPU), and q may carry any leading batch shape.
 
 def _rot_components(axis, c, s):
-    """Rodrigues: R = cI + s[a]× + (1 − c) a aᵀ as a nested 3×3 list."""
+    """Rodrigues: R = cI + s[a]× + (1 − c) a aᵀ as a nested 3×3 list.  Products with
+    axis components known to be 0 or 1 at trace time are dropped (model/static.py):
+    a coordinate axis costs a third of the arithmetic, with the same values."""
     x, y, z = axis[0], axis[1], axis[2]
     C = 1.0 - c
-    return [[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
-            [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
-            [z * x * C - y * s, z * y * C + x * s, c + z * z * C]]
+    sq = lambda u, v: mul(mul(u, v), C)
+    return [[total([c, sq(x, x)]), diff(sq(x, y), mul(z, s)), total([sq(x, z), mul(y, s)])],
+            [total([sq(y, x), mul(z, s)]), total([c, sq(y, y)]), diff(sq(y, z), mul(x, s))],
+            [diff(sq(z, x), mul(y, s)), total([sq(z, y), mul(x, s)]), total([c, sq(z, z)])]]
 
 
 def _mm(A, B):
-    return [[A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3)]
+    return [[total(mul(A[i][k], B[k][j]) for k in range(3)) for j in range(3)]
             for i in range(3)]
 
 
 def _mv(A, v):
-    return [A[i][0] * v[0] + A[i][1] * v[1] + A[i][2] * v[2] for i in range(3)]
+    return [total(mul(A[i][k], v[k]) for k in range(3)) for i in range(3)]
 
 
-def _vec(comps):
-    return jnp.stack(jnp.broadcast_arrays(*comps), axis=-1)
+def _vec(comps, shape):
+    """Components (arrays, or numbers known at trace time) → (*shape, 3)."""
+    return jnp.stack([jnp.broadcast_to(jnp.asarray(c), shape) for c in comps], axis=-1)
 
 
-def _mat(A):
-    return jnp.stack([_vec(row) for row in A], axis=-2)
+def _mat(A, shape):
+    return jnp.stack([_vec(row, shape) for row in A], axis=-2)
 
 
 def rotation(axis: jnp.ndarray, angle: jnp.ndarray) -> jnp.ndarray:
     """Rotation matrix (..., 3, 3) about unit ``axis`` (3,) by ``angle`` (...) rad (Rodrigues)."""
     angle = jnp.asarray(angle)
-    return _mat(_rot_components(axis, jnp.cos(angle), jnp.sin(angle)))
+    return _mat(_rot_components(axis, jnp.cos(angle), jnp.sin(angle)), jnp.shape(angle))
 
 
 class Pose(NamedTuple):
@@ -85,7 +90,7 @@ def _forward_components(chain: Chain, angles, sincos=_libm_sincos):
     positions, rotations = [], []
     for i in range(chain.n_joints):  # n is static and small: unrolled
         o = [chain.origins[i, k] for k in range(3)]
-        p = o if p is None else [a + b for a, b in zip(p, _mv(R, o))]
+        p = o if p is None else [total([a, b]) for a, b in zip(p, _mv(R, o))]
         s, c = sincos(angles[i])
         Ri = _rot_components(chain.axes[i], c, s)
         R = Ri if R is None else _mm(R, Ri)
@@ -93,7 +98,7 @@ def _forward_components(chain: Chain, angles, sincos=_libm_sincos):
         rotations.append(R)
     c = [chain.cam_origin[k] for k in range(3)]
     l = [chain.cam_los[k] for k in range(3)]
-    camera = [a + b for a, b in zip(p, _mv(R, c))]
+    camera = [total([a, b]) for a, b in zip(p, _mv(R, c))]
     return positions, rotations, camera, _mv(R, l), R
 
 
@@ -128,9 +133,10 @@ def forward(chain: Chain, q: jnp.ndarray) -> Pose:
         chain, [q[..., i] for i in range(chain.n_joints)])
     dt = jnp.result_type(chain.origins.dtype, q.dtype)
     cast = lambda a: a.astype(dt)
-    return Pose(cast(jnp.stack([_vec(p) for p in positions], axis=-2)),
-                cast(jnp.stack([_mat(r) for r in rotations], axis=-3)),
-                cast(_vec(camera)), cast(_vec(los)), cast(_mat(R)))
+    shape = q.shape[:-1]
+    return Pose(cast(jnp.stack([_vec(p, shape) for p in positions], axis=-2)),
+                cast(jnp.stack([_mat(r, shape) for r in rotations], axis=-3)),
+                cast(_vec(camera, shape)), cast(_vec(los, shape)), cast(_mat(R, shape)))
 
 
 def camera_ray(chain: Chain, q: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
@@ -138,7 +144,8 @@ def camera_ray(chain: Chain, q: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     _, _, camera, los, _ = _forward_components(
         chain, [q[..., i] for i in range(chain.n_joints)])
     dt = jnp.result_type(chain.origins.dtype, q.dtype)
-    return _vec(camera).astype(dt), _vec(los).astype(dt)
+    shape = q.shape[:-1]
+    return _vec(camera, shape).astype(dt), _vec(los, shape).astype(dt)
 
 
 def angle_between(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
