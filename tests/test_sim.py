@@ -137,18 +137,23 @@ def test_s2_is_specified_by_its_psd():
 def test_results_do_not_depend_on_chunk_size(device_runs):
     """The same 8 FABRIK cases (S2, circular and step targets, 4 seeds) in one chunk of 8
     and in chunks of 3 (3 + 3 + 2 padded), on one device: every metric identical.
-    (The runs are those of ``device_runs``: one process per chunking.)"""
+    (The runs are those of ``device_runs``: one process, one chunking after the other.)"""
     a, b = device_runs[(1, 8)], device_runs[(1, 3)]
     _assert_every_metric_equal(a, b)
 
 
 def test_vmap_equals_loop(short_runs):
     """Each lane of the batched runs (S1 and S2, two seeds) against the same case run
-    alone, unbatched, with every leaf an argument."""
+    alone, unbatched: the lane function run_batch vmaps (shared leaves compiled in, as
+    in the batch), jitted on one case.  (Every leaf per case, batched, is
+    test_shared_constants_match_per_case_arrays.)"""
+    from gimbal_jax.sim.batch import lane_function
+
     cases, batched = short_runs
-    one = jax.jit(lambda c: simulate(SHORT, c))
+    f, varying = lane_function(SHORT, cases)
+    one = jax.jit(f)
     for i in range(4):
-        r = one(jax.tree.map(lambda x: x[i], cases))
+        r = one([x[i] for x in varying])
         # float32 round-off (a one-lane program compiles differently) can flip an
         # encoder count; the stable loop keeps it inside the 0.1 % reproducibility
         # contract (issue 11)
@@ -156,8 +161,8 @@ def test_vmap_equals_loop(short_runs):
                                    rtol=1e-3)
 
 
-#: (device count, chunk size) of the processes of ``device_runs``
-DEVICE_RUNS = ((1, 8), (4, 8), (1, 3))
+#: device count → chunk sizes, one process per device count (``device_runs``)
+DEVICE_RUNS = {1: (8, 3), 4: (8,)}
 
 _DEVICE_SCRIPT = """\
 import sys, numpy as np, jax
@@ -165,41 +170,44 @@ from gimbal_jax.config import load_config
 from gimbal_jax.model.plant import plant_model_from_config
 from gimbal_jax.sim import SimSpec, make_cases, run_batch
 from gimbal_jax.solvers import get_solver
-config, n, chunk, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+config, n, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 assert len(jax.devices()) == n, jax.devices()
 p = plant_model_from_config(load_config(config))
 c = make_cases(p, get_solver('fabrik').default_params(), scenarios=('S2',),
                trajectories=('circular', 'step'), seeds=range(4))
-r = run_batch(SimSpec(solver='fabrik', duration_s=0.2), c, chunk_size=chunk)
-np.savez(out, **{k: np.asarray(v) for k, v in r._asdict().items()})
+for chunk in map(int, sys.argv[4:]):
+    r = run_batch(SimSpec(solver='fabrik', duration_s=0.2), c, chunk_size=chunk)
+    np.savez(f"{out}_c{chunk}.npz", **{k: np.asarray(v) for k, v in r._asdict().items()})
 """
 
 
 @pytest.fixture(scope="module")
 def device_runs(tmp_path_factory):
     """The same 8 FABRIK cases run by separate processes (default float32, 1 or 4 forced
-    host devices, chunks of 8 or 3), side by side: {(devices, chunk): {metric: array}}.
-    One set of processes serves the device-count and the chunk-size tests."""
+    host devices; chunks of 8, and of 3 on 1 device), side by side:
+    {(devices, chunk): {metric: array}}.  One set of processes serves the device-count
+    and the chunk-size tests."""
     d = tmp_path_factory.mktemp("device_runs")
     script = d / "run.py"
     script.write_text(_DEVICE_SCRIPT)
     procs = {}
     try:
-        for n, chunk in DEVICE_RUNS:
+        for n, chunks in DEVICE_RUNS.items():
             env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}",
                        JAX_PLATFORMS="cpu", GIMBAL_JAX_NO_CACHE="1",
                        PYTHONPATH=os.pathsep.join(
                            [str(REPO)] + [x for x in [os.environ.get("PYTHONPATH")] if x]))
-            procs[n, chunk] = subprocess.Popen(
+            procs[n] = subprocess.Popen(
                 [sys.executable, str(script), str(CONFIGS / "two_axis.yaml"), str(n),
-                 str(chunk), str(d / f"n{n}_c{chunk}.npz")],
+                 str(d / f"n{n}"), *map(str, chunks)],
                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
         out = {}
-        for key, proc in procs.items():
+        for n, proc in procs.items():
             _, stderr = proc.communicate(timeout=600)
             assert proc.returncode == 0, stderr[-2000:]
-            with np.load(d / f"n{key[0]}_c{key[1]}.npz") as z:
-                out[key] = {k: z[k] for k in z.files}
+            for chunk in DEVICE_RUNS[n]:
+                with np.load(d / f"n{n}_c{chunk}.npz") as z:
+                    out[n, chunk] = {k: z[k] for k in z.files}
     finally:
         for proc in procs.values():
             if proc.poll() is None:

@@ -62,12 +62,31 @@ def _compiled(spec: SimSpec, treedef, mask, values, mesh: Mesh):
     return cached(key, lambda: _build(spec, treedef, values, mesh))
 
 
-def _build(spec: SimSpec, treedef, values, mesh: Mesh):
+def _lane_fn(spec: SimSpec, treedef, values):
     def one(varying):
         it = iter(varying)
         # shared values stay NumPy: concrete at trace time (model/static.py)
         leaves = [next(it) if v is None else v for v in values]
         return simulate(spec, jax.tree.unflatten(treedef, leaves))
+    return one
+
+
+def lane_function(spec: SimSpec, cases: Case, shared=None):
+    """(f, varying): the one-case function :func:`run_batch` vmaps, and its inputs.
+
+    ``f(lane)`` is ``simulate(spec, case)`` with the leaves equal in every case compiled
+    in as constants (:func:`shared_leaves`, or ``shared``); ``varying`` is the list of
+    the other leaves, each (B, ...), so ``f([x[i] for x in varying])`` runs case i alone
+    (unbatched) exactly as specialised in the batch — for debugging one case, or
+    checking vmap against a loop."""
+    leaves, treedef = jax.tree.flatten(cases)
+    mask, values = shared if shared is not None else shared_leaves(cases)
+    return (_lane_fn(spec, treedef, values),
+            [np.asarray(x) for x, m in zip(leaves, mask) if not m])
+
+
+def _build(spec: SimSpec, treedef, values, mesh: Mesh):
+    one = _lane_fn(spec, treedef, values)
 
     # shard_map: every device runs exactly the single-device program on its block of
     # lanes (automatic SPMD partitioning of the vmapped program changed float32
@@ -244,6 +263,5 @@ def make_cases(plant, solver_params, *, scenarios=("S1",), trajectories=("circul
 
 
 __all__ = ["Case", "RunMetrics", "SCENARIOS", "SimSpec", "TRAJECTORIES", "auto_chunk",
-           "batch_size",
-           "broadcast_cases", "make_cases", "run_batch", "shared_leaves", "simulate",
-           "stack_cases"]
+           "batch_size", "broadcast_cases", "lane_function", "make_cases", "run_batch",
+           "shared_leaves", "simulate", "stack_cases"]
