@@ -93,9 +93,19 @@ HEAVY_FIRST = ("test_packaging.py", "test_sim.py", "test_distributed.py", "test_
                "test_solver_protocol.py")
 
 
+#: Files that share a session fixture costly to build, run by one worker (xdist groups):
+#: the exported default hybrid (``artifact``, ~10 s of compilation).
+SHARED_WORKER = {"test_runtime.py": "artifact", "test_artifact_hostile.py": "artifact"}
+
+
 def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable within a file
+    # one unit of work per file (module fixtures shared as in a serial run), or per group
+    # of SHARED_WORKER files (`--dist loadgroup`, pyproject.toml)
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group(SHARED_WORKER.get(name, name)))
 
 
 #: the smallest sweep the tests run end to end: 8 analytic cases of 0.06 s, chunks of 2
@@ -126,6 +136,18 @@ def npy_bytes(shape, descr="<f8", version=(1, 0), data=b"\0" * 96) -> bytes:
 def reference_path() -> pathlib.Path:
     """The shared reference when this checkout has ``../shared``, else the shipped copy."""
     return SHARED_REFERENCE if SHARED_REFERENCE.exists() else SHIPPED_REFERENCE
+
+
+@pytest.fixture(scope="session")
+def artifact(tmp_path_factory, example_gimbal):
+    """The default exported hybrid (with polish) on the example geometry, written once
+    (test_runtime and test_artifact_hostile read it; SHARED_WORKER runs them together)."""
+    from gimbal_jax.config.solver import SolverParams
+    from gimbal_jax.deploy.export import export_artifact
+
+    path = tmp_path_factory.mktemp("artifact") / "hybrid.npz"
+    export_artifact(example_gimbal, SolverParams(), str(path), {"kind": "defaults"})
+    return path
 
 
 @pytest.fixture(scope="session")

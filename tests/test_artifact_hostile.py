@@ -23,7 +23,6 @@ from conftest import CONFIGS, assert_one_line_error, npy_bytes
 
 from gimbal_jax import limits
 from gimbal_jax.config.solver import SolverParams
-from gimbal_jax.deploy.export import export_artifact
 from gimbal_jax.runtime import ArtifactError, load_solver, read_artifact
 from gimbal_jax.runtime.artifact import write_artifact
 
@@ -40,14 +39,6 @@ def no_hang():
     yield
     signal.alarm(0)
     signal.signal(signal.SIGALRM, old)
-
-
-@pytest.fixture(scope="module")
-def artifact(tmp_path_factory, example_gimbal):
-    """The default hybrid on the example geometry (the same export as test_runtime's)."""
-    path = tmp_path_factory.mktemp("hostile-artifact") / "hybrid.npz"
-    export_artifact(example_gimbal, SolverParams(), str(path), {"kind": "defaults"})
-    return path
 
 
 def refused(path, *fragments) -> str:

@@ -225,6 +225,21 @@ def test_roll_error_equals_applied_roll_on_three_axis(chain3, yaw, roll):
     assert got == pytest.approx(roll, abs=1e-12)
 
 
+def test_roll_error_soa_equals_the_matrix_form(chain3, chain64):
+    """The population's elementwise roll (solvers/objective.py) against roll_error, for
+    random angles of the three-axis chain (and the two-axis one), float64."""
+    from gimbal_jax.model.geometry import roll_error_soa
+
+    rng = np.random.default_rng(3)
+    for chain in (chain3, chain64):
+        q = rng.uniform(-1.2, 1.2, (64, chain.n_joints))
+        want = np.asarray(jax.vmap(lambda qq: roll_error(chain, qq))(jnp.asarray(q)))
+        for fast in (True, False):
+            got = jax.jit(lambda x, fast=fast, c=chain: roll_error_soa(
+                c, [x[i] for i in range(c.n_joints)], fast_trig=fast))(jnp.asarray(q.T))
+            np.testing.assert_allclose(np.asarray(got), want, rtol=1e-12, atol=1e-13)
+
+
 # ---------------------------------------------------------------------- joint limits
 
 def test_limit_helpers(chain64):

@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from conftest import N_SMALL, REPO, assert_one_line_error, make_gimbal
 from gimbal_jax.config import parse
 from gimbal_jax.config.solver import SolverParams
-from gimbal_jax.deploy.export import export_artifact, resolved_params
+from gimbal_jax.deploy.export import resolved_params
 from gimbal_jax.model import chain_from_config
 from gimbal_jax.runtime import ArtifactError, RuntimeSolver, load_solver, read_artifact
 from gimbal_jax.runtime.artifact import FORMAT_VERSION, checksum, write_artifact
@@ -47,14 +47,6 @@ def _solve_blocks(name, chain, targets, q_prev=None):
                          q_prev[k:k + N_SMALL], keys=keys[k:k + N_SMALL])
              for k in range(0, n, N_SMALL)]
     return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
-
-
-@pytest.fixture(scope="module")
-def artifact(tmp_path_factory, example_gimbal):
-    """The default exported hybrid (with polish), written once for the module."""
-    path = tmp_path_factory.mktemp("artifact") / "hybrid.npz"
-    export_artifact(example_gimbal, SolverParams(), str(path), {"kind": "defaults"})
-    return path
 
 
 def _rt(gimbal, name="hybrid", **sections) -> RuntimeSolver:

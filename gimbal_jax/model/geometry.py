@@ -127,6 +127,21 @@ def pointing_error_soa(chain: Chain, angles, target: jnp.ndarray, *,
     return jnp.arctan2(jnp.sqrt(cx * cx + cy * cy + cz * cz), dot)  # atan2(|a×b|, a·b)
 
 
+def roll_error_soa(chain: Chain, angles, *, fast_trig: bool = True) -> jnp.ndarray:
+    """:func:`roll_error` (world up = base +z) for angles given per joint (n arrays of
+    shape S), elementwise like :func:`pointing_error_soa` (whose forward kinematics XLA
+    shares with this one's when both are evaluated).  Returns (S) rad."""
+    _, _, _, los, R = _forward_components(chain, angles,
+                                          _poly_sincos if fast_trig else _libm_sincos)
+    up = _mv(R, [chain.cam_up[k] for k in range(3)])
+    ref = [-(los[2] * los[0]), -(los[2] * los[1]), 1.0 - los[2] * los[2]]  # +z ⊥ LOS
+    ru = [ref[1] * up[2] - ref[2] * up[1], ref[2] * up[0] - ref[0] * up[2],
+          ref[0] * up[1] - ref[1] * up[0]]
+    num = ru[0] * los[0] + ru[1] * los[1] + ru[2] * los[2]
+    den = ref[0] * up[0] + ref[1] * up[1] + ref[2] * up[2]
+    return jnp.arctan2(num, den)
+
+
 def forward(chain: Chain, q: jnp.ndarray) -> Pose:
     """Forward kinematics for q (..., n) rad; see :class:`Pose`."""
     positions, rotations, camera, los, R = _forward_components(

@@ -17,7 +17,8 @@ import jax
 import jax.numpy as jnp
 
 from ..model.chain import Chain
-from ..model.geometry import angle_between, camera_ray, limit_margin, pointing_error_soa, roll_error
+from ..model.geometry import (angle_between, camera_ray, limit_margin, pointing_error_soa,
+                              roll_error, roll_error_soa)
 
 
 class Weights(NamedTuple):
@@ -61,7 +62,7 @@ def population_objective(chain: Chain, x: jnp.ndarray, target: jnp.ndarray,
     """(f, e), each (P,), for a population laid out joint-major, x (n, P).
 
     Structure of arrays: every term is elementwise over P (see
-    ``geometry.pointing_error_soa``); only the three-axis roll term maps over P.
+    ``geometry.pointing_error_soa``, ``geometry.roll_error_soa``).
     """
     n = chain.n_joints
     e = pointing_error_soa(chain, [x[i] for i in range(n)], target)
@@ -74,7 +75,7 @@ def population_objective(chain: Chain, x: jnp.ndarray, target: jnp.ndarray,
         margin = jnp.minimum(x - chain.limits[:, :1], chain.limits[:, 1:] - x)
         f = f + w.limit * jnp.sum(jnp.maximum(w.margin - margin, 0.0) ** 2, axis=0)
         if n >= 3:  # a two-axis gimbal cannot control roll
-            f = f + w.roll * jnp.abs(jax.vmap(lambda q: roll_error(chain, q))(x.T))
+            f = f + w.roll * jnp.abs(roll_error_soa(chain, [x[i] for i in range(n)]))
         return f
 
     # The paper's objective (every weight 0) is e itself — exactly: each term is 0·(finite
