@@ -286,8 +286,9 @@ def test_predictor_parameters_tuned_by_gradients():
     dt, ik_every = 1e-3, 20
     q = tp.reference_angles(chain, ("circular",), 2.0, dt, 10.0)
     th = jnp.asarray(tp.initial_theta("alpha_beta", PredictorParams(0.3, 0.05)), jnp.float32)
-    f = lambda t: tp.reference_error("alpha_beta", t, q, ik_every, dt)
-    g = np.asarray(jax.grad(f)(th))
+    # jitted: run eagerly, the scan's surroundings compile op by op (seconds of tiny programs)
+    f = jax.jit(lambda t: tp.reference_error("alpha_beta", t, q, ik_every, dt))
+    g = np.asarray(jax.jit(jax.grad(f))(th))
     h = 1e-2
     fd = (float(f(th.at[0].add(h))) - float(f(th.at[0].add(-h)))) / (2 * h)
     assert abs(g[0] - fd) <= 0.05 * abs(fd) + 1e-12
