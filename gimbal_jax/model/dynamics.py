@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from .chain import Chain
-from .geometry import _forward_components, _mv, forward
+from .geometry import _cross3, _dot, _forward_components, _mv, forward
 from .static import barrier_traced, diff, mul, total
 
 
@@ -71,16 +71,6 @@ def _link_components(chain: Chain, bodies: Bodies, q: jnp.ndarray):
     coms = [[total([positions[k][a], v]) for a, v in enumerate(
         _mv(rotations[k], [bodies.com[k, b] for b in range(3)]))] for k in range(n)]
     return positions, rotations, axes, coms
-
-
-def _cross3(a, b):
-    return [diff(mul(a[1], b[2]), mul(a[2], b[1])), diff(mul(a[2], b[0]), mul(a[0], b[2])),
-            diff(mul(a[0], b[1]), mul(a[1], b[0]))]
-
-
-def _dot(a, b):
-    """Σ_r a_r b_r over component lists, known zeros dropped (static.py)."""
-    return total(mul(x, y) for x, y in zip(a, b))
 
 
 def kinetic_energy(chain: Chain, bodies: Bodies, q: jnp.ndarray, qd: jnp.ndarray,

@@ -42,6 +42,17 @@ def _mv(A, v):
     return [total(mul(A[i][k], v[k]) for k in range(3)) for i in range(3)]
 
 
+def _cross3(a, b):
+    """a × b over component lists, known zeros dropped (static.py)."""
+    return [diff(mul(a[1], b[2]), mul(a[2], b[1])), diff(mul(a[2], b[0]), mul(a[0], b[2])),
+            diff(mul(a[0], b[1]), mul(a[1], b[0]))]
+
+
+def _dot(a, b):
+    """Σ_r a_r b_r over component lists, known zeros dropped (static.py)."""
+    return total(mul(x, y) for x, y in zip(a, b))
+
+
 def _vec(comps, shape):
     """Components (arrays, or numbers known at trace time) → (*shape, 3)."""
     return jnp.stack([jnp.broadcast_to(jnp.asarray(c), shape) for c in comps], axis=-1)
@@ -135,11 +146,7 @@ def roll_error_soa(chain: Chain, angles, *, fast_trig: bool = True) -> jnp.ndarr
                                           _poly_sincos if fast_trig else _libm_sincos)
     up = _mv(R, [chain.cam_up[k] for k in range(3)])
     ref = [-(los[2] * los[0]), -(los[2] * los[1]), 1.0 - los[2] * los[2]]  # +z ⊥ LOS
-    ru = [ref[1] * up[2] - ref[2] * up[1], ref[2] * up[0] - ref[0] * up[2],
-          ref[0] * up[1] - ref[1] * up[0]]
-    num = ru[0] * los[0] + ru[1] * los[1] + ru[2] * los[2]
-    den = ref[0] * up[0] + ref[1] * up[1] + ref[2] * up[2]
-    return jnp.arctan2(num, den)
+    return jnp.arctan2(_dot(_cross3(ref, up), los), _dot(ref, up))
 
 
 def forward(chain: Chain, q: jnp.ndarray) -> Pose:
