@@ -151,6 +151,33 @@ def test_warm_start_at_solution_needs_no_iterations(name, chain64, small):
     assert np.all(np.asarray(res.status) == Status.OK)
 
 
+def test_concrete_chain_compiled_in_equals_the_traced_chain(chain64, small):
+    """solve_batch compiles a concrete chain in (``specialised_solve``: its zero offsets
+    and coordinate axes fold away); the generic program with the chain traced
+    (``batched_solve``) gives the same solutions to round-off, the same counts."""
+    solver = get_solver("hybrid")
+    targets = jnp.asarray(small[0])
+    root = jax.random.key(3)
+    keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.arange(N_SMALL))
+    q0 = jnp.zeros((N_SMALL, 2))
+    fixed = solve_batch(solver, chain64, targets, q0, keys=keys)
+    traced = batched_solve(solver)(chain64, targets, q0, keys, solver.default_params())
+    np.testing.assert_allclose(np.asarray(fixed.q), np.asarray(traced.q), atol=1e-9)
+    np.testing.assert_allclose(np.asarray(fixed.error), np.asarray(traced.error), atol=1e-12)
+    for name in ("iterations", "status", "evaluations"):
+        np.testing.assert_array_equal(np.asarray(getattr(fixed, name)),
+                                      np.asarray(getattr(traced, name)), err_msg=name)
+
+
+def test_traced_chain_runs_the_generic_program(chain64, small):
+    """Inside jit the chain is traced: solve_batch falls back to batched_solve."""
+    solver = get_solver("analytic")
+    targets = jnp.asarray(small[0])
+    inside = jax.jit(lambda c: solve_batch(solver, c, targets).q)(chain64)
+    np.testing.assert_allclose(np.asarray(inside),
+                               np.asarray(solve_batch(solver, chain64, targets).q), atol=1e-12)
+
+
 def test_tracking_scan_equals_sequential_loop(chain64):
     solver = get_solver("hybrid")
     t = np.linspace(0.0, 1.0, 6)

@@ -93,16 +93,17 @@ def _keys(n):
 
 
 def _solver_call(solver, chain, targets):
-    """(the jitted batch solve, its arguments) for ``targets``."""
+    """(the jitted batch solve, its arguments) for ``targets``: the program solve_batch
+    runs, with the chain compiled in."""
     import jax.numpy as jnp
 
-    from ..solvers.batch import batched_solve
+    from ..solvers.batch import specialised_solve
 
     n = targets.shape[0]
     dt = chain.origins.dtype
-    return batched_solve(solver), (chain, jnp.asarray(targets, dt),
-                                   jnp.zeros((n, chain.n_joints), dt), _keys(n),
-                                   solver.default_params())
+    return specialised_solve(solver, chain), (jnp.asarray(targets, dt),
+                                              jnp.zeros((n, chain.n_joints), dt), _keys(n),
+                                              solver.default_params())
 
 
 def _measure_solver(solver, chain, targets, repeats):
@@ -129,8 +130,8 @@ def scipy_anchor(chain, targets, generations=25, pop=50, F=0.8, CR=0.9) -> dict:
 def floor_call(chain, targets, pop=50, generations=25):
     """(jitted fn, args) of the XLA evaluation floor: ``pop × (generations + 1)`` objective
     evaluations per target, the DE budget, under ``jit(vmap)`` over targets with the
-    solvers' batch arguments (chain, targets, q_prev, keys, params) — no mutation,
-    crossover, selection nor stopping rule.
+    solvers' batch arguments (targets, q_prev, keys, params; the chain compiled in, as
+    solve_batch does) — no mutation, crossover, selection nor stopping rule.
 
     The population starts as DE's (uniform inside the limits) and moves by 1e-7 × f
     after each evaluation, so XLA can neither hoist nor merge the evaluations.
@@ -139,16 +140,19 @@ def floor_call(chain, targets, pop=50, generations=25):
     import jax.numpy as jnp
 
     from ..solvers.base import Problem
+    from ..solvers.batch import concrete_chain
     from ..solvers.de import de_params, random_population
     from ..solvers.objective import population_objective
     from ..solvers.rng import lane_seed
 
-    def one(chain, target, q_prev, key, params):
-        x = random_population(Problem(chain, target, q_prev), lane_seed(key), pop)
+    fixed = concrete_chain(chain)
+
+    def one(target, q_prev, key, params):
+        x = random_population(Problem(fixed, target, q_prev), lane_seed(key), pop)
 
         def evaluation(_, carry):
             x, best = carry
-            f, e = population_objective(chain, x, target, q_prev, params.weights)
+            f, e = population_objective(fixed, x, target, q_prev, params.weights)
             x = (x + jnp.asarray(1e-7, x.dtype) * f[None, :]).astype(x.dtype)
             return x, jnp.minimum(best, jnp.min(e)).astype(x.dtype)
 
@@ -157,8 +161,8 @@ def floor_call(chain, targets, pop=50, generations=25):
 
     n = targets.shape[0]
     dt = chain.origins.dtype
-    fn = jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, None)))
-    return fn, (chain, jnp.asarray(targets, dt), jnp.zeros((n, chain.n_joints), dt), _keys(n),
+    fn = jax.jit(jax.vmap(one, in_axes=(0, 0, 0, None)))
+    return fn, (jnp.asarray(targets, dt), jnp.zeros((n, chain.n_joints), dt), _keys(n),
                 de_params(chain.n_joints))
 
 
@@ -172,7 +176,9 @@ def evosax_call(chain, targets, generations=25, pop=50, F=0.8, CR=0.9):
     from evosax.algorithms import DifferentialEvolution
 
     from ..model.geometry import pointing_error, pointing_error_soa
+    from ..solvers.batch import concrete_chain
 
+    chain = concrete_chain(chain)   # compiled in, as solve_batch does
     lim = jnp.asarray(chain.limits)
     lo, hi = lim[:, 0], lim[:, 1]
     es = DifferentialEvolution(population_size=pop, solution=jnp.zeros(chain.n_joints))

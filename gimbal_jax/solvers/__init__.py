@@ -6,7 +6,7 @@ from typing import Callable
 
 from .analytic import UnsupportedGeometry, analytic_ik, check_supported, make_analytic
 from .base import Problem, Solver, SolveResult
-from .batch import batched_solve, solve_batch
+from .batch import batched_solve, solve_batch, specialised_solve
 from .ccd import make_ccd
 from .de import make_de
 from .dls import make_dls
@@ -48,4 +48,5 @@ def get_solver(name: str, **static) -> Solver:
 
 __all__ = ["Problem", "REGISTRY", "Solver", "SolveResult", "UnknownSolver",
            "UnsupportedGeometry", "analytic_ik", "batched_solve", "check_supported",
-           "get_solver", "make_analytic", "solve_batch", "track", "tracker"]
+           "get_solver", "make_analytic", "solve_batch", "specialised_solve", "track",
+           "tracker"]
