@@ -154,14 +154,20 @@ def build_artifact(gimbal, sp: SolverParams, source: dict, config_file: str | No
         de_params = params if p["name"] == "de" else params.de
         pop = d["pop_size"]
         x0 = rng.uniform(lim[:, :1], lim[:, 1:], size=(n, pop))
-        prob = Problem(chain, jnp.asarray(targets[0]), jnp.asarray(q_prev[0]))
-        seed = jnp.uint32(12345)
-        state = evaluate_population(prob, jnp.asarray(x0), de_params, seed)
-        u = uniform(seed, state.gen, (4 + 2 * n, pop), jnp.float64)
-        state1 = de_generation(prob, state, de_params, d["strategy"], d["bound_rule"])
+        @jax.jit   # one program, not one per operation (eager: ~100 small compiles)
+        def one_generation(x0, target, q_prev, de_params):
+            prob = Problem(chain, target, q_prev)
+            seed = jnp.uint32(12345)
+            state = evaluate_population(prob, x0, de_params, seed)
+            u = uniform(seed, state.gen, (4 + 2 * n, pop), jnp.float64)
+            state1 = de_generation(prob, state, de_params, d["strategy"], d["bound_rule"])
+            return u, state1.x, state1.f
+
+        u, x1, f1 = one_generation(jnp.asarray(x0), jnp.asarray(targets[0]),
+                                   jnp.asarray(q_prev[0]), de_params)
         arrays.update(selftest_de_x=x0, selftest_de_u=np.asarray(u),
                       selftest_de_target=targets[0], selftest_de_q_prev=q_prev[0],
-                      selftest_de_x1=np.asarray(state1.x), selftest_de_f1=np.asarray(state1.f))
+                      selftest_de_x1=np.asarray(x1), selftest_de_f1=np.asarray(f1))
     if p["name"] == "hybrid" and p["hybrid"]["polish_steps"]:
         steps = p["hybrid"]["polish_steps"]
         q0 = np.clip(arrays["selftest_fabrik_q"][:3] + np.radians(1.0), lim[:, 0], lim[:, 1])

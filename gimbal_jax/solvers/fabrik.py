@@ -40,11 +40,10 @@ class FabrikParams(NamedTuple):
     joint_gain: jnp.ndarray  #: () or (n,), fraction of each hinge update applied
 
 
-def _points(chain: Chain, q: jnp.ndarray, d: jnp.ndarray):
-    pose = forward(chain, q)
+def _points(pose, d: jnp.ndarray):
+    """The chain's points (n + 2, 3): joint origins, camera centre, LOS link end."""
     end = pose.camera + d * pose.los
-    pts = jnp.concatenate([pose.joint_positions, pose.camera[None], end[None]], axis=0)
-    return pose, pts
+    return jnp.concatenate([pose.joint_positions, pose.camera[None], end[None]], axis=0)
 
 
 def fabrik_sweep(chain: Chain, q: jnp.ndarray, target: jnp.ndarray,
@@ -53,7 +52,7 @@ def fabrik_sweep(chain: Chain, q: jnp.ndarray, target: jnp.ndarray,
     n = chain.n_joints
     pose = forward(chain, q)
     d = jnp.linalg.norm(target - pose.camera)
-    _, pts = _points(chain, q, d)                      # (n + 2, 3)
+    pts = _points(pose, d)                              # (n + 2, 3)
     lengths = jnp.linalg.norm(pts[1:] - pts[:-1], axis=-1)
     # 1. forward reaching, end → base (Alg. 1 l.6–7)
     reached = [target]
@@ -67,7 +66,9 @@ def fabrik_sweep(chain: Chain, q: jnp.ndarray, target: jnp.ndarray,
     gain = jnp.broadcast_to(gain, (n,))
     lo, hi = chain.limits[:, 0], chain.limits[:, 1]
     for i in range(n):
-        pose, pts = _points(chain, q, d)
+        if i:   # joint i-1 moved: the downstream points with it (joint 0 uses the above)
+            pose = forward(chain, q)
+            pts = _points(pose, d)
         axis = world_axes(pose.joint_rotations, chain.axes)[i]
         delta = hinge_angle(axis, pts[i], pts[i + 1:], reached[i + 1:])
         q = q.at[i].set(jnp.clip(q[i] + gain[i] * delta, lo[i], hi[i]).astype(q.dtype))
