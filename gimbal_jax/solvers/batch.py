@@ -5,8 +5,10 @@ program per chain value, as the batch runner does with the plant leaves shared b
 every case): the known zeros and ones of coordinate axes and zero offsets then drop
 out at trace time (``model/static.py``), and XLA folds the rest.  Measured on the
 2-core CPU, 8 targets, float64: the hybrid lowers + compiles in 3.2 s instead of
-5.1 s (3,822 optimised HLO ops instead of 9,408) and runs 1.7× faster; FABRIK
-0.9 s instead of 2.1 s, 3× faster.  A traced chain (inside ``jit``, under
+5.1 s (3,822 optimised HLO ops instead of 9,408), FABRIK in 0.9 s instead of 2.1 s;
+2,000 targets, float32, timed in turn in one process: hybrid 160k vs 127k solves/s,
+DLS 99k vs 66k, DE 33k vs 32k (its population objective has little to fold).  A
+traced chain (inside ``jit``, under
 ``grad`` with respect to the geometry) or a batch of chains keeps the generic
 program, :func:`batched_solve`.
 """
