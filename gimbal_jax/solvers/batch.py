@@ -7,10 +7,9 @@ out at trace time (``model/static.py``), and XLA folds the rest.  Measured on th
 2-core CPU, 8 targets, float64: the hybrid lowers + compiles in 3.2 s instead of
 5.1 s (3,822 optimised HLO ops instead of 9,408), FABRIK in 0.9 s instead of 2.1 s;
 2,000 targets, float32, timed in turn in one process: hybrid 160k vs 127k solves/s,
-DLS 99k vs 66k, DE 33k vs 32k (its population objective has little to fold).  A
-traced chain (inside ``jit``, under
-``grad`` with respect to the geometry) or a batch of chains keeps the generic
-program, :func:`batched_solve`.
+DLS 99k vs 66k, DE 33k vs 32k (its population objective has little to fold).
+A traced chain (inside ``jit``, under ``grad`` with respect to the geometry) or a
+batch of chains keeps the generic program, :func:`batched_solve`.
 """
 from __future__ import annotations
 
@@ -40,12 +39,14 @@ def batched_solve(solver: Solver, *, params_batched: bool = False,
     return cached(("solve_batch", solver.key, params_batched, chain_batched), build)
 
 
+def is_traced(chain: Chain) -> bool:
+    """Whether any leaf of the chain is a tracer (inside jit, grad, vmap …)."""
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(chain))
+
+
 def concrete_chain(chain: Chain) -> Chain | None:
     """The chain with NumPy leaves when every leaf is concrete; None when one is traced."""
-    leaves = jax.tree.leaves(chain)
-    if any(isinstance(x, jax.core.Tracer) for x in leaves):
-        return None
-    return jax.tree.map(np.asarray, chain)
+    return None if is_traced(chain) else jax.tree.map(np.asarray, chain)
 
 
 def specialised_solve(solver: Solver, chain: Chain, *, params_batched: bool = False):
@@ -100,7 +101,7 @@ def solve_batch(solver: Solver, chain: Chain, targets, q_prev=None, *, seed: int
         keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.arange(n_targets))
     if params is None:
         params = solver.default_params()
-    if not chain_batched and concrete_chain(chain) is not None:
+    if not chain_batched and not is_traced(chain):
         fn = specialised_solve(solver, chain, params_batched=params_batched)
         return fn(targets, q_prev, keys, params)
     fn = batched_solve(solver, params_batched=params_batched, chain_batched=chain_batched)
