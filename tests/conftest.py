@@ -93,9 +93,11 @@ HEAVY_FIRST = ("test_packaging.py", "test_sim.py", "test_distributed.py", "test_
                "test_solver_protocol.py")
 
 
-#: Files that share a session fixture costly to build, run by one worker (xdist groups):
-#: the exported default hybrid (``artifact``, ~10 s of compilation).
-SHARED_WORKER = {"test_runtime.py": "artifact", "test_artifact_hostile.py": "artifact"}
+#: Files that share costly compiled programs, run by one worker (xdist groups): the
+#: exported default hybrid (session fixture ``artifact``, ~10 s of compilation); the
+#: solvers' ``solve_batch`` programs on the example chain (N_SMALL float64 targets).
+SHARED_WORKER = {"test_runtime.py": "artifact", "test_artifact_hostile.py": "artifact",
+                 "test_solvers.py": "solvers", "test_solver_protocol.py": "solvers"}
 
 
 def pytest_collection_modifyitems(config, items):

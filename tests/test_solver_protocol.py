@@ -4,7 +4,9 @@
 lane; and ``step`` under ``jax.vmap`` equals ``step`` lane by lane.
 
 One batch of N_SMALL lanes (cold starts, warm starts near the solution, which stop
-early, and a non-finite target); the jitted pieces are shared per solver.
+early, and a non-finite target); the jitted pieces are shared per solver.  The
+example chain is compiled in, as ``solve_batch`` does, so the batched side is the
+program test_solvers compiles (both files run on one worker: conftest.SHARED_WORKER).
 """
 from __future__ import annotations
 
@@ -16,7 +18,8 @@ import numpy as np
 import pytest
 
 from conftest import N_SMALL
-from gimbal_jax.solvers import REGISTRY, Problem, batched_solve, get_solver
+from gimbal_jax.solvers import REGISTRY, Problem, get_solver, solve_batch
+from gimbal_jax.solvers.batch import concrete_chain
 from gimbal_jax.solvers.common import Run, sanitize
 
 ITERATIVE = sorted(n for n in REGISTRY if get_solver(n).finish is not None)
@@ -44,35 +47,71 @@ def lanes(reference):
 
 @functools.lru_cache(maxsize=None)
 def _pieces(name):
-    """Jitted one-lane pieces of ``solve`` for solver ``name``."""
+    """Jitted one-lane pieces of ``solve`` for solver ``name``, with the example chain
+    compiled in as ``solve_batch`` compiles it (``specialised_solve``).  A lane is its
+    sanitised (target, q_prev)."""
     solver = get_solver(name)
+    fixed = _FIXED["chain"]
 
-    def start(problem, key, params):
-        problem, finite = sanitize(problem)
+    def start(target, q_prev, key, params):
+        problem, finite = sanitize(Problem(fixed, target, q_prev))
         state = solver.init(problem, key, params)
-        return problem, finite, state, solver.error(state), solver.tolerance(params)
+        return ((problem.target, problem.q_prev), finite, state, solver.error(state),
+                solver.tolerance(params))
 
-    def advance(problem, state, params):
-        state = solver.step(problem, state, params)
+    def advance(lane, state, params):
+        state = solver.step(Problem(fixed, *lane), state, params)
         return state, solver.error(state)
 
-    return (jax.jit(start), jax.jit(advance), jax.jit(solver.finish),
-            jax.jit(jax.vmap(solver.step, in_axes=(0, 0, None))))
+    def finish(lane, finite, run, params):
+        return solver.finish(Problem(fixed, *lane), finite, run, params)
+
+    return (jax.jit(start), jax.jit(advance), jax.jit(finish),
+            jax.jit(jax.vmap(lambda lane, s, p: solver.step(Problem(fixed, *lane), s, p),
+                             in_axes=(0, 0, None))))
 
 
-def _python_loop(name, problem, key, params):
-    """``solve`` for one lane as a Python loop of init and step; also the init state."""
+#: the example chain as NumPy (set by the ``fixed`` fixture before any piece is built)
+_FIXED: dict = {}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def fixed(chain64):
+    _FIXED["chain"] = concrete_chain(chain64)
+    yield _FIXED["chain"]
+    _FIXED.clear()
+    _pieces.cache_clear()
+
+
+def _batched(name, chain, lanes, params=None):
+    """``solve_batch`` over the lanes (the program test_solvers compiles too)."""
+    targets, q_prev, keys = lanes
+    solver = get_solver(name)
+    return solve_batch(solver, chain, targets, q_prev, keys=keys,
+                       params=solver.default_params() if params is None else params)
+
+
+def _python_loop(name, target, q_prev, key, params):
+    """``solve`` for one lane as a Python loop of init and step; also the lane and
+    its init state."""
     solver = get_solver(name)
     start, advance, finish, _ = _pieces(name)
-    problem, finite, state, err, tol = start(problem, key, params)
+    lane, finite, state, err, tol = start(target, q_prev, key, params)
     state0, history, it = state, [], 0
     while it < solver.max_iterations and float(err) > float(tol):
-        state, err = advance(problem, state, params)
+        state, err = advance(lane, state, params)
         history.append(err)
         it += 1
     history += [history[-1] if history else err] * (solver.max_iterations - it)
     run = Run(state, err, jnp.int32(it), jnp.stack(history))
-    return finish(problem, finite, run, params), problem, state0
+    return finish(lane, finite, run, params), lane, state0
+
+
+#: Float fields of the batched solve against the Python loop.  The control flow is
+#: identical (the integer fields are compared exactly), but XLA folds the compiled-in
+#: chain's constants differently in the one-lane programs and in the batched while loop:
+#: measured ≤ 3.6e-15 relative (DLS's history), 0 for five of the seven solvers.
+FLOAT_RTOL = 1e-13
 
 
 def _stack(trees):
@@ -86,7 +125,7 @@ def _assert_trees_equal(a, b, what):
 
 @pytest.fixture(scope="module")
 def replay(chain64, lanes):
-    """name -> (per-lane results, sanitised problems, init states) of the Python loop,
+    """name -> (per-lane results, sanitised lanes, init states) of the Python loop,
     computed once per solver."""
     targets, q_prev, keys = lanes
     cache = {}
@@ -94,9 +133,8 @@ def replay(chain64, lanes):
     def get(name):
         if name not in cache:
             params = get_solver(name).default_params()
-            out = [_python_loop(name, Problem(chain64, jnp.asarray(targets[i]),
-                                              jnp.asarray(q_prev[i])), keys[i], params)
-                   for i in range(N_SMALL)]
+            out = [_python_loop(name, jnp.asarray(targets[i]), jnp.asarray(q_prev[i]),
+                                keys[i], params) for i in range(N_SMALL)]
             cache[name] = tuple([o[k] for o in out] for k in range(3))
         return cache[name]
 
@@ -105,18 +143,18 @@ def replay(chain64, lanes):
 
 @pytest.mark.parametrize("name", ITERATIVE)
 def test_solve_is_a_python_loop_of_init_and_step(name, chain64, lanes, replay):
-    targets, q_prev, keys = lanes
-    solver = get_solver(name)
-    batched = batched_solve(solver)(chain64, jnp.asarray(targets), jnp.asarray(q_prev), keys,
-                                    solver.default_params())
+    batched = _batched(name, chain64, lanes)
     results, _, _ = replay(name)
     its = np.asarray(batched.iterations)
     assert its.max() > 0, "no lane iterated: the test says nothing"
     for i, r in enumerate(results):
         for field in r._fields:
-            np.testing.assert_array_equal(np.asarray(getattr(batched, field)[i]),
-                                          np.asarray(getattr(r, field)),
-                                          err_msg=f"{name} lane {i}: {field}")
+            a, b = np.asarray(getattr(batched, field)[i]), np.asarray(getattr(r, field))
+            if a.dtype.kind == "f":   # see FLOAT_RTOL
+                np.testing.assert_allclose(a, b, rtol=FLOAT_RTOL, atol=0.0,
+                                           err_msg=f"{name} lane {i}: {field}")
+            else:                     # iterations, status, stages, evaluations: exact
+                np.testing.assert_array_equal(a, b, err_msg=f"{name} lane {i}: {field}")
 
 
 @pytest.mark.parametrize("name", ITERATIVE)
@@ -124,9 +162,9 @@ def test_step_under_vmap_equals_the_loop_over_lanes(name, chain64, lanes, replay
     solver = get_solver(name)
     params = solver.default_params()
     _, advance, _, vstep = _pieces(name)
-    _, problems, states = replay(name)
-    batched = vstep(_stack(problems), _stack(states), params)
-    looped = _stack([advance(p, s, params)[0] for p, s in zip(problems, states)])
+    _, lanes_, states = replay(name)
+    batched = vstep(_stack(lanes_), _stack(states), params)
+    looped = _stack([advance(p, s, params)[0] for p, s in zip(lanes_, states)])
     _assert_trees_equal(batched, looped, name)
 
 
@@ -135,15 +173,14 @@ def test_closed_form_solve_is_its_init_and_step_a_fixed_point(name, chain64, lan
     targets, q_prev, keys = lanes
     solver = get_solver(name)
     params = solver.default_params()
-    batched = batched_solve(solver)(chain64, jnp.asarray(targets), jnp.asarray(q_prev), keys,
-                                    params)
-    init = jax.jit(jax.vmap(lambda t, q, k: solver.init(Problem(chain64, t, q), k, params)))
+    batched = _batched(name, chain64, lanes, params)
+    fixed = concrete_chain(chain64)
+    init = jax.jit(jax.vmap(lambda t, q, k: solver.init(Problem(fixed, t, q), k, params)))
     state = init(jnp.asarray(targets), jnp.asarray(q_prev), keys)
     np.testing.assert_array_equal(np.asarray(batched.q), np.asarray(state.q))
     np.testing.assert_array_equal(np.asarray(batched.status), np.asarray(state.status))
-    problems = Problem(chain64, jnp.asarray(targets), jnp.asarray(q_prev))
-    step = jax.vmap(solver.step, in_axes=(Problem(None, 0, 0), 0, None))
-    _assert_trees_equal(step(problems, state, params), state, name)
+    step = jax.vmap(lambda t, q, s: solver.step(Problem(fixed, t, q), s, params))
+    _assert_trees_equal(step(jnp.asarray(targets), jnp.asarray(q_prev), state), state, name)
 
 
 def test_states_are_namedtuples(chain64, lanes):
@@ -161,16 +198,15 @@ def test_hybrid_composes_fabrik_and_de(chain64, lanes, replay):
     de = get_solver("de")
     targets, q_prev, keys = lanes
     params = hybrid.default_params()
-    _, problems, states = replay("hybrid")
-    fab = batched_solve(fabrik)(chain64, jnp.asarray(targets), jnp.asarray(q_prev), keys,
-                                params.fabrik)
+    _, lanes_, states = replay("hybrid")
+    fab = _batched("fabrik", chain64, lanes, params.fabrik)
     for i in range(N_SMALL - 1):     # the last lane is the non-finite target
         s = states[i]
         np.testing.assert_array_equal(np.asarray(s.de.x[:, 0]), np.asarray(fab.q[i]))
         assert int(s.fabrik_iterations) == int(fab.iterations[i])
     _, advance, _, _ = _pieces("hybrid")
     _, de_advance, _, _ = _pieces("de")
-    nxt, _ = advance(problems[0], states[0], params)
-    de_nxt, _ = de_advance(problems[0], states[0].de, params.de)
+    nxt, _ = advance(lanes_[0], states[0], params)
+    de_nxt, _ = de_advance(lanes_[0], states[0].de, params.de)
     _assert_trees_equal(nxt.de, de_nxt, "hybrid step = DE step")
     assert de.step is not hybrid.step
