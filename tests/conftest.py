@@ -95,9 +95,12 @@ HEAVY_FIRST = ("test_packaging.py", "test_sim.py", "test_distributed.py", "test_
 
 #: Files that share costly compiled programs, run by one worker (xdist groups): the
 #: exported default hybrid (session fixture ``artifact``, ~10 s of compilation); the
-#: solvers' ``solve_batch`` programs on the example chain (N_SMALL float64 targets).
+#: solvers' ``solve_batch`` programs on the example chain (N_SMALL float64 targets); the
+#: closed loop of :data:`TINY_SWEEP_SPEC`.
 SHARED_WORKER = {"test_runtime.py": "artifact", "test_artifact_hostile.py": "artifact",
-                 "test_solvers.py": "solvers", "test_solver_protocol.py": "solvers"}
+                 "test_solvers.py": "solvers", "test_solver_protocol.py": "solvers",
+                 "test_sweep.py": "tiny-sweep", "test_store_resume.py": "tiny-sweep",
+                 "test_chunking.py": "tiny-sweep"}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -110,16 +113,24 @@ def pytest_collection_modifyitems(config, items):
         item.add_marker(pytest.mark.xdist_group(SHARED_WORKER.get(name, name)))
 
 
-#: the smallest sweep the tests run end to end: 8 analytic cases of 0.06 s, chunks of 2
+#: the smallest sweep the tests run end to end: 8 analytic cases of 0.1 s, chunks of 2.
+#: Sweeps that differ from it only in ``seeds`` run the same compiled program (the seed is
+#: the one leaf that varies, chunks of 2 lanes): test_chunking, test_store_resume and
+#: test_sweep share it (conftest.SHARED_WORKER), so keep their specs to this one.
 TINY_SWEEP_SPEC = f"""\
 base_config: {CONFIGS / "two_axis.yaml"}
 solvers: [analytic]
 scenarios: [S1]
 trajectories: [circular]
 seeds: 8
-simulation: {{duration_s: 0.06}}
+simulation: {{duration_s: 0.1}}
 chunk_size: 2
 """
+
+
+def tiny_sweep_spec(seeds: int) -> str:
+    """:data:`TINY_SWEEP_SPEC` with ``seeds`` seeds (the same compiled program)."""
+    return TINY_SWEEP_SPEC.replace("seeds: 8\n", f"seeds: {seeds}\n")
 
 
 def npy_bytes(shape, descr="<f8", version=(1, 0), data=b"\0" * 96) -> bytes:

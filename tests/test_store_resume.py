@@ -4,27 +4,17 @@ from __future__ import annotations
 
 import glob
 import json
-import os
 
 import pytest
 
-SPEC = """base_config: {base}
-solvers: [analytic]
-scenarios: [S1]
-trajectories: [circular]
-seeds: 4
-simulation: {{duration_s: 0.1}}
-chunk_size: 2
-"""
-
+from conftest import tiny_sweep_spec
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
     from gimbal_jax.experiments.run import run_sweep
     d = tmp_path_factory.mktemp("sw")
-    base = os.path.join(os.path.dirname(__file__), "..", "configs", "gimbal", "two_axis.yaml")
     spec = d / "s.yaml"
-    spec.write_text(SPEC.format(base=os.path.abspath(base)))
+    spec.write_text(tiny_sweep_spec(4))
     out = d / "out"
     rows = run_sweep(str(spec), str(out), progress=False)
     return spec, out, [r["los_error_deg"] for r in rows]

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, REPO, assert_one_line_error
+from conftest import CONFIGS, REPO, assert_one_line_error, tiny_sweep_spec
 
 BASE = str(CONFIGS / "two_axis.yaml")
 
@@ -149,11 +149,10 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
 
 
 def test_resume_into_a_folder_of_another_sweep_is_refused(tmp_path, run_cli):
-    spec = _write(tmp_path, GOOD.replace("seeds: 3", "seeds: 1").replace("[S1, S2]", "[S1]"))
+    spec = _write(tmp_path, tiny_sweep_spec(2))
     rc, out, err = run_cli(["sweep", spec, "--out", tmp_path / "o", "--quiet"])
     assert rc == 0, err
-    other = _write(tmp_path, GOOD.replace("seeds: 3", "seeds: 2").replace("[S1, S2]", "[S1]"),
-                   "other.yaml")
+    other = _write(tmp_path, tiny_sweep_spec(3), "other.yaml")
     rc, out, err = run_cli(["sweep", other, "--out", tmp_path / "o", "--quiet"])
     assert_one_line_error(rc, err, "different sweep")
     # report on the finished one (no latency measurement: fast)
@@ -204,12 +203,10 @@ def test_reproduce_replaces_a_stale_output_folder(tmp_path):
     recomputed, not refused."""
     from gimbal_jax.cli.reproduce import _run_fresh_if_changed
 
-    one_seed = GOOD.replace("seeds: 3", "seeds: 1").replace("[S1, S2]", "[S1]")
-    a = _write(tmp_path, one_seed, "a.yaml")
-    # b differs from a in one more gain value: the same compiled program (same chunk
-    # shape, same leaves varying), so the recomputation costs no compile
-    b = _write(tmp_path, one_seed.replace("values: [30.0, 50.0]", "values: [30.0, 50.0, 70.0]"),
-               "b.yaml")
+    a = _write(tmp_path, tiny_sweep_spec(2), "a.yaml")
+    # b differs from a in one more seed: the same compiled program (same chunk shape, the
+    # seed the one leaf varying), so the recomputation costs no compile
+    b = _write(tmp_path, tiny_sweep_spec(3), "b.yaml")
     out = tmp_path / "run"
     assert len(_run_fresh_if_changed(str(a), str(out))) == 2
     assert len(_run_fresh_if_changed(str(b), str(out))) == 3
