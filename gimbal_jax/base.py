@@ -1,13 +1,16 @@
 """Lower-layer helpers every layer may use (below ``cli/``, so ``experiments/`` and
 ``bench/`` need not import the command line): the user-error type, strict-JSON
-conversion, and where the shipped files (configs/, sweeps/, reference targets) are."""
+conversion, where the shipped files (configs/, sweeps/, reference targets) are, and a
+digest of the package's own source."""
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
 import os
 
 __all__ = ["UserError", "json_safe", "checkout_root", "shipped_path", "default_config_path",
-           "example_targets_path"]
+           "example_targets_path", "source_digest"]
 
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
@@ -55,3 +58,20 @@ def default_config_path() -> str:
 def example_targets_path() -> str:
     """The reference targets shipped in the package (gimbal_jax/data/)."""
     return os.path.join(_PACKAGE, "data", "targets_2axis.npz")
+
+
+@functools.lru_cache(maxsize=None)
+def source_digest(package_dir: str = _PACKAGE) -> str:
+    """SHA-256 (first 16 hex digits) of the package's Python source: every ``*.py`` under
+    ``package_dir`` (gimbal_jax/; not data/ or __pycache__/), relative names and bytes,
+    in sorted order.  A sweep folder records it, so a resume by code that changed without
+    a new version number is noticed (experiments/run.py)."""
+    h = hashlib.sha256()
+    for root, dirs, files in os.walk(package_dir):
+        dirs[:] = sorted(d for d in dirs if d not in ("__pycache__", "data"))
+        for name in sorted(f for f in files if f.endswith(".py")):
+            path = os.path.join(root, name)
+            h.update(os.path.relpath(path, package_dir).replace(os.sep, "/").encode() + b"\0")
+            with open(path, "rb") as fh:
+                h.update(fh.read() + b"\0")
+    return h.hexdigest()[:16]

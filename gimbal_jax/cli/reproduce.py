@@ -38,18 +38,17 @@ def add_parser(sub) -> None:
 
 def _run_fresh_if_changed(spec_file: str, run_dir: str):
     """Run (or resume) a sweep into reproduce's own output folder; a folder left by a
-    different spec or base config (e.g. the committed report of an older version) is
-    generated output, so it is replaced rather than refused."""
+    different spec, base config, precision or gimbal_jax/JAX version (e.g. the committed
+    report of an older version) is generated output, so it is replaced rather than
+    refused."""
     from ..experiments.run import run_sweep
-    from ..experiments.store import StoreError
+    from ..experiments.store import ForeignStore
 
     try:
         return run_sweep(spec_file, run_dir)
-    except StoreError as e:
-        if "different sweep" not in str(e):
-            raise
-        print(f"reproduce: {run_dir} holds results of a different spec or config; "
-              f"recomputing it")
+    except ForeignStore as e:
+        why = str(e).split(";")[0].replace(f"{run_dir} ", "", 1)
+        print(f"reproduce: {run_dir}: {why}; recomputing it")
         shutil.rmtree(run_dir)
         return run_sweep(spec_file, run_dir)
 

@@ -136,6 +136,7 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
     import jax
 
     from .. import __version__
+    from ..base import source_digest
     from ..model.plant import plant_model_from_config
     from ..sim.batch import run_batch
     from ..sim.loop import SimSpec
@@ -152,7 +153,7 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
         "created": now(), "spec_path": _relative(spec_path, out_dir), "spec": to_dict(sp),
         "base_config": _relative(base, out_dir), "fingerprint": spec_fingerprint(
             sp, base_text, "float64" if jax.config.jax_enable_x64 else "float32"),
-        "gimbal_jax": __version__, "jax": jax.__version__,
+        "gimbal_jax": __version__, "jax": jax.__version__, "source": source_digest(),
         "devices": [str(d) for d in jax.devices()],
         "groups": [{"index": g.index, "label": g.label, "cases": len(g.rows)} for g in groups],
         "n_cases": sum(len(g.rows) for g in groups),
@@ -166,7 +167,14 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
     # process 0 alone touches the manifest and cleans the store, before anyone writes
     if procs.index == 0:
         try:
-            open_store(out_dir, manifest)
+            held = open_store(out_dir, manifest)
+            if held.get("source", manifest["source"]) != manifest["source"]:
+                # same version numbers (open_store checked them), other code: a developer's
+                # edit; the finished chunks are kept, and said so
+                print(f"sweep: note: {out_dir} was computed by other gimbal_jax source "
+                      f"(digest {held['source']}, now {manifest['source']}, same version "
+                      f"{__version__}); its finished chunks are kept: delete the folder to "
+                      f"recompute them")
             missing = _prepare_store(out_dir, todo, metric_names)
         except BaseException as e:
             procs.publish("sweep/plan", encode_plan(error=" ".join(str(e).split())

@@ -12,7 +12,9 @@ Layout of an output folder::
 
 A chunk file appears only complete (written to a temporary name, fsynced,
 then ``os.replace``d), so a sweep killed at any moment leaves finished chunks
-intact and no partial one; rerunning the same command skips them.
+intact and no partial one; rerunning the same command skips them.  A resume
+must be the same sweep (fingerprint: spec, base config, precision) run by the
+same gimbal_jax and JAX versions (:func:`open_store`).
 """
 from __future__ import annotations
 
@@ -28,6 +30,15 @@ MANIFEST = "manifest.json"
 
 class StoreError(ValueError):
     """The output folder cannot hold this sweep (e.g. it holds a different one)."""
+
+
+class ForeignStore(StoreError):
+    """The folder holds results this run must not resume: another sweep (spec, base config
+    or precision), or results computed by another gimbal_jax or JAX version."""
+
+
+#: manifest keys naming the software that computed a folder's chunks
+VERSION_KEYS = ("gimbal_jax", "jax")
 
 
 def _atomic_write_bytes(path: str, data: bytes) -> None:
@@ -46,7 +57,9 @@ def atomic_write_json(path: str, obj) -> None:
 
 
 def open_store(out_dir: str, manifest: dict) -> dict:
-    """Create ``out_dir`` (or reopen it for a resume: the fingerprint must match)."""
+    """Create ``out_dir`` (or reopen it for a resume: the fingerprint and the gimbal_jax
+    and JAX versions must match, else :class:`ForeignStore`: a resume must not mix results
+    of two versions).  Returns the folder's manifest (the old one on a resume)."""
     os.makedirs(os.path.join(out_dir, "chunks"), exist_ok=True)
     path = os.path.join(out_dir, MANIFEST)
     if os.path.exists(path):
@@ -55,9 +68,17 @@ def open_store(out_dir: str, manifest: dict) -> dict:
                 old = json.load(fh)
         except (OSError, ValueError) as e:
             raise StoreError(f"{path}: unreadable manifest ({e}); use a new --out folder") from None
-        if old.get("fingerprint") != manifest["fingerprint"]:
-            raise StoreError(f"{out_dir} holds a different sweep (spec or base config changed); "
-                             f"use a new --out folder or delete it")
+        if not isinstance(old, dict) or old.get("fingerprint") != manifest["fingerprint"]:
+            raise ForeignStore(f"{out_dir} holds a different sweep (spec, base config or "
+                               f"precision changed); use a new --out folder or delete it")
+        was = {k: old.get(k) for k in VERSION_KEYS}
+        now = {k: manifest.get(k) for k in VERSION_KEYS}
+        if was != now:
+            def names(v):
+                return " and ".join(f"{k} {v[k]}" for k in VERSION_KEYS)
+            raise ForeignStore(f"{out_dir} holds results of {names(was)}, this is {names(now)}:"
+                               f" a resume would mix the two; use a new --out folder or "
+                               f"delete it")
         return old
     atomic_write_json(path, manifest)
     return manifest
