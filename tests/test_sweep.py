@@ -210,3 +210,23 @@ def test_reproduce_replaces_a_stale_output_folder(tmp_path):
     out = tmp_path / "run"
     assert len(_run_fresh_if_changed(str(a), str(out))) == 2
     assert len(_run_fresh_if_changed(str(b), str(out))) == 3
+
+
+def test_report_quotes_a_latency_measured_once(tmp_path, monkeypatch):
+    """write_report(latency_ms=…) quotes that measurement in Table 3 (reproduce passes the
+    one its claims quote) and times only the solvers it lacks."""
+    from gimbal_jax.experiments import report
+    from gimbal_jax.experiments.run import run_sweep
+
+    spec = _write(tmp_path, tiny_sweep_spec(2))
+    run_sweep(str(spec), str(tmp_path / "o"), progress=False)
+    given = {"analytic": {"median_ms": 0.123456, "mean_ms": 0.2, "sd_ms": 0.01, "n": 200}}
+    timed = []
+    monkeypatch.setattr(report, "latency", lambda solvers: timed.append(list(solvers)) or {
+        s: given["analytic"] for s in solvers})
+    text = open(report.write_report(str(tmp_path / "o"), latency_ms=given)).read()
+    assert timed == []
+    row = [ln for ln in text.splitlines() if ln.startswith("| analytic |") and "0.123" in ln]
+    assert len(row) == 1 and "0.2 ± 0.01" in row[0], row
+    report.write_report(str(tmp_path / "o"), latency_ms={})
+    assert timed == [["analytic"]]

@@ -271,7 +271,7 @@ def run(args) -> int:
     if not args.no_stabilised:
         sec += stabilised_sections(out, args.seeds, rows, dur)
     write_report(run_dir, title="Reproduction of the paper's simulation study",
-                 extra_sections=sec)
+                 extra_sections=sec, latency_ms=lat)   # the claims' measurement, not a second
     for name in os.listdir(run_dir):
         if name.endswith((".md", ".png")):
             shutil.copy2(os.path.join(run_dir, name), os.path.join(out, name))

@@ -127,7 +127,13 @@ def _fmt(x, p=3):
 
 
 def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=None,
-                 measure: bool = True) -> str:
+                 measure: bool = True, latency_ms: dict | None = None) -> str:
+    """Write ``out_dir/report.md`` (tables, tests, figures) and return its path.
+
+    measure: time each solver's single solve (:func:`latency`) for Table 3 and the
+    trade-off figure; ``latency_ms`` passes a measurement already made (reproduce's,
+    whose claims quote it), so the report quotes one figure, measured once; solvers it
+    lacks are measured here."""
     rows = load_results(out_dir)
     with open(os.path.join(out_dir, "manifest.json")) as fh:
         manifest = json.load(fh)
@@ -239,7 +245,8 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
                                        os.path.join(fig_dir, f"heatmap_{s}.png"))
                 md += [f"![heat map {s}]({name})", ""]
     # ---- figures
-    md += figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure)
+    md += figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure,
+                          latency_ms)
     text = "\n".join(md) + "\n"
     tmp = os.path.join(out_dir, "report.md.tmp")
     with open(tmp, "w") as fh:
@@ -248,7 +255,8 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
     return os.path.join(out_dir, "report.md")
 
 
-def figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure):
+def figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure,
+                    latency_ms=None):
     from ..sim.trajectories import angles_deg, trajectory_index
 
     md = ["## Figures", ""]
@@ -282,7 +290,10 @@ def figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure)
     name = figures.histograms(samples, os.path.join(out_dir, "fig3_histograms.png"))
     md += [f"**Figure 3 analogue (histograms).** ![histograms]({name})", ""]
     if measure:
-        lat = latency(solvers)
+        lat = dict(latency_ms or {})
+        missing = [s for s in solvers if s not in lat]
+        if missing:
+            lat.update(latency(missing))
         hist = ik_histories(solvers)
         if hist:
             name = figures.convergence(hist, os.path.join(out_dir, "fig2_convergence.png"))
