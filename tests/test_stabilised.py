@@ -10,6 +10,7 @@ import os
 import numpy as np
 import pytest
 
+from conftest import assert_one_line_error
 from gimbal_jax.components import predictor as P
 from gimbal_jax.components.stabilised import StabGains, stab_init, stab_step
 
@@ -222,6 +223,19 @@ def test_tune_interrupt_then_resume_equals_one_run(tmp_path, capsys):
         cli_tune.run(ns(tmp_path / "a"), stop_after=3)
     assert e.value.exit_code == 130 and "resume" in str(e.value)
     assert os.path.exists(tmp_path / "a" / "checkpoint.npz")
+    # a checkpoint written by another version is not resumed (a copy of it, edited)
+    import shutil
+    shutil.copytree(tmp_path / "a", tmp_path / "c")
+    ck = tmp_path / "c" / "checkpoint.npz"
+    with np.load(ck) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"]))
+    meta["versions"] = dict(meta["versions"], gimbal_jax="0.0.1")
+    arrays["meta"] = np.asarray(json.dumps(meta))
+    np.savez(ck, **arrays)
+    rc, out, err = _main(["tune", spec, "--out", str(tmp_path / "c"), "--no-validate"], capsys)
+    assert_one_line_error(rc, err, "was written by gimbal_jax 0.0.1", "this is gimbal_jax ",
+                          "--restart")
     rc, out, err = _main(["tune", spec, "--out", str(tmp_path / "a"), "--no-validate"], capsys)
     assert rc == 0 and "resuming" in out + err
     rc, _, _ = _main(["tune", spec, "--out", str(tmp_path / "b"), "--no-validate"], capsys)

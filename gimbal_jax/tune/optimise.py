@@ -5,9 +5,10 @@
 * a non-finite loss, gradient or parameter stops the run with a :class:`TuneError`
   naming the step and the parameter (gain and joint) — the last checkpoint stays;
 * a checkpoint every ``checkpoint_every`` steps (``DIR/checkpoint.npz``, written
-  atomically: parameters, optimiser state, loss history, spec fingerprint); a
-  run started again on the same DIR resumes from it, bit for bit the same
-  trajectory as an uninterrupted run (the update is deterministic).
+  atomically: parameters, optimiser state, loss history, spec fingerprint, the
+  gimbal_jax and JAX versions); a run started again on the same DIR, by the same
+  versions, resumes from it, bit for bit the same trajectory as an uninterrupted
+  run (the update is deterministic).
 """
 from __future__ import annotations
 
@@ -51,12 +52,22 @@ def _first_bad(names, tree) -> str | None:
     return None
 
 
+def software_versions() -> dict:
+    """The gimbal_jax and JAX versions a checkpoint is written by (a resume needs the same)."""
+    from .. import __version__
+    return {"gimbal_jax": __version__, "jax": jax.__version__}
+
+
+def _versions_text(v: dict) -> str:
+    return " and ".join(f"{k} {v.get(k, 'unknown')}" for k in ("gimbal_jax", "jax"))
+
+
 def save_checkpoint(path: str, step: int, theta, opt_state, history: list, fingerprint: str):
     leaves = jax.tree.leaves(opt_state)
     arrays = {f"opt_{i}": np.asarray(x) for i, x in enumerate(leaves)}
     arrays.update({f"theta_{k}": np.asarray(v) for k, v in theta.items()})
     meta = json.dumps({"step": step, "history": history, "fingerprint": fingerprint,
-                       "n_opt": len(leaves)})
+                       "n_opt": len(leaves), "versions": software_versions()})
     tmp = path + ".tmp"
     with open(tmp, "wb") as fh:
         np.savez(fh, meta=np.asarray(meta), **arrays)
@@ -64,7 +75,9 @@ def save_checkpoint(path: str, step: int, theta, opt_state, history: list, finge
 
 
 def load_checkpoint(path: str, prob: Problem, opt_state0, fingerprint: str):
-    """(step, θ, optimiser state, history) from a checkpoint of the same spec."""
+    """(step, θ, optimiser state, history) from a checkpoint of the same spec, written by
+    the same gimbal_jax and JAX versions (else one TuneError line: a resumed optimisation
+    would continue another version's trajectory)."""
     try:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
@@ -76,6 +89,12 @@ def load_checkpoint(path: str, prob: Problem, opt_state0, fingerprint: str):
     if meta.get("fingerprint") != fingerprint:
         raise TuneError(f"{path} is the checkpoint of a different spec or config; use another "
                         f"--out folder, or --restart to discard it")
+    was = meta.get("versions")
+    if not isinstance(was, dict) or was != software_versions():
+        raise TuneError(f"{path} was written by "
+                        f"{_versions_text(was if isinstance(was, dict) else {})}, this is "
+                        f"{_versions_text(software_versions())}; use another --out folder, or "
+                        f"--restart to discard it")
     treedef = jax.tree.structure(opt_state0)
     if treedef.num_leaves != len(leaves):
         raise TuneError(f"{path}: the optimiser state does not match this spec's optimiser; "
