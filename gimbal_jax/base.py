@@ -10,7 +10,7 @@ import math
 import os
 
 __all__ = ["UserError", "json_safe", "checkout_root", "shipped_path", "default_config_path",
-           "example_targets_path", "source_digest"]
+           "example_targets_path", "source_digest", "software_versions", "versions_text"]
 
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
@@ -75,3 +75,21 @@ def source_digest(package_dir: str = _PACKAGE) -> str:
             with open(path, "rb") as fh:
                 h.update(fh.read() + b"\0")
     return h.hexdigest()[:16]
+
+
+#: the software whose version a stored result names (sweep manifests, tune checkpoints)
+VERSION_KEYS = ("gimbal_jax", "jax")
+
+
+def software_versions() -> dict:
+    """{"gimbal_jax": …, "jax": …}: the versions that compute a result here (a resume of
+    stored results needs the same, experiments/store.py and tune/optimise.py)."""
+    import jax
+
+    from . import __version__
+    return {"gimbal_jax": __version__, "jax": jax.__version__}
+
+
+def versions_text(v: dict) -> str:
+    """'gimbal_jax X and jax Y' for error messages ('unknown' where a key is missing)."""
+    return " and ".join(f"{k} {v.get(k, 'unknown')}" for k in VERSION_KEYS)

@@ -136,7 +136,7 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
     import jax
 
     from .. import __version__
-    from ..base import source_digest
+    from ..base import software_versions, source_digest
     from ..model.plant import plant_model_from_config
     from ..sim.batch import run_batch
     from ..sim.loop import SimSpec
@@ -153,7 +153,7 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
         "created": now(), "spec_path": _relative(spec_path, out_dir), "spec": to_dict(sp),
         "base_config": _relative(base, out_dir), "fingerprint": spec_fingerprint(
             sp, base_text, "float64" if jax.config.jax_enable_x64 else "float32"),
-        "gimbal_jax": __version__, "jax": jax.__version__, "source": source_digest(),
+        **software_versions(), "source": source_digest(),
         "devices": [str(d) for d in jax.devices()],
         "groups": [{"index": g.index, "label": g.label, "cases": len(g.rows)} for g in groups],
         "n_cases": sum(len(g.rows) for g in groups),

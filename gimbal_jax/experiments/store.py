@@ -25,6 +25,8 @@ import time
 
 import numpy as np
 
+from ..base import VERSION_KEYS, versions_text
+
 MANIFEST = "manifest.json"
 
 
@@ -36,9 +38,6 @@ class ForeignStore(StoreError):
     """The folder holds results this run must not resume: another sweep (spec, base config
     or precision), or results computed by another gimbal_jax or JAX version."""
 
-
-#: manifest keys naming the software that computed a folder's chunks
-VERSION_KEYS = ("gimbal_jax", "jax")
 
 
 def _atomic_write_bytes(path: str, data: bytes) -> None:
@@ -74,11 +73,9 @@ def open_store(out_dir: str, manifest: dict) -> dict:
         was = {k: old.get(k) for k in VERSION_KEYS}
         now = {k: manifest.get(k) for k in VERSION_KEYS}
         if was != now:
-            def names(v):
-                return " and ".join(f"{k} {v[k]}" for k in VERSION_KEYS)
-            raise ForeignStore(f"{out_dir} holds results of {names(was)}, this is {names(now)}:"
-                               f" a resume would mix the two; use a new --out folder or "
-                               f"delete it")
+            raise ForeignStore(f"{out_dir} holds results of {versions_text(was)}, this is "
+                               f"{versions_text(now)}: a resume would mix the two; use a new "
+                               f"--out folder or delete it")
         return old
     atomic_write_json(path, manifest)
     return manifest

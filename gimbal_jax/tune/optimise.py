@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ..base import UserError
+from ..base import UserError, software_versions, versions_text
 from .design import Problem
 
 CHECKPOINT = "checkpoint.npz"
@@ -50,16 +50,6 @@ def _first_bad(names, tree) -> str | None:
         if bad.size:
             return f"{k}[{int(bad[0])}] (joint {int(bad[0])})"
     return None
-
-
-def software_versions() -> dict:
-    """The gimbal_jax and JAX versions a checkpoint is written by (a resume needs the same)."""
-    from .. import __version__
-    return {"gimbal_jax": __version__, "jax": jax.__version__}
-
-
-def _versions_text(v: dict) -> str:
-    return " and ".join(f"{k} {v.get(k, 'unknown')}" for k in ("gimbal_jax", "jax"))
 
 
 def save_checkpoint(path: str, step: int, theta, opt_state, history: list, fingerprint: str):
@@ -92,8 +82,8 @@ def load_checkpoint(path: str, prob: Problem, opt_state0, fingerprint: str):
     was = meta.get("versions")
     if not isinstance(was, dict) or was != software_versions():
         raise TuneError(f"{path} was written by "
-                        f"{_versions_text(was if isinstance(was, dict) else {})}, this is "
-                        f"{_versions_text(software_versions())}; use another --out folder, or "
+                        f"{versions_text(was if isinstance(was, dict) else {})}, this is "
+                        f"{versions_text(software_versions())}; use another --out folder, or "
                         f"--restart to discard it")
     treedef = jax.tree.structure(opt_state0)
     if treedef.num_leaves != len(leaves):
