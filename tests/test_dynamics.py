@@ -1,7 +1,7 @@
 """Rigid-body dynamics (model/dynamics.py) against the independent NumPy twin.
 
 The JAX side derives M(q) and h(q, q̇, t) from the Lagrangian by autodiff; the
-NumPy twin (runtime/plant.py) uses the Jacobian form of M and recursive
+NumPy twin (twin/plant.py) uses the Jacobian form of M and recursive
 Newton–Euler for h.  Agreement of the two, on both presets and with base
 motion and an arbitrary gravity direction, is the main check here.
 """
@@ -21,7 +21,7 @@ from gimbal_jax.model import forward
 from gimbal_jax.model.dynamics import bias_torque, kinetic_energy, mass_matrix
 from gimbal_jax.model.plant import plant_model_from_config, plant_model_to_numpy
 from gimbal_jax.runtime import kinematics as np_kin
-from gimbal_jax.runtime import plant as np_plant
+from gimbal_jax.twin import plant as np_plant
 
 CONFIGS = pathlib.Path(__file__).resolve().parent.parent / "configs" / "gimbal"
 PRESETS = ("two_axis", "three_axis")
@@ -130,7 +130,7 @@ def test_numpy_forward_kinematics_twin(name):
 
 
 def test_runtime_imports_no_jax():
-    code = ("import sys; import gimbal_jax.runtime.plant, gimbal_jax.runtime.kinematics; "
+    code = ("import sys; import gimbal_jax.twin.plant, gimbal_jax.runtime.kinematics; "
             "from gimbal_jax.config import load_config; "
             "bad = [m for m in sys.modules if m == 'jax' or m.startswith('jax.')]; "
             "assert not bad, bad")

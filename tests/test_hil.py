@@ -16,10 +16,12 @@ import pytest
 
 from conftest import CONFIGS, assert_one_line_error
 from gimbal_jax.config import load_config
-from gimbal_jax.runtime import hil, load_solver
-from gimbal_jax.runtime import protocol as pr
-from gimbal_jax.runtime.virtual_device import (DEFAULT_GAINS, Firmware, KinematicPlant,
-                                               PlantTwin)
+from gimbal_jax.runtime import load_solver
+from gimbal_jax.hil.planner import Planner
+from gimbal_jax.hil.reference import simulate_reference
+from gimbal_jax.hil import protocol as pr
+from gimbal_jax.hil.device import DEFAULT_GAINS, Firmware
+from gimbal_jax.twin.gimbal import KinematicPlant, PlantTwin
 
 CONFIG = CONFIGS / "two_axis.yaml"
 
@@ -92,8 +94,8 @@ def test_default_gains_are_the_simulators():
 
 
 def test_runtime_modules_do_not_import_jax():
-    code = ("import sys, gimbal_jax.runtime.protocol, gimbal_jax.runtime.hil, "
-            "gimbal_jax.runtime.virtual_device, gimbal_jax.runtime.hil_report, "
+    code = ("import sys, gimbal_jax.hil.protocol, gimbal_jax.hil.host, "
+            "gimbal_jax.hil.device, gimbal_jax.hil.report, "
             "gimbal_jax.cli.hil; assert 'jax' not in sys.modules, 'jax imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
 
@@ -168,7 +170,7 @@ def test_every_intact_frame_survives_the_fault_model(cfg, seed):
     bytes) fed in random chunks; every frame it counts as intact is decoded."""
     import random
 
-    from gimbal_jax.runtime.virtual_device import Faults, VirtualDevice
+    from gimbal_jax.hil.server import Faults, VirtualDevice
 
     dev = VirtualDevice(Firmware(KinematicPlant(cfg)), faults=Faults(0.01, 0.005, seed=seed))
     for i in range(3000):
@@ -188,7 +190,7 @@ def test_every_intact_frame_survives_the_fault_model(cfg, seed):
 
 def test_planner_clamps_limits_and_slew(artifact):
     solver = load_solver(artifact)
-    pl = hil.Planner(solver, 0, 50.0, max_slew=1.0, margin=1e-4)
+    pl = Planner(solver, 0, 50.0, max_slew=1.0, margin=1e-4)
     q, ff = pl.plan(0.0, np.zeros(2))
     assert np.all(np.abs(q) <= 1.0 / 50.0 + 1e-12) and pl.in_limits(q, ff)
     pl.q_cmd = solver.chain["limits"][:, 1] - 1e-5
@@ -220,14 +222,14 @@ def test_end_to_end_circular_through_a_pty(tmp_path, run_cli, artifact, cfg):
     assert sum(r["type"] == "telemetry" for r in recs) == s["telemetry_samples"]
     assert any(r["type"] == "event" and r["kind"] == "motors_disabled" for r in recs)
     # the same scenario in the simulator (plant twin + controller, ideal link)
-    ref = hil.simulate_reference(load_solver(artifact), Firmware(PlantTwin(cfg)), "circular",
+    ref = simulate_reference(load_solver(artifact), Firmware(PlantTwin(cfg)), "circular",
                                  1.0)
     sim, hw = ref["los_error_deg"]["mean"], s["los_error_deg"]["mean"]
     # stated bound: the hardware loop's mean LOS error within 0.05 deg of the simulator's
     assert abs(hw - sim) < 0.05, (hw, sim)
     assert stats["telemetry_sent"] >= s["telemetry_samples"]
     # the report reads the log
-    from gimbal_jax.runtime.hil_report import build_report
+    from gimbal_jax.hil.report import build_report
     rep, md = build_report(log, simulate=False)
     assert rep["los_error_deg"]["n"] == s["tracking_samples"]
     for head in ("Tracking error", "Loop rate", "Latency", "Faults"):

@@ -13,7 +13,7 @@ from conftest import CONFIGS, assert_one_line_error
 from gimbal_jax.config import load_config
 from gimbal_jax.model.plant import (plant_init, plant_model_from_config, plant_model_to_numpy,
                                     plant_rollout)
-from gimbal_jax.runtime import plant as twin
+from gimbal_jax.twin import plant as twin
 
 
 def test_rigid_every_must_divide_substeps(tmp_path, run_cli):

@@ -21,7 +21,7 @@ from gimbal_jax.config import Config, ConfigError, load_config, parse, read_yaml
 from gimbal_jax.model.encoders import encoder_reading
 from gimbal_jax.model.plant import (plant_energy, plant_init, plant_model_from_config,
                                     plant_model_to_numpy, plant_rollout, plant_step_info)
-from gimbal_jax.runtime import plant as np_plant
+from gimbal_jax.twin import plant as np_plant
 
 CONFIGS = pathlib.Path(__file__).resolve().parent.parent / "configs" / "gimbal"
 F32 = jnp.float32

@@ -1,5 +1,5 @@
 """The NumPy plant twin's scalar fast path for two joints
-(``runtime.plant.step_info_two_axis``) against its general NumPy path
+(``twin.plant.step_info_two_axis``) against its general NumPy path
 (``step_info_general``, the reference): equal to round-off, ≤ 1e-12 relative to each
 field's range, on random states over the plant's options.  No timing here (the
 per-period cost is measured by hand, see the commit message)."""
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from gimbal_jax.config import load_config
-from gimbal_jax.runtime import plant as P
+from gimbal_jax.twin import plant as P
 
 CONFIGS = pathlib.Path(__file__).resolve().parent.parent / "configs" / "gimbal"
 BASE = P.params_from_config(load_config(CONFIGS / "two_axis.yaml"))

@@ -1,4 +1,4 @@
-"""The serial protocol codec (runtime.protocol): layout, CRCs, resync, fuzzing."""
+"""The serial protocol codec (hil.protocol): layout, CRCs, resync, fuzzing."""
 from __future__ import annotations
 
 import struct
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from gimbal_jax.runtime import protocol as pr
+from gimbal_jax.hil import protocol as pr
 
 
 def _crc16_bitwise(data: bytes) -> int:

@@ -254,7 +254,7 @@ def test_simulate_cli_json_and_errors(run_cli, tmp_path):
 def test_numpy_closed_loop_twin_matches_jax():
     """The sim benchmark's NumPy baseline is the same closed loop (float64, 60 steps)."""
     from gimbal_jax.model.plant import plant_model_to_numpy
-    from gimbal_jax.runtime import closed_loop as npl
+    from gimbal_jax.twin import closed_loop as npl
     from gimbal_jax.sim import default_gains
 
     plant64 = plant_model_from_config(load_config(CONFIGS / "two_axis.yaml"), dtype=jnp.float64)

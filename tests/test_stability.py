@@ -255,7 +255,7 @@ def test_api_on_the_config_params_and_default_gains():
     pytest.importorskip("jax")
     from gimbal_jax.config import load_config
     from gimbal_jax.model.plant import plant_model_from_config, plant_model_to_numpy
-    from gimbal_jax.runtime.plant import params_from_config
+    from gimbal_jax.twin.plant import params_from_config
     from gimbal_jax.analysis.stability import load_inertia_at
     from gimbal_jax.sim.controller import default_gains
 

@@ -334,9 +334,9 @@ def margins(phi0, gam_u, K, dt, w_min: float = 1e-2, n_freq: int = 4000) -> dict
 
 def load_inertia_at(params: Mapping, q) -> np.ndarray:
     """diag M(q) (n,): each joint's effective load inertia at the pose q, from the
-    NumPy twin (gimbal_jax.runtime.plant.mass_matrix; ``params`` as from
-    runtime.plant.params_from_config or model.plant.plant_model_to_numpy)."""
-    from ..runtime.plant import mass_matrix  # NumPy only
+    NumPy twin (gimbal_jax.twin.plant.mass_matrix; ``params`` as from
+    twin.plant.params_from_config or model.plant.plant_model_to_numpy)."""
+    from ..twin.plant import mass_matrix  # NumPy only
     return np.diag(mass_matrix(params, np.asarray(q, dtype=np.float64))).copy()
 
 
@@ -351,7 +351,7 @@ def loop_modes(params: Mapping, gains, dt: float, load_inertia, *,
     """Linear stability of each joint's loop in the ``coupled`` and ``gap`` modes.
 
     params: per-joint (n,) arrays as from model.plant.plant_model_to_numpy (or
-    runtime.plant.params_from_config); gains: sim.controller.Gains or a dict of (n,)
+    twin.plant.params_from_config); gains: sim.controller.Gains or a dict of (n,)
     arrays with its fields; dt: control period (s); load_inertia: (n,) J_load per
     joint (kg m², e.g. :func:`load_inertia_at`); gear_loss: see the module doc.
 

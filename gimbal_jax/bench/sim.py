@@ -2,7 +2,7 @@
 
 Runs/s and simulated steps/s of the batch runner for batch sizes 1 … 10,000
 with analytic IK and with hybrid IK at 50 Hz (compile time apart), and the
-NumPy twin (``runtime.closed_loop``: same controller, trajectories,
+NumPy twin (``twin.closed_loop``: same controller, trajectories,
 disturbances and plant equations, a plain Python loop over the cases) as the
 baseline, measured in the same run.  Throughput is measured on short runs
 (``--duration``, default 0.2 s = 200 control steps); the time for 10,000 runs
@@ -63,7 +63,7 @@ def run(args, out_dir: str) -> int:
     from ..base import UserError, default_config_path
     from ..config import load_config
     from ..model.plant import plant_model_from_config, plant_model_to_numpy
-    from ..runtime import closed_loop as npl
+    from ..twin import closed_loop as npl
     from ..sim import SimSpec, default_gains, run_batch
 
     try:
@@ -174,7 +174,7 @@ def stability_rows(cfg) -> list[dict]:
     """The linear discrete check of the cascaded loop (analysis/stability.py) in both drive
     modes, at q = 0, for the config's plant and for the harsh (light-rotor) variant."""
     from ..analysis.stability import load_inertia_at, loop_modes
-    from ..runtime.plant import params_from_config
+    from ..twin.plant import params_from_config
     from ..sim.convergence import HARSH
 
     p = params_from_config(cfg)
@@ -216,7 +216,7 @@ def render(rep: dict) -> str:
              f"compiling one; "
              + (f"chunks of {rep['chunk']} cases" if rep.get("chunk") else
                 "chunks sized from device memory"),
-             f"- baseline: the NumPy twin (`runtime.closed_loop`, analytic IK) in a Python loop, "
+             f"- baseline: the NumPy twin (`twin.closed_loop`, analytic IK) in a Python loop, "
              f"{rep['numpy']['runs']} runs: **{np_rate:,.0f} steps/s**", "",
              "| solver | plant | batch | steps/s | runs/s (8 s protocol) | compile s | ratio to "
              "NumPy twin | 10,000 × 8 s runs (extrapolated) |",

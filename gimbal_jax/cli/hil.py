@@ -104,15 +104,16 @@ def _load_solver(path, cfg):
 
 
 def run_hil_cmd(args) -> int:
-    from ..runtime import hil
-    from ..runtime.virtual_device import encoder_scale
+    from ..components.plant_arrays import encoder_scale
+    from ..hil import host as hil
+    from ..names import TRAJECTORIES
 
-    if args.trajectory not in hil.TRAJECTORIES:
+    if args.trajectory not in TRAJECTORIES:
         import difflib
-        hint = difflib.get_close_matches(args.trajectory, hil.TRAJECTORIES, n=1)
+        hint = difflib.get_close_matches(args.trajectory, TRAJECTORIES, n=1)
         extra = f" (did you mean {hint[0]!r}?)" if hint else ""
         raise UserError(f"--trajectory {args.trajectory!r}: unknown{extra}; expected one of "
-                        f"{', '.join(hil.TRAJECTORIES)}")
+                        f"{', '.join(TRAJECTORIES)}")
     duration = _finite("--duration", args.duration, 0.0, 24 * 3600.0)
     ik_rate = _finite("--ik-rate", args.ik_rate, 0.0, 1000.0)
     slew = _finite("--max-slew", args.max_slew, 0.0, 100.0)
@@ -170,8 +171,9 @@ def _print_summary(s):
 
 
 def run_device_cmd(args) -> int:
-    from ..runtime.virtual_device import (Faults, Firmware, KinematicPlant, PlantTwin,
-                                          VirtualDevice, write_stats)
+    from ..hil.device import Firmware
+    from ..hil.server import Faults, VirtualDevice, write_stats
+    from ..twin.gimbal import KinematicPlant, PlantTwin
 
     speed = _finite("--speed", args.speed, 0.0, 1000.0)
     for name in ("corrupt_rate", "drop_rate"):
@@ -216,7 +218,7 @@ def run_device_cmd(args) -> int:
 
 
 def run_report_cmd(args) -> int:
-    from ..runtime.hil_report import build_report
+    from ..hil.report import build_report
 
     if not os.path.isfile(args.log):
         raise UserError(f"{args.log}: no such log file")
@@ -243,7 +245,7 @@ def run_report_cmd(args) -> int:
 
 
 def run_bench_cmd(args) -> int:
-    from ..runtime.hil_bench import run_benchmark
+    from ..bench.hil import run_benchmark
 
     seconds = _finite("--seconds", args.seconds, 0.0, 600.0)
     cfg_path = args.config or default_config_path()

@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 
+from ..names import PREDICTOR_CHOICES
 from .common import UserError, add_jax_flags, atomic_write, check_chunk, check_duration, \
     check_ik_rate, check_out_tree, check_seeds, check_steps, check_workload, default_config_path, \
     print_json, setup_jax
@@ -24,8 +25,7 @@ def add_parser(sub) -> None:
     p.add_argument("--duration", type=float, default=8.0, help="s (paper: 8)")
     p.add_argument("--ik-rate", type=float, default=50.0, help="Hz (paper: 50)")
     p.add_argument("--prediction", default=None,
-                   choices=("none", "hold", "constant_velocity", "constant_acceleration",
-                            "alpha_beta", "kalman"),
+                   choices=PREDICTOR_CHOICES,
                    help="setpoint predictor between IK updates (default: the config's "
                         "controller.predictor)")
     p.add_argument("--delay", type=int, default=0, choices=(0, 1),

@@ -17,7 +17,17 @@ from typing import Any, NamedTuple
 
 from .xp import resolve
 
-__all__ = ["Gains", "ControllerState", "controller_init", "controller_step"]
+__all__ = ["DEFAULT_GAINS", "Gains", "ControllerState", "controller_init", "controller_step",
+           "gains_from_mapping"]
+
+#: The default gains, per joint (the one copy: the simulator's ``default_gains``, the
+#: virtual device and the firmware header take them from here).  Chosen by a measured
+#: grid on the default two-axis plant (gimbal-jax sweep, analytic IK, constant-velocity
+#: prediction, 3 s runs, scenarios none/S1 × circular/step): kp_vel ∈ {0.2, 0.5, 1},
+#: ki_vel ∈ {2, 10}, kp_pos ∈ {10, 25, 50}, ki_pos ∈ {0, 50}; this setting had the
+#: lowest summed mean LOS error and no saturated steps.  Not tuned to any paper figure.
+DEFAULT_GAINS = {"kp_pos": 50.0, "ki_pos": 50.0, "kp_vel": 1.0, "ki_vel": 10.0, "k_ff": 1.0,
+                 "k_emf": 1.0, "vel_filter_hz": 150.0, "omega_max": 4.0, "v_max": 12.0}
 
 
 class Gains(NamedTuple):
@@ -43,6 +53,11 @@ class ControllerState(NamedTuple):
     omega_hat: Any    #: (n,) rad/s, filtered velocity estimate
     int_pos: Any      #: (n,) rad·s
     int_vel: Any      #: (n,) rad
+
+
+def gains_from_mapping(gains) -> "Gains":
+    """:class:`Gains` from a mapping with (at least) its field names."""
+    return Gains(**{k: gains[k] for k in Gains._fields})
 
 
 def controller_init(q0, xp=None) -> ControllerState:

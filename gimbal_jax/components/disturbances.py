@@ -20,7 +20,7 @@ import math
 from . import rng
 from .xp import concrete, resolve
 
-SCENARIOS = ("none", "S1", "S2", "S3", "base")
+from ..names import SCENARIOS  # noqa: E402
 NONE, S1, S2, S3, BASE = range(len(SCENARIOS))  # the indices of SCENARIOS
 
 S1_AMPLITUDE_NM, S1_FREQUENCY_HZ = 0.05, 0.5

@@ -4,7 +4,7 @@
 plant's constants as float64 NumPy arrays, keyed by the field names of
 ``gimbal_jax.model.plant.PlantModel`` (bodies as ``mass``/``com``/``inertia``);
 ``model.plant.plant_model_from_config`` wraps them into a ``PlantModel`` and
-``runtime.plant.params_from_config`` adds the chain's arrays.  JAX-free.
+``twin.plant.params_from_config`` adds the chain's arrays.  JAX-free.
 """
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-__all__ = ["plant_arrays_from_config"]
+__all__ = ["encoder_scale", "plant_arrays_from_config"]
 
 
 def plant_arrays_from_config(config) -> dict:
@@ -57,3 +57,12 @@ def plant_arrays_from_config(config) -> dict:
         winding_margin=full(m.max_winding_temperature_C - hw.ambient_temperature_C),
         substeps=int(pl.substeps), rigid_every=pl.rigid_every_resolved,
     )
+
+
+def encoder_scale(config) -> np.ndarray:
+    """rad of load angle per encoder count, (n,), from a config (host side)."""
+    hw = config.hardware
+    n = config.gimbal.n_joints
+    cpr = hw.encoder.cpr * hw.encoder.quadrature
+    ratio = hw.gearhead.ratio if hw.encoder.side == "motor" else 1.0
+    return np.full(n, 2 * math.pi / cpr / ratio)

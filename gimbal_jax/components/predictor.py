@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 
 from .xp import resolve
 
-PREDICTORS = ("hold", "constant_velocity", "constant_acceleration", "alpha_beta", "kalman")
+from ..names import PREDICTORS  # noqa: E402
 HOLD, CV, CA, ALPHA_BETA, KALMAN = range(len(PREDICTORS))
 #: names accepted for backward compatibility (the old ``prediction`` option)
 ALIASES = {"none": "hold"}

@@ -19,7 +19,7 @@ import math
 
 from .xp import concrete, resolve
 
-TRAJECTORIES = ("sinusoidal", "circular", "step", "moving20", "moving45")
+from ..names import TRAJECTORIES  # noqa: E402
 STEP = TRAJECTORIES.index("step")
 STEP_TIME_S = 0.5
 DEFAULT_DISTANCE_M = 10.0

@@ -20,9 +20,8 @@ from typing import Any
 
 from .schema import ConfigError, spec
 
-KINDS = ("cascaded_pi", "stabilised")
-PREDICTORS = ("none", "hold", "constant_velocity", "constant_acceleration", "alpha_beta",
-              "kalman")
+from ..names import CONTROLLER_KINDS as KINDS, PREDICTOR_CHOICES  # noqa: E402
+PREDICTORS = PREDICTOR_CHOICES
 #: gain names per kind (components/controller.Gains, components/stabilised.StabGains)
 GAIN_NAMES = {
     "cascaded_pi": ("kp_pos", "ki_pos", "kp_vel", "ki_vel", "k_ff", "k_emf", "vel_filter_hz",

@@ -20,8 +20,7 @@ __all__ = ["DESection", "FabrikSection", "HybridSection", "SolverFile", "SolverP
            "WeightsSection", "load_solver_params", "EXPORTABLE_SOLVERS"]
 
 EXPORTABLE_SOLVERS = ("hybrid", "fabrik", "de")
-STRATEGY_CHOICES = ("rand1bin", "best1bin", "current_to_best1bin")
-BOUND_RULE_CHOICES = ("reinit", "reflect", "midpoint", "clip")
+from ..names import BOUND_RULES as BOUND_RULE_CHOICES, DE_STRATEGIES as STRATEGY_CHOICES  # noqa: E402
 
 
 @dataclass(frozen=True)

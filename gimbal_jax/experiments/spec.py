@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from .. import limits
+from ..names import PREDICTOR_CHOICES
 from ..config.loader import read_yaml
 from ..config.schema import ConfigError, parse, spec, to_dict
 
@@ -105,8 +106,7 @@ class Axis:
 class Simulation:
     duration_s: float = spec(8.0, gt=0, le=limits.MAX_DURATION_S)
     ik_rate_hz: float = spec(50.0, gt=0)
-    prediction: str | None = spec(None, choices=("none", "hold", "constant_velocity",
-                                          "constant_acceleration", "alpha_beta", "kalman"),
+    prediction: str | None = spec(None, choices=PREDICTOR_CHOICES,
                            doc="setpoint predictor; default: the base config's "
                                "controller.predictor")
     delay_steps: int = spec(0, ge=0, le=1)

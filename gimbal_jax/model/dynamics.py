@@ -18,7 +18,7 @@ where ω_b(t) is the angular rate of the base (the platform carrying the
 gimbal, expressed in base axes) and g_b the gravity vector in base axes.  So
 the elevation-dependent azimuth inertia, Coriolis/centrifugal coupling, mass
 imbalance and base-motion coupling appear without being written by hand.  The
-NumPy twin (``gimbal_jax.runtime.plant``) derives the same terms independently
+NumPy twin (``gimbal_jax.twin.plant``) derives the same terms independently
 (Jacobian form of M, recursive Newton–Euler for h); the tests compare them.
 
 All functions act on one configuration (vmap them for batches).

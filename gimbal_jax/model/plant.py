@@ -268,7 +268,7 @@ def plant_model_from_config(config, dtype=None) -> PlantModel:
 
 def plant_model_to_numpy(model: PlantModel) -> dict:
     """The model as a flat dict of float64 NumPy arrays (+ ``substeps`` int), the
-    input of the NumPy twin ``gimbal_jax.runtime.plant``."""
+    input of the NumPy twin ``gimbal_jax.twin.plant``."""
     out = {k: np.asarray(v, dtype=np.float64) for k, v in model.chain._asdict().items()}
     out.update({k: np.asarray(v, dtype=np.float64) for k, v in model.bodies._asdict().items()})
     for name in _DATA_FIELDS:

@@ -1,6 +1,7 @@
-"""NumPy-only runtime: runs without JAX (exported solvers, the plant's NumPy twin,
-serial link, virtual device).  Nothing in this package may import ``jax``,
-directly or through ``gimbal_jax.model`` / ``gimbal_jax.solvers``.
+"""NumPy-only solver runtime: what a deployment imports (the exported solver's artifact,
+self-test, solvers and kinematics), and nothing else.  Nothing in this package may
+import ``jax``, directly or through ``gimbal_jax.model`` / ``gimbal_jax.solvers``.
+The plant twin lives in ``gimbal_jax.twin``, the hardware loop in ``gimbal_jax.hil``.
 
 Exported solver::
 

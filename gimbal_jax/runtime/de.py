@@ -21,8 +21,7 @@ from .kinematics import FastChain
 __all__ = ["BOUND_RULES", "Objective", "STRATEGIES", "apply_bounds", "de_generation",
            "distinct_indices", "run_de"]
 
-STRATEGIES = ("rand1bin", "best1bin", "current_to_best1bin")
-BOUND_RULES = ("reinit", "reflect", "midpoint", "clip")
+from ..names import BOUND_RULES, DE_STRATEGIES as STRATEGIES  # noqa: E402
 
 
 def distinct_indices(u: np.ndarray, pop: int, need_r3: bool = True):

@@ -13,20 +13,13 @@ from ..components.controller import ControllerState, Gains  # noqa: F401
 from ..components.predictor import PredictorParams, predictor_index, PREDICTORS
 from ..components.stabilised import StabGains, StabState  # noqa: F401
 
-KINDS = ("cascaded_pi", "stabilised")
+from ..names import CONTROLLER_KINDS as KINDS  # noqa: E402
 
 
 def default_gains(n_joints: int = 2, dtype=None) -> Gains:
-    """Default gains, chosen by a measured grid on the default two-axis plant.
-
-    Grid (gimbal-jax sweep, analytic IK, constant-velocity prediction, 3 s runs,
-    scenarios none/S1 × circular/step): kp_vel ∈ {0.2, 0.5, 1}, ki_vel ∈ {2, 10},
-    kp_pos ∈ {10, 25, 50}, ki_pos ∈ {0, 50}; this setting had the lowest summed
-    mean LOS error and no saturated steps.  Not tuned to any paper figure.
-    """
-    f = lambda x: jnp.full((n_joints,), x, dtype)
-    return Gains(kp_pos=f(50.0), ki_pos=f(50.0), kp_vel=f(1.0), ki_vel=f(10.0), k_ff=f(1.0),
-                 k_emf=f(1.0), vel_filter_hz=f(150.0), omega_max=f(4.0), v_max=f(12.0))
+    """Default gains (components/controller.py ``DEFAULT_GAINS``, where their grid is
+    described) as (n_joints,) arrays."""
+    return Gains(**{k: jnp.full((n_joints,), v, dtype) for k, v in _shared.DEFAULT_GAINS.items()})
 
 
 #: hand-set stabilised design (no tuning): rate-loop crossover f_w = 40 Hz at 1 kHz

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-BOUND_RULES = ("reinit", "reflect", "midpoint", "clip")
+from ..names import BOUND_RULES  # noqa: E402
 
 
 def apply_bounds(rule: str, x: jnp.ndarray, parent: jnp.ndarray, lo: jnp.ndarray,

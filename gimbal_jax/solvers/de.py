@@ -29,7 +29,7 @@ from .common import finish as finish_result
 from .objective import Weights, default_weights, population_objective
 from .rng import lane_seed, uniform
 
-STRATEGIES = ("rand1bin", "best1bin", "current_to_best1bin")
+from ..names import DE_STRATEGIES as STRATEGIES  # noqa: E402
 
 
 class DEParams(NamedTuple):

@@ -22,8 +22,9 @@ import sys
 import tempfile
 import time
 
-from . import hil
-from .hil_report import build_report
+from ..hil.host import HilOptions, run_hil
+from ..hil.log import read_log
+from ..hil.report import build_report
 
 __all__ = ["run_benchmark"]
 
@@ -57,7 +58,7 @@ def _stop(proc, stats):
 def _lost_valid(dev: dict, log: str) -> list:
     """Telemetry frames the device wrote intact, within the logged range, that are
     missing from the log (must be none): [(seq, position after the first logged)]."""
-    logged = {r["seq"] for r in hil.read_log(log) if r.get("type") == "telemetry"}
+    logged = {r["seq"] for r in read_log(log) if r.get("type") == "telemetry"}
     if not logged:
         return []
     lo, hi = min(logged), max(logged)
@@ -69,8 +70,8 @@ def _run(folder, name, solver, scale, duration, dev_args, header, trajectory="ci
     proc, port, stats = _device(folder, name, *dev_args)
     log = os.path.join(folder, f"{name}.log")
     try:
-        o = hil.HilOptions(port=port, trajectory=trajectory, duration_s=duration, log_path=log)
-        summary, err = hil.run_hil(o, solver, scale, header)
+        o = HilOptions(port=port, trajectory=trajectory, duration_s=duration, log_path=log)
+        summary, err = run_hil(o, solver, scale, header)
     finally:
         dev = _stop(proc, stats)
     dev["lost_valid_telemetry"] = _lost_valid(dev, log)
@@ -85,9 +86,9 @@ def _f(x, fmt=".3f"):
 def run_benchmark(solver_path: str, config_path: str, out: str, seconds: float = 10.0,
                   progress=print) -> str:
     from ..config import load_config
-    from .solver import load_solver
-    from .virtual_device import encoder_scale
-    from .kinematics import chain_arrays_from_config
+    from ..components.plant_arrays import encoder_scale
+    from ..runtime.kinematics import chain_arrays_from_config
+    from ..runtime.solver import load_solver
 
     cfg = load_config(config_path)
     h = {"config": os.path.abspath(config_path), "solver": os.path.abspath(solver_path)}

@@ -28,7 +28,6 @@ records as they happen, and a final ``summary``.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -37,23 +36,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from . import protocol as pr
-from .closed_loop import target_point
-from .kinematics import pointing_error
+from ..names import TRAJECTORIES
+from ..runtime.kinematics import pointing_error
+from .link import LinkError, SerialLink
+from .log import LOG_FORMAT, LOG_VERSION, UNITS, JsonLog, rounded as _r
+from .planner import Planner, minimum_jerk, target_point
 
-__all__ = ["HilOptions", "JsonLog", "LinkError", "Planner", "TRAJECTORIES", "run_hil",
-           "simulate_reference"]
-
-TRAJECTORIES = ("sinusoidal", "circular", "step", "moving20", "moving45")
-LOG_FORMAT = "gimbal_jax.hil.log"
-LOG_VERSION = 1
-UNITS = {"t_host": "s (host monotonic clock since start)", "t_dev": "s (device clock)",
-         "t_traj": "s (trajectory time)", "q": "rad", "qd": "rad/s", "gyro": "rad/s",
-         "voltage": "V", "current": "A", "counts": "encoder counts", "err_deg": "deg",
-         "compute_ms": "ms", "rtt_ms": "ms"}
-
-
-class LinkError(Exception):
-    """The port could not be opened, vanished, or the device stopped answering."""
+__all__ = ["DeviceFault", "HilOptions", "LinkError", "run_hil"]
 
 
 class DeviceFault(Exception):
@@ -82,176 +71,6 @@ class HilOptions:
     status: bool = False
 
 
-# --------------------------------------------------------------------------- log
-
-class JsonLog:
-    """Append-only JSON-lines log, one flushed line per record."""
-
-    def __init__(self, path: str | None):
-        self.path = path
-        self.fh = open(path, "a", encoding="utf-8") if path else None
-        self.records = 0
-
-    def write(self, rec: dict) -> None:
-        if self.fh is None:
-            return
-        self.fh.write(json.dumps(rec, separators=(",", ":"), allow_nan=False) + "\n")
-        self.fh.flush()
-        self.records += 1
-
-    def close(self) -> None:
-        if self.fh is not None:
-            self.fh.close()
-            self.fh = None
-
-
-def read_log(path: str) -> list[dict]:
-    """The records of a log; a torn last line (crash mid-write) is skipped."""
-    out = []
-    with open(path, encoding="utf-8") as fh:
-        for line in fh:
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:
-                continue
-    return out
-
-
-def _r(a, k=7):
-    return [round(float(x), k) for x in a]
-
-
-# --------------------------------------------------------------------------- planner
-
-class Planner:
-    """Setpoints: IK of the trajectory target, rate feed-forward, limit and slew clamps
-    (the same code for the hardware loop and :func:`simulate_reference`)."""
-
-    def __init__(self, solver, trajectory: int, ik_rate_hz: float, max_slew: float,
-                 margin: float, ff_dt: float = 2e-3):
-        self.solver = solver
-        self.trajectory = trajectory
-        self.period = 1.0 / ik_rate_hz
-        self.max_slew = max_slew
-        lim = solver.chain["limits"]
-        self.lo, self.hi = lim[:, 0] + margin, lim[:, 1] - margin
-        self.ff_dt = ff_dt
-        self.q_ik = None
-        self.q_cmd = None
-
-    def ik(self, t: float, q_prev) -> np.ndarray:
-        q, _ = self.solver.solve(target_point(self.trajectory, t), q_prev)
-        return q
-
-    def plan(self, t: float, q_meas) -> tuple[np.ndarray, np.ndarray]:
-        """(q_cmd, qd_ff) for trajectory time t: in limits, slew-limited from the last."""
-        prev = self.q_ik if self.q_ik is not None else np.asarray(q_meas, float)
-        q = self.ik(t, prev)
-        q2 = self.ik(t + self.ff_dt, q)
-        self.q_ik = q
-        ff = (q2 - q) / self.ff_dt
-        base = self.q_cmd if self.q_cmd is not None else np.asarray(q_meas, float)
-        step = self.max_slew * self.period
-        q_cmd = np.clip(base + np.clip(q - base, -step, step), self.lo, self.hi)
-        slewed = np.abs(q - base) > step
-        ff = np.where(slewed, np.sign(q - base) * self.max_slew, ff)
-        ff = np.clip(ff, -self.max_slew, self.max_slew)
-        ff = np.where((q_cmd <= self.lo) & (ff < 0) | (q_cmd >= self.hi) & (ff > 0), 0.0, ff)
-        self.q_cmd = q_cmd
-        return q_cmd, ff
-
-    def restart(self, q_meas):
-        """After a reconnect: slew from where the gimbal is."""
-        self.q_cmd = np.asarray(q_meas, float)
-
-    def in_limits(self, q, ff) -> bool:
-        """The check every outgoing command gets (after float32 rounding)."""
-        lim = self.solver.chain["limits"]
-        return bool(np.all(q >= lim[:, 0]) and np.all(q <= lim[:, 1])
-                    and np.all(np.abs(ff) <= self.max_slew * (1 + 1e-6)))
-
-
-def minimum_jerk(q0, q1, T: float, s: float):
-    """(q, q̇) at phase s ∈ [0, 1] of a minimum-jerk move q0 → q1 lasting T s."""
-    d = np.asarray(q1, float) - np.asarray(q0, float)
-    q = q0 + d * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5)
-    qd = d / T * (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4)
-    return q, qd
-
-
-# --------------------------------------------------------------------------- host loop
-
-class _Link:
-    def __init__(self, opts: HilOptions):
-        self.opts = opts
-        self.ser = None
-        self.decoder = pr.FrameDecoder()
-        self.seq = 0
-        self.crc_errors = self.resyncs = 0
-
-    def open(self):
-        import serial
-
-        try:
-            self.ser = serial.serial_for_url(self.opts.port, baudrate=self.opts.baud,
-                                             timeout=0.002, write_timeout=0.5)
-        except (serial.SerialException, OSError, ValueError) as e:
-            self.ser = None
-            raise LinkError(f"cannot open port {self.opts.port!r}: {_short(e)}") from None
-        try:
-            self.ser.reset_input_buffer()
-        except Exception:
-            pass
-        self._fold()
-        self.decoder = pr.FrameDecoder()
-
-    def _fold(self):
-        self.crc_errors += self.decoder.crc_errors
-        self.resyncs += self.decoder.resyncs
-        self.decoder.crc_errors = self.decoder.resyncs = 0
-
-    def close(self):
-        if self.ser is not None:
-            try:
-                self.ser.close()
-            except Exception:
-                pass
-            self.ser = None
-
-    def send(self, data: bytes):
-        import serial
-
-        if self.ser is None:
-            raise LinkError("port closed")
-        try:
-            self.ser.write(data)
-        except (serial.SerialException, OSError) as e:
-            raise LinkError(f"write failed: {_short(e)}") from None
-
-    def next_seq(self):
-        s = self.seq
-        self.seq = (self.seq + 1) & 0xFFFF
-        return s
-
-    def read(self) -> list[pr.Frame]:
-        import serial
-
-        if self.ser is None:
-            raise LinkError("port closed")
-        try:
-            n = self.ser.in_waiting
-            data = self.ser.read(n if n else 1)
-        except (serial.SerialException, OSError, TypeError) as e:
-            raise LinkError(f"read failed: {_short(e)}") from None
-        return self.decoder.feed(data) if data else []
-
-    def counters(self):
-        return (self.crc_errors + self.decoder.crc_errors, self.resyncs + self.decoder.resyncs)
-
-
-def _short(e) -> str:
-    return " ".join(str(e).split()) or type(e).__name__
-
 
 class _Host:
     def __init__(self, opts: HilOptions, solver, counts_to_rad, log: JsonLog):
@@ -259,7 +78,7 @@ class _Host:
         self.solver = solver
         self.scale = np.asarray(counts_to_rad, float)
         self.log = log
-        self.link = _Link(opts)
+        self.link = SerialLink(opts)
         traj = TRAJECTORIES.index(opts.trajectory)
         self.planner = Planner(solver, traj, opts.ik_rate_hz, opts.max_slew_rad_s,
                                opts.limit_margin_rad)
@@ -666,44 +485,3 @@ def run_hil(opts: HilOptions, solver, counts_to_rad, header_extra: dict | None =
 
 
 # --------------------------------------------------------------------------- reference
-
-def simulate_reference(solver, firmware, trajectory: str, duration_s: float,
-                       ik_rate_hz: float = 50.0, max_slew: float = 3.0,
-                       margin: float = 1e-4, settle_s: float = 0.2) -> dict:
-    """The same scenario in simulation: the same planner and firmware (plant twin +
-    controller) in lockstep over an ideal link (no latency, no loss), starting at
-    rest at the trajectory's start pose, held there for ``settle_s`` (as the host
-    loop settles after homing).  Returns LOS error stats (deg) and the trace."""
-    traj = TRAJECTORIES.index(trajectory)
-    pl = Planner(solver, traj, ik_rate_hz, max_slew, margin)
-    q0 = pl.ik(0.0, np.zeros(firmware.n))
-    pl.q_ik = q0
-    pl.q_cmd = np.clip(q0, pl.lo, pl.hi)
-    fw = firmware
-    plant = fw.plant
-    plant.state = plant.state._replace(q=q0.copy(), theta=q0 * plant.params["gear_ratio"])
-    fw.handle(pr.Frame(pr.ENABLE, 0, b""))
-    fw.sp = (fw.t, pl.q_cmd.copy(), np.zeros(fw.n))
-    for _ in range(int(round(settle_s / fw.dt))):
-        fw.last_heartbeat = fw.t
-        fw.tick()
-    steps = int(round(duration_s / fw.dt))
-    every = max(1, int(round(1.0 / (ik_rate_hz * fw.dt))))
-    t0 = fw.t
-    errs, ts = [], []
-    q_meas = plant.counts_to_angle(fw.last_counts)
-    for s in range(steps):
-        t = fw.t - t0
-        if s % every == 0:
-            q, ff = pl.plan(s * fw.dt, q_meas)
-            fw.sp = (fw.t, q, ff)
-        fw.last_heartbeat = fw.t
-        out = fw.tick()
-        counts = out[0][1][3]
-        q_meas = plant.counts_to_angle(counts)
-        t = fw.t - t0
-        errs.append(math.degrees(pointing_error(solver.chain, q_meas, target_point(traj, t))))
-        ts.append(t)
-    e = np.asarray(errs)
-    return {"los_error_deg": {"mean": float(e.mean()), "p95": float(np.percentile(e, 95)),
-                              "max": float(e.max())}, "t": ts, "err_deg": errs}

@@ -3,7 +3,7 @@
 The same controller, trajectories, disturbances, hash RNG and replicate initial
 conditions (one implementation each, in gimbal_jax/components/, run here under
 NumPy) and a NumPy closed-form IK drive the NumPy plant twin
-(``runtime.plant``) in a plain Python loop, one case at a time.  No JAX.
+(``twin.plant``) in a plain Python loop, one case at a time.  No JAX.
 Supports the analytic IK (the bench's "analytic" baseline); other solvers
 are the JAX loop's business.
 """
@@ -18,7 +18,7 @@ from ..components import disturbances as _dist
 from ..components import trajectories as _traj
 from ..components.replicates import initial_conditions
 from . import plant as P
-from .kinematics import pointing_error
+from ..runtime.kinematics import pointing_error
 
 # ---------------------------------------------------------------- shared elementwise code
 
@@ -74,7 +74,7 @@ def _wrap(x):
 
 
 def _rot(axis, angle):
-    from .kinematics import rotation
+    from ..runtime.kinematics import rotation
     return rotation(axis, angle)
 
 
@@ -93,7 +93,7 @@ def simulate(params: dict, gains: dict, *, scenario: int, trajectory: int, seed:
              random_gap: bool = True, initial_error_deg: float = 0.05) -> dict:
     """One closed-loop run with the analytic IK held over each IK period (no
     prediction, no delay), the replicate's initial conditions drawn from the seed as
-    in sim/loop.py.  params: NumPy plant params (runtime.plant); gains: dict of (n,)
+    in sim/loop.py.  params: NumPy plant params (twin.plant); gains: dict of (n,)
     arrays.  Returns mean LOS error (deg) and the error trace (rad)."""
     chain = {k: params[k] for k in ("origins", "axes", "limits", "cam_origin", "cam_los")}
     n = chain["axes"].shape[0]

@@ -34,7 +34,7 @@ from ..components import drivetrain as DT
 from ..components import sensors as _sensors
 from ..components.plant_arrays import plant_arrays_from_config
 from ..components.backlash import contact_midpoint, contact_torque
-from .kinematics import _mm9, _mv9, _rot9, chain_arrays_from_config, forward
+from ..runtime.kinematics import _mm9, _mv9, _rot9, chain_arrays_from_config, forward
 
 __all__ = ["PlantState", "StepInfo", "base_rate", "bias_torque", "encoder_reading",
            "init", "inverse_dynamics", "mass_matrix", "params_from_config", "plant_energy",

@@ -3,7 +3,7 @@
 Markdown with: the tracking error over time (0.25 s bins), the loop rate and its
 jitter (setpoints and telemetry, host clock), histograms of the host compute time
 and of the round trip (SET_POINT sent → first telemetry echoing it), the fault
-counts, and the same scenario in the simulator (:func:`hil.simulate_reference`:
+counts, and the same scenario in the simulator (:func:`gimbal_jax.hil.reference.simulate_reference`:
 the same planner, firmware, plant twin and controller over an ideal link) beside it.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from . import hil
+from .log import LOG_FORMAT, read_log
 
 __all__ = ["build_report"]
 
@@ -63,11 +63,11 @@ def _fmt(x, f=".4f"):
 
 def build_report(path: str, simulate: bool = True):
     """(figures dict, markdown) for the last run in the log at ``path``."""
-    recs = hil.read_log(path)
+    recs = read_log(path)
     heads = [i for i, r in enumerate(recs) if r.get("type") == "header"]
     recs = recs[heads[-1]:] if heads else recs  # the log is append-only: its last run
     header = next((r for r in recs if r.get("type") == "header"), None)
-    if header is None or header.get("format") != hil.LOG_FORMAT:
+    if header is None or header.get("format") != LOG_FORMAT:
         raise ValueError(f"{path}: not a gimbal-jax hil log (no header record)")
     opts = header.get("options", {})
     summary = next((r for r in reversed(recs) if r.get("type") == "summary"), None)
@@ -116,13 +116,15 @@ def build_report(path: str, simulate: bool = True):
 
 def _simulate(header, opts):
     from ..config import load_config
-    from .solver import load_solver
-    from .virtual_device import Firmware, PlantTwin
+    from ..runtime.solver import load_solver
+    from ..twin.gimbal import PlantTwin
+    from .device import Firmware
+    from .reference import simulate_reference
 
     cfg = load_config(header["config"])
     solver = load_solver(header["solver"])
     fw = Firmware(PlantTwin(cfg), dt=1.0 / cfg.hardware.control_rate_hz)
-    r = hil.simulate_reference(solver, fw, opts["trajectory"], opts["duration_s"],
+    r = simulate_reference(solver, fw, opts["trajectory"], opts["duration_s"],
                                opts["ik_rate_hz"], opts["max_slew_rad_s"],
                                opts["limit_margin_rad"])
     return {"los_error_deg": r["los_error_deg"], "samples": len(r["err_deg"]),
