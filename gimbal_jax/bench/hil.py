@@ -86,14 +86,14 @@ def _f(x, fmt=".3f"):
 def run_benchmark(solver_path: str, config_path: str, out: str, seconds: float = 10.0,
                   progress=print) -> str:
     from ..config import load_config
-    from ..components.plant_arrays import encoder_scale
+    from ..components.plant_arrays import encoder_decoding
     from ..runtime.kinematics import chain_arrays_from_config
     from ..runtime.solver import load_solver
 
     cfg = load_config(config_path)
     h = {"config": os.path.abspath(config_path), "solver": os.path.abspath(solver_path)}
     solver = load_solver(solver_path, chain_arrays_from_config(cfg.gimbal))
-    scale = encoder_scale(cfg)
+    scale = encoder_decoding(cfg)
     rows = {}
     with tempfile.TemporaryDirectory() as folder:
         progress(f"1/4 link capacity: kinematic device, {seconds:g} s")

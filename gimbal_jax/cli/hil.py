@@ -104,7 +104,7 @@ def _load_solver(path, cfg):
 
 
 def run_hil_cmd(args) -> int:
-    from ..components.plant_arrays import encoder_scale
+    from ..components.plant_arrays import encoder_decoding
     from ..hil import host as hil
     from ..names import TRAJECTORIES
 
@@ -136,7 +136,7 @@ def run_hil_cmd(args) -> int:
               "solver": os.path.abspath(args.solver),
               "solver_sha256": _sha256(args.solver),
               "solver_name": solver.name, "solver_params": solver.params}
-    summary, error = hil.run_hil(opts, solver, encoder_scale(cfg), header)
+    summary, error = hil.run_hil(opts, solver, encoder_decoding(cfg), header)
     if args.json:
         print_json(summary)
     else:

@@ -10,9 +10,14 @@ from __future__ import annotations
 
 import math
 
+from typing import NamedTuple
+
 import numpy as np
 
-__all__ = ["encoder_scale", "plant_arrays_from_config"]
+from . import sensors as _sensors
+
+__all__ = ["EncoderDecoding", "encoder_decoding", "encoder_decoding_from_arrays",
+           "plant_arrays_from_config"]
 
 
 def plant_arrays_from_config(config) -> dict:
@@ -59,10 +64,36 @@ def plant_arrays_from_config(config) -> dict:
     )
 
 
-def encoder_scale(config) -> np.ndarray:
-    """rad of load angle per encoder count, (n,), from a config (host side)."""
-    hw = config.hardware
-    n = config.gimbal.n_joints
-    cpr = hw.encoder.cpr * hw.encoder.quadrature
-    ratio = hw.gearhead.ratio if hw.encoder.side == "motor" else 1.0
-    return np.full(n, 2 * math.pi / cpr / ratio)
+class EncoderDecoding(NamedTuple):
+    """How an incremental encoder's counts become a load angle, per joint: the
+    mid-count rule of components/sensors.py eq. (S2), θ̂ = (c + ½)·2π/CPR / N.
+
+    The one decoding of the host, the virtual device, the plant twin and the
+    simulator (tests/test_layout.py checks they agree count for count)."""
+
+    counts_per_rev: np.ndarray  #: (n,) counts per revolution of the encoder's shaft (C·Q)
+    reduction: np.ndarray       #: (n,) gear ratio N between that shaft and the load (1: load side)
+
+    def angle(self, counts) -> np.ndarray:
+        """(n,) rad of load angle for (n,) counts."""
+        return _sensors.counts_to_angle(np.asarray(counts, dtype=np.float64),
+                                        self.counts_per_rev, self.reduction, np)
+
+    def as_record(self) -> dict:
+        """The decoding as a log header records it."""
+        return {"counts_per_rev": [float(x) for x in self.counts_per_rev],
+                "reduction": [float(x) for x in self.reduction],
+                "rule": "angle = (counts + 0.5) * 2*pi / counts_per_rev / reduction"}
+
+
+def encoder_decoding_from_arrays(arrays) -> EncoderDecoding:
+    """From plant arrays (:func:`plant_arrays_from_config` or the twin's params)."""
+    on_motor = np.asarray(arrays["encoder_on_motor"]) > 0.5
+    cpr = np.asarray(arrays["encoder_counts_per_rev"], dtype=np.float64)
+    return EncoderDecoding(cpr, np.where(on_motor, np.asarray(arrays["gear_ratio"],
+                                                              dtype=np.float64), 1.0))
+
+
+def encoder_decoding(config) -> EncoderDecoding:
+    """The decoding of a validated config's encoders (host side)."""
+    return encoder_decoding_from_arrays(plant_arrays_from_config(config))

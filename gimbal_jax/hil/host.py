@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..components.plant_arrays import EncoderDecoding
 from . import protocol as pr
 from ..names import TRAJECTORIES
 from ..runtime.kinematics import pointing_error
@@ -73,10 +74,10 @@ class HilOptions:
 
 
 class _Host:
-    def __init__(self, opts: HilOptions, solver, counts_to_rad, log: JsonLog):
+    def __init__(self, opts: HilOptions, solver, decoding: EncoderDecoding, log: JsonLog):
         self.o = opts
         self.solver = solver
-        self.scale = np.asarray(counts_to_rad, float)
+        self.decoding = decoding
         self.log = log
         self.link = SerialLink(opts)
         traj = TRAJECTORIES.index(opts.trajectory)
@@ -220,7 +221,7 @@ class _Host:
         t_dev += self.dev_unwrap
         self.t_dev = t_dev
         self.last_tel_wall = now
-        q = m["counts"] * self.scale
+        q = self.decoding.angle(m["counts"])
         self.q_meas = q
         self.telemetry_samples += 1
         rtt = None
@@ -436,7 +437,8 @@ class _Host:
         }
 
 
-def run_hil(opts: HilOptions, solver, counts_to_rad, header_extra: dict | None = None):
+def run_hil(opts: HilOptions, solver, decoding: EncoderDecoding,
+            header_extra: dict | None = None):
     """Run the loop; returns ``(summary, error)`` where error is None or the
     :class:`LinkError` / :class:`DeviceFault` that ended it (motors disabled)."""
     if opts.trajectory not in TRAJECTORIES:
@@ -444,9 +446,9 @@ def run_hil(opts: HilOptions, solver, counts_to_rad, header_extra: dict | None =
     log = JsonLog(opts.log_path)
     log.write({"type": "header", "format": LOG_FORMAT, "version": LOG_VERSION,
                "options": asdict(opts), "joint_limits_rad": solver.chain["limits"].tolist(),
-               "counts_to_rad": [float(x) for x in counts_to_rad], "units": UNITS,
+               "encoder": decoding.as_record(), "units": UNITS,
                "protocol_version": pr.PROTOCOL_VERSION, **(header_extra or {})})
-    host = _Host(opts, solver, counts_to_rad, log)
+    host = _Host(opts, solver, decoding, log)
     error = None
     try:
         try:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..components.plant_arrays import encoder_decoding_from_arrays
 from . import plant as P
 
 __all__ = ["KinematicPlant", "PlantTwin"]
@@ -31,6 +32,7 @@ class PlantTwin:
                 r -= 1
             p["rigid_every"] = r
         self.params = p
+        self.decoding = encoder_decoding_from_arrays(p)
         self.n = p["origins"].shape[0]
         self.rng = np.random.default_rng(seed) if seed is not None else None
         self.state = P.init(p, np.zeros(self.n) if q0 is None else q0)
@@ -56,9 +58,8 @@ class PlantTwin:
         return self.state.qd
 
     def counts_to_angle(self, counts):
-        p = self.params
-        return np.asarray(counts) * (2 * np.pi / p["encoder_counts_per_rev"]) / np.where(
-            p["encoder_on_motor"] > 0.5, p["gear_ratio"], 1.0)
+        """(n,) rad of load angle for (n,) counts (components EncoderDecoding)."""
+        return self.decoding.angle(counts)
 
 
 class KinematicPlant(PlantTwin):
