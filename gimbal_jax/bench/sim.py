@@ -95,22 +95,21 @@ def run(args, out_dir: str) -> int:
     for solver, vname, n in [(s, v, n) for v in names for s in solvers for n in sizes]:
         pl = variants[vname]
         spec = SimSpec(solver=solver, duration_s=args.duration)
-        if True:
-            cases = _cases(pl, solver, n)
-            t0 = time.perf_counter()
-            run_batch(spec, cases, chunk_size=args.chunk)
-            first = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            run_batch(spec, cases, chunk_size=args.chunk)
-            el = time.perf_counter() - t0
-            from ..sim.batch import _nudge
-            chunk = _nudge(min(args.chunk, n)) if args.chunk else "from device memory"
-            row = {"solver": solver, "plant": vname, "batch": n, "run_s": el,
-                   "compile_s": max(first - el, 0.0),
-                   "steps_per_s": n * steps / el, "runs_per_s_8s": n * steps / el / 8000.0}
-            rep["rows"].append(row)
-            print(f"  {solver} ({vname} plant) batch {n}: {row['steps_per_s']:.3g} steps/s "
-                  f"(compile {row['compile_s']:.1f} s, chunk {chunk})")
+        cases = _cases(pl, solver, n)
+        t0 = time.perf_counter()
+        run_batch(spec, cases, chunk_size=args.chunk)
+        first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        run_batch(spec, cases, chunk_size=args.chunk)
+        el = time.perf_counter() - t0
+        from ..sim.batch import _nudge
+        chunk = _nudge(min(args.chunk, n)) if args.chunk else "from device memory"
+        row = {"solver": solver, "plant": vname, "batch": n, "run_s": el,
+               "compile_s": max(first - el, 0.0),
+               "steps_per_s": n * steps / el, "runs_per_s_8s": n * steps / el / 8000.0}
+        rep["rows"].append(row)
+        print(f"  {solver} ({vname} plant) batch {n}: {row['steps_per_s']:.3g} steps/s "
+              f"(compile {row['compile_s']:.1f} s, chunk {chunk})")
     # NumPy twin baseline (analytic IK), same scenarios, one case at a time
     p_np = plant_model_to_numpy(plant)
     g = {k: np.asarray(v, np.float64) for k, v in default_gains(plant.n_joints)._asdict().items()}

@@ -78,9 +78,6 @@ MESSAGE_NAMES = {SET_POINT: "SET_POINT", SET_GAINS: "SET_GAINS", ENABLE: "ENABLE
 #: telemetry status flags
 FLAG_ENABLED, FLAG_HOLD, FLAG_AT_LIMIT, FLAG_SATURATED, FLAG_GYRO, FLAG_FAULT, FLAG_OVERRUN = (
     1, 2, 4, 8, 16, 32, 64)
-FLAG_NAMES = {FLAG_ENABLED: "enabled", FLAG_HOLD: "hold", FLAG_AT_LIMIT: "at_limit",
-              FLAG_SATURATED: "saturated", FLAG_GYRO: "gyro", FLAG_FAULT: "fault",
-              FLAG_OVERRUN: "overrun"}
 #: fault codes
 FAULT_WATCHDOG, FAULT_ENCODER, FAULT_LIMIT = 1, 2, 3
 FAULT_NAMES = {FAULT_WATCHDOG: "watchdog (no heartbeat)", FAULT_ENCODER: "encoder stuck",

@@ -1,9 +1,9 @@
 """Rigid-body dynamics of the joint chain, from its Lagrangian by autodiff.
 
-The links' frames come from the one forward kinematics (:func:`geometry.forward`);
-nothing here repeats it.  Link i is a rigid body attached to the frame of joint
-i (after the joint rotation): mass m_i, centre of mass c_i and inertia tensor
-I_i about the COM, both in that frame.  The equations of motion
+The links' frames come from the one forward kinematics (in its component form,
+``geometry._forward_components``); nothing here repeats it.  Link i is a rigid
+body attached to the frame of joint i (after the joint rotation): mass m_i,
+centre of mass c_i and inertia tensor I_i about the COM, both in that frame.  The equations of motion
 
     M(q) q̈ + h(q, q̇, t) = τ                                   (Lagrange)
     h = (∂p/∂q) q̇ + (∂p/∂ω_b) ω̇_b − ∂L/∂q,   p = ∂L/∂q̇,   M = ∂²L/∂q̇²
@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from .chain import Chain
-from .geometry import _cross3, _dot, _forward_components, _mv, forward
+from .geometry import _cross3, _dot, _forward_components, _mv
 from .static import barrier_traced, diff, mul, total
 
 
@@ -46,20 +46,6 @@ class Bodies(NamedTuple):
     mass: jnp.ndarray
     com: jnp.ndarray
     inertia: jnp.ndarray
-
-
-def _vee(w: jnp.ndarray) -> jnp.ndarray:
-    """(…, 3) axial vector of the skew part of (…, 3, 3) matrices."""
-    s = 0.5 * (w - jnp.swapaxes(w, -1, -2))
-    return jnp.stack([s[..., 2, 1], s[..., 0, 2], s[..., 1, 0]], axis=-1)
-
-
-def link_frames(chain: Chain, bodies: Bodies, q: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """COM positions (n, 3) m and link rotations (n, 3, 3), base frame."""
-    pose = forward(chain, q)
-    rot = pose.joint_rotations
-    com = pose.joint_positions + jnp.einsum("nij,nj->ni", rot, bodies.com)
-    return com, rot
 
 
 def _link_components(chain: Chain, bodies: Bodies, q: jnp.ndarray):

@@ -100,10 +100,6 @@ def batch_size(cases: Case) -> int:
     return int(jax.tree.leaves(cases)[0].shape[0])
 
 
-def _take(cases, idx):
-    return jax.tree.map(lambda x: x[idx], cases)
-
-
 #: Measured on the 2-core CPU (analytic IK, steps/s): chunks of 256–1008 cases run at
 #: ~4e4 steps/s, while multiples of 512 (512, 1024, 1536) run up to 6× slower (cache-set
 #: aliasing of the (chunk, …) arrays) and chunks over ~1000 lose cache locality.

@@ -10,8 +10,6 @@ import numpy as np
 
 from ..experiments.stats import describe
 
-CANDIDATES = ("hand-set", "tuned", "random search")
-
 
 def random_search(prob, budget: int, seed: int):
     """The best of ``budget`` log-uniform draws inside the bounds, scored by the same
