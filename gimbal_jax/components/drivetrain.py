@@ -19,24 +19,11 @@ wind-up, δ̇ = ω/N − q̇.
 """
 from __future__ import annotations
 
-from .xp import concrete, resolve
+from .xp import is_zero, resolve, static_flag
 
 __all__ = ["smooth_sign", "rl_coefficients", "rl_step", "backlash_deadzone", "backlash_energy",
            "gear_loss_split", "friction_level", "friction_torque", "friction_damping",
-           "coulomb_step", "coulomb_step_components", "is_zero", "static_flag"]
-
-
-def is_zero(x) -> bool:
-    """True when ``x`` is known (not a tracer) and every entry is 0: a term it scales
-    is skipped at trace time — same values, fewer ops (model/static.py)."""
-    v = concrete(x)
-    return v is not None and not v.any()
-
-
-def static_flag(x):
-    """True/False when ``x`` (a 0/1 flag) is known, else None (a tracer)."""
-    v = concrete(x)
-    return None if v is None else bool((v > 0.5).all())
+           "coulomb_step", "coulomb_step_components"]
 
 
 def smooth_sign(x, width, smooth, xp=None):

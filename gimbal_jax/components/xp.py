@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["namespace", "resolve"]
+__all__ = ["concrete", "is_zero", "namespace", "resolve", "static_flag"]
 
 
 def _is_jax(x: Any) -> bool:
@@ -56,9 +56,23 @@ def resolve(xp: Any, *arrays: Any):
 
 def concrete(x: Any):
     """``x`` as a NumPy array when its value is known (NumPy data, or a JAX array
-    outside a trace), else None (a tracer).  Lets shared code skip terms that are
-    known at trace time to be off (see gimbal_jax/model/static.py); JAX-free."""
+    outside a trace or compiled in as a constant), else None (a tracer).  Lets code
+    skip terms that are known at trace time to be off (gimbal_jax/model/static.py);
+    JAX-free, the one copy for components/ and model/."""
     try:
         return np.asarray(x)
     except Exception:  # a tracer refuses conversion
         return None
+
+
+def is_zero(x: Any) -> bool:
+    """True when ``x`` is known (:func:`concrete`) and every entry is 0: a term it
+    scales can be skipped at trace time — same values, fewer ops."""
+    v = concrete(x)
+    return v is not None and not np.any(v)
+
+
+def static_flag(x: Any):
+    """True/False when ``x`` (a 0/1 flag) is known (:func:`concrete`), else None."""
+    v = concrete(x)
+    return None if v is None else bool(np.all(v > 0.5))

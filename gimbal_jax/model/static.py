@@ -12,27 +12,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.errors import ConcretizationTypeError, TracerArrayConversionError
 
+# the known-value tests: one copy, in the lowest layer (JAX-free, shared with components/)
+from ..components.xp import concrete, is_zero
 
-def concrete(x):
-    """``x`` as a NumPy array when it is known at trace time, else None."""
-    try:
-        return np.asarray(x)
-    except (TracerArrayConversionError, ConcretizationTypeError):  # a tracer
-        return None
-
-
-def is_zero(x) -> bool:
-    """True when ``x`` is known at trace time and every entry is 0."""
-    v = concrete(x)
-    return v is not None and not np.any(v)
-
-
-def static_flag(x):
-    """True/False when ``x`` (a 0/1 flag) is known at trace time, else None."""
-    v = concrete(x)
-    return None if v is None else bool(np.all(v > 0.5))
+__all__ = ["barrier_traced", "batched_like", "concrete", "diff", "is_zero", "known_scalar",
+           "mul", "total"]
 
 
 def known_scalar(x):
