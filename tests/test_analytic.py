@@ -22,8 +22,9 @@ from gimbal_jax.status import Status
 SOLVER = get_solver("analytic")
 
 
-# An independent NumPy forward kinematics (homogeneous transforms, DESIGN.md
-# convention), so accuracy is not judged by the code under test alone.
+# An independent NumPy forward kinematics (homogeneous transforms,
+# docs/conventions.md#kinematic-chain), so accuracy is not judged by the code under test
+# alone.
 
 def _rot_np(a, t):
     a = np.asarray(a, np.float64)

@@ -104,7 +104,8 @@ def test_kinetic_energy_is_half_qd_M_qd(name):
 
 
 def test_azimuth_inertia_depends_on_elevation():
-    """The elevation-dependent azimuth inertia appears by itself (DESIGN: coupling)."""
+    """The elevation-dependent azimuth inertia appears by itself (the Lagrangian's
+    coupling, model/dynamics.py)."""
     _need_x64()
     m = _model("two_axis", jnp.float64)
     q = np.zeros((N_Q, 2))

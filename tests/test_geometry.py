@@ -86,7 +86,8 @@ def test_rotation_about_z_is_right_handed():
 # ------------------------------------------------------------------- forward kinematics
 
 def test_forward_matches_an_independent_numpy_chain(chain64):
-    """FK against a NumPy product of homogeneous transforms (DESIGN.md convention)."""
+    """FK against a NumPy product of homogeneous transforms
+    (docs/conventions.md#kinematic-chain)."""
     def rot_np(a, t):
         K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
         return np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * K @ K
@@ -111,7 +112,8 @@ def test_forward_matches_an_independent_numpy_chain(chain64):
 
 
 def test_forward_conventions_of_the_example(chain64):
-    """Azimuth about +z; positive elevation turns the LOS towards −z (DESIGN.md)."""
+    """Azimuth about +z; positive elevation turns the LOS towards −z
+    (docs/conventions.md#frames)."""
     cam, los = camera_ray_j(chain64, jnp.array([0.0, 0.0]))
     np.testing.assert_allclose(cam, [0.05, 0.0, 0.06], atol=1e-15)
     np.testing.assert_allclose(los, [1.0, 0.0, 0.0], atol=1e-15)

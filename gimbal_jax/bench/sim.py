@@ -251,7 +251,8 @@ def render(rep: dict) -> str:
                   f"×{HARSH['stiffness_factor']:g} (a light rotor on a stiff mesh).  "
                   "*stabilised*: two_axis_stabilised.yaml (4 kHz control period of 250 µs, "
                   "its controller and tuned gains, direct drive on a 1e4 N·m/rad hub).  The "
-                  f"contract (DESIGN.md): within {100 * CONTRACT_REL:g} % of 16× finer "
+                  "contract (docs/credibility.md#sub-step-convergence): "
+                  f"within {100 * CONTRACT_REL:g} % of 16× finer "
                   "sub-steps.", "",
                   "| plant | sub-steps | h (µs) | mean LOS error (deg) | max LOS error (deg) | "
                   "electrical energy (J) |", "|---|---|---|---|---|---|"]

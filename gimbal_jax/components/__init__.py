@@ -5,8 +5,9 @@ array namespace either from an explicit ``xp`` argument or from its inputs
 (:func:`~gimbal_jax.components.xp.namespace`).  The modules import neither
 ``jax`` nor anything that imports it, so the NumPy runtime and the hardware loop
 can use them on a machine without JAX, and the JAX simulator traces the very
-same code under ``jit``/``vmap``/``lax.scan`` (DESIGN.md, "Where shared
-NumPy/JAX code lives").  No function branches in Python on array values.
+same code under ``jit``/``vmap``/``lax.scan``
+(docs/architecture.md#shared-numpy-and-jax-code).  No function branches in Python on
+array values.
 
 Submodules are imported on demand (``from gimbal_jax.components import sensors``);
 this package imports only :mod:`.xp`.  Among them:

@@ -1,5 +1,5 @@
-"""Physical initial conditions of a replicate, drawn from its seed (DESIGN.md,
-"Replicates are distinct"), once for NumPy and ``jax.numpy``.
+"""Physical initial conditions of a replicate, drawn from its seed
+(docs/credibility.md#distinct-replicates), once for NumPy and ``jax.numpy``.
 
 A seed draws, from the counter-based hash (components/rng.py, streams
 ``IC_STREAM`` and ``IC_STREAM + 1``, apart from S2's streams 0 … n_steps − 1):

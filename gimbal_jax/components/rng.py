@@ -4,8 +4,8 @@ Random numbers are an integer hash of (seed, stream, counter): the "lowbias32"
 32-bit finaliser (two multiply–xorshift rounds), applied twice.  The same seed
 and stream give bit-identical uint32 words under NumPy and JAX, so the NumPy
 runtime draws exactly the simulator's S2 torques, initial conditions and noise.
-``jax.random`` costs more than the IK objective on a CPU (DESIGN.md performance
-notes); this costs a few integer ops per number.
+``jax.random`` costs more than the IK objective on a CPU
+(docs/conventions.md#performance-rules); this costs a few integer ops per number.
 """
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The ``gimbal:`` section: a chain of revolute joints and the camera (DESIGN.md).
+"""The ``gimbal:`` section: a chain of revolute joints and the camera
+(docs/conventions.md#kinematic-chain).
 
 Joint i has ``origin`` (m, parent frame), ``axis`` (unit vector, parent frame)
 and ``limits_deg`` [lo, hi]; its transform is Trans(origin_i) · Rot(axis_i, q_i).

@@ -3,10 +3,11 @@
 Everything the plant model (``gimbal_jax.model.plant``) needs beyond the chain
 geometry (``gimbal:``) and the drive-train data sheet values (``hardware:``).
 Units are SI; the inertia tensor of a body is about its centre of mass (COM) in
-the frame of its joint (the frame after the joint's rotation, DESIGN.md
-conventions).  Defaults describe the two-axis example gimbal of DESIGN.md and
-are engineering estimates (no measured build exists): see
-``configs/gimbal/two_axis.yaml`` for the reasoning behind each number.
+the frame of its joint (the frame after the joint's rotation,
+docs/conventions.md#frames).  Defaults describe the two-axis example gimbal
+(docs/conventions.md#example-geometry) and are engineering estimates (no measured
+build exists): see ``configs/gimbal/two_axis.yaml`` for the reasoning behind each
+number.
 
 Imports only the standard library (the NumPy-only runtime reads these objects).
 """

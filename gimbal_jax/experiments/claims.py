@@ -1,4 +1,5 @@
-"""The paper's claims (DESIGN.md) set beside our measurements, with a verdict each.
+"""The paper's claims (docs/conventions.md#simulation-protocol) set beside our
+measurements, with a verdict each.
 
 Verdict rules (stated in the report):
 - an absolute value holds if the paper's number lies inside our 95 % CI of the

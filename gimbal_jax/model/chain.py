@@ -13,7 +13,7 @@ import jax.numpy as jnp
 
 
 class Chain(NamedTuple):
-    """A serial chain of revolute joints, outermost first (DESIGN.md conventions).
+    """A serial chain of revolute joints, outermost first (docs/conventions.md#kinematic-chain).
 
     origins:    (n, 3) m, joint i's origin in its parent's frame
     axes:       (n, 3) unit rotation axes, parent frame

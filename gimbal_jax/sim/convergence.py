@@ -1,4 +1,4 @@
-"""The discretisation-convergence contract (DESIGN.md, "Closed-loop credibility").
+"""The discretisation-convergence contract (docs/credibility.md#sub-step-convergence).
 
 A closed-loop figure — mean and max LOS error, electrical energy — must not move by
 more than 1 % when the plant's sub-step is made 16× finer, on the default plant and

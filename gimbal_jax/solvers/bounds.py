@@ -1,7 +1,8 @@
 """Joint-limit (box) handling rules for population methods.
 
 ``reinit`` re-draws an out-of-bounds component uniformly inside its limits
-(DESIGN.md: removed every trapped target for DE at no extra cost);
+(docs/conventions.md#performance-rules: removed every trapped target for DE at
+no extra cost);
 ``reflect`` mirrors it back across the violated bound; ``midpoint`` puts it
 half-way between the parent and the bound (bounce-back); ``clip`` clamps.
 """

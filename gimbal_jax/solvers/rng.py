@@ -1,7 +1,7 @@
 """A cheap counter-based generator for the inner loops of the population methods.
 
 ``jax.random``'s default generator costs more than the whole IK objective on a
-CPU (DESIGN.md performance notes), so the per-generation random numbers are an
+CPU (docs/conventions.md#performance-rules), so the per-generation random numbers are an
 integer hash of (lane seed, generation, member, slot): the "lowbias32" 32-bit
 finaliser (two multiply–xorshift rounds), applied twice.  Each lane's seed
 comes from its JAX key once, so results are still fully determined by the key.
