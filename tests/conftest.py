@@ -31,7 +31,8 @@ SHARED_REFERENCE = REPO.parent / "shared" / "reference" / "targets_2axis.npz"
 #: the one small batch size used by every solver test (one compile per dtype)
 N_SMALL = 8
 
-#: DESIGN.md's example geometry (the geometry of the reference targets)
+#: the example geometry (docs/conventions.md#example-geometry), that of the reference
+#: targets
 EXAMPLE_GIMBAL = {
     "joints": [
         {"name": "azimuth", "axis": [0, 0, 1], "origin": [0.0, 0.0, 0.0],

@@ -222,9 +222,10 @@ def host_device_count() -> int:
 
 
 def setup_jax(args) -> None:
-    """Host devices, float precision and the persistent compilation cache (DESIGN.md:
-    Compilation).  The device count only takes effect before JAX's first computation
-    and only where XLA_FLAGS does not set it already.  It is CPU-only tuning: the flag
+    """Host devices, float precision and the persistent compilation cache
+    (docs/conventions.md#compilation).  The device count only takes effect before JAX's
+    first computation and only where XLA_FLAGS does not set it already.  It is CPU-only
+    tuning: the flag
     shapes XLA's host platform alone, so on a GPU ``jax.devices()`` lists the GPUs
     whatever it says (and the batch runner's chunk rule switches to device memory,
     ``sim/chunking.py``)."""
