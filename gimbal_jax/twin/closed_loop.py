@@ -9,13 +9,12 @@ are the JAX loop's business.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ..components import controller as _ctl
 from ..components import disturbances as _dist
 from ..components import trajectories as _traj
+from ..components.analytic_ik import closed_form_ik
 from ..components.replicates import initial_conditions
 from . import plant as P
 from ..runtime.kinematics import pointing_error
@@ -37,45 +36,12 @@ def target_point(trajectory: int, t: float, distance: float = 10.0) -> np.ndarra
 # ---------------------------------------------------------------- closed-form IK (two-axis)
 
 def analytic_ik(chain, target, q_prev) -> np.ndarray:
-    """The closed form of solvers/analytic.py for the reachable, in-limits case
-    (branch nearest q_prev among ±2π copies); enough for tracking baselines."""
-    a1, a2 = chain["axes"][0], chain["axes"][1]
-    o2, c, l = chain["origins"][1], chain["cam_origin"], chain["cam_los"]
-    r = target - chain["origins"][0]
-    cos12 = a1 @ a2
-    A = r @ a2 - cos12 * (a1 @ r)
-    B = r @ np.cross(a1, a2)
-    K = (o2 + c) @ a2 - cos12 * (a1 @ r)
-    rho = math.hypot(A, B)
-    phi = math.atan2(B, A)
-    half = math.atan2(math.sqrt(max((rho - K) * (rho + K), 0.0)), K)
-    m = np.cross(a2, l)
-    c_m = c @ m
-    lo, hi = chain["limits"][:, 0], chain["limits"][:, 1]
-    best, best_cost = None, math.inf
-    for q1 in (phi + half, phi - half):
-        R = _rot(a1, -q1)
-        u = R @ r - o2
-        u_l, u_m = u @ l, u @ m
-        w = math.sqrt(max(u_l * u_l + u_m * u_m - c_m * c_m, 0.0))
-        q2 = math.atan2(u_m, u_l) - math.atan2(c_m, w)
-        for k1 in (-1, 0, 1):
-            for k2 in (-1, 0, 1):
-                q = np.array([_wrap(q1) + 2 * math.pi * k1, _wrap(q2) + 2 * math.pi * k2])
-                inside = np.all(q >= lo) and np.all(q <= hi)
-                cost = (0.0 if inside else 1e6) + np.abs(q - q_prev).sum()
-                if cost < best_cost:
-                    best, best_cost = q, cost
-    return np.clip(best, lo, hi)
-
-
-def _wrap(x):
-    return (x + math.pi) % (2 * math.pi) - math.pi
-
-
-def _rot(axis, angle):
-    from ..runtime.kinematics import rotation
-    return rotation(axis, angle)
+    """The closed form of components/analytic_ik.py (the JAX solver's own) on NumPy:
+    (2,) rad, the admissible branch nearest q_prev."""
+    q, _ = closed_form_ik(chain["origins"], chain["axes"], chain["limits"],
+                          chain["cam_origin"], chain["cam_los"], np.asarray(target, float),
+                          np.asarray(q_prev, float), np)
+    return q
 
 
 # ---------------------------------------------------------------- controller
