@@ -1,7 +1,11 @@
 """Lower-layer helpers every layer may use (below ``cli/``, so ``experiments/`` and
 ``bench/`` need not import the command line): the user-error type, strict-JSON
 conversion, where the shipped files (configs/, sweeps/, reference targets) are, and a
-digest of the package's own source."""
+digest of the package's own source.
+
+Errors: :class:`GimbalJaxError` (defined in the package root) is the root of every
+user-facing error; :class:`UserError` is its plain form, for a mistake that needs no type
+of its own."""
 from __future__ import annotations
 
 import functools
@@ -9,13 +13,16 @@ import hashlib
 import math
 import os
 
-__all__ = ["UserError", "json_safe", "checkout_root", "shipped_path", "default_config_path",
-           "example_targets_path", "source_digest", "software_versions", "versions_text"]
+from . import GimbalJaxError
+
+__all__ = ["GimbalJaxError", "UserError", "json_safe", "checkout_root", "shipped_path",
+           "default_config_path", "example_targets_path", "source_digest", "software_versions",
+           "versions_text"]
 
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
 
-class UserError(Exception):
+class UserError(GimbalJaxError):
     """An error caused by the user's input; printed on one line, exit status 2."""
 
 

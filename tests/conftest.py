@@ -236,3 +236,64 @@ def assert_one_line_error(rc: int, err: str, *fragments: str) -> str:
     for frag in fragments:
         assert frag in line, f"{frag!r} not in {line!r}"
     return line
+
+
+# ------------------------------------------------------------------ a NumPy-only venv
+
+@pytest.fixture(scope="session")
+def numpy_venv(tmp_path_factory) -> pathlib.Path:
+    """The python of a fresh venv (no system site-packages) holding NumPy alone, from the
+    package index; built once per session (about 20 s), skipped where NumPy cannot be
+    installed (offline).  Code runs there with ``PYTHONPATH`` naming the package (the
+    checkout, or a copy of the files under test): :func:`numpy_venv_env`."""
+    import subprocess
+    import sys
+
+    venv = tmp_path_factory.mktemp("numpy-venv") / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    py = venv / ("Scripts" if os.name == "nt" else "bin") / "python"
+    pip = subprocess.run([str(py), "-m", "pip", "install", "--disable-pip-version-check",
+                          "-q", "numpy"], capture_output=True, text=True, timeout=600)
+    if pip.returncode != 0:
+        pytest.skip(f"cannot install numpy from PyPI into the venv (offline?): "
+                    f"{pip.stderr.strip().splitlines()[-1:]}")
+    return py
+
+
+def numpy_venv_env(*paths, host_packages=(), links=None) -> dict:
+    """The environment to run :func:`numpy_venv`'s python with: ``PYTHONPATH`` = ``paths``
+    and, for ``host_packages`` (import names, e.g. ``("yaml", "serial")``: the hardware
+    loop's JAX-free dependencies), the folder ``links`` of links to this interpreter's
+    copies of them (the venv runs the same interpreter, so compiled extensions load)."""
+    import importlib.util
+
+    path = [os.fspath(p) for p in paths]
+    if host_packages:
+        os.makedirs(links, exist_ok=True)
+        for name in host_packages:
+            spec = importlib.util.find_spec(name)
+            src = (spec.submodule_search_locations or [spec.origin])[0]
+            os.symlink(src, os.path.join(links, os.path.basename(src)))
+        path.append(os.fspath(links))
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    env["PYTHONPATH"] = os.pathsep.join(path)
+    return env
+
+
+def write_numpy_artifact(path, gimbal) -> pathlib.Path:
+    """A default hybrid-solver artifact for ``gimbal`` (a config's ``gimbal`` section) in
+    the export format, written without JAX (no compilation; its self-test vector set is
+    empty, so loading it checks the format and the geometry only)."""
+    from gimbal_jax.config.solver import SolverParams
+    from gimbal_jax.deploy.export import resolved_params
+    from gimbal_jax.runtime.artifact import write_artifact
+    from gimbal_jax.runtime.kinematics import chain_arrays_from_config
+
+    n = gimbal.n_joints
+    empty = {"selftest_targets": np.zeros((0, 3)), "selftest_q_prev": np.zeros((0, n)),
+             "selftest_fk_q": np.zeros((0, n)), "selftest_fk_camera": np.zeros((0, 3)),
+             "selftest_fk_los": np.zeros((0, 3)), "selftest_status": np.zeros(0, np.int32),
+             "selftest_error": np.zeros(0)}
+    write_artifact(str(path), chain_arrays_from_config(gimbal), empty,
+                   {"solver": resolved_params(SolverParams(), n)})
+    return pathlib.Path(path)

@@ -10,7 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, N_SMALL, REPO, assert_one_line_error
+from conftest import (CONFIGS, N_SMALL, REPO, assert_one_line_error, numpy_venv_env,
+                      write_numpy_artifact)
 
 CONFIG = CONFIGS / "two_axis.yaml"
 
@@ -260,3 +261,65 @@ def test_console_script_prints_one_line_and_exits_2(tmp_path):
     assert lines == [f"gimbal-jax: error: {bad}: gimbal.joints[0].axis: expected a unit "
                      f"vector, found the zero vector [0.0, 0.0, 0.0]"]
     assert proc.stdout == ""
+
+
+# ------------------------------------------------------------------ one error root, no JAX
+
+def test_every_user_facing_error_has_one_root():
+    """Each error class a user can meet derives from gimbal_jax.GimbalJaxError (what the
+    command line catches) and keeps the standard base callers may catch."""
+    from gimbal_jax import GimbalJaxError
+    from gimbal_jax.base import UserError
+    from gimbal_jax.config import ConfigError
+    from gimbal_jax.deploy.export import ExportError
+    from gimbal_jax.experiments.distributed import DistributedError
+    from gimbal_jax.experiments.store import ForeignStore, StoreError
+    from gimbal_jax.hil.host import DeviceFault
+    from gimbal_jax.hil.link import LinkError
+    from gimbal_jax.hil.protocol import ProtocolError
+    from gimbal_jax.io.targets import InputFileError
+    from gimbal_jax.runtime.artifact import ArtifactError
+    from gimbal_jax.solvers import UnknownSolver, UnsupportedGeometry
+    from gimbal_jax.tune.optimise import TuneError
+
+    bases = {UserError: (), TuneError: (UserError,), ConfigError: (ValueError,),
+             ArtifactError: (ValueError,), InputFileError: (ValueError,),
+             UnsupportedGeometry: (ValueError,), StoreError: (ValueError,),
+             ForeignStore: (StoreError,), DistributedError: (StoreError,),
+             ProtocolError: (ValueError,), UnknownSolver: (KeyError,),
+             ExportError: (RuntimeError,), LinkError: (), DeviceFault: ()}
+    for cls, also in bases.items():
+        assert issubclass(cls, GimbalJaxError), cls
+        for b in also:
+            assert issubclass(cls, b), (cls, b)
+    assert str(UnknownSolver("unknown solver 'x'")) == "unknown solver 'x'"  # not quoted
+
+
+@pytest.mark.slow
+def test_hil_commands_in_a_numpy_only_venv_give_one_line(numpy_venv, tmp_path):
+    """The command line's path for ``hil``, ``hil-report`` and ``report`` of a log imports
+    no JAX: in a venv with NumPy alone (plus pyyaml and pyserial, linked from here; no
+    JAX) a missing solver file, a port that does not open and a bad log each end in one
+    line on stderr and exit status 2."""
+    from gimbal_jax.config import load_config
+
+    solver = write_numpy_artifact(tmp_path / "solver.npz", load_config(CONFIG).gimbal)
+    bad_log = tmp_path / "bad.log"
+    bad_log.write_text('{"type": "sample", "t": 0.1}\n')
+    env = numpy_venv_env(REPO, host_packages=("yaml", "serial"), links=tmp_path / "deps")
+    probe = subprocess.run([str(numpy_venv), "-c", "import importlib.util as u; "
+                            "print(u.find_spec('jax'), u.find_spec('yaml') is not None)"],
+                           capture_output=True, text=True, env=env, timeout=120)
+    assert probe.stdout.split() == ["None", "True"], probe.stdout + probe.stderr
+    port = tmp_path / "ttyNONE"
+    cases = [(["hil", "--port", port, "--solver", tmp_path / "missing.npz"],
+              ["--solver", "missing.npz", "file not found"]),
+             (["hil", "--port", port, "--solver", solver, "--duration", "1"],
+              ["cannot open port", "ttyNONE"]),
+             (["hil-report", bad_log], ["bad.log", "not a gimbal-jax hil log"]),
+             (["report", bad_log], ["bad.log", "not a gimbal-jax hil log"])]
+    for args, fragments in cases:
+        out = subprocess.run([str(numpy_venv), "-m", "gimbal_jax.cli.main", *map(str, args)],
+                             capture_output=True, text=True, env=env, cwd=tmp_path,
+                             timeout=120)
+        assert_one_line_error(out.returncode, out.stderr, *fragments)

@@ -1,4 +1,9 @@
-"""Shared CLI plumbing: user errors, JAX set-up, output helpers."""
+"""Shared CLI plumbing: user errors, JAX set-up, output helpers.
+
+Every error a user can act on derives from :class:`~gimbal_jax.GimbalJaxError`, which
+``cli/main.py`` catches once (one line on stderr, exit status 2); nothing here imports
+JAX or the solvers, so the NumPy-only commands (``hil``, ``hil-report``,
+``virtual-device``, ``report`` of a log) stay JAX-free."""
 from __future__ import annotations
 
 import json
@@ -8,19 +13,8 @@ import secrets
 import sys
 
 from .. import limits
-from ..base import (UserError, checkout_root, default_config_path,  # noqa: F401
-                    example_targets_path, json_safe, shipped_path)
-
-
-def user_error_types() -> tuple[type, ...]:
-    """Exception types that are the user's mistake (never shown as a traceback)."""
-    from ..config import ConfigError
-    from ..io.targets import InputFileError
-    from ..solvers import UnknownSolver, UnsupportedGeometry
-    from ..runtime.artifact import ArtifactError
-    from ..experiments.store import StoreError
-    return (UserError, ConfigError, InputFileError, UnknownSolver, UnsupportedGeometry,
-            ArtifactError, StoreError)
+from ..base import (GimbalJaxError, UserError, checkout_root,  # noqa: F401
+                    default_config_path, example_targets_path, json_safe, shipped_path)
 
 
 # --- sizes and output paths: checked before any work (bounds in gimbal_jax/limits.py) ---

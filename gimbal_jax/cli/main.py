@@ -43,7 +43,7 @@ def _commands():
 
 
 def main(argv=None) -> int:
-    from .common import user_error_types
+    from ..base import GimbalJaxError
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
-    except user_error_types() as e:
+    except GimbalJaxError as e:   # every user-facing error (gimbal_jax/__init__.py)
         msg = " ".join(str(e).split())
         print(f"gimbal-jax: error: {msg}", file=sys.stderr)
         return int(getattr(e, "exit_code", 2))

@@ -16,13 +16,15 @@ import types
 import typing
 from typing import Any, Mapping
 
+from .. import GimbalJaxError
+
 __all__ = ["ConfigError", "spec", "parse", "to_dict", "UNIT_TOLERANCE"]
 
 #: a ``unit_vector`` may be off norm 1 by this much (it is normalised)
 UNIT_TOLERANCE = 1e-2
 
 
-class ConfigError(ValueError):
+class ConfigError(GimbalJaxError, ValueError):
     """A user-facing configuration error: file, key path, found, expected."""
 
     def __init__(self, path: str, message: str, file: str | None = None):

@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from .. import GimbalJaxError
 from ..config.solver import SolverParams
 from ..runtime.artifact import write_artifact
 from ..runtime.kinematics import chain_arrays_from_config, forward
@@ -19,7 +20,7 @@ __all__ = ["ExportError", "build_artifact", "export_artifact", "jax_solver", "re
            "selftest_problems"]
 
 
-class ExportError(RuntimeError):
+class ExportError(GimbalJaxError, RuntimeError):
     """The exporter's own check failed (a bug, not a user error)."""
 
 

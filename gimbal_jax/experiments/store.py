@@ -25,12 +25,12 @@ import time
 
 import numpy as np
 
-from ..base import VERSION_KEYS, versions_text
+from ..base import VERSION_KEYS, GimbalJaxError, versions_text
 
 MANIFEST = "manifest.json"
 
 
-class StoreError(ValueError):
+class StoreError(GimbalJaxError, ValueError):
     """The output folder cannot hold this sweep (e.g. it holds a different one)."""
 
 

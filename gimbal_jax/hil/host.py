@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .. import GimbalJaxError
 from ..components.plant_arrays import EncoderDecoding
 from . import protocol as pr
 from ..names import TRAJECTORIES
@@ -46,7 +47,7 @@ from .planner import Planner, minimum_jerk, target_point
 __all__ = ["DeviceFault", "HilOptions", "LinkError", "run_hil"]
 
 
-class DeviceFault(Exception):
+class DeviceFault(GimbalJaxError):
     """The device reported a fault the loop cannot continue through."""
 
 

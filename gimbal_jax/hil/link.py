@@ -6,12 +6,13 @@ Ports are whatever ``serial.serial_for_url`` opens: a device path,
 """
 from __future__ import annotations
 
+from .. import GimbalJaxError
 from . import protocol as pr
 
 __all__ = ["LinkError", "SerialLink"]
 
 
-class LinkError(Exception):
+class LinkError(GimbalJaxError):
     """The port could not be opened, vanished, or the device stopped answering."""
 
 

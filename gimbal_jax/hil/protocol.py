@@ -58,6 +58,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .. import GimbalJaxError
+
 __all__ = ["ACK", "DISABLE", "ENABLE", "FAULT", "FAULT_NAMES", "Frame", "FrameDecoder",
            "GAIN_NAMES", "HEADER_SIZE", "HEARTBEAT", "MAX_FRAME", "MAX_PAYLOAD", "MESSAGE_NAMES",
            "NACK", "PROTOCOL_VERSION", "ProtocolError", "SET_GAINS", "SET_POINT", "START",
@@ -91,7 +93,7 @@ GAIN_NAMES = ("kp_pos", "ki_pos", "kp_vel", "ki_vel", "k_ff", "k_emf", "vel_filt
               "omega_max", "v_max")
 
 
-class ProtocolError(ValueError):
+class ProtocolError(GimbalJaxError, ValueError):
     """A payload that does not match its message id's layout."""
 
 

@@ -7,10 +7,10 @@ import zlib
 
 import numpy as np
 
-from .. import limits
+from .. import GimbalJaxError, limits
 
 
-class InputFileError(ValueError):
+class InputFileError(GimbalJaxError, ValueError):
     """A user-supplied data file is missing, unreadable or has the wrong shape."""
 
 

@@ -35,7 +35,7 @@ from typing import Mapping, NamedTuple
 
 import numpy as np
 
-from .. import limits
+from .. import GimbalJaxError, limits
 
 __all__ = ["Artifact", "ArtifactError", "CHAIN_KEYS", "FORMAT_NAME", "FORMAT_VERSION",
            "canonical_bytes", "check_geometry", "checksum", "read_artifact", "write_artifact"]
@@ -46,7 +46,7 @@ CHAIN_KEYS = ("origins", "axes", "limits", "cam_origin", "cam_los", "cam_up")
 GEOMETRY_ATOL = 1e-9
 
 
-class ArtifactError(ValueError):
+class ArtifactError(GimbalJaxError, ValueError):
     """An artifact that cannot be used: unreadable, corrupted, wrong version, mismatched."""
 
 

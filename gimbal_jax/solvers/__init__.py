@@ -4,6 +4,7 @@ from __future__ import annotations
 import difflib
 from typing import Callable
 
+from .. import GimbalJaxError
 from .analytic import UnsupportedGeometry, analytic_ik, check_supported, make_analytic
 from .base import Problem, Solver, SolveResult
 from .batch import batched_solve, solve_batch, specialised_solve
@@ -29,7 +30,7 @@ REGISTRY: dict[str, Callable[..., Solver]] = {
 }
 
 
-class UnknownSolver(KeyError):
+class UnknownSolver(GimbalJaxError, KeyError):
     def __str__(self) -> str:  # KeyError quotes its message; we want plain text
         return self.args[0]
 
