@@ -40,6 +40,7 @@ from ..components.plant_arrays import EncoderDecoding
 from . import protocol as pr
 from ..names import TRAJECTORIES
 from ..runtime.kinematics import pointing_error
+from .counters import RunCounters, status_text, summarise
 from .link import LinkError, SerialLink
 from .log import LOG_FORMAT, LOG_VERSION, UNITS, JsonLog, rounded as _r
 from .planner import Planner, minimum_jerk, target_point
@@ -87,19 +88,7 @@ class _Host:
         self.traj = traj
         self.t_start = time.perf_counter()
         self.seqs = pr.SeqTracker()
-        self.telemetry_samples = 0
-        self.setpoints = 0
-        self.heartbeats = 0
-        self.out_of_limit = 0
-        self.reconnects = 0
-        self.faults = 0
-        self.fault_names = {}
-        self.nacks = 0
-        self.errors = []          # tracking samples (deg)
-        self.err_t = []
-        self.recovering = 0
-        self.compute_ms = []
-        self.rtt_ms = []
+        self.n = RunCounters()       # what the summary reports
         self.sent_at = {}         # setpoint seq -> host time
         self.last_echo = None
         self.q_meas = None
@@ -109,13 +98,9 @@ class _Host:
         self.next_ik = 0.0
         self.last_hb = -1.0
         self.last_hb_dev = -1.0
-        self.track_wall = [None, None]
-        self.track_tel = 0
-        self.track_sp = 0
         self.recover_until = -1.0
         self.stopped = "completed"
         self.connecting = False
-        self.startup = {"sequence_gaps": 0, "missing_frames": 0, "crc_errors": 0, "resyncs": 0}
         self.dev_unwrap = 0
         self.last_status = 0.0
 
@@ -132,14 +117,14 @@ class _Host:
         seq = self.link.next_seq()
         self._command(pr.MESSAGE_NAMES[msg_id].lower(), pr.command(msg_id, seq), seq=seq)
         if msg_id == pr.HEARTBEAT:
-            self.heartbeats += 1
+            self.n.heartbeats += 1
 
     def setpoint(self, t_traj):
         c0 = time.perf_counter()
         q, ff = self.planner.plan(t_traj, self.q_meas)
         t_us = int(round((self.t0_dev + t_traj) * 1e6))
         if self._send_setpoint(q, ff, t_us, c0=c0, t_traj=round(t_traj, 6)):
-            self.track_sp += 1
+            self.n.track_sp += 1
 
     def _send_setpoint(self, q, ff, t_us, c0=None, **extra) -> bool:
         """Encode, check what leaves (float32) against the limits, send, log."""
@@ -147,20 +132,20 @@ class _Host:
         data = pr.set_point(seq, t_us, q, ff)
         sent = pr.decode_payload(pr.FrameDecoder().feed(data)[0])
         if not self.planner.in_limits(sent["q"], sent["qd"]):
-            self.out_of_limit += 1
+            self.n.out_of_limit += 1
             self.log.write({"type": "event", "kind": "blocked_out_of_limit",
                             "t_host": round(self.now(), 6), "q": _r(sent["q"]),
                             "qd": _r(sent["qd"])})
             return False
         if c0 is not None:
             compute = (time.perf_counter() - c0) * 1e3
-            self.compute_ms.append(compute)
+            self.n.compute_ms.append(compute)
             extra["compute_ms"] = round(compute, 4)
         self.sent_at[seq] = time.perf_counter()
         if len(self.sent_at) > 256:
             self.sent_at.pop(next(iter(self.sent_at)))
         self._command("set_point", data, seq=seq, q=_r(q), qd=_r(ff), **extra)
-        self.setpoints += 1
+        self.n.setpoints += 1
         return True
 
     def disable(self, why):
@@ -192,9 +177,9 @@ class _Host:
             if f.msg_id == pr.TELEMETRY:
                 self._telemetry(msg, useq)
             elif f.msg_id == pr.FAULT:
-                self.faults += 1
+                self.n.faults += 1
                 name = pr.FAULT_NAMES.get(msg["code"], f"code {msg['code']}")
-                self.fault_names[name] = self.fault_names.get(name, 0) + 1
+                self.n.fault_names[name] = self.n.fault_names.get(name, 0) + 1
                 self.log.write({"type": "event", "kind": "fault", "code": msg["code"],
                                 "name": name, "t_dev": msg["t_us"] * 1e-6,
                                 "t_host": round(self.now(), 6)})
@@ -208,7 +193,7 @@ class _Host:
                     raise DeviceFault(f"device fault: {name}")
             elif f.msg_id in (pr.ACK, pr.NACK):
                 if f.msg_id == pr.NACK:
-                    self.nacks += 1
+                    self.n.nacks += 1
                 self.log.write({"type": "event", "kind": pr.MESSAGE_NAMES[f.msg_id].lower(),
                                 **{k: int(v) for k, v in msg.items()},
                                 "t_host": round(self.now(), 6)})
@@ -224,14 +209,14 @@ class _Host:
         self.last_tel_wall = now
         q = self.decoding.angle(m["counts"])
         self.q_meas = q
-        self.telemetry_samples += 1
+        self.n.telemetry_samples += 1
         rtt = None
         if m["sp_seq"] != self.last_echo:
             self.last_echo = m["sp_seq"]
             t_sent = self.sent_at.pop(m["sp_seq"], None)
             if t_sent is not None:
                 rtt = (now - t_sent) * 1e3
-                self.rtt_ms.append(rtt)
+                self.n.rtt_ms.append(rtt)
         rec = {"type": "telemetry", "t_host": round(now - self.t_start, 6), "seq": useq,
                "t_dev": round(t_dev, 6), "flags": m["flags"], "sp_seq": m["sp_seq"],
                "counts": [int(c) for c in m["counts"]], "q": _r(q), "gyro": _r(m["gyro"], 5),
@@ -244,11 +229,11 @@ class _Host:
             rec["err_deg"] = round(err, 6)
             if t_dev < self.recover_until or not m["flags"] & pr.FLAG_ENABLED:
                 rec["recovering"] = True
-                self.recovering += 1
+                self.n.recovering += 1
             elif 0.0 <= t <= self.o.duration_s:
-                self.errors.append(err)
-                self.err_t.append(t)
-            self.track_tel += 1
+                self.n.errors.append(err)
+                self.n.err_t.append(t)
+            self.n.track_tel += 1
         if rtt is not None:
             rec["rtt_ms"] = round(rtt, 4)
         self.log.write(rec)
@@ -282,7 +267,7 @@ class _Host:
                 self.simple(pr.HEARTBEAT)
                 self.last_hb = self.now()
         crc1, rs1 = self.link.counters()
-        self.startup = {k: self.startup[k] + v for k, v in (
+        self.n.startup = {k: self.n.startup[k] + v for k, v in (
             ("sequence_gaps", self.seqs.gaps - g0), ("missing_frames", self.seqs.missing - m0),
             ("crc_errors", crc1 - crc0), ("resyncs", rs1 - rs0))}
         self.seqs.gaps, self.seqs.missing = g0, m0
@@ -345,7 +330,7 @@ class _Host:
         self.planner.q_cmd = goal.copy()
         self.t0_dev = self.t_dev
         self.next_ik = 0.0
-        self.track_wall[0] = time.perf_counter()
+        self.n.track_wall[0] = time.perf_counter()
         self.log.write({"type": "event", "kind": "tracking_start", "t_dev": self.t_dev,
                         "t_host": round(self.now(), 6)})
 
@@ -359,7 +344,7 @@ class _Host:
                 k = math.floor(t / self.planner.period + 1e-9)
                 self.setpoint(k * self.planner.period)
                 self.next_ik = (k + 1) * self.planner.period
-        self.track_wall[1] = time.perf_counter()
+        self.n.track_wall[1] = time.perf_counter()
 
     def reconnect(self, why: str):
         self.log.write({"type": "event", "kind": "link_lost", "detail": why,
@@ -376,7 +361,7 @@ class _Host:
                 last = str(e)
                 self.link.close()
                 continue
-            self.reconnects += 1
+            self.n.reconnects += 1
             self.log.write({"type": "event", "kind": "reconnected",
                             "t_host": round(self.now(), 6), "t_dev": self.t_dev})
             return
@@ -390,52 +375,13 @@ class _Host:
         if now - self.last_status < 0.25:
             return
         self.last_status = now
-        wall = now - self.t_start
-        crc, _ = self.link.counters()
-        err = self.errors[-1] if self.errors else float("nan")
-        rtt = self.rtt_ms[-1] if self.rtt_ms else float("nan")
-        sys.stderr.write(f"\r t_dev {self.t_dev or 0:7.2f} s  sp {self.setpoints / wall:5.1f} Hz"
-                         f"  tel {self.telemetry_samples / wall:6.0f} Hz  err {err:7.4f} deg"
-                         f"  crc {crc}  rtt {rtt:5.2f} ms  ")
+        sys.stderr.write(status_text(self.n, now - self.t_start, self.t_dev,
+                                     self.link.counters()[0]))
         sys.stderr.flush()
 
-    # ---------------------------------------------------------------- summary
     def summary(self) -> dict:
-        crc, resyncs = self.link.counters()
-        e = np.asarray(self.errors, float)
-        track_wall = ((self.track_wall[1] or time.perf_counter()) - self.track_wall[0]
-                      if self.track_wall[0] else float("nan"))
-        pct = lambda a, p: float(np.percentile(a, p)) if len(a) else None
-        return {
-            "trajectory": self.o.trajectory,
-            "duration_s": self.o.duration_s,
-            "ik_rate_hz": self.o.ik_rate_hz,
-            "stopped": self.stopped,
-            "los_error_deg": {"mean": float(e.mean()) if e.size else None,
-                              "p95": pct(e, 95), "max": float(e.max()) if e.size else None},
-            "setpoint_rate_hz": self.track_sp / track_wall if track_wall > 0 else None,
-            "telemetry_rate_hz": self.track_tel / track_wall if track_wall > 0 else None,
-            "device_time_per_wall_s": (self.t_dev - self.t0_dev) / track_wall
-            if self.t0_dev is not None and track_wall > 0 else None,
-            "telemetry_samples": self.telemetry_samples,
-            "tracking_samples": int(e.size),
-            "recovering_samples": self.recovering,
-            "setpoints": self.setpoints,
-            "heartbeats": self.heartbeats,
-            "crc_errors": crc,
-            "resyncs": resyncs,
-            "sequence_gaps": self.seqs.gaps,
-            "missing_frames": self.seqs.missing,
-            "startup_link_events": self.startup,
-            "out_of_limit_commands": self.out_of_limit,
-            "reconnects": self.reconnects,
-            "faults": self.faults,
-            "fault_kinds": self.fault_names,
-            "nacks": self.nacks,
-            "host_compute_ms": {"p50": pct(self.compute_ms, 50), "p99": pct(self.compute_ms, 99)},
-            "round_trip_ms": {"p50": pct(self.rtt_ms, 50), "p99": pct(self.rtt_ms, 99)},
-            "log": self.o.log_path,
-        }
+        return summarise(self.n, self.o, self.stopped, self.link.counters(), self.seqs,
+                         self.t_dev, self.t0_dev)
 
 
 def run_hil(opts: HilOptions, solver, decoding: EncoderDecoding,
