@@ -7,7 +7,7 @@ predictor is an int in a batch, so that one program serves every value).
 from __future__ import annotations
 
 __all__ = ["BOUND_RULES", "CONTROLLER_KINDS", "DE_STRATEGIES", "PREDICTORS",
-           "PREDICTOR_CHOICES", "SCENARIOS", "TRAJECTORIES"]
+           "PREDICTOR_ALIASES", "PREDICTOR_CHOICES", "SCENARIOS", "TRAJECTORIES"]
 
 #: target trajectories (components/trajectories.py), index = trajectory id
 TRAJECTORIES = ("sinusoidal", "circular", "step", "moving20", "moving45")
@@ -29,5 +29,9 @@ CONTROLLER_KINDS = ("cascaded_pi", "stabilised")
 #: setpoint predictors between IK updates (components/predictor.py), index = predictor id
 PREDICTORS = ("hold", "constant_velocity", "constant_acceleration", "alpha_beta", "kalman")
 
-#: what a user may write: ``none`` is an alias of ``hold`` (the IK result held)
-PREDICTOR_CHOICES = ("none",) + PREDICTORS
+#: other names a user may write for a predictor: ``none`` is ``hold`` (the paper's
+#: setpoint, the IK result held over the IK period)
+PREDICTOR_ALIASES = {"none": "hold"}
+
+#: what a user may write for a predictor
+PREDICTOR_CHOICES = tuple(PREDICTOR_ALIASES) + PREDICTORS

@@ -35,7 +35,7 @@ from .xp import resolve
 from ..names import PREDICTORS  # noqa: E402
 HOLD, CV, CA, ALPHA_BETA, KALMAN = range(len(PREDICTORS))
 #: names accepted for backward compatibility (the old ``prediction`` option)
-ALIASES = {"none": "hold"}
+from ..names import PREDICTOR_ALIASES as ALIASES  # noqa: E402
 
 __all__ = ["PREDICTORS", "ALIASES", "PredictorParams", "PredictorState", "predictor_index",
            "predictor_init", "predictor_update", "predictor_output", "kalman_gains",
