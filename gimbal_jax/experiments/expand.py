@@ -106,6 +106,16 @@ def check_axes(sp: SweepSpec, n_joints: int, controller_kind: str = "cascaded_pi
                     hint = f"; {sp.solvers[0]}'s params are {', '.join(fields)}"
                 raise ConfigError(where, f"{ax.param!r} is a parameter of none of the solvers "
                                          f"{list(sp.solvers)}{hint}")
+        numeric = ns in ("params", "gains", "plant", "case") or ax.param == "sim.ik_rate_hz"
+        for j, v in enumerate(ax.values or ()):
+            # one value per case: a numeric one is set on every joint alike (build_cases),
+            # so a list (a per-joint vector, a nested list) has no lane to go to
+            if isinstance(v, tuple) or numeric and (isinstance(v, bool)
+                                                    or not isinstance(v, (int, float))):
+                shown = list(v) if isinstance(v, tuple) else v
+                what = (f"a number for {ax.param} (one value per case, set on every joint "
+                        f"alike)" if numeric else f"a single value for {ax.param}, not a list")
+                raise ConfigError(f"axes[{i}].values[{j}]", f"expected {what}, found {shown!r}")
         if ns == "solver":
             from .. import limits
 
