@@ -101,7 +101,8 @@ HEAVY_FIRST = ("test_packaging.py", "test_sim.py", "test_distributed.py", "test_
 SHARED_WORKER = {"test_runtime.py": "artifact", "test_artifact_hostile.py": "artifact",
                  "test_solvers.py": "solvers", "test_solver_protocol.py": "solvers",
                  "test_sweep.py": "tiny-sweep", "test_store_resume.py": "tiny-sweep",
-                 "test_chunking.py": "tiny-sweep"}
+                 "test_chunking.py": "tiny-sweep",
+                 "test_hostile_inputs.py": "tiny-sweep"}   # tiny_sweep_folder, damaged
 
 
 def pytest_collection_modifyitems(config, items):
@@ -297,3 +298,17 @@ def write_numpy_artifact(path, gimbal) -> pathlib.Path:
     write_artifact(str(path), chain_arrays_from_config(gimbal), empty,
                    {"solver": resolved_params(SolverParams(), n)})
     return pathlib.Path(path)
+
+
+@pytest.fixture(scope="session")
+def tiny_sweep_folder(tmp_path_factory) -> pathlib.Path:
+    """A finished sweep folder of ``tiny_sweep_spec(2)`` (two analytic runs of 0.1 s:
+    manifest.json, chunks/, results.csv/.json, traces.npz), run once per session in this
+    process; copy it before damaging it."""
+    from gimbal_jax.experiments.run import run_sweep
+
+    root = tmp_path_factory.mktemp("tiny-sweep")
+    spec = root / "spec.yaml"
+    spec.write_text(tiny_sweep_spec(2))
+    run_sweep(str(spec), str(root / "out"), progress=False)
+    return root / "out"

@@ -1,15 +1,20 @@
 """Hostile input (issue 14): sizes taken on trust and output paths, for solve, simulate,
-sweep, reproduce, export and bench.
+sweep, reproduce, export and bench; (issue 24) a sweep axis of nested lists and ``report``
+on a damaged sweep folder.
 
 Every case runs ``gimbal-jax`` in-process and asserts exit status 2, one stderr line
 ``gimbal-jax: error: …`` naming the flag (or file, or key) and the accepted range, no
 traceback, no hang (an alarm) and nothing left behind in the output folder.  Each
-refusal comes before any simulation or compilation, so the whole file runs in seconds.
-The bounds are those of ``gimbal_jax/limits.py``.
+refusal comes before any simulation or compilation, so the whole file runs in seconds,
+but for the reports on damaged sweep folders: they copy the one tiny sweep of the
+session (``conftest.tiny_sweep_folder``, the compiled program of the tiny-sweep files it
+runs beside, ``conftest.SHARED_WORKER``).  The bounds are those of ``gimbal_jax/limits.py``.
 """
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import signal
 import zipfile
 
@@ -231,6 +236,14 @@ SPEC_CASES = {
                         ["generations from 0 to 10000"]),
     "polish-1e9": ({"axis_param": "solver.polish_steps", "axis": "values: [1000000000]"},
                    ["polish_steps from 0 to 100"]),
+    "axis-nested-list": ({"axis": "values: [[0.5, 0.6], 0.8]"},
+                         ["axes[0].values[0]", "expected a number for params.de.F",
+                          "found [0.5, 0.6]"]),
+    "axis-nested-list-sim": ({"axis_param": "sim.ik_rate_hz", "axis": "values: [50, [50, 100]]"},
+                             ["axes[0].values[1]", "expected a number for sim.ik_rate_hz",
+                              "found [50, 100]"]),
+    "axis-nested-list-static": ({"axis_param": "sim.prediction", "axis": "values: [[hold]]"},
+                                ["axes[0].values[0]", "single value", "not a list"]),
     "chunk-zero": ({"chunk": 0}, ["chunk_size"]),
     "chunk-1e9": ({"chunk": 1000000000}, ["chunk_size", str(limits.MAX_CHUNK)]),
 }
@@ -258,6 +271,13 @@ def test_sweep_chunk_flag(tmp_path, run_cli, chunk):
     for extra in (["--dry-run"], ["--out", tmp_path / "out"]):
         refused(run_cli, ["sweep", spec, "--chunk", chunk, *extra], f"--chunk {chunk}",
                 f"1 to {limits.MAX_CHUNK}", folder=tmp_path)
+
+
+def test_sweep_run_of_a_nested_list_axis_is_refused_before_any_work(tmp_path, run_cli):
+    """Not only the dry run: the run itself (the values reached expand.build_cases)."""
+    spec = write_spec(tmp_path, axis="values: [[0.5, 0.6], 0.8]")
+    refused(run_cli, ["sweep", spec, "--out", tmp_path / "out", "--quiet"], "spec.yaml",
+            "axes[0].values[0]", "expected a number for params.de.F", folder=tmp_path)
 
 
 def test_sweep_fabrik_iterations_bounded(tmp_path, run_cli):
@@ -427,3 +447,73 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+# ------------------------------------------------------------------ damaged sweep folders
+
+def _drop_manifest(d):
+    (d / "manifest.json").unlink()
+
+
+def _drop_metrics(d):
+    rows = json.loads((d / "results.json").read_text())
+    for r in rows:
+        del r["los_error_deg"], r["energy_pos_J"]
+    del rows[0]["encoder_los_error_deg"]
+    (d / "results.json").write_text(json.dumps(rows))
+
+
+def _truncate_traces(d):
+    blob = (d / "traces.npz").read_bytes()
+    (d / "traces.npz").write_bytes(blob[: len(blob) // 2])
+
+
+DAMAGED = {  # damage, fragments of the report's note, figures written, figures left out
+    "no-manifest": (_drop_manifest,
+                    ["manifest.json: missing", "run duration are unknown",
+                     "Figure 1 and the tracking paths of Figure 3"],
+                    ["fig3_histograms.png"],
+                    ["fig1_error_over_time.png", "fig3_tracking_paths.png"]),
+    "rows-lack-metrics": (_drop_metrics,
+                          ["results.json: 2 of 2 rows lack los_error_deg (first: case 0)",
+                           "2 of 2 rows lack energy_pos_J",
+                           "1 of 2 rows lack encoder_los_error_deg", "rebuilds it"],
+                          ["fig1_error_over_time.png", "fig3_histograms.png"], []),
+    "truncated-traces": (_truncate_traces,
+                         ["traces.npz: truncated or corrupt", "BadZipFile",
+                          "figures of traces (1 and 3) are left out", "rebuilds it"],
+                         [], ["fig1_error_over_time.png", "fig3_histograms.png"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DAMAGED))
+def test_report_on_a_damaged_sweep_folder_writes_what_it_can(tmp_path, run_cli,
+                                                             tiny_sweep_folder, case):
+    """A report, not a traceback: its top says what the folder lacks, the tables are
+    there, the figures that need the missing part are not."""
+    damage, fragments, written, left_out = DAMAGED[case]
+    out = tmp_path / "sweep"
+    shutil.copytree(tiny_sweep_folder, out)
+    damage(out)
+    rc, stdout, err = run_cli(["report", out, "--no-latency"])
+    assert rc == 0, err
+    assert "Traceback" not in err
+    assert "the folder is incomplete" in stdout, stdout
+    text = (out / "report.md").read_text()
+    head = text.split("## LOS error")[0]
+    assert "This folder is incomplete" in head, head
+    for frag in fragments:
+        assert frag in head, f"{frag!r} not in {head!r}"
+    assert "| analytic | S1 | " in text   # the table of what is there
+    for name in written:
+        assert (out / name).exists() and f"({name})" in text, name
+    for name in left_out:
+        assert not (out / name).exists() and name not in text, name
+
+
+def test_report_on_rows_naming_no_run_is_one_line(tmp_path, run_cli, tiny_sweep_folder):
+    out = tmp_path / "sweep"
+    shutil.copytree(tiny_sweep_folder, out)
+    (out / "results.json").write_text(json.dumps([{"los_error_deg": 0.1}, {"solver": "x"}]))
+    refused(run_cli, ["report", out, "--no-latency"], out / "results.json",
+            "no result row names its run", folder=out)

@@ -32,6 +32,9 @@ def run(args) -> int:
     setup_jax(args)
     from ..experiments.report import write_report
 
-    path = write_report(args.dir, measure=not args.no_latency)
-    print(f"wrote {path}")
+    notes = []
+    path = write_report(args.dir, measure=not args.no_latency, notes=notes)
+    print(f"wrote {path}" + (f" (the folder is incomplete: {len(notes)} "
+                             f"note{'s' if len(notes) > 1 else ''} at the top of the report)"
+                             if notes else ""))
     return 0

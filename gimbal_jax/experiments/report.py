@@ -13,7 +13,10 @@ from .store import load_results
 
 PAPER_TABLE3 = {"fabrik": (4.2, 2.1, 0.4), "de": (25.0, 12.5, 2.6), "hybrid": (12.0, 6.0, 1.1),
                 "pso": (30.0, 15.0, 3.3), "ga": (28.0, 14.0, 3.5)}
-ID_KEYS = ("solver", "scenario", "trajectory", "seed", "case", "group")
+#: what places a result row (its case and the pairing of the comparisons)
+ROW_KEYS = ("solver", "scenario", "trajectory", "seed", "case")
+#: the per-run metrics the report's tables read; a row lacking one shows "–" there
+TABLE_METRICS = ("los_error_deg", "encoder_los_error_deg", "energy_pos_J", "ik_iterations")
 
 
 def param_keys(rows) -> list[str]:
@@ -28,6 +31,7 @@ def latency(solvers, n_calls: int = 200) -> dict:
     import jax.numpy as jnp
 
     from ..base import default_config_path, example_targets_path
+    from ..compiled import cached
     from ..config import load_config
     from ..io.targets import load_targets
     from ..model import chain_from_config
@@ -38,7 +42,7 @@ def latency(solvers, n_calls: int = 200) -> dict:
     out = {}
     for name in solvers:
         s = get_solver(name)
-        fn = jax.jit(s.solve)
+        fn = cached(("single_solve", s.key), lambda s=s: jax.jit(s.solve))
         params = s.default_params()
         q0 = jnp.zeros(chain.n_joints)
         key = jax.random.key(0)
@@ -127,33 +131,48 @@ def _fmt(x, p=3):
 
 
 def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=None,
-                 measure: bool = True, latency_ms: dict | None = None) -> str:
+                 measure: bool = True, latency_ms: dict | None = None,
+                 notes: list | None = None) -> str:
     """Write ``out_dir/report.md`` (tables, tests, figures) and return its path.
 
     measure: time each solver's single solve (:func:`latency`) for Table 3 and the
     trade-off figure; ``latency_ms`` passes a measurement already made (reproduce's,
     whose claims quote it), so the report quotes one figure, measured once; solvers it
-    lacks are measured here."""
-    rows = load_results(out_dir)
-    with open(os.path.join(out_dir, "manifest.json")) as fh:
-        manifest = json.load(fh)
+    lacks are measured here.
+
+    A damaged folder (no or an unreadable manifest.json, result rows lacking metrics, a
+    missing or truncated traces.npz) still gets the report of what is there: a note at
+    its top says what is missing and what was left out (``notes``, a list, receives the
+    same lines).  Without usable rows (no results.json, or no row naming its run) there
+    is nothing to report: a :class:`~gimbal_jax.experiments.store.StoreError` names the
+    file."""
+    notes = [] if notes is None else notes   # what the folder lacks, shown under the title
+    rows = _complete_rows(load_results(out_dir), out_dir, notes)
+    manifest = _read_manifest(out_dir, notes)
     params = param_keys(rows)
     solvers = list(dict.fromkeys(r["solver"] for r in rows))
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     trajs = list(dict.fromkeys(r["trajectory"] for r in rows))
     fig_dir = out_dir
-    md = [f"# {title}", "",
-          f"- sweep: `{_shown_path(manifest.get('spec_path'), out_dir)}`; {len(rows)} runs; "
-          f"solvers "
-          f"{', '.join(solvers)}; scenarios {', '.join(scenarios)}; trajectories "
-          f"{', '.join(trajs)}; package {manifest.get('gimbal_jax')}, JAX {manifest.get('jax')} "
-          f"on {', '.join(manifest.get('devices', []))}",
-          "- every run: 8 s (or the spec's duration) at 1 kHz, IK at the spec's rate, "
-          "seeds as common random numbers across solvers (same S2 draws per seed)",
-          "- intervals are 95 % BCa bootstrap confidence intervals of the mean over runs; "
-          "comparisons are paired on (scenario, trajectory, seed"
-          + (", parameters" if params else "") + "), Wilcoxon signed-rank with Holm correction",
-          ""]
+    # ---- figures first (they may add notes), written below the tables
+    figs = figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure,
+                           latency_ms, notes)
+    md = [f"# {title}", ""]
+    if notes:
+        md += ["**This folder is incomplete**; the report shows what it holds:", ""]
+        md += [f"- {n}" for n in notes] + [""]
+    md += [f"- sweep: `{_shown_path(manifest.get('spec_path'), out_dir)}`; {len(rows)} runs; "
+           f"solvers "
+           f"{', '.join(solvers)}; scenarios {', '.join(scenarios)}; trajectories "
+           f"{', '.join(trajs)}; package {manifest.get('gimbal_jax', '?')}, JAX "
+           f"{manifest.get('jax', '?')} on {', '.join(manifest.get('devices', [])) or '?'}",
+           "- every run: 8 s (or the spec's duration) at 1 kHz, IK at the spec's rate, "
+           "seeds as common random numbers across solvers (same S2 draws per seed)",
+           "- intervals are 95 % BCa bootstrap confidence intervals of the mean over runs; "
+           "comparisons are paired on (scenario, trajectory, seed"
+           + (", parameters" if params else "") + "), Wilcoxon signed-rank with Holm "
+           "correction",
+           ""]
     if extra_sections:
         md += extra_sections
     # ---- per cell tables
@@ -172,10 +191,10 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
             if not sel:
                 continue
             d = stats.describe([r["los_error_deg"] for r in sel])
-            distinct = len({float(r["los_error_deg"]) for r in sel})
-            enc = np.nanmean([r.get("encoder_los_error_deg", np.nan) for r in sel])
-            e = np.nanmean([r["energy_pos_J"] for r in sel])
-            it = np.nanmean([r["ik_iterations"] for r in sel])
+            distinct = len({r["los_error_deg"] for r in sel if np.isfinite(r["los_error_deg"])})
+            enc = _mean([r["encoder_los_error_deg"] for r in sel])
+            e = _mean([r["energy_pos_J"] for r in sel])
+            it = _mean([r["ik_iterations"] for r in sel])
             md.append(f"| {s} | {sc} | {d['n']} | {distinct} | {_fmt(d['mean'])} | "
                       f"[{_fmt(d['ci_low'])}, {_fmt(d['ci_high'])}] | {_fmt(d['sd'])} | "
                       f"{_fmt(d['median'])} | {_fmt(d['p95'])} | {_fmt(enc)} | {_fmt(e)} | "
@@ -244,9 +263,7 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
                                        f"{s}: mean LOS error over all runs",
                                        os.path.join(fig_dir, f"heatmap_{s}.png"))
                 md += [f"![heat map {s}]({name})", ""]
-    # ---- figures
-    md += figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure,
-                          latency_ms)
+    md += figs
     text = "\n".join(md) + "\n"
     tmp = os.path.join(out_dir, "report.md.tmp")
     with open(tmp, "w") as fh:
@@ -256,39 +273,55 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
 
 
 def figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure,
-                    latency_ms=None):
+                    latency_ms=None, notes=None):
+    """The figures' markdown; what the folder lacks for them is appended to ``notes``."""
     from ..sim.trajectories import angles_deg, trajectory_index
 
+    notes = [] if notes is None else notes
     md = ["## Figures", ""]
-    with np.load(os.path.join(out_dir, "traces.npz")) as z:
-        ids = {int(c): i for i, c in enumerate(z["case_id"])}
-        tr, azel = z["trace_deg"], z["los_azel_deg"]
-    spec = manifest.get("spec", {})
-    duration = spec.get("simulation", {}).get("duration_s", 8.0)
-    dt = duration / tr.shape[1]
-    sc0 = "S1" if "S1" in scenarios else scenarios[0]
-    tj0 = "circular" if "circular" in trajs else trajs[0]
-    curves = {s: tr[[ids[r["case"]] for r in rows if r["solver"] == s and r["scenario"] == sc0
-                     and r["trajectory"] == tj0]] for s in solvers}
-    curves = {k: v for k, v in curves.items() if len(v)}
-    name = figures.error_over_time(curves, dt, f"LOS error over time, {sc0}, {tj0} trajectory",
-                                   os.path.join(out_dir, "fig1_error_over_time.png"))
-    md += [f"**Figure 1 analogue.** ![error over time]({name})", ""]
-    paths = {}
-    for s in solvers:
-        sel = [r for r in rows if r["solver"] == s and r["scenario"] == sc0 and r["trajectory"] == tj0]
-        if sel:
-            paths[s] = azel[ids[sel[0]["case"]]]
-    if paths:
-        t = (np.arange(tr.shape[1]) + 1) * dt
-        import jax.numpy as jnp
-        a, e = angles_deg(jnp.int32(trajectory_index(tj0)), jnp.asarray(t))
-        name = figures.tracking_paths(paths, np.stack([np.asarray(a), np.asarray(e)], 1),
-                                      os.path.join(out_dir, "fig3_tracking_paths.png"))
-        md += [f"**Figure 3 analogue (paths).** ![tracking paths]({name})", ""]
-    samples = {s: tr[[ids[r["case"]] for r in rows if r["solver"] == s]].ravel() for s in solvers}
-    name = figures.histograms(samples, os.path.join(out_dir, "fig3_histograms.png"))
-    md += [f"**Figure 3 analogue (histograms).** ![histograms]({name})", ""]
+    traces = _read_traces(out_dir, notes)
+    # the run duration sets the time axis (None: no manifest, noted by _read_manifest)
+    duration = ((manifest.get("spec") or {}).get("simulation") or {}).get("duration_s")
+    if manifest and duration is None:
+        duration = 8.0   # a spec without simulation.duration_s ran the default
+    if traces is not None:
+        ids, tr, azel = traces
+        traced = [r for r in rows if r["case"] in ids]
+        if len(traced) < len(rows):
+            notes.append(f"traces.npz: no trace of {len(rows) - len(traced)} of {len(rows)} "
+                         f"runs (first: case {next(r['case'] for r in rows if r['case'] not in ids)}"
+                         f"); the figures show the others")
+        sc0 = "S1" if "S1" in scenarios else scenarios[0]
+        tj0 = "circular" if "circular" in trajs else trajs[0]
+        if duration is not None:
+            dt = duration / tr.shape[1]
+            curves = {s: tr[[ids[r["case"]] for r in traced if r["solver"] == s
+                             and r["scenario"] == sc0 and r["trajectory"] == tj0]]
+                      for s in solvers}
+            curves = {k: v for k, v in curves.items() if len(v)}
+            name = figures.error_over_time(curves, dt,
+                                           f"LOS error over time, {sc0}, {tj0} trajectory",
+                                           os.path.join(out_dir, "fig1_error_over_time.png"))
+            md += [f"**Figure 1 analogue.** ![error over time]({name})", ""]
+            paths = {}
+            for s in solvers:
+                sel = [r for r in traced if r["solver"] == s and r["scenario"] == sc0
+                       and r["trajectory"] == tj0]
+                if sel:
+                    paths[s] = azel[ids[sel[0]["case"]]]
+            if paths:
+                t = (np.arange(tr.shape[1]) + 1) * dt
+                import jax.numpy as jnp
+                a, e = angles_deg(jnp.int32(trajectory_index(tj0)), jnp.asarray(t))
+                name = figures.tracking_paths(paths, np.stack([np.asarray(a), np.asarray(e)], 1),
+                                              os.path.join(out_dir, "fig3_tracking_paths.png"))
+                md += [f"**Figure 3 analogue (paths).** ![tracking paths]({name})", ""]
+        samples = {s: tr[[ids[r["case"]] for r in traced if r["solver"] == s]].ravel()
+                   for s in solvers}
+        name = figures.histograms(samples, os.path.join(out_dir, "fig3_histograms.png"))
+        md += [f"**Figure 3 analogue (histograms).** ![histograms]({name})", ""]
+    if len(md) == 2 and not measure:
+        md += ["None: see the note at the top.", ""]
     if measure:
         lat = dict(latency_ms or {})
         missing = [s for s in solvers if s not in lat]
@@ -302,8 +335,100 @@ def figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure,
         points = {}
         for s in solvers:
             L = lat[s]
-            points[s] = (L["median_ms"], np.nanmean([r["los_error_deg"] for r in rows
-                                                     if r["solver"] == s]))
+            points[s] = (L["median_ms"], _mean([r["los_error_deg"] for r in rows
+                                                if r["solver"] == s]))
         name = figures.tradeoff(points, os.path.join(out_dir, "tradeoff.png"))
         md += ["", f"![accuracy vs compute]({name})", ""]
     return md
+
+
+# ----------------------------------------------------------------- a damaged folder
+
+
+
+def _rerun(out_dir: str) -> str:
+    return f"`gimbal-jax sweep SPEC --out {out_dir}` rebuilds it from the chunks"
+
+
+def _mean(values) -> float:
+    """Mean of the finite values; NaN (shown "–") when there is none."""
+    x = np.asarray(values, float)
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else float("nan")
+
+
+def _complete_rows(rows: list[dict], out_dir: str, notes: list[str]) -> list[dict]:
+    """The rows the report can place (every :data:`ROW_KEYS` key present), each with every
+    :data:`TABLE_METRICS` metric as a float (NaN where absent or null); what is lacking
+    goes to ``notes``.  No placeable row at all is a StoreError naming results.json."""
+    from .store import StoreError
+
+    path = os.path.join(out_dir, "results.json")
+    placed = [r for r in rows if all(r.get(k) is not None for k in ROW_KEYS)]
+    if not placed:
+        raise StoreError(f"{path}: no result row names its run ({', '.join(ROW_KEYS)}); "
+                         f"{_rerun(out_dir)}")
+    if len(placed) < len(rows):
+        notes.append(f"results.json: {len(rows) - len(placed)} of {len(rows)} rows lack one of "
+                     f"{', '.join(ROW_KEYS)} and are left out; {_rerun(out_dir)}")
+    lacking = {m: [r for r in placed if m not in r] for m in TABLE_METRICS}
+    for m, sel in lacking.items():
+        if sel:
+            notes.append(f"results.json: {len(sel)} of {len(placed)} rows lack {m} (first: case "
+                         f"{sel[0]['case']}), shown as – and left out of its means and tests; "
+                         f"{_rerun(out_dir)}")
+
+    def num(v):
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return float("nan")
+
+    return [{**r, **{m: num(r.get(m)) for m in TABLE_METRICS}} for r in placed]
+
+
+def _read_manifest(out_dir: str, notes: list[str]) -> dict:
+    """The folder's manifest.json, or {} with a note saying why not."""
+    from .store import MANIFEST
+
+    path = os.path.join(out_dir, MANIFEST)
+    try:
+        with open(path) as fh:
+            manifest = json.load(fh)
+    except FileNotFoundError:
+        why = "missing"
+    except (OSError, ValueError) as e:
+        why = f"unreadable ({type(e).__name__})"
+    else:
+        if isinstance(manifest, dict):
+            return manifest
+        why = "not a JSON object"
+    notes.append(f"{MANIFEST}: {why}, so the sweep's spec, versions, devices and run duration "
+                 f"are unknown; Figure 1 and the tracking paths of Figure 3, which need the "
+                 f"duration, are left out")
+    return {}
+
+
+def _read_traces(out_dir: str, notes: list[str]):
+    """traces.npz as ({case: row}, trace_deg (C, T), los_azel_deg (C, T, 2)), or None
+    with a note (missing, truncated, corrupt, or arrays of the wrong shape)."""
+    import zipfile
+
+    path = os.path.join(out_dir, "traces.npz")
+    why = None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            cid, tr, azel = z["case_id"], z["trace_deg"], z["los_azel_deg"]
+        if not (cid.ndim == 1 and tr.ndim == 2 and azel.ndim == 3 and azel.shape[2] == 2
+                and len(cid) == len(tr) == len(azel) and tr.shape[1] == azel.shape[1] > 0):
+            why = (f"arrays of unexpected shapes (case_id {cid.shape}, trace_deg {tr.shape}, "
+                   f"los_azel_deg {azel.shape})")
+    except FileNotFoundError:
+        why = "missing"
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
+        why = f"truncated or corrupt ({type(e).__name__}: {' '.join(str(e).split())})"
+    if why is not None:
+        notes.append(f"traces.npz: {why}, so the figures of traces (1 and 3) are left out; "
+                     f"{_rerun(out_dir)}")
+        return None
+    return {int(c): i for i, c in enumerate(cid)}, tr, azel
