@@ -297,10 +297,11 @@ def test_every_user_facing_error_has_one_root():
 
 @pytest.mark.slow
 def test_hil_commands_in_a_numpy_only_venv_give_one_line(numpy_venv, tmp_path):
-    """The command line's path for ``hil``, ``hil-report`` and ``report`` of a log imports
-    no JAX: in a venv with NumPy alone (plus pyyaml and pyserial, linked from here; no
-    JAX) a missing solver file, a port that does not open and a bad log each end in one
-    line on stderr and exit status 2."""
+    """The command line's path for ``hil``, ``hil-report``, ``report`` of a log and
+    ``virtual-device`` imports no JAX: in a venv with NumPy alone (plus pyyaml and
+    pyserial, linked from here; no JAX) a missing solver file, a port that does not open,
+    a bad log and a missing config each end in one line on stderr and exit status 2, and
+    the virtual device serves."""
     from gimbal_jax.config import load_config
 
     solver = write_numpy_artifact(tmp_path / "solver.npz", load_config(CONFIG).gimbal)
@@ -317,9 +318,15 @@ def test_hil_commands_in_a_numpy_only_venv_give_one_line(numpy_venv, tmp_path):
              (["hil", "--port", port, "--solver", solver, "--duration", "1"],
               ["cannot open port", "ttyNONE"]),
              (["hil-report", bad_log], ["bad.log", "not a gimbal-jax hil log"]),
-             (["report", bad_log], ["bad.log", "not a gimbal-jax hil log"])]
+             (["report", bad_log], ["bad.log", "not a gimbal-jax hil log"]),
+             (["virtual-device", "--config", tmp_path / "missing.yaml"],
+              ["missing.yaml", "file not found"])]
     for args, fragments in cases:
         out = subprocess.run([str(numpy_venv), "-m", "gimbal_jax.cli.main", *map(str, args)],
                              capture_output=True, text=True, env=env, cwd=tmp_path,
                              timeout=120)
         assert_one_line_error(out.returncode, out.stderr, *fragments)
+    served = subprocess.run([str(numpy_venv), "-m", "gimbal_jax.cli.main", "virtual-device",
+                             "--max-seconds", "0.2"], capture_output=True, text=True, env=env,
+                            cwd=tmp_path, timeout=120)
+    assert served.returncode == 0 and "ticks" in served.stderr, served.stderr
