@@ -6,8 +6,9 @@ Strategies: ``rand1bin``  v = x_r1 + F (x_r2 − x_r3);
 binomial crossover u_j = v_j if rand ≤ CR or j = j_rand else x_j (Alg. 1 l.18);
 greedy selection u replaces x if f(u) ≤ f(x) (Alg. 1 l.21).  r1, r2, r3 are
 distinct and ≠ i.  Out-of-bounds trial components follow a named rule
-(``bounds.py``).  Random numbers come from the counter-based hash of
-``rng.py``, drawn once per generation for the whole population.
+(``components/bounds.py``, the one copy, shared with the NumPy runtime).  Random
+numbers come from the counter-based hash of ``rng.py``, drawn once per generation
+for the whole population.
 
 The population is laid out joint-major, (n, P), so the objective is elementwise;
 ``solve`` stops a lane when its best pointing error is ≤ tol or after ``generations``
@@ -23,12 +24,12 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from .base import Problem, Solver, SolveResult, stage_counts
-from .bounds import BOUND_RULES, apply_bounds
 from .common import Run, iterative_solver, member_error
 from .common import finish as finish_result
 from .objective import Weights, default_weights, population_objective
 from .rng import lane_seed, uniform
 
+from ..components.bounds import BOUND_RULES, apply_bounds  # noqa: E402
 from ..names import DE_STRATEGIES as STRATEGIES  # noqa: E402
 
 
