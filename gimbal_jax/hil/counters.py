@@ -22,9 +22,18 @@ class RunCounters:
     heartbeats: int = 0            #: HEARTBEAT frames sent
     out_of_limit: int = 0          #: commands blocked by the outgoing limit check
     reconnects: int = 0            #: links re-established after a loss
-    faults: int = 0                #: FAULT frames received
+    faults: int = 0                #: fault events (seen in telemetry state or a FAULT frame)
     fault_names: dict = field(default_factory=dict)   #: fault name -> count
+    fault_frames: int = 0          #: FAULT frames received (a lost one hides no fault)
+    holds: int = 0                 #: HOLDs the host did not ask for
     nacks: int = 0                 #: NACK frames received
+    resets: int = 0                #: device resets seen (boot id changed)
+    stale: int = 0                 #: telemetry frames older than STALE_AGE_S (not used)
+    non_finite: int = 0            #: telemetry frames with a NaN/inf field
+    pre_handshake: int = 0         #: frames read before INFO (queued by the device earlier)
+    command_retries: int = 0       #: ENABLE/DISABLE/CLEAR_FAULT resent for want of an ACK
+    unconfirmed: int = 0           #: commands never acknowledged within their deadline
+    disable_confirmed: bool | None = None  #: the last DISABLE acknowledged (None: none sent)
     errors: list = field(default_factory=list)        #: LOS error samples while tracking, deg
     err_t: list = field(default_factory=list)         #: their trajectory times, s
     recovering: int = 0            #: tracking samples left out (recovering or not enabled)
@@ -42,11 +51,11 @@ def _pct(a, p):
     return float(np.percentile(a, p)) if len(a) else None
 
 
-def summarise(n: RunCounters, opts, stopped: str, link_counters, seqs, t_dev, t0_dev) -> dict:
+def summarise(n: RunCounters, opts, stopped: str, link_counters: dict, seqs, t_dev,
+              t0_dev, device: dict | None = None) -> dict:
     """The summary record: LOS error stats (deg) over the tracking samples, rates (Hz,
     per wall second of tracking), every counter, latency percentiles (ms); ``stopped``
     says why the run ended."""
-    crc, resyncs = link_counters
     e = np.asarray(n.errors, float)
     track_wall = ((n.track_wall[1] or time.perf_counter()) - n.track_wall[0]
                   if n.track_wall[0] else float("nan"))
@@ -66,16 +75,30 @@ def summarise(n: RunCounters, opts, stopped: str, link_counters, seqs, t_dev, t0
         "recovering_samples": n.recovering,
         "setpoints": n.setpoints,
         "heartbeats": n.heartbeats,
-        "crc_errors": crc,
-        "resyncs": resyncs,
+        "crc_errors": link_counters["crc_errors"],
+        "resyncs": link_counters["resyncs"],
+        "bad_headers": link_counters["bad_headers"],
+        "partial_frames_dropped": link_counters["timeouts"],
         "sequence_gaps": seqs.gaps,
         "missing_frames": seqs.missing,
+        "duplicate_frames": seqs.duplicates,
+        "replayed_frames": seqs.replayed,
+        "stale_frames": n.stale,
+        "non_finite_frames": n.non_finite,
+        "pre_handshake_frames": n.pre_handshake,
         "startup_link_events": n.startup,
         "out_of_limit_commands": n.out_of_limit,
         "reconnects": n.reconnects,
         "faults": n.faults,
         "fault_kinds": n.fault_names,
+        "fault_frames": n.fault_frames,
+        "unexpected_holds": n.holds,
         "nacks": n.nacks,
+        "resets": n.resets,
+        "command_retries": n.command_retries,
+        "unconfirmed_commands": n.unconfirmed,
+        "disable_confirmed": n.disable_confirmed,
+        "device": device,
         "host_compute_ms": {"p50": _pct(n.compute_ms, 50), "p99": _pct(n.compute_ms, 99)},
         "round_trip_ms": {"p50": _pct(n.rtt_ms, 50), "p99": _pct(n.rtt_ms, 99)},
         "log": opts.log_path,

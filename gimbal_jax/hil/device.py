@@ -1,72 +1,135 @@
 """Virtual gimbal: the motor-controller firmware behind the serial protocol (no JAX).
 
-:class:`Firmware` is the device logic at the control rate (1 kHz): it runs the
-NumPy plant twin (:mod:`gimbal_jax.twin.plant`, the simulator's own twin) and
-the cascaded PI of :mod:`gimbal_jax.components.controller` — no
-second copy of either.  Device behaviour:
+:class:`Firmware` is the device logic at the control rate (1 kHz): bytes in
+(:meth:`Firmware.receive`, its own :class:`~gimbal_jax.hil.protocol.FrameDecoder`
+on the device clock), frames out, over the NumPy plant twin
+(:mod:`gimbal_jax.twin.gimbal`) and the cascaded PI of
+:mod:`gimbal_jax.components.controller` — no second copy of either.
 
-* the motors are off (0 V, controller reset) until ENABLE, and after DISABLE;
-* every reference is clamped to the joint limits, and a voltage that would drive a
-  joint further past a limit is cut (``FLAG_AT_LIMIT``);
-* a watchdog: no HEARTBEAT for ``watchdog_s`` (100 ms) of device time means hold
-  the measured position and send one FAULT (``FAULT_WATCHDOG``) until the next ENABLE;
-* a stalled encoder (counts unchanged for 50 ms while the drive is at ≥ 50 % of
-  v_max) disables the motors and sends ``FAULT_ENCODER``;
-* a SET_POINT ``(t_sp, q, q̇)`` is followed as q_ref(t) = q + q̇ (t − t_sp) for up to
-  ``extrapolate_s`` (then held), with q̇ as the rate feed-forward.
+State machine (``Firmware.state``; the state is in every telemetry frame's flags and
+latched-fault byte, so no lost frame hides it; times in :mod:`gimbal_jax.hil.timing`):
 
-:class:`gimbal_jax.hil.server.VirtualDevice` serves it on a pseudo-terminal.
+========  ===============================  ==========================================
+state     event                            action → next state
+========  ===============================  ==========================================
+(boot)    power-up / reset                 new boot id, clock 0, setpoint cleared,
+                                           motors off → OFF
+OFF       ENABLE                           controller reset, setpoint cleared, hold the
+                                           measured position, ACK → ENABLED
+OFF       SET_POINT                        NACK_NOT_ENABLED
+ENABLED   SET_POINT (|t − t_sp| ≤ 0.1 s)   follow q + q̇ (t − t_sp) (≤ EXTRAPOLATE_S)
+ENABLED   SET_POINT outside that window    NACK_STALE
+ENABLED   ENABLE                           ACK (no change)
+ENABLED   no HEARTBEAT for 0.1 s           hold the measured position, FAULT_WATCHDOG
+                                           → HOLD
+ENABLED   counts stuck 50 ms at ≥ ½ v_max  motors off, FAULT_ENCODER → FAULTED
+HOLD      ENABLE                           setpoint cleared, hold the measured
+                                           position, ACK → ENABLED
+HOLD      SET_POINT                        NACK_NOT_ENABLED (the hold is kept)
+HOLD      no HEARTBEAT for 0.5 s           motors off, FAULT_HOST_SILENT → FAULTED
+ENABLED,  DISABLE                          motors off, setpoint cleared, ACK → OFF
+HOLD
+FAULTED   ENABLE                           NACK_FAULTED (the fault survives ENABLE)
+FAULTED   CLEAR_FAULT                      fault cleared, ACK → OFF
+FAULTED   DISABLE                          ACK (motors already off)
+any       HELLO                            INFO
+any       HEARTBEAT                        watchdog restarted
+any       partial frame, 5 ms silence      partial frame dropped (parser timeout)
+========  ===============================  ==========================================
+
+Every reference is clamped to the joint limits, and a voltage that would drive a joint
+further past a limit is cut (``FLAG_AT_LIMIT``).  SET_GAINS (cascaded PI's gains, in
+parts) is staged and applied atomically with its last part.
+
+:class:`gimbal_jax.hil.server.VirtualDevice` serves it on a pseudo-terminal;
+:class:`gimbal_jax.hil.loopback.LoopbackLink` in-process.
 """
 from __future__ import annotations
+
+import random
 
 import numpy as np
 
 from ..components import controller as _ctl
 from ..twin.gimbal import KinematicPlant, PlantTwin
 from . import protocol as pr
+from . import timing as T
 
-__all__ = ["DEFAULT_GAINS", "Firmware"]
+__all__ = ["DEFAULT_GAINS", "FIRMWARE_ID", "Firmware", "OFF", "ENABLED", "HOLD", "FAULTED"]
 
 #: the default controller gains (per joint): components/controller.py's one copy
 DEFAULT_GAINS = _ctl.DEFAULT_GAINS
+FIRMWARE_ID = "gjx-virt"
+OFF, ENABLED, HOLD, FAULTED = "off", "enabled", "hold", "faulted"
 
+_SUPPORTED = sum(1 << k for k, lay in pr.LAYOUTS.items() if lay.sender == "host")
 
-
-# --------------------------------------------------------------------------- firmware
 
 class Firmware:
-    """Device logic, one :meth:`tick` per control period ``dt``."""
+    """Device logic, one :meth:`tick` per control period ``dt`` (s).
+
+    Outputs are ``(builder, args)`` tuples (a :mod:`protocol` builder and its
+    arguments after the sequence number); the transport numbers and sends them."""
 
     def __init__(self, plant: PlantTwin, dt: float = 1e-3, gains: dict | None = None,
-                 watchdog_s: float = 0.1, extrapolate_s: float = 0.1,
-                 stuck_encoder_after_s: float | None = None, stuck_joint: int = 0):
+                 watchdog_s: float = T.WATCHDOG_HOLD_S,
+                 watchdog_disable_s: float = T.WATCHDOG_DISABLE_S,
+                 extrapolate_s: float = T.EXTRAPOLATE_S,
+                 stuck_encoder_after_s: float | None = None, stuck_joint: int = 0,
+                 boot_seed: int | None = None, version: int = pr.PROTOCOL_VERSION):
         self.plant = plant
-        n = self.n = plant.n
+        self.n = plant.n
         self.dt = float(dt)
-        self.gains = {k: np.full(n, float(v)) for k, v in (gains or DEFAULT_GAINS).items()}
+        self.initial_gains = gains or DEFAULT_GAINS
         lim = plant.params["limits"]
         self.lo, self.hi = lim[:, 0].copy(), lim[:, 1].copy()
         self.watchdog_s = watchdog_s
+        self.watchdog_disable_s = watchdog_disable_s
         self.extrapolate_s = extrapolate_s
         self.stuck_after = stuck_encoder_after_s
         self.stuck_joint = stuck_joint
+        self.version = version
+        self.clock_scale = 1.0       # device s per real s (INFO); the server sets its speed
+        self.overrun = False         # set by the server when a period was missed
+        self._rng = random.Random(boot_seed)
+        self.boots = 0
+        self.limit_clamps = 0
+        self.reboot()
+
+    # ---------------------------------------------------------------- boot
+    def reboot(self):
+        """Power-up / reset: a new boot id, the clock at 0, motors off, setpoint and
+        staged gains cleared, gains back to their defaults (RAM is lost)."""
+        self.boot_id = self._rng.getrandbits(32) or 1
+        self.boots += 1
         self.t = 0.0
         self.step_count = 0
-        self.enabled = False
-        self.hold = False
+        self.state = OFF
         self.fault_code = 0
         self.last_heartbeat = 0.0
         self.sp = None            # (t_s, q, qd)
         self.sp_seq = 0
+        self.cmd_seq = 0
         self.hold_q = None
-        self.stuck_counts = None
         self.stall_since = None
+        self.stuck_counts = None
         self.last_counts = None
-        counts, q_meas = plant.encoder()
+        self.gains = {k: np.full(self.n, float(v)) for k, v in self.initial_gains.items()}
+        self.staged = {}
+        self.decoder = pr.FrameDecoder(self.version)
+        counts, q_meas = self._read_encoder()
         self._reset_controller(q_meas)
-        self.v_cmd = np.zeros(n)
+        self.counts_now = counts
+        self.v_cmd = np.zeros(self.n)
         self.flags = 0
-        self.limit_clamps = 0
+
+    @property
+    def enabled(self) -> bool:
+        return self.state in (ENABLED, HOLD)
+
+    @property
+    def hold(self) -> bool:
+        return self.state == HOLD
 
     def _reset_controller(self, q_meas):
         self.cs = _ctl.controller_init(np.asarray(q_meas, float), np)
@@ -75,43 +138,105 @@ class Firmware:
     def t_us(self) -> int:
         return int(round(self.t * 1e6))
 
+    def info_args(self) -> tuple:
+        """INFO's fields (the arguments of :func:`protocol.info` after seq)."""
+        dec = self.plant.decoding
+        return (dict(version=self.version, boot_id=self.boot_id, t_us=self.t_us,
+                     control_rate_hz=int(round(1.0 / self.dt)),
+                     watchdog_hold_ms=int(round(self.watchdog_s * 1e3)),
+                     watchdog_disable_ms=int(round(self.watchdog_disable_s * 1e3)),
+                     supported=_SUPPORTED, controllers=1 << pr.CONTROLLER_CASCADED_PI,
+                     clock_scale=self.clock_scale, firmware_id=FIRMWARE_ID,
+                     counts_per_rev=dec.counts_per_rev, reduction=dec.reduction,
+                     limit_lo=self.lo, limit_hi=self.hi),)
+
+    # ---------------------------------------------------------------- bytes in
+    def receive(self, data: bytes) -> list[tuple]:
+        """Bytes from the host at the current device time: a partial frame older than
+        the inter-byte timeout is dropped first; returns the responses."""
+        out = [r for f in self.decoder.expire(self.t) for r in self.handle(f)]
+        return out + [r for f in self.decoder.feed(data, self.t) for r in self.handle(f)]
+
     # ---------------------------------------------------------------- messages
     def handle(self, frame: pr.Frame) -> list[tuple]:
         """Apply one host frame; returns responses as (builder, args) tuples."""
-        mid = frame.msg_id
+        mid, seq = frame.msg_id, frame.seq
         try:
             msg = pr.decode_payload(frame)
         except pr.ProtocolError:
-            reason = pr.NACK_UNKNOWN if mid not in pr.MESSAGE_NAMES else pr.NACK_BAD_PAYLOAD
-            return [(pr.nack, (mid, frame.seq, reason))]
+            reason = pr.NACK_UNKNOWN if mid not in pr.LAYOUTS else pr.NACK_BAD_PAYLOAD
+            return [(pr.nack, (mid, seq, reason))]
+        nack = lambda reason: [(pr.nack, (mid, seq, reason))]
+        ack = [(pr.ack, (mid, seq))]
         if mid == pr.HEARTBEAT:
             self.last_heartbeat = self.t
             return []
+        if mid == pr.HELLO:
+            return [(pr.info, self.info_args())]
         if mid == pr.SET_POINT:
             q, qd = msg["q"], msg["qd"]
-            if q.shape[0] != self.n or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-                return [(pr.nack, (mid, frame.seq, pr.NACK_NOT_FINITE if q.shape[0] == self.n
-                                   else pr.NACK_BAD_PAYLOAD))]
-            self.sp = (self._unwrap_t(msg["t_us"]), q, qd)
-            self.sp_seq = frame.seq
+            if q.shape[0] != self.n:
+                return nack(pr.NACK_BAD_PAYLOAD)
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+                return nack(pr.NACK_NOT_FINITE)
+            if self.state != ENABLED:
+                return nack(pr.NACK_NOT_ENABLED)
+            t_sp = self._unwrap_t(msg["t_us"])
+            if abs(t_sp - self.t) > self.extrapolate_s:
+                return nack(pr.NACK_STALE)
+            self.sp = (t_sp, q, qd)
+            self.sp_seq = seq
             return []
         if mid == pr.ENABLE:
+            if self.state == FAULTED:
+                return nack(pr.NACK_FAULTED)
             self.last_heartbeat = self.t
-            if not self.enabled or self.hold or self.fault_code:
+            if self.state != ENABLED:      # OFF or HOLD: start from where the joints are
                 _, q_meas = self._read_encoder()
                 self._reset_controller(q_meas)
-            self.enabled, self.hold, self.fault_code = True, False, 0
-            return [(pr.ack, (mid, frame.seq))]
+                self.hold_q = q_meas.copy()
+                self.sp = None
+                self.state = ENABLED
+            self.cmd_seq = seq
+            return ack
         if mid == pr.DISABLE:
-            self.enabled = False
-            self.hold = False
-            return [(pr.ack, (mid, frame.seq))]
+            if self.state != FAULTED:
+                self.state = OFF
+            self.sp = None
+            self.cmd_seq = seq
+            return ack
+        if mid == pr.CLEAR_FAULT:
+            if self.state == FAULTED:
+                self.state = OFF
+            self.fault_code = 0
+            self.stall_since = None
+            self.cmd_seq = seq
+            return ack
         if mid == pr.SET_GAINS:
-            if any(v.shape[0] != self.n or not np.all(np.isfinite(v)) for v in msg.values()):
-                return [(pr.nack, (mid, frame.seq, pr.NACK_NOT_FINITE))]
-            self.gains = {k: np.asarray(v, float) for k, v in msg.items()}
-            return [(pr.ack, (mid, frame.seq))]
-        return [(pr.nack, (mid, frame.seq, pr.NACK_UNKNOWN))]
+            return self._set_gains(msg, mid, seq)
+        return nack(pr.NACK_UNKNOWN)
+
+    def _set_gains(self, msg, mid, seq):
+        names = pr.GAIN_SETS.get(msg["controller"])
+        if msg["controller"] != pr.CONTROLLER_CASCADED_PI:
+            return [(pr.nack, (mid, seq, pr.NACK_UNSUPPORTED))]
+        vals = msg["values"]
+        first, count, n = msg["first"], msg["count"], msg["n"]
+        if n != self.n or first + count > len(names):
+            self.staged = {}
+            return [(pr.nack, (mid, seq, pr.NACK_BAD_PAYLOAD))]
+        if not np.all(np.isfinite(vals)):
+            self.staged = {}
+            return [(pr.nack, (mid, seq, pr.NACK_NOT_FINITE))]
+        for k in range(count):
+            self.staged[names[first + k]] = vals[k * n:(k + 1) * n].copy()
+        if msg["last"]:
+            staged, self.staged = self.staged, {}
+            if set(staged) != set(names):   # a part was lost: apply nothing
+                return [(pr.nack, (mid, seq, pr.NACK_BAD_PAYLOAD))]
+            self.gains = staged
+            self.cmd_seq = seq
+        return [(pr.ack, (mid, seq))]
 
     def _unwrap_t(self, t_us: int) -> float:
         """Device time (s) of a u32 µs stamp, the wrap nearest now."""
@@ -131,22 +256,29 @@ class Firmware:
             angle = self.plant.counts_to_angle(counts)
         return counts, angle
 
+    def _fault(self, code, out):
+        self.state = FAULTED
+        self.fault_code = code
+        self.sp = None
+        out.append((pr.fault, (code, 0, self.t_us)))
+
     # ---------------------------------------------------------------- control period
     def tick(self) -> list[tuple]:
-        """One control period: controller, plant, watchdog.  Returns the frames to
-        send (builder, args) — TELEMETRY always, FAULT on an event."""
-        out = []
+        """One control period: parser timeout, watchdog, controller, plant.  Returns
+        the frames to send — responses and FAULTs first, TELEMETRY last."""
+        out = [r for f in self.decoder.expire(self.t) for r in self.handle(f)]
         counts, q_meas = self._read_encoder()
         flags = 0
-        if self.enabled and not self.hold and self.t - self.last_heartbeat > self.watchdog_s:
-            self.hold, self.hold_q = True, q_meas.copy()
+        silent = self.t - self.last_heartbeat
+        if self.state == ENABLED and silent > self.watchdog_s:
+            self.state, self.hold_q = HOLD, q_meas.copy()
             out.append((pr.fault, (pr.FAULT_WATCHDOG, pr.FLAG_HOLD, self.t_us)))
+        if self.state == HOLD and silent > self.watchdog_disable_s:
+            self._fault(pr.FAULT_HOST_SILENT, out)
         v = np.zeros(self.n)
         if self.enabled:
-            if self.hold:
+            if self.state == HOLD or self.sp is None:
                 q_ref, ff = self.hold_q, np.zeros(self.n)
-            elif self.sp is None:
-                q_ref, ff = self.cs.q_prev, np.zeros(self.n)
             else:
                 t_sp, q_sp, qd_sp = self.sp
                 age = self.t - t_sp
@@ -168,37 +300,43 @@ class Firmware:
             if np.any(past):
                 flags |= pr.FLAG_AT_LIMIT
                 v = np.where(past, 0.0, v)
-            # stalled-encoder detection
-            strong = np.abs(v) >= 0.5 * self.gains["v_max"]
-            if isinstance(self.plant, KinematicPlant):
-                strong = np.zeros(self.n, bool)
-            if self.last_counts is not None and np.any(strong & (counts == self.last_counts)):
-                self.stall_since = self.t if self.stall_since is None else self.stall_since
-                if self.t - self.stall_since >= 0.05:
-                    self.enabled = False
-                    self.fault_code = pr.FAULT_ENCODER
-                    v = np.zeros(self.n)
-                    out.append((pr.fault, (pr.FAULT_ENCODER, 0, self.t_us)))
-            else:
-                self.stall_since = None
+            self._stall_check(v, counts, out)
+            if not self.enabled:
+                v = np.zeros(self.n)
         else:
             self._reset_controller(q_meas)
         self.last_counts = counts
         self.v_cmd = v
         self.plant.step(v, self.dt)
-        self.t = (self.step_count + 1) * self.dt
         self.step_count += 1
+        self.t = self.step_count * self.dt
         if self.enabled:
             flags |= pr.FLAG_ENABLED
-        if self.hold:
+        if self.state == HOLD:
             flags |= pr.FLAG_HOLD
         if self.fault_code:
             flags |= pr.FLAG_FAULT
         if np.any(np.abs(v) >= self.gains["v_max"]):
             flags |= pr.FLAG_SATURATED
+        if self.overrun:
+            flags |= pr.FLAG_OVERRUN
+            self.overrun = False
         flags |= pr.FLAG_GYRO
         self.flags = flags
-        counts_now, _ = self._read_encoder()  # the reading at t_us, after the step
-        out.insert(0, (pr.telemetry, (self.t_us, flags, self.sp_seq, counts_now, self.plant.qd,
-                                      v, self.plant.current)))
+        self.counts_now, _ = self._read_encoder()  # the reading at t_us, after the step
+        out.append((pr.telemetry, (self.boot_id, self.t_us, flags, self.fault_code,
+                                   self.sp_seq, self.cmd_seq, self.counts_now, self.plant.qd,
+                                   v, self.plant.current)))
         return out
+
+    def _stall_check(self, v, counts, out):
+        """Counts unchanged for ENCODER_STALL_S while the drive is strong: FAULT_ENCODER."""
+        strong = np.abs(v) >= 0.5 * self.gains["v_max"]
+        if isinstance(self.plant, KinematicPlant):
+            strong = np.zeros(self.n, bool)
+        if self.last_counts is not None and np.any(strong & (counts == self.last_counts)):
+            self.stall_since = self.t if self.stall_since is None else self.stall_since
+            if self.t - self.stall_since >= T.ENCODER_STALL_S:
+                self._fault(pr.FAULT_ENCODER, out)
+        else:
+            self.stall_since = None

@@ -1,12 +1,14 @@
 """Hardware-loop log: append-only JSON lines, one flushed line per record (no JAX).
 
-A crash leaves a readable log: every record is one complete line, and a torn last
+Non-finite numbers (a device sending NaN) are written as null.  A crash leaves a
+readable log: every record is one complete line, and a torn last
 line is skipped by :func:`read_log`.  Record types: ``header`` (configuration,
 units), ``telemetry``, ``command``, ``event`` and a final ``summary``.
 """
 from __future__ import annotations
 
 import json
+import math
 
 __all__ = ["JsonLog", "LOG_FORMAT", "LOG_VERSION", "UNITS", "read_log", "rounded"]
 
@@ -30,7 +32,11 @@ class JsonLog:
     def write(self, rec: dict) -> None:
         if self.fh is None:
             return
-        self.fh.write(json.dumps(rec, separators=(",", ":"), allow_nan=False) + "\n")
+        try:
+            line = json.dumps(rec, separators=(",", ":"), allow_nan=False)
+        except ValueError:     # a NaN or inf from a misbehaving device: logged as null
+            line = json.dumps(_finite(rec), separators=(",", ":"), allow_nan=False)
+        self.fh.write(line + "\n")
         self.fh.flush()
         self.records += 1
 
@@ -38,6 +44,17 @@ class JsonLog:
         if self.fh is not None:
             self.fh.close()
             self.fh = None
+
+
+def _finite(x):
+    """``x`` with every non-finite float replaced by None (JSON null)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    return x
 
 
 def read_log(path: str) -> list[dict]:

@@ -1,10 +1,14 @@
 """Framed serial protocol between the host and the gimbal's motor controller (no JAX).
 
+This module is the single source of the byte layout: :data:`LAYOUTS` describes every
+message's payload, and the builders, :func:`decode_payload` and the specification's
+byte vectors all come from it.
+
 Frame layout (all multi-byte fields little-endian)::
 
     offset size  field
     0      2     start marker      A5 5A
-    2      1     protocol version  01
+    2      1     protocol version  02
     3      1     payload length L  0 … MAX_PAYLOAD (128)
     4      1     message id
     5      2     sequence number   u16, per sender, +1 per frame, wraps at 65536
@@ -14,83 +18,105 @@ Frame layout (all multi-byte fields little-endian)::
                  no final xor; check value of "123456789" is 0x29B1) of bytes 2…8+L-1
 
 The header check is verified before the length is trusted; a length above
-MAX_PAYLOAD or an unknown version is rejected the same way.  A receiver
-(:class:`FrameDecoder`) that meets garbage, a bad header, a bad CRC or a
-truncated frame drops one byte and resynchronises on the next start marker,
-counting each event, so one bad byte costs at most the frame it hit.  A frame
-is decoded at the latest MAX_FRAME bytes after it ends (a false header that
-claims a long payload holds the scan until that many bytes have arrived).
+MAX_PAYLOAD or another protocol version is rejected the same way (a header whose
+CRC-8 holds but whose version differs is counted in ``bad_headers`` and its version
+remembered in ``foreign_version``, so a host can name both sides of a mismatch).
+A receiver (:class:`FrameDecoder`) that meets garbage, a bad header, a bad CRC or a
+truncated frame drops one byte and resynchronises on the next start marker, counting
+each event; a partial frame is dropped after INTER_BYTE_TIMEOUT_S of silence
+(:meth:`FrameDecoder.expire`).
 
 Example: HEARTBEAT (id 0x05), sequence 1, empty payload::
 
-    A5 5A 01 00 05 01 00 B7 F9 17
+    A5 5A 02 00 05 01 00 11 35 0C
     ^^^^^ ver len id  seq   h8 crc16(LE)
 
-Example: SET_POINT (id 0x01), sequence 2, two joints, t = 20000 µs,
-q = (0.5, -0.25) rad, q̇ = (1.0, 0.0) rad/s::
-
-    A5 5A 01 15 01 02 00 0A | 20 4E 00 00 02 | 00 00 00 3F 00 00 80 BE
-    00 00 80 3F 00 00 00 00 | 22 93
-
-Messages (payload layouts, ``n`` = number of joints, f4 = float32):
+Messages (payload layouts, ``n`` = number of joints ≤ MAX_JOINTS, f4 = float32,
+i4 = int32; see :data:`LAYOUTS`):
 
 host → device
-  SET_POINT  0x01  u32 t_us (device time the setpoint is valid at), u8 n,
-                   f4[n] q rad, f4[n] q̇ rad/s (rate feed-forward)
-  SET_GAINS  0x02  u8 n, f4[9][n] gains in GAIN_NAMES order (units there)
-  ENABLE     0x03  —
-  DISABLE    0x04  —
-  HEARTBEAT  0x05  —
+  SET_POINT   0x01  u32 t_us (device time the setpoint is valid at), u8 n,
+                    f4[n] q rad, f4[n] q̇ rad/s (rate feed-forward)
+  SET_GAINS   0x02  u8 controller (CONTROLLER_*), u8 first gain index, u8 count k,
+                    u8 n, u8 last (1: this part completes the set, apply it),
+                    f4[k·n] values, gain-major (gain first's n joints, then first+1 …);
+                    a set larger than one frame is sent in parts (:func:`set_gains_parts`)
+  ENABLE      0x03  —
+  DISABLE     0x04  —
+  HEARTBEAT   0x05  —
+  HELLO       0x06  u8 protocol version of the host
+  CLEAR_FAULT 0x07  —
 device → host
-  TELEMETRY  0x81  u32 t_us device time, u16 flags (FLAG_*), u16 last SET_POINT
-                   sequence applied (round-trip echo), u8 n, i4[n] encoder counts,
-                   f4[n] gyro rate rad/s (FLAG_GYRO), f4[n] commanded voltage V,
-                   f4[n] motor current A
-  ACK        0x82  u8 message id, u16 sequence acknowledged
-  NACK       0x83  u8 message id, u16 sequence, u8 reason (NACK_*)
-  FAULT      0x84  u8 code (FAULT_*), u16 flags, u32 t_us
+  TELEMETRY   0x81  u32 boot id, u32 t_us device time, u16 flags (FLAG_*), u8 latched
+                    fault code (0: none), u8 n, u16 last SET_POINT sequence applied,
+                    u16 last ENABLE/DISABLE/CLEAR_FAULT/SET_GAINS sequence applied,
+                    i4[n] encoder counts, f4[n] joint rate rad/s, f4[n] commanded
+                    voltage V, f4[n] motor current A
+  ACK         0x82  u8 message id, u16 sequence acknowledged
+  NACK        0x83  u8 message id, u16 sequence, u8 reason (NACK_*)
+  FAULT       0x84  u8 code (FAULT_*), u16 flags, u32 t_us
+  INFO        0x85  u8 protocol version, u8 n, u32 boot id, u32 t_us, u16 control
+                    rate Hz, u16 watchdog hold ms, u16 watchdog disable ms, u32
+                    supported host message ids (bit k: id k), u8 controllers
+                    (bit CONTROLLER_*), f4 clock scale (device s per real s; 1 on
+                    hardware), 8 s firmware id (ASCII, NUL padded), f4[n] encoder
+                    counts per rev, f4[n] reduction (encoder shaft : load), f4[n]
+                    lower limit rad, f4[n] upper limit rad
 """
 from __future__ import annotations
 
 import binascii
+import re
 import struct
 from typing import NamedTuple
 
 import numpy as np
 
 from .. import GimbalJaxError
+from .timing import INTER_BYTE_TIMEOUT_S
 
-__all__ = ["ACK", "DISABLE", "ENABLE", "FAULT", "FAULT_NAMES", "Frame", "FrameDecoder",
-           "GAIN_NAMES", "HEADER_SIZE", "HEARTBEAT", "MAX_FRAME", "MAX_PAYLOAD", "MESSAGE_NAMES",
-           "NACK", "PROTOCOL_VERSION", "ProtocolError", "SET_GAINS", "SET_POINT", "START",
-           "SeqTracker", "TELEMETRY", "crc8", "crc16", "decode_payload", "encode_frame"]
+__all__ = ["ACK", "CLEAR_FAULT", "CONTROLLER_CASCADED_PI", "CONTROLLER_STABILISED",
+           "DISABLE", "ENABLE", "FAULT", "FAULT_NAMES", "Frame", "FrameDecoder", "GAIN_NAMES",
+           "GAIN_SETS", "HEADER_SIZE", "HEARTBEAT", "HELLO", "INFO", "LAYOUTS", "Layout",
+           "MAX_FRAME", "MAX_JOINTS", "MAX_PAYLOAD", "MESSAGE_NAMES", "NACK", "NACK_NAMES",
+           "PROTOCOL_VERSION", "ProtocolError", "SET_GAINS", "SET_POINT", "START",
+           "SeqTracker", "TELEMETRY", "crc8", "crc16", "decode_payload", "encode",
+           "encode_frame", "set_gains_parts"]
 
 START = b"\xA5\x5A"
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 MAX_PAYLOAD = 128
 HEADER_SIZE = 8
 MAX_FRAME = HEADER_SIZE + MAX_PAYLOAD + 2
 
-SET_POINT, SET_GAINS, ENABLE, DISABLE, HEARTBEAT = 0x01, 0x02, 0x03, 0x04, 0x05
-TELEMETRY, ACK, NACK, FAULT = 0x81, 0x82, 0x83, 0x84
-MESSAGE_NAMES = {SET_POINT: "SET_POINT", SET_GAINS: "SET_GAINS", ENABLE: "ENABLE",
-                 DISABLE: "DISABLE", HEARTBEAT: "HEARTBEAT", TELEMETRY: "TELEMETRY",
-                 ACK: "ACK", NACK: "NACK", FAULT: "FAULT"}
+SET_POINT, SET_GAINS, ENABLE, DISABLE, HEARTBEAT, HELLO, CLEAR_FAULT = range(1, 8)
+TELEMETRY, ACK, NACK, FAULT, INFO = 0x81, 0x82, 0x83, 0x84, 0x85
 
-#: telemetry status flags
+#: telemetry status flags (the device's state, sent in every frame)
 FLAG_ENABLED, FLAG_HOLD, FLAG_AT_LIMIT, FLAG_SATURATED, FLAG_GYRO, FLAG_FAULT, FLAG_OVERRUN = (
     1, 2, 4, 8, 16, 32, 64)
-#: fault codes
-FAULT_WATCHDOG, FAULT_ENCODER, FAULT_LIMIT = 1, 2, 3
-FAULT_NAMES = {FAULT_WATCHDOG: "watchdog (no heartbeat)", FAULT_ENCODER: "encoder stuck",
-               FAULT_LIMIT: "joint limit"}
+#: fault codes (FAULT frames; the latched code is also in every telemetry frame)
+FAULT_WATCHDOG, FAULT_ENCODER, FAULT_HOST_SILENT = 1, 2, 4
+FAULT_NAMES = {FAULT_WATCHDOG: "watchdog hold (no heartbeat)", FAULT_ENCODER: "encoder stuck",
+               FAULT_HOST_SILENT: "watchdog disable (host silent)"}
 #: NACK reasons
-NACK_BAD_PAYLOAD, NACK_NOT_FINITE, NACK_UNKNOWN, NACK_FAULTED = 1, 2, 3, 4
+(NACK_BAD_PAYLOAD, NACK_NOT_FINITE, NACK_UNKNOWN, NACK_FAULTED, NACK_STALE, NACK_NOT_ENABLED,
+ NACK_UNSUPPORTED) = range(1, 8)
+NACK_NAMES = {NACK_BAD_PAYLOAD: "bad payload", NACK_NOT_FINITE: "not finite",
+              NACK_UNKNOWN: "unknown message", NACK_FAULTED: "fault latched",
+              NACK_STALE: "setpoint time outside the extrapolation window",
+              NACK_NOT_ENABLED: "not enabled", NACK_UNSUPPORTED: "unsupported controller"}
 
-#: controller gains of SET_GAINS, in order (units: 1/s, 1/s², V·s/rad, V/rad, –, –, Hz,
-#: rad/s, V), as ``gimbal_jax.sim.controller.Gains``
+#: controllers of SET_GAINS and their gains, in index order (units:
+#: components/controller.py ``Gains`` and components/stabilised.py ``StabGains``)
+CONTROLLER_CASCADED_PI, CONTROLLER_STABILISED = 0, 1
 GAIN_NAMES = ("kp_pos", "ki_pos", "kp_vel", "ki_vel", "k_ff", "k_emf", "vel_filter_hz",
               "omega_max", "v_max")
+GAIN_SETS = {CONTROLLER_CASCADED_PI: GAIN_NAMES,
+             CONTROLLER_STABILISED: ("kp_pos", "ki_pos", "k_ff", "kp_rate", "ki_rate", "k_acc",
+                                     "dob_hz", "k_grav", "k_fric", "inertia_n", "coulomb_n",
+                                     "viscous_n", "fric_width", "ref_hz", "accel_max",
+                                     "omega_max", "v_max")}
 
 
 class ProtocolError(GimbalJaxError, ValueError):
@@ -101,6 +127,62 @@ class Frame(NamedTuple):
     msg_id: int
     seq: int
     payload: bytes
+
+
+class Layout(NamedTuple):
+    """One message's payload: a fixed little-endian struct, then arrays.
+
+    ``arrays`` are (name, dtype, length) with length ``"n"`` (per joint) or
+    ``"count*n"`` (SET_GAINS' values); ``sender`` is "host" or "device"."""
+
+    name: str
+    sender: str
+    fixed: str
+    fields: tuple
+    arrays: tuple = ()
+
+
+LAYOUTS = {
+    SET_POINT: Layout("SET_POINT", "host", "<IB", ("t_us", "n"),
+                      (("q", "<f4", "n"), ("qd", "<f4", "n"))),
+    SET_GAINS: Layout("SET_GAINS", "host", "<BBBBB",
+                      ("controller", "first", "count", "n", "last"),
+                      (("values", "<f4", "count*n"),)),
+    ENABLE: Layout("ENABLE", "host", "<", ()),
+    DISABLE: Layout("DISABLE", "host", "<", ()),
+    HEARTBEAT: Layout("HEARTBEAT", "host", "<", ()),
+    HELLO: Layout("HELLO", "host", "<B", ("version",)),
+    CLEAR_FAULT: Layout("CLEAR_FAULT", "host", "<", ()),
+    TELEMETRY: Layout("TELEMETRY", "device", "<IIHBBHH",
+                      ("boot_id", "t_us", "flags", "fault", "n", "sp_seq", "cmd_seq"),
+                      (("counts", "<i4", "n"), ("gyro", "<f4", "n"), ("voltage", "<f4", "n"),
+                       ("current", "<f4", "n"))),
+    ACK: Layout("ACK", "device", "<BH", ("msg_id", "seq")),
+    NACK: Layout("NACK", "device", "<BHB", ("msg_id", "seq", "reason")),
+    FAULT: Layout("FAULT", "device", "<BHI", ("code", "flags", "t_us")),
+    INFO: Layout("INFO", "device", "<BBIIHHHIBf8s",
+                 ("version", "n", "boot_id", "t_us", "control_rate_hz", "watchdog_hold_ms",
+                  "watchdog_disable_ms", "supported", "controllers", "clock_scale",
+                  "firmware_id"),
+                 (("counts_per_rev", "<f4", "n"), ("reduction", "<f4", "n"),
+                  ("limit_lo", "<f4", "n"), ("limit_hi", "<f4", "n"))),
+}
+MESSAGE_NAMES = {k: v.name for k, v in LAYOUTS.items()}
+_STRUCTS = {k: struct.Struct(v.fixed) for k, v in LAYOUTS.items()}
+
+
+def _max_joints():
+    """The largest n every message with per-joint arrays fits in one frame."""
+    out = 255
+    for mid, lay in LAYOUTS.items():
+        per = sum(np.dtype(d).itemsize for _, d, ln in lay.arrays if ln == "n")
+        if per:
+            out = min(out, (MAX_PAYLOAD - _STRUCTS[mid].size) // per)
+    return out
+
+
+#: joints a device may have (INFO, the longest per-joint message, sets it: 5)
+MAX_JOINTS = _max_joints()
 
 
 # --------------------------------------------------------------------------- checks
@@ -136,155 +218,197 @@ def crc16(data: bytes) -> int:
 _HDR = struct.Struct("<BBBH")
 
 
-def encode_frame(msg_id: int, seq: int, payload: bytes = b"") -> bytes:
-    """One frame's bytes (see the module docstring)."""
+def encode_frame(msg_id: int, seq: int, payload: bytes = b"",
+                 version: int = PROTOCOL_VERSION) -> bytes:
+    """One frame's bytes (see the module docstring).  ``version`` other than
+    PROTOCOL_VERSION only to play a foreign device in tests."""
     if len(payload) > MAX_PAYLOAD:
         raise ProtocolError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
-    head = _HDR.pack(PROTOCOL_VERSION, len(payload), msg_id & 0xFF, seq & 0xFFFF)
+    head = _HDR.pack(version & 0xFF, len(payload), msg_id & 0xFF, seq & 0xFFFF)
     body = head + bytes((crc8(head),)) + payload
     return START + body + struct.pack("<H", crc16(body))
 
 
-def _f4(values, n):
-    a = np.asarray(values, dtype="<f4").reshape(-1)
-    if a.shape[0] != n:
-        raise ProtocolError(f"expected {n} values, got {a.shape[0]}")
-    return a.tobytes()
+def _array_len(length, fields):
+    return fields["count"] * fields["n"] if length == "count*n" else fields["n"]
+
+
+def encode(msg_id: int, seq: int, **fields) -> bytes:
+    """The frame of message ``msg_id`` from its fields (names of :data:`LAYOUTS`);
+    ``n`` is taken from the first per-joint array when not given."""
+    lay = LAYOUTS[msg_id]
+    if "n" in lay.fields and "n" not in fields:
+        fields["n"] = len(fields[lay.arrays[0][0]]) if lay.arrays[0][2] == "n" else 0
+    vals = []
+    for name, code in zip(lay.fields, re.findall(r"\d*[a-zA-Z?]", lay.fixed[1:])):
+        v = fields[name]
+        if code == "I":
+            v = int(v) & 0xFFFFFFFF
+        elif code == "H":
+            v = int(v) & 0xFFFF
+        elif code.endswith("s"):
+            v = v.encode("ascii") if isinstance(v, str) else bytes(v)
+        vals.append(v)
+    out = _STRUCTS[msg_id].pack(*vals)
+    for name, dtype, length in lay.arrays:
+        a = np.asarray(fields[name], dtype=dtype).reshape(-1)
+        want = _array_len(length, fields)
+        if a.shape[0] != want:
+            raise ProtocolError(f"{lay.name}.{name}: expected {want} values, got {a.shape[0]}")
+        out += a.tobytes()
+    return encode_frame(msg_id, seq, out)
 
 
 def set_point(seq: int, t_us: int, q, qd) -> bytes:
-    n = len(q)
-    return encode_frame(SET_POINT, seq, struct.pack("<IB", t_us & 0xFFFFFFFF, n)
-                        + _f4(q, n) + _f4(qd, n))
+    return encode(SET_POINT, seq, t_us=t_us, q=q, qd=qd)
+
+
+def set_gains_parts(seq: int, gains: dict, controller: int = CONTROLLER_CASCADED_PI) -> list:
+    """SET_GAINS frames (sequences seq, seq+1, …) carrying ``gains`` (name → (n,)
+    values, every gain of the controller's set), as many gains per frame as fit; the
+    last part has ``last`` = 1 (the device applies the set then)."""
+    names = GAIN_SETS[controller]
+    rows = [np.asarray(gains[k], "<f4").reshape(-1) for k in names]
+    n = rows[0].shape[0]
+    per = max(1, (MAX_PAYLOAD - _STRUCTS[SET_GAINS].size) // (4 * n))
+    out = []
+    for first in range(0, len(names), per):
+        part = rows[first:first + per]
+        out.append(encode(SET_GAINS, seq + len(out), controller=controller, first=first,
+                          count=len(part), n=n, last=int(first + per >= len(names)),
+                          values=np.concatenate(part)))
+    return out
 
 
 def set_gains(seq: int, gains: dict) -> bytes:
-    rows = [np.asarray(gains[k], "<f4").reshape(-1) for k in GAIN_NAMES]
-    n = rows[0].shape[0]
-    return encode_frame(SET_GAINS, seq, struct.pack("<B", n) + b"".join(_f4(r, n) for r in rows))
+    """The cascaded PI's gains in one frame (n ≤ 3); :func:`set_gains_parts` in general."""
+    (frame,) = set_gains_parts(seq, gains)
+    return frame
 
 
 def command(msg_id: int, seq: int) -> bytes:
-    """ENABLE, DISABLE or HEARTBEAT (empty payload)."""
+    """ENABLE, DISABLE, HEARTBEAT or CLEAR_FAULT (empty payload)."""
     return encode_frame(msg_id, seq, b"")
 
 
-def telemetry(seq: int, t_us: int, flags: int, sp_seq: int, counts, gyro, voltage,
-              current) -> bytes:
-    n = len(counts)
-    return encode_frame(TELEMETRY, seq, struct.pack("<IHHB", t_us & 0xFFFFFFFF, flags & 0xFFFF,
-                                                    sp_seq & 0xFFFF, n)
-                        + np.asarray(counts, "<i4").tobytes() + _f4(gyro, n)
-                        + _f4(voltage, n) + _f4(current, n))
+def hello(seq: int, version: int = PROTOCOL_VERSION) -> bytes:
+    return encode(HELLO, seq, version=version)
+
+
+def telemetry(seq: int, boot_id: int, t_us: int, flags: int, fault: int, sp_seq: int,
+              cmd_seq: int, counts, gyro, voltage, current) -> bytes:
+    return encode(TELEMETRY, seq, boot_id=boot_id, t_us=t_us, flags=flags, fault=fault,
+                  sp_seq=sp_seq, cmd_seq=cmd_seq, counts=counts, gyro=gyro, voltage=voltage,
+                  current=current)
 
 
 def ack(seq: int, msg_id: int, acked_seq: int) -> bytes:
-    return encode_frame(ACK, seq, struct.pack("<BH", msg_id, acked_seq & 0xFFFF))
+    return encode_frame(ACK, seq, _STRUCTS[ACK].pack(msg_id, acked_seq & 0xFFFF))
 
 
 def nack(seq: int, msg_id: int, acked_seq: int, reason: int) -> bytes:
-    return encode_frame(NACK, seq, struct.pack("<BHB", msg_id, acked_seq & 0xFFFF, reason))
+    return encode_frame(NACK, seq, _STRUCTS[NACK].pack(msg_id, acked_seq & 0xFFFF, reason))
 
 
 def fault(seq: int, code: int, flags: int, t_us: int) -> bytes:
-    return encode_frame(FAULT, seq, struct.pack("<BHI", code, flags & 0xFFFF,
-                                                t_us & 0xFFFFFFFF))
+    return encode(FAULT, seq, code=code, flags=flags, t_us=t_us)
+
+
+def info(seq: int, fields: dict) -> bytes:
+    """INFO from its fields (a dict: the device hands them over as one argument)."""
+    return encode(INFO, seq, **fields)
 
 
 # --------------------------------------------------------------------------- payloads
 
-def _arrays(buf, off, n, kinds):
-    out = []
-    for k in kinds:
-        a = np.frombuffer(buf, dtype=k, count=n, offset=off).astype(
-            np.float64 if k == "<f4" else np.int64)
-        out.append(a)
-        off += 4 * n
-    return out, off
-
-
 def decode_payload(frame: Frame) -> dict:
-    """The fields of a frame's payload as a dict; :class:`ProtocolError` if the
-    payload does not match the layout of its message id."""
-    p, mid = frame.payload, frame.msg_id
+    """The fields of a frame's payload as a dict (arrays as float64 / int64 NumPy;
+    ``firmware_id`` as str); :class:`ProtocolError` if the payload does not match the
+    layout of its message id."""
+    mid, p = frame.msg_id, frame.payload
+    lay = LAYOUTS.get(mid)
+    if lay is None:
+        raise ProtocolError(f"unknown message id 0x{mid:02x}")
+    st = _STRUCTS[mid]
     try:
-        if mid == SET_POINT:
-            t_us, n = struct.unpack_from("<IB", p)
-            _need(p, 5 + 8 * n)
-            (q, qd), _ = _arrays(p, 5, n, ("<f4", "<f4"))
-            return {"t_us": t_us, "q": q, "qd": qd}
-        if mid == SET_GAINS:
-            (n,) = struct.unpack_from("<B", p)
-            _need(p, 1 + 36 * n)
-            rows, _ = _arrays(p, 1, n, ("<f4",) * len(GAIN_NAMES))
-            return dict(zip(GAIN_NAMES, rows))
-        if mid in (ENABLE, DISABLE, HEARTBEAT):
-            _need(p, 0)
-            return {}
-        if mid == TELEMETRY:
-            t_us, flags, sp_seq, n = struct.unpack_from("<IHHB", p)
-            _need(p, 9 + 16 * n)
-            (counts, gyro, v, i), _ = _arrays(p, 9, n, ("<i4", "<f4", "<f4", "<f4"))
-            return {"t_us": t_us, "flags": flags, "sp_seq": sp_seq, "counts": counts,
-                    "gyro": gyro, "voltage": v, "current": i}
-        if mid == ACK:
-            _need(p, 3)
-            m, s = struct.unpack("<BH", p)
-            return {"msg_id": m, "seq": s}
-        if mid == NACK:
-            _need(p, 4)
-            m, s, r = struct.unpack("<BHB", p)
-            return {"msg_id": m, "seq": s, "reason": r}
-        if mid == FAULT:
-            _need(p, 7)
-            c, f, t = struct.unpack("<BHI", p)
-            return {"code": c, "flags": f, "t_us": t}
-    except (struct.error, ValueError) as e:
-        raise ProtocolError(f"{MESSAGE_NAMES.get(mid, hex(mid))}: bad payload ({e})") from None
-    raise ProtocolError(f"unknown message id 0x{mid:02x}")
-
-
-def _need(p, size):
-    if len(p) != size:
-        raise ProtocolError(f"payload of {len(p)} bytes, expected {size}")
+        out = dict(zip(lay.fields, st.unpack_from(p)))
+        off = st.size
+        need = off + sum(np.dtype(d).itemsize * _array_len(ln, out) for _, d, ln in lay.arrays)
+        if len(p) != need:
+            raise ProtocolError(f"{lay.name}: payload of {len(p)} bytes, expected {need}")
+        for name, dtype, length in lay.arrays:
+            k = _array_len(length, out)
+            a = np.frombuffer(p, dtype=dtype, count=k, offset=off)
+            out[name] = a.astype(np.float64 if dtype == "<f4" else np.int64)
+            off += a.nbytes
+    except struct.error as e:
+        raise ProtocolError(f"{lay.name}: bad payload ({e})") from None
+    if "firmware_id" in out:
+        out["firmware_id"] = out["firmware_id"].rstrip(b"\0").decode("ascii", "replace")
+    return out
 
 
 # --------------------------------------------------------------------------- decode
 
 class FrameDecoder:
-    """Incremental receiver: ``feed(bytes) -> [Frame]``; never raises on any input.
+    """Incremental receiver: ``feed(bytes, now) -> [Frame]``; never raises on any input.
 
     Counters: ``frames`` decoded, ``crc_errors`` (header check or CRC-16 failed),
-    ``bad_headers`` (version or length out of range), ``resyncs`` (times bytes were
-    skipped to reach a start marker), ``garbage_bytes`` (bytes skipped)."""
+    ``header_errors`` (header check failed), ``bad_headers`` (header check held but the
+    version or length is out of range; ``foreign_version`` is the last such version),
+    ``resyncs`` (times bytes were skipped to reach a start marker), ``garbage_bytes``
+    (bytes skipped), ``timeouts`` (partial frames dropped by :meth:`expire`)."""
 
-    def __init__(self):
+    def __init__(self, version: int = PROTOCOL_VERSION,
+                 timeout_s: float = INTER_BYTE_TIMEOUT_S):
+        self.version = version
+        self.timeout_s = timeout_s
         self.buf = bytearray()
+        self.last_byte = None
         self.frames = 0
         self.crc_errors = 0
         self.header_errors = 0
         self.bad_headers = 0
+        self.foreign_version = None
         self.resyncs = 0
         self.garbage_bytes = 0
+        self.timeouts = 0
 
     def stats(self) -> dict:
         return {"frames": self.frames, "crc_errors": self.crc_errors,
                 "header_errors": self.header_errors, "bad_headers": self.bad_headers,
-                "resyncs": self.resyncs, "garbage_bytes": self.garbage_bytes}
+                "resyncs": self.resyncs, "garbage_bytes": self.garbage_bytes,
+                "timeouts": self.timeouts}
 
     def _skip(self, k):
         del self.buf[:k]
         self.garbage_bytes += k
 
-    def feed(self, data: bytes) -> list[Frame]:
+    def feed(self, data: bytes, now: float | None = None) -> list[Frame]:
+        """Frames completed by ``data``; ``now`` (s, any clock :meth:`expire` is given)
+        stamps the arrival for the inter-byte timeout."""
+        if now is not None and data:
+            self.last_byte = now
+        self.buf += data
+        return self._scan(final=False)
+
+    def expire(self, now: float) -> list[Frame]:
+        """After ``timeout_s`` without a byte, whatever is buffered can no longer be
+        completed: drop the partial frame at its head and decode what follows it
+        (a complete DISABLE behind a truncated SET_POINT comes out now)."""
+        if not self.buf or self.last_byte is None or now - self.last_byte < self.timeout_s:
+            return []
+        self.timeouts += 1
+        return self._scan(final=True)
+
+    def _scan(self, final: bool) -> list[Frame]:
         buf = self.buf
-        buf += data
         out = []
         while True:
             i = buf.find(START)
             if i < 0:
-                # keep a trailing first marker byte; the rest is garbage
-                keep = 1 if buf[-1:] == START[:1] else 0
+                # keep a trailing first marker byte (unless final); the rest is garbage
+                keep = 1 if buf[-1:] == START[:1] and not final else 0
                 if len(buf) - keep:
                     self.resyncs += 1
                     self._skip(len(buf) - keep)
@@ -293,6 +417,9 @@ class FrameDecoder:
                 self.resyncs += 1
                 self._skip(i)
             if len(buf) < HEADER_SIZE:
+                if final:
+                    self._skip(1)
+                    continue
                 return out
             ver, length, mid, seq = _HDR.unpack_from(buf, 2)
             if crc8(bytes(buf[2:7])) != buf[7]:
@@ -300,12 +427,17 @@ class FrameDecoder:
                 self.header_errors += 1
                 self._skip(1)
                 continue
-            if ver != PROTOCOL_VERSION or length > MAX_PAYLOAD:
+            if ver != self.version or length > MAX_PAYLOAD:
                 self.bad_headers += 1
+                if ver != self.version:
+                    self.foreign_version = ver
                 self._skip(1)
                 continue
             end = HEADER_SIZE + length + 2
             if len(buf) < end:
+                if final:   # truncated: its sender went quiet
+                    self._skip(1)
+                    continue
                 return out
             body = bytes(buf[2:end - 2])
             if crc16(body) != buf[end - 2] | (buf[end - 1] << 8):
@@ -319,14 +451,16 @@ class FrameDecoder:
 
 class SeqTracker:
     """Sequence-gap detection for one sender: ``update(seq)`` returns the number of
-    frames missing before ``seq`` (0 if none; a repeat or an old frame counts as 0 and
-    is tallied in ``duplicates``).  ``gaps`` counts events, ``missing`` frames."""
+    frames missing before ``seq``, or −1 for a frame not newer than the last one (a
+    repeat of the last: ``duplicates``; an older one, a replay: ``replayed``; neither
+    moves ``last``).  ``gaps`` counts gap events, ``missing`` frames."""
 
     def __init__(self):
         self.last = None
         self.gaps = 0
         self.missing = 0
         self.duplicates = 0
+        self.replayed = 0
         self.epoch = 0
 
     def reset(self):
@@ -337,9 +471,12 @@ class SeqTracker:
             self.last = seq
             return 0
         d = (seq - self.last) & 0xFFFF
-        if d == 0 or d > 0x8000:
+        if d == 0:
             self.duplicates += 1
-            return 0
+            return -1
+        if d > 0x8000:
+            self.replayed += 1
+            return -1
         if seq < self.last:
             self.epoch += 1
         self.last = seq
