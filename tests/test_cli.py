@@ -228,8 +228,9 @@ def test_out_into_missing_folder(tmp_path, run_cli, targets):
 def test_out_with_wrong_extension(tmp_path, run_cli, targets):
     path = write_targets(tmp_path / "t.npy", targets, "npy")
     rc, out, err = run_cli(["solve", "--config", CONFIG, "--targets", path,
-                            "--out", tmp_path / "q.csv"])
-    assert_one_line_error(rc, err, "--out", ".npy")
+                            "--out", tmp_path / "q.txt"])
+    assert_one_line_error(rc, err, "--out", ".npy", ".npz", ".csv")
+    assert not (tmp_path / "q.txt").exists()
 
 
 def test_no_command_and_bad_flags_exit_2(run_cli):

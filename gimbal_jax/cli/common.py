@@ -252,3 +252,127 @@ def add_jax_flags(p) -> None:
 def print_json(obj) -> None:
     json.dump(json_safe(obj), sys.stdout, indent=2, sort_keys=False, allow_nan=False)
     sys.stdout.write("\n")
+
+
+# --- names, notes and the run-health line -------------------------------------------------
+
+#: the registered IK solvers (gimbal_jax.solvers.REGISTRY, listed here so that ``--help``
+#: names them without importing JAX; tests/test_cli.py keeps the two equal)
+SOLVER_NAMES = ("analytic", "fabrik", "de", "hybrid", "pso", "ga", "dls", "ccd")
+
+
+def solver_help(what: str = "IK solver") -> str:
+    return f"{what}: {', '.join(SOLVER_NAMES)}"
+
+
+def canonical_names(text: str, allowed, flag: str) -> list[str]:
+    """A comma list of names, each matched to ``allowed`` ignoring case (``s1`` is
+    ``S1``); an unknown one is a one-line :class:`UserError` with a did-you-mean."""
+    import difflib
+
+    by_lower = {a.lower(): a for a in allowed}
+    items = [s.strip() for s in str(text).split(",") if s.strip()]
+    out = []
+    for s in items:
+        name = by_lower.get(s.lower())
+        if name is None:
+            hint = difflib.get_close_matches(s.lower(), list(by_lower), n=1)
+            extra = f" (did you mean {by_lower[hint[0]]!r}?)" if hint else ""
+            raise UserError(f"{flag} {s!r}: unknown{extra}; expected one of "
+                            f"{', '.join(allowed)}")
+        out.append(name)
+    if not items:
+        raise UserError(f"{flag}: expected at least one name")
+    return out
+
+
+def print_note(line) -> None:
+    """An informational line on stderr (``gimbal-jax: note: …``); None prints nothing."""
+    if line:
+        print(f"gimbal-jax: note: {' '.join(str(line).split())}", file=sys.stderr, flush=True)
+
+
+def config_note(cfg, file, uses=("gimbal", "hardware", "plant", "controller")) -> None:
+    """Say which sections ``file`` left out and took from the defaults (those of ``uses``)."""
+    from ..config.sections import defaults_note
+    print_note(defaults_note(cfg, file, uses))
+
+
+#: the scenarios whose disturbance acts in components.disturbances.WINDOW_S
+WINDOW_SCENARIOS = ("S1", "S2", "S3")
+
+
+def run_health(metrics, *, steps_per_run: int, duration_s, scenarios, rated_current_A
+               ) -> str:
+    """One line on what the runs did to the hardware and whether they reached the
+    disturbance: saturated control steps, runs whose peak (1 ms mean) current or RMS
+    current passed the rated current, runs whose winding passed its temperature limit,
+    and the disturbance window [1, 5] s against the run duration.
+
+    ``metrics``: a mapping (or RunMetrics) of per-run arrays; ``duration_s``,
+    ``scenarios`` and ``rated_current_A``: a value or one per run.  A metric the
+    simulator does not return is shown as n/a."""
+    import numpy as np
+
+    from ..components.disturbances import WINDOW_S
+
+    get = metrics.get if hasattr(metrics, "get") else (lambda k: getattr(metrics, k, None))
+
+    def arr(name):
+        v = get(name)
+        return None if v is None else np.asarray(v, np.float64).reshape(-1)
+
+    sat, peak, rms = arr("saturated_steps"), arr("current_peak_A"), arr("current_rms_over_rated")
+    over, rise = arr("winding_over_limit"), arr("winding_rise_max_K")
+    n = next((len(a) for a in (sat, peak, rms, over) if a is not None), 0)
+    dur = np.broadcast_to(np.asarray(duration_s, np.float64), (n,))
+    rated = np.broadcast_to(np.asarray(rated_current_A, np.float64), (n,))
+    steps = np.broadcast_to(np.asarray(steps_per_run, np.float64), (n,))
+    sc = np.broadcast_to(np.asarray(scenarios, dtype=object), (n,))
+    parts, flags = [], []
+
+    def count(mask):
+        return int(np.count_nonzero(mask))
+
+    if sat is not None:
+        k = count(sat > 0)
+        parts.append(f"saturated {int(np.nansum(sat))} of {int(steps.sum())} control steps "
+                     f"(in {k} run{'s' * (k != 1)})")
+        if k:
+            flags.append("voltage saturation")
+    else:
+        parts.append("saturated steps n/a")
+    rated_txt = f"{rated[0]:g} A" if n and np.all(rated == rated[0]) else "rated"
+    if peak is not None:
+        k = count(peak > rated)
+        # information, not a flag: a motor may carry peaks above its continuous rating
+        parts.append(f"peak current over the rated {rated_txt} in {k} run{'s' * (k != 1)} "
+                     f"(max {np.nanmax(peak):.3g} A)" if n else "peak current n/a")
+    if rms is not None and n:
+        k = count(rms > 1.0)   # the continuous (thermal) rating: a flag
+        parts.append(f"RMS current over rated in {k} (max {np.nanmax(rms):.2g}× rated)")
+        if k:
+            flags.append("RMS current over rated")
+    if over is not None and n:
+        k = count(over > 0)
+        mx = f", max rise {np.nanmax(rise):.3g} K" if rise is not None else ""
+        parts.append(f"winding over its temperature limit in {k}{mx}")
+        if k:
+            flags.append("winding over its limit")
+    else:
+        parts.append("thermal limit n/a")
+    lo, hi = WINDOW_S
+    disturbed = np.array([s in WINDOW_SCENARIOS for s in sc], bool)
+    if disturbed.any():
+        d = float(np.min(dur[disturbed]))
+        if d <= lo:
+            parts.append(f"disturbance window [{lo:g}, {hi:g}] s NOT reached: runs end at "
+                         f"{d:g} s, so no figure includes the disturbance")
+            flags.append("disturbance window not reached")
+        elif d < hi:
+            parts.append(f"disturbance window [{lo:g}, {hi:g}] s reached only to {d:g} s")
+            flags.append("disturbance window cut short")
+        else:
+            parts.append(f"disturbance window [{lo:g}, {hi:g}] s covered")
+    verdict = ("CHECK: " + ", ".join(flags)) if flags else "ok"
+    return f"run health ({n} run{'s' * (n != 1)}): {verdict} | " + "; ".join(parts)

@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 
 import numpy as np
 
 from ..names import PREDICTOR_CHOICES
-from .common import UserError, add_jax_flags, atomic_write, check_chunk, check_duration, \
-    check_ik_rate, check_out_tree, check_seeds, check_steps, check_workload, default_config_path, \
-    print_json, setup_jax
+from .common import UserError, add_jax_flags, atomic_write, canonical_names, check_chunk, \
+    check_duration, check_ik_rate, check_out_tree, check_seeds, check_steps, check_workload, \
+    config_note, default_config_path, print_json, run_health, setup_jax, solver_help
 
 
 def add_parser(sub) -> None:
@@ -17,10 +18,12 @@ def add_parser(sub) -> None:
                        description="Run the 1 kHz closed loop with IK at 50 Hz for a number "
                                    "of seeds and print mean ± SD of each metric over seeds.")
     p.add_argument("--config", default=None, help="config YAML (default two_axis.yaml)")
-    p.add_argument("--solver", default="hybrid")
-    p.add_argument("--scenario", default="S1", help="none, S1, S2, S3 or base (comma list ok)")
+    p.add_argument("--solver", default="hybrid", help=solver_help())
+    p.add_argument("--scenario", default="S1",
+                   help="none, S1, S2, S3 or base (comma list ok, any case)")
     p.add_argument("--trajectory", default="circular",
-                   help="sinusoidal, circular, step, moving20, moving45 (comma list ok)")
+                   help="sinusoidal, circular, step, moving20, moving45 (comma list ok, any "
+                        "case)")
     p.add_argument("--seeds", type=int, default=10, help="number of seeds (0..N-1)")
     p.add_argument("--duration", type=float, default=8.0, help="s (paper: 8)")
     p.add_argument("--ik-rate", type=float, default=50.0, help="Hz (paper: 50)")
@@ -40,16 +43,7 @@ def add_parser(sub) -> None:
 
 
 def _names(text, allowed, what):
-    items = [s.strip() for s in text.split(",") if s.strip()]
-    for s in items:
-        if s not in allowed:
-            import difflib
-            hint = difflib.get_close_matches(s, allowed, n=1)
-            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise UserError(f"--{what} {s!r}: unknown{extra}; expected one of {', '.join(allowed)}")
-    if not items:
-        raise UserError(f"--{what}: expected at least one name")
-    return items
+    return canonical_names(text, allowed, f"--{what}")
 
 
 def run(args) -> int:
@@ -70,7 +64,8 @@ def run(args) -> int:
     check_workload(args.seeds * len(scenarios) * len(trajectories), args.duration,
                    f"--seeds {args.seeds} × {len(scenarios)} scenarios × "
                    f"{len(trajectories)} trajectories")
-    cfg = load_config(args.config or default_config_path())
+    config_path = args.config or default_config_path()
+    cfg = load_config(config_path)
     solver = get_solver(args.solver)
     control_hz = cfg.hardware.control_rate_hz
     ik_every = check_ik_rate("--ik-rate", args.ik_rate, control_hz)
@@ -92,11 +87,14 @@ def run(args) -> int:
         from ..model import chain_from_config
         from ..solvers import check_supported
         check_supported(chain_from_config(cfg.gimbal))
+    from ..config.sections import check_sound_defaults
+    check_sound_defaults(cfg, config_path)
     plant = plant_model_from_config(cfg)
     ctl = controller_from_config(cfg, plant, 1.0 / control_hz)
     cases = make_cases(plant, solver.default_params(), scenarios=scenarios,
                        trajectories=trajectories, seeds=range(args.seeds), gains=ctl.gains,
                        predictor=ctl.predictor_params)
+    config_note(cfg, config_path)
     metrics = run_batch(spec, cases, chunk_size=args.chunk)
     groups = {}
     k = 0
@@ -107,14 +105,21 @@ def run(args) -> int:
     summary = {f"{sc}/{tr}": summarize_runs(metrics, idx) for (sc, tr), idx in groups.items()}
     if args.save:
         _save(args.save, metrics, scenarios, trajectories, args.seeds, summary, vars(args))
+    health = run_health(metrics, steps_per_run=round(args.duration * control_hz),
+                        duration_s=args.duration,
+                        scenarios=[sc for sc in scenarios for _ in trajectories
+                                   for _ in range(args.seeds)],
+                        rated_current_A=cfg.hardware.motor.rated_current_A)
     if args.json:
         print_json(summary if len(summary) > 1 else next(iter(summary.values())))
+        print(health, file=sys.stderr)   # stdout stays one JSON document
         return 0
     for key, s in summary.items():
         print(f"{solver.name} · {key} · {args.seeds} seeds (mean ± SD over seeds)")
         for m in SCALAR_METRICS:
             mean, sd = s[f"{m}.mean"], s[f"{m}.sd"]
             print(f"  {m:22s} {mean:12.5g} ± {sd:<10.3g} {UNITS[m]}")
+    print(health)
     return 0
 
 

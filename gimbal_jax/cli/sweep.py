@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from .common import (UserError, add_jax_flags, check_chunk, check_int, check_out_tree,
-                     setup_jax)
+                     config_note, run_health, setup_jax)
 
 #: what a sweep writes into --out (experiments/store.py)
 OUT_FILES = ("manifest.json", "results.csv", "results.json", "traces.npz")
@@ -99,13 +99,46 @@ def _dry_run(args) -> int:
     return 0
 
 
+def check_spec(spec_path: str):
+    """The spec's base config through the plausibility rules, the sweep's ``plant.*``
+    values through the same rules (config/plausibility.check_sweep_axes), a default
+    without sound meaning refused; says which sections the base config left out.
+    Returns (spec, base config path, config)."""
+    from ..config import load_config
+    from ..config.plausibility import check_sweep_axes
+    from ..config.sections import check_sound_defaults
+    from ..experiments.spec import load_spec
+
+    sp, base = load_spec(spec_path)
+    cfg = load_config(base)
+    check_sound_defaults(cfg, base)
+    check_sweep_axes(sp.axes, sp.mode, cfg, spec_path)
+    return sp, base, cfg
+
+
+def sweep_health(table, sp, cfg) -> str:
+    """The run-health line over a sweep's result rows (cli/common.run_health)."""
+    rated = [r.get("plant.rated_current", cfg.hardware.motor.rated_current_A) for r in table]
+    metrics = {k: [r.get(k, float("nan")) for r in table]
+               for k in ("saturated_steps", "current_peak_A", "current_rms_over_rated",
+                         "winding_over_limit", "winding_rise_max_K")
+               if any(k in r for r in table)}
+    return run_health(metrics, duration_s=sp.simulation.duration_s,
+                      steps_per_run=round(sp.simulation.duration_s
+                                          * cfg.hardware.control_rate_hz),
+                      scenarios=[r.get("scenario") for r in table], rated_current_A=rated)
+
+
 def run(args) -> int:
     check_chunk("--chunk", args.chunk)
     check_processes(args)
     check_out_tree("--out", args.out, OUT_FILES, OUT_DIRS)
+    sp, base, cfg = check_spec(args.spec)
     setup_jax(args)
     if args.dry_run:
-        return _dry_run(args)
+        rc = _dry_run(args)
+        config_note(cfg, base)
+        return rc
     if not args.out:
         raise UserError("--out DIR is required (or use --dry-run)")
     from ..experiments.distributed import initialize
@@ -116,4 +149,7 @@ def run(args) -> int:
                       processes=procs)
     who = f"process {procs.index}/{procs.count}: " if procs.count > 1 else ""
     print(f"{who}{len(table)} cases → {args.out}/results.csv, results.json, traces.npz")
+    if procs.index == 0:
+        print(sweep_health(table, sp, cfg))
+        config_note(cfg, base)
     return 0

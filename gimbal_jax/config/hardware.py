@@ -61,6 +61,9 @@ class Motor:
     thermal_time_constant_winding_s: float = spec(9.0, gt=0, doc="tau_w1")
     thermal_time_constant_housing_s: float = spec(500.0, gt=0, doc="tau_w2")
     max_winding_temperature_C: float = spec(_DS_TMAX, gt=-273.15, le=1000.0)
+    mechanical_time_constant_s: float | None = spec(
+        None, gt=0, doc="the data sheet's tau_m, s (optional): checked against "
+                        "R J / (k_t k_e) (config/plausibility.py), not used by the model")
 
 
 @dataclass(frozen=True)

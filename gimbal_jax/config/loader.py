@@ -81,10 +81,22 @@ def read_yaml(path: str | os.PathLike) -> Any:
         raise ConfigError("", f"invalid YAML: {where}{problem}", file=path) from None
 
 
-def load_config(path: str | os.PathLike, cls: type = Config) -> Any:
-    """Load and validate a config file into ``cls`` (default: the full :class:`Config`)."""
+def load_config(path: str | os.PathLike, cls: type = Config, *, checks: bool = True) -> Any:
+    """Load and validate a config file into ``cls`` (default: the full :class:`Config`).
+
+    A full config also goes through the units and plausibility rules
+    (:mod:`.plausibility`, unless ``checks=False``): a contradiction is a ConfigError, an
+    implausible value a :class:`~.plausibility.PlausibilityWarning`; and it records which
+    sections the file left out (:func:`.sections.defaults_taken`)."""
     data = read_yaml(path)
     try:
-        return parse(cls, data)
+        cfg = parse(cls, data)
     except ConfigError as e:
         raise e.with_file(os.fspath(path)) from None
+    if cls is Config:
+        from . import sections
+        sections.record(cfg, data)
+        if checks:
+            from .plausibility import check_config
+            check_config(cfg, os.fspath(path))
+    return cfg

@@ -1,4 +1,5 @@
-"""The top-level config file: one section per concern, all but ``gimbal`` optional."""
+"""The top-level config file: one section per concern, all but ``gimbal`` optional
+(``checks:`` silences plausibility warnings per key, config/plausibility.py)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -7,6 +8,7 @@ from .controller import Controller
 from .gimbal import Gimbal
 from .hardware import Hardware
 from .plant import Plant
+from .plausibility import Checks
 from .schema import ConfigError, spec
 
 
@@ -16,6 +18,8 @@ class Config:
     hardware: Hardware = spec(Hardware())
     plant: Plant = spec(Plant())
     controller: Controller = spec(Controller())
+    checks: Checks = spec(Checks(), doc="plausibility warnings silenced per key "
+                                        "(config/plausibility.py)")
 
     def __validate__(self, path: str) -> None:
         # One rigid body per joint, checked where both sections are known.
