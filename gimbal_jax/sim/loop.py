@@ -11,6 +11,7 @@ the true LOS error towards the true target at the new time is accumulated.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -32,7 +33,8 @@ from ..components import predictor as pred
 from ..components.stabilised import stab_init, stab_step
 from .controller import KINDS, controller_init, controller_step
 from .disturbances import WINDOW_S, disturbance_torque
-from .sensing import AuxSensors
+from .sensing import AuxSensors, AuxState
+from .state import LoopState, Sensors, Sums
 from ..components.trajectories import STEP
 from .trajectories import STEP_TIME_S, period_s, target_point
 
@@ -241,45 +243,96 @@ def _predictor0(p_kind: int, start: _Start, t_ik: float):
     return pred.PredictorState(x=z1, v=(z1 - z2) / t_ik, a=0.0 * z1, z1=z1, z2=z2)
 
 
-def _accumulators(model, q_meas0, d_enc: int, control_delay_steps: int, aux, st0) -> dict:
-    """The run's accumulators at t = 0 (sums, maxima, settling, thermal state) and the
-    carried sensor state (encoder reading, delay lines, the auxiliary sensors)."""
-    n, dt_arr = model.n_joints, model.gravity.dtype
-    zero = jnp.zeros((), dt_arr)
-    zn = jnp.zeros(n, dt_arr)
-    return dict(s1=zero, s2=zero, mx=zero, ws=zero, wn=zero, e_abs=zero, e_pos=zero,
-                e_el=zero, sat=jnp.int32(0), run=jnp.int32(0),
-                settle=jnp.asarray(jnp.nan, dt_arr), it=zero, it_st=jnp.zeros(3, dt_arr),
-                ik_err=zero, enc=zero, i_pk=zn, i_sq=zn,
-                th=thermal.ThermalState(zn, zn), th_pk=zn, qm=q_meas0,
-                enc_buf=sens.delay_init(d_enc, q_meas0, jnp),
-                v_buf=sens.delay_init(control_delay_steps, zn, jnp),
-                **aux.init(st0))
+class _Loop(NamedTuple):
+    """What every IK period and control step of a run reads, fixed for the run (closed
+    over by the scans, never carried)."""
+
+    spec: SimSpec
+    case: Case
+    solver: Any          # the IK solver (solvers/base.py protocol), from spec
+    root: Any            # the case's JAX key: IK keys fold in the period index
+    seed: jnp.ndarray    # () uint32: the case's seed (S2 draws)
+    dt: jnp.ndarray      # () s: the control period Δt in the loop's dtype
+    phase: jnp.ndarray   # () s: the target's phase (replicate initial condition)
+    p_kind: int          # the setpoint predictor's index (components/predictor.py)
+    enc_seed: Any        # the motor encoder's noise stream (solvers/rng.py lane seed)
+    th_coef: Any         # ThermalCoeffs: the exact zero-order-hold step (T4) over Δt
+    aux: AuxSensors      # load encoder and payload gyro (sim/sensing.py)
+    band: jnp.ndarray    # () rad: the settling band
+    hold_steps: int      # steps inside the band that count as settled
+
+    @property
+    def dtype(self):
+        return self.case.plant.gravity.dtype
+
+    @property
+    def t_ik(self) -> float:
+        """s: the IK period T."""
+        return self.spec.ik_every * self.spec.dt
 
 
-def _accumulate(spec: SimSpec, acc: dict, t1, err, err_enc, info, sat, th, band,
-                hold_steps: int) -> dict:
-    """Add one control step to the accumulators: the true LOS error err (rad) at t1 s,
-    the encoder-seen one, the plant's work/energy/current (``info``), saturation,
-    the thermal state th, and the settling run (band rad held ``hold_steps``)."""
-    dt_arr = err.dtype
+class _Period(NamedTuple):
+    """What the control steps of IK period k read (constant over the period)."""
+
+    k: jnp.ndarray    # () int32: the period's index
+    t_k: jnp.ndarray  # () s: its start k T, when the IK read the target
+    new: Any          # PredictorState after this period's IK update
+    old: Any          # PredictorState before it (continues over a delayed IK result)
+
+
+def _encoder_angle(lp: _Loop, ps, step):
+    """Load angle from the encoder after ``step`` steps, mid-count reconstruction
+    (model/encoders.py)."""
+    model = lp.case.plant
+    noise = None
+    if not is_zero(model.encoder_noise_counts):  # skipped when known to be 0
+        noise = normal(lp.enc_seed, step, (model.n_joints,), lp.dtype)
+    return encoder_reading(model, ps, noise).angle
+
+
+def _initial_state(lp: _Loop, start: _Start) -> LoopState:
+    """The loop at t = 0: the start's plant, the encoders' reading of it (and the
+    encoder delay line filled with it), the controller initialised on it, the
+    predictor's history, the voltage delay line at 0 V, cold windings, zero sums."""
+    spec, model = lp.spec, lp.case.plant
+    zn = jnp.zeros(model.n_joints, lp.dtype)
+    q_meas0 = _encoder_angle(lp, start.plant, jnp.int32(0))
+    d_enc = sens.delay_samples(model.sensors.encoder_delay_s, 1.0 / spec.dt)
+    aux0, aux_sums0 = lp.aux.init(start.plant)
+    if spec.controller == "stabilised":
+        cs0 = stab_init(lp.aux.joint_rate(aux0, start.plant, q_meas0), start.q_ik, start.qd0,
+                        jnp)
+    else:
+        cs0 = controller_init(q_meas0)
+    return LoopState(plant=start.plant, thermal=thermal.ThermalState(zn, zn), controller=cs0,
+                     voltage_delay=sens.delay_init(spec.control_delay_steps, zn, jnp),
+                     predictor=_predictor0(lp.p_kind, start, lp.t_ik),
+                     sensors=Sensors(q_meas0, sens.delay_init(d_enc, q_meas0, jnp), aux0),
+                     sums=Sums.zeros(model.n_joints, lp.dtype, aux_sums0))
+
+
+def _accumulate(lp: _Loop, sums: Sums, t1, err, err_enc, info, sat, th) -> Sums:
+    """Add one control step to the sums: the true LOS error err (rad) at t1 s, the
+    encoder-seen one, the plant's work/energy/current (``info``), saturation, the
+    thermal state th, and the settling run (lp.band rad held lp.hold_steps)."""
     in_win = (t1 > WINDOW_S[0]) & (t1 <= WINDOW_S[1])
     after = t1 > STEP_TIME_S
-    run = jnp.where(after & (err < band), acc["run"] + 1, 0)
-    newly = (run == hold_steps) & jnp.isnan(acc["settle"])
-    settle = jnp.where(newly, t1 - hold_steps * spec.dt - STEP_TIME_S, acc["settle"])
-    return dict(acc, s1=acc["s1"] + err, s2=acc["s2"] + err * err,
-                mx=jnp.maximum(acc["mx"], err),
-                ws=acc["ws"] + jnp.where(in_win, err, 0.0),
-                wn=acc["wn"] + in_win.astype(dt_arr),
-                e_abs=acc["e_abs"] + jnp.sum(info.work_abs_J),
-                e_pos=acc["e_pos"] + jnp.sum(info.work_pos_J),
-                e_el=acc["e_el"] + jnp.sum(info.elec_energy_pos_J),
-                sat=acc["sat"] + jnp.any(sat | info.voltage_saturated).astype(jnp.int32),
-                run=run, settle=settle, enc=acc["enc"] + err_enc,
-                i_pk=jnp.maximum(acc["i_pk"], jnp.abs(info.current_mean)),
-                i_sq=acc["i_sq"] + info.current_sq_mean, th=th,
-                th_pk=jnp.maximum(acc["th_pk"], th.winding))
+    run = jnp.where(after & (err < lp.band), sums.settle_run + 1, 0)
+    newly = (run == lp.hold_steps) & jnp.isnan(sums.settle_time)
+    settle = jnp.where(newly, t1 - lp.hold_steps * lp.spec.dt - STEP_TIME_S, sums.settle_time)
+    return sums._replace(
+        err=sums.err + err, err_sq=sums.err_sq + err * err,
+        err_max=jnp.maximum(sums.err_max, err),
+        window_err=sums.window_err + jnp.where(in_win, err, 0.0),
+        window_steps=sums.window_steps + in_win.astype(err.dtype),
+        work_abs=sums.work_abs + jnp.sum(info.work_abs_J),
+        work_pos=sums.work_pos + jnp.sum(info.work_pos_J),
+        elec_energy=sums.elec_energy + jnp.sum(info.elec_energy_pos_J),
+        saturated=sums.saturated + jnp.any(sat | info.voltage_saturated).astype(jnp.int32),
+        settle_run=run, settle_time=settle, enc_err=sums.enc_err + err_enc,
+        current_peak=jnp.maximum(sums.current_peak, jnp.abs(info.current_mean)),
+        current_sq=sums.current_sq + info.current_sq_mean,
+        winding_peak=jnp.maximum(sums.winding_peak, th.winding))
 
 
 def _reference(spec: SimSpec, pst_new, pst_old, tau, j, t_ik):
@@ -302,44 +355,107 @@ def _gravity_hold(case: Case, ps, q_hat):
     return jax.grad(potential_energy, argnums=2)(model.chain, model.bodies, q_hat, g_b)
 
 
+def _control(lp: _Loop, cs, aux: AuxState, ps, q_meas, ref):
+    """(v, controller state, saturated): the controller's voltage from the (delayed)
+    encoder angles q_meas and, for the stabilised controller, the gyro (as joint rates)."""
+    case, model, dt = lp.case, lp.case.plant, lp.dt
+    q_ref, qd_ref, qdd_ref = ref
+    if lp.spec.controller == "stabilised":
+        w = lp.aux.joint_rate(aux, ps, q_meas)
+        return stab_step(case.gains, cs, q_meas, w, q_ref, qd_ref, qdd_ref,
+                         _gravity_hold(case, ps, q_meas), dt, model.gear_ratio,
+                         model.resistance, model.torque_constant, model.back_emf, jnp)
+    return controller_step(case.gains, cs, q_meas, q_ref, qd_ref, dt,
+                           model.gear_ratio, model.back_emf)
+
+
+def control_step(lp: _Loop, period: _Period, state: LoopState, j):
+    """Control step s = k·ik_every + j over [t, t + Δt], in stages: sense (the delayed
+    encoders), control (the voltage, through the computation delay), actuate (the
+    scenario's disturbance, one plant period), score (the true and the encoder-seen LOS
+    error towards the true target at t + Δt, the motors' heating, the sums) and the
+    auxiliary sensors' samples.  Returns (state, (e rad, LOS (3,))) (``predictor=None``)."""
+    spec, case, model, dt = lp.spec, lp.case, lp.case.plant, lp.dt
+    s = period.k * spec.ik_every + j
+    t = s.astype(lp.dtype) * dt
+    ref = _reference(spec, period.new, period.old, t - period.t_k, j, lp.t_ik)
+    # sense: the encoders at the start of step s, as delayed
+    enc_delay, q_meas = sens.delay_step(state.sensors.enc_delay, state.sensors.q_meas, jnp)
+    # control
+    v, cs, sat = _control(lp, state.controller, state.sensors.aux, state.plant, q_meas, ref)
+    v_delay, v = sens.delay_step(state.voltage_delay, v, jnp)   # computation delay
+    # actuate
+    tau = disturbance_torque(case.scenario, t, s, lp.seed, model.n_joints, spec.dt,
+                             case.disturbance_scale)
+    ps, info = plant_step_info(model, state.plant, v, tau, dt)
+    # score
+    t1 = t + dt
+    tgt = _target_base(case, ps, t1, lp.phase)
+    cam, los = camera_ray(model.chain, ps.q)
+    err = angle_between(los, tgt - cam)
+    # as the encoders see it: the camera ray at the measured angles (paper's metric)
+    qm = _encoder_angle(lp, ps, s + 1)            # ... and of step s + 1 (carried)
+    cam_e, los_e = camera_ray(model.chain, qm)
+    err_enc = angle_between(los_e, tgt - cam_e)
+    th = jax.tree.map(lambda x: x.astype(lp.dtype), thermal.thermal_step(
+        lp.th_coef, state.thermal, model.resistance * info.current_sq_mean, jnp))
+    sums = _accumulate(lp, state.sums, t1, err, err_enc, info, sat, th)
+    aux, aux_sums = lp.aux.step(state.sensors.aux, sums.aux, ps, s, tgt, dt)
+    state = LoopState(plant=ps, thermal=th, controller=cs, voltage_delay=v_delay,
+                      predictor=None, sensors=Sensors(qm, enc_delay, aux),
+                      sums=sums._replace(aux=aux_sums))
+    return state, (err, los)  # LOS → az/el after decimation
+
+
+def ik_period(lp: _Loop, state: LoopState, k):
+    """IK period k: the target at t_k = k T (inertial → base frame with the base
+    attitude), the solver refining the previous solution, the predictor's update, then
+    the period's ``ik_every`` control steps (the inner scan).  Returns (state, per-step
+    (e, LOS), each (ik_every, ...))."""
+    spec, case = lp.spec, lp.case
+    t_k = k.astype(lp.dtype) * (spec.ik_every * lp.dt)
+    res = lp.solver.solve(Problem(case.plant.chain, _target_base(case, state.plant, t_k, lp.phase),
+                                  state.predictor.z1),
+                          jax.random.fold_in(lp.root, k), case.solver_params)
+    new = pred.predictor_update(lp.p_kind, case.predictor, state.predictor, res.q, lp.t_ik, jnp)
+    sums = state.sums._replace(
+        ik_iterations=state.sums.ik_iterations + res.iterations.astype(lp.dtype),
+        ik_stage_iterations=state.sums.ik_stage_iterations
+        + res.stage_iterations.astype(lp.dtype),
+        ik_error=state.sums.ik_error + res.error)
+    step = functools.partial(control_step, lp, _Period(k, t_k, new, state.predictor))
+    state, out = jax.lax.scan(step, state._replace(predictor=None, sums=sums),
+                              jnp.arange(spec.ik_every))
+    return state._replace(predictor=new), out
+
+
 def simulate(spec: SimSpec, case: Case) -> RunMetrics:
-    """Run one case (pure; jit/vmap at the edge — see batch.run_batch)."""
-    solver = spec.make_solver()
+    """Run one case (pure; jit/vmap at the edge — see batch.run_batch).
+
+    Replicate initial conditions from the seed, a start on the IK solution moving with
+    the target (``_start``), the sensors and the motors' thermal model, then the nested
+    scan — IK periods (:func:`ik_period`), each over its control steps
+    (:func:`control_step`) — and the metrics from the running sums (``_run_metrics``)."""
     model = case.plant
-    chain = model.chain
     dt_arr = model.gravity.dtype
-    dt = jnp.asarray(spec.dt, dt_arr)
-    n = model.n_joints
-    seed = case.seed.astype(jnp.uint32)
-    root = jax.random.key(seed)
-    t_ik = spec.ik_every * spec.dt
-    stab = spec.controller == "stabilised"
-    if stab and not model.sensors.gyro:
+    if spec.controller == "stabilised" and not model.sensors.gyro:
         raise ValueError("the stabilised controller reads a payload rate gyro: set "
                          "hardware.gyro.present: true in the config")
-    p_kind = pred.predictor_index(spec.prediction)
+    solver = spec.make_solver()
+    seed = case.seed.astype(jnp.uint32)
+    root = jax.random.key(seed)
 
     # Replicate initial conditions from the seed: target phase, gap position, joint error.
-    ic = initial_conditions(seed, n, period_s(case.trajectory), model.backlash_width,
-                            random_phase=spec.random_phase, random_gap=spec.random_gap,
+    ic = initial_conditions(seed, model.n_joints, period_s(case.trajectory),
+                            model.backlash_width, random_phase=spec.random_phase,
+                            random_gap=spec.random_gap,
                             initial_error_deg=spec.initial_error_deg, dtype=dt_arr, xp=jnp)
     # Barrier: the draws are products with compile-time constants (phase = u·period);
     # without it XLA's simplifier folds 0 + phase at t = 0 and reassociates the target's
     # ω·(u·period) into u·(ω·period) in some programs but not in others (1 vs 4
     # devices), a different float32 rounding.  Values as written, same in every program.
     ic = jax.lax.optimization_barrier(ic)
-    phase = ic.phase_s
     start = _start(spec, case, solver, root, ic, dt_arr)
-    st0 = start.plant
-
-    enc_seed = lane_seed(jax.random.fold_in(root, 1 << 21))
-
-    def measure(ps, step):
-        """Load angle from the encoder, mid-count reconstruction (model/encoders.py)."""
-        noise = None
-        if not is_zero(model.encoder_noise_counts):  # skipped when known to be 0
-            noise = normal(enc_seed, step, (n,), dt_arr)
-        return encoder_reading(model, ps, noise).angle
 
     # Barrier: with the plant's thermal constants compiled in (batch.shared_leaves) XLA
     # folded the discretisation (T4) at compile time after rewriting it (a / c as
@@ -347,81 +463,27 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     # the folded d12, d21 differed in the last bit between 1 and 4 devices, and so did
     # winding_rise_max_K.  Behind the barrier every program computes it at run time, the
     # same unbatched subcomputation (no constants to fold or reassociate).
+    dt = jnp.asarray(spec.dt, dt_arr)
     th_par = jax.lax.optimization_barrier(thermal.thermal_params(
         model.thermal_r1, model.thermal_r2, model.thermal_tau1, model.thermal_tau2, jnp))
     th_coef = jax.tree.map(lambda x: jnp.asarray(x, dt_arr),
                            thermal.thermal_discretise(th_par, dt, jnp))
-    q_meas0 = measure(st0, jnp.int32(0))
 
-    # The motor encoder's delay; the other sensors (static: model.sensors) in AuxSensors.
-    d_enc = sens.delay_samples(model.sensors.encoder_delay_s, 1.0 / spec.dt)
-    aux = AuxSensors(model, root, spec.dt, dt_arr)
-    band = jnp.deg2rad(jnp.asarray(spec.settle_band_deg, dt_arr))
-    hold_steps = round(spec.settle_hold_s / spec.dt)
-    acc0 = _accumulators(model, q_meas0, d_enc, spec.control_delay_steps, aux, st0)
-    if stab:
-        cs0 = stab_init(aux.joint_rate(acc0, st0, q_meas0), start.q_ik, start.qd0, jnp)
-    else:
-        cs0 = controller_init(q_meas0)
-
-    def control(cs, acc, ps, q_meas, ref):
-        """The controller's voltage from the (delayed) encoder angles and the gyro."""
-        q_ref, qd_ref, qdd_ref = ref
-        if stab:
-            w = aux.joint_rate(acc, ps, q_meas)   # the gyro, as joint rates
-            return stab_step(case.gains, cs, q_meas, w, q_ref, qd_ref, qdd_ref,
-                             _gravity_hold(case, ps, q_meas), dt, model.gear_ratio,
-                             model.resistance, model.torque_constant, model.back_emf, jnp)
-        return controller_step(case.gains, cs, q_meas, q_ref, qd_ref, dt,
-                               model.gear_ratio, model.back_emf)
-
-    def period(carry, k):
-        ps, cs, pst, acc = carry
-        t_k = k.astype(dt_arr) * (spec.ik_every * dt)
-        res = solver.solve(Problem(chain, _target_base(case, ps, t_k, phase), pst.z1),
-                           jax.random.fold_in(root, k), case.solver_params)
-        pst_new = pred.predictor_update(p_kind, case.predictor, pst, res.q, t_ik, jnp)
-        acc = dict(acc, it=acc["it"] + res.iterations.astype(dt_arr),
-                   it_st=acc["it_st"] + res.stage_iterations.astype(dt_arr),
-                   ik_err=acc["ik_err"] + res.error)
-
-        def step_fn(c, j):
-            ps, cs, acc = c
-            s = k * spec.ik_every + j
-            t = s.astype(dt_arr) * dt
-            ref = _reference(spec, pst_new, pst, t - t_k, j, t_ik)
-            # the encoders at the start of step s, as delayed
-            enc_buf, q_meas = sens.delay_step(acc["enc_buf"], acc["qm"], jnp)
-            v, cs, sat = control(cs, acc, ps, q_meas, ref)
-            v_buf, v = sens.delay_step(acc["v_buf"], v, jnp)   # computation delay
-            tau = disturbance_torque(case.scenario, t, s, seed, n, spec.dt,
-                                     case.disturbance_scale)
-            ps, info = plant_step_info(model, ps, v, tau, dt)
-            t1 = t + dt
-            tgt = _target_base(case, ps, t1, phase)
-            cam, los = camera_ray(chain, ps.q)
-            err = angle_between(los, tgt - cam)
-            # as the encoders see it: the camera ray at the measured angles (paper's metric)
-            qm = measure(ps, s + 1)            # ... and of step s + 1 (carried)
-            cam_e, los_e = camera_ray(chain, qm)
-            err_enc = angle_between(los_e, tgt - cam_e)
-            th = jax.tree.map(lambda x: x.astype(dt_arr), thermal.thermal_step(
-                th_coef, acc["th"], model.resistance * info.current_sq_mean, jnp))
-            acc = _accumulate(spec, acc, t1, err, err_enc, info, sat, th, band, hold_steps)
-            acc = aux.step(dict(acc, qm=qm, enc_buf=enc_buf, v_buf=v_buf), ps, s, tgt, dt)
-            return (ps, cs, acc), (err, los)  # LOS → az/el after decimation
-
-        (ps, cs, acc), out = jax.lax.scan(step_fn, (ps, cs, acc), jnp.arange(spec.ik_every))
-        return (ps, cs, pst_new, acc), out
-
+    lp = _Loop(spec=spec, case=case, solver=solver, root=root, seed=seed, dt=dt,
+               phase=ic.phase_s, p_kind=pred.predictor_index(spec.prediction),
+               enc_seed=lane_seed(jax.random.fold_in(root, 1 << 21)), th_coef=th_coef,
+               aux=AuxSensors(model, root, spec.dt, dt_arr),
+               band=jnp.deg2rad(jnp.asarray(spec.settle_band_deg, dt_arr)),
+               hold_steps=round(spec.settle_hold_s / spec.dt))
     # every leaf batched from the start: one batching pass (static.batched_like)
-    carry0 = batched_like((st0, cs0, _predictor0(p_kind, start, t_ik), acc0), st0.q)
-    (_, _, _, acc), (errs, los) = jax.lax.scan(period, carry0, jnp.arange(spec.n_periods))
-    return _run_metrics(spec, model, case, acc, errs, los, aux)
+    state0 = batched_like(_initial_state(lp, start), start.plant.q)
+    state, (errs, los) = jax.lax.scan(functools.partial(ik_period, lp), state0,
+                                      jnp.arange(spec.n_periods))
+    return _run_metrics(spec, model, case, state.sums, errs, los, lp.aux)
 
 
-def _run_metrics(spec: SimSpec, model, case: Case, acc: dict, errs, los, aux) -> RunMetrics:
-    """The run's metrics from the accumulators and the per-step error/LOS outputs
+def _run_metrics(spec: SimSpec, model, case: Case, sums: Sums, errs, los, aux) -> RunMetrics:
+    """The run's metrics from the running sums and the per-step error/LOS outputs
     (errs (n_periods, ik_every) rad, los (n_periods, ik_every, 3))."""
     dt_arr = model.gravity.dtype
     errs = errs.reshape(-1)                                  # (n_steps,) rad, per step
@@ -430,30 +492,32 @@ def _run_metrics(spec: SimSpec, model, case: Case, acc: dict, errs, los, aux) ->
     azel = jnp.rad2deg(jnp.stack([jnp.arctan2(los[:, 1], los[:, 0]),
                                   jnp.arcsin(jnp.clip(los[:, 2], -1.0, 1.0))], axis=-1))
     N = spec.n_steps
-    mean = acc["s1"] / N
-    var = jnp.maximum(acc["s2"] / N - mean * mean, 0.0)
+    mean = sums.err / N
+    var = jnp.maximum(sums.err_sq / N - mean * mean, 0.0)
     deg = jnp.rad2deg
     is_step = case.trajectory == STEP
-    i_rms = jnp.sqrt(acc["i_sq"] / N)
-    aux_le, aux_gyro = aux.metrics(acc, N)
+    i_rms = jnp.sqrt(sums.current_sq / N)
+    aux_le, aux_gyro = aux.metrics(sums.aux, N)
     return RunMetrics(
         los_error_deg=deg(mean), los_error_sd_deg=deg(jnp.sqrt(var)),
-        los_error_rms_deg=deg(jnp.sqrt(acc["s2"] / N)),
+        los_error_rms_deg=deg(jnp.sqrt(sums.err_sq / N)),
         los_error_p95_deg=jnp.percentile(trace, 95.0),
-        los_error_max_deg=deg(acc["mx"]),
-        window_error_deg=deg(acc["ws"] / jnp.maximum(acc["wn"], 1.0)),
-        settling_time_s=jnp.where(is_step, acc["settle"], jnp.nan),
-        energy_abs_J=acc["e_abs"], energy_pos_J=acc["e_pos"], electrical_energy_J=acc["e_el"],
-        ik_iterations=acc["it"] / spec.n_periods, ik_error_rad=acc["ik_err"] / spec.n_periods,
-        ik_fabrik_iterations=acc["it_st"][0] / spec.n_periods,
-        ik_de_generations=acc["it_st"][1] / spec.n_periods,
-        ik_polish_steps=acc["it_st"][2] / spec.n_periods,
-        saturated_steps=acc["sat"],
-        encoder_los_error_deg=deg(acc["enc"] / N),
-        current_peak_A=jnp.max(acc["i_pk"]), current_rms_A=jnp.max(i_rms),
+        los_error_max_deg=deg(sums.err_max),
+        window_error_deg=deg(sums.window_err / jnp.maximum(sums.window_steps, 1.0)),
+        settling_time_s=jnp.where(is_step, sums.settle_time, jnp.nan),
+        energy_abs_J=sums.work_abs, energy_pos_J=sums.work_pos,
+        electrical_energy_J=sums.elec_energy,
+        ik_iterations=sums.ik_iterations / spec.n_periods,
+        ik_error_rad=sums.ik_error / spec.n_periods,
+        ik_fabrik_iterations=sums.ik_stage_iterations[0] / spec.n_periods,
+        ik_de_generations=sums.ik_stage_iterations[1] / spec.n_periods,
+        ik_polish_steps=sums.ik_stage_iterations[2] / spec.n_periods,
+        saturated_steps=sums.saturated,
+        encoder_los_error_deg=deg(sums.enc_err / N),
+        current_peak_A=jnp.max(sums.current_peak), current_rms_A=jnp.max(i_rms),
         current_rms_over_rated=jnp.max(i_rms / model.rated_current),
-        electrical_power_W=acc["e_el"] / spec.duration_s,
-        winding_rise_max_K=jnp.max(acc["th_pk"]),
-        winding_over_limit=jnp.any(acc["th_pk"] > model.winding_margin).astype(dt_arr),
+        electrical_power_W=sums.elec_energy / spec.duration_s,
+        winding_rise_max_K=jnp.max(sums.winding_peak),
+        winding_over_limit=jnp.any(sums.winding_peak > model.winding_margin).astype(dt_arr),
         load_encoder_los_error_deg=aux_le, gyro_error_rms_deg_s=aux_gyro,
         trace_deg=trace, los_azel_deg=azel)

@@ -13,6 +13,8 @@ controller's input at step s + 1, as for the encoders.
 """
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -21,6 +23,22 @@ from ..model.geometry import angle_between, camera_ray, forward
 from ..model.plant import base_rate
 from ..model.smallmat import inv_components
 from ..solvers.rng import lane_seed, normal
+
+
+class AuxState(NamedTuple):
+    """What the auxiliary sensors carry from step to step (None: the sensor is absent)."""
+
+    le_delay: Any    # (d_le, n) rad: the load encoder's delay line, oldest first (D1)
+    gyro: Any        # GyroState: the bias random walk (G1) and low-pass state (G3), (n,) rad/s
+    gyro_delay: Any  # (d_gy, n) rad/s: the gyro's delay line of readings, oldest first (D1)
+    gyro_read: Any   # (n,) rad/s: the delayed reading the controller reads at the next step
+
+
+class AuxSums(NamedTuple):
+    """The auxiliary sensors' running sums over the control steps (zero when absent)."""
+
+    le_err: Any      # () rad: Σ LOS error the load encoder would show
+    gyro_err_sq: Any  # () (rad/s)²: Σ mean over axes of (gyro reading − true inertial rate)²
 
 
 class AuxSensors:
@@ -62,35 +80,38 @@ class AuxSensors:
                                                            for k in range(self.n))
         return jnp.stack([(rot[-1] @ self.g_axes[i]) @ w for i in range(self.n)])
 
-    def init(self, st0) -> dict:
-        """The accumulator entries (a dict merged into the loop's carry)."""
+    def init(self, st0) -> tuple[AuxState, AuxSums]:
+        """The sensors' state and sums at t = 0 (plant state ``st0``)."""
         zero = jnp.zeros((), self.dtype)
-        acc = dict(le_err=zero, gy_sq=zero)
+        le_delay = gyro = gyro_delay = gyro_read = None
         if self.has_le:
-            acc["le_buf"] = sens.delay_init(self.d_le, self._load_encoder(st0, 0), jnp)
+            le_delay = sens.delay_init(self.d_le, self._load_encoder(st0, 0), jnp)
         if self.has_gyro:
             w0 = self._gyro_truth(st0)
-            acc["gy"] = sens.gyro_init(w0, jnp)._replace(walk=jnp.zeros(self.n, self.dtype))
-            acc["gy_buf"] = sens.delay_init(self.d_gy, w0, jnp)
-            acc["gy_read"] = w0 + self.gyro_p.bias   # the reading before the first sample
-        return acc
+            gyro = sens.gyro_init(w0, jnp)._replace(walk=jnp.zeros(self.n, self.dtype))
+            gyro_delay = sens.delay_init(self.d_gy, w0, jnp)
+            gyro_read = w0 + self.gyro_p.bias   # the reading before the first sample
+        return AuxState(le_delay, gyro, gyro_delay, gyro_read), AuxSums(zero, zero)
 
-    def step(self, acc: dict, ps, s, target, dt) -> dict:
+    def step(self, st: AuxState, sums: AuxSums, ps, s, target, dt
+             ) -> tuple[AuxState, AuxSums]:
         """After control step s: ps the plant state at its end, target (3,) m base frame."""
         if self.has_le:  # load-side absolute encoder: what it would show of the pointing
-            buf, q_le = sens.delay_step(acc["le_buf"], self._load_encoder(ps, s + 1), jnp)
+            buf, q_le = sens.delay_step(st.le_delay, self._load_encoder(ps, s + 1), jnp)
             cam, los = camera_ray(self.chain, q_le)
-            acc = dict(acc, le_buf=buf, le_err=acc["le_err"] + angle_between(los, target - cam))
+            st = st._replace(le_delay=buf)
+            sums = sums._replace(le_err=sums.le_err + angle_between(los, target - cam))
         if self.has_gyro:  # payload rate gyro against the true inertial rate
             truth = self._gyro_truth(ps)
             gz = normal(self.gy_seed, s, (2, self.n), self.dtype)
-            gy, reading = sens.gyro_step(self.gyro_p, acc["gy"], truth, gz, dt, jnp)
-            buf, reading = sens.delay_step(acc["gy_buf"], reading, jnp)
-            acc = dict(acc, gy=gy, gy_buf=buf, gy_read=reading,
-                       gy_sq=acc["gy_sq"] + jnp.mean(jnp.square(reading - truth)))
-        return acc
+            gy, reading = sens.gyro_step(self.gyro_p, st.gyro, truth, gz, dt, jnp)
+            buf, reading = sens.delay_step(st.gyro_delay, reading, jnp)
+            st = st._replace(gyro=gy, gyro_delay=buf, gyro_read=reading)
+            sums = sums._replace(
+                gyro_err_sq=sums.gyro_err_sq + jnp.mean(jnp.square(reading - truth)))
+        return st, sums
 
-    def joint_rate(self, acc: dict, ps, q_hat):
+    def joint_rate(self, st: AuxState, ps, q_hat):
         """The joint rates (n,) rad/s the gyro reading gives at the measured angles q̂:
         ω_g = G(q̂) q̇ + P(q̂) ω_b  with  G_ij = a_i·z_j,  P_i = a_i·ω_b  (a_i the sensitive
         axis i and z_j the joint axes in base axes at q̂), solved for q̇.  The base
@@ -100,15 +121,15 @@ class AuxSensors:
         z = [rot[k] @ self.chain.axes[k] for k in range(self.n)]
         a = [rot[-1] @ self.g_axes[i] for i in range(self.n)]
         w_b = base_rate(self.model, ps.t + ps.t_lo)[0]
-        rhs = [acc["gy_read"][i] - jnp.dot(a[i], w_b) for i in range(self.n)]
+        rhs = [st.gyro_read[i] - jnp.dot(a[i], w_b) for i in range(self.n)]
         G_inv = inv_components([[jnp.dot(a[i], z[j]) for j in range(self.n)]
                                 for i in range(self.n)])
         return jnp.stack([sum(G_inv[i][j] * rhs[j] for j in range(self.n))
                           for i in range(self.n)])
 
-    def metrics(self, acc: dict, n_steps: int):
+    def metrics(self, sums: AuxSums, n_steps: int):
         """(load-encoder LOS error deg, gyro RMS error deg/s), NaN where absent."""
         nan = jnp.asarray(jnp.nan, self.dtype)
-        le = jnp.rad2deg(acc["le_err"] / n_steps) if self.has_le else nan
-        gy = jnp.rad2deg(jnp.sqrt(acc["gy_sq"] / n_steps)) if self.has_gyro else nan
+        le = jnp.rad2deg(sums.le_err / n_steps) if self.has_le else nan
+        gy = jnp.rad2deg(jnp.sqrt(sums.gyro_err_sq / n_steps)) if self.has_gyro else nan
         return le, gy
