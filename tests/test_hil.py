@@ -112,7 +112,7 @@ def test_firmware_moves_only_after_enable_and_holds_on_watchdog(cfg):
         fw.handle(_frame(pr.command(pr.HEARTBEAT, 1)))
         out = fw.tick()
     assert fw.plant.q[0] == 0.0 and np.all(fw.v_cmd == 0.0)  # off (elevation may sag)
-    assert not out[0][1][1] & pr.FLAG_ENABLED
+    assert not fw.flags & pr.FLAG_ENABLED and out[-1][0] is pr.telemetry
     resp = fw.handle(_frame(pr.command(pr.ENABLE, 2)))
     assert resp[0][0] is pr.ack
     fw.handle(_frame(pr.set_point(3, fw.t_us, [0.3, 0.2], [0.0, 0.0])))
@@ -170,20 +170,23 @@ def test_every_intact_frame_survives_the_fault_model(cfg, seed):
     bytes) fed in random chunks; every frame it counts as intact is decoded."""
     import random
 
-    from gimbal_jax.hil.server import Faults, VirtualDevice
+    from gimbal_jax.hil.transport import DeviceTransport, Faults
 
-    dev = VirtualDevice(Firmware(KinematicPlant(cfg)), faults=Faults(0.01, 0.005, seed=seed))
+    tx = DeviceTransport(Firmware(KinematicPlant(cfg)), Faults(0.01, 0.005, seed=seed))
+    tx.start(0.0)
+    stream = b""
     for i in range(3000):
-        dev._send(pr.telemetry, (i, 17, 0, [i, -i], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]), 0.0)
-    stream = b"".join(q[1] for q in dev.queue)
-    intact = {q[2] for q in dev.queue if q[2] is not None}
+        tx._send(pr.telemetry, (7, i, 17, 0, 0, 0, [i, -i], [0.0, 0.0], [0.0, 0.0],
+                                [0.0, 0.0]), 0.0)
+        stream += tx.take(0.0)
+    intact = {q for a, b in tx.stats.intact_telemetry_runs for q in range(a, b + 1)}
     dec, got, rng, i = pr.FrameDecoder(), set(), random.Random(seed), 0
     while i < len(stream):
         k = rng.randint(1, 300)
         got |= {f.seq for f in dec.feed(stream[i:i + k])}
         i += k
     got |= {f.seq for f in dec.feed(bytes(pr.MAX_FRAME))}
-    assert dev.stats.dropped_bytes > 0 and dev.stats.corrupted_frames > 0
+    assert tx.stats.dropped_bytes > 0 and tx.stats.corrupted_frames > 0
     assert intact and intact <= got
     assert dec.crc_errors > 0
 
@@ -285,7 +288,11 @@ def test_port_that_vanishes_and_returns(tmp_path, run_cli, artifact):
     assert s["stopped"] == "completed" and s["out_of_limit_commands"] == 0
     kinds = [r["kind"] for r in _log(log) if r["type"] == "event"]
     i = kinds.index("link_lost")
-    assert kinds[i + 1] == "motors_disabled" and "reconnected" in kinds[i:]
+    # the DISABLE on a vanishing port cannot be confirmed (and says so); the new session
+    # confirms one before it re-enables
+    assert kinds[i + 1] == "disable_unconfirmed" and "reconnected" in kinds[i:]
+    assert "motors_disabled" in kinds[i:kinds.index("reconnected")]
+    assert s["disable_confirmed"] is True
 
 
 def test_port_that_does_not_return_exits_2(tmp_path, run_cli, artifact):
@@ -296,11 +303,12 @@ def test_port_that_does_not_return_exits_2(tmp_path, run_cli, artifact):
                           "--reconnect-timeout", "0.5")
     finally:
         dev.stop()
-    assert_one_line_error(rc, err, "did not come back")
-    assert "motors disabled" in err
+    assert_one_line_error(rc, err, "did not come back", "DISABLE not confirmed")
+    assert "motors disabled" not in err         # said only when acknowledged
     recs = _log(log)
     assert recs[-1]["type"] == "summary" and recs[-1]["reconnects"] == 0
-    assert any(r["type"] == "event" and r["kind"] == "motors_disabled" for r in recs)
+    assert recs[-1]["disable_confirmed"] is False
+    assert [r["kind"] for r in recs if r["type"] == "event"][-1] == "disable_unconfirmed"
 
 
 def test_stuck_encoder_stops_the_loop(tmp_path, run_cli, artifact):
@@ -310,7 +318,7 @@ def test_stuck_encoder_stops_the_loop(tmp_path, run_cli, artifact):
         rc, s, err = _hil(run_cli, dev.port, artifact, log, "--duration", "3")
     finally:
         dev.stop()
-    assert_one_line_error(rc, err, "device fault: encoder stuck")
+    assert_one_line_error(rc, err, "device fault: encoder stuck", "motors disabled")
     assert s["faults"] == 1 and s["fault_kinds"] == {"encoder stuck": 1}
     recs = _log(log)
     assert [r for r in recs if r["type"] == "command"][-1]["kind"] == "disable"
@@ -328,9 +336,10 @@ def test_device_that_stops_answering_exits_2(tmp_path, run_cli, artifact):
         freeze.cancel()
         dev.proc.send_signal(signal.SIGCONT)
         dev.stop()
-    assert_one_line_error(rc, err, "stopped answering", "did not come back", "motors disabled")
+    assert_one_line_error(rc, err, "stopped answering", "did not come back",
+                          "DISABLE not confirmed")
     kinds = [r["kind"] for r in _log(log) if r["type"] == "event"]
-    assert kinds[kinds.index("link_lost") + 1] == "motors_disabled"
+    assert kinds[kinds.index("link_lost") + 1] == "disable_unconfirmed"
 
 
 def test_silent_device_exits_2(tmp_path, run_cli, artifact):
@@ -342,7 +351,7 @@ def test_silent_device_exits_2(tmp_path, run_cli, artifact):
         rc, _, err = _hil(run_cli, port, artifact, str(tmp_path / "x.log"), "--duration", "1")
     finally:
         srv.close()
-    assert_one_line_error(rc, err, "no telemetry")
+    assert_one_line_error(rc, err, "no INFO answer", "is a gimbal on that port")
 
 
 def test_ctrl_c_leaves_a_readable_log_and_disables(tmp_path, artifact):
@@ -396,3 +405,363 @@ def test_cli_bad_port_and_missing_artifact(tmp_path, run_cli, artifact):
     assert_one_line_error(rc, err, "--speed")
     rc, _, err = run_cli(["hil-report", tmp_path / "none.log"])
     assert_one_line_error(rc, err, "no such log")
+
+
+# --------------------------------------------------------------------------- issue 25
+# The nine findings of issue 25, each reproduced against the virtual device — in
+# process (hil/loopback.py: the firmware behind a simulated clock, cheap and
+# deterministic) unless the link itself matters (a pty) — with its defined outcome.
+
+from gimbal_jax.hil import device as dv
+from gimbal_jax.hil import timing as TM
+from gimbal_jax.hil.host import DeviceFault, DisableNotConfirmed, HilOptions, run_hil
+from gimbal_jax.hil.link import LinkFault
+from gimbal_jax.hil.loopback import LoopbackLink
+from gimbal_jax.hil.transport import DeviceTransport, Faults
+
+
+@pytest.fixture(scope="module")
+def solver(artifact):
+    return load_solver(artifact)
+
+
+def _loop(tmp_path, cfg, solver, faults=None, plant=None, duration=0.4, **opts):
+    """One host run against the in-process device, the gimbal already at the start
+    pose (homing is then 0.1 s).  Returns (summary, error, log records, link)."""
+    from gimbal_jax.components.plant_arrays import encoder_decoding
+
+    if plant is None:
+        q0 = Planner(solver, 1, 50.0, 3.0, 1e-4).ik(0.0, np.zeros(2))
+        plant = KinematicPlant(cfg, q0=q0)
+    log = str(tmp_path / "loop.log")
+    o = HilOptions(port="loopback", duration_s=duration, log_path=log, settle_s=0.05, **opts)
+    link = LoopbackLink(o, Firmware(plant, boot_seed=7), faults)
+    summary, error = run_hil(o, solver, encoder_decoding(cfg), link=link)
+    return summary, error, _log(log), link
+
+
+def _events(recs, kind=None):
+    ev = [r for r in recs if r["type"] == "event"]
+    return [r for r in ev if r["kind"] == kind] if kind else ev
+
+
+def _tracking_start(recs):
+    return _events(recs, "tracking_start")[0]["t_dev"]
+
+
+def test_loopback_clean_run_confirms_every_command(tmp_path, cfg, solver):
+    s, e, recs, _ = _loop(tmp_path, cfg, solver)
+    assert e is None and s["stopped"] == "completed" and s["disable_confirmed"] is True
+    assert s["unconfirmed_commands"] == 0 and s["faults"] == 0 and s["stale_frames"] == 0
+    assert s["device"]["firmware_id"] == dv.FIRMWARE_ID and s["device"]["joints"] == 2
+    assert s["tracking_samples"] >= 395 and s["los_error_deg"]["p95"] < 0.1
+    assert recs[0]["timing"]["WATCHDOG_DISABLE_S"] == TM.WATCHDOG_DISABLE_S
+    assert _events(recs)[-1]["kind"] == "motors_disabled"
+
+
+def test_finding1_lost_fault_frame_the_hold_is_seen_in_telemetry(tmp_path, cfg, solver):
+    """150 ms of lost heartbeats and the FAULT frame lost: the HOLD flag in telemetry
+    is reported (a fault, an unexpected hold), the host re-enables and tracks on."""
+    s, e, recs, link = _loop(tmp_path, cfg, solver,
+                             Faults(deaf_after_s=0.25, deaf_for_s=0.15, lose_faults=1),
+                             duration=0.6)
+    assert e is None and s["stopped"] == "completed"
+    assert link.tx.stats.lost_control_frames == 1 and s["fault_frames"] == 0
+    assert s["unexpected_holds"] == 1 and s["faults"] == 1
+    assert s["fault_kinds"] == {pr.FAULT_NAMES[pr.FAULT_WATCHDOG]: 1}
+    hold, rec = _events(recs, "unexpected_hold")[0], _events(recs, "hold_recovered")[0]
+    # recovered within the deafness plus one retry period, not at the end of the run
+    assert rec["t_host"] - hold["t_host"] <= 0.15 + TM.COMMAND_RETRY_S + 0.01
+    tel = [r for r in recs if r["type"] == "telemetry"]
+    assert not any(r["flags"] & pr.FLAG_HOLD for r in tel if r["t_dev"] > rec["t_dev"])
+    assert s["tracking_samples"] > 0 and s["disable_confirmed"] is True
+
+
+def test_finding1_control_frames_go_first_and_the_oldest_telemetry_is_dropped(cfg):
+    """The device's send buffer: ACK/FAULT before any queued telemetry, and a host that
+    does not read loses the oldest telemetry, never a FAULT or an ACK."""
+    fw = Firmware(KinematicPlant(cfg), boot_seed=1)
+    tx = DeviceTransport(fw)
+    tx.start(0.0)
+    for k in range(TM.TX_TELEMETRY_FRAMES + 20):     # nobody reads
+        tx.tick(k * 1e-3)
+    tx.receive(pr.command(pr.ENABLE, 1), 0.1)
+    frames = pr.FrameDecoder().feed(tx.take(1.0))
+    assert frames[0].msg_id == pr.ACK                 # first, before older telemetry
+    tel = [pr.decode_payload(f)["t_us"] for f in frames if f.msg_id == pr.TELEMETRY]
+    assert len(tel) == TM.TX_TELEMETRY_FRAMES and tx.stats.tx_overflow_frames == 20
+    assert tel[0] == 21000 and tel == sorted(tel)    # the newest kept, in order
+
+
+def test_finding2_reset_with_the_port_kept_stops_by_default(tmp_path, cfg, solver):
+    """A reset (new boot id, clock 0, motors off) is detected at the first telemetry
+    frame after it: DISABLE confirmed, the reset logged, the run stopped (exit 2)."""
+    s, e, recs, link = _loop(tmp_path, cfg, solver, Faults(reset_after_s=0.3), duration=1.0)
+    assert isinstance(e, DeviceFault) and "device reset" in str(e) and "on_reset=stop" in str(e)
+    assert s["resets"] == 1 and s["disable_confirmed"] is True
+    reset = _events(recs, "device_reset")[0]
+    assert reset["new_boot_id"] == link.fw.boot_id != reset["old_boot_id"]
+    later = [r for r in recs[recs.index(reset):] if r["type"] == "command"]
+    assert later and all(r["kind"] in ("disable", "heartbeat") for r in later)
+
+
+def test_finding2_reset_rehome_never_replays_the_trajectory_clock(tmp_path, cfg, solver):
+    """By the rule ``on_reset=rehome``: re-home to the pose where the reset interrupted
+    the trajectory and resume from that trajectory time (paused, never replayed)."""
+    s, e, recs, _ = _loop(tmp_path, cfg, solver, Faults(reset_after_s=0.35), duration=0.6,
+                          on_reset="rehome")
+    assert e is None and s["stopped"] == "completed" and s["resets"] == 1
+    reset = _events(recs, "device_reset")[0]
+    resume = _events(recs, "rehome")[0]["t_traj"]
+    assert abs(resume - reset["t_traj"]) < 1e-9 and 0.1 < resume < 0.6
+    t_sp = [r["t_traj"] for r in recs if r["type"] == "command" and "t_traj" in r]
+    assert t_sp == sorted(t_sp)                        # never replayed
+    assert max(t_sp) >= 0.58                           # the rest of it was tracked
+
+
+def test_finding2_reset_with_reenumeration_over_a_pty(tmp_path, run_cli, artifact):
+    """A Teensy resetting re-enumerates: the port vanishes and a new pty comes back with
+    another boot id; the host reconnects, sees the new boot id in INFO and stops by the
+    rule (exit 2), the DISABLE acknowledged."""
+    dev = Device(tmp_path, "--plant", "kinematic", "--reset-after", "1.5",
+                 "--reset-reenumerate")
+    log = str(tmp_path / "hil.log")
+    try:
+        rc, s, err = _hil(run_cli, dev.port, artifact, log, "--duration", "3")
+    finally:
+        stats = dev.stop()
+    assert_one_line_error(rc, err, "device reset", "on_reset=stop", "motors disabled")
+    assert stats["resets"] == 1 and s["resets"] == 1 and s["disable_confirmed"] is True
+    kinds = [r["kind"] for r in _events(_log(log))]
+    assert kinds.index("link_lost") < kinds.index("device_reset")
+
+
+def test_finding2_a_u32_wrap_is_not_a_reset_and_going_back_is_named():
+    """Device time across the u32 µs wrap (71.6 min) is unwrapped, not taken for a
+    reset (the boot id says that); time going back under the same boot id is a fault."""
+    from gimbal_jax.hil.supervisor import ClockCheck
+
+    c = ClockCheck()
+    t0 = 2 ** 32 - 3000
+    for k in range(6):
+        t_dev, age, stale = c.update((t0 + 1000 * k) % 2 ** 32, k * 1e-3)
+        assert not stale
+    assert t_dev == pytest.approx((t0 + 5000) * 1e-6)
+    with pytest.raises(LinkFault, match="backwards") as ex:
+        c.update(1000, 6e-3)
+    assert ex.value.name == "clock_backwards"
+
+
+def test_finding3_a_nan_field_ends_in_a_confirmed_disable(tmp_path, cfg, solver):
+    """A NaN in the telemetry current field: a named fault (not a traceback), the frame
+    logged with null, the DISABLE acknowledged, the summary written."""
+    s, e, recs, _ = _loop(tmp_path, cfg, solver, Faults(nan_after_s=0.3))
+    assert isinstance(e, DeviceFault) and "non-finite" in str(e) and "current" in str(e)
+    assert s["non_finite_frames"] >= 1 and s["disable_confirmed"] is True
+    bad = [r for r in recs if r["type"] == "telemetry" and r["current"][0] is None]
+    assert bad and recs[-1]["type"] == "summary"
+    assert [r["kind"] for r in recs if r["type"] == "command"][-1] == "disable"
+
+
+def test_finding3_a_bug_in_the_loop_still_disables(tmp_path, cfg, solver, monkeypatch):
+    """Any exception (here a bug in the planner): DISABLE acknowledged, a complete log
+    with its summary, then the exception itself."""
+    calls = []
+
+    def broken(self, t, q):
+        calls.append(t)
+        if len(calls) > 5:
+            raise RuntimeError("a bug")
+        return Planner.plan.__wrapped__(self, t, q)
+
+    broken.__wrapped__ = Planner.plan
+    monkeypatch.setattr(Planner, "plan", broken)
+    monkeypatch.setattr(Planner.plan, "__wrapped__", broken.__wrapped__, raising=False)
+    with pytest.raises(RuntimeError, match="a bug"):
+        _loop(tmp_path, cfg, solver)
+    recs = _log(tmp_path / "loop.log")
+    assert recs[-1]["type"] == "summary" and recs[-1]["disable_confirmed"] is True
+    assert recs[-1]["stopped"].startswith("internal error: RuntimeError")
+    assert _events(recs)[-1]["kind"] == "motors_disabled"
+
+
+def test_finding3_a_device_with_another_joint_count_is_refused(tmp_path, cfg, solver):
+    """A 3-joint device for a 2-joint host: one error naming both sides, at the
+    handshake, before any ENABLE."""
+    three = load_config(CONFIGS / "three_axis.yaml")
+    s, e, recs, _ = _loop(tmp_path, cfg, solver, plant=KinematicPlant(three))
+    assert isinstance(e, LinkFault) and e.name == "protocol_mismatch"
+    assert "joints: 3" in str(e) and "config has 2" in str(e)
+    assert not any(r["type"] == "command" and r["kind"] == "enable" for r in recs)
+    assert recs[-1]["type"] == "summary"
+
+
+def test_finding4_the_device_disables_itself_when_the_host_dies(cfg):
+    """Host silent: HOLD after WATCHDOG_HOLD_S, motors off and FAULT_HOST_SILENT latched
+    after WATCHDOG_DISABLE_S; the fault survives ENABLE until CLEAR_FAULT."""
+    fw = Firmware(PlantTwin(cfg))
+    fw.handle(_frame(pr.command(pr.ENABLE, 1)))
+    codes = {}
+    while fw.t < 0.6:
+        t = fw.t                                       # the tick's own time
+        for b, a in fw.tick():
+            if b is pr.fault:
+                codes[a[0]] = t
+    assert codes[pr.FAULT_WATCHDOG] == pytest.approx(TM.WATCHDOG_HOLD_S, abs=2e-3)
+    assert codes[pr.FAULT_HOST_SILENT] == pytest.approx(TM.WATCHDOG_DISABLE_S, abs=2e-3)
+    assert fw.state == dv.FAULTED and np.all(fw.v_cmd == 0.0) and fw.flags & pr.FLAG_FAULT
+    assert fw.handle(_frame(pr.command(pr.ENABLE, 2)))[0][1][2] == pr.NACK_FAULTED
+    assert fw.handle(_frame(pr.command(pr.CLEAR_FAULT, 3)))[0][0] is pr.ack
+    assert fw.state == dv.OFF and fw.handle(_frame(pr.command(pr.ENABLE, 4)))[0][0] is pr.ack
+
+
+def test_finding4_an_unacknowledged_disable_is_reported(tmp_path, cfg, solver):
+    """The port vanishes for good: the DISABLE cannot be acknowledged, so the run says
+    "DISABLE not confirmed" (never "motors disabled") and fails."""
+    s, e, recs, _ = _loop(tmp_path, cfg, solver, Faults(disconnect_after_s=0.3),
+                          duration=1.0, reconnect_timeout_s=0.3)
+    assert isinstance(e, DisableNotConfirmed) and "DISABLE not confirmed" in str(e)
+    assert "did not come back" in str(e) and s["disable_confirmed"] is False
+    ev = _events(recs)
+    assert ev[-1]["kind"] == "disable_unconfirmed"
+    assert not any(r["kind"] == "motors_disabled" for r in ev if r["t_host"] > 0.3)
+
+
+def test_finding5_a_truncated_frame_then_disable_is_obeyed_in_5_ms(cfg):
+    """A truncated SET_POINT, then DISABLE, then silence: the device drops the partial
+    frame after INTER_BYTE_TIMEOUT_S and obeys the DISABLE (not 90 bytes later, not
+    never)."""
+    fw = Firmware(KinematicPlant(cfg))
+    fw.handle(_frame(pr.command(pr.ENABLE, 1)))
+    cut = pr.set_point(2, fw.t_us, [0.1, 0.1], [0.0, 0.0])[:12]
+    assert fw.receive(cut + pr.command(pr.DISABLE, 3)) == []
+    acks = []
+    for _ in range(10):
+        fw.last_heartbeat = fw.t
+        acks += [a for b, a in fw.tick() if b is pr.ack]
+        if acks:
+            break
+    assert acks == [(pr.DISABLE, 3)] and fw.state == dv.OFF
+    assert fw.t <= TM.INTER_BYTE_TIMEOUT_S + 2e-3 and fw.decoder.timeouts == 1
+
+
+def test_finding6_a_frozen_clock_is_a_named_fault_not_a_hang(tmp_path, cfg, solver):
+    """Telemetry keeps coming with the same device time: 'device clock frozen' within
+    CLOCK_FROZEN_S, DISABLE acknowledged — while homing as while tracking."""
+    for at in (0.02, 0.3):
+        s, e, recs, link = _loop(tmp_path, cfg, solver, Faults(freeze_clock_after_s=at),
+                                 duration=1.0)
+        assert isinstance(e, LinkFault) and e.name == "clock_frozen", (at, e)
+        assert link.clock < at + 0.2 and s["disable_confirmed"] is True
+
+
+def test_finding7_repeated_and_replayed_frames_are_counted_not_used(tmp_path, cfg, solver):
+    """Every telemetry frame sent 3×, and one frame 0.2 s old sent again: duplicates and
+    the replay are counted and dropped; tracking is that of a clean run."""
+    s, e, recs, _ = _loop(tmp_path, cfg, solver,
+                          Faults(repeat_telemetry=3, replay_after_s=0.3, replay_age_s=0.2))
+    assert e is None and s["stopped"] == "completed"
+    assert s["duplicate_frames"] >= 2 * s["telemetry_samples"] - 10
+    assert s["replayed_frames"] == 1 and s["stale_frames"] == 0
+    t = [r["t_dev"] for r in recs if r["type"] == "telemetry"]
+    assert t == sorted(t)                              # nothing old was taken as current
+    assert s["tracking_samples"] >= 395 and s["los_error_deg"]["p95"] < 0.1
+
+
+def test_finding7_9_stale_telemetry_is_counted_and_stops_the_run(tmp_path, cfg, solver):
+    """Telemetry suddenly 0.1 s late (a lagging link): each frame older than
+    STALE_AGE_S is counted, logged as stale and not used; sustained, it stops the run
+    by name; the DISABLE's ACK (control lane) still confirms."""
+    s, e, recs, _ = _loop(tmp_path, cfg, solver,
+                          Faults(delay_telemetry_after_s=0.3, delay_telemetry_s=0.1),
+                          duration=1.0)
+    assert isinstance(e, LinkFault) and e.name == "telemetry_stale", e
+    assert s["stale_frames"] >= 200 and s["disable_confirmed"] is True
+    stale = [r for r in recs if r["type"] == "telemetry" and r.get("stale")]
+    assert stale and min(r["age_ms"] for r in stale) > TM.STALE_AGE_S * 1e3
+    assert not any("err_deg" in r for r in stale)      # not used for tracking
+
+
+def test_finding7_round_trips_over_the_bound_stop_the_run():
+    from gimbal_jax.hil.supervisor import RoundTrips
+
+    rt = RoundTrips()
+    for r in (0.2, 0.001, 0.2, 0.2):                   # one slow echo is tolerated
+        rt.update(r)
+    with pytest.raises(LinkFault) as ex:
+        rt.update(TM.ROUND_TRIP_LIMIT_S * 1.1)
+    assert ex.value.name == "round_trip"
+
+
+def test_finding8_a_version_mismatch_names_both_sides(tmp_path, run_cli, artifact):
+    """A device speaking protocol 1: one line naming both versions, exit 2, and the
+    bad-header count in the summary."""
+    dev = Device(tmp_path, "--plant", "kinematic", "--protocol-version", "1")
+    log = str(tmp_path / "hil.log")
+    try:
+        rc, s, err = _hil(run_cli, dev.port, artifact, log, "--duration", "1")
+    finally:
+        dev.stop()
+    assert_one_line_error(rc, err, "speaks protocol version 1", "this host speaks 2")
+    assert s["bad_headers"] > 0 and s["telemetry_samples"] == 0
+    assert _log(log)[-1]["bad_headers"] == s["bad_headers"]
+
+
+def test_finding9_nothing_stale_is_obeyed_by_the_device(cfg):
+    """The setpoint does not survive DISABLE/ENABLE (ENABLE without a SET_POINT holds
+    where the joints are), a SET_POINT outside the extrapolation window is refused, and
+    a latched encoder fault survives ENABLE."""
+    fw = Firmware(KinematicPlant(cfg))
+    beat = lambda k: [fw.__setattr__("last_heartbeat", fw.t), fw.tick()][1:] * k
+    fw.handle(_frame(pr.command(pr.ENABLE, 1)))
+    fw.handle(_frame(pr.set_point(2, fw.t_us, [0.3, 0.2], [1.0, 0.5])))
+    for _ in range(20):
+        beat(1)
+    q_then = fw.plant.q.copy()
+    assert np.all(np.abs(q_then - [0.32, 0.21]) < 0.01)
+    for mid, seq in ((pr.DISABLE, 3), (pr.ENABLE, 4)):  # the dead host's last command...
+        assert fw.handle(_frame(pr.command(mid, seq)))[0][0] is pr.ack
+    for _ in range(200):
+        beat(1)
+    # ...is not replayed (it would go to q + q̇·0.1 s = (0.42, 0.26)): it holds, to a count
+    assert np.allclose(fw.plant.q, q_then, atol=3e-5)
+    old = fw.handle(_frame(pr.set_point(5, fw.t_us - 2_000_000, [0.0, 0.0], [0.0, 0.0])))
+    assert old[0][1][2] == pr.NACK_STALE
+    stuck = Firmware(PlantTwin(cfg), stuck_encoder_after_s=0.0)
+    stuck.handle(_frame(pr.command(pr.ENABLE, 1)))
+    stuck.handle(_frame(pr.set_point(2, 0, [1.0, 0.0], [0.0, 0.0])))
+    while stuck.state != dv.FAULTED and stuck.t < 0.5:
+        stuck.last_heartbeat = stuck.t
+        stuck.tick()
+    assert stuck.fault_code == pr.FAULT_ENCODER
+    assert stuck.handle(_frame(pr.command(pr.ENABLE, 3)))[0][1][2] == pr.NACK_FAULTED
+    assert stuck.state == dv.FAULTED
+
+
+def test_finding9_a_set_gains_part_lost_applies_nothing(cfg):
+    fw = Firmware(KinematicPlant(cfg))
+    gains = {k: np.full(2, v) for k, v in DEFAULT_GAINS.items()}
+    gains["kp_pos"] = np.array([7.0, 8.0])
+    (frame,) = pr.set_gains_parts(1, gains)
+    assert fw.handle(_frame(frame))[0][0] is pr.ack
+    np.testing.assert_allclose(fw.gains["kp_pos"], [7.0, 8.0])
+    stab = {k: np.ones(2) for k in pr.GAIN_SETS[pr.CONTROLLER_STABILISED]}
+    part = pr.set_gains_parts(2, stab, pr.CONTROLLER_STABILISED)[0]
+    assert fw.handle(_frame(part))[0][1][2] == pr.NACK_UNSUPPORTED
+
+
+def test_host_side_modules_know_the_device_only_through_the_protocol():
+    """The new host-side modules (session, supervisor, timing) import neither the
+    device side (device, server, transport, loopback) nor the twin."""
+    import ast
+    import pathlib
+
+    root = pathlib.Path(__file__).resolve().parents[1] / "gimbal_jax" / "hil"
+    banned = {"device", "server", "transport", "loopback"}
+    for name in ("session", "supervisor", "timing", "host", "link", "counters", "log"):
+        tree = ast.parse((root / f"{name}.py").read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                mods = {node.module or ""} | {a.name for a in node.names}
+                assert not {m.split(".")[-1] for m in mods} & banned, (name, mods)
+                assert not any("twin" in m for m in mods), (name, mods)

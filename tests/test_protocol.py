@@ -37,16 +37,18 @@ def test_crc_check_values():
 
 
 def test_documented_byte_examples():
-    assert pr.command(pr.HEARTBEAT, 1).hex(" ").upper() == "A5 5A 01 00 05 01 00 B7 F9 17"
+    assert pr.command(pr.HEARTBEAT, 1).hex(" ").upper() == "A5 5A 02 00 05 01 00 11 35 0C"
+    assert pr.hello(0).hex(" ").upper() == "A5 5A 02 01 06 00 00 AF 02 0A 34"
     sp = pr.set_point(2, 20000, [0.5, -0.25], [1.0, 0.0])
-    assert sp.hex(" ").upper() == ("A5 5A 01 15 01 02 00 0A 20 4E 00 00 02 00 00 00 3F 00 00 80 "
-                                   "BE 00 00 80 3F 00 00 00 00 22 93")
-    assert pr.__doc__.count("B7 F9 17") == 1 and "22 93" in pr.__doc__
+    assert sp.hex(" ").upper() == ("A5 5A 02 15 01 02 00 AC 20 4E 00 00 02 00 00 00 3F 00 00 80 "
+                                   "BE 00 00 80 3F 00 00 00 00 41 00")
+    assert pr.__doc__.count("11 35 0C") == 1 and "AF 02 0A 34" in pr.__doc__
+    assert "41 00" in pr.__doc__
 
 
 def test_layout_fields():
-    f = pr.telemetry(0x1234, 123456, pr.FLAG_ENABLED | pr.FLAG_GYRO, 7, [1, -2], [0.1, 0.2],
-                     [1.5, -1.5], [0.01, 0.02])
+    f = pr.telemetry(0x1234, 0xC0FFEE01, 123456, pr.FLAG_ENABLED | pr.FLAG_GYRO, 0, 7, 9,
+                     [1, -2], [0.1, 0.2], [1.5, -1.5], [0.01, 0.02])
     assert f[:2] == pr.START and f[2] == pr.PROTOCOL_VERSION
     assert f[3] == len(f) - pr.HEADER_SIZE - 2
     assert f[4] == pr.TELEMETRY and struct.unpack_from("<H", f, 5)[0] == 0x1234
@@ -55,6 +57,7 @@ def test_layout_fields():
     (frame,) = pr.FrameDecoder().feed(f)
     m = pr.decode_payload(frame)
     assert m["t_us"] == 123456 and m["sp_seq"] == 7 and list(m["counts"]) == [1, -2]
+    assert m["boot_id"] == 0xC0FFEE01 and m["cmd_seq"] == 9 and m["fault"] == 0
     np.testing.assert_allclose(m["voltage"], [1.5, -1.5])
 
 
@@ -63,15 +66,95 @@ def test_every_message_round_trips():
     frames = [pr.set_point(1, 5, [0.1, 0.2], [0.3, 0.4]), pr.set_gains(2, gains),
               pr.command(pr.ENABLE, 3), pr.command(pr.DISABLE, 4), pr.command(pr.HEARTBEAT, 5),
               pr.ack(6, pr.ENABLE, 3), pr.nack(7, pr.SET_POINT, 1, pr.NACK_NOT_FINITE),
-              pr.fault(8, pr.FAULT_WATCHDOG, pr.FLAG_HOLD, 99)]
+              pr.fault(8, pr.FAULT_WATCHDOG, pr.FLAG_HOLD, 99), pr.hello(9),
+              pr.command(pr.CLEAR_FAULT, 10), pr.info(11, INFO_FIELDS)]
     dec = pr.FrameDecoder()
     got = dec.feed(b"".join(frames))
-    assert [f.seq for f in got] == list(range(1, 9))
+    assert [f.seq for f in got] == list(range(1, 12))
     msgs = [pr.decode_payload(f) for f in got]
     np.testing.assert_allclose(msgs[0]["qd"], [0.3, 0.4], rtol=1e-6)
-    np.testing.assert_allclose(msgs[1]["v_max"], gains["v_max"])
+    np.testing.assert_allclose(msgs[1]["values"][-2:], gains["v_max"])  # gain-major, last
     assert msgs[6] == {"msg_id": pr.SET_POINT, "seq": 1, "reason": pr.NACK_NOT_FINITE}
     assert msgs[7] == {"code": pr.FAULT_WATCHDOG, "flags": pr.FLAG_HOLD, "t_us": 99}
+    assert msgs[8] == {"version": pr.PROTOCOL_VERSION} and msgs[9] == {}
+    info = msgs[10]
+    assert info["firmware_id"] == "test-fw" and info["boot_id"] == 0xDEADBEEF
+    np.testing.assert_allclose(info["limit_hi"], [1.5, 0.75])
+    assert {k: v for k, v in info.items() if not isinstance(v, np.ndarray)} == {
+        k: v for k, v in INFO_FIELDS.items() if not isinstance(v, list)}
+
+
+INFO_FIELDS = dict(version=pr.PROTOCOL_VERSION, n=2, boot_id=0xDEADBEEF, t_us=12345,
+                   control_rate_hz=1000, watchdog_hold_ms=100, watchdog_disable_ms=500,
+                   supported=0xFE, controllers=1, clock_scale=1.0, firmware_id="test-fw",
+                   counts_per_rev=[16384.0, 4096.0], reduction=[14.0, 1.0],
+                   limit_lo=[-1.5, -0.75], limit_hi=[1.5, 0.75])
+
+
+def test_max_joints_fit_every_message():
+    """MAX_JOINTS is the largest n whose every per-joint message fits one frame."""
+    n = pr.MAX_JOINTS
+    z = [0.0] * n
+    info = dict(INFO_FIELDS, n=n, counts_per_rev=z, reduction=z, limit_lo=z, limit_hi=z)
+    for frame in (pr.info(0, info), pr.set_point(0, 0, z, z),
+                  pr.telemetry(0, 1, 0, 0, 0, 0, 0, [0] * n, z, z, z)):
+        assert len(frame) <= pr.MAX_FRAME
+    with pytest.raises(pr.ProtocolError):
+        pr.info(0, dict(info, n=n + 1, counts_per_rev=z + [0.0], reduction=z + [0.0],
+                        limit_lo=z + [0.0], limit_hi=z + [0.0]))
+
+
+@pytest.mark.parametrize("controller,n", [(pr.CONTROLLER_CASCADED_PI, 2),
+                                          (pr.CONTROLLER_STABILISED, 3),
+                                          (pr.CONTROLLER_STABILISED, pr.MAX_JOINTS)])
+def test_set_gains_in_parts_carries_any_joint_count(controller, n):
+    """SET_GAINS carries every gain of either controller for up to MAX_JOINTS joints
+    (the 3-axis stabilised controller's 17 gains: two parts), reassembled exactly."""
+    names = pr.GAIN_SETS[controller]
+    gains = {k: np.arange(n) + 10.0 * i + 0.25 for i, k in enumerate(names)}
+    frames = pr.set_gains_parts(5, gains, controller)
+    assert all(len(f) <= pr.MAX_FRAME for f in frames)
+    got = {}
+    msgs = [pr.decode_payload(f) for f in pr.FrameDecoder().feed(b"".join(frames))]
+    assert [m["last"] for m in msgs] == [0] * (len(msgs) - 1) + [1]
+    for m in msgs:
+        assert m["controller"] == controller and m["n"] == n
+        for k in range(m["count"]):
+            got[names[m["first"] + k]] = m["values"][k * n:(k + 1) * n]
+    assert set(got) == set(names)
+    for k in names:
+        np.testing.assert_allclose(got[k], gains[k])
+    if controller == pr.CONTROLLER_STABILISED and n == 3:
+        assert len(frames) == 2
+
+
+def test_partial_frame_is_dropped_after_the_inter_byte_timeout():
+    """Finding 5 (decoder): a truncated SET_POINT then a DISABLE, then silence: the
+    DISABLE comes out once the line has been quiet for INTER_BYTE_TIMEOUT_S, not after
+    MAX_FRAME more bytes (or never)."""
+    from gimbal_jax.hil.timing import INTER_BYTE_TIMEOUT_S as TO
+
+    cut = pr.set_point(1, 0, [0.1, 0.2], [0.0, 0.0])[:12]
+    dis = pr.command(pr.DISABLE, 2)
+    dec = pr.FrameDecoder()
+    assert dec.feed(cut + dis, now=0.0) == []          # the DISABLE sits inside the claim
+    assert dec.expire(TO * 0.5) == []                  # not yet quiet long enough
+    got = dec.expire(TO * 1.01)
+    assert [(f.msg_id, f.seq) for f in got] == [(pr.DISABLE, 2)] and dec.timeouts == 1
+    # the same with the DISABLE arriving after the silence: the stale head goes first
+    dec = pr.FrameDecoder()
+    assert dec.feed(cut, now=0.0) == []
+    assert dec.expire(TO * 2) == [] and not dec.buf
+    assert [f.msg_id for f in dec.feed(dis, now=TO * 2)] == [pr.DISABLE]
+
+
+def test_foreign_version_is_counted_and_named():
+    """Finding 8 (decoder): a CRC-valid header of another version is a bad header whose
+    version is remembered, so the host can name both sides."""
+    old = pr.encode_frame(pr.TELEMETRY, 3, b"\0" * 20, version=1)
+    dec = pr.FrameDecoder()
+    assert dec.feed(old * 3) == []
+    assert dec.bad_headers == 3 and dec.foreign_version == 1
 
 
 def test_bad_payload_and_length_bounds():
@@ -167,7 +250,7 @@ def test_sequence_gaps_are_detected(start, keep):
 
 def test_seq_tracker_wraps_and_ignores_duplicates():
     tr = pr.SeqTracker()
-    for s in (65534, 65535, 0, 1, 1, 3):
-        tr.update(s)
-    assert tr.missing == 1 and tr.gaps == 1 and tr.duplicates == 1
-    assert tr.unwrapped(3) == 65536 + 3
+    got = [tr.update(s) for s in (65534, 65535, 0, 1, 1, 3, 2, 4)]
+    assert got == [0, 0, 0, 0, -1, 1, -1, 0]
+    assert tr.missing == 1 and tr.gaps == 1 and tr.duplicates == 1 and tr.replayed == 1
+    assert tr.unwrapped(4) == 65536 + 4

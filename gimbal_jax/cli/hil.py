@@ -15,7 +15,10 @@ def add_parser(sub) -> None:
                                    "exported solver at --ik-rate on the named trajectory, sends "
                                    "setpoints with rate feed-forward and heartbeats, logs every "
                                    "sample and command (JSON lines).  Exit status 2 when the "
-                                   "port cannot be opened or does not come back after a loss.")
+                                   "port cannot be opened or does not come back after a loss, "
+                                   "on a device fault, reset, protocol mismatch or untrusted "
+                                   "clock, and whenever the final DISABLE is not "
+                                   "acknowledged.")
     p.add_argument("--port", required=True,
                    help="anything pyserial opens: /dev/ttyACM0, socket://host:port, a pty")
     p.add_argument("--solver", required=True, help="exported solver artifact (.npz)")
@@ -32,6 +35,9 @@ def add_parser(sub) -> None:
                    help="s to wait for a lost port to come back (default 5)")
     p.add_argument("--telemetry-timeout", type=float, default=0.5,
                    help="s without telemetry before the link counts as lost")
+    p.add_argument("--on-reset", default="stop", choices=("stop", "rehome"),
+                   help="a device reset (new boot id): stop the run (default, exit 2) or "
+                        "re-home once and resume the trajectory where it was interrupted")
     p.set_defaults(func=run_hil_cmd)
 
     v = sub.add_parser("virtual-device", help="a virtual gimbal on a pseudo-terminal",
@@ -56,6 +62,32 @@ def add_parser(sub) -> None:
                    help="s the port stays away (default: never returns)")
     v.add_argument("--stuck-encoder-after", type=float, default=None,
                    help="device s after which joint 0's encoder freezes")
+    v.add_argument("--reset-after", type=float, default=None,
+                   help="s after which the firmware resets (new boot id), the port kept")
+    v.add_argument("--reset-reenumerate", action="store_true",
+                   help="with --reset-after: the port also vanishes for 0.5 s (USB)")
+    v.add_argument("--lose-faults", type=int, default=0, help="lose the first K FAULT frames")
+    v.add_argument("--lose-acks", type=int, default=0, help="lose the first K ACK frames")
+    v.add_argument("--deaf-after", type=float, default=None,
+                   help="s after which the device hears nothing (for --deaf-for s)")
+    v.add_argument("--deaf-for", type=float, default=None, help="s (default: for good)")
+    v.add_argument("--freeze-clock-after", type=float, default=None,
+                   help="s after which the telemetry time stops advancing")
+    v.add_argument("--nan-after", type=float, default=None,
+                   help="s after which the telemetry current field is NaN")
+    v.add_argument("--repeat-telemetry", type=int, default=1,
+                   help="send every telemetry frame K times")
+    v.add_argument("--replay-after", type=float, default=None,
+                   help="s after which one 2 s old telemetry frame is sent again")
+    v.add_argument("--delay-telemetry-after", type=float, default=None,
+                   help="s after which telemetry is held back --delay-telemetry s")
+    v.add_argument("--delay-telemetry", type=float, default=0.0, help="s")
+    v.add_argument("--protocol-version", type=int, default=None,
+                   help="speak another protocol version (a mismatched device)")
+    v.add_argument("--truncate-after", type=float, default=None,
+                   help="s after which one frame is cut after its header, then "
+                        "--silence s of silence")
+    v.add_argument("--silence", type=float, default=0.0, help="s")
     v.add_argument("--seed", type=int, default=0, help="fault-injection seed")
     v.add_argument("--max-seconds", type=float, default=None, help="stop after S wall seconds")
     v.add_argument("--stats", default=None, help="write device counters (JSON) here on exit")
@@ -131,7 +163,8 @@ def run_hil_cmd(args) -> int:
     opts = hil.HilOptions(port=args.port, trajectory=args.trajectory, duration_s=duration,
                           ik_rate_hz=ik_rate, log_path=args.log, baud=baud,
                           max_slew_rad_s=slew, reconnect_timeout_s=reconnect,
-                          telemetry_timeout_s=tel_timeout, status=sys.stderr.isatty())
+                          telemetry_timeout_s=tel_timeout, on_reset=args.on_reset,
+                          status=sys.stderr.isatty())
     header = {"config": os.path.abspath(args.config or default_config_path()),
               "solver": os.path.abspath(args.solver),
               "solver_sha256": _sha256(args.solver),
@@ -142,7 +175,10 @@ def run_hil_cmd(args) -> int:
     else:
         _print_summary(summary)
     if error is not None:
-        raise UserError(str(error))
+        # "motors disabled" only when the DISABLE was acknowledged (else the error
+        # itself says "DISABLE not confirmed")
+        raise UserError(f"{error}; motors disabled" if summary["disable_confirmed"]
+                        else str(error))
     return 0
 
 
@@ -163,7 +199,12 @@ def _print_summary(s):
     print(f"  link             {s['telemetry_samples']} samples, {s['crc_errors']} CRC errors, "
           f"{s['resyncs']} resyncs, {s['sequence_gaps']} gaps, {s['reconnects']} reconnects")
     print(f"  safety           {s['out_of_limit_commands']} out-of-limit commands, "
-          f"{s['faults']} faults")
+          f"{s['faults']} faults, {s['unexpected_holds']} unexpected holds, "
+          f"{s['resets']} resets, {s['unconfirmed_commands']} unconfirmed commands")
+    print(f"  trust            {s['bad_headers']} bad headers, {s['duplicate_frames']} "
+          f"duplicate + {s['replayed_frames']} replayed frames, {s['stale_frames']} stale")
+    print("  motors           " + ("disabled (acknowledged)" if s["disable_confirmed"]
+                                  else "DISABLE not confirmed"))
     print(f"  latency          compute p50 {fmt(s['host_compute_ms']['p50'], '.3f')} ms, "
           f"round trip p50 {fmt(s['round_trip_ms']['p50'], '.2f')} ms")
     if s["log"]:
@@ -181,7 +222,9 @@ def run_device_cmd(args) -> int:
         if not (math.isfinite(v) and 0.0 <= v <= 1.0):
             raise UserError(f"--{name.replace('_', '-')} {v!r}: expected a fraction in [0, 1]")
     for name in ("jitter_ms", "disconnect_after", "reconnect_after", "stuck_encoder_after",
-                 "max_seconds"):
+                 "max_seconds", "reset_after", "deaf_after", "deaf_for", "freeze_clock_after",
+                 "nan_after", "replay_after", "delay_telemetry_after", "delay_telemetry",
+                 "truncate_after", "silence"):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v >= 0):
             raise UserError(f"--{name.replace('_', '-')} {v!r}: expected a number ≥ 0")
@@ -198,8 +241,24 @@ def run_device_cmd(args) -> int:
     plant = cls(cfg, substeps=args.substeps, seed=args.seed)
     fw = Firmware(plant, dt=1.0 / cfg.hardware.control_rate_hz,
                   stuck_encoder_after_s=args.stuck_encoder_after)
+    for name in ("lose_faults", "lose_acks"):
+        if getattr(args, name) < 0:
+            raise UserError(f"--{name.replace('_', '-')}: expected a count ≥ 0")
+    if not 1 <= args.repeat_telemetry <= 100:
+        raise UserError(f"--repeat-telemetry {args.repeat_telemetry}: expected 1 … 100")
+    from ..hil.protocol import PROTOCOL_VERSION
     faults = Faults(args.corrupt_rate, args.drop_rate, args.jitter_ms, args.disconnect_after,
-                    args.reconnect_after, args.stuck_encoder_after, args.seed)
+                    args.reconnect_after, args.stuck_encoder_after, args.seed,
+                    reset_after_s=args.reset_after, reset_reenumerate=args.reset_reenumerate,
+                    lose_faults=args.lose_faults, lose_acks=args.lose_acks,
+                    deaf_after_s=args.deaf_after,
+                    deaf_for_s=math.inf if args.deaf_for is None else args.deaf_for,
+                    freeze_clock_after_s=args.freeze_clock_after, nan_after_s=args.nan_after,
+                    repeat_telemetry=args.repeat_telemetry, replay_after_s=args.replay_after,
+                    delay_telemetry_after_s=args.delay_telemetry_after,
+                    delay_telemetry_s=args.delay_telemetry,
+                    protocol_version=args.protocol_version or PROTOCOL_VERSION,
+                    truncate_after_s=args.truncate_after, silence_s=args.silence)
     dev = VirtualDevice(fw, speed=speed, faults=faults, link=args.link, max_s=args.max_seconds)
     dev.install_signal_handlers()
     path = dev.open()

@@ -329,6 +329,14 @@ class Firmware:
                                    v, self.plant.current)))
         return out
 
+    def skip(self, k: int):
+        """``k`` control periods missed (the server's process was starved): the clock
+        advances as a hardware timer would, nothing is computed, FLAG_OVERRUN is set."""
+        if k > 0:
+            self.step_count += k
+            self.t = self.step_count * self.dt
+            self.overrun = True
+
     def _stall_check(self, v, counts, out):
         """Counts unchanged for ENCODER_STALL_S while the drive is strong: FAULT_ENCODER."""
         strong = np.abs(v) >= 0.5 * self.gains["v_max"]

@@ -31,6 +31,16 @@ Example: HEARTBEAT (id 0x05), sequence 1, empty payload::
     A5 5A 02 00 05 01 00 11 35 0C
     ^^^^^ ver len id  seq   h8 crc16(LE)
 
+Example: HELLO (id 0x06), sequence 0, version 2::
+
+    A5 5A 02 01 06 00 00 AF 02 0A 34
+
+Example: SET_POINT (id 0x01), sequence 2, two joints, t = 20000 µs,
+q = (0.5, -0.25) rad, q̇ = (1.0, 0.0) rad/s::
+
+    A5 5A 02 15 01 02 00 AC | 20 4E 00 00 02 | 00 00 00 3F 00 00 80 BE
+    00 00 80 3F 00 00 00 00 | 41 00
+
 Messages (payload layouts, ``n`` = number of joints ≤ MAX_JOINTS, f4 = float32,
 i4 = int32; see :data:`LAYOUTS`):
 
@@ -169,6 +179,8 @@ LAYOUTS = {
 }
 MESSAGE_NAMES = {k: v.name for k, v in LAYOUTS.items()}
 _STRUCTS = {k: struct.Struct(v.fixed) for k, v in LAYOUTS.items()}
+#: per message, each fixed field's struct code ("I", "H", "8s", …)
+_CODES = {k: tuple(re.findall(r"\d*[a-zA-Z?]", v.fixed[1:])) for k, v in LAYOUTS.items()}
 
 
 def _max_joints():
@@ -240,7 +252,7 @@ def encode(msg_id: int, seq: int, **fields) -> bytes:
     if "n" in lay.fields and "n" not in fields:
         fields["n"] = len(fields[lay.arrays[0][0]]) if lay.arrays[0][2] == "n" else 0
     vals = []
-    for name, code in zip(lay.fields, re.findall(r"\d*[a-zA-Z?]", lay.fixed[1:])):
+    for name, code in zip(lay.fields, _CODES[msg_id]):
         v = fields[name]
         if code == "I":
             v = int(v) & 0xFFFFFFFF
@@ -297,9 +309,15 @@ def hello(seq: int, version: int = PROTOCOL_VERSION) -> bytes:
 
 def telemetry(seq: int, boot_id: int, t_us: int, flags: int, fault: int, sp_seq: int,
               cmd_seq: int, counts, gyro, voltage, current) -> bytes:
-    return encode(TELEMETRY, seq, boot_id=boot_id, t_us=t_us, flags=flags, fault=fault,
-                  sp_seq=sp_seq, cmd_seq=cmd_seq, counts=counts, gyro=gyro, voltage=voltage,
-                  current=current)
+    """TELEMETRY, the 1 kHz frame: the bytes :func:`encode` makes, packed directly."""
+    n = len(counts)
+    if not (len(gyro) == len(voltage) == len(current) == n):
+        raise ProtocolError("TELEMETRY: arrays of different lengths")
+    head = _STRUCTS[TELEMETRY].pack(boot_id & 0xFFFFFFFF, t_us & 0xFFFFFFFF, flags & 0xFFFF,
+                                    fault, n, sp_seq & 0xFFFF, cmd_seq & 0xFFFF)
+    return encode_frame(TELEMETRY, seq, head + np.asarray(counts, "<i4").tobytes()
+                        + np.concatenate([np.asarray(gyro, "<f4"), np.asarray(voltage, "<f4"),
+                                          np.asarray(current, "<f4")]).tobytes())
 
 
 def ack(seq: int, msg_id: int, acked_seq: int) -> bytes:

@@ -46,8 +46,8 @@ def simulate_reference(solver, firmware, trajectory: str, duration_s: float,
             q, ff = pl.plan(s * fw.dt, q_meas)
             fw.sp = (fw.t, q, ff)
         fw.last_heartbeat = fw.t
-        out = fw.tick()
-        counts = out[0][1][3]
+        fw.tick()
+        counts = fw.counts_now
         q_meas = plant.counts_to_angle(counts)
         t = fw.t - t0
         errs.append(math.degrees(pointing_error(solver.chain, q_meas, target_point(traj, t))))

@@ -20,9 +20,14 @@ from .transport import DeviceStats, DeviceTransport, Faults
 
 __all__ = ["DeviceStats", "Faults", "VirtualDevice", "write_stats"]
 
-#: bytes handed to the pty per control period at most; what does not fit waits in the
-#: transport's lanes, where the oldest telemetry is dropped first
-_WRITE_CHUNK = 4096
+#: bytes taken from the transport per control period at most, and only once the last
+#: batch is in the pty: what does not fit waits in the transport's lanes, where the
+#: oldest telemetry is dropped first (a large buffer here would hold old telemetry
+#: ahead of the new, and ahead of INFO)
+_WRITE_CHUNK = 1024
+#: lag behind real time (s) caught up by back-to-back control periods; beyond it the
+#: periods are skipped.  Half the stale age: a starved virtual device never looks stale
+_CATCH_UP_S = 0.02
 
 
 class VirtualDevice:
@@ -81,8 +86,8 @@ class VirtualDevice:
 
     # ---------------------------------------------------------------- i/o
     def _flush(self, now):
-        if len(self.pending) < _WRITE_CHUNK:
-            self.pending += self.tx.take(now, _WRITE_CHUNK - len(self.pending))
+        if not self.pending:
+            self.pending = self.tx.take(now, _WRITE_CHUNK)
         if self.pending:
             try:
                 k = os.write(self.master, self.pending)
@@ -131,10 +136,14 @@ class VirtualDevice:
             now = time.perf_counter()
             if deadline > now:
                 time.sleep(deadline - now)
-            elif now - deadline > 0.05:
-                self.stats.overruns += 1
-                self.fw.overrun = True
-                deadline = now
+            elif now - deadline > _CATCH_UP_S:
+                # the device clock keeps to real time as a hardware timer does (the host
+                # checks it): a lag up to _CATCH_UP_S is caught up by back-to-back periods,
+                # a longer one (a starved or stopped process) skips periods (FLAG_OVERRUN)
+                k = int((now - deadline) / period)
+                self.fw.skip(k)
+                self.stats.overruns += k
+                deadline += k * period
         self.stats.wall_s = time.perf_counter() - start
         d = self.fw.decoder.stats()
         self.stats.rx_crc_errors, self.stats.rx_resyncs = d["crc_errors"], d["resyncs"]
