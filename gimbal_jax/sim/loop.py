@@ -1,6 +1,6 @@
 """The closed loop of one case: plant at 1 kHz, IK refreshed every ``ik_every`` steps.
 
-A nested ``lax.scan`` (DESIGN.md: no ``lax.cond`` under vmap): the outer scan
+A nested ``lax.scan`` (docs/conventions.md#performance-rules: no ``lax.cond`` under vmap): the outer scan
 runs over IK periods (20 ms at 50 Hz), the inner one over the control steps of
 a period.  Per period: the target is read (inertial → base frame with the
 base attitude), the IK solver refines the previous solution; per step: the
@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ..names import PREDICTOR_CHOICES
 from ..components import thermal
 from ..components.replicates import initial_conditions
 from ..components import sensors as sens
@@ -38,7 +39,7 @@ from .state import LoopState, Sensors, Sums
 from ..components.trajectories import STEP
 from .trajectories import STEP_TIME_S, period_s, target_point
 
-PREDICTIONS = ("none",) + pred.PREDICTORS   # "none" = "hold" (the paper's held setpoint)
+PREDICTIONS = PREDICTOR_CHOICES   # names.py: "none" = "hold" (the paper's held setpoint)
 
 
 def sim_controller_keywords(controller, dt: float) -> dict:
@@ -67,7 +68,7 @@ class SimSpec:
     applying the voltage (the device's computation delay); trace_every: steps
     between kept trace samples; settle_band_deg / settle_hold_s: settling criterion.
 
-    Replicates (DESIGN.md "Replicates are distinct"): each seed draws the
+    Replicates (docs/credibility.md#distinct-replicates): each seed draws the
     physical initial conditions — the phase of a periodic target
     (``random_phase``: the target starts at a uniform point of its period), the
     rotor's position in the backlash gap (``random_gap``: uniform over the free
