@@ -331,3 +331,90 @@ def test_hil_commands_in_a_numpy_only_venv_give_one_line(numpy_venv, tmp_path):
                              "--max-seconds", "0.2"], capture_output=True, text=True, env=env,
                             cwd=tmp_path, timeout=120)
     assert served.returncode == 0 and "ticks" in served.stderr, served.stderr
+
+
+# ------------------------------------------------------------------ CLI polish (issue 27, 9)
+
+def _subparsers(parser):
+    import argparse
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for name, sp in a.choices.items():
+                yield name, sp
+                yield from ((f"{name} {n}", s) for n, s in _subparsers(sp))
+
+
+def test_every_help_shows_its_defaults():
+    """Each option with a default (not None, not a false flag) shows it in --help."""
+    import argparse
+
+    from gimbal_jax.cli.main import build_parser
+
+    seen = 0
+    for name, sp in _subparsers(build_parser()):
+        text = "".join(sp.format_help().split())   # wrapping aside
+        for a in sp._actions:
+            if not a.option_strings or a.default in (None, False, argparse.SUPPRESS):
+                continue
+            shown = sp._get_formatter()._expand_help(a)
+            assert "default" in shown.lower(), (name, a.option_strings, shown)
+            assert "".join(shown.split()) in text
+            seen += 1
+    assert seen > 20
+
+
+def test_solver_help_lists_the_registry():
+    from gimbal_jax.cli.common import SOLVER_NAMES
+    from gimbal_jax.cli.main import build_parser
+    from gimbal_jax.solvers import REGISTRY
+
+    assert sorted(SOLVER_NAMES) == sorted(REGISTRY)
+    helps = dict(_subparsers(build_parser()))
+    for cmd in ("solve", "simulate"):
+        text = " ".join(helps[cmd].format_help().split())
+        assert all(s in text for s in SOLVER_NAMES), cmd
+
+
+def test_scenario_and_trajectory_names_in_any_case():
+    from gimbal_jax.cli.common import UserError, canonical_names
+    from gimbal_jax.names import SCENARIOS, TRAJECTORIES
+
+    assert canonical_names("s1, BASE,None", SCENARIOS, "--scenario") == ["S1", "base", "none"]
+    assert canonical_names("Circular", TRAJECTORIES, "--trajectory") == ["circular"]
+    with pytest.raises(UserError, match=r"--scenario 's4': unknown; expected one of none, S1"):
+        canonical_names("s4", SCENARIOS, "--scenario")
+    with pytest.raises(UserError, match=r"unknown \(did you mean 'circular'\?\)"):
+        canonical_names("Circel", TRAJECTORIES, "--trajectory")
+
+
+@pytest.mark.parametrize("ext", ["csv", "npz", "npy"])
+def test_solve_out_writes_angles_and_status_per_target(tmp_path, run_cli, targets, ext):
+    import csv
+
+    bad = targets.copy()
+    bad[1] = [0.0, 0.0, 5.0]                      # on the azimuth axis: singular
+    path = write_targets(tmp_path / "t.npy", bad, "npy")
+    out = tmp_path / f"q.{ext}"
+    rc, text, err = run_cli(["solve", "--config", CONFIG, "--targets", path, "--out", out])
+    assert rc == 0, err
+    ref = tmp_path / "ref.npy"
+    assert run_cli(["solve", "--config", CONFIG, "--targets", path, "--out", ref])[0] == 0
+    q_ref = np.load(ref)
+    if ext == "csv":
+        with open(out, newline="") as fh:
+            rows = list(csv.reader(fh))
+        assert rows[0] == ["q_azimuth_rad", "q_elevation_rad", "error_rad", "status"]
+        q = np.array([[float(x) for x in r[:2]] for r in rows[1:]])
+        status = [r[3] for r in rows[1:]]
+    elif ext == "npz":
+        with np.load(out, allow_pickle=False) as z:
+            q, status, codes = z["q"], list(z["status"]), z["status_code"]
+            assert z["error_rad"].shape == (N_SMALL,)
+        assert codes[1] == 3
+    else:
+        q = np.load(out)
+        status = list(np.load(tmp_path / "q.status.npy", allow_pickle=False))
+        assert "q.status.npy" in text
+    np.testing.assert_array_equal(q, q_ref)
+    assert len(status) == N_SMALL and status[1] == "singular"
+    assert status.count("ok") == N_SMALL - 1

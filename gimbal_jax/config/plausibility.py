@@ -371,6 +371,8 @@ def friction_vs_stall(cfg) -> Iterator[Finding]:
     it (with the Stribeck breakaway) keeps the joint stuck — the usual mN·m-as-N·m slip."""
     hw, fr = cfg.hardware, cfg.plant.friction
     m, g = hw.motor, hw.gearhead
+    if g.ratio < 1.0:
+        return   # gear_ratio names that slip; the stall torque would follow from it
     stall = g.ratio * g.efficiency * m.torque_constant_Nm_per_A * min(
         hw.driver.supply_V / m.resistance_ohm, hw.driver.current_limit_A)
     f = fr.coulomb_Nm + fr.stribeck_Nm
