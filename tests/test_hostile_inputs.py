@@ -439,7 +439,7 @@ def test_solve_overwrites_atomically(tmp_path, run_cli):
     rc, _, err = run_cli(["solve", "--config", CONFIG, "--targets", targets, "--out", out])
     assert rc == 0, err
     assert np.load(out).shape == (8, 2)
-    assert listing(tmp_path) == ["q.npy", "t.npy"]
+    assert listing(tmp_path) == ["q.npy", "q.status.npy", "t.npy"]   # statuses beside it
     assert oct(os.stat(out).st_mode & 0o777) == oct(0o666 & ~_umask())
 
 
