@@ -321,7 +321,9 @@ def test_stuck_encoder_stops_the_loop(tmp_path, run_cli, artifact):
     assert_one_line_error(rc, err, "device fault: encoder stuck", "motors disabled")
     assert s["faults"] == 1 and s["fault_kinds"] == {"encoder stuck": 1}
     recs = _log(log)
-    assert [r for r in recs if r["type"] == "command"][-1]["kind"] == "disable"
+    assert [r["kind"] for r in recs if r["type"] == "command"
+            and r["kind"] != "heartbeat"][-1] == "disable"
+    assert [r["kind"] for r in recs if r["type"] == "event"][-1] == "motors_disabled"
 
 
 def test_device_that_stops_answering_exits_2(tmp_path, run_cli, artifact):
@@ -380,7 +382,10 @@ def test_ctrl_c_leaves_a_readable_log_and_disables(tmp_path, artifact):
     assert host.returncode == 130 and "Traceback" not in err
     recs = _log(log)
     assert recs[-1]["type"] == "summary" and recs[-1]["stopped"] == "interrupted"
-    assert any(r["type"] == "command" and r["kind"] == "disable" for r in recs[-5:])
+    assert recs[-1]["disable_confirmed"] is True
+    assert [r["kind"] for r in recs if r["type"] == "command"
+            and r["kind"] != "heartbeat"][-1] == "disable"
+    assert [r["kind"] for r in recs if r["type"] == "event"][-1] == "motors_disabled"
 
 
 # --------------------------------------------------------------------------- CLI errors

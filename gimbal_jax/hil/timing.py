@@ -87,9 +87,11 @@ STALE_AGE_S = 0.05
 STALE_SUSTAINED_S = 0.25
 
 #: ROUND_TRIP_COUNT consecutive round trips (SET_POINT → its echo in telemetry) longer
-#: than ROUND_TRIP_LIMIT_S stop the run.  At 50 Hz, three in a row is 60 ms of late
-#: control; one slow echo (a descheduled host) is tolerated.
-ROUND_TRIP_LIMIT_S = 0.05
+#: than ROUND_TRIP_LIMIT_S stop the run.  The limit is the extrapolation horizon: a
+#: setpoint echoed later than that reached a device that had already stopped
+#: extrapolating its predecessor.  Three in a row is 60 ms of such control at 50 Hz;
+#: one slow echo (a descheduled host) is tolerated.
+ROUND_TRIP_LIMIT_S = EXTRAPOLATE_S
 ROUND_TRIP_COUNT = 3
 
 #: After a reconnect or an unexpected HOLD, samples are left out of the statistics for
