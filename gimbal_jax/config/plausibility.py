@@ -530,13 +530,13 @@ class Checks:
 def findings(cfg) -> list[Finding]:
     """Every finding of every rule on ``cfg`` (a loaded :class:`~.root.Config`), errors
     first, one per key (the first rule's)."""
+    every = sorted((f for r in RULES for f in r(cfg)), key=lambda f: f.level != "error")
     out, seen = [], set()
-    for r in RULES:
-        for f in r(cfg):
-            if f.key not in seen:
-                seen.add(f.key)
-                out.append(f)
-    return sorted(out, key=lambda f: f.level != "error")
+    for f in every:   # stable: errors first, then each key's first rule
+        if f.key not in seen:
+            seen.add(f.key)
+            out.append(f)
+    return out
 
 
 def _silence_hint(key: str) -> str:
