@@ -52,7 +52,7 @@ def test_describe_matches_numpy_and_drops_non_finite():
     # the interval is about mean ± 1.96 SE for a symmetric sample
     se = x.std(ddof=1) / math.sqrt(50)
     assert d["ci_high"] - d["ci_low"] == pytest.approx(2 * 1.96 * se, rel=0.2)
-    assert d["ci_level"] == 0.95 and "BCa" in d["ci_method"]
+    assert d["ci_level"] == 0.95 and "bootstrap-t" in d["ci_method"]
 
 
 def test_describe_is_deterministic_given_seed():
@@ -85,10 +85,136 @@ def test_describe_degenerate_inputs():
     assert scalar["n"] == 1 and scalar["mean"] == 4.0
     two = stats.describe([1.0, 3.0])
     assert two["sd"] == pytest.approx(math.sqrt(2.0))
-    assert 1.0 <= two["ci_low"] <= two["ci_high"] <= 3.0
+    # n = 2, positive: the t interval of log(mean), 2 exp(± t_1 se/2), se = 1
+    stretch = math.exp(12.706204736174698 / 2.0)
+    assert two["ci_low"] == pytest.approx(2.0 / stretch)
+    assert two["ci_high"] == pytest.approx(2.0 * stretch)
     ties = stats.describe([0.7] * 12)
     assert ties["sd"] == pytest.approx(0.0, abs=1e-12)
     assert ties["ci_low"] == pytest.approx(0.7) and ties["ci_high"] == pytest.approx(0.7)
+
+
+# --------------------------------------------------------------------------- intervals
+
+REPORT_N = (3, 8, 9, 12, 36)   # cells of the reports: 3 seeds, 8 seeds, 3 x 3, 4 x 3, 12 x 3
+
+
+@pytest.mark.parametrize("kind", ["mean", "ratio"])
+@pytest.mark.parametrize("dist", ["normal", "lognormal"])
+def test_interval_coverage_at_the_reports_n(kind, dist):
+    """A nominal 95 % interval covers >= 93 % of normal samples at every n the reports
+    use; for lognormal samples (skewness 6.2) it covers what MEASURED_COVERAGE (and
+    so the reports' labels) says, within Monte-Carlo error.  2,000 experiments per
+    n (Monte-Carlo SD about 0.6 %), 400 resamples (the reports use 2,000; the table
+    was measured with 2,000), a seed of its own (not the table's)."""
+    col = 0 if dist == "normal" else 1
+    for n in REPORT_N:
+        cov = stats.simulate_coverage(kind, dist, n, reps=2000, n_boot=400, seed=1000 + n)
+        documented = stats.MEASURED_COVERAGE[kind][n][col]
+        assert cov >= min(0.93, documented - 0.02), (kind, dist, n, cov, documented)
+        assert abs(cov - documented) <= 0.025, (kind, dist, n, cov, documented)
+        if dist == "normal":
+            assert cov >= 0.93, (kind, n, cov)
+
+
+def test_measured_coverage_table_and_labels():
+    for kind in ("mean", "ratio"):
+        table = stats.MEASURED_COVERAGE[kind]
+        assert set(REPORT_N) <= set(table)
+        assert all(v[0] >= 0.93 for v in table.values())       # normal: every n
+    d = stats.describe([1.0, 2.0, 4.0])
+    normal, lognormal = stats.MEASURED_COVERAGE["mean"][3]
+    assert (d["ci_coverage_normal"], d["ci_coverage_lognormal"]) == (normal, lognormal)
+    assert d["ci_label"] == (f"95 % CI (measured coverage {100 * normal:.1f} % normal, "
+                             f"{100 * lognormal:.1f} % lognormal)")
+    assert d["ci_method"] == "t interval of log(mean)"
+    r = stats.relative_change(np.arange(1.0, 9.0), np.arange(1.0, 9.0) * 0.9 + 0.05)
+    assert r["ci_coverage_lognormal"] == stats.MEASURED_COVERAGE["ratio"][8][1]
+    assert "bootstrap-t" in r["ci_method"] and "log scale" in r["ci_method"]
+    # an n between measured ones takes the entry below it; another level: not measured
+    assert stats.measured_coverage(40, "mean")[2] == 36
+    assert math.isnan(stats.describe(np.arange(1.0, 9.0), ci=0.9)["ci_coverage_normal"])
+    assert "not measured" in stats.describe(np.arange(1.0, 9.0), ci=0.9)["ci_label"]
+    note = stats.coverage_note(3)
+    assert note.startswith("t interval, n = 3: a nominal 95 % interval covers")
+    assert "(measured at n = 36)" in stats.coverage_note(40, "ratio")
+
+
+@needs_scipy
+def test_t_quantile_matches_scipy():
+    for df in (1, 2, 3, 4, 7, 8, 11, 35, 200, 5001):
+        for p in (0.025, 0.5, 0.9, 0.975, 0.995, 0.9995):
+            assert stats.t_quantile(p, df) == pytest.approx(sps.t.ppf(p, df),
+                                                            rel=1e-10, abs=1e-12)
+    with pytest.raises(ValueError, match="t_quantile"):
+        stats.t_quantile(1.0, 3)
+
+
+@needs_scipy
+def test_small_n_intervals_are_the_t_intervals():
+    # values of both signs: Student's t, mean ± t s/sqrt(n), as scipy gives it
+    x = np.array([-0.4, 1.3, 2.9])
+    d = stats.describe(x)
+    lo, hi = sps.t.interval(0.95, 2, loc=x.mean(), scale=x.std(ddof=1) / math.sqrt(3))
+    assert (d["ci_low"], d["ci_high"]) == (pytest.approx(lo), pytest.approx(hi))
+    assert d["ci_method"] == "Student t"
+    # positive values: the t interval of log(mean), delta-method SE se/mean
+    x = np.array([0.8, 1.1, 2.6, 1.4])
+    d = stats.describe(x)
+    h = sps.t.ppf(0.975, 3) * x.std(ddof=1) / math.sqrt(4) / x.mean()
+    assert d["ci_low"] == pytest.approx(x.mean() * math.exp(-h))
+    assert d["ci_high"] == pytest.approx(x.mean() * math.exp(h))
+    # ratio at n = 3, positive: log(my/mx) ± t se, se of z = y/my - x/mx
+    xs, ys = np.array([1.0, 2.0, 1.5]), np.array([0.7, 1.1, 1.0])
+    r = stats.relative_change(xs, ys)
+    z = ys / ys.mean() - xs / xs.mean()
+    h = sps.t.ppf(0.975, 2) * z.std(ddof=1) / math.sqrt(3)
+    L = math.log(ys.mean() / xs.mean())
+    assert r["ci_low"] == pytest.approx(math.exp(L - h) - 1)
+    assert r["ci_high"] == pytest.approx(math.exp(L + h) - 1)
+    assert r["ci_method"] == "delta-method t, log scale"
+
+
+def _textbook_boot_t(theta_se, cols, n_boot, seed, ci=0.95):
+    """Bootstrap-t by the book (Efron & Tibshirani 1993, 12.5): resample, recompute,
+    studentise, take the (B+1)a-th ordered values; one resample at a time."""
+    n = cols[0].size
+    idx = np.random.default_rng(seed).integers(0, n, size=(n_boot, n))
+    theta, se = theta_se(*cols)
+    t = np.sort([(lambda th, s: (th - theta) / s)(*theta_se(*(c[i] for c in cols)))
+                 for i in idx])
+    k = int(math.floor((1 - ci) / 2 * (n_boot + 1)))
+    return theta - t[n_boot - k] * se, theta - t[k - 1] * se
+
+
+def test_bootstrap_t_matches_the_textbook_computation():
+    rng = np.random.default_rng(31)
+    x = rng.lognormal(0.0, 1.0, 10)
+    lo, hi = _textbook_boot_t(lambda v: (v.mean(), v.std(ddof=1) / math.sqrt(v.size)),
+                              (x,), 2000, 5)
+    d = stats.describe(x, n_boot=2000, seed=5)
+    assert (d["ci_low"], d["ci_high"]) == (pytest.approx(lo, rel=1e-9),
+                                           pytest.approx(hi, rel=1e-9))
+    y = 0.7 * x * rng.lognormal(0.0, 0.3, 10)
+
+    def log_ratio(a, b):
+        z = b / b.mean() - a / a.mean()
+        return math.log(b.mean() / a.mean()), z.std(ddof=1) / math.sqrt(a.size)
+    lo, hi = _textbook_boot_t(log_ratio, (x, y), 2000, 6)
+    r = stats.relative_change(x, y, n_boot=2000, seed=6)
+    assert r["ci_low"] == pytest.approx(math.exp(lo) - 1, rel=1e-9)
+    assert r["ci_high"] == pytest.approx(math.exp(hi) - 1, rel=1e-9)
+
+
+def test_tied_values_fall_back_to_the_t_interval():
+    # 7 of 8 values equal: a third of the resamples have no spread, so the
+    # bootstrap-t is unbounded; the t interval stands in, and says so
+    d = stats.describe([5.0] * 7 + [6.0])
+    assert "tied" in d["ci_method"] and math.isfinite(d["ci_high"])
+    assert d["ci_low"] < d["mean"] < d["ci_high"]
+    assert math.isnan(d["ci_coverage_normal"]) and "not measured" in d["ci_label"]
+    r = stats.relative_change([2.0] * 7 + [3.0], [1.0] * 7 + [1.0])
+    assert "tied" in r["ci_method"] and math.isfinite(r["ci_low"])
 
 
 def test_describe_rejects_bad_arguments_clearly():

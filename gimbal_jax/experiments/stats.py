@@ -14,17 +14,24 @@ Conventions shared by every function here:
   fields that cannot be estimated and never raise; wrong *types* of input
   (a 2-D array, an unknown option, a row without the metric) raise ``ValueError``
   with a message naming the problem.
-* Confidence intervals are bootstrap BCa intervals (bias-corrected and
-  accelerated, Efron 1987): an interval that, over repeated experiments with new
-  seeds, would contain the population value in about ``ci`` of them.  They
-  describe the spread of the *seeds*, not the variation that a different
-  scenario or model would add.
+* Confidence intervals (of a mean, and of a paired ratio of means) are chosen
+  by n: t intervals for n < 5, studentised bootstrap (bootstrap-t) intervals
+  for n >= 5 (see "intervals" below).  Their coverage — how often, over
+  repeated experiments with new seeds, the interval contains the population
+  value — is *measured* (``MEASURED_COVERAGE``, checked by the test suite): a
+  nominal 95 % interval covers 94-96 % of normal samples at every n from 2
+  to 72, but only 89-94 % of lognormal (skewed) samples, so every result
+  carries its measured coverage (``ci_coverage_normal``,
+  ``ci_coverage_lognormal``, ``ci_label``).  The intervals describe the
+  spread of the *seeds*, not the variation that a different scenario or
+  model would add.
 * Paired comparisons use common random numbers: run ``i`` of one solver and run
   ``i`` of the other share a seed (and scenario), so the per-seed differences
   cancel the noise they share.
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from statistics import NormalDist
@@ -44,7 +51,7 @@ ENUMERATE_MAX_N = 13
 #: the most non-zero differences ``method="exact"`` will enumerate (2^20 patterns)
 _ENUMERATE_LIMIT = 20
 
-CI_METHOD = "BCa bootstrap (Efron 1987)"
+CI_METHOD = "t interval (n < 5) or bootstrap-t (n >= 5), by n"
 
 
 # --------------------------------------------------------------------------- helpers
@@ -81,41 +88,6 @@ def _check_n_boot(n_boot: int) -> int:
     return int(n_boot)
 
 
-def _bca_interval(boot: np.ndarray, estimate: float, jack: np.ndarray,
-                  ci: float) -> tuple[float, float]:
-    """BCa interval (Efron 1987) from bootstrap replicates and jackknife values.
-
-    ``boot``: (n_boot,) replicates of the statistic; ``jack``: (n,) leave-one-out
-    values.  Bias correction z0 = Phi^-1(P*(theta* < theta_hat)), counting ties
-    as one half; acceleration a = sum(d^3) / (6 (sum d^2)^1.5) with
-    d = mean(jack) - jack.  Endpoints are the bootstrap quantiles at
-    Phi(z0 + (z0 + z_alpha) / (1 - a (z0 + z_alpha))).
-    """
-    boot = boot[np.isfinite(boot)]
-    if boot.size == 0 or not math.isfinite(estimate):
-        return _NAN, _NAN
-    lo, hi = float(boot.min()), float(boot.max())
-    if lo == hi:  # every resample gives the same value (e.g. all data tied)
-        return lo, hi
-    b = boot.size
-    prop = (np.count_nonzero(boot < estimate) + 0.5 * np.count_nonzero(boot == estimate)) / b
-    prop = min(max(prop, 0.5 / b), 1.0 - 0.5 / b)  # keep z0 finite
-    z0 = _NORMAL.inv_cdf(prop)
-    d = jack.mean() - jack
-    ss = float(np.sum(d * d))
-    a = float(np.sum(d ** 3)) / (6.0 * ss ** 1.5) if ss > 0 else 0.0
-    levels = []
-    for q in ((1.0 - ci) / 2.0, (1.0 + ci) / 2.0):
-        t = z0 + _NORMAL.inv_cdf(q)
-        den = 1.0 - a * t
-        if den <= 0:  # acceleration so large the mapping folds: take the extreme
-            levels.append(1.0 if q > 0.5 else 0.0)
-        else:
-            levels.append(_NORMAL.cdf(z0 + t / den))
-    low, high = np.quantile(boot, levels)
-    return float(low), float(high)
-
-
 def _resample_indices(n: int, n_boot: int, seed: int) -> np.ndarray:
     return np.random.default_rng(seed).integers(0, n, size=(n_boot, n))
 
@@ -128,26 +100,421 @@ def _rank_average(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return average[inverse.reshape(-1)], counts
 
 
+# --------------------------------------------------------------------------- intervals
+#
+# Which interval, by n (the number of finite values, or of finite pairs):
+#
+# * n < BOOT_T_MIN_N: a t interval, theta_hat ± t_{n-1} se.  For the mean of values
+#   that are all >= 0 (errors, energies, times) theta = log(mean) with the
+#   delta-method se = s / (mean sqrt n), i.e. mean × exp(± t se): it stays positive
+#   and stretches upwards, where the mean of a skewed positive sample strays (at
+#   n = 3 it covers 91 % of lognormal samples where Student's mean ± t s/sqrt(n)
+#   covers 84 %, and 94 % of normal ones); otherwise Student's t (exact for normal
+#   samples).  For the ratio of two means, theta = log(my/mx) (positive data) or
+#   my/mx, se from the linearised values (Efron & Tibshirani 1993, ch. 21.1).
+#   A bootstrap of 3 values has 10 distinct resamples, and one resample in nine
+#   has zero spread: no resampling interval is usable there.
+# * n >= BOOT_T_MIN_N: the studentised bootstrap ("bootstrap-t", Efron &
+#   Tibshirani 1993, ch. 12.5; Hall 1988) of the same statistics (the mean on its
+#   own scale: the log scale gained nothing there): T* = (theta* - theta_hat) / se*,
+#   the interval theta_hat - t*(1-a) se .. theta_hat - t*(a) se, t*(a) the
+#   floor((B + 1) a)-th ordered T*.  It corrects for skewness to second order,
+#   which a t interval does not (n = 8, lognormal: 90 % against 88 % for the
+#   t interval of log(mean); for the ratio 93 % against 90 %).  Hall's (1992)
+#   skewness-removing transformation of t covered the same as the bootstrap-t
+#   for the mean and less for the ratio.
+#
+# Why not BCa (the method before): measured with the same samples (4,000 per n,
+# 2,000 resamples) the BCa interval of a mean covered 72 % / 63 % (normal /
+# lognormal) at n = 3, 88 % / 80 % at n = 8, 89 % / 84 % at n = 9, 91 % / 84 % at
+# n = 12 and 93 % / 89 % at n = 36, and that of the ratio 72 % / 69 %, 89 % / 84 %,
+# 89 % / 84 %, 91 % / 87 % and 94 % / 89 % (paired normal / lognormal samples);
+# the intervals above cover more at every n (MEASURED_COVERAGE).  No method can
+# promise coverage for the mean of every distribution (Bahadur & Savage 1956): the
+# figures are measured on normal and lognormal (sigma = 1, skewness 6.2) samples.
+# For the lognormal ones no interval tried here reaches 93 % at n = 3 to 24 (the
+# ratio's bootstrap-t does at n = 36, the mean's at n = 48).
+
+#: smallest n for which the intervals are bootstrap-t intervals (t intervals below)
+BOOT_T_MIN_N = 5
+
+def _abs_t_prob(theta: float, df: int) -> float:
+    """P(|T| <= sqrt(df) tan(theta)) for Student's T with integer ``df`` degrees of freedom.
+
+    The finite series of Abramowitz & Stegun (1964) 26.7.3 (df odd) and 26.7.4
+    (df even) in theta = arctan(t / sqrt(df)); exact up to rounding for any df.
+    """
+    c, s = math.cos(theta), math.sin(theta)
+    c2 = c * c
+    if df % 2 == 0:   # sin(theta) (1 + 1/2 c^2 + 1*3/(2*4) c^4 + ... up to c^(df-2))
+        k = np.arange(1, df // 2, dtype=np.float64)
+        return s * (1.0 + float(np.sum(np.cumprod((2 * k - 1) / (2 * k) * c2))))
+    if df == 1:
+        return 2.0 * theta / math.pi
+    # 2/pi (theta + sin(theta) (c + 2/3 c^3 + 2*4/(3*5) c^5 + ... up to c^(df-2)))
+    k = np.arange(1, (df - 1) // 2, dtype=np.float64)
+    series = c * (1.0 + float(np.sum(np.cumprod(2 * k / (2 * k + 1) * c2))))
+    return 2.0 / math.pi * (theta + s * series)
+
+
+@functools.lru_cache(maxsize=512)
+def t_quantile(p: float, df: int) -> float:
+    """The ``p`` quantile of Student's t with ``df`` (a positive integer) degrees of freedom.
+
+    Bisection in theta = arctan(t / sqrt(df)) on the exact series of
+    :func:`_abs_t_prob`; agrees with ``scipy.stats.t.ppf`` to ~1e-12 relative.
+    """
+    p, df = float(p), int(df)
+    if df < 1 or not 0.0 < p < 1.0:
+        raise ValueError(f"t_quantile needs 0 < p < 1 and df >= 1, got p = {p}, df = {df}")
+    if p < 0.5:
+        return -t_quantile(1.0 - p, df)
+    target, lo, hi = 2.0 * p - 1.0, 0.0, math.pi / 2
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if _abs_t_prob(mid, df) < target:
+            lo = mid
+        else:
+            hi = mid
+    return math.sqrt(df) * math.tan(0.5 * (lo + hi))
+
+
+def _studentise(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """T* = num / den; a resample with no spread (den 0 or not finite) gives ±inf by
+    the sign of num (0 when num is 0); NaN num (statistic undefined) stays NaN."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = num / den
+    flat = ~(den > 0) | ~np.isfinite(den)
+    if flat.any():
+        v = num[flat]
+        t[flat] = np.where(v > 0, np.inf, np.where(v < 0, -np.inf, np.where(v == 0, 0.0, np.nan)))
+    return t
+
+
+def _boot_t_quantiles(t: np.ndarray, ci: float) -> tuple[np.ndarray, np.ndarray]:
+    """t*(a) and t*(1-a), a = (1 - ci)/2, per row of ``t`` (rows, B), NaN left out:
+    the k-th and (B' + 1 - k)-th ordered values, k = max(1, floor(a (B' + 1))),
+    B' the finite-or-infinite count (Efron & Tibshirani 1993, ch. 12.5)."""
+    a = (1.0 - ci) / 2.0
+    srt = np.sort(t, axis=1)                      # NaN last
+    count = np.count_nonzero(~np.isnan(t), axis=1)
+    k = np.clip(np.floor(a * (count + 1)).astype(np.int64), 1, np.maximum(count, 1))
+    lo = np.take_along_axis(srt, (k - 1)[:, None], 1)[:, 0]
+    hi = np.take_along_axis(srt, np.maximum(count - k, 0)[:, None], 1)[:, 0]
+    none = count == 0
+    return np.where(none, np.nan, lo), np.where(none, np.nan, hi)
+
+
+def _resample_counts(idx: np.ndarray, n: int) -> np.ndarray:
+    """(B, n) counts: how often resample b draws value j (the bootstrap weights)."""
+    b = idx.shape[0]
+    flat = (np.arange(b, dtype=np.int64)[:, None] * n + idx).reshape(-1)
+    return np.bincount(flat, minlength=b * n).reshape(b, n).astype(np.float64)
+
+
+def _wsum(a: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(rows, n) x (n, B) -> (rows, B): the weighted sums of every resample.  einsum's
+    own loop, not BLAS: the products are small, and BLAS threads on a shared machine
+    cost more than they save."""
+    return np.einsum("rn,nb->rb", a, w)
+
+
+def _no_spread(counts: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """(B,) True where a resample draws only copies of one value (tie group ``labels``,
+    (n,) ints): its standard error is exactly 0, whatever the rounding says."""
+    groups = np.zeros((labels.size, int(labels.max()) + 1))
+    groups[np.arange(labels.size), labels] = 1.0
+    return (counts @ groups).max(axis=1) == labels.size
+
+
+def _zero_spread_rows(counts: np.ndarray, *cols: np.ndarray) -> np.ndarray:
+    """(rows, B) mask of the resamples that draw copies of a single value (or pair) of
+    each row of ``cols`` (rows, n): their standard error is exactly 0."""
+    first = cols[0]
+    rows, n = first.shape
+    out = np.broadcast_to(counts.max(axis=1) == n, (rows, counts.shape[0])).copy()
+    tied = np.any(np.diff(np.sort(first, axis=1), axis=1) == 0, axis=1)
+    for r in np.flatnonzero(tied):    # a tied pair needs a tied first member
+        _, labels = np.unique(np.stack([c[r] for c in cols], axis=-1), axis=0,
+                              return_inverse=True)
+        out[r] = _no_spread(counts, labels.reshape(-1))
+    return out
+
+
+def mean_ci_rows(x: np.ndarray, ci: float = 0.95, idx: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Intervals of the mean of each row of ``x`` (rows, n): the method of :func:`describe`.
+
+    ``x`` must be finite with n >= 2.  ``idx`` (B, n): the resample indices of the
+    bootstrap-t, shared by every row; ``None`` (or n < ``BOOT_T_MIN_N``) gives
+    the t interval: of log(mean) for a row of values >= 0 with a positive mean
+    (mean × exp(± t se/mean)), else Student's (mean ± t se).  A row whose
+    bootstrap-t is unbounded (zero-spread resamples in the tail: heavily tied
+    values) gets the t interval.  Returns
+    ``(low, high, bootstrap_t)``: arrays (rows,), the last one True where the
+    bootstrap-t was used.  The resample means and variances are weighted sums
+    (resample counts times the centred values), so no (rows, B, n) array is built.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    rows, n = x.shape
+    mean = x.mean(axis=1)
+    xc = x - mean[:, None]
+    se = np.sqrt(np.sum(xc * xc, axis=1) / (n - 1) / n)
+    q = t_quantile((1.0 + ci) / 2.0, n - 1)
+    low, high = mean - q * se, mean + q * se
+    # positive data: the t interval of log(mean), delta-method SE se/mean; it stays
+    # above 0 and stretches upwards, where a skewed positive sample's mean strays
+    pos = np.all(x >= 0, axis=1) & (mean > 0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        stretch = np.exp(q * se / mean)
+        low = np.where(pos, mean / stretch, low)
+        high = np.where(pos, mean * stretch, high)
+    used = np.zeros(rows, dtype=bool)
+    if idx is None or n < BOOT_T_MIN_N:
+        return low, high, used
+    w = _resample_counts(idx, n).T                            # (n, B)
+    dm = _wsum(xc, w) / n                                     # mean* - mean
+    var = np.maximum((_wsum(xc * xc, w) - n * dm * dm) / (n - 1), 0.0)
+    var[_zero_spread_rows(w.T, x)] = 0.0
+    t_lo, t_hi = _boot_t_quantiles(_studentise(dm, np.sqrt(var / n)), ci)
+    used = np.isfinite(t_lo) & np.isfinite(t_hi) & (se > 0)
+    with np.errstate(invalid="ignore"):       # inf * 0 in the rows not used
+        return (np.where(used, mean - t_hi * se, low),
+                np.where(used, mean - t_lo * se, high), used)
+
+
+def _ratio_theta_se(mx, my, vx, vy, cxy, n: int, log: bool):
+    """theta = log(my/mx) (``log``) or my/mx and its delta-method (linearised) standard
+    error from the means, variances and covariance of x and y."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if log:   # d log(my/mx) = dy/my - dx/mx
+            theta = np.log(my) - np.log(mx)
+            var = vy / (my * my) + vx / (mx * mx) - 2.0 * cxy / (mx * my)
+        else:     # d(my/mx) = (dy - R dx)/mx
+            theta = np.where(mx != 0, my / mx, np.nan)
+            var = (vy - 2.0 * theta * cxy + theta * theta * vx) / (mx * mx)
+        return theta, np.sqrt(np.maximum(var, 0.0) / n)
+
+
+def ratio_ci_rows(x: np.ndarray, y: np.ndarray, ci: float = 0.95,
+                  idx: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Intervals of mean(y)/mean(x) for each row of paired ``x``, ``y`` (rows, n):
+    the method of :func:`relative_change` (the ratio, not the ratio - 1).
+
+    Rows whose values are all >= 0 with both means > 0 are handled on the log
+    scale (the interval stays positive); the rest on the ratio's own scale.
+    ``idx`` (B, n) resamples *pairs*; ``None`` or n < ``BOOT_T_MIN_N``: the
+    delta-method t interval.  Returns ``(low, high, bootstrap_t, log_scale)``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    rows, n = x.shape
+    mx, my = x.mean(axis=1), y.mean(axis=1)
+    xc, yc = x - mx[:, None], y - my[:, None]
+    log_rows = np.all(x >= 0, axis=1) & np.all(y >= 0, axis=1) & (mx > 0) & (my > 0)
+    q = t_quantile((1.0 + ci) / 2.0, n - 1)
+    theta = np.empty(rows)
+    se = np.empty(rows)
+    for log in (True, False):
+        r = log_rows == log
+        if not r.any():
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if log:   # the linearised values themselves (exactly 0 for y = c x)
+                z = y[r] / my[r, None] - x[r] / mx[r, None]
+                theta[r] = np.log(my[r]) - np.log(mx[r])
+            else:
+                theta[r] = np.where(mx[r] != 0, my[r] / mx[r], np.nan)
+                z = (y[r] - theta[r, None] * x[r]) / mx[r, None]
+            se[r] = z.std(axis=1, ddof=1) / math.sqrt(n)
+    low, high = theta - q * se, theta + q * se
+    used = np.zeros(rows, dtype=bool)
+    if idx is not None and n >= BOOT_T_MIN_N:
+        w = _resample_counts(idx, n).T                        # (n, B), pairs resampled
+        dx, dy = _wsum(xc, w) / n, _wsum(yc, w) / n
+        vx = (_wsum(xc * xc, w) - n * dx * dx) / (n - 1)
+        vy = (_wsum(yc * yc, w) - n * dy * dy) / (n - 1)
+        cxy = (_wsum(xc * yc, w) - n * dx * dy) / (n - 1)
+        none = _zero_spread_rows(w.T, x, y)    # copies of one pair
+        t = np.empty_like(dx)
+        for log in (True, False):
+            r = log_rows == log
+            if r.any():
+                tb, sb = _ratio_theta_se(mx[r, None] + dx[r], my[r, None] + dy[r],
+                                         vx[r], vy[r], cxy[r], n, log)
+                t[r] = _studentise(tb - theta[r, None], np.where(none[r], 0.0, sb))
+        t_lo, t_hi = _boot_t_quantiles(t, ci)
+        used = np.isfinite(t_lo) & np.isfinite(t_hi) & (se > 0)
+        with np.errstate(invalid="ignore"):   # inf * 0 in the rows not used
+            low = np.where(used, theta - t_hi * se, low)
+            high = np.where(used, theta - t_lo * se, high)
+    with np.errstate(over="ignore"):
+        low = np.where(log_rows, np.exp(low), low)
+        high = np.where(log_rows, np.exp(high), high)
+    return low, high, used, log_rows
+
+
+# Measured coverage of the nominal 95 % intervals: ``simulate_coverage(kind, dist, n,
+# reps=4000, n_boot=2000, seed=n)`` for each n below (Monte-Carlo SD about 0.4 %;
+# the bootstrap-t from n = BOOT_T_MIN_N).  ``"mean"``: samples from N(1, 0.3^2)
+# and from exp(N(0, 1)); ``"ratio"``: paired normal samples (coefficient of
+# variation 0.3, correlation 0.5) and paired lognormal samples (log-SD 1, log
+# correlation 0.5), see :func:`simulate_coverage`.  Normal samples reach 93 % at
+# every n; lognormal ones do not at the reports' n (3, 8, 9, 12, 36): the mean's
+# interval covers 90-92 % there, the ratio's 89 % at n = 3 and 92-93.5 % above.
+#: {kind: {n: (normal, lognormal)}}; an n between entries uses the entry below it
+MEASURED_COVERAGE: dict[str, dict[int, tuple[float, float]]] = {
+    "mean": {
+        2: (0.952, 0.939), 3: (0.941, 0.912), 4: (0.949, 0.904), 5: (0.949, 0.896),
+        6: (0.946, 0.888), 8: (0.950, 0.904), 9: (0.950, 0.912), 12: (0.952, 0.917),
+        16: (0.954, 0.916), 24: (0.951, 0.925), 36: (0.946, 0.921), 48: (0.952, 0.932),
+        72: (0.956, 0.934),
+    },
+    "ratio": {
+        2: (0.951, 0.923), 3: (0.953, 0.891), 4: (0.952, 0.887), 5: (0.942, 0.926),
+        6: (0.940, 0.921), 8: (0.945, 0.927), 9: (0.939, 0.921), 12: (0.942, 0.924),
+        16: (0.946, 0.922), 24: (0.953, 0.929), 36: (0.947, 0.935), 48: (0.943, 0.927),
+        72: (0.953, 0.935),
+    },
+}
+COVERAGE_LEVEL = 0.95
+
+
+def measured_coverage(n: int, kind: str = "mean", ci: float = 0.95
+                      ) -> tuple[float, float, int]:
+    """(normal, lognormal, n measured) coverage of the interval ``kind`` at ``n``:
+    the entry of MEASURED_COVERAGE at the largest measured n <= ``n``; NaN for a
+    level other than 95 % or n < 2."""
+    table = MEASURED_COVERAGE[kind]
+    below = [m for m in table if m <= n]
+    if abs(ci - COVERAGE_LEVEL) > 1e-12 or not below:
+        return _NAN, _NAN, 0
+    m = max(below)
+    return table[m][0], table[m][1], m
+
+
+def coverage_note(n: int, kind: str = "mean", ci: float = 0.95) -> str:
+    """One line a report can print beside an interval: its method and its measured
+    coverage, e.g. ``"t interval, n = 3: a nominal 95 % interval covers 94.1 % of
+    normal, 91.2 % of lognormal samples (measured)"``."""
+    method = "bootstrap-t" if n >= BOOT_T_MIN_N else (
+        "t interval" if kind == "mean" else "delta-method t interval")
+    normal, lognormal, at = measured_coverage(n, kind, ci)
+    if not math.isfinite(normal):
+        return f"{method}, n = {n}: coverage of a {100 * ci:g} % interval not measured"
+    what = "samples" if kind == "mean" else "paired samples"
+    where = f"n = {n}" if at == n else f"n = {n} (measured at n = {at})"
+    return (f"{method}, {where}: a nominal {100 * ci:g} % interval covers "
+            f"{100 * normal:.1f} % of normal, {100 * lognormal:.1f} % of lognormal "
+            f"{what} (measured)")
+
+
+def _coverage_samples(kind: str, dist: str, n: int, reps: int, rng
+                      ) -> tuple[np.ndarray, np.ndarray | None, float]:
+    if kind == "mean":
+        if dist == "normal":
+            return rng.normal(1.0, 0.3, (reps, n)), None, 1.0
+        return rng.lognormal(0.0, 1.0, (reps, n)), None, math.exp(0.5)
+    z, u, v = (rng.standard_normal((reps, n)) for _ in range(3))
+    c = math.sqrt(0.5)                     # correlation 0.5 through a shared z
+    if dist == "normal":
+        return 1.0 + 0.3 * c * (z + u), 0.6 * (1.0 + 0.3 * c * (z + v)), 0.6
+    return np.exp(c * (z + u)), 0.6 * np.exp(c * (z + v)), 0.6
+
+
+def simulate_coverage(kind: str, dist: str, n: int, *, reps: int = 2000,
+                      n_boot: int = 2000, seed: int = 0, ci: float = 0.95,
+                      blocks: int = 20) -> float:
+    """Fraction of ``reps`` simulated experiments whose interval contains the truth.
+
+    ``kind``: ``"mean"`` (the interval of :func:`describe`) or ``"ratio"`` (of
+    :func:`relative_change`); ``dist``: ``"normal"`` or ``"lognormal"``.  Mean:
+    n values from N(1, 0.3^2), or from exp(N(0, 1)) (mean e^0.5, skewness 6.2).
+    Ratio: pairs (x, y) with a shared seed effect z: x = 1 + 0.3 (z + u)/sqrt 2,
+    y = 0.6 (1 + 0.3 (z + v)/sqrt 2), or x = exp((z + u)/sqrt 2),
+    y = 0.6 exp((z + v)/sqrt 2), u, v, z independent N(0, 1): the true ratio of
+    means is 0.6 (a relative change of -40 %).  Vectorised; each of ``blocks``
+    blocks of experiments draws its own resample indices.  Deterministic given
+    ``seed``.
+    """
+    if kind not in ("mean", "ratio") or dist not in ("normal", "lognormal"):
+        raise ValueError(f"kind must be 'mean' or 'ratio' and dist 'normal' or "
+                         f"'lognormal', got {kind!r}, {dist!r}")
+    rng = np.random.default_rng(seed)
+    x, y, truth = _coverage_samples(kind, dist, n, reps, rng)
+    hits = 0
+    for rows in np.array_split(np.arange(reps), max(1, min(blocks, reps))):
+        idx = rng.integers(0, n, size=(n_boot, n)) if n >= BOOT_T_MIN_N else None
+        if kind == "mean":
+            lo, hi, _ = mean_ci_rows(x[rows], ci, idx)
+        else:
+            lo, hi, _, _ = ratio_ci_rows(x[rows], y[rows], ci, idx)
+        hits += int(np.count_nonzero((lo <= truth) & (truth <= hi)))
+    return hits / reps
+
+
 # --------------------------------------------------------------------------- describe
+
+def _method(kind: str, n: int, boot: bool, log: bool, n_boot: int) -> str:
+    scale = ", log scale" if log else ""
+    if boot:
+        return (f"bootstrap-t (studentised bootstrap, Efron & Tibshirani 1993 ch. 12.5; "
+                f"{n_boot} resamples{', of pairs' if kind == 'ratio' else ''}{scale})")
+    name = ("t interval of log(mean)" if log else "Student t") if kind == "mean" else \
+        f"delta-method t{scale}"
+    return name if n < BOOT_T_MIN_N else name + " (bootstrap-t degenerate: tied values)"
+
+
+def _coverage_fields(kind: str, n: int, boot: bool, ci: float) -> dict:
+    """ci_coverage_normal/_lognormal (measured, MEASURED_COVERAGE) and ci_label."""
+    if n >= BOOT_T_MIN_N and not boot:     # tied-data fallback: not what was measured
+        normal = lognormal = _NAN
+    else:
+        normal, lognormal, _ = measured_coverage(n, kind, ci)
+    label = (f"{100 * ci:g} % CI (measured coverage {100 * normal:.1f} % normal, "
+             f"{100 * lognormal:.1f} % lognormal)" if math.isfinite(normal)
+             else f"{100 * ci:g} % CI (coverage not measured)")
+    return {"ci_coverage_normal": normal, "ci_coverage_lognormal": lognormal,
+            "ci_label": label}
+
 
 def describe(x, *, n_boot: int = 2000, seed: int = 0, ci: float = 0.95) -> dict:
     """Summary of one sample (one metric of one cell across seeds).
 
     Args:
       x: (n,) values; non-finite ones are dropped and counted in ``n_missing``.
-      n_boot: bootstrap resamples for the CI of the mean.
+      n_boot: bootstrap resamples for the CI of the mean (used for n >= 5).
       seed: seed of the bootstrap generator (``numpy.random.default_rng``).
       ci: confidence level of the interval, e.g. 0.95.
 
     Returns:
       dict with ``n`` (finite values), ``n_missing``, ``mean``, ``sd`` (ddof = 1),
       ``median``, ``p95`` (linear interpolation), ``min``, ``max``, and
-      ``ci_low``/``ci_high``: a BCa bootstrap interval of the mean (Efron 1987)
-      at level ``ci_level`` — over repeated experiments with fresh seeds such an
-      interval contains the population mean in about ``ci`` of them (a little
-      less for very small or very skewed samples).  ``sd`` is NaN for n < 2 and
-      the interval is NaN for n < 2; for n = 0 everything but the counts is NaN.
-      When all values are equal the interval collapses to that value.
+      ``ci_low``/``ci_high``: an interval of the mean at nominal level
+      ``ci_level``, by n (see "intervals" above and :func:`mean_ci_rows`):
+
+      * n = 2..4: the t interval, of log(mean) for values >= 0 with a positive
+        mean (mean × exp(± t_{n-1} s / (mean sqrt n))), else Student's
+        (mean ± t_{n-1} s / sqrt n);
+      * n >= 5: the studentised bootstrap (bootstrap-t, Efron & Tibshirani 1993,
+        ch. 12.5) with ``n_boot`` resamples.
+
+      Measured coverage of the nominal 95 % interval (normal / lognormal
+      samples, MEASURED_COVERAGE): n = 3: 94.1 % / 91.2 %; n = 8: 95.0 % /
+      90.4 %; n = 9: 95.0 % / 91.2 %; n = 12: 95.2 % / 91.7 %; n = 36: 94.6 % /
+      92.1 %; n = 72: 95.6 % / 93.4 % (the BCa interval used before: 72 % /
+      63 %, 88 % / 80 %, 89 % / 84 %, 91 % / 84 %, 93 % / 89 % at n = 3, 8, 9,
+      12, 36).  For skewed samples it is *less* than the nominal level:
+      ``ci_coverage_normal``, ``ci_coverage_lognormal`` carry the measured
+      figures at this n and ``ci_label`` says them in words (e.g. "95 % CI
+      (measured coverage 94.1 % normal, 91.2 % lognormal)"); NaN / "not measured"
+      at a level other than 95 %.  ``ci_method`` names the method used.
+      ``sd`` and the interval are NaN for n < 2; for n = 0 everything but the
+      counts is NaN.  When all values are equal the interval collapses to that
+      value.
     """
     ci = _check_ci(ci)
     n_boot = _check_n_boot(n_boot)
@@ -156,7 +523,9 @@ def describe(x, *, n_boot: int = 2000, seed: int = 0, ci: float = 0.95) -> dict:
     n = int(finite.size)
     out = {"n": n, "n_missing": int(a.size - n), "mean": _NAN, "sd": _NAN,
            "median": _NAN, "p95": _NAN, "min": _NAN, "max": _NAN,
-           "ci_low": _NAN, "ci_high": _NAN, "ci_level": ci, "ci_method": CI_METHOD}
+           "ci_low": _NAN, "ci_high": _NAN, "ci_level": ci, "ci_method": CI_METHOD,
+           "ci_coverage_normal": _NAN, "ci_coverage_lognormal": _NAN,
+           "ci_label": "no interval (n < 2)"}
     if n == 0:
         return out
     mean = float(finite.mean())
@@ -166,9 +535,12 @@ def describe(x, *, n_boot: int = 2000, seed: int = 0, ci: float = 0.95) -> dict:
     if n < 2:
         return out
     out["sd"] = float(finite.std(ddof=1))
-    boot = finite[_resample_indices(n, n_boot, seed)].mean(axis=1)
-    jack = (finite.sum() - finite) / (n - 1)  # leave-one-out means
-    out["ci_low"], out["ci_high"] = _bca_interval(boot, mean, jack, ci)
+    idx = _resample_indices(n, n_boot, seed) if n >= BOOT_T_MIN_N else None
+    lo, hi, boot = mean_ci_rows(finite[None, :], ci, idx)
+    log = bool(np.all(finite >= 0) and mean > 0)
+    out.update(ci_low=float(lo[0]), ci_high=float(hi[0]),
+               ci_method=_method("mean", n, bool(boot[0]), log and not boot[0], n_boot),
+               **_coverage_fields("mean", n, bool(boot[0]), ci))
     return out
 
 
@@ -350,26 +722,44 @@ def relative_change(x, y, *, n_boot: int = 2000, seed: int = 0, ci: float = 0.95
     """Paired relative change of mean(y) against mean(x): (mean(y) - mean(x)) / mean(x).
 
     ``relative_change(pso_error, hybrid_error)`` = -0.40 reads "hybrid error 40 %
-    below PSO".  The interval is a BCa bootstrap (Efron 1987) that resamples
-    *pairs* (seeds), so the correlation that common random numbers create is
-    kept: over repeated experiments with new seeds it contains the population
-    ratio in about ``ci`` of them.  Meaningful for metrics with a positive mean
-    (errors, times, energies).
+    below PSO".  The interval is one of the ratio mean(y)/mean(x), minus 1, with
+    the pairs (seeds) kept together, so the correlation that common random
+    numbers create is kept; on the log scale when every value is >= 0 and both
+    means are positive (then the change stays above -100 %), else on the
+    ratio's own scale.  By n (pairs), see :func:`ratio_ci_rows`:
+
+    * n = 2..4: the delta-method t interval: theta_hat ± t_{n-1} se, se the
+      standard error of the linearised values (y/mean y - x/mean x on the log
+      scale), Efron & Tibshirani 1993 ch. 21.1;
+    * n >= 5: the studentised bootstrap (bootstrap-t, ch. 12.5) of the same
+      statistic, ``n_boot`` resamples of pairs.
+
+    Measured coverage of the nominal 95 % interval (paired normal / paired
+    lognormal samples, :func:`simulate_coverage`, MEASURED_COVERAGE): n = 3:
+    95.3 % / 89.1 %; n = 8: 94.5 % / 92.7 %; n = 9: 93.9 % / 92.1 %; n = 12:
+    94.2 % / 92.4 %; n = 36: 94.7 % / 93.5 % (the BCa interval used before:
+    72 % / 69 %, 89 % / 84 %, 89 % / 84 %, 91 % / 87 %, 94 % / 89 %);
+    ``ci_coverage_normal``, ``ci_coverage_lognormal`` and ``ci_label`` carry
+    them for this n.  Meaningful for metrics with a
+    positive mean (errors, times, energies).
 
     Returns:
       dict with ``estimate`` (a fraction; ×100 for percent), ``ci_low``,
-      ``ci_high``, ``ci_level``, ``ci_method``, ``n_pairs``, ``n_missing``,
+      ``ci_high``, ``ci_level``, ``ci_method``, ``ci_coverage_normal``,
+      ``ci_coverage_lognormal``, ``ci_label``, ``n_pairs``, ``n_missing``,
       ``mean_x``, ``mean_y``.  ``estimate`` is NaN when mean(x) = 0 or there are
       no pairs; the interval is NaN for fewer than 2 pairs.  Resamples whose
-      mean(x) is 0 are left out of the interval.
+      statistic is undefined (mean(x) = 0 on the ratio's scale, both means 0 on
+      the log scale) are left out of the bootstrap.
     """
     ci = _check_ci(ci)
     n_boot = _check_n_boot(n_boot)
     xf, yf, n_missing = _paired(x, y)
     n = int(xf.size)
     out = {"estimate": _NAN, "ci_low": _NAN, "ci_high": _NAN, "ci_level": ci,
-           "ci_method": CI_METHOD + ", resampling pairs", "n_pairs": n,
-           "n_missing": n_missing, "mean_x": _NAN, "mean_y": _NAN}
+           "ci_method": CI_METHOD + ", resampling pairs", "ci_coverage_normal": _NAN,
+           "ci_coverage_lognormal": _NAN, "ci_label": "no interval (n < 2)",
+           "n_pairs": n, "n_missing": n_missing, "mean_x": _NAN, "mean_y": _NAN}
     if n == 0:
         return out
     mx, my = float(xf.mean()), float(yf.mean())
@@ -380,12 +770,11 @@ def relative_change(x, y, *, n_boot: int = 2000, seed: int = 0, ci: float = 0.95
     out["estimate"] = estimate
     if n < 2:
         return out
-    idx = _resample_indices(n, n_boot, seed)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        boot = yf[idx].mean(axis=1) / xf[idx].mean(axis=1) - 1.0
-        jack = ((yf.sum() - yf) / (n - 1)) / ((xf.sum() - xf) / (n - 1)) - 1.0
-    jack = jack[np.isfinite(jack)]
-    out["ci_low"], out["ci_high"] = _bca_interval(boot, estimate, jack, ci)
+    idx = _resample_indices(n, n_boot, seed) if n >= BOOT_T_MIN_N else None
+    lo, hi, boot, log = ratio_ci_rows(xf[None, :], yf[None, :], ci, idx)
+    out.update(ci_low=float(lo[0]) - 1.0, ci_high=float(hi[0]) - 1.0,
+               ci_method=_method("ratio", n, bool(boot[0]), bool(log[0]), n_boot),
+               **_coverage_fields("ratio", n, bool(boot[0]), ci))
     return out
 
 
@@ -476,7 +865,9 @@ def compare_paired(table: Sequence[Mapping[str, Any]], by: str, metric: str,
       baseline when given): the ``within`` values, ``a``, ``b``, ``metric``,
       ``match``, ``n_pairs``, ``mean_a``, ``mean_b``, ``mean_diff`` (mean of
       a - b over pairs), ``rel_change`` ((mean_a - mean_b) / mean_b) with
-      ``rel_ci_low``/``rel_ci_high`` (paired BCa bootstrap), ``p`` (two-sided
+      ``rel_ci_low``/``rel_ci_high`` (the interval of :func:`relative_change`:
+      t for n < 5 pairs, paired bootstrap-t above) with ``rel_ci_method`` and
+      ``rel_ci_label`` (its measured coverage in words), ``p`` (two-sided
       Wilcoxon signed-rank) and ``test_method``, ``p_holm`` (Holm 1979 across
       all rows returned), ``effect_size`` (rank-biserial r, Kerby 2014; > 0 when
       a tends to be higher) and ``verdict`` in plain words, e.g. ``"hybrid lower
@@ -523,7 +914,8 @@ def compare_paired(table: Sequence[Mapping[str, Any]], by: str, metric: str,
                 mean_a=rc["mean_y"], mean_b=rc["mean_x"],
                 mean_diff=float(np.mean(xa[ok] - xb[ok])) if ok.any() else _NAN,
                 rel_change=rc["estimate"], rel_ci_low=rc["ci_low"],
-                rel_ci_high=rc["ci_high"], ci_level=ci, p=w["p"],
+                rel_ci_high=rc["ci_high"], rel_ci_method=rc["ci_method"],
+                rel_ci_label=rc["ci_label"], ci_level=ci, p=w["p"],
                 test_method=w["method"], p_min=w["p_min"],
                 effect_size=w["effect_size"])
             results.append(row)
@@ -577,8 +969,8 @@ def best_setting(rows: Sequence[Mapping[str, Any]], params: Sequence[str], metri
 
     Returns:
       dict with ``best`` and ``runner_up`` (``None`` with a single setting):
-      ``{"params": {...}, "label", **describe(...)}`` — the mean with its BCa
-      bootstrap interval across seeds; ``n_pairs``, ``p``, ``test_method``,
+      ``{"params": {...}, "label", **describe(...)}`` — the mean with its
+      interval across seeds (see :func:`describe`); ``n_pairs``, ``p``, ``test_method``,
       ``effect_size`` (rank-biserial r of best - runner-up, Kerby 2014),
       ``beats_runner_up`` (bool), ``verdict`` (plain words), ``ranking`` (every
       setting's params, mean, CI and n, best first), ``metric``,
