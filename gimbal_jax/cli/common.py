@@ -350,13 +350,14 @@ def run_health(metrics, *, steps_per_run: int, duration_s, scenarios, rated_curr
                      f"(max {np.nanmax(peak):.3g} A)" if n else "peak current n/a")
     if rms is not None and n:
         k = count(rms > 1.0)   # the continuous (thermal) rating: a flag
-        parts.append(f"RMS current over rated in {k} (max {np.nanmax(rms):.2g}× rated)")
+        parts.append(f"RMS current over rated in {k} run{'s' * (k != 1)} "
+                     f"(max {np.nanmax(rms):.2g}× rated)")
         if k:
             flags.append("RMS current over rated")
     if over is not None and n:
         k = count(over > 0)
         mx = f", max rise {np.nanmax(rise):.3g} K" if rise is not None else ""
-        parts.append(f"winding over its temperature limit in {k}{mx}")
+        parts.append(f"winding over its temperature limit in {k} run{'s' * (k != 1)}{mx}")
         if k:
             flags.append("winding over its limit")
     else:
