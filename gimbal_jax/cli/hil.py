@@ -259,7 +259,10 @@ def run_device_cmd(args) -> int:
                     delay_telemetry_s=args.delay_telemetry,
                     protocol_version=args.protocol_version or PROTOCOL_VERSION,
                     truncate_after_s=args.truncate_after, silence_s=args.silence)
-    dev = VirtualDevice(fw, speed=speed, faults=faults, link=args.link, max_s=args.max_seconds)
+    # the plant twin may step slower than real time on a small machine: its clock is then
+    # simulated (INFO clock scale 0); the kinematic plant keeps real time (skips periods)
+    dev = VirtualDevice(fw, speed=speed, faults=faults, link=args.link, max_s=args.max_seconds,
+                        simulated_clock=args.plant == "twin")
     dev.install_signal_handlers()
     path = dev.open()
     print(path, flush=True)

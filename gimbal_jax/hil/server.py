@@ -36,13 +36,20 @@ class VirtualDevice:
     ``stop()``, a signal, or ``max_s`` wall seconds."""
 
     def __init__(self, firmware: Firmware, speed: float = 1.0, faults: Faults | None = None,
-                 link: str | None = None, max_s: float | None = None):
+                 link: str | None = None, max_s: float | None = None,
+                 simulated_clock: bool = False):
         if not (math.isfinite(speed) and speed > 0):
             raise ValueError("speed must be a positive number")
         self.fw = firmware
         self.speed = speed
         self.faults = faults or Faults()
         self.tx = DeviceTransport(firmware, self.faults, speed)
+        #: simulated_clock: the device clock is the count of periods stepped (a plant
+        #: twin slower than real time slows the loop down, it does not skip periods);
+        #: INFO then says clock scale 0 and the host checks no age against real time
+        self.simulated_clock = simulated_clock
+        if simulated_clock:
+            firmware.clock_scale = 0.0
         self.stats = self.tx.stats
         self.link = link
         self.max_s = max_s
@@ -136,6 +143,10 @@ class VirtualDevice:
             now = time.perf_counter()
             if deadline > now:
                 time.sleep(deadline - now)
+            elif self.simulated_clock and now - deadline > _CATCH_UP_S:
+                self.stats.overruns += 1
+                self.fw.overrun = True
+                deadline = now
             elif now - deadline > _CATCH_UP_S:
                 # the device clock keeps to real time as a hardware timer does (the host
                 # checks it): a lag up to _CATCH_UP_S is caught up by back-to-back periods,

@@ -23,7 +23,11 @@ class ClockCheck:
     ``update(t_us, t_host)`` → (device time s, unwrapped; age s; stale)."""
 
     def __init__(self, scale: float = 1.0):
-        self.scale = float(scale) if scale > 0 else 1.0
+        #: INFO's clock scale 0 declares a simulated clock (a virtual device stepping
+        #: its plant as fast as the machine allows): only frozen and backwards time are
+        #: checked then, age and jumps are not (there is no real-time line to measure)
+        self.simulated = not scale > 0
+        self.scale = 1.0 if self.simulated else float(scale)
         self.reset()
 
     def reset(self, t_us: int | None = None, t_host: float | None = None):
@@ -60,6 +64,8 @@ class ClockCheck:
             self.frozen_since = None
         self.last_us = t_us
         self.t_dev += d * 1e-6
+        if self.simulated:
+            return self.t_dev, 0.0, False
         lead = self.t_dev - self.scale * t_host
         dt = max(t_host - self.h_env, 0.0)
         # ahead of the envelope by more than (1 + tolerance) × host time allows: a jump
