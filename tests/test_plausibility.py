@@ -365,3 +365,13 @@ def test_sweep_health_over_result_rows():
     line = sweep_health(rows, sp, cfg)
     assert line.startswith("run health (3 runs):")
     assert "peak current over the rated 0.1 A in 3 runs" in line   # the row's own rating
+
+
+def test_sweep_axis_written_as_a_config_key_is_checked_in_its_units():
+    cfg = load_config(CONFIGS / "two_axis.yaml")
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        out = check_sweep_axes([_Axis("hardware.gearhead.backlash_deg", [1.0, 57.3])], "grid",
+                               cfg, "spec.yaml")
+    assert len(out) == 1 and "axes[0].values[1]" in out[0] and "over 10°" in out[0]
+    assert len(w) == 1

@@ -594,6 +594,21 @@ _SWEEP_HINTS = {"plant.backlash_width":
 MAX_SWEEP_COMBOS = 4096
 
 
+def _sweep_key(param: str, cfg):
+    """(config key, conversion) of a sweep axis: a ``plant.X`` of :data:`SWEEP_KEYS`, or an
+    axis written as the config key of a number itself (``hardware.gearhead.backlash_deg``);
+    None for any other axis."""
+    if param in SWEEP_KEYS:
+        return SWEEP_KEYS[param]
+    node = cfg
+    for p in param.split("."):
+        if not dataclasses.is_dataclass(node) or p not in {f.name for f in
+                                                           dataclasses.fields(node)}:
+            return None
+        node = getattr(node, p)
+    return (param, float) if isinstance(node, float) else None
+
+
 def _num(v) -> float:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else 0.0
 
@@ -608,7 +623,7 @@ def check_sweep_axes(axes, mode: str, cfg, file: str | None = None) -> list[str]
     import itertools
 
     plant = [(i, ax.param, list(enumerate(ax.points()))) for i, ax in enumerate(axes)
-             if ax.param in SWEEP_KEYS]
+             if _sweep_key(ax.param, cfg)]
     if not plant:
         return []
     if sum(len(p) for _, _, p in plant) > MAX_SWEEP_COMBOS:   # a long axis: its extremes
@@ -632,7 +647,7 @@ def check_sweep_axes(axes, mode: str, cfg, file: str | None = None) -> list[str]
         for (i, param, _), (j, v) in zip(plant, combo):
             if j is None:
                 continue
-            key, conv = SWEEP_KEYS[param]
+            key, conv = _sweep_key(param, cfg)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 continue   # the sweep's own validation reports it
             try:
@@ -642,8 +657,9 @@ def check_sweep_axes(axes, mode: str, cfg, file: str | None = None) -> list[str]
             unit = _SWEEP_UNITS.get(param, "")
             conv_txt = "" if conv is float else f": {key.rsplit('.', 1)[1]} {_g(conv(float(v)))}"
             hint = _SWEEP_HINTS.get(param, lambda v: "")(float(v))
+            units = f" (SI units{conv_txt})" if param in SWEEP_KEYS else ""
             what.append((i, j, param, key, f"{param} = {_g(float(v))}"
-                         f"{' ' + unit if unit else ''} (SI units{conv_txt})", hint))
+                         f"{' ' + unit if unit else ''}{units}", hint))
         if not what or c.hardware.motor.back_emf_V_s_per_rad <= 0 \
                 or c.hardware.motor.torque_constant_Nm_per_A <= 0 \
                 or c.hardware.motor.resistance_ohm <= 0 or c.hardware.motor.rated_current_A <= 0 \
