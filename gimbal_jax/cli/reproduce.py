@@ -259,8 +259,8 @@ def run(args) -> int:
         + ("these runs see none of them and " if dur <= 1.0 else "")
         + "the figures below do not test the paper's claims.", ""]
     sec = short + ["## The paper's claims beside ours", "",
-           "Verdict rules: an absolute number holds if it lies inside our 95 % CI of the mean; "
-           "a relative claim holds if the paper's percentage lies inside our paired 95 % CI of "
+           "Verdict rules: an absolute number holds if it lies inside our nominal 95 % CI of the mean; "
+           "a relative claim holds if the paper's percentage lies inside our paired nominal 95 % CI of "
            "the relative change, holds only in direction if our CI excludes zero on the "
            "paper's side.  Our plant constants are estimates (configs/gimbal/two_axis.yaml), "
            "nothing was tuned to the paper's figures.", "",

@@ -2,7 +2,7 @@
 measurements, with a verdict each.
 
 Verdict rules (stated in the report):
-- an absolute value holds if the paper's number lies inside our 95 % CI of the
+- an absolute value holds if the paper's number lies inside our nominal 95 % CI of the
   mean; otherwise "does not hold" with our value and the ratio;
 - a relative claim ("x % below") holds if the paper's percentage lies inside our
   paired 95 % CI of the relative change; "holds only in direction" if our CI

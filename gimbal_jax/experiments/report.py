@@ -168,7 +168,7 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
            f"{manifest.get('jax', '?')} on {', '.join(manifest.get('devices', [])) or '?'}",
            "- every run: 8 s (or the spec's duration) at 1 kHz, IK at the spec's rate, "
            "seeds as common random numbers across solvers (same S2 draws per seed)",
-           "- intervals are 95 % BCa bootstrap confidence intervals of the mean over runs; "
+           "- intervals are nominal 95 % confidence intervals of the mean over runs (" + stats.INTERVAL_METHOD + "); "
            "comparisons are paired on (scenario, trajectory, seed"
            + (", parameters" if params else "") + "), Wilcoxon signed-rank with Holm "
            "correction",

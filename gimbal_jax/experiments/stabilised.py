@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .stats import compare_paired, describe
+from .stats import INTERVAL_METHOD, compare_paired, coverage_sentence, describe
 
 #: the issue's targets (mean true LOS error, deg): (scenario, trajectory) → limit
 TARGETS = (("none", "circular", 0.005), ("S1", "circular", 0.01), ("S3", "circular", 0.01),
@@ -47,7 +47,7 @@ def side_by_side(paper_rows: Sequence[dict], stab_rows: Sequence[dict], solver: 
              and _cell(stab_rows, solver=solver, scenario=sc, trajectory=tr)]
     md = ["## Paper hardware and the stabilised design, side by side", "",
           f"The same protocol ({solver} IK at 50 Hz, 8 s runs, true LOS error, mean over "
-          f"seeds with a 95 % BCa interval).  *Paper*: `two_axis.yaml` — the paper's "
+          f"seeds with a nominal 95 % interval, {INTERVAL_METHOD}).  *Paper*: `two_axis.yaml` — the paper's "
           f"hardware (14:1 gearhead with 1° free play, 4096-CPR motor encoder) and its "
           f"cascaded PI at 1 kHz.  *Stabilised*: `two_axis_stabilised.yaml` — direct drive, "
           f"20-bit axis encoder, payload MEMS gyro, the stabilised controller at 4 kHz with "
@@ -55,6 +55,7 @@ def side_by_side(paper_rows: Sequence[dict], stab_rows: Sequence[dict], solver: 
           f"(reports/tune/report.md).", "",
           "| scenario | trajectory | paper: LOS (deg) | stabilised: LOS (deg) | ratio | "
           "paper: energy (J) | stabilised: energy (J) |", "|---|---|---|---|---|---|---|"]
+    ns = []
     for sc, tr in cells:
         a = _cell(paper_rows, solver=solver, scenario=sc, trajectory=tr)
         b = _cell(stab_rows, solver=solver, scenario=sc, trajectory=tr)
@@ -62,13 +63,14 @@ def side_by_side(paper_rows: Sequence[dict], stab_rows: Sequence[dict], solver: 
         ea, eb = (describe(_vals(x, "electrical_energy_J")) for x in (a, b))
         md.append(f"| {sc} | {tr} | {_ci(da)} (n={da['n']}) | {_ci(db)} (n={db['n']}) | "
                   f"{da['mean'] / db['mean']:.0f}× | {_ci(ea)} | {_ci(eb)} |")
-    return md + [""]
+        ns += [da["n"], db["n"]]
+    return md + ["", coverage_sentence(ns), ""]
 
 
 def targets(stab_rows: Sequence[dict], solver: str = "hybrid") -> tuple[list[str], list[dict]]:
     md = ["## The stabilised design against the targets of issue 12", "",
           f"{solver} IK at 50 Hz, `two_axis_stabilised.yaml`, true LOS error (mean over "
-          f"distinct seeds; CI 95 % BCa).  *Saturated*: control steps with the voltage "
+          f"distinct seeds; nominal 95 % CI, {INTERVAL_METHOD}).  *Saturated*: control steps with the voltage "
           f"at its limit, summed over the seeds; *I_rms/I_rated*: the worst seed's RMS "
           f"current over the motor's rated current; *winding*: seeds whose winding would "
           f"pass its rated temperature.", "",
@@ -121,7 +123,7 @@ def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid") -> li
         ik[s] = (e_ik, e_los)
         md.append(f"| {s} | {e_ik:.3g} | {e_los:.3g} | {e_ik / e_los:.2g} | {it:.3g} |")
     md += ["", f"Paired differences against `{baseline}` (same scenario, trajectory and seed; "
-               f"relative change with a paired 95 % BCa interval; Wilcoxon signed-rank, Holm "
+               f"relative change with a paired nominal 95 % interval; Wilcoxon signed-rank, Holm "
                f"over the table):", "",
            "| scenario | trajectory | solver | mean LOS (deg) | "
            f"{baseline} (deg) | difference (deg) | relative change [95 % CI] | p (Holm) | "
@@ -134,7 +136,8 @@ def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid") -> li
                   f"[{100 * c['rel_ci_low']:+.1f}, {100 * c['rel_ci_high']:+.1f}] | "
                   f"{c['p_holm']:.2g} | {c['ci_verdict']} than {baseline} |")
     n_pairs = min((c["n_pairs"] for c in comp), default=0)
-    md += ["", f"The verdict reads the paired 95 % CI of the relative change.  With "
+    md += ["", coverage_sentence([c["n_pairs"] for c in comp], "ratio"),
+           "", f"The verdict reads the paired nominal 95 % CI of the relative change.  With "
                f"{n_pairs} pairs per cell the exact signed-rank test cannot go below "
                f"p = 2/2^{n_pairs} = {2 / 2 ** n_pairs:.2g}, so over {len(comp)} comparisons "
                f"Holm's adjustment cannot reach 5 % whatever the effect: more seeds "
@@ -152,7 +155,7 @@ def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid") -> li
         md.append(f"- **{s}**: IK error {e_ik:.2g}° ({e_ik / e_los:.0%} of its LOS error; "
                   f"{baseline}: {b_ik:.2g}°).  Worse than {baseline} in {len(worse)} of "
                   f"{len(rows)} cells, better in {len(better)}, no difference shown in the "
-                  f"rest (paired 95 % CI of the relative change)."
+                  f"rest (paired nominal 95 % CI of the relative change)."
                   + (" Its IK error is a visible part of the loop's error budget here."
                      if e_ik > 0.1 * e_los else
                      f" Its IK error is below a tenth of the loop's error, and the two track "

@@ -412,6 +412,28 @@ def coverage_note(n: int, kind: str = "mean", ci: float = 0.95) -> str:
             f"{what} (measured)")
 
 
+#: how the intervals are built, in the words a report prints beside them
+INTERVAL_METHOD = ("t interval (on the log scale for positive data) below 5 runs, "
+                   "studentised bootstrap (bootstrap-t) from 5 runs")
+
+
+def coverage_sentence(ns, kind: str = "mean", ci: float = 0.95) -> str:
+    """One sentence for a report: the measured coverage of its nominal intervals at each
+    sample size ``ns`` it prints (MEASURED_COVERAGE), e.g. ``"Measured coverage of the
+    nominal 95 % intervals: n = 3: 94.1 % (normal) / 91.2 % (lognormal); …"``."""
+    parts = []
+    for n in sorted({int(n) for n in ns if int(n) >= 2}):
+        normal, lognormal, _ = measured_coverage(n, kind, ci)
+        if math.isfinite(normal):
+            parts.append(f"n = {n}: {100 * normal:.1f} % (normal) / {100 * lognormal:.1f} % "
+                         f"(lognormal)")
+    if not parts:
+        return ""
+    what = "intervals of the mean" if kind == "mean" else "paired intervals"
+    return (f"Measured coverage of the nominal {100 * ci:g} % {what} ({INTERVAL_METHOD}): "
+            + "; ".join(parts) + ".")
+
+
 def _coverage_samples(kind: str, dist: str, n: int, reps: int, rng
                       ) -> tuple[np.ndarray, np.ndarray | None, float]:
     if kind == "mean":

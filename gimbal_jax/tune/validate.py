@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from ..experiments.stats import describe
+from ..experiments.stats import INTERVAL_METHOD, coverage_sentence, describe
 
 
 def random_search(prob, budget: int, seed: int):
@@ -65,7 +65,7 @@ def run_validation(cfg, plant, ctl, candidates: dict, vs, progress=None, predict
 
 
 def paired(rows, a: str, b: str, scenario: str, trajectory: str, metric: str) -> dict:
-    """describe() of the paired differences a − b over seeds (BCa CI of the mean)."""
+    """describe() of the paired differences a − b over seeds (CI of the mean: stats.INTERVAL_METHOD)."""
     pick = lambda c: {r["seed"]: r[metric] for r in rows if r["candidate"] == c
                       and r["scenario"] == scenario and r["trajectory"] == trajectory}
     x, y = pick(a), pick(b)
@@ -148,7 +148,8 @@ def report_markdown(spec, spec_path, base_path, prob, history, gains: dict, figs
           f"none used while tuning: the tuner never runs the simulator), the full non-smooth "
           f"model (quantised encoders, gyro noise and bias, Coulomb friction, voltage limit), "
           f"{vs.solver} IK at {vs.ik_rate_hz:g} Hz, {vs.duration_s:g} s runs.  Mean over "
-          f"seeds with a 95 % BCa bootstrap interval.", "",
+          f"seeds with a nominal 95 % interval ({INTERVAL_METHOD}). "
+          f"{coverage_sentence([vs.seeds])}", "",
           "| scenario | trajectory | " + " | ".join(f"{c} LOS (deg)" for c in gains)
           + " | " + " | ".join(f"{c} energy (J)" for c in gains) + " | saturated steps |",
           "|---" * (3 + 2 * len(gains)) + "|"]
@@ -165,7 +166,7 @@ def report_markdown(spec, spec_path, base_path, prob, history, gains: dict, figs
                               and r["scenario"] == sc and r["trajectory"] == tr)) for c in gains}
             L.append(f"| {sc} | {tr} | " + " | ".join(cells) + " | "
                      + ", ".join(f"{c}: {v}" for c, v in sat.items()) + " |")
-    L += ["", "Paired differences of the mean LOS error (deg; same seeds, 95 % BCa interval "
+    L += ["", "Paired differences of the mean LOS error (deg; same seeds, nominal 95 % interval "
               "of the mean difference; negative = the first is better):", "",
           "| scenario | trajectory | tuned − hand-set | tuned − random search | verdict |",
           "|---|---|---|---|---|"]
