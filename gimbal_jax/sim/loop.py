@@ -172,8 +172,10 @@ class RunMetrics(NamedTuple):
     ik_error_rad: jnp.ndarray         # mean IK pointing error (solver's own)
     saturated_steps: jnp.ndarray      # control steps with a saturated voltage
     encoder_los_error_deg: jnp.ndarray  # mean LOS error as the encoders see it (paper's metric)
-    current_peak_A: jnp.ndarray       # max over joints and 1 ms periods of |mean current|
-    current_rms_A: jnp.ndarray        # max over joints of the run's RMS current
+    current_peak_A: jnp.ndarray       # max over joints and control periods of the period's
+    #                                   RMS current √(mean of i² over its sub-steps), A
+    current_rms_A: jnp.ndarray        # max over joints of √(mean of i² over all sub-steps), A
+    #                                   (same sub-step currents: peak ≥ RMS; summary.CURRENT_DEFINITION)
     current_rms_over_rated: jnp.ndarray  # max over joints of I_rms / I_rated (I²t)
     electrical_power_W: jnp.ndarray   # mean power drawn from the supply, all motors
     winding_rise_max_K: jnp.ndarray   # peak winding temperature rise (two-node model)
@@ -331,7 +333,8 @@ def _accumulate(lp: _Loop, sums: Sums, t1, err, err_enc, info, sat, th) -> Sums:
         elec_energy=sums.elec_energy + jnp.sum(info.elec_energy_pos_J),
         saturated=sums.saturated + jnp.any(sat | info.voltage_saturated).astype(jnp.int32),
         settle_run=run, settle_time=settle, enc_err=sums.enc_err + err_enc,
-        current_peak=jnp.maximum(sums.current_peak, jnp.abs(info.current_mean)),
+        # the period's RMS current over its sub-steps: the same samples as current_rms_A
+        current_peak=jnp.maximum(sums.current_peak, jnp.sqrt(info.current_sq_mean)),
         current_sq=sums.current_sq + info.current_sq_mean,
         winding_peak=jnp.maximum(sums.winding_peak, th.winding))
 

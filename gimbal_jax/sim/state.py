@@ -38,7 +38,7 @@ class Sums(NamedTuple):
     work_pos: Any      # () J: Σ max(τ q̇, 0) Δt over joints
     elec_energy: Any   # () J: Σ max(V i, 0) Δt drawn from the supply, all motors
     saturated: Any     # () int32: steps with a saturated voltage
-    current_peak: Any  # (n,) A: max over steps of |mean current over the step|
+    current_peak: Any  # (n,) A: max over steps of the step's RMS current (sub-steps)
     current_sq: Any    # (n,) A²·steps: Σ mean-square current over the step (I²t, T7)
     winding_peak: Any  # (n,) K: max winding temperature rise (two-node model, T2/T4)
     settle_run: Any    # () int32: consecutive steps inside the settling band after the step

@@ -21,6 +21,14 @@ UNITS = {
     "load_encoder_los_error_deg": "deg", "gyro_error_rms_deg_s": "deg/s",
 }
 
+#: how current_peak_A and current_rms_A are defined (simulate --help, README, reports)
+CURRENT_DEFINITION = (
+    "current_peak_A and current_rms_A are on one time base, the plant's sub-steps "
+    "(0.1 ms at 1 kHz and 10 sub-steps; i: a sub-step's mean armature current): "
+    "current_rms_A = max over joints of sqrt(mean of i^2 over the run); current_peak_A "
+    "= max over joints and control periods of sqrt(mean of i^2 over the period), the "
+    "largest 1-period RMS current, so peak >= RMS")
+
 
 def summarize_runs(metrics: RunMetrics, index=None) -> dict:
     """{``metric.mean``, ``metric.sd``, ``metric.n``} over the selected runs.
