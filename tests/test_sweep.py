@@ -26,7 +26,7 @@ trajectories: [circular]
 seeds: 3
 simulation: {{duration_s: 0.1}}
 axes:
-  - {{param: gains.kp_pos, values: [30.0, 50.0]}}
+  - {{param: controller.gains.kp_pos, values: [30.0, 50.0]}}
 chunk_size: 2
 """
 
@@ -47,24 +47,38 @@ BAD_SPECS = [
     ("missing solvers", GOOD.replace("solvers: [analytic]\n", ""), "solvers", "missing"),
     ("missing base", GOOD.replace(f"base_config: {BASE}\n", ""), "base_config", "missing"),
     ("base not found", GOOD.replace(BASE, "/nonexistent/x.yaml"), "base_config", "not found"),
-    ("axis without namespace", GOOD.replace("gains.kp_pos", "kp_pos"), "axes[0].param",
+    ("axis without namespace", GOOD.replace("controller.gains.kp_pos", "kp_pos"), "axes[0].param",
      "namespace"),
     ("unknown gain", GOOD.replace("gains.kp_pos", "gains.kp_position"), "axes[0].param",
-     "unknown gain"),
+     "did you mean 'kp_pos'"),
+    ("unknown old gain", GOOD.replace("controller.gains.kp_pos", "gains.kp_position"),
+     "axes[0].param", "unknown gain"),
+    ("unknown config key", GOOD.replace("controller.gains.kp_pos", "hardware.gearhead.backlsh_deg"),
+     "axes[0].param", "did you mean 'backlash_deg'"),
+    ("config key not swept", GOOD.replace("controller.gains.kp_pos", "hardware.motor.model"),
+     "axes[0].param", "does not vary"),
+    ("config value out of range", GOOD.replace("controller.gains.kp_pos, values: [30.0, 50.0]",
+                                               "hardware.gearhead.backlash_deg, values: [0.5, -1]"),
+     "axes[0].values[1]", ">= 0"),
+    ("config choice typo", GOOD.replace("controller.gains.kp_pos, values: [30.0, 50.0]",
+                                        "controller.predictor, values: [hold, kalmann]"),
+     "axes[0].values[1]", "did you mean 'kalman'"),
+    ("two axes, one field", GOOD.replace("axes:\n", "axes:\n  - {param: gains.kp_pos, values: [1.0]}\n"),
+     "axes[1].param", "keep one of them"),
     ("two value kinds", GOOD.replace("values: [30.0, 50.0]", "values: [1.0], range: [0, 1, 3]"),
      "axes[0]", "exactly one of"),
     ("bad range", GOOD.replace("values: [30.0, 50.0]", "range: [0, 1, 2.5]"), "axes[0].range",
      "integer"),
     ("log range non-positive", GOOD.replace("values: [30.0, 50.0]", "log_range: [0, 1, 3]"),
      "axes[0].log_range", "positive"),
-    ("param of no solver", GOOD.replace("gains.kp_pos", "params.de.F"), "axes[0].param",
+    ("param of no solver", GOOD.replace("controller.gains.kp_pos", "params.de.F"), "axes[0].param",
      "none of the solvers"),
     ("bad mode", GOOD + "mode: cross\n", "mode", "grid"),
     ("zip lengths", GOOD.replace("chunk_size: 2", "mode: zip\nchunk_size: 2").replace(
-        "axes:\n", "axes:\n  - {param: gains.ki_pos, values: [1.0, 2.0, 3.0]}\n"), "axes",
+        "axes:\n", "axes:\n  - {param: controller.gains.ki_pos, values: [1.0, 2.0, 3.0]}\n"), "axes",
      "equal length"),
     ("bad static value", GOOD.replace("[analytic]", "[de]").replace(
-        "gains.kp_pos, values: [30.0, 50.0]", "solver.strategy, values: [rand9]"),
+        "controller.gains.kp_pos, values: [30.0, 50.0]", "solver.strategy, values: [rand9]"),
      "axes[0].param", "strategy"),
     ("ik rate", GOOD.replace("duration_s: 0.1", "duration_s: 0.1, ik_rate_hz: 33"),
      "simulation.ik_rate_hz", "divid"),

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..config.schema import ConfigError
-from .spec import CASE_KEYS, SIM_KEYS, SweepSpec
+from .spec import CASE_KEYS, CONFIG_AXES, CONFIG_ROOTS, DEPRECATED, SIM_KEYS, SweepSpec
 
 
 @dataclasses.dataclass
@@ -27,12 +27,16 @@ class Group:
     static: dict            # solver factory keywords
     sim: dict               # SimSpec keywords
     rows: list[dict]        # one per case: scenario, trajectory, seed, <param>: value
+    #: plant fields of the rows' config-key values: {((key, value), …): {field: array}}
+    #: (the base config with those keys set, through components/plant_arrays.py)
+    plant_values: dict = dataclasses.field(default_factory=dict)
 
     @property
     def label(self) -> str:
         parts = [self.solver] + [f"{k}={v}" for k, v in sorted(self.static.items())]
         parts += [f"sim.{k}={v}" for k, v in sorted(self.sim.items())
-                  if k in ("prediction", "ik_every", "delay_steps")]
+                  if k in ("prediction", "ik_every", "delay_steps")
+                  or k == "control_delay_steps" and v]
         return " ".join(parts)
 
 
@@ -64,8 +68,108 @@ def applies(axis, solver: str) -> bool:
     return True
 
 
+def is_config_key(param: str) -> bool:
+    """Is this axis written as a config key (rather than in a sweep namespace)?  A
+    ``plant.X`` with one dot naming a PlantModel field is the old internal name."""
+    if param in CONFIG_AXES:
+        return True
+    ns, _, rest = param.partition(".")
+    if ns not in CONFIG_ROOTS:
+        return False
+    return not (ns == "plant" and "." not in rest and rest in _plant_fields())
+
+
+def _plant_fields() -> set:
+    from ..model.plant import PlantModel
+
+    return {f.name for f in dataclasses.fields(PlantModel)} - {
+        "chain", "bodies", "substeps", "rigid_every", "sensors"}  # structure: base config
+
+
+def _set_key(data: dict, key: str, value) -> dict:
+    """A copy of the config mapping ``data`` with the dotted ``key`` set to ``value``."""
+    import copy
+
+    out = copy.deepcopy(data) if data is not None else {}
+    cur = out
+    parts = key.split(".")
+    for p in parts[:-1]:
+        nxt = cur.get(p)
+        if not isinstance(nxt, dict):
+            nxt = cur[p] = {}
+        cur = nxt
+    cur[parts[-1]] = value
+    return out
+
+
+def _config_with(base_data: dict, items) -> Any:
+    """The base config with each (key, value) of ``items`` set, through the config schema
+    (its range checks, did-you-mean on keys and on choice values); raises ConfigError."""
+    from ..config.root import Config
+    from ..config.schema import parse
+
+    data = base_data
+    for k, v in items:
+        data = _set_key(data, k, v)
+    return parse(Config, data)
+
+
+def check_config_axes(sp: SweepSpec, base_data: dict) -> None:
+    """Axes written as config keys: the key must be in :data:`~.spec.CONFIG_AXES` (an
+    unknown key gets the schema's did-you-mean), and every value must pass the config
+    schema with the base config around it (``axes[i].values[j]: <key>: <why>``).  (The
+    plausibility rules over the values: config/plausibility.check_sweep_axes, run by
+    ``gimbal-jax sweep``.)"""
+    import difflib
+
+    setters: dict = {}
+    for i, ax in enumerate(sp.axes):    # two axes must not set one internal field
+        for f in _internal(ax.param):
+            if f in setters and sp.axes[setters[f]].param != ax.param:
+                raise ConfigError(f"axes[{i}].param",
+                                  f"{ax.param!r} sets {f}, as axes[{setters[f]}] "
+                                  f"({sp.axes[setters[f]].param!r}) does: keep one of them")
+            setters.setdefault(f, i)
+    for i, ax in enumerate(sp.axes):
+        if not is_config_key(ax.param):
+            continue
+        if ax.param not in CONFIG_AXES:
+            pts = ax.points()
+            try:     # the schema names an unknown key, with its did-you-mean
+                _config_with(base_data, [(ax.param, pts[0] if pts else 0)])
+            except ConfigError as e:
+                if "unknown key" in e.detail:
+                    raise ConfigError(f"axes[{i}].param", f"{e.path}: {e.detail}") from None
+            hint = difflib.get_close_matches(ax.param, list(CONFIG_AXES), n=1)
+            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise ConfigError(f"axes[{i}].param",
+                              f"{ax.param!r} is a config key a sweep does not vary{extra}; "
+                              f"the sweepable keys are listed in README.md (Sweep specs)")
+        for j, v in enumerate(ax.points()):
+            if isinstance(v, tuple):
+                raise ConfigError(f"axes[{i}].values[{j}]",
+                                  f"expected a single value for {ax.param} (one per case, set "
+                                  f"on every joint alike), found {list(v)!r}")
+            try:
+                _config_with(base_data, [(ax.param, v)])
+            except ConfigError as e:
+                raise ConfigError(f"axes[{i}].values[{j}]",
+                                  f"{ax.param} = {v!r}: {e.path + ': ' if e.path and e.path != ax.param else ''}"
+                                  f"{e.detail}") from None
+
+
+def _internal(param: str) -> tuple:
+    """The internal fields an axis sets (``plant.backlash_width``, ``gains.kp_pos`` …)."""
+    t = CONFIG_AXES.get(param)
+    if t is None:
+        return (param,) if param.split(".", 1)[0] in ("plant", "gains", "sim") else ()
+    ns = {"plant": "plant", "gains": "gains", "predictor": "predictor", "sim": "sim"}[t.kind]
+    return tuple(f"{ns}.{f}" for f in t.fields)
+
+
 def check_axes(sp: SweepSpec, n_joints: int, controller_kind: str = "cascaded_pi") -> None:
-    """Every axis must name a real parameter of at least one listed solver."""
+    """Every axis must name a real parameter of at least one listed solver (axes written
+    as config keys: :func:`check_config_axes`)."""
     from ..model.plant import PlantModel
     from ..sim.controller import gain_fields
     from ..solvers import get_solver
@@ -74,6 +178,14 @@ def check_axes(sp: SweepSpec, n_joints: int, controller_kind: str = "cascaded_pi
         "chain", "bodies", "substeps", "rigid_every", "sensors"}  # structure: base config
     for i, ax in enumerate(sp.axes):
         where = f"axes[{i}].param"
+        if is_config_key(ax.param):
+            if ax.solvers is not None:
+                for j, s in enumerate(ax.solvers):
+                    if s not in sp.solvers:
+                        raise ConfigError(f"axes[{i}].solvers[{j}]", f"{s!r} is not one of the "
+                                                                     f"sweep's solvers "
+                                                                     f"{list(sp.solvers)}")
+            continue
         ns, name = ax.param.split(".", 1)
         fields = gain_fields(controller_kind)
         if ns == "gains" and name not in fields:
@@ -164,15 +276,28 @@ def count_cases(sp: SweepSpec) -> int:
     return total
 
 
-def expand(sp: SweepSpec, control_rate_hz: float, n_joints: int, controller=None
-           ) -> list[Group]:
+def expand(sp: SweepSpec, control_rate_hz: float, n_joints: int, controller=None, *,
+           config=None, base_data=None) -> list[Group]:
     """All groups of the sweep, in their deterministic order.  controller: the base
-    config's ``controller:`` section (kind, predictor, computation delay)."""
+    config's ``controller:`` section (kind, predictor, computation delay); config /
+    base_data: the base config (loaded, and as the file's mapping: axes written as
+    config keys are set into it and validated by the config schema)."""
     from ..config.controller import Controller
     from ..sim.loop import sim_controller_keywords
 
-    controller = controller or Controller()
+    controller = controller or (config.controller if config is not None else Controller())
     check_axes(sp, n_joints, controller.kind)
+    keyed = [ax for ax in sp.axes if is_config_key(ax.param)]
+    if keyed:
+        if base_data is None:
+            if config is None:
+                raise ConfigError(f"axes[{sp.axes.index(keyed[0])}].param",
+                                  f"{keyed[0].param!r} is a config key: the sweep needs its "
+                                  f"base config to set it")
+            from ..config.schema import to_dict
+            base_data = to_dict(config)
+        check_config_axes(sp, base_data)
+    plant_cache: dict = {}
     base_sim = {"duration_s": sp.simulation.duration_s, "dt": 1.0 / control_rate_hz,
                 "ik_every": _ik_every(sp.simulation.ik_rate_hz, control_rate_hz),
                 "delay_steps": sp.simulation.delay_steps,
@@ -188,15 +313,28 @@ def expand(sp: SweepSpec, control_rate_hz: float, n_joints: int, controller=None
             static = {k.split(".", 1)[1]: v for k, v in combo.items() if k.startswith("solver.")}
             sim = dict(base_sim)
             for k, v in combo.items():
+                target = CONFIG_AXES.get(k)
                 if k == "sim.ik_rate_hz":
                     sim["ik_every"] = _ik_every(float(v), control_rate_hz)
                 elif k.startswith("sim."):
                     sim[k[4:]] = v
+                elif target is not None and target.kind == "sim":
+                    if target.fields[0] == "control_delay_steps":   # s → periods
+                        sim.update({"control_delay_steps": sim_controller_keywords(
+                            dataclasses.replace(controller, computation_delay_s=float(v)),
+                            1.0 / control_rate_hz)["control_delay_steps"]})
+                    else:
+                        sim[target.fields[0]] = v
             key = (tuple(sorted(static.items())), tuple(sorted(sim.items())))
             grp = by_static.get(key)
             if grp is None:
                 grp = by_static[key] = Group(len(groups) + len(by_static), solver, static, sim, [])
             cont = {k: v for k, v in combo.items()}
+            pkey = plant_key(combo)
+            if pkey and pkey not in grp.plant_values:
+                if pkey not in plant_cache:
+                    plant_cache[pkey] = _plant_values(base_data, pkey, sp)
+                grp.plant_values[pkey] = plant_cache[pkey]
             for sc in sp.scenarios:
                 for tr in sp.trajectories:
                     for seed in sp.seed_list:
@@ -207,6 +345,26 @@ def expand(sp: SweepSpec, control_rate_hz: float, n_joints: int, controller=None
         g.index = i
         _check_sim(g.sim)
     return groups
+
+
+def plant_key(row: dict) -> tuple:
+    """((config key, value), …) of a row's axes written as plant config keys, in order."""
+    return tuple((k, v) for k, v in row.items()
+                 if k in CONFIG_AXES and CONFIG_AXES[k].kind == "plant")
+
+
+def _plant_values(base_data: dict, pkey: tuple, sp: SweepSpec) -> dict:
+    """{PlantModel field: array} of the base config with the keys of ``pkey`` set."""
+    from ..components.plant_arrays import plant_arrays_from_config
+
+    try:
+        cfg = _config_with(base_data, pkey)
+    except ConfigError as e:   # each value passed alone: a combination contradicts
+        what = ", ".join(f"{k} = {v!r}" for k, v in pkey)
+        raise ConfigError("axes", f"the combination {what}: {e.path}: {e.detail}") from None
+    arrays = plant_arrays_from_config(cfg)
+    fields = dict.fromkeys(f for k, _ in pkey for f in CONFIG_AXES[k].fields)
+    return {f: np.asarray(arrays[f], np.float64) for f in fields}
 
 
 def _check_sim(sim: dict) -> None:
@@ -268,6 +426,17 @@ def build_cases(group: Group, rows: list[dict], plant, base_params=None, control
                               predictor=None if controller is None else controller.predictor_params)
     keys = [k for k in rows[0] if "." in k] if rows else []
     for k in keys:
+        target = CONFIG_AXES.get(k)
+        if target is not None:    # an axis written as a config key (spec.CONFIG_AXES)
+            if target.kind in ("gains", "predictor"):
+                vals = np.array([r[k] for r in rows], np.float64)
+                tree = batched.gains if target.kind == "gains" else batched.predictor
+                name = target.fields[0]
+                leaf = np.asarray(getattr(tree, name))
+                tree = tree._replace(**{name: np.broadcast_to(
+                    vals.reshape((n,) + (1,) * (leaf.ndim - 1)), leaf.shape).astype(leaf.dtype)})
+                batched = batched._replace(**{target.kind: tree})
+            continue   # sim: static (the group's SimSpec); plant: below
         ns, name = k.split(".", 1)
         if ns in ("solver", "sim"):
             continue
@@ -289,4 +458,12 @@ def build_cases(group: Group, rows: list[dict], plant, base_params=None, control
                                       leaf.shape).astype(leaf.dtype)}))
         elif ns == "case":
             batched = batched._replace(**{name: vals.astype(np.asarray(getattr(batched, name)).dtype)})
+    if rows and plant_key(rows[0]):
+        # plant fields of config keys: the base config with the row's keys set
+        per_row = [group.plant_values[plant_key(r)] for r in rows]
+        for f in per_row[0]:
+            leaf = np.asarray(getattr(batched.plant, f))
+            vals = np.stack([pv[f] for pv in per_row]).reshape(leaf.shape)
+            batched = batched._replace(plant=dataclasses.replace(
+                batched.plant, **{f: vals.astype(leaf.dtype)}))
     return batched

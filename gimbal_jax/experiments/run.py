@@ -7,7 +7,7 @@ import time
 
 from ..config.schema import ConfigError, to_dict
 from .expand import build_cases, expand
-from .spec import load_spec, spec_fingerprint
+from .spec import load_spec, note_deprecated, spec_fingerprint
 from .store import assemble, chunk_path, now, open_store, write_chunk
 
 #: rough cost (s per simulated second per case, batches of ~100) and compile time per
@@ -21,12 +21,16 @@ COMPILE_S = 40.0
 def plan(spec_path: str):
     from ..config import load_config
 
+    from ..config.loader import read_yaml
+
     sp, base = load_spec(spec_path)
     cfg = load_config(base)
     try:
-        groups = expand(sp, cfg.hardware.control_rate_hz, cfg.gimbal.n_joints, cfg.controller)
+        groups = expand(sp, cfg.hardware.control_rate_hz, cfg.gimbal.n_joints, cfg.controller,
+                        config=cfg, base_data=read_yaml(base))
     except ConfigError as e:
         raise e.with_file(spec_path) from None
+    note_deprecated(sp, spec_path)   # after the checks: an error stays one line
     case = 0
     for g in groups:
         for r in g.rows:

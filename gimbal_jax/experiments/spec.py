@@ -2,7 +2,11 @@
 
 A spec names a base config, solvers, scenarios, trajectories, seeds, the
 simulation settings and *axes* over parameters, combined as a full grid or
-zipped.  Parameter names carry their namespace:
+zipped.  An axis is written as the **config key** it changes, in the config's
+units (:data:`CONFIG_AXES`: ``hardware.gearhead.backlash_deg``,
+``controller.predictor``, ``controller.gains.kp_pos`` …), each value validated by
+the config schema with the base config around it; or in one of the sweep's own
+namespaces:
 
 ==================  =======================================================
 ``solver.X``        static solver option (factory keyword: ``pop_size``,
@@ -10,11 +14,14 @@ zipped.  Parameter names carry their namespace:
                     compiled group per value
 ``params.X.Y``      continuous solver parameter (field path in the solver's
                     params pytree: ``params.F``, ``params.de.F``, ``params.spread``)
-``gains.X``         controller gain (all joints): ``gains.kp_pos`` …
-``plant.X``         plant constant in SI units (all joints): ``plant.backlash_width``
 ``case.X``          ``case.distance`` (m) or ``case.disturbance_scale``
-``sim.X``           static simulation option: ``sim.prediction``, ``sim.ik_rate_hz``,
+``sim.X``           static simulation option of the spec: ``sim.ik_rate_hz``,
                     ``sim.delay_steps``
+``plant.X``         internal plant field in SI units (all joints); deprecated where
+                    a config key sets it (:data:`DEPRECATED`), like ``gains.X`` (→
+                    ``controller.gains.X``) and ``sim.prediction`` (→
+                    ``controller.predictor``): they work for one release more and
+                    say so on stderr
 ==================  =======================================================
 
 An axis gives ``values`` (a list), ``range`` [start, stop, num] (linear),
@@ -40,6 +47,166 @@ from ..config.schema import ConfigError, parse, spec, to_dict
 NAMESPACES = ("solver", "params", "gains", "plant", "case", "sim")
 SIM_KEYS = ("prediction", "ik_rate_hz", "delay_steps")
 CASE_KEYS = ("distance", "disturbance_scale")
+#: the config file's top-level sections (config/root.py): an axis under one of them is a
+#: config key
+CONFIG_ROOTS = ("gimbal", "hardware", "plant", "controller", "checks")
+
+
+@dataclass(frozen=True)
+class AxisTarget:
+    """What an axis written as a config key changes in a case.
+
+    kind: ``plant`` (PlantModel fields, from the base config with the key set, through
+    the config → plant builder components/plant_arrays.py, so derived fields follow:
+    k_t also sets the motor friction k_t·I₀), ``gains`` (a controller gain, every joint),
+    ``predictor`` (a setpoint-predictor parameter, every joint) or ``sim`` (a static
+    SimSpec keyword: a compiled group per value); fields: the internal fields; unit:
+    the config key's unit (the axis's values are in it)."""
+
+    kind: str
+    fields: tuple
+    unit: str
+
+
+def _plant(unit: str, *fields: str) -> AxisTarget:
+    return AxisTarget("plant", fields, unit)
+
+
+_M, _G, _E, _D, _F, _B = ("hardware.motor.", "hardware.gearhead.", "hardware.encoder.",
+                          "hardware.driver.", "plant.friction.", "plant.backlash.")
+#: units of the controller gains (components/controller.Gains, components/stabilised.
+#: StabGains)
+GAIN_UNITS = {"kp_pos": "1/s", "ki_pos": "1/s²", "kp_vel": "V·s/rad", "ki_vel": "V/rad",
+              "k_ff": "–", "k_emf": "–", "vel_filter_hz": "Hz", "omega_max": "rad/s",
+              "v_max": "V", "kp_rate": "1/s", "ki_rate": "1/s²", "k_acc": "–", "dob_hz": "Hz",
+              "k_grav": "–", "k_fric": "–", "inertia_n": "kg·m²", "coulomb_n": "N·m",
+              "viscous_n": "N·m·s/rad", "fric_width": "rad/s", "ref_hz": "Hz",
+              "accel_max": "rad/s²"}
+
+#: The one table of sweepable config keys: config key → what it changes in a case
+#: (tests/test_sweep_axes.py checks each plant key against plant_arrays_from_config).
+CONFIG_AXES: dict[str, AxisTarget] = {
+    _G + "backlash_deg": _plant("deg", "backlash_width"),
+    _G + "ratio": _plant("–", "gear_ratio"),
+    _G + "efficiency": _plant("–", "efficiency"),
+    _M + "resistance_ohm": _plant("Ω", "resistance"),
+    _M + "inductance_H": _plant("H", "inductance"),
+    _M + "torque_constant_Nm_per_A": _plant("N·m/A", "torque_constant", "motor_coulomb"),
+    _M + "back_emf_V_s_per_rad": _plant("V·s/rad", "back_emf"),
+    _M + "rotor_inertia_kg_m2": _plant("kg·m²", "rotor_inertia"),
+    _M + "no_load_current_A": _plant("A", "motor_coulomb"),
+    _M + "rated_current_A": _plant("A", "rated_current"),
+    _M + "thermal_resistance_winding_housing_K_per_W": _plant("K/W", "thermal_r1"),
+    _M + "thermal_resistance_housing_ambient_K_per_W": _plant("K/W", "thermal_r2"),
+    _M + "thermal_time_constant_winding_s": _plant("s", "thermal_tau1"),
+    _M + "thermal_time_constant_housing_s": _plant("s", "thermal_tau2"),
+    _M + "max_winding_temperature_C": _plant("°C", "winding_margin"),
+    "hardware.ambient_temperature_C": _plant("°C", "winding_margin"),
+    _E + "cpr": _plant("counts/rev", "encoder_counts_per_rev"),
+    _E + "quadrature": _plant("–", "encoder_counts_per_rev"),
+    _E + "noise_counts": _plant("counts", "encoder_noise_counts"),
+    _E + "side": _plant("–", "encoder_on_motor"),
+    _D + "supply_V": _plant("V", "supply_voltage"),
+    _D + "current_limit_A": _plant("A", "current_limit"),
+    _F + "viscous_Nm_s_per_rad": _plant("N·m·s/rad", "viscous"),
+    _F + "coulomb_Nm": _plant("N·m", "coulomb"),
+    _F + "stribeck_Nm": _plant("N·m", "stribeck"),
+    _F + "stribeck_velocity_rad_s": _plant("rad/s", "stribeck_velocity"),
+    _F + "smooth_width_rad_s": _plant("rad/s", "friction_width"),
+    _B + "stiffness_Nm_per_rad": _plant("N·m/rad", "backlash_stiffness"),
+    _B + "damping_Nm_s_per_rad": _plant("N·m·s/rad", "backlash_damping"),
+    "controller.predictor": AxisTarget("sim", ("prediction",), "–"),
+    "controller.computation_delay_s": AxisTarget("sim", ("control_delay_steps",), "s"),
+    **{f"controller.predictor_params.{k}": AxisTarget("predictor", (k,), "–")
+       for k in ("alpha", "beta", "tracking_index")},
+    **{f"controller.gains.{k}": AxisTarget("gains", (k,), u) for k, u in GAIN_UNITS.items()},
+}
+
+#: old sweep names → the config key that replaces them (one release more; a note on
+#: stderr).  The old name keeps its old meaning and unit (SI: plant.backlash_width in rad).
+DEPRECATED: dict[str, str] = {
+    **{f"plant.{t.fields[0]}": k for k, t in CONFIG_AXES.items()
+       if t.kind == "plant" and k not in (_M + "no_load_current_A", _E + "quadrature",
+                                          "hardware.ambient_temperature_C")},
+    **{f"gains.{k}": f"controller.gains.{k}" for k in GAIN_UNITS},
+    "sim.prediction": "controller.predictor",
+}
+#: SI units of the old plant.X names (and the spec's own sim.X / case.X)
+OLD_UNITS = {"plant.backlash_width": "rad", "plant.encoder_counts_per_rev": "counts/rev",
+             "plant.winding_margin": "K", "plant.motor_coulomb": "N·m",
+             "plant.encoder_on_motor": "–", "sim.ik_rate_hz": "Hz", "sim.delay_steps": "IK steps",
+             "case.distance": "m", "case.disturbance_scale": "–", "sim.prediction": "–"}
+#: what to say beside a deprecated name whose replacement means more, or another unit
+_DEPRECATED_EXTRA = {
+    "plant.backlash_width": "values in deg, not rad",
+    "plant.torque_constant": "which also sets the motor friction k_t·I₀, as the config does",
+    "plant.encoder_counts_per_rev": "counts per cycle, before quadrature",
+    "plant.winding_margin": "the temperature limit in °C, not the margin over ambient in K",
+    "plant.encoder_on_motor": "values 'motor' or 'load', not 1 or 0",
+    "plant.friction_width": "",
+}
+
+
+def axis_target(param: str) -> AxisTarget | None:
+    """The :class:`AxisTarget` of an axis written as a config key, else None."""
+    return CONFIG_AXES.get(param)
+
+
+def axis_unit(param: str) -> str:
+    """The unit an axis's values are written in ("" where none is known: solver options)."""
+    t = CONFIG_AXES.get(param)
+    if t is not None:
+        return t.unit
+    if param in OLD_UNITS:
+        return OLD_UNITS[param]
+    new = DEPRECATED.get(param)
+    if new is not None and param.startswith("plant."):
+        return CONFIG_AXES[new].unit     # the same SI unit (only the listed ones differ)
+    if param.startswith("gains."):
+        return GAIN_UNITS.get(param[6:], "")
+    return ""
+
+
+def deprecation_note(param: str) -> str | None:
+    """The one-line note for a deprecated axis name, else None."""
+    new = DEPRECATED.get(param)
+    if new is None:
+        return None
+    extra = _DEPRECATED_EXTRA.get(param, "")
+    unit = CONFIG_AXES[new].unit
+    return (f"{param!r} is deprecated (it works for one release more): write {new!r}, the "
+            f"config's key, in its unit ({unit}{'; ' + extra if extra else ''})")
+
+
+_NOTED: set = set()
+
+
+def _shipped(path: str) -> bool:
+    """Is ``path`` one of the shipped sweeps/ specs?  Their old names stay until the
+    committed report folders made from them are recomputed (their text is hashed)."""
+    from ..base import shipped_path
+    try:
+        return os.path.samefile(os.path.dirname(os.path.abspath(path)), shipped_path("sweeps"))
+    except OSError:
+        return False
+
+
+def note_deprecated(sp: "SweepSpec", path: str, stream=None) -> list[str]:
+    """Write one line on stderr per deprecated axis name of ``sp`` (once per process and
+    file; none for the shipped specs); returns the lines."""
+    import sys
+
+    out = []
+    for i, ax in enumerate(sp.axes):
+        note = deprecation_note(ax.param)
+        key = (os.path.abspath(path), i, ax.param)
+        if note is None or key in _NOTED or _shipped(path):
+            continue
+        _NOTED.add(key)
+        line = f"gimbal-jax: note: {os.fspath(path)}: axes[{i}].param: {note}"
+        print(line, file=sys.stderr if stream is None else stream, flush=True)
+        out.append(line)
+    return out
 
 
 @dataclass(frozen=True)
@@ -59,7 +226,8 @@ class RandomAxis:
 
 @dataclass(frozen=True)
 class Axis:
-    param: str = spec(doc="namespaced parameter name, e.g. params.de.F")
+    param: str = spec(doc="a config key (hardware.gearhead.backlash_deg) or a "
+                          "namespaced parameter (params.de.F)")
     values: tuple[Any, ...] | None = spec(None)
     range: tuple[float, ...] | None = spec(None, length=3)
     log_range: tuple[float, ...] | None = spec(None, length=3)
@@ -72,9 +240,16 @@ class Axis:
             raise ConfigError(path, f"expected exactly one of values, range, log_range, random; "
                                     f"found {', '.join(given) or 'none'}")
         ns = self.param.split(".", 1)[0]
-        if ns not in NAMESPACES or "." not in self.param:
-            raise ConfigError(f"{path}.param", f"expected '<namespace>.<name>' with namespace one "
-                                               f"of {', '.join(NAMESPACES)}, found {self.param!r}")
+        if ns not in NAMESPACES + CONFIG_ROOTS or "." not in self.param:
+            import difflib
+            known = list(CONFIG_AXES) + list(DEPRECATED)
+            hint = difflib.get_close_matches(self.param, known, n=1)
+            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise ConfigError(f"{path}.param", f"expected a config key (e.g. "
+                                               f"'hardware.gearhead.backlash_deg', "
+                                               f"'controller.predictor') or '<namespace>.<name>' "
+                                               f"with namespace one of {', '.join(NAMESPACES)}, "
+                                               f"found {self.param!r}{extra}")
         for key in ("range", "log_range"):
             r = getattr(self, key)
             if r is not None:
