@@ -202,8 +202,14 @@ def test_fabrik_seed_equals_jax(chain64, example_gimbal, reference):
     q_prev[::2] = 0.0  # half cold, half warm
     jres = _solve_blocks("fabrik", chain64, targets, q_prev)
     rt = _rt(example_gimbal, "fabrik")
-    q_rt = np.array([rt.solve(t, qp)[0] for t, qp in zip(targets, q_prev)])
+    out = [rt.solve(t, qp) for t, qp in zip(targets, q_prev)]
+    q_rt = np.array([q for q, _ in out])
     assert np.max(np.abs(q_rt - np.asarray(jres.q))) <= 1e-6
+    # iterations and the stage counts mean what they mean in JAX: FABRIK is
+    # deterministic, so they are equal, target by target
+    np.testing.assert_array_equal([i.iterations for _, i in out], np.asarray(jres.iterations))
+    np.testing.assert_array_equal([i.stage_iterations for _, i in out],
+                                  np.asarray(jres.stage_iterations))
 
 
 @pytest.mark.parametrize("strategy,bound_rule", [
@@ -292,6 +298,88 @@ def test_final_errors_within_tolerance_both(chain64, example_gimbal, reference):
     assert np.percentile(err0, 95) <= 1e-4
 
 
+def test_hybrid_counts_every_stage_as_jax(chain64, example_gimbal, reference):
+    """``SolveInfo.iterations`` is the total over the stages, as JAX's
+    ``SolveResult.iterations`` (it counted DE generations alone before issue 24):
+    the FABRIK seed's count equals JAX's target by target (a deterministic stage);
+    DE generations and polish steps stay within their budgets, and the polish counts
+    0 steps where DE met the tolerance, as in JAX."""
+    from gimbal_jax.runtime.protocol import STAGES
+    from gimbal_jax.solvers.base import STAGES as JAX_STAGES
+
+    assert STAGES == JAX_STAGES
+    targets = reference["targets"][:N_TWIN]
+    jres = _solve_blocks("hybrid", chain64, targets)
+    rt = _rt(example_gimbal, "hybrid")
+    infos = [rt.solve(t)[1] for t in targets]
+    st = np.array([i.stage_iterations for i in infos])
+    np.testing.assert_array_equal(st[:, 0], np.asarray(jres.stage_iterations)[:, 0])
+    np.testing.assert_array_equal([i.iterations for i in infos], st.sum(axis=1))
+    assert np.all(st[:, 1] <= rt.generations) and np.all(st[:, 2] <= rt.polish_steps)
+    assert np.all(st.sum(axis=1) > st[:, 1])          # not DE generations alone
+    for counts in (st, np.asarray(jres.stage_iterations)):
+        met = counts[:, 1] < rt.generations           # DE stopped at its tolerance ...
+        assert np.all(counts[met, 2] == 0)            # ... so the polish counts no step
+    de = _rt(example_gimbal, "de", de={"generations": 7})
+    for t in targets[:8]:
+        _, i = de.solve(t)
+        assert i.stage_iterations == (0, i.iterations, 0) and i.generations <= 7
+
+
+def test_runtime_dispatches_through_its_table(example_gimbal):
+    """No branch on the solver's name in the runtime: each solver is a row of KINDS
+    whose factory builds a NumpySolver of that name (issue 24, item 6)."""
+    import ast
+
+    from gimbal_jax.runtime import solver as rs
+    from gimbal_jax.runtime.protocol import NumpySolver
+
+    assert rs.SOLVERS == tuple(rs.KINDS) == ("fabrik", "de", "hybrid")
+    for name in rs.SOLVERS:
+        s = _rt(example_gimbal, name)
+        assert isinstance(s.solver, NumpySolver) and s.solver.name == name
+        assert s.deterministic == (name == "fabrik")
+    names = set(rs.SOLVERS)
+
+    def constants(node):
+        items = node.elts if isinstance(node, (ast.Tuple, ast.List, ast.Set)) else [node]
+        return {c.value for c in items if isinstance(c, ast.Constant)}
+
+    for f in (REPO / "gimbal_jax" / "runtime").glob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Compare):   # name == "de", name in ("fabrik", "hybrid")
+                hit = [c for op, c in zip(node.ops, node.comparators)
+                       if isinstance(op, (ast.Eq, ast.NotEq, ast.In, ast.NotIn))
+                       and constants(c) & names]
+                assert not hit, f"{f.name}:{node.lineno} branches on a solver name"
+
+
+@pytest.mark.parametrize("rule", ["reinit", "reflect", "midpoint", "clip"])
+def test_bound_rules_are_one_law_for_numpy_and_jax(rule):
+    """components/bounds.py on NumPy and on jax.numpy (float64): the same bits op by
+    op, inside the limits, and the JAX solver's re-export is that function.  Under jit
+    XLA may fuse reinit's lo + u (hi − lo) into one multiply-add: within an ulp."""
+    from gimbal_jax.components.bounds import apply_bounds
+    from gimbal_jax.solvers import bounds as jax_bounds
+
+    assert jax_bounds.apply_bounds is apply_bounds
+    rng = np.random.default_rng(4)
+    lo, hi = np.radians([[-170.0], [-45.0]]), np.radians([[170.0], [90.0]])
+    x = rng.uniform(-12.0, 12.0, (2, 64))
+    parent = rng.uniform(lo, hi, (2, 64))
+    u = rng.random((2, 64))
+    a = apply_bounds(rule, x, parent, lo, hi, u)
+    args = tuple(map(jnp.asarray, (x, parent, lo, hi, u)))
+    np.testing.assert_array_equal(a, np.asarray(apply_bounds(rule, *args)))
+    jitted = jax.jit(lambda *v: apply_bounds(rule, *v))(*args)
+    np.testing.assert_allclose(a, np.asarray(jitted), rtol=0, atol=1e-15)
+    assert np.all((a >= lo) & (a <= hi))
+    inside = (x >= lo) & (x <= hi)
+    np.testing.assert_array_equal(a[inside], x[inside])
+    with pytest.raises(ValueError, match="expected one of"):
+        apply_bounds("wrap", x, parent, lo, hi, u)
+
+
 def test_runs_are_reproducible_and_bounded(example_gimbal, reference):
     rt = _rt(example_gimbal, "de", de={"generations": 7})
     a = [rt.solve(t) for t in reference["targets"][:5]]
@@ -326,7 +414,8 @@ def test_fuzzed_targets_give_finite_angles_inside_limits(target, q_prev, name):
     assert info.status in set(Status)
     if not np.all(np.isfinite(target)):
         assert info.status == Status.INVALID
-    assert info.fabrik_iterations <= 15 and info.generations <= 6
+    assert info.fabrik_iterations <= 15 and info.generations <= 6 and info.polish_steps <= 3
+    assert info.iterations == sum(info.stage_iterations)
 
 
 def test_inside_offset_circle_and_on_axis():
@@ -442,8 +531,10 @@ def test_runtime_in_fresh_venv_with_only_numpy(artifact, tmp_path):
                     f"{pip.stderr.strip().splitlines()[-1:]}")
     src = tmp_path / "src" / "gimbal_jax"
     (src / "runtime").mkdir(parents=True)
+    (src / "components").mkdir()
     pkg = REPO / "gimbal_jax"
-    for f in ("__init__.py", "status.py", "limits.py"):
+    for f in ("__init__.py", "status.py", "limits.py", "names.py", "components/__init__.py",
+              "components/xp.py", "components/bounds.py"):
         shutil.copy(pkg / f, src / f)
     for f in (pkg / "runtime").glob("*.py"):
         shutil.copy(f, src / "runtime" / f.name)

@@ -22,7 +22,7 @@ from typing import Any
 from ..names import BOUND_RULES
 from .xp import resolve
 
-__all__ = ["BOUND_RULES", "apply_bounds", "check_bound_rule", "outside"]
+__all__ = ["BOUND_RULES", "apply_bounds", "check_bound_rule", "outside", "reinit_values"]
 
 
 def check_bound_rule(rule: str) -> None:
@@ -36,20 +36,30 @@ def outside(x, lo, hi):
     return (x < lo) | (x > hi)
 
 
-def apply_bounds(rule: str, x, parent, lo, hi, u, xp: Any = None):
+def reinit_values(lo, hi, u):
+    """The ``reinit`` rule's fresh values lo + u (hi − lo), rad, uniform in the limits
+    for uniforms u in [0, 1) (any shape broadcastable with lo, hi)."""
+    return lo + u * (hi - lo)
+
+
+def apply_bounds(rule: str, x, parent, lo, hi, u, xp: Any = None, fresh=None):
     """Bring trial vectors x inside [lo, hi] by ``rule``.
 
     x: (n, P) rad, joint-major trial vectors (any shape broadcastable with the rest);
     parent: like x, the members the trials were bred from (``midpoint``);
-    lo, hi: rad, the limits, broadcastable to x (e.g. (n, 1));
-    u: uniforms in [0, 1) shaped like x (``reinit``; unused, may be None, otherwise).
+    lo, hi: rad, the limits, broadcastable to x ((n, 1); (n, P) saves NumPy the
+    broadcast on small arrays);
+    u: uniforms in [0, 1) shaped like x (``reinit``; unused, may be None, otherwise);
+    fresh: ``reinit_values(lo, hi, u)`` when the caller has computed them (the NumPy
+    runtime does, for a whole budget of generations in one call); else computed here.
     Returns an array like x, every component in [lo, hi].
     """
     xp = resolve(xp, x, parent, lo, hi, u)
     if rule == "clip":
         return xp.clip(x, lo, hi)
     if rule == "reinit":
-        return xp.where(outside(x, lo, hi), lo + u * (hi - lo), x)
+        return xp.where(outside(x, lo, hi), reinit_values(lo, hi, u) if fresh is None
+                        else fresh, x)
     if rule == "reflect":
         width = hi - lo
         y = xp.mod(x - lo, 2.0 * width)                # fold onto one period [0, 2w)

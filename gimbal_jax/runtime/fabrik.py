@@ -8,14 +8,19 @@ hinge constraints: each joint turns its downstream body by the least-squares
 hinge angle atan2(Σ a·(v⊥ × w⊥), Σ v⊥·w⊥), scaled by its gain, then clamped
 to its limits.  Iterates while the pointing error > tol, at most
 ``max_iterations`` times.  Points are 3-tuples of floats; q a list of floats (rad).
+
+On the solver protocol (``protocol.py``): :func:`make_fabrik` is init (the error of
+q_prev) and step (one sweep), like ``solvers.fabrik.make_fabrik``.
 """
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from .kinematics import FastChain, norm3
+from .protocol import NumpySolver, Problem, Result, Run, iterate, stage_counts
 
-__all__ = ["fabrik_sweep", "hinge_angle", "run_fabrik"]
+__all__ = ["FabrikState", "fabrik_sweep", "hinge_angle", "make_fabrik", "run_fabrik"]
 
 
 def hinge_angle(axis, pivot, points, goals) -> float:
@@ -70,13 +75,40 @@ def fabrik_sweep(fc: FastChain, q, target, gain) -> list:
     return q
 
 
+class FabrikState(NamedTuple):
+    q: list         #: n floats, rad
+    error: float    #: rad, pointing error of q
+
+
+def make_fabrik(tol: float, gain, max_iterations: int) -> NumpySolver:
+    """FABRIK on the protocol: tol rad; gain n floats (hinge-angle gain per joint);
+    at most ``max_iterations`` sweeps.  ``stages`` = (iterations, 0, 0), evaluations
+    (n + 1) per iteration, as the JAX solver counts them."""
+
+    def init(problem: Problem) -> FabrikState:
+        q = [float(v) for v in problem.q_prev]
+        return FabrikState(q, problem.fc.error(q, problem.target))
+
+    def step(problem: Problem, state: FabrikState) -> FabrikState:
+        q = fabrik_sweep(problem.fc, state.q, problem.target, gain)
+        return FabrikState(q, problem.fc.error(q, problem.target))
+
+    def finish(problem: Problem, run: Run) -> Result:
+        return Result(run.state.q, run.error, stage_counts(geometric=run.iterations),
+                      run.iterations * (problem.fc.n + 1))
+
+    return NumpySolver("fabrik", max_iterations, tol, init, step, _error, finish,
+                       deterministic=True)
+
+
+def _error(state: FabrikState) -> float:
+    return state.error
+
+
 def run_fabrik(fc: FastChain, target, q0, tol: float, gain, max_iterations: int):
     """Iterate to tolerance: returns (q list, error rad, iterations run)."""
-    q = [float(v) for v in q0]
-    err = fc.error(q, target)
-    it = 0
-    while it < max_iterations and err > tol:
-        q = fabrik_sweep(fc, q, target, gain)
-        err = fc.error(q, target)
-        it += 1
-    return q, err, it
+    solver = make_fabrik(tol, gain, max_iterations)
+    problem = Problem(fc, target, q0, None)
+    run = iterate(solver.step, solver.error, problem, solver.init(problem), tol,
+                  max_iterations)
+    return run.state.q, run.error, run.iterations

@@ -132,16 +132,25 @@ def _lm_step2(fc: FastChain, target, q, err: float, lam: float):
 
 
 def lm_polish(fc: FastChain, target, q, steps: int, lam0: float = 1e-3, floor: float = 0.0,
-              err: float | None = None):
-    """At most ``steps`` LM iterations from q (fewer once error ≤ floor); (q list, error rad).
+              err: float | None = None, tol: float = 0.0):
+    """At most ``steps`` LM iterations from q (fewer once error ≤ floor).
 
-    err: the pointing error of q if the caller has it (else computed here)."""
+    Returns (q list, error rad, steps until the error first fell to ``tol`` rad): 0 when
+    it already was, ``steps`` when it never did, as the JAX hybrid counts its polish
+    (``first_below`` of the step history); a stop at ``floor`` < ``tol`` before the
+    tolerance was met counts as ``steps``.  err: the pointing error of q if the caller
+    has it (else computed here).
+    """
     q = [float(v) for v in q]
     if err is None:
         err = fc.error(q, target)
+    met = err <= tol
+    to_tol = 0 if met else steps
     lam = lam0
-    for _ in range(steps):
+    for k in range(steps):
         if err <= floor:
             break
         q, err, lam, _ = lm_step(fc, target, q, err, lam)
-    return q, err
+        if not met and err <= tol:
+            met, to_tol = True, k + 1
+    return q, err, to_tol

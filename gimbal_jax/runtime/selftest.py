@@ -77,12 +77,12 @@ def run_selftest(solver, arrays: dict) -> list[str]:
         # 4. LM polish
         if solver.polish_steps and "selftest_lm_q0" in a:
             for i, (q0, t) in enumerate(zip(a["selftest_lm_q0"], a["selftest_lm_target"])):
-                q, _ = lm_polish(solver.fc, tuple(map(float, t)), q0, solver.polish_steps)
+                q = lm_polish(solver.fc, tuple(map(float, t)), q0, solver.polish_steps)[0]
                 d = float(np.max(np.abs(np.asarray(q) - a["selftest_lm_q"][i])))
                 if not d <= DETERMINISTIC_ATOL:
                     fail.append(f"LM polish of vector {i} differs by {d:.3g} rad")
         # 5. full solves
-        slack = DETERMINISTIC_ATOL if solver.name == "fabrik" else STOCHASTIC_SLACK
+        slack = DETERMINISTIC_ATOL if solver.deterministic else STOCHASTIC_SLACK
         solver.reset()
         for i, (t, qp) in enumerate(zip(targets, q_prev)):
             q, info = solver.solve(t, qp)

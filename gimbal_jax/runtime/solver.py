@@ -1,7 +1,13 @@
 """The exported solver, NumPy only: FABRIK, DE and the hybrid FABRIK → DE → LM polish.
 
 A tested twin of ``gimbal_jax.solvers`` (``fabrik``, ``de``, ``hybrid``): the
-same algorithms and parameters, compared stage by stage in the test suite.
+same algorithms and parameters, compared stage by stage in the test suite, on the
+same protocol (``protocol.py``: init / step / finish, one iteration loop): the
+artifact's solver name picks a row of :data:`KINDS` (the parameter sections it
+reads, the factory that builds it), and :meth:`RuntimeSolver.solve` is sanitise →
+``protocol.solve`` → clamp and status, the same for every solver.  Iterations are
+counted as in JAX: per stage (FABRIK iterations, DE generations, polish steps, each
+until its tolerance), and ``SolveInfo.iterations`` is their total.
 What differs, by design:
 
 * random numbers come from the solver's own seeded ``numpy.random.Generator``
@@ -24,32 +30,35 @@ from __future__ import annotations
 import math
 import os
 import time
-from typing import Mapping, NamedTuple
+from typing import Callable, Mapping, NamedTuple
 
 import numpy as np
 
 from .. import limits
 from ..status import Status
 from .artifact import ArtifactError, read_artifact
-from .de import BOUND_RULES, STRATEGIES, Objective, run_de
-from .fabrik import run_fabrik
+from .de import BOUND_RULES, STRATEGIES, Objective, make_de
+from .fabrik import make_fabrik, run_fabrik
+from .hybrid import make_hybrid
 from .kinematics import FastChain
-from .polish import POLISH_FLOOR, lm_polish
+from .protocol import NumpySolver, Problem
+from .protocol import solve as solve_problem
 
-__all__ = ["RuntimeSolver", "SolveInfo", "SOLVERS", "load_solver"]
+__all__ = ["KINDS", "RuntimeSolver", "SolveInfo", "SOLVERS", "load_solver"]
 
-SOLVERS = ("fabrik", "de", "hybrid")
 FAR_M = 1e15
 
 
 class SolveInfo(NamedTuple):
-    """What one solve reports besides the angles.
+    """What one solve reports besides the angles (the fields of JAX's ``SolveResult``).
 
     error: rad, final pointing error (π for an invalid target); status: a
-    :class:`~gimbal_jax.status.Status` code; iterations: DE generations (hybrid,
-    de) or FABRIK iterations (fabrik) until the tolerance was met (the budget if
-    never); fabrik_iterations, generations, polish_steps: per stage;
-    evaluations: FK / objective evaluations; time_s: wall time of the call.
+    :class:`~gimbal_jax.status.Status` code; iterations: the total over the stages,
+    ``sum(stage_iterations)`` (JAX's ``SolveResult.iterations``); per stage, each
+    until its error first fell to its tolerance (the budget if never):
+    fabrik_iterations (FABRIK), generations (DE), polish_steps (the hybrid's LM
+    polish: 0 when DE already met the tolerance); evaluations: FK / objective
+    evaluations; time_s: wall time of the call.
     """
 
     error: float
@@ -60,6 +69,12 @@ class SolveInfo(NamedTuple):
     polish_steps: int
     evaluations: int
     time_s: float
+
+    @property
+    def stage_iterations(self) -> tuple:
+        """(fabrik_iterations, generations, polish_steps): the slots of
+        ``protocol.STAGES`` (JAX's ``SolveResult.stage_iterations``)."""
+        return (self.fabrik_iterations, self.generations, self.polish_steps)
 
 
 def _num(d: Mapping, key: str, kind=float, where="solver", lo=None, hi=None):
@@ -111,6 +126,92 @@ _MAX = limits.SOLVER_STATIC_MAX
 _TOL = (0.0, 0.1)
 
 
+# ------------------------------------------------------------------ parameter sections
+# Each reads one section of the artifact's ``solver`` metadata onto the solver, checked
+# against the bounds of limits.py; one ArtifactError line names what is wrong.
+
+def _read_fabrik(s: "RuntimeSolver", fab: Mapping) -> None:
+    s.fabrik_tol = _num(fab, "tol", float, "fabrik", *_TOL)
+    s.fabrik_iterations = _num(fab, "max_iterations", int, "fabrik", 1,
+                               _MAX["max_iterations"])
+    s.gain = _per_joint(fab, "joint_gain", s.n_joints, "fabrik", 0.0, 2.0)
+
+
+def _read_de(s: "RuntimeSolver", de: Mapping) -> None:
+    s.strategy = de.get("strategy")
+    s.bound_rule = de.get("bound_rule")
+    if s.strategy not in STRATEGIES or s.bound_rule not in BOUND_RULES:
+        raise ArtifactError(f"artifact parameters: unknown DE strategy "
+                            f"{s.strategy!r} or bound rule {s.bound_rule!r}")
+    s.pop = _num(de, "pop_size", int, "de", 4, _MAX["pop_size"])
+    s.generations = _num(de, "generations", int, "de", 0, _MAX["generations"])
+    evals = s.pop * (s.generations + 1)
+    if evals > limits.MAX_RUNTIME_EVALUATIONS:
+        raise ArtifactError(f"artifact parameters: de.pop_size × (de.generations + 1)"
+                            f" = {evals} evaluations per solve, more than the "
+                            f"maximum {limits.MAX_RUNTIME_EVALUATIONS}")
+    s.F = _num(de, "F", float, "de", 0.0, 2.0)
+    s.CR = _num(de, "CR", float, "de", 0.0, 1.0)
+    s.de_tol = _num(de, "tol", float, "de", *_TOL)
+    if s.F <= 0.0:
+        raise ArtifactError("artifact parameters: de.F must be > 0")
+
+
+def _read_weights(s: "RuntimeSolver", w: Mapping) -> None:
+    for k in ("motion", "smooth", "limit", "roll"):
+        if k in w:
+            _num(w, k, float, "weights", 0.0)
+    if "margin" in w:
+        _num(w, "margin", float, "weights", 0.0, math.pi)
+    if "inertia" in w:
+        _per_joint(w, "inertia", s.n_joints, "weights", 0.0, math.inf)
+    try:
+        s.objective = Objective(s.fc, w)
+    except (TypeError, ValueError) as e:
+        raise ArtifactError(f"artifact parameters: bad objective weights ({e})") from None
+
+
+def _read_hybrid(s: "RuntimeSolver", hyb: Mapping) -> None:
+    s.n_spread = _num(hyb, "n_spread", int, "hybrid", 0, s.pop - 2)
+    s.spread = _num(hyb, "spread", float, "hybrid", 0.0, math.pi)
+    s.polish_steps = _num(hyb, "polish_steps", int, "hybrid", 0, _MAX["polish_steps"])
+
+
+#: section name → reader, in the order they are read (the hybrid's bounds need de's)
+_READERS = {"fabrik": _read_fabrik, "de": _read_de, "weights": _read_weights,
+            "hybrid": _read_hybrid}
+
+
+def _fabrik(s: "RuntimeSolver") -> NumpySolver:
+    return make_fabrik(s.fabrik_tol, s.gain, s.fabrik_iterations)
+
+
+def _de(s: "RuntimeSolver") -> NumpySolver:
+    return make_de(s.objective, s.pop, s.generations, s.F, s.CR, s.de_tol, s.strategy,
+                   s.bound_rule)
+
+
+def _hybrid(s: "RuntimeSolver") -> NumpySolver:
+    return make_hybrid(_fabrik(s), s.objective, s.pop, s.generations, s.F, s.CR, s.de_tol,
+                       s.strategy, s.bound_rule, s.n_spread, s.spread, s.polish_steps)
+
+
+class Kind(NamedTuple):
+    """A solver this runtime runs: the parameter sections it reads and its factory."""
+
+    sections: tuple             #: keys of the artifact's ``solver`` metadata it reads
+    build: Callable             #: RuntimeSolver (its sections read) -> NumpySolver
+
+
+#: the artifact's solver name → what runs it (the twins of the JAX registry's entries)
+KINDS = {
+    "fabrik": Kind(("fabrik",), _fabrik),
+    "de": Kind(("de", "weights"), _de),
+    "hybrid": Kind(("fabrik", "de", "weights", "hybrid"), _hybrid),
+}
+SOLVERS = tuple(KINDS)
+
+
 class RuntimeSolver:
     """An exported solver.  ``solve(target, q_prev=None) -> (q (n,) rad, SolveInfo)``.
 
@@ -118,64 +219,35 @@ class RuntimeSolver:
     rad, ``cam_origin``, ``cam_los``, ``cam_up``); params: the artifact's
     ``metadata["solver"]`` (see ``gimbal_jax.deploy.export``).  Not thread-safe
     (one generator and scratch buffers per instance): use one per thread.
+
+    ``solver`` is the :class:`~gimbal_jax.runtime.protocol.NumpySolver` that
+    :data:`KINDS` builds for the artifact's solver name; the parameters it read are
+    attributes (``fabrik_tol``, ``gain``, ``fabrik_iterations``; ``strategy``,
+    ``bound_rule``, ``pop``, ``generations``, ``F``, ``CR``, ``de_tol``,
+    ``objective``; ``n_spread``, ``spread``, ``polish_steps``).
     """
 
     def __init__(self, chain: Mapping[str, np.ndarray], params: Mapping, seed: int | None = None):
         self.chain = {k: np.asarray(v, np.float64) for k, v in chain.items()}
         self.params = dict(params)
         self.name = params.get("name")
-        if self.name not in SOLVERS:
+        kind = KINDS.get(self.name) if isinstance(self.name, str) else None
+        if kind is None:
             raise ArtifactError(f"artifact parameters: unknown solver {self.name!r}; this "
                                 f"runtime runs {', '.join(SOLVERS)}")
         self.fc = fc = FastChain(self.chain)
-        n = fc.n
-        self.n_joints = n
+        self.n_joints = fc.n
         self.lo = np.array(fc.lo)
         self.hi = np.array(fc.hi)
-        fab, de, hyb, w = (_section(params, k) for k in ("fabrik", "de", "hybrid", "weights"))
-        self.has_fabrik = self.name in ("fabrik", "hybrid")
-        self.has_de = self.name in ("de", "hybrid")
-        if self.has_fabrik:
-            self.fabrik_tol = _num(fab, "tol", float, "fabrik", *_TOL)
-            self.fabrik_iterations = _num(fab, "max_iterations", int, "fabrik", 1,
-                                          _MAX["max_iterations"])
-            self.gain = _per_joint(fab, "joint_gain", n, "fabrik", 0.0, 2.0)
-        if self.has_de:
-            self.strategy = de.get("strategy")
-            self.bound_rule = de.get("bound_rule")
-            if self.strategy not in STRATEGIES or self.bound_rule not in BOUND_RULES:
-                raise ArtifactError(f"artifact parameters: unknown DE strategy "
-                                    f"{self.strategy!r} or bound rule {self.bound_rule!r}")
-            self.pop = _num(de, "pop_size", int, "de", 4, _MAX["pop_size"])
-            self.generations = _num(de, "generations", int, "de", 0, _MAX["generations"])
-            evals = self.pop * (self.generations + 1)
-            if evals > limits.MAX_RUNTIME_EVALUATIONS:
-                raise ArtifactError(f"artifact parameters: de.pop_size × (de.generations + 1)"
-                                    f" = {evals} evaluations per solve, more than the "
-                                    f"maximum {limits.MAX_RUNTIME_EVALUATIONS}")
-            self.F = _num(de, "F", float, "de", 0.0, 2.0)
-            self.CR = _num(de, "CR", float, "de", 0.0, 1.0)
-            self.de_tol = _num(de, "tol", float, "de", *_TOL)
-            if self.F <= 0.0:
-                raise ArtifactError("artifact parameters: de.F must be > 0")
-            for k in ("motion", "smooth", "limit", "roll"):
-                if k in w:
-                    _num(w, k, float, "weights", 0.0)
-            if "margin" in w:
-                _num(w, "margin", float, "weights", 0.0, math.pi)
-            if "inertia" in w:
-                _per_joint(w, "inertia", n, "weights", 0.0, math.inf)
-            try:
-                self.objective = Objective(fc, w)
-            except (TypeError, ValueError) as e:
-                raise ArtifactError(f"artifact parameters: bad objective weights ({e})") from None
         self.polish_steps = 0
-        if self.name == "hybrid":
-            self.n_spread = _num(hyb, "n_spread", int, "hybrid", 0, self.pop - 2)
-            self.spread = _num(hyb, "spread", float, "hybrid", 0.0, math.pi)
-            self.polish_steps = _num(hyb, "polish_steps", int, "hybrid", 0,
-                                     _MAX["polish_steps"])
-        self.tol = self.de_tol if self.has_de else self.fabrik_tol
+        for key in _READERS:
+            if key in kind.sections:
+                _READERS[key](self, _section(params, key))
+        self.has_fabrik = "fabrik" in kind.sections
+        self.has_de = "de" in kind.sections
+        self.solver = kind.build(self)
+        self.tol = self.solver.tolerance
+        self.deterministic = self.solver.deterministic
         self.seed = (_num(params, "seed", int, "solver", 0, 2 ** 63 - 1) if "seed" in params
                      else 0) if seed is None else int(seed)
         self.reset()
@@ -227,35 +299,10 @@ class RuntimeSolver:
 
     # ------------------------------------------------------------------ stages
     def fabrik_stage(self, target, q_prev):
-        """FABRIK from q_prev: (q list, error rad, iterations); inputs already sanitised."""
+        """FABRIK from q_prev: (q list, error rad, iterations); inputs already sanitised
+        (the self-test's FABRIK check; solvers with a ``fabrik`` section)."""
         return run_fabrik(self.fc, target, q_prev, self.fabrik_tol, self.gain,
                           self.fabrik_iterations)
-
-    def _population(self, q_prev, q_seed=None) -> np.ndarray:
-        """Initial population (n, P): uniform inside the limits; member 0 q_prev (DE) or,
-        for the hybrid (Alg. 1 l.2–3), member 0 the FABRIK seed, member 1 q_prev and
-        ``n_spread`` members N(seed, spread²) clamped into the limits."""
-        n, pop = self.n_joints, self.pop
-        lo, hi = self.fc.lo_col, self.fc.hi_col
-        x = lo + self.rng.random((n, pop)) * (hi - lo)
-        if q_seed is None:
-            x[:, 0] = q_prev
-            return x
-        seed = np.asarray(q_seed).reshape(n, 1)
-        ns = self.n_spread
-        if ns:
-            z = self.rng.standard_normal((n, ns))
-            x[:, 2:2 + ns] = np.clip(seed + self.spread * z, lo, hi)
-        x[:, 1] = q_prev
-        x[:, 0] = q_seed
-        return x
-
-    def _de_stage(self, target, q_prev, x):
-        self.objective.set_target(target, q_prev)
-        x, f, e, gen = run_de(self.objective, x, self.F, self.CR, self.de_tol,
-                              self.generations, self.strategy, self.bound_rule, self.rng)
-        b = int(np.argmin(f))
-        return [float(v) for v in x[:, b]], float(e[b]), gen
 
     # ------------------------------------------------------------------ solve
     def solve(self, target, q_prev=None):
@@ -265,33 +312,9 @@ class RuntimeSolver:
         unreachable): failures are reported in ``info.status``.
         """
         t0 = time.perf_counter()
-        n = self.n_joints
         target, qp, finite = self.sanitize(target, q_prev)
-        f_it = gen = 0
-        evals = 0
-        if self.name == "fabrik":
-            q, err, f_it = self.fabrik_stage(target, qp)
-            evals = f_it * (n + 1)
-            iterations = f_it
-        elif self.name == "de":
-            q, err, gen = self._de_stage(target, qp, self._population(qp))
-            evals = self.pop * (gen + 1)
-            iterations = gen
-        else:
-            q, err, f_it = self.fabrik_stage(target, qp)
-            evals = f_it * (n + 1)
-            err_q = err                     # fc.error(q, target), exactly (FABRIK's own)
-            if not (self.objective.pure and err <= self.de_tol):
-                q, err, gen = self._de_stage(target, qp, self._population(qp, q))
-                evals += self.pop * (gen + 1)
-                err_q = None
-            iterations = gen
-            if self.polish_steps:
-                q_p, err_p = lm_polish(self.fc, target, q, self.polish_steps,
-                                       floor=POLISH_FLOOR, err=err_q)
-                if err_p < err:
-                    q, err = q_p, err_p
-                evals += self.polish_steps * (n + 1)
+        res = solve_problem(self.solver, Problem(self.fc, target, qp, self.rng))
+        q, err = res.q, res.error
         # finish: twin of solvers.common.finish (clamp, status, invalid lanes)
         lo, hi = self.fc.lo, self.fc.hi
         ok_q = all(map(math.isfinite, q)) and math.isfinite(err)
@@ -305,8 +328,9 @@ class RuntimeSolver:
                 status = Status.NOT_CONVERGED
         else:
             q, err, status = qp, math.pi, Status.INVALID
-        info = SolveInfo(float(err), int(status), int(iterations), int(f_it), int(gen),
-                         int(self.polish_steps), int(evals), time.perf_counter() - t0)
+        f_it, gen, p_it = res.stages
+        info = SolveInfo(float(err), int(status), f_it + gen + p_it, f_it, gen, p_it,
+                         int(res.evaluations), time.perf_counter() - t0)
         return np.array(q, dtype=np.float64), info
 
 
