@@ -11,7 +11,9 @@ recently used program is dropped first).
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import Callable, Hashable
+from typing import Callable, Hashable, Iterable
+
+import numpy as np
 
 #: programs held at once (each holds its XLA executables); a sweep group needs one
 MAX_PROGRAMS = 64
@@ -29,6 +31,16 @@ def cached(key: Hashable, build: Callable[[], Callable]) -> Callable:
     while len(_PROGRAMS) > MAX_PROGRAMS:
         _PROGRAMS.popitem(last=False)
     return fn
+
+
+def value_key(arrays: Iterable) -> tuple:
+    """A hashable key for concrete array values compiled into a program as constants
+    (a chain's leaves): (dtype, shape, bytes) per array, so equal values share a program."""
+    out = []
+    for a in arrays:
+        a = np.asarray(a)
+        out.append((a.dtype.str, a.shape, a.tobytes()))
+    return tuple(out)
 
 
 def clear() -> None:

@@ -66,17 +66,26 @@ def test_artifact_holds_every_parameter(exported):
     assert s.seed == 3 and s.F == 0.6
 
 
+def test_export_compiles_through_the_one_cache(exported):
+    """The exporter's own programs (one DE generation, the LM polish) are held by the
+    one bounded compile cache, keyed by what they are specialised on (issue 24)."""
+    from gimbal_jax import compiled
+
+    kinds = {k[0] for k in compiled._PROGRAMS if isinstance(k, tuple)}
+    assert {"export_de_generation", "export_lm_polish"} <= kinds
+
+
 def test_example_params_file_is_valid():
     sp = load_solver_params(CONFIGS.parent / "solver" / "hybrid.yaml")
     assert sp.name == "hybrid" and sp.de.pop_size == 50
 
 
 def test_config_choices_match_the_solvers():
-    from gimbal_jax.runtime.de import BOUND_RULES as RT_B, STRATEGIES as RT_S
+    from gimbal_jax.runtime.de import BOUND_RULES as RT_B, MUTATIONS, STRATEGIES as RT_S
     from gimbal_jax.solvers.bounds import BOUND_RULES
     from gimbal_jax.solvers.de import STRATEGIES
 
-    assert set(STRATEGY_CHOICES) == set(STRATEGIES) == set(RT_S)
+    assert set(STRATEGY_CHOICES) == set(STRATEGIES) == set(RT_S) == set(MUTATIONS)
     assert set(BOUND_RULE_CHOICES) == set(BOUND_RULES) == set(RT_B)
 
 

@@ -107,19 +107,49 @@ def selftest_problems(chain: dict, seed: int = 7):
     return np.array(targets), np.array(q_prev), kinds
 
 
+def _generation_program(chain, strategy: str, bound_rule: str):
+    """jit of one JAX DE generation from a population x0 (n, P) for (target, q_prev),
+    on the hash uniforms of seed 12345: returns (uniforms (4 + 2n, P), x1, f1).  One
+    program, not one per operation (eagerly: ~100 small compiles); the chain compiled in."""
+    import jax
+    import jax.numpy as jnp
+
+    from ..solvers import Problem
+    from ..solvers.de import de_generation, evaluate_population
+    from ..solvers.rng import uniform
+
+    @jax.jit
+    def one_generation(x0, target, q_prev, de_params):
+        prob = Problem(chain, target, q_prev)
+        seed = jnp.uint32(12345)
+        state = evaluate_population(prob, x0, de_params, seed)
+        u = uniform(seed, state.gen, (4 + 2 * x0.shape[0], x0.shape[1]), jnp.float64)
+        state1 = de_generation(prob, state, de_params, strategy, bound_rule)
+        return u, state1.x, state1.f
+
+    return one_generation
+
+
+def _polish_program(chain, steps: int):
+    """jit(vmap) of the JAX LM polish (``steps`` steps): (targets (K, 3), q0 (K, n)) → q."""
+    import jax
+
+    from ..solvers.least_squares import lm_polish
+
+    return jax.jit(jax.vmap(lambda t, q: lm_polish(chain, t, q, steps)[0]))
+
+
 def build_artifact(gimbal, sp: SolverParams, source: dict, config_file: str | None = None):
     """(chain dict, arrays, metadata) of an artifact; JAX in float64."""
     import jax
     import jax.numpy as jnp
 
     from .. import __version__
+    from ..compiled import cached, value_key
     from ..model import chain_from_config
     from ..model.geometry import camera_ray
-    from ..solvers import Problem, solve_batch
-    from ..solvers.de import de_generation, evaluate_population
+    from ..solvers import solve_batch
     from ..solvers.fabrik import FabrikParams
-    from ..solvers.least_squares import lm_polish
-    from ..solvers.rng import uniform
 
     if not jax.config.jax_enable_x64:
         raise ExportError("the exporter needs float64 (jax_enable_x64)")
@@ -127,6 +157,7 @@ def build_artifact(gimbal, sp: SolverParams, source: dict, config_file: str | No
     n = chain_np["origins"].shape[0]
     p = resolved_params(sp, n)
     chain = chain_from_config(gimbal, dtype=jnp.float64)
+    chain_key = value_key(chain)   # the programs below compile the chain in as constants
     solver, params = jax_solver(p)
     targets, q_prev, kinds = selftest_problems(chain_np)
     arrays = {"selftest_targets": targets, "selftest_q_prev": q_prev}
@@ -155,15 +186,10 @@ def build_artifact(gimbal, sp: SolverParams, source: dict, config_file: str | No
         de_params = params if p["name"] == "de" else params.de
         pop = d["pop_size"]
         x0 = rng.uniform(lim[:, :1], lim[:, 1:], size=(n, pop))
-        @jax.jit   # one program, not one per operation (eager: ~100 small compiles)
-        def one_generation(x0, target, q_prev, de_params):
-            prob = Problem(chain, target, q_prev)
-            seed = jnp.uint32(12345)
-            state = evaluate_population(prob, x0, de_params, seed)
-            u = uniform(seed, state.gen, (4 + 2 * n, pop), jnp.float64)
-            state1 = de_generation(prob, state, de_params, d["strategy"], d["bound_rule"])
-            return u, state1.x, state1.f
-
+        one_generation = cached(("export_de_generation", d["strategy"], d["bound_rule"],
+                                 chain_key),
+                                lambda: _generation_program(chain, d["strategy"],
+                                                            d["bound_rule"]))
         u, x1, f1 = one_generation(jnp.asarray(x0), jnp.asarray(targets[0]),
                                    jnp.asarray(q_prev[0]), de_params)
         arrays.update(selftest_de_x=x0, selftest_de_u=np.asarray(u),
@@ -172,7 +198,8 @@ def build_artifact(gimbal, sp: SolverParams, source: dict, config_file: str | No
     if p["name"] == "hybrid" and p["hybrid"]["polish_steps"]:
         steps = p["hybrid"]["polish_steps"]
         q0 = np.clip(arrays["selftest_fabrik_q"][:3] + np.radians(1.0), lim[:, 0], lim[:, 1])
-        polish = jax.jit(jax.vmap(lambda t, q: lm_polish(chain, t, q, steps)[0]))
+        polish = cached(("export_lm_polish", steps, chain_key),
+                        lambda: _polish_program(chain, steps))
         arrays.update(selftest_lm_q0=q0, selftest_lm_target=targets[:3],
                       selftest_lm_q=np.asarray(polish(jnp.asarray(targets[:3]),
                                                        jnp.asarray(q0))))
