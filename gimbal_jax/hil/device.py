@@ -35,6 +35,9 @@ FAULTED   DISABLE                          ACK (motors already off)
 any       HELLO                            INFO
 any       HEARTBEAT                        watchdog restarted
 any       partial frame, 5 ms silence      partial frame dropped (parser timeout)
+OFF       TEST_MODE (if supported)         ACK, then the mode (hil/transport.py plays it)
+ENABLED,  TEST_MODE                        NACK_STATE (test modes need the motors off)
+HOLD, FAULTED
 ========  ===============================  ==========================================
 
 Every reference is clamped to the joint limits, and a voltage that would drive a joint
@@ -62,7 +65,8 @@ DEFAULT_GAINS = _ctl.DEFAULT_GAINS
 FIRMWARE_ID = "gjx-virt"
 OFF, ENABLED, HOLD, FAULTED = "off", "enabled", "hold", "faulted"
 
-_SUPPORTED = sum(1 << k for k, lay in pr.LAYOUTS.items() if lay.sender == "host")
+_SUPPORTED = sum(1 << k for k, lay in pr.LAYOUTS.items()
+                 if lay.sender == "host" and k != pr.TEST_MODE)
 
 
 class Firmware:
@@ -94,6 +98,9 @@ class Firmware:
         self._rng = random.Random(boot_seed)
         self.boots = 0
         self.limit_clamps = 0
+        #: TEST_MODE's player: ``hook(mode, duration_s, argument) -> bool`` (supported);
+        #: None: TEST_MODE is not supported (NACK_UNKNOWN, not advertised in INFO)
+        self.test_hook = None
         self.reboot()
 
     # ---------------------------------------------------------------- boot
@@ -145,7 +152,8 @@ class Firmware:
                      control_rate_hz=int(round(1.0 / self.dt)),
                      watchdog_hold_ms=int(round(self.watchdog_s * 1e3)),
                      watchdog_disable_ms=int(round(self.watchdog_disable_s * 1e3)),
-                     supported=_SUPPORTED, controllers=1 << pr.CONTROLLER_CASCADED_PI,
+                     supported=_SUPPORTED | ((1 << pr.TEST_MODE) if self.test_hook else 0),
+                     controllers=1 << pr.CONTROLLER_CASCADED_PI,
                      clock_scale=self.clock_scale, firmware_id=FIRMWARE_ID,
                      counts_per_rev=dec.counts_per_rev, reduction=dec.reduction,
                      limit_lo=self.lo, limit_hi=self.hi),)
@@ -214,6 +222,12 @@ class Firmware:
             return ack
         if mid == pr.SET_GAINS:
             return self._set_gains(msg, mid, seq)
+        if mid == pr.TEST_MODE and self.test_hook is not None:
+            if self.state != OFF:
+                return nack(pr.NACK_STATE)
+            if not self.test_hook(msg["mode"], msg["duration_ms"] * 1e-3, msg["argument"]):
+                return nack(pr.NACK_UNSUPPORTED)
+            return ack
         return nack(pr.NACK_UNKNOWN)
 
     def _set_gains(self, msg, mid, seq):

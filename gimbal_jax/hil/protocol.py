@@ -56,6 +56,10 @@ host → device
   HEARTBEAT   0x05  —
   HELLO       0x06  u8 protocol version of the host
   CLEAR_FAULT 0x07  —
+  TEST_MODE   0x08  u8 mode (TEST_*), u16 duration ms, u16 argument — optional (a
+                    device advertises it in INFO's supported bits); accepted with the
+                    motors off only; the device misbehaves on purpose for the
+                    conformance suite (docs/protocol.md, "Test mode")
 device → host
   TELEMETRY   0x81  u32 boot id, u32 t_us device time, u16 flags (FLAG_*), u8 latched
                     fault code (0: none), u8 n, u16 last SET_POINT sequence applied,
@@ -90,8 +94,8 @@ __all__ = ["ACK", "CLEAR_FAULT", "CONTROLLER_CASCADED_PI", "CONTROLLER_STABILISE
            "GAIN_SETS", "HEADER_SIZE", "HEARTBEAT", "HELLO", "INFO", "LAYOUTS", "Layout",
            "MAX_FRAME", "MAX_JOINTS", "MAX_PAYLOAD", "MESSAGE_NAMES", "NACK", "NACK_NAMES",
            "PROTOCOL_VERSION", "ProtocolError", "SET_GAINS", "SET_POINT", "START",
-           "SeqTracker", "TELEMETRY", "crc8", "crc16", "decode_payload", "encode",
-           "encode_frame", "set_gains_parts"]
+           "SeqTracker", "TELEMETRY", "TEST_MODE", "TEST_MODE_NAMES", "crc8", "crc16",
+           "decode_payload", "encode", "encode_frame", "set_gains_parts"]
 
 START = b"\xA5\x5A"
 PROTOCOL_VERSION = 2
@@ -99,7 +103,7 @@ MAX_PAYLOAD = 128
 HEADER_SIZE = 8
 MAX_FRAME = HEADER_SIZE + MAX_PAYLOAD + 2
 
-SET_POINT, SET_GAINS, ENABLE, DISABLE, HEARTBEAT, HELLO, CLEAR_FAULT = range(1, 8)
+SET_POINT, SET_GAINS, ENABLE, DISABLE, HEARTBEAT, HELLO, CLEAR_FAULT, TEST_MODE = range(1, 9)
 TELEMETRY, ACK, NACK, FAULT, INFO = 0x81, 0x82, 0x83, 0x84, 0x85
 
 #: telemetry status flags (the device's state, sent in every frame)
@@ -111,11 +115,28 @@ FAULT_NAMES = {FAULT_WATCHDOG: "watchdog hold (no heartbeat)", FAULT_ENCODER: "e
                FAULT_HOST_SILENT: "watchdog disable (host silent)"}
 #: NACK reasons
 (NACK_BAD_PAYLOAD, NACK_NOT_FINITE, NACK_UNKNOWN, NACK_FAULTED, NACK_STALE, NACK_NOT_ENABLED,
- NACK_UNSUPPORTED) = range(1, 8)
+ NACK_UNSUPPORTED, NACK_STATE) = range(1, 9)
 NACK_NAMES = {NACK_BAD_PAYLOAD: "bad payload", NACK_NOT_FINITE: "not finite",
               NACK_UNKNOWN: "unknown message", NACK_FAULTED: "fault latched",
               NACK_STALE: "setpoint time outside the extrapolation window",
-              NACK_NOT_ENABLED: "not enabled", NACK_UNSUPPORTED: "unsupported controller"}
+              NACK_NOT_ENABLED: "not enabled",
+              NACK_UNSUPPORTED: "unsupported controller or test mode",
+              NACK_STATE: "not accepted in this state (TEST_MODE: motors must be off)"}
+#: TEST_MODE modes (optional; the conformance suite's requests, docs/protocol.md):
+#: what the device does on purpose for ``duration`` ms (0: until TEST_NONE)
+(TEST_NONE, TEST_RESET, TEST_RESET_REENUMERATE, TEST_FREEZE_CLOCK, TEST_NAN_TELEMETRY,
+ TEST_REPEAT_TELEMETRY, TEST_REPLAY) = range(7)
+TEST_MODE_NAMES = {
+    TEST_NONE: "end every test mode now",
+    TEST_RESET: "reset now as at power-up (new boot id, clock 0), the port kept",
+    TEST_RESET_REENUMERATE: "reset now; the USB port vanishes for `duration` ms and "
+                            "re-enumerates",
+    TEST_FREEZE_CLOCK: "the time field of TELEMETRY and INFO stops advancing for `duration` "
+                       "ms",
+    TEST_NAN_TELEMETRY: "the TELEMETRY current field is NaN for `duration` ms",
+    TEST_REPEAT_TELEMETRY: "every TELEMETRY frame is sent `argument` times (same bytes) for "
+                           "`duration` ms: a flood of `argument` × the telemetry rate",
+    TEST_REPLAY: "one TELEMETRY frame sent `argument` ms earlier is sent again, once"}
 
 #: controllers of SET_GAINS and their gains, in index order (units:
 #: components/controller.py ``Gains`` and components/stabilised.py ``StabGains``)
@@ -163,6 +184,7 @@ LAYOUTS = {
     HEARTBEAT: Layout("HEARTBEAT", "host", "<", ()),
     HELLO: Layout("HELLO", "host", "<B", ("version",)),
     CLEAR_FAULT: Layout("CLEAR_FAULT", "host", "<", ()),
+    TEST_MODE: Layout("TEST_MODE", "host", "<BHH", ("mode", "duration_ms", "argument")),
     TELEMETRY: Layout("TELEMETRY", "device", "<IIHBBHH",
                       ("boot_id", "t_us", "flags", "fault", "n", "sp_seq", "cmd_seq"),
                       (("counts", "<i4", "n"), ("gyro", "<f4", "n"), ("voltage", "<f4", "n"),
@@ -318,6 +340,10 @@ def telemetry(seq: int, boot_id: int, t_us: int, flags: int, fault: int, sp_seq:
     return encode_frame(TELEMETRY, seq, head + np.asarray(counts, "<i4").tobytes()
                         + np.concatenate([np.asarray(gyro, "<f4"), np.asarray(voltage, "<f4"),
                                           np.asarray(current, "<f4")]).tobytes())
+
+
+def test_mode(seq: int, mode: int, duration_ms: int = 0, argument: int = 0) -> bytes:
+    return encode(TEST_MODE, seq, mode=mode, duration_ms=duration_ms, argument=argument)
 
 
 def ack(seq: int, msg_id: int, acked_seq: int) -> bytes:

@@ -44,7 +44,10 @@ class Faults:
     replay_after_s — one telemetry frame from replay_age_s earlier is sent again;
     delay_telemetry_after_s / delay_telemetry_s — telemetry held back that long;
     protocol_version — the version the device speaks (2: this one);
-    truncate_after_s / silence_s — one frame cut after its header, then silence."""
+    truncate_after_s / silence_s — one frame cut after its header, then silence.
+
+    test_mode — the firmware honours TEST_MODE requests (the conformance suite's; the
+    modes play the misbehaviours above on request, docs/protocol.md "Test mode")."""
 
     corrupt_rate: float = 0.0
     drop_rate: float = 0.0
@@ -70,6 +73,7 @@ class Faults:
     protocol_version: int = pr.PROTOCOL_VERSION
     truncate_after_s: float | None = None
     silence_s: float = 0.0
+    test_mode: bool = True
 
 
 @dataclass
@@ -135,6 +139,36 @@ class DeviceTransport:
         self._reset_at = None
         self._truncated = False
         self._silent_until = -math.inf
+        self._now = 0.0
+        self._tests = {}            # TEST_MODE mode -> (device-transport s it ends, arg)
+        self._reset_now = False
+        self._rep = max(1, self.f.repeat_telemetry)
+        if self.f.test_mode:
+            self.fw.test_hook = self._test_mode
+
+    def _test_mode(self, mode, duration_s, arg) -> bool:
+        """Play a TEST_MODE request (its ACK is already queued when this runs)."""
+        t, f = self._t(self._now), self.f
+        end = t + duration_s if duration_s > 0 else math.inf
+        if mode == pr.TEST_NONE:
+            self._tests.clear()
+        elif mode in (pr.TEST_RESET, pr.TEST_RESET_REENUMERATE):
+            self._reset_now = True
+            f.reset_reenumerate = mode == pr.TEST_RESET_REENUMERATE
+            f.reenumerate_s = duration_s or 0.5
+        elif mode in (pr.TEST_FREEZE_CLOCK, pr.TEST_NAN_TELEMETRY):
+            self._tests[mode] = (end, arg)
+        elif mode == pr.TEST_REPEAT_TELEMETRY and 1 <= arg <= 100:
+            self._tests[mode] = (end, arg)
+        elif mode == pr.TEST_REPLAY and arg > 0:
+            f.replay_after_s, f.replay_age_s, self._replayed = t, arg * 1e-3, False
+        else:
+            return False
+        return True
+
+    def _active(self, mode, t):
+        e = self._tests.get(mode)
+        return e is not None and t < e[0]
 
     def start(self, now: float):
         self.t0 = now
@@ -162,6 +196,7 @@ class DeviceTransport:
 
     # ---------------------------------------------------------------- receive
     def receive(self, data: bytes, now: float):
+        self._now = now
         t, f = self._t(now), self.f
         if _after(t, f.deaf_after_s) and t < f.deaf_after_s + f.deaf_for_s:
             self.stats.rx_ignored_bytes += len(data)
@@ -172,12 +207,13 @@ class DeviceTransport:
     # ---------------------------------------------------------------- tick
     def tick(self, now: float):
         t, f = self._t(now), self.f
-        if _after(t, f.reset_after_s) and self._reset_at is None:
+        if (_after(t, f.reset_after_s) and self._reset_at is None) or self._reset_now:
+            test, self._reset_now = self._reset_now, False
             self._reset_at = t
             self.fw.reboot()
             self.seq = 0
             self.stats.resets += 1
-            if f.reset_reenumerate:
+            if f.reset_reenumerate and not test:   # (a requested reset's ACK goes out)
                 self.clear_queues()
         self.stats.ticks += 1
         for builder, args in self.fw.tick():
@@ -188,10 +224,12 @@ class DeviceTransport:
     def _telemetry_faults(self, args, t):
         f = self.f
         args = list(args)
-        if _after(t, f.freeze_clock_after_s):
+        if _after(t, f.freeze_clock_after_s) or self._active(pr.TEST_FREEZE_CLOCK, t):
             self._frozen_us = args[1] if self._frozen_us is None else self._frozen_us
             args[1] = self._frozen_us
-        if _after(t, f.nan_after_s):
+        else:
+            self._frozen_us = None
+        if _after(t, f.nan_after_s) or self._active(pr.TEST_NAN_TELEMETRY, t):
             args[-1] = [float("nan")] * len(args[-1])
         return tuple(args)
 
@@ -230,7 +268,10 @@ class DeviceTransport:
                 old = next((d for ts, d in self._history if ts >= t - f.replay_age_s), None)
                 if old is not None:
                     self._enqueue(lane, release, old, None)
-            for k in range(max(1, f.repeat_telemetry)):
+            self._rep = (self._tests[pr.TEST_REPEAT_TELEMETRY][1]
+                         if self._active(pr.TEST_REPEAT_TELEMETRY, t)
+                         else max(1, f.repeat_telemetry))
+            for k in range(self._rep):
                 self._enqueue(lane, release, data,
                               self.unwrapped if (intact and k == 0) else None)
         else:
@@ -240,8 +281,7 @@ class DeviceTransport:
         if lane and release < lane[-1][0]:
             release = lane[-1][0]                  # order kept within a lane
         lane.append([release, data, intact_seq])
-        if lane is self.telemetry and len(lane) > T.TX_TELEMETRY_FRAMES * max(
-                1, self.f.repeat_telemetry):
+        if lane is self.telemetry and len(lane) > T.TX_TELEMETRY_FRAMES * self._rep:
             lane.popleft()                         # the oldest telemetry goes first
             self.stats.tx_overflow_frames += 1
 
