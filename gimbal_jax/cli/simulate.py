@@ -13,10 +13,21 @@ from .common import UserError, add_jax_flags, atomic_write, canonical_names, che
     config_note, default_config_path, print_json, run_health, setup_jax, solver_help
 
 
+#: sim.summary.CURRENT_DEFINITION (not imported: it loads JAX; tests/test_sweep_axes.py
+#: checks the two agree)
+CURRENT_HELP = (
+    "current_peak_A and current_rms_A are on one time base, the plant's sub-steps "
+    "(0.1 ms at 1 kHz and 10 sub-steps; i: a sub-step's mean armature current): "
+    "current_rms_A = max over joints of sqrt(mean of i^2 over the run); current_peak_A "
+    "= max over joints and control periods of sqrt(mean of i^2 over the period), the "
+    "largest 1-period RMS current, so peak >= RMS")
+
+
 def add_parser(sub) -> None:
     p = sub.add_parser("simulate", help="closed-loop simulation (paper protocol)",
                        description="Run the 1 kHz closed loop with IK at 50 Hz for a number "
-                                   "of seeds and print mean ± SD of each metric over seeds.")
+                                   "of seeds and print mean ± SD of each metric over seeds.",
+                       epilog=CURRENT_HELP)
     p.add_argument("--config", default=None, help="config YAML (default two_axis.yaml)")
     p.add_argument("--solver", default="hybrid", help=solver_help())
     p.add_argument("--scenario", default="S1",

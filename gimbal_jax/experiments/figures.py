@@ -21,14 +21,23 @@ def _save(fig, path):
 
 
 def error_over_time(curves: dict, dt_s: float, title: str, path: str) -> str:
-    """Figure 1 analogue: mean LOS error (deg) over time per solver; curves: name → (runs, T)."""
+    """Figure 1 analogue: mean LOS error (deg) over time per solver; curves: name → (runs, T).
+    The disturbance window [1, 5] s is shaded where the runs reach it."""
+    from ..components.disturbances import WINDOW_S
+
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 4))
+    t_end = 0.0
     for name, tr in curves.items():
         t = (np.arange(tr.shape[1]) + 1) * dt_s
+        t_end = max(t_end, float(t[-1]) if len(t) else 0.0)
         m = np.nanmean(tr, axis=0)
         ax.plot(t, m, label=f"{name} (n={tr.shape[0]})", lw=1.2)
-    ax.axvspan(1.0, 5.0, color="0.9", label="disturbance window [1, 5] s")
+    lo, hi = WINDOW_S
+    if t_end > lo:
+        ax.axvspan(lo, min(hi, t_end), color="0.9",
+                   label=f"disturbance window [{lo:g}, {hi:g}] s"
+                   + ("" if t_end >= hi else f" (runs end at {t_end:g} s)"))
     ax.set(title=title, xlabel="time (s)", ylabel="LOS error, mean over seeds (deg)")
     ax.set_yscale("log")
     ax.legend(fontsize=8)
@@ -48,15 +57,20 @@ def convergence(histories: dict, path: str) -> str:
     return _save(fig, path)
 
 
-def tracking_paths(paths: dict, target: np.ndarray, path: str) -> str:
-    """Figure 3 analogue: LOS azimuth/elevation paths vs the target path (deg)."""
+def tracking_paths(paths: dict, targets: dict, path: str, title: str) -> str:
+    """Figure 3 analogue: LOS azimuth/elevation paths (deg), each beside its own run's
+    target path (dashed, same colour; a run starts at its seed's trajectory phase).
+    paths, targets: label → (T, 2) deg; runs of one target path share it (targets keyed
+    by the label of the first such run, the others absent)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 5))
-    ax.plot(target[:, 0], target[:, 1], "k--", lw=2, label="target")
     for name, p in paths.items():
-        ax.plot(p[:, 0], p[:, 1], lw=1, label=name)
-    ax.set(title="Tracking paths, circular trajectory (one seed)",
-           xlabel="azimuth (deg)", ylabel="elevation of the LOS, up positive (deg)")
+        line, = ax.plot(p[:, 0], p[:, 1], lw=1, label=name)
+        if name in targets:
+            tg = targets[name]
+            ax.plot(tg[:, 0], tg[:, 1], "--", lw=2, color=line.get_color(), alpha=0.6,
+                    label=f"target of {name}")
+    ax.set(title=title, xlabel="azimuth (deg)", ylabel="elevation of the LOS, up positive (deg)")
     ax.legend(fontsize=8)
     return _save(fig, path)
 
@@ -90,11 +104,14 @@ def heatmap(grid: np.ndarray, xs, ys, xlabel, ylabel, title, path) -> str:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4.5))
     im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
-    ax.set_xticks(range(len(xs)), [f"{x:.3g}" for x in xs])
-    ax.set_yticks(range(len(ys)), [f"{y:.3g}" for y in ys])
+    tick = lambda v: f"{v:.3g}" if isinstance(v, (int, float)) else str(v)
+    ax.set_xticks(range(len(xs)), [tick(x) for x in xs])
+    ax.set_yticks(range(len(ys)), [tick(y) for y in ys])
     for i in range(grid.shape[0]):
         for j in range(grid.shape[1]):
-            ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", color="w", fontsize=7)
+            txt = f"{grid[i, j]:.3g}" if np.isfinite(grid[i, j]) else "n/a"
+            ax.text(j, i, txt, ha="center", va="center", color="w", fontsize=7)
     fig.colorbar(im, ax=ax, label="mean LOS error (deg)")
-    ax.set(title=title, xlabel=xlabel, ylabel=ylabel)
+    ax.set(xlabel=xlabel, ylabel=ylabel)
+    ax.set_title(title, fontsize=9)
     return _save(fig, path)

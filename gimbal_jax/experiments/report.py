@@ -19,9 +19,193 @@ ROW_KEYS = ("solver", "scenario", "trajectory", "seed", "case")
 TABLE_METRICS = ("los_error_deg", "encoder_los_error_deg", "energy_pos_J", "ik_iterations")
 
 
-def param_keys(rows) -> list[str]:
-    return sorted({k for r in rows for k in r if "." in k and not k.startswith("los_")
-                   and k.split(".")[0] in ("solver", "params", "gains", "plant", "case", "sim")})
+def param_keys(rows, manifest=None) -> list[str]:
+    """The swept parameters of the rows: in the spec's axis order when the manifest gives
+    it (axes written as config keys or in a sweep namespace), else sorted."""
+    from .spec import CONFIG_ROOTS, NAMESPACES
+
+    keys = {k for r in rows for k in r if "." in k and not k.startswith("los_")
+            and k.split(".")[0] in NAMESPACES + CONFIG_ROOTS}
+    order = [a.get("param") for a in ((manifest or {}).get("spec") or {}).get("axes") or ()
+             if isinstance(a, dict)]
+    return [k for k in dict.fromkeys(order) if k in keys] + sorted(keys - set(order))
+
+
+#: the per-axis tables' columns: (metric, heading); the unit follows from sim.summary.UNITS
+AXIS_METRICS = (("los_error_deg", "LOS error"), ("encoder_los_error_deg", "encoder-seen"),
+                ("window_error_deg", "in the window [1, 5] s"),
+                ("current_peak_A", "current peak"), ("current_rms_A", "current RMS"),
+                ("saturated_steps", "saturated steps"))
+#: the scenarios whose disturbance acts inside components.disturbances.WINDOW_S
+DISTURBED = ("S1", "S2", "S3")
+
+
+def run_duration(manifest) -> float | None:
+    """The runs' duration (s) from the manifest's spec (None without a manifest)."""
+    if not manifest:
+        return None
+    d = ((manifest.get("spec") or {}).get("simulation") or {}).get("duration_s")
+    return 8.0 if d is None else float(d)   # a spec without it ran the default
+
+
+def undefined_metrics(duration) -> set:
+    """Metrics no run of this duration defines: window_error_deg (the mean over the steps
+    inside the disturbance window, WINDOW_S) when the runs end before it opens."""
+    from ..components.disturbances import WINDOW_S
+
+    return {"window_error_deg"} if duration is not None and duration <= WINDOW_S[0] else set()
+
+
+def duration_warnings(duration, scenarios) -> list[str]:
+    """What a run duration leaves out: the disturbance window [1, 5] s of S1–S3 (not
+    reached, or cut short) and S3's torque step [2, 2.1] s."""
+    from ..components.disturbances import S3_END_S, S3_START_S, WINDOW_S
+
+    if duration is None:
+        return []
+    lo, hi = WINDOW_S
+    hit = [s for s in scenarios if s in DISTURBED]
+    out = []
+    if hit and duration <= lo:
+        out.append(f"the runs end at {duration:g} s, before the disturbance window "
+                   f"[{lo:g}, {hi:g}] s: no figure here includes a disturbance "
+                   f"({', '.join(hit)} act{'s' * (len(hit) == 1)} only inside it) and "
+                   f"window_error_deg is undefined "
+                   f"(n/a)")
+    elif hit and duration < hi:
+        out.append(f"the runs end at {duration:g} s, inside the disturbance window "
+                   f"[{lo:g}, {hi:g}] s: {', '.join(hit)} act{'s' * (len(hit) == 1)} only over "
+                   f"[{lo:g}, {duration:g}] s")
+    if "S3" in scenarios and lo < duration < S3_END_S:
+        out.append(f"S3's torque step [{S3_START_S:g}, {S3_END_S:g}] s is "
+                   + ("not reached" if duration <= S3_START_S else
+                      f"cut short at {duration:g} s"))
+    return out
+
+
+def _control_rate(manifest, out_dir) -> float | None:
+    """The base config's control rate (Hz), when its file is still there."""
+    from ..config import load_config
+
+    base = (manifest or {}).get("base_config")
+    if not base:
+        return None
+    try:
+        return float(load_config(os.path.join(out_dir, base) if not os.path.isabs(base)
+                                 else base, checks=False).hardware.control_rate_hz)
+    except Exception:   # noqa: BLE001 — moved or edited since: the report says "?"
+        return None
+
+
+def axis_label(param: str) -> str:
+    """``param (unit)`` for a table heading or a figure axis."""
+    from .spec import axis_unit
+
+    u = axis_unit(param)
+    return f"{param} ({u})" if u and u != "–" else param
+
+
+def value_text(param: str, v, unit: bool = True) -> str:
+    """An axis value as a report shows it, with its unit."""
+    from .spec import axis_unit
+
+    u = axis_unit(param) if unit else ""
+    txt = f"{v:.4g}" if isinstance(v, float) else str(v)
+    return f"{txt} {u}" if u and u != "–" else txt
+
+
+def axis_values(rows, param) -> list:
+    """The distinct values of an axis: numbers ascending, others in order of appearance."""
+    vals = list(dict.fromkeys(r.get(param) for r in rows if r.get(param) is not None))
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+        return sorted(vals)
+    return vals
+
+
+def _num(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _cell(values, metric, undefined) -> str:
+    """Mean of the finite values, or n/a (undefined for these runs, or none finite)."""
+    if metric in undefined:
+        return "n/a"
+    m = _mean([_num(v) for v in values])
+    return "n/a" if not np.isfinite(m) else _fmt(m)
+
+
+def axis_tables(rows, params, solvers, scenarios, undefined) -> list[str]:
+    """One table per swept axis: each value (with its unit) per solver and scenario, the
+    runs pooled over the other axes' values, trajectories and seeds."""
+    from ..sim.summary import CURRENT_DEFINITION, UNITS
+
+    md = ["## Per swept axis", "",
+          "One table per axis: each value with its unit, per solver and scenario; a row "
+          "pools the runs over the other axes' values, the trajectories and the seeds (n "
+          "runs).  n/a: undefined for these runs (window_error_deg when no run reached the "
+          "disturbance window) or no finite value.  " + CURRENT_DEFINITION + ".", ""]
+    heads = " | ".join(f"{h} mean ({UNITS.get(m, '')})" for m, h in AXIS_METRICS[1:])
+    for p in params:
+        others = [q for q in params if q != p]
+        pooled = (f" (pooled over {', '.join(f'`{q}`' for q in others)})" if others else "")
+        u = axis_label(p)[len(p):]
+        md += [f"### `{p}`{u}{pooled}", "",
+               f"| solver | scenario | {axis_label(p)} | n | LOS error mean (deg) | 95 % CI | "
+               f"{heads} |", "|---|---|---|---|---|---|" + "---|" * (len(AXIS_METRICS) - 1)]
+        for s in solvers:
+            for sc in scenarios:
+                sel = [r for r in rows if r["solver"] == s and r["scenario"] == sc]
+                for v in axis_values(sel, p):
+                    at = [r for r in sel if r.get(p) == v]
+                    d = stats.describe([r["los_error_deg"] for r in at])
+                    cells = " | ".join(_cell([r.get(m) for r in at], m, undefined)
+                                       for m, _ in AXIS_METRICS[1:])
+                    md.append(f"| {s} | {sc} | {value_text(p, v)} | {d['n']} | "
+                              f"{_fmt(d['mean'])} | [{_fmt(d['ci_low'])}, {_fmt(d['ci_high'])}] "
+                              f"| {cells} |")
+        md.append("")
+    return md
+
+
+def heat_maps(rows, params, solvers, fig_dir) -> list[str]:
+    """Mean LOS error over the first two axes (in the spec's order) per solver: a figure
+    and the same numbers as a table, the runs pooled over scenarios, trajectories, seeds
+    and any further axis."""
+    if len(params) < 2:
+        return []
+    px, py = params[0], params[1]
+    rest = params[2:]
+    md = []
+    for s in solvers:
+        sel = [r for r in rows if r["solver"] == s and r.get(px) is not None
+               and r.get(py) is not None]
+        if not sel:
+            continue
+        xs, ys = axis_values(sel, px), axis_values(sel, py)
+        grid = np.full((len(ys), len(xs)), np.nan)
+        for i, y in enumerate(ys):
+            for j, x in enumerate(xs):
+                grid[i, j] = _mean([r["los_error_deg"] for r in sel
+                                    if r[px] == x and r[py] == y])
+        over = "scenarios, trajectories, seeds" + (f" and {', '.join(rest)}" if rest else "")
+        name = figures.heatmap(grid, [value_text(px, x, False) for x in xs],
+                               [value_text(py, y, False) for y in ys], axis_label(px),
+                               axis_label(py), f"{s}: mean LOS error (deg)\npooled over {over}",
+                               os.path.join(fig_dir, f"heatmap_{s}.png"))
+        md += [f"### Heat map: {s}, mean LOS error (deg) over `{px}` × `{py}`", "",
+               f"Pooled over {over}.", "",
+               f"| {axis_label(py)} \\ {axis_label(px)} | "
+               + " | ".join(value_text(px, x) for x in xs) + " |",
+               "|---|" + "---|" * len(xs)]
+        for i, y in enumerate(ys):
+            md.append(f"| {value_text(py, y)} | "
+                      + " | ".join("n/a" if not np.isfinite(g) else _fmt(g) for g in grid[i])
+                      + " |")
+        md += ["", f"![heat map {s}]({name})", ""]
+    return md
 
 
 def latency(solvers, n_calls: int = 200) -> dict:
@@ -149,7 +333,7 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
     notes = [] if notes is None else notes   # what the folder lacks, shown under the title
     rows = _complete_rows(load_results(out_dir), out_dir, notes)
     manifest = _read_manifest(out_dir, notes)
-    params = param_keys(rows)
+    params = param_keys(rows, manifest)
     solvers = list(dict.fromkeys(r["solver"] for r in rows))
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     trajs = list(dict.fromkeys(r["trajectory"] for r in rows))
@@ -161,13 +345,23 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
     if notes:
         md += ["**This folder is incomplete**; the report shows what it holds:", ""]
         md += [f"- {n}" for n in notes] + [""]
+    duration = run_duration(manifest)
+    warn = duration_warnings(duration, scenarios)
+    if warn:
+        md += ["**Warning:** " + "; ".join(warn) + ".", ""]
+    sim_spec = (manifest.get("spec") or {}).get("simulation") or {}
+    rate = _control_rate(manifest, out_dir)
+    ik = sim_spec.get("ik_rate_hz", 50.0) if manifest else None
+    every = ("every run: duration unknown (no manifest)" if duration is None else
+             f"every run: {duration:g} s at {f'{rate:g} Hz' if rate else 'the base config’s rate'}"
+             f" (control), IK at {ik:g} Hz")
     md += [f"- sweep: `{_shown_path(manifest.get('spec_path'), out_dir)}`; {len(rows)} runs; "
            f"solvers "
            f"{', '.join(solvers)}; scenarios {', '.join(scenarios)}; trajectories "
            f"{', '.join(trajs)}; package {manifest.get('gimbal_jax', '?')}, JAX "
            f"{manifest.get('jax', '?')} on {', '.join(manifest.get('devices', [])) or '?'}",
-           "- every run: 8 s (or the spec's duration) at 1 kHz, IK at the spec's rate, "
-           "seeds as common random numbers across solvers (same S2 draws per seed)",
+           f"- {every}; seeds as common random numbers across solvers (same S2 draws per "
+           "seed)",
            "- intervals are nominal 95 % confidence intervals of the mean over runs (" + stats.INTERVAL_METHOD + "); "
            "comparisons are paired on (scenario, trajectory, seed"
            + (", parameters" if params else "") + "), Wilcoxon signed-rank with Holm "
@@ -245,24 +439,8 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
                           f"[{_fmt(best.get('ci_low'))}, {_fmt(best.get('ci_high'))}] | "
                           f"{ru.get('label', '–')} | {_fmt(ru.get('mean'))} | {b['verdict']} |")
         md.append("")
-        numeric = [k for k in params if all(isinstance(r.get(k), (int, float)) or r.get(k) is None
-                                            for r in rows)]
-        if len(numeric) == 2:
-            for s in solvers:
-                sel = [r for r in rows if r["solver"] == s and r.get(numeric[0]) is not None]
-                if not sel:
-                    continue
-                xs = sorted({r[numeric[0]] for r in sel})
-                ys = sorted({r[numeric[1]] for r in sel})
-                grid = np.full((len(ys), len(xs)), np.nan)
-                for i, y in enumerate(ys):
-                    for j, x in enumerate(xs):
-                        v = [r["los_error_deg"] for r in sel if r[numeric[0]] == x and r[numeric[1]] == y]
-                        grid[i, j] = np.mean(v) if v else np.nan
-                name = figures.heatmap(grid, xs, ys, numeric[0], numeric[1],
-                                       f"{s}: mean LOS error over all runs",
-                                       os.path.join(fig_dir, f"heatmap_{s}.png"))
-                md += [f"![heat map {s}]({name})", ""]
+        md += axis_tables(rows, params, solvers, scenarios, undefined_metrics(duration))
+        md += heat_maps(rows, params, solvers, fig_dir)
     md += figs
     text = "\n".join(md) + "\n"
     tmp = os.path.join(out_dir, "report.md.tmp")
@@ -275,15 +453,11 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
 def figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure,
                     latency_ms=None, notes=None):
     """The figures' markdown; what the folder lacks for them is appended to ``notes``."""
-    from ..sim.trajectories import angles_deg, trajectory_index
-
     notes = [] if notes is None else notes
     md = ["## Figures", ""]
     traces = _read_traces(out_dir, notes)
     # the run duration sets the time axis (None: no manifest, noted by _read_manifest)
-    duration = ((manifest.get("spec") or {}).get("simulation") or {}).get("duration_s")
-    if manifest and duration is None:
-        duration = 8.0   # a spec without simulation.duration_s ran the default
+    duration = run_duration(manifest)
     if traces is not None:
         ids, tr, azel = traces
         traced = [r for r in rows if r["case"] in ids]
@@ -303,19 +477,25 @@ def figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure,
                                            f"LOS error over time, {sc0}, {tj0} trajectory",
                                            os.path.join(out_dir, "fig1_error_over_time.png"))
             md += [f"**Figure 1 analogue.** ![error over time]({name})", ""]
-            paths = {}
+            paths, targets, seeds = {}, {}, {}
+            t = (np.arange(tr.shape[1]) + 1) * dt
             for s in solvers:
                 sel = [r for r in traced if r["solver"] == s and r["scenario"] == sc0
                        and r["trajectory"] == tj0]
                 if sel:
-                    paths[s] = azel[ids[sel[0]["case"]]]
+                    r0 = sel[0]
+                    label = f"{s}, seed {r0['seed']}"
+                    paths[label] = azel[ids[r0["case"]]]
+                    if r0["seed"] not in seeds:    # one target path per seed's phase
+                        targets[label], seeds[r0["seed"]] = target_path(tj0, r0["seed"], t)
             if paths:
-                t = (np.arange(tr.shape[1]) + 1) * dt
-                import jax.numpy as jnp
-                a, e = angles_deg(jnp.int32(trajectory_index(tj0)), jnp.asarray(t))
-                name = figures.tracking_paths(paths, np.stack([np.asarray(a), np.asarray(e)], 1),
-                                              os.path.join(out_dir, "fig3_tracking_paths.png"))
-                md += [f"**Figure 3 analogue (paths).** ![tracking paths]({name})", ""]
+                name = figures.tracking_paths(
+                    paths, targets, os.path.join(out_dir, "fig3_tracking_paths.png"),
+                    f"Tracking paths, {tj0} trajectory, {sc0} (one run per solver)")
+                phases = ", ".join(f"seed {k}: {v:.3g} s" for k, v in seeds.items())
+                md += [f"**Figure 3 analogue (paths).** Each run's LOS path beside its own "
+                       f"target path (dashed, same colour): a run starts at its seed's "
+                       f"trajectory phase ({phases}). ![tracking paths]({name})", ""]
         samples = {s: tr[[ids[r["case"]] for r in traced if r["solver"] == s]].ravel()
                    for s in solvers}
         name = figures.histograms(samples, os.path.join(out_dir, "fig3_histograms.png"))
@@ -340,6 +520,21 @@ def figure_sections(out_dir, rows, solvers, scenarios, trajs, manifest, measure,
         name = figures.tradeoff(points, os.path.join(out_dir, "tradeoff.png"))
         md += ["", f"![accuracy vs compute]({name})", ""]
     return md
+
+
+def target_path(trajectory: str, seed: int, t, dtype=np.float32):
+    """((T, 2) deg, phase s): the target's azimuth/elevation at the trace times ``t`` (s)
+    of the run of ``seed``, which starts at its own trajectory phase (the replicate's
+    draw, components/replicates.py, as the simulator makes it; NumPy, no JAX)."""
+    from ..components.replicates import initial_conditions
+    from ..components.trajectories import angles_deg, period_s, trajectory_index
+
+    k = trajectory_index(trajectory)
+    ic = initial_conditions(np.uint32(seed), 1, np.asarray(period_s(k, np), dtype),
+                            np.zeros(1, dtype), dtype=dtype, xp=np)
+    phase = float(ic.phase_s)
+    a, e = angles_deg(k, np.asarray(t, np.float64) + phase, np)
+    return np.stack([np.asarray(a), np.asarray(e)], 1), phase
 
 
 # ----------------------------------------------------------------- a damaged folder
