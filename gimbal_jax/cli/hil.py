@@ -113,6 +113,86 @@ def add_parser(sub) -> None:
     b.add_argument("--out", default="reports/benchmarks/hil.md")
     b.set_defaults(func=run_bench_cmd)
 
+    g = sub.add_parser("hil-spec", help="write the protocol specification and golden vectors",
+                       description="docs/protocol.md (the template's prose, every table and "
+                                   "byte vector generated from the codec) and the golden-"
+                                   "vector JSON; --check compares instead of writing.")
+    g.add_argument("--out", default="docs/protocol.md", help="the specification (markdown)")
+    g.add_argument("--golden", default=None,
+                   help="the golden-vector JSON (default: the package's own file)")
+    g.add_argument("--check", action="store_true",
+                   help="exit 1 when the files differ from what the code generates")
+    g.set_defaults(func=run_spec_cmd)
+
+    c = sub.add_parser("hil-conformance", help="check a gimbal controller against the protocol",
+                       description="Drives the device on --port through the conformance "
+                                   "cases of docs/protocol.md (watchdog escalation, latched "
+                                   "faults, ENABLE without a setpoint, partial frames, and with "
+                                   "TEST_MODE resets, a frozen clock, NaN, a flood, a replay) "
+                                   "and prints a pass/fail table with the evidence.  It enables "
+                                   "the motors and moves each joint by up to 0.05 rad.  Exit "
+                                   "status 1 when a case fails.")
+    c.add_argument("--port", required=True,
+                   help="anything pyserial opens: /dev/ttyACM0, socket://host:port, a pty")
+    c.add_argument("--config", default=None, help="gimbal config YAML (default two_axis.yaml)")
+    c.add_argument("--baud", type=int, default=None, help="default: hardware.serial_baud")
+    c.add_argument("--cases", default=None, help="comma-separated case names (default: all)")
+    c.add_argument("--json", action="store_true", help="print the results as JSON")
+    c.set_defaults(func=run_conformance_cmd)
+
+
+def run_spec_cmd(args) -> int:
+    from ..hil import spec
+
+    want = {args.out: spec.render(), str(args.golden or spec.GOLDEN): spec.golden_json()}
+    for path, text in want.items():
+        if not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+            raise UserError(f"{path}: folder does not exist")
+    if args.check:
+        stale = [p for p, t in want.items()
+                 if not os.path.isfile(p) or open(p, encoding="utf-8").read() != t]
+        for p in stale:
+            print(f"hil-spec: {p} differs from the code (regenerate: gimbal-jax hil-spec)",
+                  file=sys.stderr)
+        return 1 if stale else 0
+    for path, text in want.items():
+        tmp = path + ".tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+        print(f"wrote {path}")
+    return 0
+
+
+def run_conformance_cmd(args) -> int:
+    from ..components.plant_arrays import encoder_decoding
+    from ..hil import conformance as cf
+    from ..runtime.kinematics import chain_arrays_from_config
+
+    cfg = _config(args.config)
+    baud = args.baud if args.baud is not None else int(cfg.hardware.serial_baud)
+    cases = None
+    if args.cases:
+        cases = [c.strip() for c in args.cases.split(",") if c.strip()]
+        bad = [c for c in cases if c not in cf.CASES]
+        if bad:
+            raise UserError(f"--cases: unknown {', '.join(bad)}; expected some of "
+                            f"{', '.join(cf.CASES)}")
+    from ..hil.link import SerialLink
+    from types import SimpleNamespace
+
+    link = SerialLink(SimpleNamespace(port=args.port, baud=baud))
+    limits = chain_arrays_from_config(cfg.gimbal)["limits"]
+    results = cf.run_suite(link, encoder_decoding(cfg), limits, cases)
+    if args.json:
+        print_json({"port": args.port, "cases": results,
+                    "passed": sum(r["result"] == "pass" for r in results),
+                    "failed": sum(r["result"] == "fail" for r in results),
+                    "skipped": sum(r["result"] == "skipped" for r in results)})
+    else:
+        print(cf.table(results))
+    return 1 if any(r["result"] == "fail" for r in results) else 0
+
 
 def _finite(name, value, lo, hi):
     if not (isinstance(value, (int, float)) and math.isfinite(value) and lo < value <= hi):

@@ -1,0 +1,106 @@
+"""gimbal-jax hil-conformance: every case passes against the virtual device (in process
+over the loopback link; once over a real pty through the CLI), TEST_MODE cases are
+skipped on a device that does not offer it, and a device that breaks a rule fails."""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import pytest
+
+from conftest import CONFIGS
+from gimbal_jax.components.plant_arrays import encoder_decoding
+from gimbal_jax.config import load_config
+from gimbal_jax.hil import conformance as cf
+from gimbal_jax.hil.device import Firmware
+from gimbal_jax.hil.loopback import LoopbackLink
+from gimbal_jax.hil.transport import Faults
+from gimbal_jax.runtime.kinematics import chain_arrays_from_config
+from gimbal_jax.twin.gimbal import KinematicPlant, PlantTwin
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(CONFIGS / "two_axis.yaml")
+
+
+def _suite(cfg, fw, faults=None, cases=None):
+    link = LoopbackLink(SimpleNamespace(port="loopback", baud=1), fw, faults)
+    return {r["case"]: r for r in cf.run_suite(link, encoder_decoding(cfg),
+                                               chain_arrays_from_config(cfg.gimbal)["limits"],
+                                               cases)}
+
+
+def test_every_case_passes_against_the_virtual_device_in_process(cfg):
+    res = _suite(cfg, Firmware(PlantTwin(cfg), boot_seed=5))
+    assert list(res) == list(cf.CASES)
+    assert {k: r["result"] for k, r in res.items()} == dict.fromkeys(cf.CASES, "pass"), res
+    assert "duplicates counted, 0 stale" in res["flood"]["evidence"]
+    assert "fault 4 latched" in res["host_killed"]["evidence"]
+
+
+def test_test_mode_cases_are_skipped_on_a_device_without_it(cfg):
+    res = _suite(cfg, Firmware(KinematicPlant(cfg), boot_seed=5), Faults(test_mode=False))
+    skipped = {k for k, r in res.items() if r["result"] == "skipped"}
+    assert skipped == cf.NEEDS_TEST_MODE
+    assert all(r["result"] == "pass" for k, r in res.items() if k not in skipped), res
+    assert all(cf.SKIPPED in res[k]["evidence"] for k in skipped)
+
+
+class _ResumingFirmware(Firmware):
+    """Finding 9's old device: ENABLE resumes the setpoint of before DISABLE."""
+
+    def handle(self, frame):
+        from gimbal_jax.hil import protocol as pr
+
+        kept = self.sp if frame.msg_id == pr.DISABLE else getattr(self, "_kept", None)
+        out = super().handle(frame)
+        if frame.msg_id == pr.DISABLE:
+            self._kept = kept
+        elif frame.msg_id == pr.ENABLE and kept is not None:
+            self.sp = (self.t, kept[1], kept[2])
+        return out
+
+
+class _NeverDisabling(Firmware):
+    """A watchdog that holds but never escalates (finding 4's old device)."""
+
+    def tick(self):
+        self.last_heartbeat = max(self.last_heartbeat, self.t - 0.2)
+        return super().tick()
+
+
+def test_a_device_that_breaks_a_rule_fails_its_case(cfg):
+    res = _suite(cfg, _ResumingFirmware(KinematicPlant(cfg), boot_seed=5),
+                 cases=["enable_without_setpoint"])
+    assert res["enable_without_setpoint"]["result"] == "fail", res
+    res = _suite(cfg, _NeverDisabling(KinematicPlant(cfg), boot_seed=5),
+                 cases=["host_killed", "latched_fault"])
+    assert res["host_killed"]["result"] == "fail" and "still on" in res["host_killed"]["evidence"]
+    assert res["latched_fault"]["result"] == "fail"
+
+
+def test_cli_against_the_virtual_device_over_a_pty(tmp_path, run_cli):
+    link = str(tmp_path / "ttyCF")
+    dev = subprocess.Popen([sys.executable, "-m", "gimbal_jax.cli.main", "virtual-device",
+                            "--plant", "kinematic", "--link", link, "--max-seconds", "60"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert dev.stdout.readline().strip() == link
+        rc, out, err = run_cli(["hil-conformance", "--port", link, "--config",
+                                str(CONFIGS / "two_axis.yaml"), "--json"])
+    finally:
+        dev.send_signal(signal.SIGTERM)
+        dev.wait(timeout=10)
+    doc = json.loads(out)
+    bad = {r["case"]: r["evidence"] for r in doc["cases"] if r["result"] != "pass"}
+    assert rc == 0 and doc["failed"] == 0 and doc["skipped"] == 0, bad
+    assert doc["passed"] == len(cf.CASES)
+
+
+def test_cli_rejects_an_unknown_case(run_cli):
+    rc, out, err = run_cli(["hil-conformance", "--port", "loop://", "--cases", "nope"])
+    assert rc == 2 and "unknown nope" in err
