@@ -1,0 +1,271 @@
+"""The host build of the firmware core, loaded with ctypes (no JAX): build it
+(:func:`build_library`, cached by source hash), and drive its codec, controllers and
+device state machine from Python (:class:`NativeCore`, :class:`NativeDevice`).  The
+tests compare it with gimbal_jax.hil; a ``virtual-device --firmware native`` would serve
+:class:`NativeDevice` in place of :class:`gimbal_jax.hil.device.Firmware`."""
+from __future__ import annotations
+
+import ctypes as C
+import os
+import shutil
+import subprocess
+import tempfile
+
+import numpy as np
+
+from . import CORE_DIR, HOST_DIR, HOST_FLAGS, TEST_DIR, source_hash, sources
+
+__all__ = ["Config", "Sensors", "NativeCore", "NativeDevice", "build_library", "compiler"]
+
+MAX_JOINTS = 5
+PI_GAINS = ("kp_pos", "ki_pos", "kp_vel", "ki_vel", "k_ff", "k_emf", "vel_filter_hz",
+            "omega_max", "v_max")
+STAB_GAINS = ("kp_pos", "ki_pos", "k_ff", "kp_rate", "ki_rate", "k_acc", "dob_hz", "k_grav",
+              "k_fric", "inertia_n", "coulomb_n", "viscous_n", "fric_width", "ref_hz",
+              "accel_max", "omega_max", "v_max")
+STATES = ("off", "enabled", "hold", "faulted")  # gimbal_jax.hil.device's names, by code
+
+
+def compiler() -> str | None:
+    return shutil.which(os.environ.get("CXX", "g++"))
+
+
+def build_library(out_dir: str | None = None) -> str:
+    """The core + C ABI as a shared library (HOST_FLAGS), built into ``out_dir`` (default:
+    a per-user cache folder) unless a build of the same sources is there."""
+    cxx = compiler()
+    if cxx is None:
+        raise RuntimeError("no C++ compiler (g++) to build the firmware core")
+    flags = HOST_FLAGS + ("-fPIC", "-shared")
+    key = source_hash(" ".join((cxx,) + flags).encode())
+    out_dir = out_dir or os.path.join(tempfile.gettempdir(), f"gjx-firmware-{os.getuid()}")
+    os.makedirs(out_dir, exist_ok=True)
+    lib = os.path.join(out_dir, f"libgjx-{key}.so")
+    if not os.path.exists(lib):
+        tmp = lib + f".{os.getpid()}.tmp"
+        cmd = [cxx, *flags, "-I", CORE_DIR, "-I", TEST_DIR,
+               *sources(CORE_DIR), os.path.join(TEST_DIR, "gjx_describe.cpp"),
+               *sources(HOST_DIR), "-o", tmp]
+        subprocess.run(cmd, check=True, capture_output=True, text=True)
+        os.replace(tmp, lib)
+    return lib
+
+
+_f5 = C.c_float * MAX_JOINTS
+
+
+class PiGains(C.Structure):
+    _fields_ = [(k, C.c_float) for k in PI_GAINS]
+
+
+class StabGains(C.Structure):
+    _fields_ = [(k, C.c_float) for k in STAB_GAINS]
+
+
+class Config(C.Structure):
+    """gjx::DeviceConfig (core/gjx_device.hpp), field for field."""
+    _fields_ = [("n", C.c_uint8), ("controller", C.c_uint8), ("has_gyro", C.c_uint8),
+                ("stall_check", C.c_uint8), ("period_us", C.c_uint32),
+                ("watchdog_hold_us", C.c_uint32), ("watchdog_disable_us", C.c_uint32),
+                ("extrapolate_us", C.c_uint32), ("inter_byte_timeout_us", C.c_uint32),
+                ("encoder_stall_us", C.c_uint32), ("clock_scale", C.c_float),
+                ("firmware_id", C.c_char * 8),
+                ("counts_per_rev", _f5), ("reduction", _f5), ("limit_lo", _f5),
+                ("limit_hi", _f5), ("gear_ratio", _f5), ("resistance", _f5),
+                ("torque_constant", _f5), ("back_emf", _f5),
+                ("pi", PiGains * MAX_JOINTS), ("stab", StabGains * MAX_JOINTS)]
+
+
+class Sensors(C.Structure):
+    _fields_ = [("counts", C.c_int32 * MAX_JOINTS), ("rate", _f5), ("current", _f5),
+                ("tau_grav", _f5)]
+
+
+def sensors(counts, rate=None, current=None, tau_grav=None) -> Sensors:
+    s = Sensors()
+    for j, c in enumerate(counts):
+        s.counts[j] = int(c)
+        s.rate[j] = float(rate[j]) if rate is not None else 0.0
+        s.current[j] = float(current[j]) if current is not None else 0.0
+        s.tau_grav[j] = float(tau_grav[j]) if tau_grav is not None else 0.0
+    return s
+
+
+def _sig(lib):
+    vp, sz, u8p, fp = C.c_void_p, C.c_size_t, C.c_char_p, C.POINTER(C.c_float)
+    sigs = {
+        "gjx_sizeof_decoder": ([], sz), "gjx_sizeof_device": ([], sz),
+        "gjx_sizeof_config": ([], sz), "gjx_sizeof_sensors": ([], sz),
+        "gjx_crc8": ([u8p, sz], C.c_uint8), "gjx_crc16": ([u8p, sz], C.c_uint16),
+        "gjx_encode_frame": ([C.c_uint8, C.c_uint16, u8p, sz, vp], sz),
+        "gjx_decoder_init": ([vp, C.c_uint8, C.c_uint32], None),
+        "gjx_decoder_feed": ([vp, u8p, sz, C.c_uint32, vp, sz], sz),
+        "gjx_decoder_expire": ([vp, C.c_uint32, vp, sz], sz),
+        "gjx_decoder_stats": ([vp, vp], None),
+        "gjx_frame_roundtrip": ([u8p, sz, vp, vp, sz], sz),
+        "gjx_pi_run": ([vp, C.c_float, C.c_float, C.c_float, vp, sz, vp, vp, vp], None),
+        "gjx_stab_run": ([vp, C.c_float, vp, vp, sz, vp, vp, vp], None),
+        "gjx_extrapolate": ([C.c_float, C.c_float, C.c_float, C.c_float, fp, fp], None),
+        "gjx_device_boot": ([vp, vp, C.c_uint32, vp, vp, sz], sz),
+        "gjx_device_receive": ([vp, u8p, sz, vp, sz], sz),
+        "gjx_device_control": ([vp, vp, vp, vp, sz], sz),
+        "gjx_device_finish": ([vp, vp, vp, sz], sz),
+        "gjx_device_skip": ([vp, C.c_uint32], None),
+        "gjx_device_status": ([vp, vp], None),
+    }
+    for name, (args, res) in sigs.items():
+        f = getattr(lib, name)
+        f.argtypes, f.restype = args, res
+    return lib
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(C.c_void_p)
+
+
+class NativeCore:
+    """The codec and the controllers of one loaded build."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.lib = _sig(C.CDLL(path))
+        assert self.lib.gjx_sizeof_config() == C.sizeof(Config), "Config layout differs"
+        assert self.lib.gjx_sizeof_sensors() == C.sizeof(Sensors), "Sensors layout differs"
+        self._buf = C.create_string_buffer(1 << 16)
+
+    # ------------------------------------------------------------ codec
+    def crc8(self, b: bytes) -> int:
+        return self.lib.gjx_crc8(b, len(b))
+
+    def crc16(self, b: bytes) -> int:
+        return self.lib.gjx_crc16(b, len(b))
+
+    def encode_frame(self, msg_id: int, seq: int, payload: bytes) -> bytes:
+        out = C.create_string_buffer(200)
+        k = self.lib.gjx_encode_frame(msg_id, seq & 0xFFFF, payload, len(payload), out)
+        return out.raw[:k]
+
+    def roundtrip(self, frame: bytes):
+        """(description, re-encoded bytes) of one frame; (None, b'') if it does not decode."""
+        out, desc = C.create_string_buffer(200), C.create_string_buffer(4096)
+        k = self.lib.gjx_frame_roundtrip(frame, len(frame), out, desc, 4096)
+        return (desc.value.decode() if k else None), out.raw[:k]
+
+    def decoder(self, version: int = 2, timeout_us: int = 5000) -> "NativeDecoder":
+        return NativeDecoder(self, version, timeout_us)
+
+    # ------------------------------------------------------------ controllers
+    def pi_run(self, gains: np.ndarray, dt, gear_ratio, back_emf, state, inputs, state_in=None):
+        """gains (9,), state (4,), inputs (T, 3) [q_meas, q_ref, omega_ff] float32 ->
+        (T, 6) [v, saturated, q_prev, omega_hat, int_pos, int_vel], final state."""
+        g = np.ascontiguousarray(gains, np.float32)
+        s = np.array(state, np.float32)
+        x = np.ascontiguousarray(inputs, np.float32)
+        si = None if state_in is None else np.ascontiguousarray(state_in, np.float32)
+        out = np.zeros((x.shape[0], 6), np.float32)
+        self.lib.gjx_pi_run(_ptr(g), dt, gear_ratio, back_emf, _ptr(s), x.shape[0], _ptr(x),
+                            None if si is None else _ptr(si), _ptr(out))
+        return out, s
+
+    def stab_run(self, gains, dt, motor, state, inputs, state_in=None):
+        """gains (17,), motor (4,) [N, R, k_t, k_e], state (7,), inputs (T, 6) [q, w, q_r,
+        qd_r, qdd_r, tau_grav] -> (T, 9) [v, saturated, state (7)], final state."""
+        g = np.ascontiguousarray(gains, np.float32)
+        m = np.ascontiguousarray(motor, np.float32)
+        s = np.array(state, np.float32)
+        x = np.ascontiguousarray(inputs, np.float32)
+        si = None if state_in is None else np.ascontiguousarray(state_in, np.float32)
+        out = np.zeros((x.shape[0], 9), np.float32)
+        self.lib.gjx_stab_run(_ptr(g), dt, _ptr(m), _ptr(s), x.shape[0], _ptr(x),
+                              None if si is None else _ptr(si), _ptr(out))
+        return out, s
+
+    def extrapolate(self, q, qd, age_s, horizon_s):
+        a, b = C.c_float(), C.c_float()
+        self.lib.gjx_extrapolate(q, qd, age_s, horizon_s, C.byref(a), C.byref(b))
+        return a.value, b.value
+
+
+def _records(raw: bytes, head: int):
+    """Records of the C ABI's output buffers: decoder frames (head 4) or device frames (3)."""
+    out, i = [], 0
+    while i < len(raw):
+        if head == 4:
+            mid, seq, n = raw[i], raw[i + 1] | raw[i + 2] << 8, raw[i + 3]
+            out.append((mid, seq, bytes(raw[i + 4:i + 4 + n])))
+        else:
+            tel, n = raw[i], raw[i + 1] | raw[i + 2] << 8
+            out.append((bool(tel), bytes(raw[i + 3:i + 3 + n])))
+        i += head + n
+    return out
+
+
+STAT_NAMES = ("frames", "crc_errors", "header_errors", "bad_headers", "resyncs",
+              "garbage_bytes", "timeouts", "foreign_version")
+
+
+class NativeDecoder:
+    def __init__(self, core: NativeCore, version: int, timeout_us: int):
+        self.core = core
+        self.mem = C.create_string_buffer(core.lib.gjx_sizeof_decoder())
+        core.lib.gjx_decoder_init(self.mem, version, timeout_us)
+
+    def _take(self, k):
+        assert k <= len(self.core._buf), "output buffer too small"
+        return _records(self.core._buf.raw[:k], 4)
+
+    def feed(self, data: bytes, now_us: int):
+        return self._take(self.core.lib.gjx_decoder_feed(self.mem, data, len(data),
+                                                         now_us & 0xFFFFFFFF, self.core._buf,
+                                                         len(self.core._buf)))
+
+    def expire(self, now_us: int):
+        return self._take(self.core.lib.gjx_decoder_expire(self.mem, now_us & 0xFFFFFFFF,
+                                                           self.core._buf,
+                                                           len(self.core._buf)))
+
+    def stats(self) -> dict:
+        a = np.zeros(8, np.int64)
+        self.core.lib.gjx_decoder_stats(self.mem, _ptr(a))
+        return dict(zip(STAT_NAMES, (int(x) for x in a)))
+
+
+class NativeDevice:
+    """One gjx::Device: boot / receive / control / finish / skip; frames out as
+    (is_telemetry, bytes)."""
+
+    def __init__(self, core: NativeCore, config: Config, boot_id: int, first: Sensors):
+        self.core = core
+        self.mem = C.create_string_buffer(core.lib.gjx_sizeof_device())
+        self.config = config
+        self.n = config.n
+        self.boot_frames = self._take(core.lib.gjx_device_boot(
+            self.mem, C.byref(config), boot_id, C.byref(first), core._buf, len(core._buf)))
+
+    def _take(self, k):
+        assert k <= len(self.core._buf), "output buffer too small"
+        return _records(self.core._buf.raw[:k], 3)
+
+    def receive(self, data: bytes):
+        return self._take(self.core.lib.gjx_device_receive(self.mem, data, len(data),
+                                                           self.core._buf,
+                                                           len(self.core._buf)))
+
+    def control(self, s: Sensors):
+        v = np.zeros(MAX_JOINTS, np.float32)
+        fr = self._take(self.core.lib.gjx_device_control(self.mem, C.byref(s), _ptr(v),
+                                                         self.core._buf, len(self.core._buf)))
+        return v[:self.n].copy(), fr
+
+    def finish(self, s: Sensors):
+        return self._take(self.core.lib.gjx_device_finish(self.mem, C.byref(s), self.core._buf,
+                                                          len(self.core._buf)))
+
+    def skip(self, k: int):
+        self.core.lib.gjx_device_skip(self.mem, k)
+
+    def status(self) -> dict:
+        a = np.zeros(6, np.int64)
+        self.core.lib.gjx_device_status(self.mem, _ptr(a))
+        return {"state": STATES[a[0]], "fault": int(a[1]), "flags": int(a[2]),
+                "t_us": int(a[3]), "boot_id": int(a[4]), "limit_clamps": int(a[5])}

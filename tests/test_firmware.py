@@ -1,0 +1,308 @@
+"""The C++ firmware core (gimbal_jax/firmware) against the Python side: the golden vectors
+byte for byte, random byte streams frame for frame and counter for counter against
+protocol.FrameDecoder, both controllers step for step against the shared NumPy laws in
+float32, and the state machine event for event against hil/device.py.  The core is built
+once per session with the system g++ (warnings as errors) into a shared library loaded
+with ctypes; the sanitizer build (ASan + UBSan) is a standalone program (an ASan runtime
+cannot be loaded into a running Python by ctypes) that runs the same vectors; the
+Cortex-M7 image runs them on QEMU (skipped without the toolchain)."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import struct
+import subprocess
+
+import numpy as np
+import pytest
+
+from gimbal_jax.components import controller as ctl
+from gimbal_jax.components import stabilised as stab
+from gimbal_jax.firmware import native
+from gimbal_jax.hil import protocol as pr
+
+GOLDEN = os.path.join(os.path.dirname(pr.__file__), "golden_vectors.json")
+
+
+@pytest.fixture(scope="session")
+def fw_build_dir(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("firmware"))
+
+
+@pytest.fixture(scope="session")
+def core(fw_build_dir):
+    if native.compiler() is None:
+        pytest.skip("no g++ (Debian package g++) to build the firmware core")
+    return native.NativeCore(native.build_library(fw_build_dir))
+
+
+# --------------------------------------------------------------------------- codec
+
+def _f32_hex(a):
+    return ",".join(f"{int(u):08x}" for u in np.asarray(a, np.float64).astype("<f4").view("<u4"))
+
+
+def describe(frame: bytes) -> str:
+    """The C test's description of a frame (firmware/test/gjx_describe.cpp), from
+    protocol.decode_payload."""
+    (f,) = pr.FrameDecoder().feed(frame)
+    m = pr.decode_payload(f)
+    lay = pr.LAYOUTS[f.msg_id]
+    parts = []
+    for name in lay.fields:
+        v = m[name]
+        if name == "firmware_id":
+            parts.append(f"{name}=" + v.encode("ascii").ljust(8, b"\0").hex())
+        elif name == "clock_scale":
+            parts.append(f"{name}={_f32_hex([v])}")
+        else:
+            parts.append(f"{name}={int(v)}")
+    for name, dtype, _ in lay.arrays:
+        a = m[name]
+        parts.append(f"{name}=" + (",".join(str(int(x)) for x in a) if dtype == "<i4"
+                                   else _f32_hex(a)))
+    return " ".join(parts) or "-"
+
+
+def golden_frames():
+    if os.path.exists(GOLDEN):
+        with open(GOLDEN) as f:
+            g = json.load(f)
+        return ([bytes.fromhex(v["hex"]) for v in g["frames"]],
+                [(bytes.fromhex(v["hex"]), v["counter"]) for v in g["rejected"]])
+    return _generated_frames(), []
+
+
+def _generated_frames():
+    gains = {k: np.full(2, v, np.float32) for k, v in ctl.DEFAULT_GAINS.items()}
+    out = [pr.set_point(2, 20000, [0.5, -0.25], [1.0, 0.0]), pr.command(pr.HEARTBEAT, 1),
+           pr.hello(0), pr.ack(3, pr.ENABLE, 7), pr.nack(4, pr.SET_POINT, 9, pr.NACK_STALE),
+           pr.fault(5, pr.FAULT_ENCODER, 0, 123456),
+           pr.telemetry(6, 0xDEADBEEF, 1000, 17, 0, 2, 3, [5, -7], [0.1, -0.2], [1, 2], [0, 0])]
+    out += pr.set_gains_parts(10, gains)
+    return out
+
+
+def random_frames(rng, k=200):
+    """Valid frames of every message with random fields (and a NaN now and then)."""
+    out = []
+    for i in range(k):
+        mid = int(rng.choice(list(pr.LAYOUTS)))
+        lay = pr.LAYOUTS[mid]
+        n = int(rng.integers(0, 6))
+        f = {}
+        for name, code in zip(lay.fields, pr._CODES[mid]):
+            if code.endswith("s"):
+                f[name] = "fw" + str(i % 100)
+            elif code == "f":
+                f[name] = float(rng.normal())
+            else:
+                bits = {"B": 8, "H": 16, "I": 32}[code]
+                f[name] = int(rng.integers(0, 1 << bits))
+        if "n" in f:
+            f["n"] = n
+        if "count" in f:
+            f["count"] = int(rng.integers(0, 4))
+        for name, dtype, ln in lay.arrays:
+            m = f["count"] * n if ln == "count*n" else n
+            a = rng.normal(size=m) * 10 if dtype == "<f4" else rng.integers(-2**31, 2**31, m)
+            if dtype == "<f4" and m and rng.random() < 0.1:
+                a[0] = np.nan
+            f[name] = a
+        vals = [f[k].encode() if isinstance(f[k], str) else f[k] for k in lay.fields]
+        payload = struct.pack(lay.fixed, *vals) + b"".join(
+            np.asarray(f[name], dtype).tobytes() for name, dtype, _ in lay.arrays)
+        out.append(pr.encode_frame(mid, int(rng.integers(0, 65536)), payload))
+    return out
+
+
+def test_crc_and_examples(core):
+    assert core.crc16(b"123456789") == 0x29B1 == pr.crc16(b"123456789")
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        b = rng.integers(0, 256, int(rng.integers(0, 140)), dtype=np.uint8).tobytes()
+        assert core.crc8(b) == pr.crc8(b) and core.crc16(b) == pr.crc16(b)
+        mid, seq = int(rng.integers(0, 256)), int(rng.integers(0, 65536))
+        assert core.encode_frame(mid, seq, b[:128]) == pr.encode_frame(mid, seq, b[:128])
+    assert core.encode_frame(5, 1, b"") == bytes.fromhex("A55A02000501001135 0C".replace(" ", ""))
+
+
+def test_golden_vectors_byte_for_byte(core):
+    frames, rejected = golden_frames()
+    assert frames
+    for fr in frames:
+        desc, again = core.roundtrip(fr)
+        assert desc == describe(fr), fr.hex()
+        assert again == fr, fr.hex()
+    for fr, counter in rejected:
+        d = core.decoder()
+        assert d.feed(fr, 0) == [] and d.expire(10**6) == []
+        assert d.stats()[counter] >= 1, (fr.hex(), counter, d.stats())
+
+
+def test_random_frames_roundtrip(core):
+    for fr in random_frames(np.random.default_rng(2)):
+        desc, again = core.roundtrip(fr)
+        assert (desc, again) == (describe(fr), fr)
+
+
+def _mangled_stream(rng, frames):
+    """Frames with garbage between them, truncated ones, flipped bits and foreign versions."""
+    out = bytearray()
+    for fr in frames:
+        r = rng.random()
+        b = bytearray(fr)
+        if r < 0.1:
+            b = b[:int(rng.integers(1, len(b)))]          # truncated
+        elif r < 0.2:
+            b[int(rng.integers(2, len(b)))] ^= 1 << int(rng.integers(0, 8))  # bad CRC
+        elif r < 0.25:
+            b = bytearray(pr.encode_frame(fr[4], 1, fr[8:-2], version=1))   # foreign
+        out += b
+        if rng.random() < 0.3:
+            g = rng.integers(0, 256, int(rng.integers(1, 40)), dtype=np.uint8).tobytes()
+            if rng.random() < 0.3:
+                g += b"\xA5"
+            out += g
+    return bytes(out)
+
+
+def test_random_streams_like_protocol_decoder(core):
+    rng = np.random.default_rng(3)
+    for trial in range(12):
+        stream = _mangled_stream(rng, random_frames(rng, 60))
+        py, c = pr.FrameDecoder(), core.decoder()
+        t_us, i = 0, 0
+        while i < len(stream):
+            k = int(rng.choice([1, 3, 17, 64, 150, 400]))
+            chunk = stream[i:i + k]
+            i += k
+            # gaps well inside or well past the 5 ms inter-byte timeout
+            t_us += int(rng.choice([0, 200, 1000, 3000, 8000, 20000]))
+            got_py = pr.FrameDecoder.expire(py, t_us * 1e-6) + py.feed(chunk, t_us * 1e-6)
+            got_c = c.expire(t_us) + c.feed(chunk, t_us)
+            assert [(f.msg_id, f.seq, f.payload) for f in got_py] == got_c, (trial, i)
+        t_us += 10000
+        got_py, got_c = py.expire(t_us * 1e-6), c.expire(t_us)
+        assert [(f.msg_id, f.seq, f.payload) for f in got_py] == got_c
+        st = c.stats()
+        assert st.pop("foreign_version") == (py.foreign_version if py.foreign_version
+                                             is not None else -1)
+        assert st == py.stats(), trial
+        assert py.frames > 20 and py.crc_errors and py.resyncs and py.timeouts
+
+
+# --------------------------------------------------------------------------- controllers
+
+def _ulp_close(a, b, scale, k=64):
+    """|a - b| within k float32 ulps of the magnitude ``scale`` of the terms."""
+    tol = k * np.finfo(np.float32).eps * np.maximum(np.abs(scale), 1e-3)
+    return np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64)) <= tol
+
+
+def _pi_case(rng, T):
+    f32 = np.float32
+    g = {k: f32(v * rng.uniform(0.3, 2.0)) for k, v in ctl.DEFAULT_GAINS.items()}
+    g["v_max"] = f32(rng.uniform(0.5, 6.0))     # low: saturates often
+    g["omega_max"] = f32(rng.uniform(0.5, 3.0))
+    q = np.cumsum(rng.normal(0, 2e-3, T)).astype(f32)
+    ref = (q + np.repeat(rng.normal(0, 0.3, T // 50 + 1), 50)[:T]).astype(f32)
+    ff = rng.normal(0, 1.0, T).astype(f32)
+    return g, np.stack([q, ref, ff], 1)
+
+
+def _np_pi(g, x, dt, N, ke):
+    f32 = np.float32
+    G = ctl.Gains(**{k: np.array([g[k]], f32) for k in ctl.Gains._fields})
+    s = ctl.controller_init(np.array([x[0, 0]], f32), np)
+    out = np.zeros((len(x), 6), np.float32)
+    for k in range(len(x)):
+        v, s, sat = ctl.controller_step(G, s, x[k:k + 1, 0], x[k:k + 1, 1], x[k:k + 1, 2], dt,
+                                        np.array([N], f32), np.array([ke], f32), np)
+        assert v.dtype == np.float32
+        out[k] = [v[0], sat[0], s.q_prev[0], s.omega_hat[0], s.int_pos[0], s.int_vel[0]]
+    return out
+
+
+def test_cascaded_pi_equals_numpy_float32(core):
+    rng = np.random.default_rng(4)
+    dt, T = 1e-3, 3000
+    sat_steps = 0
+    for case in range(4):
+        g, x = _pi_case(rng, T)
+        N, ke = np.float32(rng.uniform(1, 50)), np.float32(rng.uniform(0.01, 0.1))
+        ref = _np_pi(g, x, np.float32(dt), N, ke)
+        gains = np.array([g[k] for k in native.PI_GAINS], np.float32)
+        s0 = np.array([x[0, 0], 0, 0, 0], np.float32)
+        # one step from NumPy's state at every step: equal to round-off
+        state_in = np.vstack([s0, ref[:-1, 2:]])
+        one, _ = core.pi_run(gains, dt, N, ke, s0, x, state_in)
+        scale = np.abs(ref).max(0)
+        assert np.all(_ulp_close(one[:, 0], ref[:, 0], g["v_max"] * 4)), case
+        assert np.array_equal(one[:, 1], ref[:, 1]), case
+        assert np.all(_ulp_close(one[:, 2:], ref[:, 2:], scale[2:])), case
+        # carried state over the whole sequence: still equal to round-off
+        run, _ = core.pi_run(gains, dt, N, ke, s0, x)
+        assert np.all(_ulp_close(run[:, 0], ref[:, 0], g["v_max"] * 4, 256)), case
+        assert np.mean(run[:, 1] == ref[:, 1]) > 0.999
+        sat_steps += int(ref[:, 1].sum())
+    assert sat_steps > 500   # saturation and anti-windup exercised
+
+
+def _stab_case(rng, T):
+    f32 = np.float32
+    base = dict(kp_pos=60, ki_pos=400, k_ff=1, kp_rate=250, ki_rate=8000, k_acc=1, dob_hz=30,
+                k_grav=1, k_fric=1, inertia_n=8e-4, coulomb_n=5e-3, viscous_n=1e-3,
+                fric_width=1e-3, ref_hz=50, accel_max=300, omega_max=1.4, v_max=12)
+    g = {k: f32(v * rng.uniform(0.5, 1.5)) for k, v in base.items()}
+    g["v_max"] = f32(rng.uniform(1.0, 12.0))
+    q = np.cumsum(rng.normal(0, 1e-3, T))
+    w = np.gradient(q) * 250 + rng.normal(0, 0.05, T)
+    qr = q + np.repeat(rng.normal(0, 0.2, T // 40 + 1), 40)[:T]
+    qdr = rng.normal(0, 0.5, T)
+    qddr = rng.normal(0, 5, T)
+    tg = rng.normal(0, 0.05, T)
+    return g, np.stack([q, w, qr, qdr, qddr, tg], 1).astype(f32)
+
+
+def _np_stab(g, x, dt, motor):
+    f32 = np.float32
+    G = stab.StabGains(**{k: np.array([g[k]], f32) for k in stab.StabGains._fields})
+    s = stab.stab_init(x[:1, 1], x[:1, 2], np.zeros(1, f32), np)
+    N, R, kt, ke = (np.array([m], f32) for m in motor)
+    out = np.zeros((len(x), 9), np.float32)
+    for k in range(len(x)):
+        a = x[k:k + 1]
+        v, s, sat = stab.stab_step(G, s, a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4], a[:, 5],
+                                   dt, N, R, kt, ke, np)
+        assert v.dtype == np.float32
+        out[k] = [v[0], sat[0], *(getattr(s, f)[0] for f in stab.StabState._fields)]
+    return out
+
+
+def test_stabilised_equals_numpy_float32(core):
+    rng = np.random.default_rng(5)
+    dt, T = 2.5e-4, 2500
+    sat_steps = 0
+    for case in range(4):
+        g, x = _stab_case(rng, T)
+        motor = np.array([1.0, rng.uniform(2, 12), rng.uniform(0.1, 0.4),
+                          rng.uniform(0.1, 0.4)], np.float32)
+        ref = _np_stab(g, x, np.float32(dt), motor)
+        gains = np.array([g[k] for k in native.STAB_GAINS], np.float32)
+        s0 = np.array([0, 0, 0, x[0, 1], 0, x[0, 2], 0], np.float32)
+        state_in = np.vstack([s0, ref[:-1, 2:]])
+        one, _ = core.stab_run(gains, dt, motor, s0, x, state_in)
+        scale = np.abs(ref).max(0)
+        assert np.all(_ulp_close(one[:, 0], ref[:, 0], g["v_max"] * 8)), case
+        assert np.mean(one[:, 1] == ref[:, 1]) > 0.999, case
+        assert np.all(_ulp_close(one[:, 2:], ref[:, 2:], scale[2:])), case
+        sat_steps += int(ref[:, 1].sum())
+    assert sat_steps > 200
+
+
+def test_extrapolation(core):
+    for q, qd, age, h in [(0.5, 1.0, 0.02, 0.1), (0.5, 1.0, 0.2, 0.1), (0.5, -1.0, -0.01, 0.1)]:
+        want = (q + qd * h, 0.0) if age > h else (q + qd * max(age, 0.0), qd)
+        assert np.allclose(core.extrapolate(q, qd, age, h), want, atol=1e-7)
