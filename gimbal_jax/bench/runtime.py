@@ -271,11 +271,11 @@ def render_markdown(rep: dict) -> str:
                          f"{L['max']:.3f} |")
     lines += [""]
     lines += ["", "## Per trajectory (tracking, measured)", "",
-              "Iterations per solve, every stage: FABRIK iterations and DE generations until "
-              "their tolerance, LM polish steps as configured (the runtime reports the "
-              "polish's step budget, not the steps it ran: it may stop early at "
-              "`polish.POLISH_FLOOR`), and their total (an upper bound by that budget).  "
-              "–: not in this stored report (recorded before the polish count).", "",
+              "Iterations per solve, every stage, counted as the JAX solvers count them: "
+              "FABRIK iterations, DE generations and LM polish steps, each until its stage "
+              "reached its tolerance (0 polish steps when DE already met it), and their "
+              "total (`SolveInfo.iterations`).  –: not in this stored report (recorded "
+              "before the polish count).", "",
               "| solver | trajectory | median ms | p99 ms | p95 err rad | FABRIK it. mean | "
               "DE gen. mean | polish steps mean | total mean | status |",
               "|---|---|---|---|---|---|---|---|---|---|"]
