@@ -306,3 +306,197 @@ def test_extrapolation(core):
     for q, qd, age, h in [(0.5, 1.0, 0.02, 0.1), (0.5, 1.0, 0.2, 0.1), (0.5, -1.0, -0.01, 0.1)]:
         want = (q + qd * h, 0.0) if age > h else (q + qd * max(age, 0.0), qd)
         assert np.allclose(core.extrapolate(q, qd, age, h), want, atol=1e-7)
+
+
+# --------------------------------------------------------------------------- state machine
+
+from gimbal_jax.hil import device as hd       # noqa: E402
+from gimbal_jax.hil import timing as T        # noqa: E402
+
+#: timing off the 1 ms tick grid, so that device.py's float-seconds comparisons and the
+#: core's integer microseconds cannot fall on different sides of an exact boundary
+WATCHDOG_S, DISABLE_S, EXTRAP_S, TIMEOUT_S, STALL_S = 0.1004, 0.5004, 0.1005, 0.0055, 0.0505
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    from conftest import CONFIGS
+    from gimbal_jax.config import load_config
+    return load_config(os.path.join(CONFIGS, "two_axis.yaml"))
+
+
+def _config_of(fw) -> native.Config:
+    c = native.Config()
+    c.n, c.controller, c.has_gyro = fw.n, pr.CONTROLLER_CASCADED_PI, 1
+    c.stall_check = 0 if isinstance(fw.plant, hd.KinematicPlant) else 1
+    c.period_us = int(round(fw.dt * 1e6))
+    c.watchdog_hold_us, c.watchdog_disable_us = int(WATCHDOG_S * 1e6), int(DISABLE_S * 1e6)
+    c.extrapolate_us, c.inter_byte_timeout_us = int(EXTRAP_S * 1e6), int(TIMEOUT_S * 1e6)
+    c.encoder_stall_us = int(STALL_S * 1e6)
+    c.clock_scale = 1.0
+    c.firmware_id = hd.FIRMWARE_ID.encode()
+    p, dec = fw.plant.params, fw.plant.decoding
+    for j in range(fw.n):
+        c.counts_per_rev[j], c.reduction[j] = dec.counts_per_rev[j], dec.reduction[j]
+        c.limit_lo[j], c.limit_hi[j] = fw.lo[j], fw.hi[j]
+        c.gear_ratio[j], c.back_emf[j] = p["gear_ratio"][j], p["back_emf"][j]
+        c.resistance[j], c.torque_constant[j] = p["resistance"][j], p["torque_constant"][j]
+        for k in native.PI_GAINS:
+            setattr(c.pi[j], k, hd.DEFAULT_GAINS[k])
+    return c
+
+
+class Pair:
+    """device.py's Firmware and the core's Device, fed the same bytes at the same device
+    time and the same sensor readings; every frame out compared."""
+
+    def __init__(self, fw, monkeypatch):
+        monkeypatch.setattr(T, "ENCODER_STALL_S", STALL_S)
+        fw.decoder.timeout_s = TIMEOUT_S
+        self.fw = fw
+        self.py_seq = 0
+        counts, _ = fw._read_encoder()
+        self.dev = native.NativeDevice(fw_core, _config_of(fw), fw.boot_id,
+                                       native.sensors(counts, fw.plant.qd, fw.plant.current))
+        self.frames = 0
+        self.telemetry = 0
+
+    def _py_bytes(self, outs):
+        b = []
+        for builder, args in outs:
+            b.append(builder(self.py_seq, *args))
+            self.py_seq = (self.py_seq + 1) & 0xFFFF
+        return b
+
+    def _compare(self, py, c, where):
+        assert [f[:5] for f in py] == [f[:5] for _, f in c], where
+        for a, (tel, b) in zip(py, c):
+            self.frames += 1
+            if a[4] != pr.TELEMETRY:
+                assert a == b, (where, a.hex(), b.hex())
+                continue
+            self.telemetry += 1
+            (fa,), (fb,) = pr.FrameDecoder().feed(a), pr.FrameDecoder().feed(b)
+            ma, mb = pr.decode_payload(fa), pr.decode_payload(fb)
+            va, vb = ma.pop("voltage"), mb.pop("voltage")
+            assert np.allclose(va, vb, atol=2e-3, rtol=1e-4), (where, va, vb)
+            for k in ma:
+                assert np.array_equal(ma[k], mb[k]), (where, k, ma[k], mb[k])
+
+    def send(self, data: bytes, where=""):
+        self._compare(self._py_bytes(self.fw.receive(data)), self.dev.receive(data), where)
+
+    def tick(self, where=""):
+        fw = self.fw
+        counts, _ = fw._read_encoder()
+        v, c1 = self.dev.control(native.sensors(counts, fw.plant.qd, fw.plant.current))
+        py = self._py_bytes(fw.tick())
+        c2 = self.dev.finish(native.sensors(fw.counts_now, fw.plant.qd, fw.plant.current))
+        self._compare(py, c1 + c2, where)
+        assert np.allclose(v, fw.v_cmd, atol=2e-3, rtol=1e-4), (where, v, fw.v_cmd)
+        st = self.dev.status()
+        assert (st["state"], st["fault"], st["flags"], st["t_us"]) == (
+            fw.state, fw.fault_code, fw.flags, fw.t_us), where
+        return st
+
+
+fw_core = None
+
+
+@pytest.fixture()
+def pair_core(core):
+    global fw_core
+    fw_core = core
+    return core
+
+
+def _firmware(plant, **kw):
+    return hd.Firmware(plant, watchdog_s=WATCHDOG_S, watchdog_disable_s=DISABLE_S,
+                       extrapolate_s=EXTRAP_S, boot_seed=7, **kw)
+
+
+def test_state_machine_follows_device_py(pair_core, cfg, monkeypatch):
+    from gimbal_jax.twin.gimbal import KinematicPlant
+    rng = np.random.default_rng(6)
+    fw = _firmware(KinematicPlant(cfg))
+    pair = Pair(fw, monkeypatch)
+    seq = 0
+    hb_every, quiet_until = 20, -1
+    states = set()
+    gains = {k: np.full(fw.n, v) for k, v in hd.DEFAULT_GAINS.items()}
+    for k in range(3000):
+        where = f"tick {k}"
+        sends = []
+        if k >= quiet_until and k % hb_every == 0:
+            sends.append(pr.command(pr.HEARTBEAT, seq))
+        r = rng.random()
+        if r < 0.01:
+            sends.append(pr.command(pr.ENABLE, seq))
+        elif r < 0.013:
+            sends.append(pr.command(pr.DISABLE, seq))
+        elif r < 0.018:
+            sends.append(pr.command(pr.CLEAR_FAULT, seq))
+        elif r < 0.02:
+            sends.append(pr.hello(seq))
+        elif r < 0.15:
+            off = int(rng.choice([0, 1, -20, 30, -99, 99, 101, -101, 150, -3000])) * 1000
+            q = rng.uniform(-1.5, 1.5, fw.n) * (3 if rng.random() < 0.05 else 1)
+            qd = rng.normal(0, 1, fw.n)
+            if rng.random() < 0.02:
+                q[0] = np.nan
+            n = fw.n if rng.random() > 0.02 else fw.n + 1
+            sends.append(pr.set_point(seq, fw.t_us + off, q[:n] if n == fw.n else
+                                      np.r_[q, 0.0], qd if n == fw.n else np.r_[qd, 0.0]))
+        elif r < 0.16:
+            g = {kk: vv * rng.uniform(0.8, 1.2) for kk, vv in gains.items()}
+            parts = pr.set_gains_parts(seq, g)
+            if rng.random() < 0.3:
+                parts = [pr.encode(pr.SET_GAINS, seq, controller=1, first=0, count=1,
+                                   n=fw.n, last=1, values=np.ones(fw.n))]
+            sends += parts
+        elif r < 0.17:
+            sends.append(pr.encode_frame(0x42, seq, b"\x01\x02"))       # unknown id
+        elif r < 0.175:
+            sends.append(pr.encode_frame(pr.ENABLE, seq, b"\x00"))       # bad payload
+        elif r < 0.18:
+            sends.append(pr.encode_frame(pr.TELEMETRY, seq, bytes(16)))  # a device frame
+        elif r < 0.185:
+            sends.append(pr.command(pr.HEARTBEAT, seq)[:int(rng.integers(1, 9))])  # truncated
+        elif r < 0.19:
+            sends.append(rng.integers(0, 256, 7, dtype=np.uint8).tobytes())
+        if k < quiet_until:
+            sends = []                        # the host is silent: nothing at all
+        if k % 700 == 100:                    # enabled, then silent: hold (, then disable)
+            sends = [pr.command(pr.CLEAR_FAULT, seq), pr.command(pr.ENABLE, seq + 1)]
+            quiet_until = k + 1 + (130 if (k // 700) % 2 == 0 else 560)
+        for s in sends:
+            seq = (seq + 1) & 0xFFFF
+            pair.send(s, where)
+        if rng.random() < 0.002:
+            fw.skip(2)
+            pair.dev.skip(2)
+        states.add(pair.tick(where)["state"])
+    assert states == {"off", "enabled", "hold", "faulted"}
+    assert pair.frames > 3000 and fw.limit_clamps > 0
+    assert pair.dev.status()["limit_clamps"] == fw.limit_clamps
+
+
+def test_encoder_stall_fault_like_device_py(pair_core, cfg, monkeypatch):
+    from gimbal_jax.twin.gimbal import PlantTwin
+    fw = _firmware(PlantTwin(cfg, substeps=2), stuck_encoder_after_s=0.0205)
+    pair = Pair(fw, monkeypatch)
+    pair.send(pr.command(pr.ENABLE, 1))
+    faulted_at = None
+    for k in range(160):
+        if k % 10 == 0:
+            pair.send(pr.command(pr.HEARTBEAT, 2 + k))
+        if k == 2:
+            pair.send(pr.set_point(100, fw.t_us, [1.0, 0.5], [0.0, 0.0]))
+        st = pair.tick(f"tick {k}")
+        if st["fault"] and faulted_at is None:
+            faulted_at = k
+    assert fw.fault_code == pr.FAULT_ENCODER and faulted_at is not None
+    pair.send(pr.command(pr.ENABLE, 500))        # NACK_FAULTED
+    pair.send(pr.command(pr.CLEAR_FAULT, 501))   # ACK -> OFF
+    pair.tick()
+    assert fw.state == hd.OFF
