@@ -1,4 +1,4 @@
-# The smallest complete config: only the gimbal section (DESIGN.md example geometry).
+# The smallest complete config: only the gimbal section (the example geometry of docs/conventions.md).
 # Every other section takes its defaults.
 gimbal:
   joints:

@@ -1,4 +1,4 @@
-# Two-axis gimbal of the study: example geometry of DESIGN.md (the geometry of the
+# Two-axis gimbal of the study: example geometry of docs/conventions.md (the geometry of the
 # shared reference targets) and the paper's hardware (Table 1).
 #
 # Sources: [T1] paper Table 1 (components, rates, algorithm parameters);
@@ -83,7 +83,7 @@ plant:
     damping_Nm_s_per_rad: 2.0e-3      # [E] ~2 % of critical on the reflected rotor inertia
                                       # N^2 J_m = 7.4e-5 kg m^2 (contact mode sqrt(k/N^2 J_m)
                                       # = 636 rad/s = 101 Hz, inside the control band)
-  gravity_m_s2: [0.0, 0.0, -9.81]     # standard gravity, base z up (DESIGN.md)
+  gravity_m_s2: [0.0, 0.0, -9.81]     # standard gravity, base z up (docs/conventions.md#frames)
   base_motion:
     kind: none                        # fixed base; 'sinusoid' for a moving platform
   substeps: 10                        # h = 0.1 ms at 1 kHz; the contact is implicit
