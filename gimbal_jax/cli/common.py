@@ -305,7 +305,7 @@ WINDOW_SCENARIOS = ("S1", "S2", "S3")
 def run_health(metrics, *, steps_per_run: int, duration_s, scenarios, rated_current_A
                ) -> str:
     """One line on what the runs did to the hardware and whether they reached the
-    disturbance: saturated control steps, runs whose peak (1 ms mean) current or RMS
+    disturbance: saturated control steps, runs whose peak current (largest 1 ms RMS) or RMS
     current passed the rated current, runs whose winding passed its temperature limit,
     and the disturbance window [1, 5] s against the run duration.
 

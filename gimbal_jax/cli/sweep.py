@@ -118,7 +118,9 @@ def check_spec(spec_path: str):
 
 def sweep_health(table, sp, cfg) -> str:
     """The run-health line over a sweep's result rows (cli/common.run_health)."""
-    rated = [r.get("plant.rated_current", cfg.hardware.motor.rated_current_A) for r in table]
+    base = cfg.hardware.motor.rated_current_A   # unless an axis (config key or old name) sets it
+    rated = [r.get("hardware.motor.rated_current_A", r.get("plant.rated_current", base))
+             for r in table]
     metrics = {k: [r.get(k, float("nan")) for r in table]
                for k in ("saturated_steps", "current_peak_A", "current_rms_over_rated",
                          "winding_over_limit", "winding_rise_max_K")
