@@ -9,7 +9,10 @@ pseudo-terminal and runs the host loop (this process) against it in real time:
 2. the plant twin (``--plant twin``), as fast as this machine steps it, with the
    simulator's LOS error on the same scenario beside it;
 3. fault injection: 1 % of frames corrupted, 0.5 % of bytes dropped, 2 ms jitter;
-4. a port that vanishes and returns.
+4. a port that vanishes and returns;
+5. headroom: a device flooding at 3× the nominal telemetry rate (every frame sent 3×),
+   and the host's receive path alone in frames per CPU second (:func:`host_capacity`);
+6. the conformance suite (``gimbal-jax hil-conformance``) against the virtual device.
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ import time
 
 from ..hil.host import HilOptions, run_hil
 from ..hil.log import read_log
+from ..hil.conformance import table
 from ..hil.report import build_report
 
 __all__ = ["run_benchmark"]
@@ -79,6 +83,71 @@ def _run(folder, name, solver, scale, duration, dev_args, header, trajectory="ci
     return summary, err, dev, log
 
 
+def host_capacity(decoding, limits, frames: int = 6000, repeat: int = 3) -> dict:
+    """Frames per CPU-second the host's receive path takes (decoder, session checks,
+    duplicate drop, log line): ``frames`` telemetry frames, each sent ``repeat`` times,
+    fed as bytes in 1 ms batches to :class:`~gimbal_jax.hil.session.Session` on a
+    simulated clock (no device, no pty: the host's cost alone)."""
+    import numpy as np
+
+    from ..hil import protocol as pr
+    from ..hil.counters import RunCounters
+    from ..hil.log import JsonLog
+    from ..hil.session import Session
+
+    class _Clock:
+        t = 0.0
+        ser = True
+
+        def now(self):
+            return self.t
+
+    n = len(limits)
+    data = [pr.telemetry(k, 7, 1000 * (k + 1), pr.FLAG_GYRO, 0, 0, 0, [k % 97, -k % 89],
+                         np.zeros(n), np.full(n, 0.5), np.full(n, 0.01)) for k in range(frames)]
+    with tempfile.TemporaryDirectory() as folder:
+        log = JsonLog(os.path.join(folder, "cap.log"))
+        clock = _Clock()
+        s = Session(clock, log, RunCounters(), n, limits, decoding,
+                    HilOptions(port="capacity"))
+        s.boot_id = 7
+        s.expect = "off"
+        dec = pr.FrameDecoder()
+        c0 = time.process_time()
+        for k, frame in enumerate(data):
+            clock.t = (k + 1) * 1e-3
+            for f in dec.feed(frame * repeat, clock.t):
+                s._frame(f)
+        cpu = time.process_time() - c0
+        log.close()
+    total = frames * repeat
+    return {"frames": total, "fresh": s.n.telemetry_samples, "duplicates": s.seqs.duplicates,
+            "stale": s.n.stale, "cpu_s": cpu, "frames_per_cpu_s": total / cpu,
+            "nominal_multiple": total / cpu / 1000.0}
+
+
+def _conformance(folder, config_path, decoding, limits):
+    from types import SimpleNamespace
+
+    from ..hil.conformance import run_suite
+    from ..hil.link import SerialLink
+
+    proc, port, stats = _device(folder, "conformance", "--plant", "kinematic", "--config",
+                                config_path)
+    try:
+        return run_suite(SerialLink(SimpleNamespace(port=port, baud=1_000_000)), decoding,
+                         limits)
+    finally:
+        _stop(proc, stats)
+
+
+def _load() -> str:
+    try:
+        return " / ".join(f"{x:.1f}" for x in os.getloadavg()) + " (1 / 5 / 15 min)"
+    except OSError:
+        return "unknown"
+
+
 def _f(x, fmt=".3f"):
     return "n/a" if x is None else format(x, fmt)
 
@@ -96,30 +165,42 @@ def run_benchmark(solver_path: str, config_path: str, out: str, seconds: float =
     scale = encoder_decoding(cfg)
     rows = {}
     with tempfile.TemporaryDirectory() as folder:
-        progress(f"1/4 link capacity: kinematic device, {seconds:g} s")
+        progress(f"1/6 link capacity: kinematic device, {seconds:g} s")
         s, e, d, _ = _run(folder, "kinematic", solver, scale, seconds,
                           ["--plant", "kinematic", "--config", config_path], h)
         rows["kinematic"] = (s, e, d)
         twin_s = max(2.0, seconds / 2)
-        progress(f"2/4 plant twin: {twin_s:g} s of device time, and the simulator")
+        progress(f"2/6 plant twin: {twin_s:g} s of device time, and the simulator")
         s, e, d, log = _run(folder, "twin", solver, scale, twin_s, ["--config", config_path], h)
         rep, _ = build_report(log, simulate=True)
         rows["twin"] = (s, e, d, rep)
-        progress(f"3/4 fault injection (kinematic device), {seconds:g} s")
+        progress(f"3/6 fault injection (kinematic device), {seconds:g} s")
         s, e, d, _ = _run(folder, "faults", solver, scale, seconds,
                           ["--plant", "kinematic", "--config", config_path, "--corrupt-rate",
                            "0.01", "--drop-rate", "0.005", "--jitter-ms", "2", "--seed", "1"], h)
         rows["faults"] = (s, e, d)
-        progress("3b/4 fault injection on the plant twin, 3 s of device time")
+        progress("3b/6 fault injection on the plant twin, 3 s of device time")
         s, e, d, _ = _run(folder, "faults_twin", solver, scale, 3.0,
                           ["--config", config_path, "--corrupt-rate", "0.01", "--drop-rate",
                            "0.005", "--jitter-ms", "2", "--seed", "2"], h)
         rows["faults_twin"] = (s, e, d)
-        progress("4/4 port vanishes for 1 s and returns (kinematic device)")
+        progress("4/6 port vanishes for 1 s and returns (kinematic device)")
         s, e, d, _ = _run(folder, "unplug", solver, scale, 6.0,
                           ["--plant", "kinematic", "--config", config_path,
                            "--disconnect-after", "4", "--reconnect-after", "1"], h)
         rows["unplug"] = (s, e, d)
+        progress(f"5/6 flood: every telemetry frame sent 3× (3 kHz on the wire), {seconds:g} s")
+        t0 = time.perf_counter()
+        s, e, d, _ = _run(folder, "flood", solver, scale, seconds,
+                          ["--plant", "kinematic", "--config", config_path,
+                           "--repeat-telemetry", "3"], h)
+        wall = time.perf_counter() - t0
+        rows["flood"] = (s, e, d)
+        rows["flood_rate"] = (s["telemetry_samples"] + s["duplicate_frames"]
+                              + s["replayed_frames"]) / wall
+        rows["capacity"] = host_capacity(scale, solver.chain["limits"])
+        progress("6/6 conformance suite against the virtual device (pty)")
+        rows["conformance"] = _conformance(folder, config_path, scale, solver.chain["limits"])
     md = _markdown(rows, seconds)
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     with open(out, "w") as fh:
@@ -130,7 +211,9 @@ def run_benchmark(solver_path: str, config_path: str, out: str, seconds: float =
 def _markdown(rows, seconds):
     L = ["# Hardware-loop benchmark (serial link, virtual gimbal on a pseudo-terminal)\n",
          f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-         f"Python {platform.python_version()}, {platform.system()} {platform.release()}. "
+         f"Python {platform.python_version()}, {platform.system()} {platform.release()}; "
+         f"load average {_load()} when written (other work shares the cores: rates and "
+         f"latency tails move with it). "
          f"Written by `gimbal-jax hil-bench` on {time.strftime('%Y-%m-%d')}. The device is "
          "`gimbal-jax virtual-device`, a separate process serving the master side of a real "
          "pty; the host is `gimbal-jax hil`'s loop, opening the pty slave (through a "
@@ -141,7 +224,8 @@ def _markdown(rows, seconds):
              "LOS error mean / p95 (°) |")
     L.append("|---|---|---:|---:|---:|---:|---:|---:|")
     names = {"kinematic": "ideal actuators", "twin": "plant twin", "faults": "ideal, faults",
-             "faults_twin": "plant twin, faults", "unplug": "ideal, unplugged 1 s"}
+             "faults_twin": "plant twin, faults", "unplug": "ideal, unplugged 1 s",
+             "flood": "ideal, every frame 3×"}
     for k, label in names.items():
         s, e, d = rows[k][:3]
         c, r, err = s["host_compute_ms"], s["round_trip_ms"], s["los_error_deg"]
@@ -193,6 +277,25 @@ def _markdown(rows, seconds):
              "(a start-marker byte lost) as skipped garbage (a resync); CRC errors also count "
              "false start markers met while resynchronising. Missing frames (from the sequence "
              "numbers) match the damaged frames inside the logged window.\n")
+    s, e, d = rows["flood"]
+    cap = rows["capacity"]
+    L.append("## Headroom: a device flooding at 3× the nominal telemetry rate\n")
+    L.append(f"The kinematic device sends every telemetry frame 3 times (3 kHz of frames on "
+             f"the wire for 1 kHz of fresh ones): the host read {rows['flood_rate']:.0f} "
+             f"frames per wall second over the whole run (handshake and homing included), "
+             f"kept {s['telemetry_samples']} ({_f(s['telemetry_rate_hz'], '.0f')} Hz while "
+             f"tracking), counted {s['duplicate_frames']} duplicates and "
+             f"{s['stale_frames']} stale frames, and ended '{s['stopped']}' (round trip "
+             f"p50 / p99 {_f(s['round_trip_ms']['p50'])} / {_f(s['round_trip_ms']['p99'])} "
+             f"ms). Host receive path alone (decoder, session checks, duplicate drop, log "
+             f"line; `bench/hil.py` `host_capacity`, {cap['frames']} frames, each 3×, in "
+             f"process): **{cap['frames_per_cpu_s']:.0f} frames per CPU second, "
+             f"{cap['nominal_multiple']:.0f}× the nominal 1 kHz**.\n")
+    res = rows["conformance"]
+    L.append("## Conformance suite against the virtual device\n")
+    L.append("`gimbal-jax hil-conformance --port PORT` against `gimbal-jax virtual-device "
+             "--plant kinematic --link PORT` (docs/protocol.md, \"Conformance suite\"):\n")
+    L.append(table(res) + "\n")
     s, e, d = rows["unplug"]
     L.append("## Port that vanishes and returns\n")
     L.append(f"The device removed its port symlink after 4 s and re-created it (a new pty) 1 s "
