@@ -19,6 +19,21 @@ struct Crc8Table {
 };
 constexpr Crc8Table kCrc8;
 
+// CRC-16/CCITT-FALSE, one table entry per byte (512 bytes of flash; the bitwise loop costs
+// ~6 instructions a bit, most of a control period's budget for an 80-byte telemetry frame)
+struct Crc16Table {
+  uint16_t t[256];
+  constexpr Crc16Table() : t() {
+    for (int b = 0; b < 256; ++b) {
+      uint16_t c = static_cast<uint16_t>(b << 8);
+      for (int i = 0; i < 8; ++i)
+        c = (c & 0x8000) ? static_cast<uint16_t>((c << 1) ^ 0x1021) : static_cast<uint16_t>(c << 1);
+      t[b] = c;
+    }
+  }
+};
+constexpr Crc16Table kCrc16;
+
 // little-endian writer / reader over a payload
 struct Writer {
   uint8_t* p; size_t n;
@@ -58,11 +73,8 @@ uint8_t crc8(const uint8_t* data, size_t len) {
 
 uint16_t crc16(const uint8_t* data, size_t len, uint16_t init) {
   uint16_t c = init;
-  for (size_t i = 0; i < len; ++i) {
-    c ^= static_cast<uint16_t>(data[i] << 8);
-    for (int k = 0; k < 8; ++k)
-      c = (c & 0x8000) ? static_cast<uint16_t>((c << 1) ^ 0x1021) : static_cast<uint16_t>(c << 1);
-  }
+  for (size_t i = 0; i < len; ++i)
+    c = static_cast<uint16_t>((c << 8) ^ kCrc16.t[((c >> 8) ^ data[i]) & 0xFF]);
   return c;
 }
 
