@@ -14,7 +14,7 @@ import pytest
 from conftest import CONFIGS
 from gimbal_jax.components.plant_arrays import encoder_decoding
 from gimbal_jax.config import load_config
-from gimbal_jax.hil import conformance as cf
+from gimbal_jax.conformance import suite as cf
 from gimbal_jax.hil.device import Firmware
 from gimbal_jax.hil.loopback import LoopbackLink
 from gimbal_jax.hil.transport import Faults

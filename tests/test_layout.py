@@ -83,7 +83,8 @@ RULES = [
     ("gimbal_jax.hil.supervisor", _DEVICE_SIDE),
     ("gimbal_jax.hil.timing", _DEVICE_SIDE),
     ("gimbal_jax.hil.counters", _DEVICE_SIDE),
-    ("gimbal_jax.hil.conformance", _DEVICE_SIDE),
+    # the conformance suite is a host-side program of its own, above the hardware loop
+    ("gimbal_jax.conformance", JAX_SIDE + _DEVICE_SIDE + ("gimbal_jax.bench", "gimbal_jax.cli")),
     ("gimbal_jax.hil.spec", _DEVICE_SIDE),
     ("gimbal_jax.names", ("gimbal_jax", "jax", "numpy")),
 ]
@@ -113,11 +114,6 @@ def test_import_graph_parser_sees_relative_and_lazy_imports():
     assert _hits(GRAPH["gimbal_jax.hil.server"], ("gimbal_jax.hil.device",))
 
 
-#: hil/ also carries its protocol specification generator and conformance suite (issue 25,
-#: items 6 and 7: spec.py, conformance.py, ~800 lines); move them out before raising this
-SHARE_ALLOWED = {"hil": 0.17}
-
-
 def test_no_folder_holds_more_than_15_percent_of_the_package():
     lines = {}
     for p in PKG.rglob("*.py"):
@@ -125,7 +121,7 @@ def test_no_folder_holds_more_than_15_percent_of_the_package():
         lines[top] = lines.get(top, 0) + len(p.read_text(encoding="utf-8").splitlines())
     total = sum(lines.values())
     big = {k: f"{v / total:.1%}" for k, v in lines.items()
-           if v > SHARE_ALLOWED.get(k, 0.15) * total}
+           if v > 0.15 * total}
     assert not big, f"folders above 15 % of {total} lines: {big}"
 
 

@@ -27,7 +27,7 @@ import time
 
 from ..hil.host import HilOptions, run_hil
 from ..hil.log import read_log
-from ..hil.conformance import table
+from ..conformance.suite import table
 from ..hil.report import build_report
 
 __all__ = ["run_benchmark"]
@@ -129,7 +129,7 @@ def host_capacity(decoding, limits, frames: int = 6000, repeat: int = 3) -> dict
 def _conformance(folder, config_path, decoding, limits):
     from types import SimpleNamespace
 
-    from ..hil.conformance import run_suite
+    from ..conformance.suite import run_suite
     from ..hil.link import SerialLink
 
     proc, port, stats = _device(folder, "conformance", "--plant", "kinematic", "--config",

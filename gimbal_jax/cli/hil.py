@@ -166,7 +166,7 @@ def run_spec_cmd(args) -> int:
 
 def run_conformance_cmd(args) -> int:
     from ..components.plant_arrays import encoder_decoding
-    from ..hil import conformance as cf
+    from ..conformance import suite as cf
     from ..runtime.kinematics import chain_arrays_from_config
 
     cfg = _config(args.config)

@@ -15,10 +15,10 @@ from __future__ import annotations
 import numpy as np
 
 from .. import GimbalJaxError
-from . import protocol as pr
-from . import timing as T
-from .link import LinkError, LinkFault
-from .supervisor import ClockCheck
+from ..hil import protocol as pr
+from ..hil import timing as T
+from ..hil.link import LinkError, LinkFault
+from ..hil.supervisor import ClockCheck
 
 __all__ = ["CASES", "run_suite", "table"]
 
@@ -410,7 +410,7 @@ def case_nan_telemetry(p):
 
 
 def case_flood(p, repeat=3, seconds=0.5):
-    from .protocol import SeqTracker
+    from ..hil.protocol import SeqTracker
 
     p.fresh(0.02)
     p.test(pr.TEST_REPEAT_TELEMETRY, int(seconds * 1e3), repeat)
@@ -433,7 +433,7 @@ def case_flood(p, repeat=3, seconds=0.5):
 
 
 def case_replayed_frame(p):
-    from .protocol import SeqTracker
+    from ..hil.protocol import SeqTracker
 
     p.fresh(0.3)
     seqs = SeqTracker()
