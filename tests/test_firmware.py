@@ -719,3 +719,81 @@ def test_cortex_m7_image_on_qemu(m7_image, host_selftest):
     insn = dict(kv.split("=") for kv in
                 next(ln for ln in out.splitlines() if ln.startswith("INSN")).split()[1:])
     assert 0 < int(insn["stab_step"]) < 0.1 * 250e-6 * 600e6   # < 10 % of 250 µs at 600 MHz
+
+
+# --------------------------------------------------------------------------- generated tree
+
+_CHECK_CONFIG = r"""
+#include <stdio.h>
+#include "gjx_config.hpp"
+int main() {
+  static gjx::DeviceConfig c;
+  gjx_config::make_config(c);
+  fwrite(&c, sizeof c, 1, stdout);
+  static gjx::Device d;
+  gjx::Sensors s{};
+  float v[gjx::kMaxJoints];
+  d.boot(c, 1, s, nullptr, nullptr);
+  d.control(s, v);
+  d.finish(s);
+  return d.state() == gjx::State::Off ? 0 : 1;
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def tree(tmp_path_factory, core):
+    from conftest import CONFIGS, REPO
+    from gimbal_jax.cli.main import main
+    out = str(tmp_path_factory.mktemp("fwtree"))
+    cfg = os.path.join(CONFIGS, "two_axis_stabilised.yaml")
+    gains = os.path.join(REPO, "reports", "tune", "tuned.yaml")
+    assert main(["firmware", out, "--config", cfg, "--gains", gains]) == 0
+    with open(os.path.join(out, "check_config.cpp"), "w") as f:
+        f.write(_CHECK_CONFIG)
+    return out, cfg, gains
+
+
+def test_firmware_cli_writes_a_tree_that_builds(tree, fw_build_dir):
+    """`gimbal-jax firmware out/ --config two_axis_stabilised.yaml --gains tuned.yaml`: the
+    header's constants are the config's (and the tuned gains), and the tree builds on the
+    host with no warnings."""
+    from gimbal_jax.config import load_config
+    from gimbal_jax.firmware import HOST_FLAGS
+    from gimbal_jax.firmware.generate import config_values, native_config
+    out, cfg, gains = tree
+    sk = os.path.join(out, "gjx_firmware")
+    for rel in ("README.md", "platformio.ini", "MANIFEST.txt", "gjx_firmware/gjx_firmware.ino",
+                "gjx_firmware/board_teensy41.cpp", "gjx_firmware/hardware.hpp",
+                "gjx_firmware/src/gjx_config.hpp", "gjx_firmware/src/core/gjx_device.cpp"):
+        assert os.path.isfile(os.path.join(out, rel)), rel
+    main_src = os.path.join(out, "check_config.cpp")
+    exe = os.path.join(out, "check_config")
+    core_srcs = native.sources(os.path.join(sk, "src", "core"))
+    r = subprocess.run([native.compiler(), *HOST_FLAGS, "-I", os.path.join(sk, "src"),
+                        main_src, *core_srcs, "-o", exe], capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr, r.stderr
+    run = subprocess.run([exe], capture_output=True)
+    assert run.returncode == 0
+    v = config_values(cfg, gains)
+    import ctypes
+    assert run.stdout == bytes(native_config(v))
+    assert len(run.stdout) == ctypes.sizeof(native.Config)
+    tuned = load_config(gains).controller.gain_values(2)
+    c = native_config(v)
+    assert c.controller == pr.CONTROLLER_STABILISED and c.period_us == 250
+    assert np.allclose([c.stab[j].kp_rate for j in range(2)], tuned["kp_rate"], rtol=1e-6)
+    assert np.allclose([c.limit_hi[j] for j in range(2)], np.radians([170, 90]), rtol=1e-6)
+
+
+def test_generated_tree_cross_builds_for_cortex_m7(tree):
+    _need("arm-none-eabi-g++", "gcc-arm-none-eabi")
+    from gimbal_jax.firmware import COMMON_FLAGS
+    out = tree[0]
+    sk = os.path.join(out, "gjx_firmware")
+    srcs = [os.path.join(out, "check_config.cpp"), *native.sources(os.path.join(sk, "src", "core"))]
+    for src in srcs:
+        r = subprocess.run(["arm-none-eabi-g++", *COMMON_FLAGS, *ARM_FLAGS, "-I",
+                            os.path.join(sk, "src"), "-c", src, "-o", src + ".m7.o"],
+                           capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr, (src, r.stderr)
