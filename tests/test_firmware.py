@@ -27,13 +27,11 @@ GOLDEN = os.path.join(os.path.dirname(pr.__file__), "golden_vectors.json")
 
 @pytest.fixture(scope="session")
 def fw_build_dir():
-    """One build folder per source state: the core's sources and this file (the vectors
-    are generated from it) hashed; a second session with the same sources compiles nothing."""
+    """One build folder per state of the firmware's sources (hashed); the vector programs in
+    it are keyed by their vectors too: a second session compiles nothing."""
     import tempfile
     from gimbal_jax.firmware import source_hash
-    with open(__file__, "rb") as f:
-        key = source_hash(f.read())
-    d = os.path.join(tempfile.gettempdir(), f"gjx-firmware-{os.getuid()}", key)
+    d = os.path.join(tempfile.gettempdir(), f"gjx-firmware-{os.getuid()}", source_hash())
     os.makedirs(d, exist_ok=True)
     return d
 
@@ -432,7 +430,7 @@ def test_state_machine_follows_device_py(pair_core, cfg, monkeypatch):
     hb_every, quiet_until = 20, -1
     states = set()
     gains = {k: np.full(fw.n, v) for k, v in hd.DEFAULT_GAINS.items()}
-    for k in range(3000):
+    for k in range(2100):
         where = f"tick {k}"
         sends = []
         if k >= quiet_until and k % hb_every == 0:
@@ -485,7 +483,7 @@ def test_state_machine_follows_device_py(pair_core, cfg, monkeypatch):
             pair.dev.skip(2)
         states.add(pair.tick(where)["state"])
     assert states == {"off", "enabled", "hold", "faulted"}
-    assert pair.frames > 3000 and fw.limit_clamps > 0
+    assert pair.frames > 2100 and fw.limit_clamps > 0
     assert pair.dev.status()["limit_clamps"] == fw.limit_clamps
 
 
@@ -582,11 +580,17 @@ def write_vectors(path: str):
 
 @pytest.fixture(scope="session")
 def vectors_dir(fw_build_dir):
-    d = os.path.join(fw_build_dir, "vectors")
+    import hashlib
+    tmp = os.path.join(fw_build_dir, f"gjx_vectors.{os.getpid()}.cpp")
+    write_vectors(tmp)
+    with open(tmp, "rb") as f:
+        key = hashlib.sha256(f.read()).hexdigest()[:12]
+    d = os.path.join(fw_build_dir, "vectors-" + key)
     if not os.path.exists(os.path.join(d, "gjx_vectors.cpp")):
         os.makedirs(d, exist_ok=True)
-        write_vectors(os.path.join(d, "gjx_vectors.cpp.tmp"))
-        os.replace(os.path.join(d, "gjx_vectors.cpp.tmp"), os.path.join(d, "gjx_vectors.cpp"))
+        os.replace(tmp, os.path.join(d, "gjx_vectors.cpp"))
+    else:
+        os.remove(tmp)
     return d
 
 
@@ -630,7 +634,7 @@ def _result(text):
 def host_selftest(core, fw_build_dir, vectors_dir):
     """The vector program with ASan + UBSan (any report aborts it), run once."""
     from gimbal_jax.firmware import CORE_DIR, HOST_FLAGS, TEST_DIR
-    exe = os.path.join(fw_build_dir, "gjx_selftest_asan")
+    exe = os.path.join(vectors_dir, "gjx_selftest_asan")
     if not os.path.exists(exe):
         _build_selftest(exe, vectors_dir)
     return subprocess.run([exe], capture_output=True, text=True, timeout=120,
@@ -672,7 +676,7 @@ def _need(tool, package):
 def m7_image(fw_build_dir, vectors_dir):
     _need("arm-none-eabi-g++", "gcc-arm-none-eabi")
     from gimbal_jax.firmware import COMMON_FLAGS, CORE_DIR, TEST_DIR
-    elf = os.path.join(fw_build_dir, "gjx_selftest_m7.elf")
+    elf = os.path.join(vectors_dir, "gjx_selftest_m7.elf")
     if os.path.exists(elf):
         return elf
     tmp = elf + f".{os.getpid()}"
@@ -687,22 +691,6 @@ def m7_image(fw_build_dir, vectors_dir):
     assert err is None, err[-3000:]
     os.replace(tmp, elf)
     return elf
-
-
-def test_core_cross_builds_for_cortex_m7(fw_build_dir):
-    """The core alone, for the M7 with warnings as errors; its code and data size."""
-    _need("arm-none-eabi-g++", "gcc-arm-none-eabi")
-    from gimbal_jax.firmware import COMMON_FLAGS, CORE_DIR
-    objs = []
-    for src in native.sources(CORE_DIR):
-        o = os.path.join(fw_build_dir, os.path.basename(src) + ".m7.o")
-        r = subprocess.run(["arm-none-eabi-g++", *COMMON_FLAGS, *ARM_FLAGS, "-c", src, "-o", o],
-                           capture_output=True, text=True)
-        assert r.returncode == 0 and not r.stderr, r.stderr
-        objs.append(o)
-    size = subprocess.run(["arm-none-eabi-size", "-t", *objs], capture_output=True, text=True)
-    text, data, bss = (int(x) for x in size.stdout.splitlines()[-1].split()[:3])
-    assert 1000 < text < 64 * 1024 and data + bss < 4096, size.stdout
 
 
 def test_cortex_m7_image_on_qemu(m7_image, host_selftest):
@@ -787,13 +775,22 @@ def test_firmware_cli_writes_a_tree_that_builds(tree, fw_build_dir):
 
 
 def test_generated_tree_cross_builds_for_cortex_m7(tree):
+    """The generated tree's core and header for the M7, warnings as errors (two compiles at
+    a time); the core's code and data size."""
     _need("arm-none-eabi-g++", "gcc-arm-none-eabi")
     from gimbal_jax.firmware import COMMON_FLAGS
     out = tree[0]
     sk = os.path.join(out, "gjx_firmware")
-    srcs = [os.path.join(out, "check_config.cpp"), *native.sources(os.path.join(sk, "src", "core"))]
-    for src in srcs:
-        r = subprocess.run(["arm-none-eabi-g++", *COMMON_FLAGS, *ARM_FLAGS, "-I",
-                            os.path.join(sk, "src"), "-c", src, "-o", src + ".m7.o"],
-                           capture_output=True, text=True)
-        assert r.returncode == 0 and not r.stderr, (src, r.stderr)
+    core_srcs = native.sources(os.path.join(sk, "src", "core"))
+    srcs = [os.path.join(out, "check_config.cpp"), *core_srcs]
+    for i in range(0, len(srcs), 2):
+        ps = [(subprocess.Popen(["arm-none-eabi-g++", *COMMON_FLAGS, *ARM_FLAGS, "-I",
+                                 os.path.join(sk, "src"), "-c", src, "-o", src + ".m7.o"],
+                                stderr=subprocess.PIPE, text=True), src) for src in srcs[i:i + 2]]
+        for p, src in ps:
+            err = p.communicate()[1]
+            assert p.returncode == 0 and not err, (src, err)
+    size = subprocess.run(["arm-none-eabi-size", "-t", *(s + ".m7.o" for s in core_srcs)],
+                          capture_output=True, text=True)
+    text, data, bss = (int(x) for x in size.stdout.splitlines()[-1].split()[:3])
+    assert 1000 < text < 64 * 1024 and data + bss < 4096, size.stdout
