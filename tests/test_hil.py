@@ -526,8 +526,9 @@ def test_finding2_reset_rehome_never_replays_the_trajectory_clock(tmp_path, cfg,
 
 def test_finding2_reset_with_reenumeration_over_a_pty(tmp_path, run_cli, artifact):
     """A Teensy resetting re-enumerates: the port vanishes and a new pty comes back with
-    another boot id; the host reconnects, sees the new boot id in INFO and stops by the
-    rule (exit 2), the DISABLE acknowledged."""
+    another boot id.  The host sees the new boot id (in INFO after reconnecting, or in
+    a frame written just before the port vanished) and stops by the rule (exit 2); the
+    DISABLE is acknowledged after a reconnect either way, and nothing is re-enabled."""
     dev = Device(tmp_path, "--plant", "kinematic", "--reset-after", "1.5",
                  "--reset-reenumerate")
     log = str(tmp_path / "hil.log")
@@ -537,8 +538,36 @@ def test_finding2_reset_with_reenumeration_over_a_pty(tmp_path, run_cli, artifac
         stats = dev.stop()
     assert_one_line_error(rc, err, "device reset", "on_reset=stop", "motors disabled")
     assert stats["resets"] == 1 and s["resets"] == 1 and s["disable_confirmed"] is True
-    kinds = [r["kind"] for r in _events(_log(log))]
-    assert kinds.index("link_lost") < kinds.index("device_reset")
+    recs = _log(log)
+    kinds = [r["kind"] for r in _events(recs)]
+    assert "link_lost" in kinds and "device_reset" in kinds, kinds
+    i_reset = next(i for i, r in enumerate(recs) if r.get("kind") == "device_reset")
+    cmds = [r["kind"] for r in recs[i_reset:]
+            if r["type"] == "command" and r["kind"] != "heartbeat"]
+    assert "enable" not in cmds and cmds[-1] == "disable"
+    assert kinds[-1] == "motors_disabled"
+
+
+def test_finding2_4_reset_seen_as_the_link_drops_reconnects_to_disable(tmp_path, cfg, solver):
+    """The new boot id arrives in the last frame before the port vanishes: the host stops
+    by the rule, finds the link gone, reconnects within reconnect_timeout_s, handshakes
+    (no ENABLE), and ends with a confirmed DISABLE; if the port never comes back, the
+    run says "DISABLE not confirmed"."""
+    s, e, recs, _ = _loop(tmp_path, cfg, solver, Faults(
+        reset_after_s=0.3, disconnect_after_s=0.3005, reconnect_after_s=0.3), duration=1.0)
+    assert isinstance(e, DeviceFault) and "on_reset=stop" in str(e), e
+    assert s["resets"] == 1 and s["reconnects"] == 1 and s["disable_confirmed"] is True
+    ev = _events(recs)
+    kinds = [r["kind"] for r in ev]
+    assert kinds.index("device_reset") < kinds.index("link_lost") < kinds.index("reconnected")
+    assert kinds[-1] == "motors_disabled"
+    t_reset = _events(recs, "device_reset")[0]["t_host"]
+    after = [r["kind"] for r in recs if r["type"] == "command" and r["t_host"] >= t_reset]
+    assert "enable" not in after and "hello" in after and after[-1] in ("disable", "heartbeat")
+    s, e, recs, _ = _loop(tmp_path, cfg, solver, Faults(
+        reset_after_s=0.3, disconnect_after_s=0.3005), duration=1.0, reconnect_timeout_s=0.3)
+    assert isinstance(e, DisableNotConfirmed) and "on_reset=stop" in str(e)
+    assert s["disable_confirmed"] is False and _events(recs)[-1]["kind"] == "disable_unconfirmed"
 
 
 def test_finding2_a_u32_wrap_is_not_a_reset_and_going_back_is_named():
@@ -671,6 +700,32 @@ def test_finding7_repeated_and_replayed_frames_are_counted_not_used(tmp_path, cf
     t = [r["t_dev"] for r in recs if r["type"] == "telemetry"]
     assert t == sorted(t)                              # nothing old was taken as current
     assert s["tracking_samples"] >= 395 and s["los_error_deg"]["p95"] < 0.1
+
+
+def test_finding7_a_duplicate_is_counted_without_a_full_decode(cfg, monkeypatch):
+    """The receive path's fast check: a repeat (or replay) of the current boot's
+    telemetry is counted and dropped on its boot id and sequence; only the first copy
+    is decoded."""
+    from gimbal_jax.hil import session as S
+    from gimbal_jax.hil.counters import RunCounters
+
+    class _Link:
+        ser = None
+
+        def now(self):
+            return 0.0
+
+    sess = S.Session(_Link(), None, RunCounters(), 2, [[-1, 1], [-1, 1]], None, None)
+    sess.boot_id = 0x1234
+    decoded = []
+    real = pr.decode_payload
+    monkeypatch.setattr(S.pr, "decode_payload", lambda f: decoded.append(f.seq) or real(f))
+    sess.seqs.update(5)
+    for seq in (5, 5, 3):                       # two duplicates of the last, one replay
+        data = pr.telemetry(seq, 0x1234, 1000, 0, 0, 0, 0, [0, 0], [0, 0], [0, 0], [0, 0])
+        sess._frame(pr.FrameDecoder().feed(data)[0])
+    assert decoded == [] and sess.seqs.duplicates == 2 and sess.seqs.replayed == 1
+    assert sess.seqs.last == 5 and sess.n.telemetry_samples == 0
 
 
 def test_finding7_9_stale_telemetry_is_counted_and_stops_the_run(tmp_path, cfg, solver):

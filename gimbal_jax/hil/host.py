@@ -14,7 +14,10 @@ of the trajectory, then tracks it for ``duration_s`` of device time:
   device's state is checked on every telemetry frame;
 * every way out — the end, a fault, a lost link, Ctrl-C, any exception — ends with
   a DISABLE retried until acknowledged; "motors disabled" is logged only then, else
-  ``disable_unconfirmed`` and the run's error says "DISABLE not confirmed";
+  ``disable_unconfirmed`` and the run's error says "DISABLE not confirmed"; with the
+  link gone at that point (after an ENABLE), the host first reconnects within
+  ``reconnect_timeout_s`` of the loss, handshakes, never ENABLEs, and DISABLEs
+  (:meth:`_Host.shutdown`);
 * a lost link (port error, or no telemetry for ``telemetry_timeout_s``) is logged,
   and the port reopened every 0.1 s; if it does not come back within
   ``reconnect_timeout_s``, :class:`LinkError` is raised (after the log and the
@@ -114,6 +117,7 @@ class _Host:
         self.recover_until = -math.inf
         self.stopped = "completed"
         self.last_status = 0.0
+        self.lost_at = None       # host s the link was lost (None: up)
 
     @property
     def link(self):
@@ -299,6 +303,7 @@ class _Host:
                 self.on_reset(r)
 
     def reconnect(self, why: str):
+        self.lost_at = self.now()
         self.s.event("link_lost", detail=why)
         self.best_effort_disable(f"link lost: {why}")
         self.link.close()
@@ -314,6 +319,7 @@ class _Host:
                 self.link.close()
                 continue
             self.n.reconnects += 1
+            self.lost_at = None
             self.s.event("reconnected", t_dev=self.s.t_dev)
             return
         raise LinkError(f"link lost ({why}); the link did not come back within "
@@ -350,22 +356,61 @@ class _Host:
 
     def shutdown(self, why) -> bool:
         """DISABLE until acknowledged, whatever ended the run; True when confirmed.
-        Nothing the device says may stop this (the session is made lenient)."""
+        Nothing the device says may stop this (the session is made lenient).
+
+        The rule when the link is gone (a port error, or not one frame from the device
+        through the whole DISABLE deadline) and this host ever sent ENABLE: reconnect
+        (the port reopened every 0.1 s until ``reconnect_timeout_s`` after the loss),
+        HELLO/INFO (a new boot id is adopted, logged, never re-enabled), DISABLE until
+        acknowledged, then stop.  Only if that fails: ``disable_unconfirmed``."""
         self.s.strict = False
-        ok = False
+        ok, gone = self._disable_once()
+        if not ok and gone and self.s.enable_sent and self.s.info is not None:
+            ok = self._disable_after_reconnect(why)
+        self.n.disable_confirmed = ok
+        self.s.event("motors_disabled" if ok else "disable_unconfirmed", reason=why)
+        return ok
+
+    def _disable_once(self):
+        """DISABLE on the link as it is: (confirmed, link gone)."""
         try:
             if self.link.ser is None and self.s.info is not None:
                 self.link.open()           # the port may be back: DISABLE must get through
         except GimbalJaxError:
-            pass
+            return False, True
+        frames0 = self.s.frames_in
         try:
-            if self.link.ser is not None:
-                ok = self.s.command(pr.DISABLE)
+            ok = self.link.ser is not None and self.s.command(pr.DISABLE)
+        except LinkError:
+            return False, True
         except (GimbalJaxError, OSError, ValueError):
-            ok = False
-        self.n.disable_confirmed = ok
-        self.s.event("motors_disabled" if ok else "disable_unconfirmed", reason=why)
-        return ok
+            return False, False
+        return ok, self.link.ser is None or self.s.frames_in == frames0
+
+    def _disable_after_reconnect(self, why) -> bool:
+        if self.lost_at is None:
+            self.lost_at = self.now()
+            self.s.event("link_lost", detail=f"while disabling ({why})")
+        t_end = self.lost_at + self.o.reconnect_timeout_s
+        while self.now() < t_end:
+            self.link.close()
+            self.link.sleep(0.1)
+            try:
+                try:
+                    self.s.connect()
+                except DeviceReset as r:        # INFO adopted: disable that boot
+                    self.n.resets += 1
+                    self.s.event("device_reset", old_boot_id=r.old, new_boot_id=r.new,
+                                 rule="disable only")
+                self.n.reconnects += 1
+                self.s.event("reconnected", t_dev=self.s.t_dev, purpose="disable")
+                if self.s.command(pr.DISABLE):
+                    return True
+            except LinkFault:
+                return False                     # another device / protocol: hands off
+            except (LinkError, OSError, ValueError):
+                continue
+        return False
 
     def status_line(self):
         if not self.o.status:

@@ -365,6 +365,16 @@ def info(seq: int, fields: dict) -> bytes:
 
 # --------------------------------------------------------------------------- payloads
 
+_BOOT_ID = struct.Struct("<I")
+
+
+def telemetry_boot_id(frame: Frame):
+    """A TELEMETRY frame's boot id (its first 4 payload bytes) without decoding the
+    rest; None if the payload is too short."""
+    p = frame.payload
+    return _BOOT_ID.unpack_from(p)[0] if len(p) >= 4 else None
+
+
 def decode_payload(frame: Frame) -> dict:
     """The fields of a frame's payload as a dict (arrays as float64 / int64 NumPy;
     ``firmware_id`` as str); :class:`ProtocolError` if the payload does not match the
@@ -528,6 +538,20 @@ class SeqTracker:
             self.gaps += 1
             self.missing += d - 1
         return d - 1
+
+    def is_old(self, seq: int) -> bool:
+        """True (and counted, as :meth:`update` would) for a frame not newer than the
+        last; ``last`` is not moved either way (the receive path's fast check)."""
+        if self.last is None:
+            return False
+        d = (seq - self.last) & 0xFFFF
+        if d == 0:
+            self.duplicates += 1
+            return True
+        if d > 0x8000:
+            self.replayed += 1
+            return True
+        return False
 
     def unwrapped(self, seq: int) -> int:
         """seq + 65536 × wraps seen (after :meth:`update`)."""

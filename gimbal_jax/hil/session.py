@@ -7,13 +7,19 @@ safety rules that follow the device's state, not its one-off messages.
   :class:`~gimbal_jax.hil.link.LinkFault` naming both sides.
 * Every telemetry frame is checked: boot id (a new one raises :class:`DeviceReset`),
   joint count, finite fields (else :class:`DeviceFault`), sequence (duplicates and
-  replays counted and dropped), clock and age (:mod:`supervisor`), and the state it
+  replays counted and dropped — a TELEMETRY frame of the current boot id is judged on
+  its boot id and sequence before the rest of it is decoded), clock and age (:mod:`supervisor`), and the state it
   reports against the state the host asked for: a latched fault is a
   :class:`DeviceFault` whether or not its FAULT frame arrived, a HOLD the host did
   not ask for is reported and recovered (``need_recover``), a device that dropped out
   of ENABLED by itself is a fault.
 * :meth:`Session.command` sends ENABLE / DISABLE / CLEAR_FAULT until acknowledged (an
   ACK, or telemetry echoing its sequence in the asked-for state) or the deadline.
+* The DISABLE that ends a run, with the link gone (a port error, or no frame in the
+  deadline: ``frames_in`` did not move): the host (``host._Host.shutdown``) reconnects
+  within its reconnect timeout of the loss, handshakes (:meth:`Session.connect`; a new
+  boot id adopted, no ENABLE), and sends DISABLE until acknowledged; only if that fails
+  is it "DISABLE not confirmed".
 """
 from __future__ import annotations
 
@@ -84,6 +90,7 @@ class Session:
         self.pending = []
         self.last = None           # the last fresh telemetry message
         self.fresh_frames = 0      # fresh telemetry frames so far
+        self.frames_in = 0         # frames of any kind read by poll()
         self.enable_sent = False
         #: False while shutting down: nothing the device says may stop the DISABLE
         #: (a reset is adopted, clock faults and NaN fields only logged)
@@ -254,6 +261,7 @@ class Session:
     def poll(self):
         """Read and handle what arrived; heartbeat when due."""
         frames, self.pending = self.pending + self.link.read(), []
+        self.frames_in += len(frames)
         for i, f in enumerate(frames):
             try:
                 self._frame(f)
@@ -264,6 +272,11 @@ class Session:
             self.heartbeat_if_due()
 
     def _frame(self, f):
+        # fast path: a repeat or replay of the current boot's telemetry is counted and
+        # dropped on its boot id and sequence alone (a 3x flood is mostly these)
+        if f.msg_id == pr.TELEMETRY and self.boot_id is not None and \
+                pr.telemetry_boot_id(f) == self.boot_id and self.seqs.is_old(f.seq):
+            return
         try:
             msg = pr.decode_payload(f)
         except pr.ProtocolError as e:

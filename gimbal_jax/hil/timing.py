@@ -64,6 +64,14 @@ COMMAND_DEADLINE_S = 0.5
 
 #: No telemetry for this long: the link is lost (reconnect).  Equal to
 #: WATCHDOG_DISABLE_S, see there.
+#:
+#: The way out with the link gone: when a run ends (any reason) after this host sent
+#: ENABLE, and its DISABLE meets a port error or not one frame within
+#: COMMAND_DEADLINE_S, the host reconnects — the port reopened every 0.1 s until the
+#: run's reconnect timeout (``HilOptions.reconnect_timeout_s``, 5 s) after the loss —
+#: runs HELLO/INFO, never ENABLEs, sends DISABLE until acknowledged, then stops.  Only
+#: if that fails: "DISABLE not confirmed", non-zero exit.  (A device reset seen in the
+#: last frame before a re-enumerating USB port vanishes is the case that needs it.)
 TELEMETRY_TIMEOUT_S = 0.5
 
 #: The device clock may run this much slower or faster than the host's (a fraction):
