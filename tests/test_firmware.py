@@ -425,7 +425,9 @@ def test_state_machine_follows_device_py(pair_core, cfg, monkeypatch):
     from gimbal_jax.twin.gimbal import KinematicPlant
     rng = np.random.default_rng(6)
     fw = _firmware(KinematicPlant(cfg))
+    fw.test_hook = lambda mode, dur_s, arg: mode < 3           # TEST_MODE offered (some modes)
     pair = Pair(fw, monkeypatch)
+    pair.dev.set_test_hook(lambda mode, dur_ms, arg: mode < 3)
     seq = 0
     hb_every, quiet_until = 20, -1
     states = set()
@@ -470,6 +472,8 @@ def test_state_machine_follows_device_py(pair_core, cfg, monkeypatch):
             sends.append(pr.command(pr.HEARTBEAT, seq)[:int(rng.integers(1, 9))])  # truncated
         elif r < 0.19:
             sends.append(rng.integers(0, 256, 7, dtype=np.uint8).tobytes())
+        elif r < 0.195:
+            sends.append(pr.test_mode(seq, int(rng.integers(0, 6)), 10, 2))
         if k < quiet_until:
             sends = []                        # the host is silent: nothing at all
         if k % 700 == 100:                    # enabled, then silent: hold (, then disable)
@@ -794,3 +798,25 @@ def test_generated_tree_cross_builds_for_cortex_m7(tree):
                           capture_output=True, text=True)
     text, data, bss = (int(x) for x in size.stdout.splitlines()[-1].split()[:3])
     assert 1000 < text < 64 * 1024 and data + bss < 4096, size.stdout
+
+
+# --------------------------------------------------------------------------- in the loop
+
+def test_conformance_suite_passes_against_the_native_core(core, cfg):
+    """hil-conformance's cases (in process, over the loopback link) against the C++ core
+    driving the plant twin: the device logic that would be flashed."""
+    from types import SimpleNamespace
+    from gimbal_jax.components.plant_arrays import encoder_decoding
+    from gimbal_jax.conformance import suite as cf
+    from gimbal_jax.firmware.virtual import NativeFirmware
+    from gimbal_jax.hil.loopback import LoopbackLink
+    from gimbal_jax.runtime.kinematics import chain_arrays_from_config
+    from gimbal_jax.twin.gimbal import KinematicPlant
+    # the ideal plant keeps it to ~1 s (the plant twin: the same passes in ~15 s); TEST_MODE
+    # through the core's test hook, played by the transport as for the Python device
+    fw = NativeFirmware(KinematicPlant(cfg), library=core.path, boot_seed=5)
+    link = LoopbackLink(SimpleNamespace(port="loopback", baud=1), fw)
+    res = {r["case"]: r for r in cf.run_suite(link, encoder_decoding(cfg),
+                                              chain_arrays_from_config(cfg.gimbal)["limits"])}
+    assert list(res) == list(cf.CASES)
+    assert {k: r["result"] for k, r in res.items()} == dict.fromkeys(cf.CASES, "pass"), res

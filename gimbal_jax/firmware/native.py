@@ -111,6 +111,8 @@ def _sig(lib):
         "gjx_device_control": ([vp, vp, vp, vp, sz], sz),
         "gjx_device_finish": ([vp, vp, vp, sz], sz),
         "gjx_device_skip": ([vp, C.c_uint32], None),
+        "gjx_device_reference": ([vp, vp], None),
+        "gjx_device_set_test_hook": ([vp, vp, vp], None),
         "gjx_device_status": ([vp, vp], None),
     }
     for name, (args, res) in sigs.items():
@@ -200,6 +202,8 @@ def _records(raw: bytes, head: int):
     return out
 
 
+TEST_HOOK = C.CFUNCTYPE(C.c_bool, C.c_uint8, C.c_uint16, C.c_uint16, C.c_void_p)
+
 STAT_NAMES = ("frames", "crc_errors", "header_errors", "bad_headers", "resyncs",
               "garbage_bytes", "timeouts", "foreign_version")
 
@@ -263,6 +267,27 @@ class NativeDevice:
 
     def skip(self, k: int):
         self.core.lib.gjx_device_skip(self.mem, k)
+
+    def set_test_hook(self, hook):
+        """``hook(mode, duration_ms, argument) -> bool`` plays TEST_MODE (None: not offered)."""
+        if hook is None:
+            self._hook = None
+            self.core.lib.gjx_device_set_test_hook(self.mem, None, None)
+            return
+        self._hook = TEST_HOOK(lambda m, d, a, _ctx: bool(hook(m, d, a)))
+        self.core.lib.gjx_device_set_test_hook(self.mem, C.cast(self._hook, C.c_void_p), None)
+
+    def reference(self) -> np.ndarray:
+        """The clamped reference of the last control() (rad)."""
+        a = np.zeros(MAX_JOINTS, np.float32)
+        self.core.lib.gjx_device_reference(self.mem, _ptr(a))
+        return a[:self.n].astype(float)
+
+    @property
+    def live_config(self) -> Config:
+        """The device's own copy of its config (the C ABI's box starts with it): writing a
+        field (clock_scale) changes what the device uses from then on."""
+        return Config.from_buffer(self.mem)
 
     def status(self) -> dict:
         a = np.zeros(6, np.int64)

@@ -32,7 +32,7 @@ void Device::boot(const DeviceConfig& cfg, uint32_t boot_id, const Sensors& s, E
   for (unsigned j = 0; j < kMaxJoints; ++j) {
     pi_[j] = cfg.pi[j];
     stab_[j] = cfg.stab[j];
-    sp_q_[j] = sp_qd_[j] = hold_q_[j] = v_[j] = 0.0f;
+    sp_q_[j] = sp_qd_[j] = hold_q_[j] = v_[j] = ref_[j] = 0.0f;
     last_counts_[j] = 0;
     rad_per_count_[j] = j < cfg.n ? static_cast<float>(
         2.0 * 3.14159265358979323846 / cfg.counts_per_rev[j] / cfg.reduction[j]) : 0.0f;
@@ -98,7 +98,7 @@ void Device::send_info() {
   m.control_rate_hz = static_cast<uint16_t>((1000000u + cfg_->period_us / 2) / cfg_->period_us);
   m.watchdog_hold_ms = static_cast<uint16_t>((cfg_->watchdog_hold_us + 500) / 1000);
   m.watchdog_disable_ms = static_cast<uint16_t>((cfg_->watchdog_disable_us + 500) / 1000);
-  m.supported = kSupportedHostIds;
+  m.supported = kSupportedHostIds | (test_hook_ ? (1u << TEST_MODE) : 0u);
   m.controllers = static_cast<uint8_t>(1u << cfg_->controller);
   m.clock_scale = cfg_->clock_scale;
   memcpy(m.firmware_id, cfg_->firmware_id, 8);
@@ -176,6 +176,15 @@ void Device::handle(const Frame& f) {
       SetGains m;
       decode(f, m);
       return set_gains(f, m);
+    }
+    case TEST_MODE: {
+      if (!test_hook_) return nack(mid, seq, NACK_UNKNOWN);
+      if (state_ != State::Off) return nack(mid, seq, NACK_STATE);
+      TestMode m;
+      decode(f, m);
+      if (!test_hook_(m.mode, m.duration_ms, m.argument, test_ctx_))
+        return nack(mid, seq, NACK_UNSUPPORTED);
+      return ack(mid, seq);
     }
     default:
       return nack(mid, seq, NACK_UNKNOWN);
@@ -259,6 +268,7 @@ void Device::control(const Sensors& s, float* v) {
                                                 : (q_ref > cfg_->limit_hi[j] ? cfg_->limit_hi[j]
                                                                              : q_ref);
       if (clamped != q_ref) { clamped_any = true; ff = 0.0f; }
+      ref_[j] = clamped;
       bool sat = false;
       float vj;
       if (cfg_->controller == CONTROLLER_STABILISED) {
@@ -297,6 +307,7 @@ void Device::control(const Sensors& s, float* v) {
       for (unsigned j = 0; j < n; ++j) v[j] = 0.0f;
   } else {
     reset_controller(s);
+    for (unsigned j = 0; j < n; ++j) ref_[j] = 0.0f;
   }
   for (unsigned j = 0; j < n; ++j) { last_counts_[j] = s.counts[j]; v_[j] = v[j]; }
   have_last_counts_ = true;

@@ -51,6 +51,9 @@ struct Sensors {
 enum class State : uint8_t { Off = 0, Enabled = 1, Hold = 2, Faulted = 3 };
 
 using Emit = void (*)(const uint8_t* frame, size_t len, bool telemetry, void* ctx);
+// TEST_MODE (optional, docs/protocol.md "Test mode"): plays a mode on purpose for the
+// conformance suite; returns whether it can. Without a hook the device does not offer it.
+using TestHook = bool (*)(uint8_t mode, uint16_t duration_ms, uint16_t argument, void* ctx);
 
 class Device {
  public:
@@ -65,6 +68,8 @@ class Device {
   void finish(const Sensors& s);
   // k periods missed: the clock advances, FLAG_OVERRUN in the next telemetry.
   void skip(uint32_t k);
+  // Offer TEST_MODE (kept across boot()): accepted with the motors off only.
+  void set_test_hook(TestHook hook, void* ctx) { test_hook_ = hook; test_ctx_ = ctx; }
 
   State state() const { return state_; }
   uint8_t fault_code() const { return fault_code_; }
@@ -73,6 +78,8 @@ class Device {
   uint32_t boot_id() const { return boot_id_; }
   const FrameDecoder& decoder() const { return decoder_; }
   uint32_t limit_clamps() const { return limit_clamps_; }
+  // The clamped reference of the last control() (rad; the held position in HOLD), 0 while off.
+  float reference(unsigned j) const { return ref_[j]; }
 
  private:
   static void on_frame(const Frame& f, void* self) { static_cast<Device*>(self)->handle(f); }
@@ -101,7 +108,8 @@ class Device {
   uint16_t flags_, tx_seq_, sp_seq_, cmd_seq_;
   bool overrun_, have_sp_, have_last_counts_, stalling_;
   int64_t last_heartbeat_us_, sp_t_us_, stall_since_us_;
-  float sp_q_[kMaxJoints], sp_qd_[kMaxJoints], hold_q_[kMaxJoints], v_[kMaxJoints];
+  float sp_q_[kMaxJoints], sp_qd_[kMaxJoints], hold_q_[kMaxJoints], v_[kMaxJoints],
+      ref_[kMaxJoints];
   float rad_per_count_[kMaxJoints];
   int32_t last_counts_[kMaxJoints];
   Sensors latest_;
@@ -113,6 +121,8 @@ class Device {
   float staged_[kStabGainCount][kMaxJoints];
   uint32_t staged_mask_;
   uint32_t limit_clamps_;
+  TestHook test_hook_ = nullptr;
+  void* test_ctx_ = nullptr;
 };
 
 }  // namespace gjx

@@ -158,6 +158,13 @@ size_t gjx_device_finish(void* box, const void* sensors, uint8_t* out, size_t ca
   b.dev.finish(*static_cast<const Sensors*>(sensors));
   return b.out.len;
 }
+void gjx_device_reference(const void* box, float* out) {
+  const DeviceBox& b = *static_cast<const DeviceBox*>(box);
+  for (unsigned j = 0; j < b.cfg.n; ++j) out[j] = b.dev.reference(j);
+}
+void gjx_device_set_test_hook(void* box, TestHook hook, void* ctx) {
+  static_cast<DeviceBox*>(box)->dev.set_test_hook(hook, ctx);
+}
 void gjx_device_skip(void* box, uint32_t k) { static_cast<DeviceBox*>(box)->dev.skip(k); }
 void gjx_device_status(const void* box, int64_t* s) {
   const Device& d = static_cast<const DeviceBox*>(box)->dev;

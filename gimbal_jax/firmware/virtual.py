@@ -1,0 +1,170 @@
+"""The firmware's own C++ core as the virtual device's logic (no JAX): :class:`NativeFirmware`
+has the interface of :class:`gimbal_jax.hil.device.Firmware` that the device transport, the
+loopback link and the pty server use (``receive``, ``tick``, ``skip``, ``reboot``, ``dt``,
+``version``, ``clock_scale``, ``test_hook``), over the same NumPy plant twin, so the host
+loop and the conformance suite run against the code that is flashed.
+
+Frames come out of the core already encoded; they are handed on as ``(builder, args)``
+tuples the transport numbers with its own sequence: TELEMETRY as ``protocol.telemetry``
+and its decoded fields (the transport's telemetry faults apply to them; re-encoding a
+decoded frame gives its bytes back), every other frame through :func:`_raw`.
+
+A hook for ``gimbal-jax virtual-device --firmware native`` (hil/server.py, cli/hil.py):
+construct ``NativeFirmware(plant, dt=...)`` where ``Firmware(plant, ...)`` is made."""
+from __future__ import annotations
+
+import random
+
+import numpy as np
+
+from ..hil import protocol as pr
+from ..hil import timing as T
+from . import native
+
+__all__ = ["NativeFirmware", "config_for_plant"]
+
+
+def _raw(seq: int, msg_id: int, payload: bytes) -> bytes:
+    """A frame the core encoded, renumbered with the transport's sequence."""
+    return pr.encode_frame(msg_id, seq, payload)
+
+
+def config_for_plant(plant, dt: float, gains: dict | None = None) -> native.Config:
+    """The DeviceConfig of a plant twin (limits, encoder decoding, motor), the cascaded PI
+    with ``gains`` (default: components/controller.py DEFAULT_GAINS), hil/timing.py times."""
+    from ..components.controller import DEFAULT_GAINS
+    from ..twin.gimbal import KinematicPlant
+    gains = gains or DEFAULT_GAINS
+    c = native.Config()
+    c.n, c.controller, c.has_gyro = plant.n, pr.CONTROLLER_CASCADED_PI, 1
+    c.stall_check = 0 if isinstance(plant, KinematicPlant) else 1
+    c.period_us = int(round(dt * 1e6))
+    us = lambda s: int(round(s * 1e6))
+    c.watchdog_hold_us, c.watchdog_disable_us = us(T.WATCHDOG_HOLD_S), us(T.WATCHDOG_DISABLE_S)
+    c.extrapolate_us, c.inter_byte_timeout_us = us(T.EXTRAPOLATE_S), us(T.INTER_BYTE_TIMEOUT_S)
+    c.encoder_stall_us = us(T.ENCODER_STALL_S)
+    c.clock_scale = 1.0
+    c.firmware_id = b"gjx-core"
+    p, dec = plant.params, plant.decoding
+    lim = p["limits"]
+    for j in range(plant.n):
+        c.counts_per_rev[j], c.reduction[j] = dec.counts_per_rev[j], dec.reduction[j]
+        c.limit_lo[j], c.limit_hi[j] = lim[j, 0], lim[j, 1]
+        c.gear_ratio[j], c.back_emf[j] = p["gear_ratio"][j], p["back_emf"][j]
+        c.resistance[j], c.torque_constant[j] = p["resistance"][j], p["torque_constant"][j]
+        for k in native.PI_GAINS:
+            setattr(c.pi[j], k, float(np.broadcast_to(gains[k], (plant.n,))[j]))
+    return c
+
+
+_CORE = {}
+
+
+def _core(path: str | None) -> native.NativeCore:
+    key = path or ""
+    if key not in _CORE:
+        _CORE[key] = native.NativeCore(path or native.build_library())
+    return _CORE[key]
+
+
+class NativeFirmware:
+    """The C++ core's Device over a plant twin, one :meth:`tick` per period ``dt``."""
+
+    def __init__(self, plant, dt: float = 1e-3, config: native.Config | None = None,
+                 boot_seed: int | None = None, library: str | None = None):
+        self.plant = plant
+        self.n = plant.n
+        self.dt = float(dt)
+        self.core = _core(library)
+        self.config = config or config_for_plant(plant, self.dt)
+        self.version = pr.PROTOCOL_VERSION   # the core speaks this version only
+        self.decoder = None                  # (the core has its own)
+        self._test_hook = None               # TEST_MODE: offered once a hook is set
+        self._clock_scale = float(self.config.clock_scale)
+        self._rng = random.Random(boot_seed)
+        self.boots = 0
+        self.reboot()
+
+    # -------------------------------------------------------------- device interface
+    def _sensors(self):
+        counts, _ = self.plant.encoder()
+        return native.sensors(counts, self.plant.qd, self.plant.current)
+
+    def reboot(self):
+        self.boot_id = self._rng.getrandbits(32) or 1
+        self.boots += 1
+        self.dev = native.NativeDevice(self.core, self.config, self.boot_id, self._sensors())
+        self.dev.live_config.clock_scale = self._clock_scale
+        self._install_hook()
+
+    @property
+    def test_hook(self):
+        return self._test_hook
+
+    @test_hook.setter
+    def test_hook(self, hook):
+        """``hook(mode, duration_s, argument) -> bool`` (hil/device.py's), into the core."""
+        self._test_hook = hook
+        if hasattr(self, "dev"):
+            self._install_hook()
+
+    def _install_hook(self):
+        h = self._test_hook
+        self.dev.set_test_hook(None if h is None else
+                               (lambda mode, dur_ms, arg: h(mode, dur_ms * 1e-3, arg)))
+
+    @property
+    def clock_scale(self) -> float:
+        return self._clock_scale
+
+    @clock_scale.setter
+    def clock_scale(self, value: float):
+        self._clock_scale = float(value)
+        if hasattr(self, "dev"):
+            self.dev.live_config.clock_scale = self._clock_scale
+
+    def receive(self, data: bytes) -> list:
+        return self._tuples(self.dev.receive(data))
+
+    def tick(self) -> list:
+        v, first = self.dev.control(self._sensors())
+        v = v.astype(float)
+        if self.state in ("enabled", "hold"):
+            self.plant.ref = self.dev.reference()   # KinematicPlant follows the reference
+        self.v_cmd = v
+        self.plant.step(v, self.dt)
+        return self._tuples(first + self.dev.finish(self._sensors()))
+
+    def skip(self, k: int):
+        self.dev.skip(k)
+
+    # -------------------------------------------------------------- state
+    @property
+    def status(self) -> dict:
+        return self.dev.status()
+
+    @property
+    def state(self) -> str:
+        return self.dev.status()["state"]
+
+    @property
+    def t_us(self) -> int:
+        return self.dev.status()["t_us"]
+
+    @property
+    def t(self) -> float:
+        return self.t_us * 1e-6
+
+    @staticmethod
+    def _tuples(frames) -> list:
+        out = []
+        for tel, fr in frames:
+            (f,) = pr.FrameDecoder().feed(fr)
+            if tel:
+                m = pr.decode_payload(f)
+                out.append((pr.telemetry, (m["boot_id"], m["t_us"], m["flags"], m["fault"],
+                                           m["sp_seq"], m["cmd_seq"], m["counts"], m["gyro"],
+                                           m["voltage"], m["current"])))
+            else:
+                out.append((_raw, (f.msg_id, f.payload)))
+        return out
