@@ -91,6 +91,7 @@ HEAVY_FIRST = ("test_packaging.py", "test_sim.py", "test_distributed.py", "test_
                "test_chunking.py", "test_convergence.py", "test_dynamics.py",
                "test_stabilised.py", "test_artifact_hostile.py", "test_hil.py",
                "test_runtime.py", "test_export.py", "test_multirate.py",
+               "test_firmware.py",   # g++ / ASan / M7 builds + QEMU: ~30 s cold, ~15 s warm
                "test_solver_protocol.py",
                "test_sweep_axes.py")   # its own two-group sweep (~40 s on 2 cores)
 
