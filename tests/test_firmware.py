@@ -37,10 +37,42 @@ def fw_build_dir():
 
 
 @pytest.fixture(scope="session")
-def core(fw_build_dir):
+def core(fw_build_dir, background):
     if native.compiler() is None:
         pytest.skip("no g++ (Debian package g++) to build the firmware core")
     return native.NativeCore(native.build_library(fw_build_dir))
+
+
+class _Background:
+    """The vector programs (ASan, M7) built in a thread, one compile at a time, while the
+    session's other tests run; a fixture that needs one waits for it (and re-raises what
+    the build raised: a failure, or pytest.skip for a missing toolchain)."""
+
+    def __init__(self, jobs):
+        import threading
+        self.out = {}
+        self.thread = threading.Thread(target=self._run, args=(jobs,), daemon=True)
+        self.thread.start()
+
+    def _run(self, jobs):
+        for name, fn in jobs:
+            try:
+                self.out[name] = (True, fn())
+            except BaseException as e:       # noqa: BLE001 (pytest.skip is a BaseException)
+                self.out[name] = (False, e)
+
+    def get(self, name):
+        self.thread.join()
+        ok, v = self.out[name]
+        if not ok:
+            raise v
+        return v
+
+
+@pytest.fixture(scope="session")
+def background(vectors_dir):
+    return _Background([("asan", lambda: _asan_exe(vectors_dir)),
+                        ("m7", lambda: _m7_elf(vectors_dir))])
 
 
 # --------------------------------------------------------------------------- codec
@@ -605,21 +637,21 @@ def _selftest_sources(*main):
             + [os.path.join(TEST_DIR, m) for m in main])
 
 
-def _build(cxx, flags, sources, data_src, out, link=(), includes=()):
-    """Each source compiled with ``flags`` (two at a time), the vector data without
+def _build(cxx, flags, sources, data_src, out, link=(), includes=(), jobs=2):
+    """Each source compiled with ``flags`` (``jobs`` at a time), the vector data without
     instrumentation, then linked: the sanitizers' cost stays off the data tables."""
     plain = [f for f in flags if not f.startswith(("-fsanitize", "-fno-sanitize", "-g"))]
-    jobs, objs = [], []
+    cmds, objs = [], []
     for src in [*sources, data_src]:
         o = os.path.join(os.path.dirname(out), os.path.basename(out) + "."
                          + os.path.basename(src) + ".o")
         fl = plain if src == data_src else flags
-        jobs.append(([cxx, *fl, *includes, "-c", src, "-o", o], src))
+        cmds.append(([cxx, *fl, *includes, "-c", src, "-o", o], src))
         objs.append(o)
     errors = []
-    for i in range(0, len(jobs), 2):
+    for i in range(0, len(cmds), jobs):
         ps = [(subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True), src)
-              for cmd, src in jobs[i:i + 2]]
+              for cmd, src in cmds[i:i + jobs]]
         for p, src in ps:
             err = p.communicate()[1]
             if p.returncode or err:
@@ -634,13 +666,19 @@ def _result(text):
     return [ln for ln in text.splitlines() if ln.startswith(("PASS", "FAIL", "RESULT"))]
 
 
-@pytest.fixture(scope="session")
-def host_selftest(core, fw_build_dir, vectors_dir):
-    """The vector program with ASan + UBSan (any report aborts it), run once."""
-    from gimbal_jax.firmware import CORE_DIR, HOST_FLAGS, TEST_DIR
+def _asan_exe(vectors_dir):
+    if native.compiler() is None:
+        pytest.skip("no g++ (Debian package g++)")
     exe = os.path.join(vectors_dir, "gjx_selftest_asan")
     if not os.path.exists(exe):
         _build_selftest(exe, vectors_dir)
+    return exe
+
+
+@pytest.fixture(scope="session")
+def host_selftest(background):
+    """The vector program with ASan + UBSan (any report aborts it), run once."""
+    exe = background.get("asan")
     return subprocess.run([exe], capture_output=True, text=True, timeout=120,
                           env={**os.environ, "ASAN_OPTIONS": "detect_leaks=1",
                                "UBSAN_OPTIONS": "print_stacktrace=1"})
@@ -653,7 +691,7 @@ def _build_selftest(exe, vectors_dir):
     tmp = exe + f".{os.getpid()}"
     err = _build(native.compiler(), flags, _selftest_sources("gjx_host_main.cpp"),
                  os.path.join(vectors_dir, "gjx_vectors.cpp"), tmp,
-                 includes=("-I", CORE_DIR, "-I", TEST_DIR))
+                 includes=("-I", CORE_DIR, "-I", TEST_DIR), jobs=1)
     assert err is None, err[-3000:]
     os.replace(tmp, exe)
 
@@ -677,7 +715,11 @@ def _need(tool, package):
 
 
 @pytest.fixture(scope="session")
-def m7_image(fw_build_dir, vectors_dir):
+def m7_image(background):
+    return background.get("m7")
+
+
+def _m7_elf(vectors_dir):
     _need("arm-none-eabi-g++", "gcc-arm-none-eabi")
     from gimbal_jax.firmware import COMMON_FLAGS, CORE_DIR, TEST_DIR
     elf = os.path.join(vectors_dir, "gjx_selftest_m7.elf")
@@ -689,7 +731,7 @@ def m7_image(fw_build_dir, vectors_dir):
                  os.path.join(vectors_dir, "gjx_vectors.cpp"), tmp,
                  link=("-nostartfiles", "--specs=nano.specs", "-T",
                        os.path.join(TEST_DIR, "gjx_m7.ld"), "-Wl,--gc-sections", "-lm"),
-                 includes=("-I", CORE_DIR, "-I", TEST_DIR))
+                 includes=("-I", CORE_DIR, "-I", TEST_DIR), jobs=1)
     if err and "nano.specs" in err:
         pytest.skip("newlib for arm-none-eabi missing (Debian package libnewlib-arm-none-eabi)")
     assert err is None, err[-3000:]
