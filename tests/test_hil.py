@@ -93,6 +93,50 @@ def test_default_gains_are_the_simulators():
         np.testing.assert_allclose(np.asarray(getattr(g, k)), v)
 
 
+@pytest.mark.parametrize("name", ["two_axis.yaml", "two_axis_stabilised.yaml"])
+def test_the_device_gains_are_simulates(name):
+    """twin/gimbal.py controller_gains (NumPy, what the virtual device runs and the host
+    sends) equals sim/controller.py controller_from_config (what simulate runs)."""
+    from gimbal_jax.model.plant import plant_model_from_config
+    from gimbal_jax.sim.controller import controller_from_config
+    from gimbal_jax.twin.gimbal import controller_gains
+
+    c = load_config(CONFIGS / name)
+    kind, g = controller_gains(c)
+    ref = controller_from_config(c, plant_model_from_config(c), 1.0 / c.hardware.control_rate_hz)
+    assert kind == ref.kind and set(g) == set(ref.gains._fields)
+    for k, v in g.items():
+        np.testing.assert_allclose(v, np.asarray(getattr(ref.gains, k)), rtol=1e-5, err_msg=k)
+
+
+def test_the_stabilised_controller_runs_on_the_device():
+    """The stabilised design's firmware: INFO advertises it, its SET_GAINS set (in parts)
+    is acknowledged and applied, the cascaded PI's is NACK unsupported, and it drives
+    the plant twin towards a setpoint at the config's 4 kHz."""
+    from gimbal_jax.twin.gimbal import controller_gains
+
+    c = load_config(CONFIGS / "two_axis_stabilised.yaml")
+    kind, g = controller_gains(c)
+    fw = Firmware(PlantTwin(c), dt=1.0 / c.hardware.control_rate_hz, gains=g, controller=kind)
+    assert fw.info_args()[0]["controllers"] == 1 << pr.CONTROLLER_STABILISED
+    assert fw.info_args()[0]["control_rate_hz"] == 4000
+    g2 = {k: v * (1.1 if k == "kp_pos" else 1.0) for k, v in g.items()}
+    parts = pr.set_gains_parts(10, g2, pr.CONTROLLER_STABILISED)
+    assert len(parts) >= 2
+    replies = [fw.handle(_frame(p))[0][0] for p in parts]
+    assert all(r is pr.ack for r in replies)
+    np.testing.assert_allclose(fw.gains["kp_pos"], g["kp_pos"] * 1.1, rtol=1e-6)
+    pi = pr.set_gains_parts(20, {k: np.full(2, v) for k, v in DEFAULT_GAINS.items()})
+    assert fw.handle(_frame(pi[0]))[0][1][2] == pr.NACK_UNSUPPORTED
+    fw.handle(_frame(pr.command(pr.ENABLE, 30)))
+    goal = np.array([0.02, -0.01])
+    fw.sp = (fw.t, goal, np.zeros(2))
+    for _ in range(400):                                # 0.1 s
+        fw.last_heartbeat = fw.t
+        fw.tick()
+    assert np.all(np.abs(fw.plant.q - goal) < 0.2 * np.abs(goal)), fw.plant.q
+
+
 def test_runtime_modules_do_not_import_jax():
     code = ("import sys, gimbal_jax.hil.protocol, gimbal_jax.hil.host, "
             "gimbal_jax.hil.device, gimbal_jax.hil.report, "
@@ -462,6 +506,25 @@ def test_loopback_clean_run_confirms_every_command(tmp_path, cfg, solver):
     assert s["tracking_samples"] >= 395 and s["los_error_deg"]["p95"] < 0.1
     assert recs[0]["timing"]["WATCHDOG_DISABLE_S"] == TM.WATCHDOG_DISABLE_S
     assert _events(recs)[-1]["kind"] == "motors_disabled"
+
+
+def test_hil_sends_the_configs_gains_acknowledged_and_logs_them(tmp_path, cfg, solver):
+    """HilOptions.gains: SET_GAINS in parts before ENABLE, every part acknowledged, the
+    set logged (gains_set), the device runs exactly those (float32); the summary says so."""
+    from gimbal_jax.twin.gimbal import controller_gains
+
+    kind, g = controller_gains(cfg)
+    g = {k: [float(x) * (1.25 if k == "kp_pos" else 1.0) for x in v] for k, v in g.items()}
+    s, e, recs, link = _loop(tmp_path, cfg, solver, controller=kind, gains=g)
+    assert e is None and s["controller"] == {"kind": "cascaded_pi", "gains_sent": True}
+    ev = _events(recs, "gains_set")
+    assert len(ev) == 1 and ev[0]["gains"]["kp_pos"] == g["kp_pos"]
+    cmds = [r["kind"] for r in recs if r["type"] == "command"]
+    assert cmds.index("set_gains") < cmds.index("enable")
+    np.testing.assert_allclose(link.fw.gains["kp_pos"], g["kp_pos"], rtol=1e-6)
+    s, e, recs, _ = _loop(tmp_path, cfg, solver, controller="stabilised", gains=g)
+    assert isinstance(e, DeviceFault) and "does not run the stabilised" in str(e)
+    assert s["disable_confirmed"] is True
 
 
 def test_finding1_lost_fault_frame_the_hold_is_seen_in_telemetry(tmp_path, cfg, solver):

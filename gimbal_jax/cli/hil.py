@@ -35,6 +35,11 @@ def add_parser(sub) -> None:
                    help="s to wait for a lost port to come back (default 5)")
     p.add_argument("--telemetry-timeout", type=float, default=0.5,
                    help="s without telemetry before the link counts as lost")
+    p.add_argument("--gains", default=None,
+                   help="a config whose controller.gains override --config's (gimbal-jax "
+                        "tune's tuned.yaml); the effective gains are sent with SET_GAINS")
+    p.add_argument("--no-gains", action="store_true",
+                   help="send no SET_GAINS (the device keeps its own gains)")
     p.add_argument("--on-reset", default="stop", choices=("stop", "rehome"),
                    help="a device reset (new boot id): stop the run (default, exit 2) or "
                         "re-home once and resume the trajectory where it was interrupted")
@@ -240,12 +245,19 @@ def run_hil_cmd(args) -> int:
         folder = os.path.dirname(os.path.abspath(args.log))
         if not os.path.isdir(folder):
             raise UserError(f"--log {args.log}: folder {folder} does not exist")
+    kind, gains = _gains(cfg, args.gains)
     opts = hil.HilOptions(port=args.port, trajectory=args.trajectory, duration_s=duration,
                           ik_rate_hz=ik_rate, log_path=args.log, baud=baud,
                           max_slew_rad_s=slew, reconnect_timeout_s=reconnect,
                           telemetry_timeout_s=tel_timeout, on_reset=args.on_reset,
-                          status=sys.stderr.isatty())
+                          status=sys.stderr.isatty(), controller=kind,
+                          gains=None if args.no_gains else gains)
     header = {"config": os.path.abspath(args.config or default_config_path()),
+              "effective_config": _effective(cfg),
+              "gains_file": os.path.abspath(args.gains) if args.gains else None,
+              "controller": {"kind": kind, "gains": gains,
+                             "predictor": cfg.controller.predictor,
+                             "sent": not args.no_gains},
               "solver": os.path.abspath(args.solver),
               "solver_sha256": _sha256(args.solver),
               "solver_name": solver.name, "solver_params": solver.params}
@@ -260,6 +272,36 @@ def run_hil_cmd(args) -> int:
         raise UserError(f"{error}; motors disabled" if summary["disable_confirmed"]
                         else str(error))
     return 0
+
+
+def _gains(cfg, tuned_path):
+    """(kind, {name: [floats]}): the config's controller gains as simulate builds them,
+    with --gains' over them."""
+    from ..twin.gimbal import controller_gains
+
+    tuned = None
+    if tuned_path:
+        if not os.path.isfile(tuned_path):
+            raise UserError(f"--gains {tuned_path}: file not found (gimbal-jax tune writes "
+                            f"DIR/tuned.yaml)")
+        tuned = _config(tuned_path)
+    try:
+        kind, g = controller_gains(cfg, tuned)
+    except ValueError as e:
+        raise UserError(f"--gains {tuned_path}: {e}") from None
+    return kind, {k: [float(x) for x in v] for k, v in g.items()}
+
+
+def _effective(cfg) -> dict:
+    """The config as loaded, every default filled in (JSON-safe)."""
+    import dataclasses
+    import json
+
+    try:
+        d = dataclasses.asdict(cfg)
+    except TypeError:
+        d = getattr(cfg, "__dict__", {})
+    return json.loads(json.dumps(d, default=str))
 
 
 def _sha256(path) -> str:
@@ -313,14 +355,23 @@ def run_device_cmd(args) -> int:
     if args.link and not os.path.isdir(os.path.dirname(os.path.abspath(args.link))):
         raise UserError(f"--link {args.link}: its folder does not exist")
     cfg = _config(args.config)
-    if cfg.controller.kind != "cascaded_pi":
-        raise UserError(f"--config {args.config}: controller.kind {cfg.controller.kind!r}; the "
-                        f"virtual device's firmware runs the paper's cascaded PI (the "
-                        f"stabilised controller runs in the simulator: gimbal-jax simulate)")
+    from ..twin.gimbal import controller_gains
+
+    kind, gains = controller_gains(cfg)
     cls = KinematicPlant if args.plant == "kinematic" else PlantTwin
+    rate = float(cfg.hardware.control_rate_hz)
     plant = cls(cfg, substeps=args.substeps, seed=args.seed)
-    fw = Firmware(plant, dt=1.0 / cfg.hardware.control_rate_hz,
+    fw = Firmware(plant, dt=1.0 / rate, gains=gains, controller=kind,
                   stuck_encoder_after_s=args.stuck_encoder_after)
+    keeps_up = _ticks_per_s(cls(cfg, substeps=args.substeps, seed=args.seed), rate, gains, kind)
+    print(f"virtual-device: {kind} controller at {rate:g} Hz (the config's control rate), "
+          f"gains from {args.config or default_config_path()}; this machine steps "
+          f"{keeps_up:.0f} periods per s" + (
+              "" if keeps_up >= rate * speed else
+              f": it does not keep up, device time runs at about "
+              f"{keeps_up / rate:.2f}x real time" + (
+                  " (simulated clock)" if args.plant == "twin" else
+                  " (periods are skipped, FLAG_OVERRUN)")), file=sys.stderr, flush=True)
     for name in ("lose_faults", "lose_acks"):
         if getattr(args, name) < 0:
             raise UserError(f"--{name.replace('_', '-')}: expected a count ≥ 0")
@@ -357,6 +408,24 @@ def run_device_cmd(args) -> int:
           f"frames, {stats.corrupted_frames} corrupted, {stats.dropped_bytes} bytes dropped",
           file=sys.stderr)
     return 0
+
+
+def _ticks_per_s(plant, rate, gains, kind) -> float:
+    """Control periods per wall second this machine steps (a scratch firmware, enabled,
+    holding: 0.2 s of device time)."""
+    import time
+
+    from ..hil import protocol as pr
+    from ..hil.device import Firmware
+
+    fw = Firmware(plant, dt=1.0 / rate, gains=gains, controller=kind)
+    fw.handle(pr.FrameDecoder().feed(pr.command(pr.ENABLE, 1))[0])
+    k = max(20, int(0.2 * rate))
+    c0 = time.perf_counter()
+    for _ in range(k):
+        fw.last_heartbeat = fw.t
+        fw.tick()
+    return k / max(time.perf_counter() - c0, 1e-9)
 
 
 def run_report_cmd(args) -> int:

@@ -40,7 +40,11 @@ ENABLED,  TEST_MODE                        NACK_STATE (test modes need the motor
 HOLD, FAULTED
 ========  ===============================  ==========================================
 
-Every reference is clamped to the joint limits, and a voltage that would drive a joint
+The controller is the config's (``controller``: the cascaded PI of
+components/controller.py, or the stabilised one of components/stabilised.py, with
+twin/gimbal.py ``controller_gains``' gains — those ``gimbal-jax simulate`` uses); INFO
+advertises it, SET_GAINS replaces its gains (the other controller's set: NACK
+unsupported).  Every reference is clamped to the joint limits, and a voltage that would drive a joint
 further past a limit is cut (``FLAG_AT_LIMIT``).  SET_GAINS (cascaded PI's gains, in
 parts) is staged and applied atomically with its last part.
 
@@ -54,7 +58,8 @@ import random
 import numpy as np
 
 from ..components import controller as _ctl
-from ..twin.gimbal import KinematicPlant, PlantTwin
+from ..components import stabilised as _stab
+from ..twin.gimbal import KinematicPlant, PlantTwin, gravity_torque
 from . import protocol as pr
 from . import timing as T
 
@@ -65,6 +70,8 @@ DEFAULT_GAINS = _ctl.DEFAULT_GAINS
 FIRMWARE_ID = "gjx-virt"
 OFF, ENABLED, HOLD, FAULTED = "off", "enabled", "hold", "faulted"
 
+_CONTROLLERS = {"cascaded_pi": pr.CONTROLLER_CASCADED_PI,
+                "stabilised": pr.CONTROLLER_STABILISED}
 _SUPPORTED = sum(1 << k for k, lay in pr.LAYOUTS.items()
                  if lay.sender == "host" and k != pr.TEST_MODE)
 
@@ -80,7 +87,12 @@ class Firmware:
                  watchdog_disable_s: float = T.WATCHDOG_DISABLE_S,
                  extrapolate_s: float = T.EXTRAPOLATE_S,
                  stuck_encoder_after_s: float | None = None, stuck_joint: int = 0,
-                 boot_seed: int | None = None, version: int = pr.PROTOCOL_VERSION):
+                 boot_seed: int | None = None, version: int = pr.PROTOCOL_VERSION,
+                 controller: str = "cascaded_pi"):
+        if controller not in _CONTROLLERS:
+            raise ValueError(f"controller {controller!r}: expected one of {tuple(_CONTROLLERS)}")
+        self.controller = controller
+        self.controller_id = _CONTROLLERS[controller]
         self.plant = plant
         self.n = plant.n
         self.dt = float(dt)
@@ -121,7 +133,8 @@ class Firmware:
         self.stall_since = None
         self.stuck_counts = None
         self.last_counts = None
-        self.gains = {k: np.full(self.n, float(v)) for k, v in self.initial_gains.items()}
+        self.gains = {k: np.broadcast_to(np.asarray(v, float), (self.n,)).copy()
+                      for k, v in self.initial_gains.items()}
         self.staged = {}
         self.decoder = pr.FrameDecoder(self.version)
         counts, q_meas = self._read_encoder()
@@ -139,7 +152,11 @@ class Firmware:
         return self.state == HOLD
 
     def _reset_controller(self, q_meas):
-        self.cs = _ctl.controller_init(np.asarray(q_meas, float), np)
+        q = np.asarray(q_meas, float)
+        if self.controller == "stabilised":
+            self.cs = _stab.stab_init(np.asarray(self.plant.qd, float), q, np.zeros(self.n), np)
+        else:
+            self.cs = _ctl.controller_init(q, np)
 
     @property
     def t_us(self) -> int:
@@ -153,7 +170,7 @@ class Firmware:
                      watchdog_hold_ms=int(round(self.watchdog_s * 1e3)),
                      watchdog_disable_ms=int(round(self.watchdog_disable_s * 1e3)),
                      supported=_SUPPORTED | ((1 << pr.TEST_MODE) if self.test_hook else 0),
-                     controllers=1 << pr.CONTROLLER_CASCADED_PI,
+                     controllers=1 << self.controller_id,
                      clock_scale=self.clock_scale, firmware_id=FIRMWARE_ID,
                      counts_per_rev=dec.counts_per_rev, reduction=dec.reduction,
                      limit_lo=self.lo, limit_hi=self.hi),)
@@ -232,7 +249,7 @@ class Firmware:
 
     def _set_gains(self, msg, mid, seq):
         names = pr.GAIN_SETS.get(msg["controller"])
-        if msg["controller"] != pr.CONTROLLER_CASCADED_PI:
+        if msg["controller"] != self.controller_id:
             return [(pr.nack, (mid, seq, pr.NACK_UNSUPPORTED))]
         vals = msg["values"]
         first, count, n = msg["first"], msg["count"], msg["n"]
@@ -306,10 +323,7 @@ class Firmware:
                 self.limit_clamps += 1
                 ff = np.where(clamped != q_ref, 0.0, ff)
             self.plant.ref = clamped
-            p = self.plant.params
-            v, self.cs, _ = _ctl.controller_step(_ctl.gains_from_mapping(self.gains), self.cs,
-                                                 q_meas, clamped, ff, self.dt,
-                                                 p["gear_ratio"], p["back_emf"], np)
+            v, self.cs = self._control(q_meas, clamped, ff)
             past = ((q_meas >= self.hi) & (v > 0)) | ((q_meas <= self.lo) & (v < 0))
             if np.any(past):
                 flags |= pr.FLAG_AT_LIMIT
@@ -342,6 +356,23 @@ class Firmware:
                                    self.sp_seq, self.cmd_seq, self.counts_now, self.plant.qd,
                                    v, self.plant.current)))
         return out
+
+    def _control(self, q_meas, q_ref, ff):
+        """The config's controller, one period: (voltage (n,), state)."""
+        p = self.plant.params
+        if self.controller == "stabilised":
+            # the payload gyro's joint rate is the twin's joint rate (no gyro model);
+            # the setpoint carries no acceleration: q̈_r = 0 (the governor supplies one)
+            g = _stab.StabGains(**self.gains)
+            v, cs, _ = _stab.stab_step(g, self.cs, q_meas, np.asarray(self.plant.qd, float),
+                                       q_ref, ff, np.zeros(self.n),
+                                       gravity_torque(p, q_meas), self.dt, p["gear_ratio"],
+                                       p["resistance"], p["torque_constant"], p["back_emf"],
+                                       np)
+            return np.asarray(v, float), cs
+        v, cs, _ = _ctl.controller_step(_ctl.gains_from_mapping(self.gains), self.cs, q_meas,
+                                        q_ref, ff, self.dt, p["gear_ratio"], p["back_emf"], np)
+        return v, cs
 
     def skip(self, k: int):
         """``k`` control periods missed (the server's process was starved): the clock

@@ -91,6 +91,10 @@ class HilOptions:
     on_reset: str = "stop"
     max_resets: int = 1
     status: bool = False
+    #: the controller's gains to send with SET_GAINS at every session start (name →
+    #: per-joint list, the whole set of ``controller``'s kind); None: the device's own
+    gains: dict | None = None
+    controller: str = "cascaded_pi"
 
 
 
@@ -191,10 +195,51 @@ class _Host:
         elif fault:
             raise DeviceFault(f"device fault latched: {pr.FAULT_NAMES.get(fault, fault)} "
                               f"(not cleared by the host)")
+        if self.o.gains is not None:
+            self.send_gains()
         self.planner.restart(self.s.q_meas)
         if not self.s.command(pr.ENABLE):
             raise DeviceFault("ENABLE not confirmed")
         self.recover_until = (self.s.t_dev + self.o.recover_s) if recovering else -math.inf
+
+    def send_gains(self):
+        """SET_GAINS in parts, every part acknowledged (the set resent every
+        COMMAND_RETRY_S until it is, for at most COMMAND_DEADLINE_S); a NACK or a device
+        that does not run the controller is a :class:`DeviceFault`."""
+        cid = {"cascaded_pi": pr.CONTROLLER_CASCADED_PI,
+               "stabilised": pr.CONTROLLER_STABILISED}[self.o.controller]
+        if self.s.info is not None and not self.s.info["controllers"] >> cid & 1:
+            raise DeviceFault(f"the device does not run the {self.o.controller} controller "
+                              f"(INFO controllers 0x{self.s.info['controllers']:02x}); the "
+                              f"config's gains cannot be sent")
+        t_end = self.now() + T.COMMAND_DEADLINE_S
+        while self.now() < t_end:
+            seq0 = self.link.seq
+            parts = pr.set_gains_parts(seq0, self.o.gains, cid)
+            for _ in parts:
+                self.link.next_seq()
+            for k, data in enumerate(parts):
+                self.s.send("set_gains", data, seq=(seq0 + k) & 0xFFFF, part=k,
+                            parts=len(parts))
+            want = {(pr.SET_GAINS, (seq0 + k) & 0xFFFF) for k in range(len(parts))}
+            t_retry = min(self.now() + T.COMMAND_RETRY_S, t_end)
+            while self.now() < t_retry:
+                self.s.poll()
+                for key in list(want):
+                    r = self.s.replies.pop(key, None)
+                    if r == "ack":
+                        want.discard(key)
+                    elif r is not None:
+                        raise DeviceFault(f"SET_GAINS refused by the device: "
+                                          f"{pr.NACK_NAMES.get(r, f'reason {r}')}")
+                if not want:
+                    self.s.event("gains_set", controller=self.o.controller, parts=len(parts),
+                                 gains={k: [float(x) for x in v]
+                                        for k, v in self.o.gains.items()})
+                    return
+            self.n.command_retries += 1
+        self.n.unconfirmed += 1
+        raise DeviceFault(f"SET_GAINS not acknowledged within {T.COMMAND_DEADLINE_S:g} s")
 
     def _wait_fresh(self):
         """Until a fresh telemetry frame shows the last confirmed command applied."""
@@ -242,7 +287,10 @@ class _Host:
         t_begin = s.t_dev
         span = max(float(np.max(np.abs(goal - start))), 1e-6)
         T_ = max(1.875 * span / min(self.o.home_slew_rad_s, self.planner.max_slew), 0.05)
+        # the timeout runs on both clocks: a device slower than real time (a plant twin
+        # on a simulated clock) gets home_timeout_s of its own time
         t_end = self.now() + self.o.home_timeout_s
+        t_end_dev = s.t_dev + self.o.home_timeout_s
         next_sp = s.t_dev
         tol = math.radians(self.o.home_tolerance_deg)
         arrived = None
@@ -258,7 +306,7 @@ class _Host:
                     arrived = s.t_dev
             if arrived is not None and s.t_dev - arrived >= self.o.settle_s:
                 break
-            if self.now() > t_end:
+            if self.now() > t_end and s.t_dev > t_end_dev:
                 raise DeviceFault(
                     f"the gimbal did not reach the start pose within "
                     f"{self.o.home_timeout_s:g} s (error "
@@ -477,6 +525,9 @@ def run_hil(opts: HilOptions, solver, decoding: EncoderDecoding,
         if reraise is None:
             host.stopped = str(error)
     summary = host.summary()
+    summary["controller"] = {"kind": opts.controller, "gains_sent": opts.gains is not None}
+    if header_extra and "effective_config" in header_extra:
+        summary["effective_config"] = header_extra["effective_config"]
     log.write({"type": "summary", **summary})
     log.close()
     host.link.close()

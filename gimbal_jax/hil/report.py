@@ -121,14 +121,58 @@ def _simulate(header, opts):
     from .device import Firmware
     from .reference import simulate_reference
 
+    from ..twin.gimbal import controller_gains
+
     cfg = load_config(header["config"])
     solver = load_solver(header["solver"])
-    fw = Firmware(PlantTwin(cfg), dt=1.0 / cfg.hardware.control_rate_hz)
+    kind, gains = controller_gains(cfg)
+    logged = header.get("controller") or {}
+    if logged.get("sent") and logged.get("gains"):     # what the device was sent
+        kind, gains = logged["kind"], {k: np.asarray(v, float) for k, v in logged["gains"].items()}
+    fw = Firmware(PlantTwin(cfg), dt=1.0 / cfg.hardware.control_rate_hz, gains=gains,
+                  controller=kind)
     r = simulate_reference(solver, fw, opts["trajectory"], opts["duration_s"],
                                opts["ik_rate_hz"], opts["max_slew_rad_s"],
                                opts["limit_margin_rad"])
     return {"los_error_deg": r["los_error_deg"], "samples": len(r["err_deg"]),
+            "controller": kind, "differences": differences(header, cfg),
             "trace": {"t": r["t"][::5], "err_deg": r["err_deg"][::5]}}
+
+
+def differences(header, cfg) -> list:
+    """Each way this run's path differs from ``gimbal-jax simulate`` on the same config
+    (scenario none, the same seed): one sentence each."""
+    c = cfg.controller
+    o = header["options"]
+    out = [
+        "plant: the device's own (a real gimbal; the virtual device steps the NumPy plant "
+        "twin, or ideal actuators with --plant kinematic), not simulate's JAX plant model",
+        f"setpoint predictor: simulate runs controller.predictor = {c.predictor!r} between "
+        f"the {o.get('ik_rate_hz', 50):g} Hz IK updates; over the link every SET_POINT carries "
+        "q and its rate q̇ (a second IK 2 ms later) and the device extrapolates "
+        "q + q̇ (t − t_sp) for at most 0.1 s (constant velocity; no q̈: the stabilised "
+        "controller gets q̈_r = 0 and its reference governor supplies the acceleration)",
+        "timing: the SET_POINT is stamped with the device time it is valid at (the link "
+        "latency is compensated) and the device applies its voltage in the same period; "
+        f"simulate delays the voltage by controller.computation_delay_s = "
+        f"{c.computation_delay_s:g} s and the IK result by its --delay",
+        "start: the host homes to the trajectory's pose at t = 0 and settles for "
+        f"{o.get('settle_s', 0.2):g} s before tracking starts; simulate starts each seed's "
+        "run from its own initial state and trajectory phase",
+        "measure: the hardware loop's LOS error is computed from the device-reported "
+        "encoder angles, so it compares with simulate's encoder_los_error_deg, not its "
+        "los_error_deg (the payload's true line of sight, which includes the drive's "
+        "compliance and backlash between encoder and payload)",
+        "sensors: the virtual device's gyro is the twin's joint rate (no noise, bias or "
+        "bandwidth)",
+        "disturbance: none on the hardware path (simulate's --scenario is not played)",
+    ]
+    if c.kind == "stabilised":
+        out.append("rate: the virtual device runs the config's control rate "
+                   f"({cfg.hardware.control_rate_hz:g} Hz) on its own clock; where the machine "
+                   "cannot keep up it says so at start and its device time runs slower "
+                   "than real time (the host tracks the device clock)")
+    return out
 
 
 def _markdown(rep, header, sps, tel, sim):
@@ -199,4 +243,10 @@ def _markdown(rep, header, sps, tel, sim):
         if he["mean"] is not None:
             L.append(f"\nSimulation → hardware loop: {se['mean']:.3f}° → {he['mean']:.3f}° "
                      f"(paper: 0.05° → 0.10°).\n")
+        L.append(f"Controller: {sim.get('controller')} with the gains the host sent "
+                 "(SET_GAINS, logged in the header), as `gimbal-jax simulate` builds them "
+                 "from the same config.\n")
+        L.append("### Where this path differs from `gimbal-jax simulate`\n")
+        L.extend(f"- {d}" for d in sim.get("differences", []))
+        L.append("")
     return "\n".join(L) + "\n"

@@ -75,3 +75,74 @@ class KinematicPlant(PlantTwin):
                                              omega=qd * self.params["gear_ratio"])
         self.ref = None
         self.voltage = np.asarray(voltage, float)
+
+
+# --------------------------------------------------------------------------- controller
+
+#: the stabilised controller's hand-set design (sim/controller.py's constants, repeated
+#: here without JAX; tests/test_hil.py checks both give the same gains)
+_HAND_SET_RATE_HZ, _HAND_SET_REF_HZ, _ACCEL_FRACTION = 40.0, 50.0, 0.25
+
+
+def controller_gains(config, tuned=None) -> tuple:
+    """``(kind, gains)`` of a config's ``controller:`` section as ``gimbal-jax simulate``
+    builds them (sim/controller.py ``controller_from_config``), in NumPy: every gain of
+    the kind's set as an (n,) float array — the defaults (components/controller.py's
+    for the cascaded PI; the hand-set design rule on the config's plant for the
+    stabilised one), the config's ``controller.gains`` over them, then ``tuned``'s (a
+    second config, ``gimbal-jax tune``'s tuned.yaml) over those."""
+    from ..components import controller as _ctl
+    from ..components.stabilised import STAB_GAIN_FIELDS
+
+    c = config.controller
+    n = len(config.gimbal.joints) if hasattr(config.gimbal, "joints") else config.gimbal.n_joints
+    if c.kind == "cascaded_pi":
+        base = {k: np.full(n, float(v)) for k, v in _ctl.DEFAULT_GAINS.items()}
+    else:
+        base = _default_stab_gains(config, n)
+    out = dict(base)
+    for src in (config, tuned):
+        if src is None:
+            continue
+        if src.controller.kind != c.kind:
+            raise ValueError(f"tuned gains for controller.kind {src.controller.kind!r}, the "
+                             f"config's is {c.kind!r}")
+        for k, v in src.controller.gain_values(n).items():
+            out[k] = np.asarray(v, float)
+    names = tuple(_ctl.DEFAULT_GAINS) if c.kind == "cascaded_pi" else STAB_GAIN_FIELDS
+    return c.kind, {k: out[k] for k in names}
+
+
+def _default_stab_gains(config, n) -> dict:
+    """sim/controller.py ``default_stab_gains`` in NumPy (nominal model at q = 0)."""
+    import math
+
+    p = P.params_from_config(config)
+    f = lambda x: np.full(n, float(x))
+    M = P.mass_matrix(p, np.zeros(n))
+    N = np.asarray(p["gear_ratio"], float)
+    inertia = np.diag(M) + N * N * np.asarray(p["rotor_inertia"], float)
+    coulomb = np.asarray(p["coulomb"], float) + N * np.asarray(p["motor_coulomb"], float)
+    width = float(np.asarray(p["friction_width"])) or 1e-3
+    gy = config.hardware.gyro
+    omega_max = 0.8 * math.radians(gy.full_scale_deg_s) if gy.present else 4.0
+    stall = N * np.asarray(p["torque_constant"], float) * np.asarray(p["supply_voltage"], float) \
+        / np.asarray(p["resistance"], float)
+    w_r = 2.0 * math.pi * _HAND_SET_RATE_HZ
+    w_p = w_r / 4.0
+    return dict(kp_pos=f(w_p), ki_pos=f(w_p * w_p / 8.0), k_ff=f(1.0), kp_rate=f(w_r),
+                ki_rate=f(w_r * w_r / 8.0), k_acc=f(1.0), dob_hz=f(0.0), k_grav=f(1.0),
+                k_fric=f(1.0), inertia_n=inertia, coulomb_n=coulomb,
+                viscous_n=np.asarray(p["viscous"], float) + 0.0 * inertia,
+                fric_width=f(max(width, 1e-4)), ref_hz=f(_HAND_SET_REF_HZ),
+                accel_max=_ACCEL_FRACTION * stall / inertia, omega_max=f(omega_max),
+                v_max=np.asarray(p["supply_voltage"], float) + 0.0 * inertia)
+
+
+def gravity_torque(params, q) -> np.ndarray:
+    """(n,) N m holding the payload against gravity at q (the stabilised controller's
+    τ_g(q̂), as sim/loop.py gives it)."""
+    n = len(q)
+    z = np.zeros(3)
+    return P.bias_torque(params, np.asarray(q, float), np.zeros(n), z, z,
+                         np.asarray(params["gravity"], float))
