@@ -862,3 +862,48 @@ def test_conformance_suite_passes_against_the_native_core(core, cfg):
                                               chain_arrays_from_config(cfg.gimbal)["limits"])}
     assert list(res) == list(cf.CASES)
     assert {k: r["result"] for k, r in res.items()} == dict.fromkeys(cf.CASES, "pass"), res
+
+
+def test_stabilised_device_runs_the_shared_law(tree, core):
+    """A device built with the stabilised design (the generated config, tuned gains): its
+    voltages are stab_step's on the extrapolated setpoint (NumPy float32), its SET_GAINS
+    takes the stabilised set in parts and refuses the cascaded PI's."""
+    from gimbal_jax.firmware.generate import config_values, native_config
+    _, cfg_path, gains_path = tree
+    v = config_values(cfg_path, gains_path)
+    c = native_config(v)
+    counts = np.array([1234, -567])
+    sens = native.sensors(counts, [0.01, -0.02])
+    dev = native.NativeDevice(core, c, 77, sens)
+    out = dev.receive(pr.command(pr.ENABLE, 1) + pr.command(pr.HEARTBEAT, 2))
+    assert [f[1][4] for f in out] == [pr.ACK]
+    q_sp = np.array([0.1, 0.05])
+    dev.receive(pr.set_point(3, dev.status()["t_us"], q_sp, [0.2, -0.1]))
+    f32 = np.float32
+    G = stab.StabGains(**{k: np.array(v["gains"][k], f32) for k in stab.StabGains._fields})
+    rpc = (2 * np.pi / np.array(v["counts_per_rev"]) / np.array(v["reduction"])).astype(f32)
+    q_meas = ((counts.astype(f32) + f32(0.5)) * rpc).astype(f32)
+    w = np.array([0.01, -0.02], f32)
+    s = stab.stab_init(w, q_meas, np.zeros(2, f32), np)
+    motor = [np.array(v[k], f32) for k in ("gear_ratio", "resistance", "torque_constant",
+                                          "back_emf")]
+    dt = f32(v["period_us"] * 1e-6)
+    for k in range(40):
+        vc, _ = dev.control(sens)
+        dev.finish(sens)
+        age = f32(k * v["period_us"] * 1e-6)
+        q_r = (q_sp.astype(f32) + np.array([0.2, -0.1], f32) * age).astype(f32)
+        vn, s, _ = stab.stab_step(G, s, q_meas, w, q_r, np.array([0.2, -0.1], f32),
+                                  np.zeros(2, f32), np.zeros(2, f32), dt, *motor, np)
+        assert np.all(_ulp_close(vc, vn, 4 * G.v_max, 1024)), (k, vc, vn)
+    # SET_GAINS: the stabilised set in parts is applied (ACK, cmd_seq); the PI's is refused
+    g = {k: np.asarray(v["gains"][k]) for k in native.STAB_GAINS}
+    parts = pr.set_gains_parts(10, g, pr.CONTROLLER_STABILISED)
+    assert len(parts) > 1
+    acks = [dev.receive(p) for p in parts]
+    assert all(a[0][1][4] == pr.ACK for a in acks)
+    tel = dev.finish(sens)[-1][1]
+    assert pr.decode_payload(pr.FrameDecoder().feed(tel)[0])["cmd_seq"] == 10 + len(parts) - 1
+    (nack,) = dev.receive(pr.set_gains(40, {k: np.ones(2) for k in native.PI_GAINS}))
+    assert pr.decode_payload(pr.FrameDecoder().feed(nack[1])[0])["reason"] == \
+        pr.NACK_UNSUPPORTED

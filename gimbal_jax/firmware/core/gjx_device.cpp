@@ -7,6 +7,8 @@
 namespace gjx {
 namespace {
 
+static_assert(sizeof(PiGains) == kPiGainCount * sizeof(float), "PiGains: GAIN_SETS order");
+static_assert(sizeof(StabGains) == kStabGainCount * sizeof(float), "StabGains: GAIN_SETS order");
 constexpr uint32_t kFullPiMask = (1u << kPiGainCount) - 1;
 constexpr uint32_t kFullStabMask = (1u << kStabGainCount) - 1;
 
@@ -218,13 +220,12 @@ void Device::set_gains(const Frame& f, const SetGains& m) {
     staged_mask_ = 0;
     if (!complete) return nack(mid, seq, NACK_BAD_PAYLOAD);  // a part was lost: apply nothing
     for (unsigned j = 0; j < cfg_->n; ++j) {
-      if (m.controller == CONTROLLER_STABILISED) {
-        float* g = &stab_[j].kp_pos;  // StabGains is kStabGainCount floats in GAIN_SETS order
-        for (unsigned k = 0; k < kStabGainCount; ++k) g[k] = staged_[k][j];
-      } else {
-        float* g = &pi_[j].kp_pos;
-        for (unsigned k = 0; k < kPiGainCount; ++k) g[k] = staged_[k][j];
-      }
+      float g[kStabGainCount];  // one joint's set in GAIN_SETS order = the struct's fields
+      for (unsigned k = 0; k < count_all; ++k) g[k] = staged_[k][j];
+      if (m.controller == CONTROLLER_STABILISED)
+        memcpy(&stab_[j], g, sizeof stab_[j]);
+      else
+        memcpy(&pi_[j], g, sizeof pi_[j]);
     }
     apply_gains();
     cmd_seq_ = seq;
