@@ -8,7 +8,6 @@ import datetime
 import hashlib
 import math
 import os
-import shutil
 
 import numpy as np
 
@@ -92,7 +91,8 @@ def header_text(v: dict) -> str:
          f"constexpr uint32_t kPeriodUs = {v['period_us']};",
          f"constexpr uint32_t kSerialBaud = {v['serial_baud']};  // USB serial ignores it",
          "//: supply voltage per joint (V): the PWM duty is V / supply",
-         f"constexpr float kSupplyV[kJoints] = {{{', '.join(_f(x) for x in v['supply_voltage'])}}};",
+         "constexpr float kSupplyV[kJoints] = {"
+         + ", ".join(_f(x) for x in v["supply_voltage"]) + "};",
          "",
          "// Fills c with the config's constants (every field; the rest zero).",
          "inline void make_config(gjx::DeviceConfig& c) {",
