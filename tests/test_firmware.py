@@ -907,3 +907,60 @@ def test_stabilised_device_runs_the_shared_law(tree, core):
     (nack,) = dev.receive(pr.set_gains(40, {k: np.ones(2) for k in native.PI_GAINS}))
     assert pr.decode_payload(pr.FrameDecoder().feed(nack[1])[0])["reason"] == \
         pr.NACK_UNSUPPORTED
+
+
+_BOARD_STUBS = {
+    # declarations only, of the Teensyduino API the board layer calls (as documented by PJRC
+    # and the QuadEncoder library): a syntax and type check of our code, not of Teensyduino
+    "Arduino.h": """#pragma once
+#include <stddef.h>
+#include <stdint.h>
+enum { LOW = 0, HIGH = 1, OUTPUT = 1, MSBFIRST = 1, SPI_MODE3 = 3, A0 = 14, A1 = 15, A2 = 16 };
+void pinMode(uint8_t, uint8_t); void digitalWriteFast(uint8_t, uint8_t);
+void analogWriteResolution(uint32_t); void analogWriteFrequency(uint8_t, float);
+void analogWrite(uint8_t, int); int analogRead(uint8_t); void delay(uint32_t);
+struct usb_serial_class { void begin(long); int available(); size_t readBytes(char*, size_t);
+  int availableForWrite(); size_t write(const uint8_t*, size_t); void send_now(); };
+extern usb_serial_class Serial;
+extern volatile uint32_t ARM_DWT_CYCCNT;
+""",
+    "SPI.h": """#pragma once
+#include <stdint.h>
+struct SPISettings { SPISettings(uint32_t, uint8_t, uint8_t); };
+struct SPIClass { void begin(); void beginTransaction(const SPISettings&); uint8_t transfer(uint8_t);
+  void endTransaction(); };
+extern SPIClass SPI;
+""",
+    "QuadEncoder.h": """#pragma once
+#include <stdint.h>
+class QuadEncoder { public: QuadEncoder(uint8_t ch, uint8_t a, uint8_t b, uint8_t pullups);
+  void setInitConfig(); void init(); int32_t getPosition(); };
+""",
+    "Entropy.h": """#pragma once
+#include <stdint.h>
+struct EntropyClass { void Initialize(); uint32_t random(); };
+extern EntropyClass Entropy;
+""",
+    "IntervalTimer.h": """#pragma once
+#include <stdint.h>
+class IntervalTimer { public: bool begin(void (*)(), uint32_t); void priority(uint8_t); };
+""",
+}
+
+
+def test_board_layer_compiles_against_stub_headers(tree, tmp_path):
+    """The Teensy layer cannot be built here against Teensyduino; against stub declarations
+    of the calls it makes it must compile for the M7 without a warning (our code's syntax,
+    types and includes)."""
+    _need("arm-none-eabi-g++", "gcc-arm-none-eabi")
+    from gimbal_jax.firmware import COMMON_FLAGS
+    for name, text in _BOARD_STUBS.items():
+        (tmp_path / name).write_text(text)
+    sk = os.path.join(tree[0], "gjx_firmware")
+    ino = tmp_path / "gjx_firmware_ino.cpp"     # what the Arduino builder makes of the .ino
+    with open(os.path.join(sk, "gjx_firmware.ino")) as f:
+        ino.write_text('#include <Arduino.h>\n#line 1 "gjx_firmware.ino"\n' + f.read())
+    for src in (str(ino), os.path.join(sk, "board_teensy41.cpp")):
+        r = subprocess.run(["arm-none-eabi-g++", *COMMON_FLAGS, *ARM_FLAGS, "-I", str(tmp_path),
+                            "-I", sk, "-fsyntax-only", src], capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr, (src, r.stderr)
