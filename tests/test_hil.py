@@ -109,6 +109,17 @@ def test_the_device_gains_are_simulates(name):
         np.testing.assert_allclose(v, np.asarray(getattr(ref.gains, k)), rtol=1e-5, err_msg=k)
 
 
+def test_the_report_names_each_difference_from_simulate():
+    from gimbal_jax.hil.report import differences
+
+    c = load_config(CONFIGS / "two_axis_stabilised.yaml")
+    d = differences({"options": {"ik_rate_hz": 50.0, "settle_s": 0.2}}, c)
+    heads = [x.split(":")[0] for x in d]
+    assert heads == ["plant", "setpoint predictor", "timing", "start", "measure", "sensors",
+                     "disturbance", "rate"]
+    assert "'constant_acceleration'" in d[1] and "4000 Hz" in d[-1]
+
+
 def test_the_stabilised_controller_runs_on_the_device():
     """The stabilised design's firmware: INFO advertises it, its SET_GAINS set (in parts)
     is acknowledged and applied, the cascaded PI's is NACK unsupported, and it drives

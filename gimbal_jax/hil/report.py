@@ -147,7 +147,8 @@ def differences(header, cfg) -> list:
     out = [
         "plant: the device's own (a real gimbal; the virtual device steps the NumPy plant "
         "twin, or ideal actuators with --plant kinematic), not simulate's JAX plant model",
-        f"setpoint predictor: simulate runs controller.predictor = {c.predictor!r} between "
+        f"setpoint predictor: simulate runs controller.predictor = {c.predictor!r}"
+        + (" (the setpoint held)" if c.predictor in ("none", "hold") else "") + " between "
         f"the {o.get('ik_rate_hz', 50):g} Hz IK updates; over the link every SET_POINT carries "
         "q and its rate q̇ (a second IK 2 ms later) and the device extrapolates "
         "q + q̇ (t − t_sp) for at most 0.1 s (constant velocity; no q̈: the stabilised "
@@ -161,8 +162,9 @@ def differences(header, cfg) -> list:
         "run from its own initial state and trajectory phase",
         "measure: the hardware loop's LOS error is computed from the device-reported "
         "encoder angles, so it compares with simulate's encoder_los_error_deg, not its "
-        "los_error_deg (the payload's true line of sight, which includes the drive's "
-        "compliance and backlash between encoder and payload)",
+        "los_error_deg (the payload's true line of sight, which differs from the "
+        "encoder's by what lies between them: drive compliance, backlash, the encoder's "
+        "resolution and delay)",
         "sensors: the virtual device's gyro is the twin's joint rate (no noise, bias or "
         "bandwidth)",
         "disturbance: none on the hardware path (simulate's --scenario is not played)",
