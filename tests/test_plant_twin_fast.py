@@ -131,7 +131,7 @@ def test_inverse_2x2_and_fma():
 def test_fast_linearisation_equals_numpy_linearisation():
     p = VARIANTS["base_motion"]
     rng = np.random.default_rng(11)
-    c = P._FastPlant(p, 1e-4)
+    c = P._FastPlant(p)
     for _ in range(20):
         q, qd = rng.uniform(-1.5, 1.5, 2), rng.normal(size=2)
         wb, wbd, g = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3) * 9.81
@@ -147,3 +147,33 @@ def test_fast_linearisation_equals_numpy_linearisation():
         M_ref, h_ref = P._rigid_body_terms(p, q, qd, wb, wbd, g)
         np.testing.assert_allclose(M, M_ref, rtol=0, atol=TOL * np.max(np.abs(M_ref)))
         np.testing.assert_allclose(h, h_ref, rtol=0, atol=TOL * np.max(np.abs(h_ref)))
+
+
+@pytest.mark.parametrize("name", ["default", "smooth_stribeck_exact", "current_limit",
+                                  "no_backlash"])
+def test_drive_substep_floats_equal_arrays(name):
+    """One sub-step sequence, two joint layouts (components/drive_substep.py): per joint on
+    Python floats (the twin) and once on (n,) NumPy arrays (the layout of the JAX plant)
+    give the same state and diagnostics, to round-off (libm vs NumPy tanh/exp)."""
+    from gimbal_jax.components import drive_substep as S
+    p = VARIANTS[name]
+    rng = np.random.default_rng(5)
+    h = 1e-4
+    floats, arrays = S.JointFloats(2), S.JointArrays(np, 2)
+    d_f, d_a = S.drive_params(p, h, floats), S.drive_params(p, h, arrays)
+    inv = P._FastPlant(p).inv
+    for trial in range(20):
+        s = _random_state(p, rng)
+        fields = [np.asarray(getattr(s, k), np.float64) for k in S.DriveState._fields]
+        x_a = S.DriveState(*fields)
+        x_f = [S.DriveState(*v) for v in zip(*(a.tolist() for a in fields))]
+        L = rng.normal(size=(2, 2)) * 0.05
+        M = (L @ L.T + 0.01 * np.eye(2)).tolist()
+        bias = (rng.normal(size=2) * 0.05).tolist()
+        u = np.clip(rng.uniform(-16, 16, 2), -p["supply_voltage"], p["supply_voltage"])
+        tau_d = rng.normal(size=2) * 0.02
+        state_a, diag_a = S.drive_substep(d_a, x_a, u, tau_d, M, bias, inv, arrays)
+        out_f = S.drive_substep(d_f, x_f, u.tolist(), tau_d.tolist(), M, bias, inv, floats)
+        for k, (a, f) in enumerate(zip((*state_a, *diag_a), zip(*(sf + df for sf, df in out_f)))):
+            a, f = np.asarray(a, np.float64), np.asarray(f, np.float64)
+            np.testing.assert_allclose(f, a, rtol=1e-14, atol=1e-300, err_msg=(name, trial, k))

@@ -1,5 +1,5 @@
 """Backlash contact of a gear stage, solved implicitly (implicit midpoint), once for
-NumPy and ``jax.numpy``.
+NumPy, ``jax.numpy`` and Python floats (``xp`` = drive_substep.FLOAT_XP).
 
 The gear output (rotor angle θ/N seen at the load) and the load q are joined by a
 unilateral compliant contact across a free play of total width b: with the

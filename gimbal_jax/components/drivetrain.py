@@ -19,11 +19,31 @@ wind-up, δ̇ = ω/N − q̇.
 """
 from __future__ import annotations
 
-from .xp import is_zero, resolve, static_flag
+from .xp import is_zero, namespace, resolve, static_flag
 
 __all__ = ["smooth_sign", "rl_coefficients", "rl_step", "backlash_deadzone", "backlash_energy",
            "gear_loss_split", "friction_level", "friction_torque", "friction_damping",
            "coulomb_step", "coulomb_step_components"]
+
+
+def _known_flag(x):
+    """:func:`~.xp.static_flag`, answered at once for a Python number or bool: the NumPy
+    twin calls these laws per joint and sub-step on floats (drive_substep.FLOAT_XP),
+    where the array round trip would cost more than the law."""
+    if x is True or x is False:
+        return x
+    if isinstance(x, (int, float)):
+        return bool(x > 0.5)
+    return static_flag(x)
+
+
+def _known_zero(x) -> bool:
+    """:func:`~.xp.is_zero`, answered at once for a Python number (as :func:`_known_flag`)."""
+    if type(x) is float:
+        return x == 0.0
+    if isinstance(x, (bool, int, float)):
+        return bool(x == 0)
+    return is_zero(x)
 
 
 def smooth_sign(x, width, smooth, xp=None):
@@ -34,7 +54,7 @@ def smooth_sign(x, width, smooth, xp=None):
 
 def _tanh_over_x(x, xp=None):
     """tanh(x)/x, 1 at x = 0 (series below |x| < 1e-3), safe for gradients."""
-    xp = resolve(xp, x)
+    xp = xp or namespace(x)
     small = xp.abs(x) < 1e-3
     xs = xp.where(small, 1.0, x)
     return xp.where(small, 1.0 - x * x / 3.0, xp.tanh(xs) / xs)
@@ -88,8 +108,8 @@ def gear_loss_split(efficiency):
 
 def friction_level(v, coulomb, stribeck, stribeck_velocity, xp=None):
     """|Coulomb + Stribeck| friction level (N m) at speed v: τ_C + τ_S e^{−(v/v_S)²}."""
-    xp = resolve(xp, v, coulomb, stribeck)
-    if is_zero(stribeck):  # known-zero Stribeck term (static.py): same values, no exp
+    xp = xp or namespace(v, coulomb, stribeck)
+    if _known_zero(stribeck):  # known-zero Stribeck term (static.py): same values, no exp
         return coulomb + xp.zeros_like(v)
     return coulomb + stribeck * xp.exp(-xp.square(v / stribeck_velocity))
 
@@ -109,12 +129,16 @@ def friction_damping(v, viscous, coulomb, stribeck, stribeck_velocity, smooth, w
     Viscous part always; in smooth mode also the tanh Coulomb/Stribeck part
     (bounded by level/width, so the step (M + h·D) v⁺ = … stays stable).  In
     hard mode the Coulomb/Stribeck part is handled by :func:`coulomb_step` (set-valued).
+    A known mode (a Python bool, or a flag known at trace time) selects its term alone.
     """
-    xp = resolve(xp, v, viscous, coulomb, width)
-    if static_flag(smooth) is False:
+    xp = xp or namespace(v, viscous, coulomb, width)
+    mode = _known_flag(smooth)
+    if mode is False:
         return viscous + xp.zeros_like(v)
     level = friction_level(v, coulomb, stribeck, stribeck_velocity, xp)
     smooth_part = level * _tanh_over_x(v / width, xp) / width
+    if mode is True:
+        return viscous + smooth_part
     return viscous + xp.where(smooth > 0.5, smooth_part, 0.0)
 
 
@@ -128,13 +152,14 @@ def coulomb_step(v_trial, level, h, mobility, smooth, xp=None):
     through zero); the others get the impulse −sgn(v*) h τ_F.  In smooth mode, v*
     unchanged.  Coupled joints: :func:`coulomb_step_components`.
     """
-    xp = resolve(xp, v_trial, level, mobility)
-    if static_flag(smooth) is True:
+    xp = xp or namespace(v_trial, level, mobility)
+    mode = _known_flag(smooth)
+    if mode is True:
         return v_trial
     stick = xp.abs(v_trial) <= mobility * h * level
     impulse = xp.where(stick, -v_trial / mobility, -xp.sign(v_trial) * h * level)
     v = xp.where(stick, 0.0, v_trial + mobility * impulse)
-    return xp.where(smooth > 0.5, v_trial, v)
+    return v if mode is False else xp.where(smooth > 0.5, v_trial, v)
 
 
 def coulomb_step_components(v_trial: list, level: list, h, coupling: list, smooth,
@@ -143,9 +168,10 @@ def coulomb_step_components(v_trial: list, level: list, h, coupling: list, smoot
     level[i] arrays): ``coupling[i][j]`` maps impulses to velocity changes (the
     inverse of the (damped) inertia; the mobility μ is its diagonal); its
     off-diagonal part is applied once (one Jacobi sweep)."""
-    xp = resolve(xp, *v_trial, *level)
+    xp = xp or namespace(*v_trial, *level)
     n = len(v_trial)
-    if static_flag(smooth) is True:
+    mode = _known_flag(smooth)
+    if mode is True:
         return list(v_trial)
     mob = [coupling[i][i] for i in range(n)]
     stick = [xp.abs(v_trial[i]) <= mob[i] * h * level[i] for i in range(n)]
@@ -155,5 +181,5 @@ def coulomb_step_components(v_trial: list, level: list, h, coupling: list, smoot
     for i in range(n):
         v = v_trial[i] + sum(coupling[i][j] * imp[j] for j in range(n))
         v = xp.where(stick[i], 0.0, v)
-        out.append(xp.where(smooth > 0.5, v_trial[i], v))
+        out.append(v if mode is False else xp.where(smooth > 0.5, v_trial[i], v))
     return out

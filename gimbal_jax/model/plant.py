@@ -54,12 +54,11 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 
-from ..components.backlash import contact_midpoint, contact_torque
+from ..components.drive_substep import (DriveState, JointArrays, drive_params, drive_substep,
+                                        two_sum)
 from ..components.plant_arrays import plant_arrays_from_config
 from .chain import Chain, chain_from_config
-from .drivetrain import (backlash_energy, coulomb_step,
-                         coulomb_step_components, friction_damping, friction_level,
-                         gear_loss_split, rl_coefficients, rl_step)
+from .drivetrain import backlash_energy
 from .smallmat import inv_components, matvec
 from .static import batched_like, is_zero
 from .dynamics import (Bodies, RigidLinearisation, kinetic_energy, linearised_components,
@@ -212,14 +211,6 @@ class PlantState(NamedTuple):
     t_lo: jnp.ndarray
 
 
-def two_sum(hi, lo, inc):
-    """Compensated hi + lo + inc → (hi', lo') with hi' + lo' exact (TwoSum, Knuth)."""
-    b = lo + inc
-    s = hi + b
-    bb = s - hi
-    return s, (hi - (s - bb)) + (b - bb)
-
-
 class StepInfo(NamedTuple):
     """What the closed loop needs from one control period, (n,) per joint.
 
@@ -316,22 +307,6 @@ def _so3_mul(A, B):
     return jnp.sum(A[:, :, None] * B[None, :, :], axis=1)
 
 
-class _PeriodConstants(NamedTuple):
-    """Per-joint terms fixed over a control period (hoisted out of the sub-steps)."""
-
-    decay: jnp.ndarray     # e^{−hR/L}
-    frac: jnp.ndarray      # (1 − e^{−a})/a, the sub-step mean of the decaying part
-    a_rev: jnp.ndarray     # gear-loss split, drivetrain.gear_loss_split
-    b_loss: jnp.ndarray
-    inv_ratio: jnp.ndarray  # 1/N
-
-
-def _period_constants(model: PlantModel, h) -> _PeriodConstants:
-    decay, frac = rl_coefficients(model.resistance, model.inductance, h)
-    a_rev, b_loss = gear_loss_split(model.efficiency)
-    return _PeriodConstants(decay, frac, a_rev, b_loss, 1.0 / model.gear_ratio)
-
-
 def _linearise(model: PlantModel, state: PlantState, h, k0, r):
     """Rigid-body terms at the state (start of sub-step k0) for the next r sub-steps:
     base rate at the group's midpoint time, gravity in base axes at its start."""
@@ -340,89 +315,30 @@ def _linearise(model: PlantModel, state: PlantState, h, k0, r):
     return rigid_linearisation(model.chain, model.bodies, state.q, state.qd, wb, wbd, g_base)
 
 
-def _substep(model: PlantModel, state: PlantState, voltage, tau_dist, h, k, pc, lin):
-    """Sub-step k (from the period start ``state.t``) of length h (s), with the rigid
-    terms from ``lin``: a :class:`RigidLinearisation` of the group, or the exact
-    (M, h) of this sub-step; returns (state, per-substep diagnostics).
-    Time-dependent terms at the midpoint."""
-    q, qd, th, om, i = state.q, state.qd, state.theta, state.omega, state.current
-    smooth, width = model.friction_smooth, model.friction_width
-
-    # Armature: L di/dt = V − R i − k_e ω (exact, ω frozen), then the current limit.
-    i_new, i_mean = rl_step(i, voltage - model.back_emf * om, model.resistance, pc.decay,
-                            pc.frac)
-    limited = jnp.abs(i_new) > model.current_limit
-    i_new = jnp.clip(i_new, -model.current_limit, model.current_limit)
-    i_mean = jnp.clip(i_mean, -model.current_limit, model.current_limit)
-    # Terminal voltage: the driver's, or while it limits, what holds i there.
-    v_term = jnp.where(limited, model.resistance * i_new + model.back_emf * om, voltage)
-
-    # Load, free of the contact: (M + h D) q̇* = M q̇ + h (τ_d − h_bias − D q̇).
-    # Written per component (M[i][j] separate arrays): see smallmat.inv_components.
-    n = model.n_joints
-    col = lambda x: [x[..., j] for j in range(n)]
+def _substep(model: PlantModel, state: PlantState, d, voltage, tau_dist, h, k, lin):
+    """Sub-step k (from the period start ``state.t``) of length h (s): the drive
+    sub-step of components/drive_substep.py (steps 2–6 of the module docstring) with
+    the rigid terms from ``lin``: a :class:`RigidLinearisation` of the group, or the
+    exact (M (n, n), h (n,)) of this sub-step; then the base attitude (step 7).
+    d: the period's ``DriveParams``.  Returns (state, per-sub-step diagnostics)."""
+    joints = JointArrays(jnp, model.n_joints)
+    # Rigid terms per component (M[i][j] separate arrays): see smallmat.inv_components.
+    q, qd = joints.split(state.q), joints.split(state.qd)
     if isinstance(lin, RigidLinearisation):
-        M, bias = linearised_components(lin, col(q), col(qd))
+        M, bias = linearised_components(lin, q, qd)
     else:  # exact (M (n, n), h (n,)) at this sub-step
-        M, bias = [col(row) for row in lin[0]], col(lin[1])
-    D = friction_damping(qd, model.viscous, model.coulomb, model.stribeck,
-                         model.stribeck_velocity, smooth, width)
-    Dc = col(D)
-    A = inv_components([[M[a][b] + (h * Dc[a] if a == b else 0.0) for b in range(n)]
-                        for a in range(n)])
-    rhs = col(h * (tau_dist - D * qd))
-    rhs = [rhs[a] - h * bias[a] for a in range(n)]
-    qdc = col(qd)
-    v_free = jnp.stack([qdc[a] + sum(A[a][b] * rhs[b] for b in range(n)) for a in range(n)],
-                       axis=-1)
-
-    # Rotor, free of the contact: J_m ω̇ = k_t i − τ_fm(ω).  The gear-loss part of
-    # η^(−s) = a + b·sgn(τ_c ω) is a Coulomb level b|τ_c|/N on the motor; its smooth
-    # (tanh) secant uses the start-of-step contact torque.
-    delta = th * pc.inv_ratio - q
-    tau_c0 = contact_torque(delta, om * pc.inv_ratio - qd, model.backlash_width,
-                            model.backlash_stiffness, model.backlash_damping, jnp)
-    Dm = friction_damping(om, 0.0, model.motor_coulomb + pc.b_loss * jnp.abs(tau_c0) *
-                          pc.inv_ratio, 0.0, 1.0, smooth, width * model.gear_ratio)
-    inv_jh = 1.0 / (model.rotor_inertia + h * Dm)
-    w_free = om + h * (model.torque_constant * i_mean - Dm * om) * inv_jh
-
-    # Backlash contact, implicit midpoint (components/backlash.py): mean torque τ̄.
-    A_diag = jnp.stack([A[a][a] for a in range(n)], axis=-1)
-    mobility = pc.a_rev * inv_jh * pc.inv_ratio * pc.inv_ratio + A_diag
-    s_free = h * (0.5 * (om + w_free) * pc.inv_ratio - v_free)
-    tau_c = contact_midpoint(delta, s_free, mobility, model.backlash_width,
-                             model.backlash_stiffness, model.backlash_damping, h, jnp)
-
-    # Contact impulse h τ̄ on the load (all joints through A), then the Coulomb impulse.
-    imp = col(h * tau_c)
-    vc = col(v_free)
-    kick = [sum(A[a][b] * imp[b] for b in range(n)) for a in range(n)]  # Δq̇ of the contact
-    v_star = [vc[a] + kick[a] for a in range(n)]
-    level = col(friction_level(qd, model.coulomb, model.stribeck, model.stribeck_velocity))
-    qd_new = jnp.stack(coulomb_step_components(v_star, level, h, A, smooth), axis=-1)
-    # ... and −a h τ̄/N on the rotor, with the gear's Coulomb-like loss at |τ̄|.
-    level_m = model.motor_coulomb + pc.b_loss * jnp.abs(tau_c) * pc.inv_ratio
-    w_star = w_free - h * pc.a_rev * tau_c * pc.inv_ratio * inv_jh
-    om_new = coulomb_step(w_star, level_m, h, inv_jh, smooth)
-
-    # Positions: load symplectic Euler for the rigid-body forces with the contact's kick
-    # at its midpoint, rotor trapezoidal (the contact's path, backlash (B1)); base
-    # attitude at the midpoint rate.
-    q_new, q_lo = two_sum(q, state.q_lo, h * (qd_new - 0.5 * jnp.stack(kick, axis=-1)))
-    th_new, th_lo = two_sum(th, state.theta_lo, 0.5 * h * (om + om_new))
+        M, bias = [joints.split(row) for row in lin[0]], joints.split(lin[1])
+    x = DriveState(state.q, state.qd, state.theta, state.omega, state.current, state.q_lo,
+                   state.theta_lo)
+    x, diag = drive_substep(d, x, voltage, tau_dist, M, bias, inv_components, joints)
     if is_zero(model.base_amplitude):   # fixed base known at trace time (static.py)
         rot = state.base_rotation
-    else:
+    else:   # base attitude at the sub-step's midpoint rate
         wb, _ = base_rate(model, state.t + (state.t_lo + (k + 0.5) * h))
         rot = _so3_mul(state.base_rotation, _so3_exp(h * wb))
-    new = state._replace(q=q_new, qd=qd_new, theta=th_new, omega=om_new, current=i_new,
-                         base_rotation=rot, q_lo=q_lo, theta_lo=th_lo)
-    p_mech = tau_c * qd_new
-    p_elec = v_term * i_mean
-    diag = (tau_c, jnp.abs(p_mech) * h, jnp.maximum(p_mech, 0.0) * h, p_elec * h,
-            jnp.maximum(p_elec, 0.0) * h, i_mean, i_mean * i_mean, limited)
-    return new, diag
+    new = state._replace(q=x.q, qd=x.qd, theta=x.theta, omega=x.omega, current=x.current,
+                         base_rotation=rot, q_lo=x.q_lo, theta_lo=x.theta_lo)
+    return new, tuple(diag)
 
 
 def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_torque,
@@ -437,7 +353,7 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
     v_sat = jnp.clip(voltage, -model.supply_voltage, model.supply_voltage)
     tau_d = jnp.asarray(disturbance_torque, dtype)
     h = jnp.asarray(dt, dtype) / model.substeps
-    pc = _period_constants(model, h)
+    d = drive_params(vars(model), h, JointArrays(jnp, model.n_joints))
 
     r = min(model.rigid_every, model.substeps)
     if model.substeps % r:
@@ -457,8 +373,8 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
             wb, wbd = base_rate(model, s.t + (s.t_lo + (k + 0.5) * h))
             g_base = matvec(s.base_rotation.T, model.gravity)
             rigid = rigid_body_terms(model.chain, model.bodies, s.q, s.qd, wb, wbd, g_base)
-            s, d = _substep(model, s, v_sat, tau_d, h, k, pc, rigid)
-            return (s, add(acc, d)), None
+            s, diag = _substep(model, s, d, v_sat, tau_d, h, k, rigid)
+            return (s, add(acc, diag)), None
 
         (state, acc), _ = jax.lax.scan(body, (state, acc0),
                                        jnp.arange(model.substeps, dtype=dtype))
@@ -470,8 +386,8 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
 
             def body(c, k):
                 s, acc = c
-                s, d = _substep(model, s, v_sat, tau_d, h, k, pc, lin)
-                return (s, add(acc, d)), None
+                s, diag = _substep(model, s, d, v_sat, tau_d, h, k, lin)
+                return (s, add(acc, diag)), None
 
             return jax.lax.scan(body, c, k0 + jnp.arange(r, dtype=dtype))[0], None
 

@@ -18,10 +18,14 @@ The plant constants are a dict of float64 arrays: ``plant_model_to_numpy`` of a
 JAX ``PlantModel``, or :func:`params_from_config` (NumPy only).  Randomness
 (encoder noise) through a NumPy ``Generator``.
 
-Two paths, one set of equations: :func:`step_info_general` (NumPy on (n,) arrays,
-any n, the reference) and, for two joints, :func:`step_info_two_axis` (the same
-sub-step on Python floats, ~6x faster, for the 1 kHz virtual gimbal); they agree to
-round-off (tests/test_plant_twin_fast.py).  :func:`step_info` picks by n.
+The drive train is not written here: each sub-step is components/drive_substep.py
+(motor current → friction → free motion → contact → stick/slip → integrate, the JAX
+plant's own sequence and laws) on Python floats per joint.  Two paths differ only in
+the rigid-body terms they hand it: :func:`step_info_general` (NumPy on (n,) arrays,
+any n, the reference; (M + h D)⁻¹ by ``np.linalg.inv``) and, for two joints,
+:func:`step_info_two_axis` (M, h and their linearisation on Python floats, a 2×2
+inverse rounded as LAPACK's, for the 1 kHz virtual gimbal); they agree to round-off
+(tests/test_plant_twin_fast.py).  :func:`step_info` picks by n.
 """
 from __future__ import annotations
 
@@ -32,8 +36,9 @@ import numpy as np
 
 from ..components import drivetrain as DT
 from ..components import sensors as _sensors
+from ..components.drive_substep import (DriveState, JointFloats, drive_params, drive_substep,
+                                        two_sum)
 from ..components.plant_arrays import plant_arrays_from_config
-from ..components.backlash import contact_midpoint, contact_torque
 from ..runtime.kinematics import _mm9, _mv9, _rot9, chain_arrays_from_config, forward
 
 __all__ = ["PlantState", "StepInfo", "base_rate", "bias_torque", "encoder_reading",
@@ -260,27 +265,10 @@ def linearised_terms(lin: dict, q, qd):
     return M, h
 
 
-# --------------------------------------------------------------------------- drive train
-
-def _coulomb_step(v_trial, level, h, mobility, coupling, smooth):
-    """Implicit Coulomb friction (hard mode) of coupled joints, (n,) arrays and the
-    (n, n) coupling: components/drivetrain.coulomb_step_components."""
-    n = v_trial.shape[0]
-    out = DT.coulomb_step_components(list(v_trial), list(level), h,
-                                     [list(row) for row in np.broadcast_to(coupling, (n, n))],
-                                     smooth, np)
-    return np.array(out, dtype=np.float64)
-
-
-def _two_sum(hi, lo, inc):
-    """Compensated hi + lo + inc → (hi', lo') (TwoSum, Knuth), as the JAX plant."""
-    b = lo + inc
-    s = hi + b
-    bb = s - hi
-    return s, (hi - (s - bb)) + (b - bb)
-
+# --------------------------------------------------------------------------- base motion
 
 def _so3_exp(phi):
+    """exp([φ]×) (3, 3), Rodrigues, as the JAX plant's."""
     th2 = float(phi @ phi)
     k = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
     if th2 < 1e-12:
@@ -299,75 +287,12 @@ def base_rate(p: Params, t: float):
 
 # --------------------------------------------------------------------------- step
 
-def _substep(p: Params, s: PlantState, voltage, tau_dist, h, k, rigid=None):
-    q, qd, th, om, i = s.q, s.qd, s.theta, s.omega, s.current
-    N = p["gear_ratio"]
-    width = float(p["friction_width"])
-    wb, wbd = base_rate(p, s.t + (s.t_lo + (k + 0.5) * h))  # sub-step midpoint
-    g_base = s.base_rotation.T @ p["gravity"]
-
-    # Armature, exact RL step: i(h) = i_ss + (i − i_ss) e^{−hR/L}, i_ss = (V − k_e ω)/R.
-    R_, L_ = p["resistance"], p["inductance"]
-    decay, frac = DT.rl_coefficients(R_, L_, h, np)
-    i_new, i_mean = DT.rl_step(i, voltage - p["back_emf"] * om, R_, decay, frac)
-    lim = p["current_limit"]
-    limited = np.abs(i_new) > lim
-    i_new = np.clip(i_new, -lim, lim)
-    i_mean = np.clip(i_mean, -lim, lim)
-    v_term = np.where(limited, R_ * i_new + p["back_emf"] * om, voltage)
-
-    # Load, free of the contact: (M + h D) q̇* = M q̇ + h (τ_d − h_bias − D q̇).
-    M, bias = _rigid_body_terms(p, q, qd, wb, wbd, g_base) if rigid is None else rigid
-    D = DT.friction_damping(qd, p["viscous"], p["coulomb"], p["stribeck"],
-                            p["stribeck_velocity"], p["friction_smooth"], width, np)
-    A = np.linalg.inv(M + h * np.diag(D))
-    v_free = qd + A @ (h * (tau_dist - bias - D * qd))
-
-    # Rotor, free of the contact; the gear-loss part of η^(−s) = a + b·sgn(τ_c ω) is a
-    # Coulomb level b|τ_c|/N on the motor (drivetrain.gear_loss_split), its smooth
-    # secant at the start-of-step contact torque.
-    eta = p["efficiency"]
-    a_rev, b_loss = 0.5 * (eta + 1.0 / eta), 0.5 * (1.0 / eta - eta)
-    delta = th / N - q
-    tau_c0 = contact_torque(delta, om / N - qd, p["backlash_width"], p["backlash_stiffness"],
-                            p["backlash_damping"], np)
-    Dm = DT.friction_damping(om, 0.0, p["motor_coulomb"] + b_loss * np.abs(tau_c0) / N, 0.0,
-                             1.0, p["friction_smooth"], width * N, np)
-    Jh = p["rotor_inertia"] + h * Dm
-    w_free = om + h * (p["torque_constant"] * i_mean - Dm * om) / Jh
-
-    # Backlash contact, implicit midpoint (components/backlash.py), shared with JAX.
-    mobility = a_rev / (Jh * N * N) + np.diagonal(A)
-    s_free = h * (0.5 * (om + w_free) / N - v_free)
-    tau_c = contact_midpoint(delta, s_free, mobility, p["backlash_width"],
-                             p["backlash_stiffness"], p["backlash_damping"], h, np)
-
-    level = DT.friction_level(qd, p["coulomb"], p["stribeck"], p["stribeck_velocity"], np)
-    kick = A @ (h * tau_c)          # Δq̇ of the contact impulse
-    qd_new = _coulomb_step(v_free + kick, level, h, np.diagonal(A), A, p["friction_smooth"])
-    level_m = p["motor_coulomb"] + b_loss * np.abs(tau_c) / N
-    w_star = w_free - h * a_rev * tau_c / (N * Jh)
-    om_new = DT.coulomb_step(w_star, level_m, h, 1.0 / Jh, p["friction_smooth"], np)
-
-    # Positions: load symplectic Euler with the contact's kick at its midpoint, rotor
-    # trapezoidal (components/backlash.py (B1)).
-    q_new, q_lo = _two_sum(q, s.q_lo, h * (qd_new - 0.5 * kick))
-    th_new, th_lo = _two_sum(th, s.theta_lo, 0.5 * h * (om + om_new))
-    new = s._replace(q=q_new, qd=qd_new, theta=th_new, omega=om_new, current=i_new,
-                     base_rotation=s.base_rotation @ _so3_exp(h * wb), q_lo=q_lo,
-                     theta_lo=th_lo)
-    p_mech = tau_c * qd_new
-    p_elec = v_term * i_mean
-    return new, (tau_c, np.abs(p_mech) * h, np.maximum(p_mech, 0.0) * h, p_elec * h,
-                 np.maximum(p_elec, 0.0) * h, i_mean, i_mean * i_mean, limited)
-
-
 def step_info(p: Params, state: PlantState, voltage, disturbance_torque, dt):
     """Advance one control period dt (s): voltage (n,) V commanded, disturbance_torque
     (n,) N m on the load axes.  Returns (state, :class:`StepInfo`).
 
-    Two joints take the scalar fast path (:func:`step_info_two_axis`, same equations
-    on Python floats, equal to round-off); any other n the NumPy path
+    Two joints take the scalar fast path (:func:`step_info_two_axis`, the rigid-body
+    terms on Python floats, equal to round-off); any other n the NumPy path
     (:func:`step_info_general`)."""
     if np.shape(p["origins"])[0] == 2:
         return step_info_two_axis(p, state, voltage, disturbance_torque, dt)
@@ -375,68 +300,117 @@ def step_info(p: Params, state: PlantState, voltage, disturbance_torque, dt):
 
 
 def step_info_general(p: Params, state: PlantState, voltage, disturbance_torque, dt):
-    """:func:`step_info` for any n, NumPy on (n,) arrays: the reference of the fast path."""
+    """:func:`step_info` for any n, the rigid-body terms in NumPy on (n,) arrays
+    (:class:`_NumpyRigid`): the reference of the fast path."""
+    return _period(p, state, voltage, disturbance_torque, dt, _NumpyRigid(p))
+
+
+def step_info_two_axis(p: Params, state: PlantState, voltage, disturbance_torque, dt):
+    """:func:`step_info` for n = 2, the rigid-body terms on Python floats
+    (:class:`_FastPlant`, a closed-form 2×2 inverse)."""
+    rigid = _FastPlant(p)
+    if rigid.n != 2:
+        raise ValueError("step_info_two_axis: two joints only")
+    return _period(p, state, voltage, disturbance_torque, dt, rigid)
+
+
+class _NumpyRigid:
+    """The general path's rigid-body side (any n), NumPy: M(q) in Jacobian form, h by
+    RNEA, their linearisation (:func:`linearisation`), (M + h D)⁻¹ by
+    ``np.linalg.inv``; handed to the drive sub-step as component lists."""
+
+    def __init__(self, p: Params):
+        self.p = p
+        self.base_still = not np.any(p["base_amplitude"])   # ω_b ≡ 0: R_b stays
+
+    def base_rate(self, t: float):
+        return base_rate(self.p, t)
+
+    def rigid_terms(self, q, qd, wb, wbd, g_base):
+        M, h = _rigid_body_terms(self.p, np.array(q), np.array(qd), wb, wbd, g_base)
+        return M.tolist(), h.tolist()
+
+    def linearisation(self, q, qd, wb, wbd, g_base) -> dict:
+        return linearisation(self.p, q, qd, wb, wbd, g_base)
+
+    @staticmethod
+    def linearised_terms(lin: dict, q, qd):
+        M, h = linearised_terms(lin, np.array(q), np.array(qd))
+        return M.tolist(), h.tolist()
+
+    @staticmethod
+    def inv(A: list) -> list:
+        return np.linalg.inv(np.array(A)).tolist()
+
+
+def _period(p: Params, state: PlantState, voltage, disturbance_torque, dt, rigid):
+    """One control period of either path, as the JAX plant's ``plant_step_info``:
+    ``substeps`` drive sub-steps (components/drive_substep.py on floats) with the
+    rigid-body terms, base rate and (M + h D)⁻¹ of ``rigid`` (exact each sub-step, or
+    linearised once per group of ``rigid_every``), the base attitude after each."""
     voltage = np.asarray(voltage, dtype=np.float64)
     v_sat = np.clip(voltage, -p["supply_voltage"], p["supply_voltage"])
-    tau_d = np.asarray(disturbance_torque, dtype=np.float64)
-    k = int(p["substeps"])
-    h = float(dt) / k
-    r = min(int(p.get("rigid_every", 1)), k)  # as the JAX plant
-    if k % r:
-        raise ValueError(f"rigid_every ({p['rigid_every']}) must divide substeps ({k})")
-    acc = []
-    rigid = lin = None
-    for j in range(k):
-        if r > 1 and j % r == 0:  # multirate: linearised rigid terms (as the JAX plant)
-            wb, wbd = base_rate(p, state.t + (state.t_lo + (j + 0.5 * r) * h))
-            g_base = state.base_rotation.T @ p["gravity"]
-            lin = linearisation(p, state.q, state.qd, wb, wbd, g_base)
-        if r > 1:
-            rigid = linearised_terms(lin, state.q, state.qd)
-        state, d = _substep(p, state, v_sat, tau_d, h, float(j), rigid)
-        acc.append(d)
-    t_hi, t_lo = _two_sum(state.t, state.t_lo, float(dt))  # compensated t ← t + dt
-    state = state._replace(t=t_hi, t_lo=t_lo)
-    tau_c, w_abs, w_pos, e_el, e_pos, i_mean, i_sq, limited = (np.array(x) for x in zip(*acc))
-    info = StepInfo(tau_c.mean(0), w_abs.sum(0), w_pos.sum(0), e_el.sum(0), e_pos.sum(0),
-                    i_mean.mean(0), i_sq.mean(0), v_sat, np.abs(voltage) > p["supply_voltage"],
-                    limited.any(0))
-    return state, info
+    n_sub = int(p["substeps"])
+    h = float(dt) / n_sub
+    r = min(int(p.get("rigid_every", 1)), n_sub)  # as the JAX plant
+    if n_sub % r:
+        raise ValueError(f"rigid_every ({p['rigid_every']}) must divide substeps ({n_sub})")
+    n = v_sat.shape[0]
+    joints = JointFloats(n)
+    d = drive_params(p, h, joints)   # per joint
+    f = lambda a: np.asarray(a, dtype=np.float64).tolist()
+    x = [DriveState(*s) for s in zip(f(state.q), f(state.qd), f(state.theta), f(state.omega),
+                                     f(state.current), f(state.q_lo), f(state.theta_lo))]
+    u, tau_d = v_sat.tolist(), f(disturbance_torque)
+    Rb = np.asarray(state.base_rotation, dtype=np.float64)
+    g_base = tuple((Rb.T @ p["gravity"]).tolist())
+    t0, t_lo0 = state.t, state.t_lo
+    diags = []
+    lin = None
+    for k in range(n_sub):
+        wb, wbd = rigid.base_rate(t0 + (t_lo0 + (k + 0.5) * h))  # sub-step midpoint
+        q, qd = [s.q for s in x], [s.qd for s in x]
+        if r > 1:   # multirate: linearised rigid terms (as the JAX plant)
+            if k % r == 0:
+                wl, wld = rigid.base_rate(t0 + (t_lo0 + (k + 0.5 * r) * h))
+                lin = rigid.linearisation(q, qd, wl, wld, g_base)
+            M, bias = rigid.linearised_terms(lin, q, qd)
+        else:
+            M, bias = rigid.rigid_terms(q, qd, wb, wbd, g_base)
+        x, diag = zip(*drive_substep(d, x, u, tau_d, M, bias, rigid.inv, joints))
+        diags.append(diag)
+        if not rigid.base_still:   # base attitude R_b ← R_b exp(h ω_b), in NumPy (its
+            Rb = Rb @ _so3_exp(h * np.array(wb))   # rounding accumulates over a run)
+            g_base = tuple((Rb.T @ p["gravity"]).tolist())
+
+    t_hi, t_lo = two_sum(state.t, state.t_lo, float(dt))  # compensated t ← t + dt
+    q, qd, th, om, cur, q_lo, th_lo = np.array(x).T.copy()   # n records → (n,) fields
+    new = state._replace(q=q, qd=qd, theta=th, omega=om, current=cur, t=t_hi,
+                         base_rotation=np.array(Rb), q_lo=q_lo, theta_lo=th_lo, t_lo=t_lo)
+    # Σ over the sub-steps of each joint's SubstepDiagnostics (in order, as the JAX carry)
+    tot = np.array([[sum(c) for c in zip(*joint)] for joint in zip(*diags)]).T
+    tau, w_abs, w_pos, e_el, e_pos, i_mean, i_sq, n_limited = tot
+    info = StepInfo(tau / n_sub, w_abs, w_pos, e_el, e_pos, i_mean / n_sub, i_sq / n_sub,
+                    v_sat, np.abs(voltage) > p["supply_voltage"], n_limited > 0)
+    return new, info
 
 
 # --------------------------------------------------------------------------- fast path (n = 2)
 #
-# The equations of the general path above (:func:`_substep`, :func:`linearisation`,
-# :func:`linearised_terms`, :func:`_rnea`, :func:`_mass_derivatives`), on Python
+# The rigid-body side of the general path (:func:`linearisation`,
+# :func:`linearised_terms`, :func:`_rnea`, :func:`_mass_derivatives`) on Python
 # floats: a NumPy call on a 2-vector costs ~1 µs, a float operation ~30 ns, and the
-# virtual gimbal (virtual_device.py) runs a period of 10 sub-steps at 1 kHz.
-# 3-vectors are tuples, 3×3 matrices row-major 9-tuples (kinematics._mm9, _mv9),
-# per-joint quantities lists.  Only the 2×2 solve ties it to n = 2.  Per-period
-# constants (e^{−hR/L}, the gear-loss split a, b of η^(−s), 2π f of the base) are
-# computed once per period by the same NumPy expressions as in :func:`_substep`;
-# the contact law is components/backlash.py itself, called per joint on floats
-# (:data:`_FLOAT_XP`); the 2×2 inverse is rounded as np.linalg.inv (:func:`_inv2`) and
-# a moving base's attitude kept in NumPy, because a rattling backlash amplifies an ulp
-# per sub-step to ~1e-12 over a few hundred periods.  Equal to the general path up
-# to round-off otherwise (summation order and FMA of the rigid-body matrix products,
-# libm vs NumPy transcendentals): tests/test_plant_twin_fast.py checks ≤ 1e-12.
+# virtual gimbal (hil/device.py) runs a period of 10 sub-steps at 1 kHz.  3-vectors
+# are tuples, 3×3 matrices row-major 9-tuples (kinematics._mm9, _mv9), per-joint
+# quantities lists.  Only the 2×2 solve ties it to n = 2.  The drive sub-step is the
+# general path's (components/drive_substep.py); the 2×2 inverse is rounded as
+# np.linalg.inv (:func:`_inv2`) and a moving base's attitude kept in NumPy, because a
+# rattling backlash amplifies an ulp per sub-step to ~1e-12 over a few hundred
+# periods.  Equal to the general path up to round-off otherwise (summation order and
+# FMA of the rigid-body matrix products, libm vs NumPy sin/cos of the base rate):
+# tests/test_plant_twin_fast.py checks ≤ 1e-12.
 
 _Z3 = (0.0, 0.0, 0.0)
-
-
-def _where(cond, a, b):
-    return a if cond else b
-
-
-class _FloatNamespace:
-    """The array functions components/backlash.py uses, for Python floats."""
-
-    where = staticmethod(_where)
-    maximum = staticmethod(max)
-    minimum = staticmethod(min)
-
-
-_FLOAT_XP = _FloatNamespace()
 
 
 def _add3(a, b):
@@ -459,17 +433,13 @@ def _cross3(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def _sgn(x: float) -> float:
-    """np.sign for a float."""
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else x)
-
-
 class _FastPlant:
-    """The constants of ``p`` for one period of :func:`step_info_two_axis` as floats.
+    """The rigid-body constants of ``p`` as floats, and the rigid-body side of
+    :func:`step_info_two_axis` (the interface of :class:`_NumpyRigid`).
 
     Built per call (a few µs), so that edits of ``p`` between periods hold."""
 
-    def __init__(self, p: Params, h: float):
+    def __init__(self, p: Params):
         f = lambda key: p[key].tolist()
         self.n = n = p["origins"].shape[0]
         self.origins = [tuple(o) for o in f("origins")]
@@ -477,33 +447,18 @@ class _FastPlant:
         self.com = [tuple(c) for c in f("com")]
         self.inertia = [tuple(I) for I in np.reshape(p["inertia"], (n, 9)).tolist()]
         self.mass = f("mass")
-        self.gravity = tuple(f("gravity"))
         # base rate ω_b = A sin(w t), ω̇_b = (A w) cos(w t), w = 2π f (as base_rate)
         w = 2.0 * np.pi * p["base_frequency"]
         self.base_w = w.tolist()
         self.base_a = f("base_amplitude")
         self.base_aw = (p["base_amplitude"] * w).tolist()
         self.base_still = not any(self.base_a)   # ω_b ≡ 0: exp(h ω_b) = I exactly
-        self.smooth = bool(p["friction_smooth"] > 0.5)
-        self.width = float(p["friction_width"])
-        R_, L_ = p["resistance"], p["inductance"]
-        a = h * R_ / L_   # the per-period armature constants of _substep
-        self.arm_exp = np.exp(-a).tolist()
-        self.arm_frac = np.where(a > 1e-6, -np.expm1(-a) / np.where(a > 1e-6, a, 1.0),
-                                 1.0 - 0.5 * a).tolist()
-        eta = p["efficiency"]
-        self.a_rev = (0.5 * (eta + 1.0 / eta)).tolist()
-        self.b_loss = (0.5 * (1.0 / eta - eta)).tolist()
-        for key in ("resistance", "back_emf", "torque_constant", "rotor_inertia",
-                    "motor_coulomb", "gear_ratio", "backlash_width", "backlash_stiffness",
-                    "backlash_damping", "viscous", "coulomb", "stribeck",
-                    "stribeck_velocity", "current_limit"):
-            setattr(self, key, f(key))
 
-    def friction_level(self, j: int, v: float) -> float:
-        """components/drivetrain.friction_level of joint j: τ_C + τ_S e^{−(v/v_s)²}."""
-        u = v / self.stribeck_velocity[j]
-        return self.coulomb[j] + self.stribeck[j] * math.exp(-(u * u))
+    @staticmethod
+    def inv(A: list) -> list:
+        """(M + h D)⁻¹ of a 2×2 list of rows, :func:`_inv2`."""
+        a00, a01, a10, a11 = _inv2(A[0][0], A[0][1], A[1][0], A[1][1])
+        return [[a00, a01], [a10, a11]]
 
     def base_rate(self, t: float):
         """(ω_b, ω̇_b) 3-tuples at t, as :func:`base_rate`."""
@@ -632,6 +587,11 @@ class _FastPlant:
         return dict(q0=list(q), qd0=qd, mass=M, dmass=dM, bias=h, coriolis_coef=E,
                     stiffness=K, gyroscopic=B, c0=_coriolis(E, qd))
 
+    @staticmethod
+    def linearised_terms(lin: dict, q, qd):
+        """(M, h) to first order about ``lin``: :func:`_linearised_terms_fast`."""
+        return _linearised_terms_fast(lin, q, qd)
+
 
 def _coriolis(E, v):
     """c(v)_i = Σ_jk E_ijk v_j v_k (two joints written out)."""
@@ -692,159 +652,6 @@ def _inv2(a00: float, a01: float, a10: float, a11: float):
     if swap:                         # P I: the columns of I swapped
         return z0, x0, z1, x1
     return x0, z0, x1, z1
-
-
-def _friction_damping_fast(v, viscous, level, smooth, width):
-    """components/drivetrain.friction_damping for one float, the level given."""
-    if not smooth:
-        return viscous
-    x = v / width
-    t_over_x = 1.0 - x * x / 3.0 if abs(x) < 1e-3 else math.tanh(x) / x
-    return viscous + level * t_over_x / width
-
-
-def step_info_two_axis(p: Params, state: PlantState, voltage, disturbance_torque, dt):
-    """:func:`step_info` for n = 2 on Python floats: :func:`step_info_general` with
-    the sub-step (:func:`_substep`) written out per joint and a closed-form 2×2 solve."""
-    voltage = np.asarray(voltage, dtype=np.float64)
-    v_sat_arr = np.clip(voltage, -p["supply_voltage"], p["supply_voltage"])
-    v_sat = v_sat_arr.tolist()
-    tau_d = np.asarray(disturbance_torque, dtype=np.float64).tolist()
-    n_sub = int(p["substeps"])
-    h = float(dt) / n_sub
-    r = min(int(p.get("rigid_every", 1)), n_sub)  # as the JAX plant
-    if n_sub % r:
-        raise ValueError(f"rigid_every ({p['rigid_every']}) must divide substeps ({n_sub})")
-    c = _FastPlant(p, h)
-    if c.n != 2:
-        raise ValueError("step_info_two_axis: two joints only")
-    J = (0, 1)
-    f = lambda x: np.asarray(x, dtype=np.float64).tolist()
-    q, qd, th, om, cur = f(state.q), f(state.qd), f(state.theta), f(state.omega), f(state.current)
-    q_lo, th_lo = f(state.q_lo), f(state.theta_lo)
-    Rb_arr = np.asarray(state.base_rotation, dtype=np.float64)
-    t0, t_lo0 = state.t, state.t_lo
-    g_base = tuple((Rb_arr.T @ p["gravity"]).tolist())
-    N, Jm, kt, ke, Rw = c.gear_ratio, c.rotor_inertia, c.torque_constant, c.back_emf, c.resistance
-    a_rev, b_loss, smooth, width = c.a_rev, c.b_loss, c.smooth, c.width
-    bw, bk, bc = c.backlash_width, c.backlash_stiffness, c.backlash_damping
-    # per-period sums and means of the sub-steps (StepInfo)
-    s_tau, s_wabs, s_wpos, s_el, s_elpos, s_i, s_isq = ([0.0, 0.0] for _ in range(7))
-    any_lim = [False, False]
-    lin = None
-    for k in range(n_sub):
-        t_mid = t0 + (t_lo0 + (k + 0.5) * h)  # sub-step midpoint
-        wb, wbd = c.base_rate(t_mid)
-        if r > 1:   # multirate: linearised rigid terms (as the JAX plant)
-            if k % r == 0:
-                wl, wld = c.base_rate(t0 + (t_lo0 + (k + 0.5 * r) * h))
-                lin = c.linearisation(q, qd, wl, wld, g_base)
-            M, bias = _linearised_terms_fast(lin, q, qd)
-        else:
-            M, bias = c.rigid_terms(q, qd, wb, wbd, g_base)
-
-        i_new, i_mean, v_term, limited = [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [False, False]
-        D = [0.0, 0.0]
-        for j in J:
-            # Armature, exact RL step: i(h) = i_ss + (i − i_ss) e^{−hR/L}, i_ss = (V − k_e ω)/R.
-            i_ss = (v_sat[j] - ke[j] * om[j]) / Rw[j]
-            i_n = i_ss + (cur[j] - i_ss) * c.arm_exp[j]
-            i_m = i_ss + (cur[j] - i_ss) * c.arm_frac[j]
-            lim = c.current_limit[j]
-            limited[j] = abs(i_n) > lim
-            i_new[j] = i_n = min(max(i_n, -lim), lim)
-            i_mean[j] = min(max(i_m, -lim), lim)
-            v_term[j] = Rw[j] * i_n + ke[j] * om[j] if limited[j] else v_sat[j]
-            # load friction: secant damping (smooth) or viscous (hard, Coulomb below)
-            D[j] = _friction_damping_fast(qd[j], c.viscous[j], c.friction_level(j, qd[j])
-                                          if smooth else 0.0, smooth, width)
-
-        # Load, free of the contact: (M + h D) q̇* = M q̇ + h (τ_d − h_bias − D q̇);
-        # A = (M + h D)⁻¹ by a 2×2 LU rounded as np.linalg.inv (_inv2).
-        A00, A01, A10, A11 = _inv2(M[0][0] + h * D[0], M[0][1], M[1][0], M[1][1] + h * D[1])
-        b0 = h * (tau_d[0] - bias[0] - D[0] * qd[0])
-        b1 = h * (tau_d[1] - bias[1] - D[1] * qd[1])
-        v_free = (qd[0] + (A00 * b0 + A01 * b1), qd[1] + (A10 * b0 + A11 * b1))
-        A_diag = (A00, A11)
-
-        # Rotor, free of the contact (gear loss b|τ_c|/N a Coulomb level on the motor,
-        # its smooth secant at the start-of-step contact torque); backlash contact,
-        # implicit midpoint (components/backlash.py).
-        tau_c, w_free, Jh, delta = [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]
-        for j in J:
-            delta[j] = dj = th[j] / N[j] - q[j]
-            if smooth:
-                tau_c0 = contact_torque(dj, om[j] / N[j] - qd[j], bw[j], bk[j], bc[j],
-                                        _FLOAT_XP)
-                Dm = _friction_damping_fast(om[j], 0.0, c.motor_coulomb[j]
-                                            + b_loss[j] * abs(tau_c0) / N[j], True, width * N[j])
-            else:
-                Dm = 0.0
-            Jh[j] = jh = Jm[j] + h * Dm
-            w_free[j] = wf = om[j] + h * (kt[j] * i_mean[j] - Dm * om[j]) / jh
-            mobility = a_rev[j] / (jh * N[j] * N[j]) + A_diag[j]
-            s_free = h * (0.5 * (om[j] + wf) / N[j] - v_free[j])
-            tau_c[j] = contact_midpoint(dj, s_free, mobility, bw[j], bk[j], bc[j], h, _FLOAT_XP)
-
-        # Load: the contact's kick, then implicit Coulomb friction (hard mode): stick
-        # at 0 where |v*| ≤ μ h τ_F, coupled through A (as _coulomb_step).
-        p0, p1 = h * tau_c[0], h * tau_c[1]
-        kick = (A00 * p0 + A01 * p1, A10 * p0 + A11 * p1)
-        v_trial = (v_free[0] + kick[0], v_free[1] + kick[1])
-        if smooth:
-            qd_new = list(v_trial)
-        else:
-            stick, imp = [False, False], [0.0, 0.0]
-            for j in J:
-                level = c.friction_level(j, qd[j])
-                stick[j] = abs(v_trial[j]) <= A_diag[j] * h * level
-                imp[j] = -v_trial[j] / A_diag[j] if stick[j] else -_sgn(v_trial[j]) * h * level
-            qd_new = [0.0 if stick[0] else v_trial[0] + (A00 * imp[0] + A01 * imp[1]),
-                      0.0 if stick[1] else v_trial[1] + (A10 * imp[0] + A11 * imp[1])]
-
-        # Rotor: the contact's reaction, then its Coulomb friction (uncoupled).
-        om_new = [0.0, 0.0]
-        for j in J:
-            w_star = w_free[j] - h * a_rev[j] * tau_c[j] / (N[j] * Jh[j])
-            if smooth:
-                om_new[j] = w_star
-            else:
-                level_m = c.motor_coulomb[j] + b_loss[j] * abs(tau_c[j]) / N[j]
-                mob = 1.0 / Jh[j]
-                if abs(w_star) <= mob * h * level_m:
-                    om_new[j] = 0.0
-                else:
-                    om_new[j] = w_star + mob * (-_sgn(w_star) * h * level_m)
-
-        # Positions: load symplectic Euler with the contact's kick at its midpoint, rotor
-        # trapezoidal (components/backlash.py (B1)); compensated sums.
-        for j in J:
-            q[j], q_lo[j] = _two_sum(q[j], q_lo[j], h * (qd_new[j] - 0.5 * kick[j]))
-            th[j], th_lo[j] = _two_sum(th[j], th_lo[j], 0.5 * h * (om[j] + om_new[j]))
-            p_mech = tau_c[j] * qd_new[j]
-            p_elec = v_term[j] * i_mean[j]
-            s_tau[j] += tau_c[j]
-            s_wabs[j] += abs(p_mech) * h
-            s_wpos[j] += max(p_mech, 0.0) * h
-            s_el[j] += p_elec * h
-            s_elpos[j] += max(p_elec, 0.0) * h
-            s_i[j] += i_mean[j]
-            s_isq[j] += i_mean[j] * i_mean[j]
-            any_lim[j] = any_lim[j] or limited[j]
-        qd, om, cur = qd_new, om_new, i_new
-        if not c.base_still:   # base attitude R_b ← R_b exp(h ω_b), in NumPy as _substep
-            Rb_arr = Rb_arr @ _so3_exp(h * np.array(wb))   # (its rounding: the attitude
-            g_base = tuple((Rb_arr.T @ p["gravity"]).tolist())   # accumulates over a run)
-
-    t_hi, t_lo = _two_sum(state.t, state.t_lo, float(dt))  # compensated t ← t + dt
-    arr = np.array
-    new = state._replace(q=arr(q), qd=arr(qd), theta=arr(th), omega=arr(om), current=arr(cur),
-                         t=t_hi, base_rotation=Rb_arr.copy(), q_lo=arr(q_lo),
-                         theta_lo=arr(th_lo), t_lo=t_lo)
-    info = StepInfo(arr(s_tau) / n_sub, arr(s_wabs), arr(s_wpos), arr(s_el), arr(s_elpos),
-                    arr(s_i) / n_sub, arr(s_isq) / n_sub, v_sat_arr,
-                    np.abs(voltage) > p["supply_voltage"], arr(any_lim))
-    return new, info
 
 
 def step(p: Params, state: PlantState, voltage, disturbance_torque, dt) -> PlantState:
