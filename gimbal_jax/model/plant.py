@@ -68,15 +68,6 @@ __all__ = ["PlantModel", "PlantState", "StepInfo", "base_rate", "two_sum", "magn
            "plant_energy", "plant_init", "plant_model_from_config", "plant_model_to_numpy",
            "plant_rollout", "plant_step", "plant_step_info"]
 
-# Per-joint (n,) arrays of PlantModel (the rest: chain, bodies, (3,) vectors, scalars).
-JOINT_FIELDS = (
-    "resistance", "inductance", "torque_constant", "back_emf", "rotor_inertia",
-    "motor_coulomb", "gear_ratio", "efficiency", "backlash_width", "backlash_stiffness",
-    "backlash_damping", "viscous", "coulomb", "stribeck", "stribeck_velocity",
-    "supply_voltage", "current_limit", "encoder_counts_per_rev", "encoder_on_motor",
-    "encoder_noise_counts", "rated_current", "thermal_r1", "thermal_r2", "thermal_tau1",
-    "thermal_tau2", "winding_margin")
-
 
 @dataclasses.dataclass(frozen=True)
 class Sensors:
