@@ -19,9 +19,10 @@ of per-joint values) and return one.  A *joint layout* decides how they run:
 The coupled stages (the n×n inverse, the impulses through it, the coupled Coulomb
 step) work on component lists (``components``/``join``).  In the JAX plant every
 operation keeps the shape it had when the sub-step was written there (an (n,) vector
-or a component): XLA's simplifier treats scalar and vector constants differently (it
-reassociates products of known scalars), so a per-component rewrite of the vector
-parts would move results by an ulp; this way they stay bit for bit.
+or a component): a per-component rewrite of the vector parts, the same operations on
+the same values, moved the motor speed by an ulp inside the sub-step scan (not in a
+lone jitted sub-step; presumably XLA simplifies products of known scalar and vector
+constants differently); this way the results stay bit for bit.
 
 Static switches are decided once per period (:func:`drive_params`): the friction mode
 is True/False when known (the twin; JAX with the model compiled in) and the terms it
