@@ -434,7 +434,7 @@ def test_ctrl_c_leaves_a_readable_log_and_disables(tmp_path, artifact):
         _, err = host.communicate(timeout=30)
     finally:
         dev.stop()
-    assert host.returncode == 130 and "Traceback" not in err
+    assert host.returncode == 130 and "Traceback" not in err, err
     recs = _log(log)
     assert recs[-1]["type"] == "summary" and recs[-1]["stopped"] == "interrupted"
     assert recs[-1]["disable_confirmed"] is True
@@ -795,7 +795,8 @@ def test_finding7_a_duplicate_is_counted_without_a_full_decode(cfg, monkeypatch)
     real = pr.decode_payload
     monkeypatch.setattr(S.pr, "decode_payload", lambda f: decoded.append(f.seq) or real(f))
     sess.seqs.update(5)
-    for seq in (5, 5, 3):                       # two duplicates of the last, one replay
+    # two duplicates of the last, one replay (older than the late-frame window)
+    for seq in (5, 5, (5 - 2 * pr.SEQ_WINDOW) & 0xFFFF):
         data = pr.telemetry(seq, 0x1234, 1000, 0, 0, 0, 0, [0, 0], [0, 0], [0, 0], [0, 0])
         sess._frame(pr.FrameDecoder().feed(data)[0])
     assert decoded == [] and sess.seqs.duplicates == 2 and sess.seqs.replayed == 1

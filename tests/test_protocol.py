@@ -251,6 +251,28 @@ def test_sequence_gaps_are_detected(start, keep):
 def test_seq_tracker_wraps_and_ignores_duplicates():
     tr = pr.SeqTracker()
     got = [tr.update(s) for s in (65534, 65535, 0, 1, 1, 3, 2, 4)]
-    assert got == [0, 0, 0, 0, -1, 1, -1, 0]
-    assert tr.missing == 1 and tr.gaps == 1 and tr.duplicates == 1 and tr.replayed == 1
+    assert got == [0, 0, 0, 0, -1, 1, 0, 0]        # 2 after 3: late, not a replay
+    assert tr.gaps == 1 and tr.missing == 0 and tr.late == 1
+    assert tr.duplicates == 1 and tr.replayed == 0
     assert tr.unwrapped(4) == 65536 + 4
+
+
+def test_seq_tracker_takes_late_frames_and_drops_repeats_and_replays():
+    """A control frame sent ahead of queued telemetry arrives before frames numbered
+    earlier: those are late (taken, no longer missing), not replays; a number seen
+    before is a duplicate; an older one outside the window is a replay."""
+    t = pr.SeqTracker()
+    assert t.update(10) == 0
+    assert t.update(13) == 2 and t.missing == 2          # 11, 12 not here yet
+    assert not t.is_old(11)
+    assert t.update(11) == 0 and t.update(12) == 0       # late, in order of the lane
+    assert (t.late, t.missing, t.last) == (2, 0, 13)
+    assert t.is_old(12) and t.update(12) == -1           # older and seen: a replay
+    assert t.replayed == 2                               # is_old counted one too
+    assert t.update(13) == -1 and t.duplicates == 1      # the last again: a duplicate
+    assert t.update(14) == 0
+    old = (14 - pr.SEQ_WINDOW - 1) & 0xFFFF
+    assert t.update(old) == -1 and t.replayed == 3       # outside the window
+    for q in range(15, 15 + 3 * pr.SEQ_WINDOW):          # across the u16 wrap too
+        assert t.update(q & 0xFFFF) == 0
+    assert len(t._seen) <= 2 * pr.SEQ_WINDOW + 1

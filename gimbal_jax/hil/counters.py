@@ -83,6 +83,7 @@ def summarise(n: RunCounters, opts, stopped: str, link_counters: dict, seqs, t_d
         "missing_frames": seqs.missing,
         "duplicate_frames": seqs.duplicates,
         "replayed_frames": seqs.replayed,
+        "late_frames": seqs.late,
         "stale_frames": n.stale,
         "non_finite_frames": n.non_finite,
         "pre_handshake_frames": n.pre_handshake,

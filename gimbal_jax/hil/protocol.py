@@ -503,11 +503,24 @@ class FrameDecoder:
             del buf[:end]
 
 
+#: how far back (frames) a receiver still takes a frame it has not seen as late, not as
+#: a replay: twice the device's telemetry send buffer (32 frames, hil/timing.py), the
+#: most a control frame sent ahead of queued telemetry can overtake
+SEQ_WINDOW = 64
+
+
 class SeqTracker:
-    """Sequence-gap detection for one sender: ``update(seq)`` returns the number of
-    frames missing before ``seq``, or −1 for a frame not newer than the last one (a
-    repeat of the last: ``duplicates``; an older one, a replay: ``replayed``; neither
-    moves ``last``).  ``gaps`` counts gap events, ``missing`` frames."""
+    """Sequence tracking for one sender, with a sliding window of recently seen numbers
+    (the anti-replay window of DTLS/IPsec, RFC 6347 §4.1.2.6, in our own form).
+
+    Sequence order is not wire order: a device sends its control frames (ACK, NACK,
+    FAULT, INFO) ahead of telemetry already queued, so a telemetry frame may arrive
+    after a control frame numbered later.  ``update(seq)`` returns the number of frames
+    missing before ``seq`` (0 for a frame newer by one, and for a late frame: an older
+    number inside the last :data:`SEQ_WINDOW` not seen yet, counted in ``late`` and
+    taken off ``missing``), or −1 for a frame to drop: a repeat of the last
+    (``duplicates``), or an older number seen before or outside the window (``replayed``).  Neither
+    moves ``last``.  ``gaps`` counts gap events, ``missing`` frames."""
 
     def __init__(self):
         self.last = None
@@ -515,40 +528,64 @@ class SeqTracker:
         self.missing = 0
         self.duplicates = 0
         self.replayed = 0
+        self.late = 0
+        self.was_late = False     # whether the last update took a late frame
         self.epoch = 0
+        self._seen = set()        # the numbers seen among the last SEQ_WINDOW
 
     def reset(self):
         self.last = None
+        self._seen = set()
+
+    def _classify(self, seq: int) -> str:
+        if self.last is None:
+            return "first"
+        d = (seq - self.last) & 0xFFFF
+        if d == 0:
+            return "duplicate"
+        if d > 0x8000:
+            if seq in self._seen or 0x10000 - d > SEQ_WINDOW:
+                return "replayed"
+            return "late"
+        return "newer"
 
     def update(self, seq: int) -> int:
-        if self.last is None:
+        kind = self._classify(seq)
+        self.was_late = kind == "late"
+        if kind == "duplicate":
+            self.duplicates += 1
+            return -1
+        if kind == "replayed":
+            self.replayed += 1
+            return -1
+        self._seen.add(seq)
+        if kind == "late":
+            self.late += 1
+            self.missing = max(self.missing - 1, 0)
+            return 0
+        if kind == "first":
             self.last = seq
             return 0
         d = (seq - self.last) & 0xFFFF
-        if d == 0:
-            self.duplicates += 1
-            return -1
-        if d > 0x8000:
-            self.replayed += 1
-            return -1
         if seq < self.last:
             self.epoch += 1
         self.last = seq
+        self._seen.discard((seq - SEQ_WINDOW) & 0xFFFF)
+        if len(self._seen) > 2 * SEQ_WINDOW:    # after a jump: keep only the window
+            self._seen = {q for q in self._seen if (seq - q) & 0xFFFF <= SEQ_WINDOW}
         if d > 1:
             self.gaps += 1
             self.missing += d - 1
         return d - 1
 
     def is_old(self, seq: int) -> bool:
-        """True (and counted, as :meth:`update` would) for a frame not newer than the
-        last; ``last`` is not moved either way (the receive path's fast check)."""
-        if self.last is None:
-            return False
-        d = (seq - self.last) & 0xFFFF
-        if d == 0:
+        """True (and counted, as :meth:`update` would) for a frame :meth:`update` would
+        drop; ``last`` is not moved either way (the receive path's fast check)."""
+        kind = self._classify(seq)
+        if kind == "duplicate":
             self.duplicates += 1
             return True
-        if d > 0x8000:
+        if kind == "replayed":
             self.replayed += 1
             return True
         return False

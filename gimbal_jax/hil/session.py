@@ -300,7 +300,7 @@ class Session:
         if gap:
             self.event("sequence_gap", missing=gap, seq=self.seqs.unwrapped(f.seq))
         if f.msg_id == pr.TELEMETRY:
-            self._telemetry(msg, self.seqs.unwrapped(f.seq))
+            self._telemetry(msg, self.seqs.unwrapped(f.seq), self.seqs.was_late)
         elif f.msg_id == pr.FAULT:
             self.n.fault_frames += 1
             self._note_fault(msg["code"], "fault frame")
@@ -324,13 +324,21 @@ class Session:
         self.n.fault_names[name] = self.n.fault_names.get(name, 0) + 1
         self.event("fault", code=code, name=name, via=via)
 
-    def _telemetry(self, m, useq):
+    def _telemetry(self, m, useq, late=False):
         if m["n"] != self.n_joints:
             raise LinkFault("protocol_mismatch", f"device sends telemetry for {m['n']} joints, "
                             f"the host's config has {self.n_joints}")
         t_read = self.now()
         self.n.telemetry_samples += 1
         self.echo[m["cmd_seq"]] = m      # state confirmation holds for a late frame too
+        if late:
+            # numbered before a frame already taken (a control frame overtook it, protocol.
+            # SeqTracker): logged and counted, but neither the clock's nor the loop's newest
+            self.log.write({"type": "telemetry", "t_host": round(t_read, 6), "seq": useq,
+                            "t_dev_raw": round(m["t_us"] * 1e-6, 6), "late": True,
+                            "flags": m["flags"], "fault": m["fault"],
+                            "counts": [int(c) for c in m["counts"]]})
+            return
         try:
             t_dev, age, stale = self.clock.update(m["t_us"], t_read)
         except LinkFault:
