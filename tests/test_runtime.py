@@ -519,16 +519,10 @@ def test_cli_verify_errors_are_one_line(artifact, tmp_path, run_cli):
 # ------------------------------------------------------------------ standalone venv
 
 @pytest.mark.slow
-def test_runtime_in_fresh_venv_with_only_numpy(artifact, tmp_path):
-    """A venv without system site-packages, numpy from PyPI, the runtime files alone."""
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
-    py = venv / ("Scripts" if os.name == "nt" else "bin") / "python"
-    pip = subprocess.run([str(py), "-m", "pip", "install", "--disable-pip-version-check",
-                          "-q", "numpy"], capture_output=True, text=True, timeout=600)
-    if pip.returncode != 0:
-        pytest.skip(f"cannot install numpy from PyPI into the venv (offline?): "
-                    f"{pip.stderr.strip().splitlines()[-1:]}")
+def test_runtime_in_fresh_venv_with_only_numpy(artifact, tmp_path, numpy_venv):
+    """A venv without system site-packages, numpy from PyPI (conftest.numpy_venv), the
+    runtime files alone."""
+    py = numpy_venv
     src = tmp_path / "src" / "gimbal_jax"
     (src / "runtime").mkdir(parents=True)
     (src / "components").mkdir()
