@@ -17,6 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from gimbal_jax.components.base_motion import sinusoid
+from gimbal_jax.components.plant_arrays import base_fields
 from gimbal_jax.config import Config, ConfigError, load_config, parse, read_yaml
 from gimbal_jax.model.encoders import encoder_reading
 from gimbal_jax.model.plant import (plant_energy, plant_init, plant_model_from_config,
@@ -114,8 +116,8 @@ def test_base_rate_couples_into_free_azimuth():
     q_az(t) = −A(1 − cos 2πft)/(2πf), and the elevation stays put.  (Engaged,
     the rotor drags: q̇ = −ω_b·I_L/(I_L + N²J_m), 0.7 % less.)"""
     m = _lossless(M32).replace(gravity=jnp.zeros(3), backlash_stiffness=jnp.zeros(2),
-                               base_amplitude=jnp.asarray([0.0, 0.0, math.radians(20.0)]),
-                               base_frequency=jnp.asarray([1.0, 1.0, 0.5]))
+                               **base_fields(sinusoid([0.0, 0.0, math.radians(20.0)],
+                                                      [1.0, 1.0, 0.5])))
     _, states, _ = _run(m, plant_init(m), _zeros(), _zeros())
     A, w = math.radians(20.0), 2 * math.pi * 0.5
     t = np.arange(1, T_STEPS + 1) * DT
@@ -125,6 +127,29 @@ def test_base_rate_couples_into_free_azimuth():
     assert np.max(np.abs(q[:, 1])) < 1e-5
     R = np.asarray(states.base_rotation[-1], np.float64)
     np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-5)
+
+
+def test_base_acceleration_acts_as_gravity_through_the_mass_imbalance():
+    """Equivalence principle: a base accelerating upward at 9.81 m/s² with gravity off
+    moves the gimbal (its payload's CG off the axes) exactly as gravity does on a fixed
+    base: the linear acceleration enters as R_bᵀ g − a_b (model/plant.base_gravity);
+    and a sideways acceleration does move it (the imbalance is felt)."""
+    arr = sinusoid([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
+    up = arr._replace(accel_amp=arr.accel_amp.copy(), accel_freq=np.zeros((3, 32)),
+                      accel_phase=np.full((3, 32), math.pi / 2))
+    up.accel_amp[2, 0] = 9.81
+    grav = M32.replace(gravity=jnp.asarray([0.0, 0.0, -9.81]))
+    acc = M32.replace(gravity=jnp.zeros(3), **base_fields(up))
+    s0 = plant_init(grav, jnp.asarray([0.3, 0.4]))
+    volts = _zeros(200)
+    _, a, _ = _run(grav, s0, volts, volts)
+    _, b, _ = _run(acc, s0, volts, volts)
+    np.testing.assert_allclose(np.asarray(b.q), np.asarray(a.q), rtol=1e-5, atol=1e-7)
+    assert np.ptp(np.asarray(a.q)[:, 1]) > 1e-3        # gravity really moves it
+    side = up._replace(accel_amp=np.zeros((3, 32)))
+    side.accel_amp[0, 0] = 9.81
+    _, c, _ = _run(acc.replace(**base_fields(side)), s0, volts, volts)
+    assert np.max(np.abs(np.asarray(c.q) - np.asarray(a.q))) > 1e-3
 
 
 # --------------------------------------------------------------------------- motor

@@ -11,7 +11,10 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
+from gimbal_jax.components.base_motion import profile_arrays, sinusoid
+from gimbal_jax.components.plant_arrays import base_fields
 from gimbal_jax.config import load_config
+from gimbal_jax.config.base_profile import load_profile
 from gimbal_jax.twin import plant as P
 
 CONFIGS = pathlib.Path(__file__).resolve().parent.parent / "configs" / "gimbal"
@@ -33,7 +36,9 @@ VARIANTS = {
     "smooth_stribeck_exact": _variant(friction_smooth=1.0, stribeck=[0.002, 0.003],
                                       rigid_every=1),
     "stribeck": _variant(stribeck=[0.002, 0.003]),
-    "base_motion": _variant(base_amplitude=[0.2, -0.15, 0.3], base_frequency=[1.3, 2.0, 0.7]),
+    "base_motion": _variant(**base_fields(sinusoid([0.2, -0.15, 0.3], [1.3, 2.0, 0.7]))),
+    "base_profile": _variant(**base_fields(profile_arrays(load_profile("multirotor")[0])._replace(
+        rate_phase=np.full((3, 32), 0.3), accel_phase=np.full((3, 32), -0.2)))),
     "no_backlash": _variant(backlash_width=[0.0, 0.01]),
     "current_limit": _variant(current_limit=[0.3, 0.2]),
 }

@@ -14,9 +14,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import base_motion as _base_motion
 from . import sensors as _sensors
 
-__all__ = ["EncoderDecoding", "encoder_decoding", "encoder_decoding_from_arrays",
+__all__ = ["BASE_FIELDS", "EncoderDecoding", "base_fields", "encoder_decoding", "encoder_decoding_from_arrays",
            "plant_arrays_from_config"]
 
 
@@ -28,15 +29,13 @@ def plant_arrays_from_config(config) -> dict:
     bodies = pl.bodies_for(n)
     m, gh, enc, drv, fr = hw.motor, hw.gearhead, hw.encoder, hw.driver, pl.friction
     full = lambda x: np.full(n, float(x))
-    base_on = pl.base_motion.kind == "sinusoid"
+    base = _base_arrays(pl.base_motion)
     return dict(
         mass=np.array([b.mass_kg for b in bodies], dtype=np.float64),
         com=np.array([b.com_m for b in bodies], dtype=np.float64),
         inertia=np.array([b.inertia_tensor for b in bodies], dtype=np.float64),
         gravity=np.array(pl.gravity_m_s2, dtype=np.float64),
-        base_amplitude=np.radians(np.array(pl.base_motion.amplitude_deg_s, dtype=np.float64))
-        * base_on,
-        base_frequency=np.array(pl.base_motion.frequency_hz, dtype=np.float64),
+        **base_fields(base),
         resistance=full(m.resistance_ohm), inductance=full(m.inductance_H),
         torque_constant=full(m.torque_constant_Nm_per_A),
         back_emf=full(m.back_emf_V_s_per_rad), rotor_inertia=full(m.rotor_inertia_kg_m2),
@@ -62,6 +61,29 @@ def plant_arrays_from_config(config) -> dict:
         winding_margin=full(m.max_winding_temperature_C - hw.ambient_temperature_C),
         substeps=int(pl.substeps), rigid_every=pl.rigid_every_resolved,
     )
+
+
+#: the plant fields (model/plant.PlantModel) of a BaseArrays (components/base_motion.py)
+BASE_FIELDS = {"rate_amp": "base_amplitude", "rate_freq": "base_frequency",
+               "rate_band": "base_band", "rate_phase": "base_phase",
+               "accel_amp": "base_accel_amplitude", "accel_freq": "base_accel_frequency",
+               "accel_band": "base_accel_band", "accel_phase": "base_accel_phase",
+               "random": "base_random"}
+
+
+def _base_arrays(bm):
+    """The config's ``plant.base_motion`` as a BaseArrays (components/base_motion.py)."""
+    if bm.kind == "none":
+        return _base_motion.still()
+    if bm.kind == "sinusoid":
+        return _base_motion.sinusoid(np.radians(np.array(bm.amplitude_deg_s, np.float64)),
+                                     np.array(bm.frequency_hz, np.float64))
+    return _base_motion.profile_arrays(bm.psd_profile())   # a PSD profile (config/)
+
+
+def base_fields(b) -> dict:
+    """A BaseArrays as the plant's base_* fields (float64 (3, K) arrays)."""
+    return {BASE_FIELDS[k]: np.asarray(v, dtype=np.float64) for k, v in b._asdict().items()}
 
 
 class EncoderDecoding(NamedTuple):

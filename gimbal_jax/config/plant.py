@@ -155,20 +155,35 @@ class Backlash:
 
 @dataclass(frozen=True)
 class BaseMotion:
-    """Angular rate of the platform the gimbal sits on, base frame axes x, y, z.
+    """Motion of the platform the gimbal sits on, base frame axes x, y, z.
 
-    ``sinusoid``: ω_b,j(t) = amplitude_j · sin(2π f_j t).
+    ``none``: a fixed base.  ``sinusoid``: ω_b,j(t) = amplitude_j · sin(2π f_j t).
+    A profile name (``vehicle``, ``ship``, ``multirotor``, ``fixed_wing``: the shipped
+    PSD tables, gimbal_jax/data/base_profiles/) or a profile .yaml path: angular rate
+    and linear acceleration drawn per case from the PSDs (config/base_profile.py);
+    linear acceleration acts through the bodies' mass imbalance (``com_m``).
     """
 
-    kind: str = spec("none", choices=("none", "sinusoid"))
+    kind: str = spec("none", doc="none, sinusoid, a shipped profile name or a profile .yaml")
     amplitude_deg_s: Vec = spec((0.0, 0.0, 0.0), length=3, ge=0, doc="deg/s per base axis")
     frequency_hz: Vec = spec((1.0, 1.0, 1.0), length=3, ge=0, doc="Hz per base axis")
 
     def __validate__(self, path: str) -> None:
-        if self.kind == "none" and any(a != 0.0 for a in self.amplitude_deg_s):
+        if self.kind != "sinusoid" and any(a != 0.0 for a in self.amplitude_deg_s):
             raise ConfigError(f"{path}.amplitude_deg_s",
-                              f"expected zeros (kind is 'none'), found "
+                              f"expected zeros (kind is {self.kind!r}), found "
                               f"{list(self.amplitude_deg_s)}; set kind: sinusoid")
+        if self.kind not in ("none", "sinusoid"):
+            from .base_profile import load_profile
+            load_profile(self.kind, f"{path}.kind")   # one error naming the key or file
+
+    def psd_profile(self):
+        """The PSD profile ``kind`` names (components/base_motion.Profile); None for
+        ``none`` and ``sinusoid``."""
+        if self.kind in ("none", "sinusoid"):
+            return None
+        from .base_profile import load_profile
+        return load_profile(self.kind)[0]
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,9 @@ paper) in ``model.substeps`` sub-steps of h = dt/substeps:
    (trapezoidal): the contact's path is that of the midpoint rule, which keeps the
    spring's energy and is stable whatever h·ω_contact;
 7. base attitude R_b⁺ = R_b · exp(h [ω_b(t + h/2)]×), gravity in base axes
-   g_b = R_bᵀ g; ω_b, ω̇_b of the sub-step taken at its midpoint t + h/2.
+   g_b = R_bᵀ g − a_b (the base's linear acceleration a_b felt as gravity);
+   ω_b, ω̇_b, a_b of the sub-step taken at its midpoint t + h/2 (the base motion's
+   sinusoids, components/base_motion.py).
 
 Rigid-body terms, ``rigid_every`` sub-steps per evaluation (default: once per
 control period).  At the start of each group of sub-steps M(q0), h(q0, q̇0, t),
@@ -56,6 +58,7 @@ import jax.numpy as jnp
 
 from ..components.drive_substep import (DriveState, JointArrays, drive_params, drive_substep,
                                         two_sum)
+from ..components import base_motion as _base_motion
 from ..components.plant_arrays import plant_arrays_from_config
 from .chain import Chain, chain_from_config
 from .drivetrain import backlash_energy
@@ -64,7 +67,7 @@ from .static import batched_like, is_zero
 from .dynamics import (Bodies, RigidLinearisation, kinetic_energy, linearised_components,
                        potential_energy, rigid_body_terms, rigid_linearisation)
 
-__all__ = ["PlantModel", "PlantState", "StepInfo", "base_rate", "two_sum", "magnetic_energy",
+__all__ = ["PlantModel", "PlantState", "StepInfo", "base_gravity", "base_rate", "two_sum", "magnetic_energy",
            "plant_energy", "plant_init", "plant_model_from_config", "plant_model_to_numpy",
            "plant_rollout", "plant_step", "plant_step_info"]
 
@@ -105,8 +108,14 @@ class PlantModel:
 
     chain:  kinematic chain (geometry.py); bodies: link rigid bodies (dynamics.py)
     gravity:          (3,) m/s^2, base axes at t = 0 (the inertial frame)
-    base_amplitude:   (3,) rad/s, base angular-rate amplitude per base axis
-    base_frequency:   (3,) Hz
+    base_amplitude, base_frequency, base_band, base_phase: (3, K) rad/s, Hz, –, rad:
+        the base's angular rate as K sinusoids per base axis (components/base_motion.py
+        BaseArrays, B1/B2; (3,) is read as K = 1); a PSD profile's frequencies and
+        phases are drawn per case (``base_random`` 1.0) by ``sim.loop.simulate``
+    base_accel_amplitude, base_accel_frequency, base_accel_band, base_accel_phase:
+        (3, K) m/s², Hz, –, rad: the base's linear acceleration, likewise (it acts
+        through the bodies' mass imbalance: gravity R_bᵀ g − a_b, :func:`base_gravity`)
+    base_random: () 1.0 where the base motion is a PSD profile drawn per case
     resistance (Ω), inductance (H), torque_constant (N m/A), back_emf (V s/rad),
     rotor_inertia (kg m^2, motor shaft), motor_coulomb (N m, motor shaft = k_t I_0):
         (n,) per joint
@@ -131,6 +140,13 @@ class PlantModel:
     gravity: jnp.ndarray
     base_amplitude: jnp.ndarray
     base_frequency: jnp.ndarray
+    base_band: jnp.ndarray
+    base_phase: jnp.ndarray
+    base_accel_amplitude: jnp.ndarray
+    base_accel_frequency: jnp.ndarray
+    base_accel_band: jnp.ndarray
+    base_accel_phase: jnp.ndarray
+    base_random: jnp.ndarray
     resistance: jnp.ndarray
     inductance: jnp.ndarray
     torque_constant: jnp.ndarray
@@ -276,9 +292,19 @@ def plant_init(model: PlantModel, q0=None, qd0=None) -> PlantState:
 # --------------------------------------------------------------------------- physics
 
 def base_rate(model: PlantModel, t) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """(ω_b, ω̇_b) (3,) rad/s, rad/s^2: ω_b = A sin(2π f t), base axes."""
-    w = 2.0 * jnp.pi * model.base_frequency
-    return model.base_amplitude * jnp.sin(w * t), model.base_amplitude * w * jnp.cos(w * t)
+    """(ω_b, ω̇_b) (3,) rad/s, rad/s^2 in base axes: Σ_k A sin(2π f t + φ), (B1)."""
+    return _base_motion.rate(model.base_amplitude, model.base_frequency, model.base_phase,
+                             t, jnp)
+
+
+def base_gravity(model: PlantModel, base_rotation, t) -> jnp.ndarray:
+    """g_eff (3,) m/s², base axes: R_bᵀ g − a_b(t), the gravity the bodies feel on an
+    accelerating base (a_b the base's linear acceleration, components/base_motion.py)."""
+    g = matvec(base_rotation.T, model.gravity)
+    if is_zero(model.base_accel_amplitude):   # no linear base motion, known at trace time
+        return g
+    return g - _base_motion.accel(model.base_accel_amplitude, model.base_accel_frequency,
+                                  model.base_accel_phase, t, jnp)
 
 
 def _so3_exp(phi: jnp.ndarray) -> jnp.ndarray:
@@ -302,7 +328,8 @@ def _linearise(model: PlantModel, state: PlantState, h, k0, r):
     """Rigid-body terms at the state (start of sub-step k0) for the next r sub-steps:
     base rate at the group's midpoint time, gravity in base axes at its start."""
     wb, wbd = base_rate(model, state.t + (state.t_lo + (k0 + 0.5 * r) * h))
-    g_base = matvec(state.base_rotation.T, model.gravity)  # g_b = R_bᵀ g
+    g_base = base_gravity(model, state.base_rotation,   # R_bᵀ g − a_b
+                          state.t + (state.t_lo + (k0 + 0.5 * r) * h))
     return rigid_linearisation(model.chain, model.bodies, state.q, state.qd, wb, wbd, g_base)
 
 
@@ -362,7 +389,7 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
         def body(c, k):
             s, acc = c
             wb, wbd = base_rate(model, s.t + (s.t_lo + (k + 0.5) * h))
-            g_base = matvec(s.base_rotation.T, model.gravity)
+            g_base = base_gravity(model, s.base_rotation, s.t + (s.t_lo + (k + 0.5) * h))
             rigid = rigid_body_terms(model.chain, model.bodies, s.q, s.qd, wb, wbd, g_base)
             s, diag = _substep(model, s, d, v_sat, tau_d, h, k, rigid)
             return (s, add(acc, diag)), None

@@ -26,6 +26,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..compiled import cached
+from ..components import base_motion
+from ..components.plant_arrays import BASE_FIELDS
 from ..components.predictor import default_predictor_params
 from .controller import Gains, default_gains
 from .disturbances import SCENARIOS, scenario_index
@@ -225,14 +227,16 @@ def broadcast_cases(plant, solver_params, scenario, trajectory, seed, *, gains=N
     out = out._replace(scenario=sc, trajectory=np.asarray(trajectory, np.int32),
                        seed=(np.asarray(seed, np.int64) & 0xFFFFFFFF).astype(np.uint32))
     is_base = sc == scenario_index("base")
-    if is_base.any():
+    if is_base.any():   # the ``base`` scenario's sinusoid replaces the plant's base motion
         import dataclasses
-        amp = np.asarray(out.plant.base_amplitude).copy()
-        freq = np.asarray(out.plant.base_frequency).copy()
-        amp[is_base] = np.radians(base_amplitude_deg_s)
-        freq[is_base] = base_frequency_hz
-        out = out._replace(plant=dataclasses.replace(out.plant, base_amplitude=amp,
-                                                     base_frequency=freq))
+        k = np.shape(out.plant.base_amplitude)[-1]
+        sin = base_motion.sinusoid(np.radians(base_amplitude_deg_s), base_frequency_hz, k)
+        fields = {}
+        for name, field in BASE_FIELDS.items():
+            arr = np.asarray(getattr(out.plant, field)).copy()
+            arr[is_base] = getattr(sin, name)
+            fields[field] = arr
+        out = out._replace(plant=dataclasses.replace(out.plant, **fields))
     return out
 
 

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from ..names import PREDICTOR_CHOICES
-from ..components import thermal
+from ..components import base_motion, thermal
 from ..components.replicates import initial_conditions
 from ..components import sensors as sens
 from ..model.encoders import encoder_reading
@@ -433,6 +433,20 @@ def ik_period(lp: _Loop, state: LoopState, k):
     return state._replace(predictor=new), out
 
 
+def _realise_base(model: PlantModel, seed) -> PlantModel:
+    """The case's sample of a PSD base profile (components/base_motion.py, B2): each
+    component's frequency inside its band and its phase, from the seed's hash streams;
+    a fixed base or a sinusoid (``base_random`` known 0 at trace time) is left as is."""
+    if is_zero(model.base_random):
+        return model
+    f, ph = base_motion.realise(model.base_frequency, model.base_band, model.base_random,
+                                seed, base_motion.RATE_STREAM, jnp)
+    fa, pa = base_motion.realise(model.base_accel_frequency, model.base_accel_band,
+                                 model.base_random, seed, base_motion.ACCEL_STREAM, jnp)
+    return dataclasses.replace(model, base_frequency=f, base_phase=ph,
+                               base_accel_frequency=fa, base_accel_phase=pa)
+
+
 def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     """Run one case (pure; jit/vmap at the edge — see batch.run_batch).
 
@@ -448,6 +462,8 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     solver = spec.make_solver()
     seed = case.seed.astype(jnp.uint32)
     root = jax.random.key(seed)
+    case = case._replace(plant=_realise_base(model, seed))
+    model = case.plant
 
     # Replicate initial conditions from the seed: target phase, gap position, joint error.
     ic = initial_conditions(seed, model.n_joints, period_s(case.trajectory),

@@ -34,6 +34,7 @@ from typing import Mapping, NamedTuple
 
 import numpy as np
 
+from ..components import base_motion as _base_motion
 from ..components import drivetrain as DT
 from ..components import sensors as _sensors
 from ..components.drive_substep import (DriveState, JointFloats, drive_params, drive_substep,
@@ -280,9 +281,19 @@ def _so3_exp(phi):
 
 
 def base_rate(p: Params, t: float):
-    """(ω_b, ω̇_b) (3,) rad/s, rad/s^2: ω_b = A sin(2π f t)."""
-    w = 2.0 * np.pi * p["base_frequency"]
-    return p["base_amplitude"] * np.sin(w * t), p["base_amplitude"] * w * np.cos(w * t)
+    """(ω_b, ω̇_b) (3,) rad/s, rad/s^2 in base axes, (B1) of components/base_motion.py."""
+    return _base_motion.rate(p["base_amplitude"], p["base_frequency"],
+                             p.get("base_phase", 0.0 * p["base_amplitude"]), t, np)
+
+
+def base_gravity(p: Params, Rb, t: float) -> tuple:
+    """g_eff 3-tuple m/s², base axes: R_bᵀ g − a_b(t) (as model/plant.base_gravity)."""
+    g = Rb.T @ p["gravity"]
+    amp = p.get("base_accel_amplitude")
+    if amp is not None and np.any(amp):
+        g = g - _base_motion.accel(amp, p["base_accel_frequency"], p["base_accel_phase"],
+                                   t, np)
+    return tuple(g.tolist())
 
 
 # --------------------------------------------------------------------------- step
@@ -363,17 +374,22 @@ def _period(p: Params, state: PlantState, voltage, disturbance_torque, dt, rigid
                                      f(state.current), f(state.q_lo), f(state.theta_lo))]
     u, tau_d = v_sat.tolist(), f(disturbance_torque)
     Rb = np.asarray(state.base_rotation, dtype=np.float64)
-    g_base = tuple((Rb.T @ p["gravity"]).tolist())
     t0, t_lo0 = state.t, state.t_lo
+    g_base = base_gravity(p, Rb, t0 + t_lo0)
+    accelerating = np.any(p.get("base_accel_amplitude", 0.0))
     diags = []
     lin = None
     for k in range(n_sub):
         wb, wbd = rigid.base_rate(t0 + (t_lo0 + (k + 0.5) * h))  # sub-step midpoint
+        if accelerating:   # the base's linear acceleration at the midpoint, as the JAX plant
+            g_base = base_gravity(p, Rb, t0 + (t_lo0 + (k + 0.5) * h))
         q, qd = [s.q for s in x], [s.qd for s in x]
         if r > 1:   # multirate: linearised rigid terms (as the JAX plant)
             if k % r == 0:
                 wl, wld = rigid.base_rate(t0 + (t_lo0 + (k + 0.5 * r) * h))
-                lin = rigid.linearisation(q, qd, wl, wld, g_base)
+                g_lin = (base_gravity(p, Rb, t0 + (t_lo0 + (k + 0.5 * r) * h))
+                         if accelerating else g_base)   # the group's midpoint, as JAX
+                lin = rigid.linearisation(q, qd, wl, wld, g_lin)
             M, bias = rigid.linearised_terms(lin, q, qd)
         else:
             M, bias = rigid.rigid_terms(q, qd, wb, wbd, g_base)
@@ -447,12 +463,8 @@ class _FastPlant:
         self.com = [tuple(c) for c in f("com")]
         self.inertia = [tuple(I) for I in np.reshape(p["inertia"], (n, 9)).tolist()]
         self.mass = f("mass")
-        # base rate ω_b = A sin(w t), ω̇_b = (A w) cos(w t), w = 2π f (as base_rate)
-        w = 2.0 * np.pi * p["base_frequency"]
-        self.base_w = w.tolist()
-        self.base_a = f("base_amplitude")
-        self.base_aw = (p["base_amplitude"] * w).tolist()
-        self.base_still = not any(self.base_a)   # ω_b ≡ 0: exp(h ω_b) = I exactly
+        self.p = p
+        self.base_still = not np.any(p["base_amplitude"])   # ω_b ≡ 0: exp(h ω_b) = I
 
     @staticmethod
     def inv(A: list) -> list:
@@ -464,9 +476,8 @@ class _FastPlant:
         """(ω_b, ω̇_b) 3-tuples at t, as :func:`base_rate`."""
         if self.base_still:
             return _Z3, _Z3
-        w, A, Aw = self.base_w, self.base_a, self.base_aw
-        return (tuple(A[c] * math.sin(w[c] * t) for c in range(3)),
-                tuple(Aw[c] * math.cos(w[c] * t) for c in range(3)))
+        wb, wbd = base_rate(self.p, t)
+        return tuple(wb.tolist()), tuple(wbd.tolist())
 
     # ---- rigid body (loops over the links; any n)
     def geometry(self, q):
