@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from .. import limits
+from ..components.plant_arrays import BASE_FIELDS
 from ..names import PREDICTOR_CHOICES
 from ..config.loader import read_yaml
 from ..config.schema import ConfigError, parse, spec, to_dict
@@ -115,6 +116,8 @@ CONFIG_AXES: dict[str, AxisTarget] = {
     _F + "smooth_width_rad_s": _plant("rad/s", "friction_width"),
     _B + "stiffness_Nm_per_rad": _plant("N·m/rad", "backlash_stiffness"),
     _B + "damping_Nm_s_per_rad": _plant("N·m·s/rad", "backlash_damping"),
+    # the base's motion: none, sinusoid, a profile name or file (config/base_profile.py)
+    "plant.base_motion.kind": _plant("–", *BASE_FIELDS.values()),
     "controller.predictor": AxisTarget("sim", ("prediction",), "–"),
     "controller.computation_delay_s": AxisTarget("sim", ("control_delay_steps",), "s"),
     **{f"controller.predictor_params.{k}": AxisTarget("predictor", (k,), "–")
