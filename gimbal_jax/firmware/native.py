@@ -1,8 +1,10 @@
 """The host build of the firmware core, loaded with ctypes (no JAX): build it
 (:func:`build_library`, cached by source hash), and drive its codec, controllers and
 device state machine from Python (:class:`NativeCore`, :class:`NativeDevice`).  The
-tests compare it with gimbal_jax.hil; a ``virtual-device --firmware native`` would serve
-:class:`NativeDevice` in place of :class:`gimbal_jax.hil.device.Firmware`."""
+tests compare it with gimbal_jax.hil; ``virtual-device --firmware native`` serves
+:class:`NativeDevice` (through firmware/virtual.py ``NativeFirmware``) in place of
+:class:`gimbal_jax.hil.device.Firmware`.  A build that cannot be made raises
+:class:`FirmwareBuildError` (one line: what is missing or the compiler's first error)."""
 from __future__ import annotations
 
 import ctypes as C
@@ -13,9 +15,11 @@ import tempfile
 
 import numpy as np
 
+from .. import GimbalJaxError
 from . import CORE_DIR, HOST_DIR, HOST_FLAGS, TEST_DIR, source_hash, sources
 
-__all__ = ["Config", "Sensors", "NativeCore", "NativeDevice", "build_library", "compiler"]
+__all__ = ["Config", "Sensors", "NativeCore", "NativeDevice", "FirmwareBuildError",
+           "build_library", "compiler"]
 
 MAX_JOINTS = 5
 PI_GAINS = ("kp_pos", "ki_pos", "kp_vel", "ki_vel", "k_ff", "k_emf", "vel_filter_hz",
@@ -26,16 +30,30 @@ STAB_GAINS = ("kp_pos", "ki_pos", "k_ff", "kp_rate", "ki_rate", "k_acc", "dob_hz
 STATES = ("off", "enabled", "hold", "faulted")  # gimbal_jax.hil.device's names, by code
 
 
+class FirmwareBuildError(GimbalJaxError, RuntimeError):
+    """The host build of the core cannot be made: no C++ compiler, or it failed."""
+
+
+def compiler_name() -> str:
+    """The compiler asked for: ``$CXX``, else ``g++``."""
+    return os.environ.get("CXX") or "g++"
+
+
 def compiler() -> str | None:
-    return shutil.which(os.environ.get("CXX", "g++"))
+    """The path of :func:`compiler_name` on PATH (or as given), None if there is none."""
+    return shutil.which(compiler_name())
 
 
 def build_library(out_dir: str | None = None) -> str:
     """The core + C ABI as a shared library (HOST_FLAGS), built into ``out_dir`` (default:
-    a per-user cache folder) unless a build of the same sources is there."""
+    a per-user cache folder) unless a build of the same sources is there.  Raises
+    :class:`FirmwareBuildError` without a compiler or when the compile fails."""
     cxx = compiler()
     if cxx is None:
-        raise RuntimeError("no C++ compiler (g++) to build the firmware core")
+        name = compiler_name()
+        raise FirmwareBuildError(
+            f"no C++ compiler {name!r} to build the firmware core (install g++, Debian "
+            f"package g++, or set CXX to a C++17 compiler)")
     flags = HOST_FLAGS + ("-fPIC", "-shared")
     key = source_hash(" ".join((cxx,) + flags).encode())
     out_dir = out_dir or os.path.join(tempfile.gettempdir(), f"gjx-firmware-{os.getuid()}")
@@ -46,7 +64,17 @@ def build_library(out_dir: str | None = None) -> str:
         cmd = [cxx, *flags, "-I", CORE_DIR, "-I", TEST_DIR,
                *sources(CORE_DIR), os.path.join(TEST_DIR, "gjx_describe.cpp"),
                *sources(HOST_DIR), "-o", tmp]
-        subprocess.run(cmd, check=True, capture_output=True, text=True)
+        try:
+            r = subprocess.run(cmd, capture_output=True, text=True)
+        except OSError as e:
+            raise FirmwareBuildError(f"{cxx}: cannot run ({e.strerror})") from None
+        if r.returncode != 0:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            first = next((ln for ln in r.stderr.splitlines() if "error" in ln),
+                         (r.stderr.strip().splitlines() or ["no message"])[0])
+            raise FirmwareBuildError(f"building the firmware core with {cxx} failed "
+                                     f"(status {r.returncode}): {first.strip()}")
         os.replace(tmp, lib)
     return lib
 
@@ -114,6 +142,7 @@ def _sig(lib):
         "gjx_device_reference": ([vp, vp], None),
         "gjx_device_set_test_hook": ([vp, vp, vp], None),
         "gjx_device_status": ([vp, vp], None),
+        "gjx_device_decoder_stats": ([vp, vp], None),
     }
     for name, (args, res) in sigs.items():
         f = getattr(lib, name)
@@ -288,6 +317,12 @@ class NativeDevice:
         """The device's own copy of its config (the C ABI's box starts with it): writing a
         field (clock_scale) changes what the device uses from then on."""
         return Config.from_buffer(self.mem)
+
+    def decoder_stats(self) -> dict:
+        """The counters of the device's own frame decoder (protocol.FrameDecoder's names)."""
+        a = np.zeros(8, np.int64)
+        self.core.lib.gjx_device_decoder_stats(self.mem, _ptr(a))
+        return dict(zip(STAT_NAMES, (int(x) for x in a)))
 
     def status(self) -> dict:
         a = np.zeros(6, np.int64)

@@ -9,8 +9,18 @@ tuples the transport numbers with its own sequence: TELEMETRY as ``protocol.tele
 and its decoded fields (the transport's telemetry faults apply to them; re-encoding a
 decoded frame gives its bytes back), every other frame through :func:`_raw`.
 
-A hook for ``gimbal-jax virtual-device --firmware native`` (hil/server.py, cli/hil.py):
-construct ``NativeFirmware(plant, dt=...)`` where ``Firmware(plant, ...)`` is made."""
+``gimbal-jax virtual-device --firmware native`` (cli/hil.py) makes a :class:`NativeFirmware`
+where the Python device makes ``Firmware(plant, ...)`` and hands it to hil/server.py's
+``VirtualDevice`` unchanged; :func:`load_core` builds the core first (or raises
+:class:`~gimbal_jax.firmware.native.FirmwareBuildError`, one line).
+
+What the pty server reads of a firmware beyond the transport's interface is here too:
+``decoder.stats()`` (the core's own decoder's counters), ``t``, ``boot_id``,
+``limit_clamps``.  Two differences from the Python device: the core parses with its own
+decoder at protocol version 2 (the transport's ``protocol_version`` fault re-encodes the
+frames the device sends, not what it accepts), and a late period on a simulated clock
+(the server's ``overrun``) is not flagged — the core sets FLAG_OVERRUN for skipped
+periods (:meth:`skip`) only, as the board's timer does."""
 from __future__ import annotations
 
 import random
@@ -21,7 +31,7 @@ from ..hil import protocol as pr
 from ..hil import timing as T
 from . import native
 
-__all__ = ["NativeFirmware", "config_for_plant"]
+__all__ = ["NativeFirmware", "config_for_plant", "load_core"]
 
 
 def _raw(seq: int, msg_id: int, payload: bytes) -> bytes:
@@ -29,14 +39,23 @@ def _raw(seq: int, msg_id: int, payload: bytes) -> bytes:
     return pr.encode_frame(msg_id, seq, payload)
 
 
-def config_for_plant(plant, dt: float, gains: dict | None = None) -> native.Config:
-    """The DeviceConfig of a plant twin (limits, encoder decoding, motor), the cascaded PI
-    with ``gains`` (default: components/controller.py DEFAULT_GAINS), hil/timing.py times."""
+def config_for_plant(plant, dt: float, gains: dict | None = None,
+                     controller: str = "cascaded_pi") -> native.Config:
+    """The DeviceConfig of a plant twin (limits, encoder decoding, motor), the period
+    ``dt`` (s), hil/timing.py times, and ``controller`` ("cascaded_pi" or "stabilised")
+    with ``gains`` ({name: scalar or (n,)}, twin/gimbal.py ``controller_gains``' units;
+    default for the cascaded PI: components/controller.py DEFAULT_GAINS)."""
     from ..components.controller import DEFAULT_GAINS
     from ..twin.gimbal import KinematicPlant
+    stab = controller == "stabilised"
+    if controller not in ("cascaded_pi", "stabilised"):
+        raise ValueError(f"controller {controller!r}: expected cascaded_pi or stabilised")
+    if stab and not gains:
+        raise ValueError("the stabilised controller needs its gains (controller_gains)")
     gains = gains or DEFAULT_GAINS
     c = native.Config()
-    c.n, c.controller, c.has_gyro = plant.n, pr.CONTROLLER_CASCADED_PI, 1
+    c.n, c.has_gyro = plant.n, 1
+    c.controller = pr.CONTROLLER_STABILISED if stab else pr.CONTROLLER_CASCADED_PI
     c.stall_check = 0 if isinstance(plant, KinematicPlant) else 1
     c.period_us = int(round(dt * 1e6))
     us = lambda s: int(round(s * 1e6))
@@ -52,33 +71,59 @@ def config_for_plant(plant, dt: float, gains: dict | None = None) -> native.Conf
         c.limit_lo[j], c.limit_hi[j] = lim[j, 0], lim[j, 1]
         c.gear_ratio[j], c.back_emf[j] = p["gear_ratio"][j], p["back_emf"][j]
         c.resistance[j], c.torque_constant[j] = p["resistance"][j], p["torque_constant"][j]
-        for k in native.PI_GAINS:
-            setattr(c.pi[j], k, float(np.broadcast_to(gains[k], (plant.n,))[j]))
+        group = c.stab[j] if stab else c.pi[j]
+        for k in (native.STAB_GAINS if stab else native.PI_GAINS):
+            setattr(group, k, float(np.broadcast_to(gains[k], (plant.n,))[j]))
     return c
 
 
 _CORE = {}
 
 
-def _core(path: str | None) -> native.NativeCore:
+def load_core(path: str | None = None) -> native.NativeCore:
+    """The loaded core at ``path`` (default: the host build, made now if its sources
+    changed; :class:`~gimbal_jax.firmware.native.FirmwareBuildError` if it cannot be)."""
     key = path or ""
     if key not in _CORE:
         _CORE[key] = native.NativeCore(path or native.build_library())
     return _CORE[key]
 
 
+class _DecoderView:
+    """``stats()`` of the device's own decoder, what the server reads of ``decoder``."""
+
+    def __init__(self, fw):
+        self.fw = fw
+
+    def stats(self) -> dict:
+        return self.fw.dev.decoder_stats()
+
+
 class NativeFirmware:
-    """The C++ core's Device over a plant twin, one :meth:`tick` per period ``dt``."""
+    """The C++ core's Device over a plant twin, one :meth:`tick` per period ``dt`` (s).
+
+    ``controller`` / ``gains``: as :func:`config_for_plant` (ignored with ``config``);
+    ``stuck_encoder_after_s``: device s after which joint 0's counts freeze (a sensor
+    fault, played on the counts the core reads).  The stabilised controller is given the
+    gravity torque at the measured angle (N m, twin/gimbal.py ``gravity_torque``), as
+    the Python device gives it; the Teensy layer passes 0 (no model on the board)."""
 
     def __init__(self, plant, dt: float = 1e-3, config: native.Config | None = None,
-                 boot_seed: int | None = None, library: str | None = None):
+                 boot_seed: int | None = None, library: str | None = None,
+                 controller: str = "cascaded_pi", gains: dict | None = None,
+                 stuck_encoder_after_s: float | None = None):
         self.plant = plant
         self.n = plant.n
         self.dt = float(dt)
-        self.core = _core(library)
-        self.config = config or config_for_plant(plant, self.dt)
+        self.core = load_core(library)
+        self.config = config or config_for_plant(plant, self.dt, gains, controller)
+        self.controller = ("stabilised" if self.config.controller == pr.CONTROLLER_STABILISED
+                           else "cascaded_pi")
+        self.stuck_after = stuck_encoder_after_s
+        self._stuck_counts = None
         self.version = pr.PROTOCOL_VERSION   # the core speaks this version only
-        self.decoder = None                  # (the core has its own)
+        self.overrun = False                 # set by the server; not passed on (see above)
+        self._decoder = _DecoderView(self)
         self._test_hook = None               # TEST_MODE: offered once a hook is set
         self._clock_scale = float(self.config.clock_scale)
         self._rng = random.Random(boot_seed)
@@ -86,11 +131,34 @@ class NativeFirmware:
         self.reboot()
 
     # -------------------------------------------------------------- device interface
-    def _sensors(self):
+    @property
+    def decoder(self):
+        """The core's decoder (its counters); the transport's assignment is ignored."""
+        return self._decoder
+
+    @decoder.setter
+    def decoder(self, _python_decoder):
+        pass
+
+    def _counts(self):
         counts, _ = self.plant.encoder()
-        return native.sensors(counts, self.plant.qd, self.plant.current)
+        if self.stuck_after is not None and hasattr(self, "dev") and self.t >= self.stuck_after:
+            if self._stuck_counts is None:
+                self._stuck_counts = counts.copy()
+            counts = counts.copy()
+            counts[0] = self._stuck_counts[0]
+        return counts
+
+    def _sensors(self, for_control: bool = True):
+        counts = self._counts()
+        tau = None
+        if for_control and self.controller == "stabilised":
+            from ..twin.gimbal import gravity_torque
+            tau = gravity_torque(self.plant.params, self.plant.counts_to_angle(counts))
+        return native.sensors(counts, self.plant.qd, self.plant.current, tau)
 
     def reboot(self):
+        """Power-up / reset: a new core Device (new boot id, clock 0, motors off)."""
         self.boot_id = self._rng.getrandbits(32) or 1
         self.boots += 1
         self.dev = native.NativeDevice(self.core, self.config, self.boot_id, self._sensors())
@@ -133,7 +201,7 @@ class NativeFirmware:
             self.plant.ref = self.dev.reference()   # KinematicPlant follows the reference
         self.v_cmd = v
         self.plant.step(v, self.dt)
-        return self._tuples(first + self.dev.finish(self._sensors()))
+        return self._tuples(first + self.dev.finish(self._sensors(for_control=False)))
 
     def skip(self, k: int):
         self.dev.skip(k)
@@ -153,7 +221,13 @@ class NativeFirmware:
 
     @property
     def t(self) -> float:
+        """Device time (s)."""
         return self.t_us * 1e-6
+
+    @property
+    def limit_clamps(self) -> int:
+        """References clamped to a joint limit since boot."""
+        return self.dev.status()["limit_clamps"]
 
     @staticmethod
     def _tuples(frames) -> list:

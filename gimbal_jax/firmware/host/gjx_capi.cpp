@@ -166,6 +166,9 @@ void gjx_device_set_test_hook(void* box, TestHook hook, void* ctx) {
   static_cast<DeviceBox*>(box)->dev.set_test_hook(hook, ctx);
 }
 void gjx_device_skip(void* box, uint32_t k) { static_cast<DeviceBox*>(box)->dev.skip(k); }
+void gjx_device_decoder_stats(const void* box, int64_t* s) {
+  gjx_decoder_stats(&static_cast<const DeviceBox*>(box)->dev.decoder(), s);
+}
 void gjx_device_status(const void* box, int64_t* s) {
   const Device& d = static_cast<const DeviceBox*>(box)->dev;
   const int64_t v[6] = {static_cast<int64_t>(d.state()), d.fault_code(), d.flags(), d.t_us(),
