@@ -864,6 +864,138 @@ def test_conformance_suite_passes_against_the_native_core(core, cfg):
     assert {k: r["result"] for k, r in res.items()} == dict.fromkeys(cf.CASES, "pass"), res
 
 
+def test_config_for_plant_is_the_generated_headers(core):
+    """virtual-device --firmware native configures the core from the config as `gimbal-jax
+    firmware` does (limits, encoder, motor, the stabilised gains of controller_gains =
+    sim/controller.py's, float32), for both controllers."""
+    from conftest import CONFIGS
+    from gimbal_jax.config import load_config
+    from gimbal_jax.firmware.generate import config_values, native_config
+    from gimbal_jax.firmware.virtual import config_for_plant
+    from gimbal_jax.twin.gimbal import PlantTwin, controller_gains
+    for name in ("two_axis.yaml", "two_axis_stabilised.yaml"):
+        path = os.path.join(CONFIGS, name)
+        cfg = load_config(path)
+        kind, gains = controller_gains(cfg)
+        ours = config_for_plant(PlantTwin(cfg), 1.0 / cfg.hardware.control_rate_hz, gains, kind)
+        ref = native_config(config_values(path))
+        for k in ("n", "controller", "period_us", "watchdog_hold_us", "watchdog_disable_us",
+                  "extrapolate_us", "inter_byte_timeout_us", "encoder_stall_us",
+                  "firmware_id"):
+            assert getattr(ours, k) == getattr(ref, k), (name, k)
+        for k in ("counts_per_rev", "reduction", "limit_lo", "limit_hi", "gear_ratio",
+                  "resistance", "torque_constant", "back_emf"):
+            assert list(getattr(ours, k)) == list(getattr(ref, k)), (name, k)
+        group, names = ("stab", native.STAB_GAINS) if kind == "stabilised" else \
+            ("pi", native.PI_GAINS)
+        for j in range(ours.n):
+            for k in names:
+                a, b = (getattr(getattr(c, group)[j], k) for c in (ours, ref))
+                assert a == pytest.approx(b, rel=2e-6), (name, j, k, a, b)
+
+
+def test_native_firmware_plays_a_stuck_encoder(core, cfg):
+    """--stuck-encoder-after with the native core: joint 0's counts freeze, the core's stall
+    check latches FAULT_ENCODER while it drives hard, as hil/device.py does."""
+    from gimbal_jax.firmware.virtual import NativeFirmware
+    from gimbal_jax.hil.transport import DeviceTransport
+    from gimbal_jax.twin.gimbal import PlantTwin
+    fw = NativeFirmware(PlantTwin(cfg, substeps=2), library=core.path,
+                        stuck_encoder_after_s=0.02)
+    tx = DeviceTransport(fw)
+    tx.start(0.0)
+    tx.receive(pr.command(pr.ENABLE, 1), 0.0)
+    sent = 1
+    for k in range(200):
+        if k % 20 == 0:
+            tx.receive(pr.command(pr.HEARTBEAT, 2 + k), k * 1e-3)
+            sent += 1
+        if k == 2:
+            tx.receive(pr.set_point(500, fw.t_us, [1.0, 0.5], [0.0, 0.0]), k * 1e-3)
+            sent += 1
+        tx.tick(k * 1e-3)
+        if fw.state == "faulted":
+            break
+    assert fw.status["fault"] == pr.FAULT_ENCODER and 0.05 <= fw.t < 0.2, fw.status
+    assert fw.decoder.stats()["frames"] == sent    # the core's own decoder counted them
+
+
+def _native_device(tmp_path, *args):
+    """`gimbal-jax virtual-device --firmware native` on a pty: (process, port, stats path)."""
+    import sys
+    link, stats = str(tmp_path / "ttyNATIVE"), str(tmp_path / "device.json")
+    proc = subprocess.Popen([sys.executable, "-m", "gimbal_jax.cli.main", "virtual-device",
+                             "--firmware", "native", "--link", link, "--stats", stats,
+                             "--max-seconds", "60", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port = proc.stdout.readline().strip()
+    assert port == link, proc.stderr.read()
+    return proc, port, stats
+
+
+def test_hil_runs_against_virtual_device_firmware_native(core, cfg, tmp_path, run_cli):
+    """`gimbal-jax hil` against `virtual-device --firmware native` (the C++ core's state
+    machine, codec and cascaded PI over the NumPy plant twin, on a pty): completes, every
+    telemetry sample valid and in order, no fault, DISABLE acknowledged, and tracks as
+    the Python device does in the simulator beside it (the same 0.05 deg bound as
+    tests/test_hil.py's Python-device run)."""
+    import signal
+    from conftest import CONFIGS, write_numpy_artifact
+    from gimbal_jax.hil.device import Firmware
+    from gimbal_jax.hil.reference import simulate_reference
+    from gimbal_jax.runtime import load_solver
+    from gimbal_jax.twin.gimbal import PlantTwin
+    native.build_library()             # the device process finds it built (its cache)
+    solver = write_numpy_artifact(tmp_path / "solver.npz", cfg.gimbal)
+    log = str(tmp_path / "hil.log")
+    proc, port, stats_path = _native_device(tmp_path)
+    try:
+        rc, out, err = run_cli(["hil", "--port", port, "--solver", solver, "--config",
+                                os.path.join(CONFIGS, "two_axis.yaml"), "--duration", "1.0",
+                                "--log", log, "--json"])
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=10)
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["stopped"] == "completed" and s["disable_confirmed"] is True
+    assert s["device"]["firmware_id"] == "gjx-core" and s["device"]["joints"] == 2
+    for k in ("faults", "crc_errors", "sequence_gaps", "out_of_limit_commands",
+              "unconfirmed_commands", "non_finite_frames", "stale_frames", "nacks"):
+        assert s[k] == 0, (k, s[k])
+    assert s["tracking_samples"] >= 990 and s["controller"]["gains_sent"] is True
+    with open(log) as f:
+        recs = [json.loads(line) for line in f]
+    tel = [r for r in recs if r["type"] == "telemetry" and not r.get("late")]
+    assert len(tel) >= s["tracking_samples"]
+    t = np.array([r["t_dev"] for r in tel])
+    assert np.all(np.diff(t) > 0)                                  # the core's clock
+    assert np.all(np.isfinite([r["q"] for r in tel]))
+    assert any(r["flags"] & pr.FLAG_ENABLED for r in tel)
+    ref = simulate_reference(load_solver(solver), Firmware(PlantTwin(cfg)), "circular", 1.0)
+    assert abs(s["los_error_deg"]["mean"] - ref["los_error_deg"]["mean"]) < 0.05, (
+        s["los_error_deg"], ref["los_error_deg"])
+    with open(stats_path) as f:
+        dev = json.load(f)
+    assert dev["boot_id"] == s["device"]["boot_id"]
+    assert dev["telemetry_sent"] >= s["telemetry_samples"] and dev["rx_crc_errors"] == 0
+
+
+@pytest.mark.parametrize("cxx,fragment", [
+    ("gjx-no-such-compiler", "no C++ compiler 'gjx-no-such-compiler'"),
+    ("false", "failed (status 1)")])
+def test_firmware_native_without_a_compiler_is_one_line(run_cli, monkeypatch, cxx, fragment):
+    """No C++ compiler (CXX names none on PATH), or one that fails: `virtual-device
+    --firmware native` says so in one line, exit 2, before any port is opened."""
+    from conftest import assert_one_line_error
+    from gimbal_jax.firmware import virtual
+    monkeypatch.setattr(virtual, "_CORE", {})         # no core loaded in this process yet
+    monkeypatch.setenv("CXX", cxx)
+    rc, out, err = run_cli(["virtual-device", "--firmware", "native", "--max-seconds", "1"])
+    assert_one_line_error(rc, err, "--firmware native", fragment)
+    assert out == ""
+
+
 def test_stabilised_device_runs_the_shared_law(tree, core):
     """A device built with the stabilised design (the generated config, tuned gains): its
     voltages are stab_step's on the extrapolated setpoint (NumPy float32), its SET_GAINS

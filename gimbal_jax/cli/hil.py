@@ -48,9 +48,15 @@ def add_parser(sub) -> None:
     v = sub.add_parser("virtual-device", help="a virtual gimbal on a pseudo-terminal",
                        description="Open a pseudo-terminal pair, print the port path as the "
                                    "first line of standard output, and serve the device "
-                                   "firmware (NumPy plant twin + cascaded PI at 1 kHz) on it "
-                                   "until SIGINT/SIGTERM or --max-seconds.")
+                                   "firmware (NumPy plant twin + the config's controller at "
+                                   "its control rate) on it until SIGINT/SIGTERM or "
+                                   "--max-seconds.")
     v.add_argument("--config", default=None, help="config YAML (default two_axis.yaml)")
+    v.add_argument("--firmware", default="python", choices=("python", "native"),
+                   help="the device logic: python (hil/device.py, default) or native: the "
+                        "C++ firmware core (gimbal_jax/firmware, built for this host with g++ "
+                        "or $CXX, cached) that is flashed to a board; exit 2 if it cannot be "
+                        "built")
     v.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     v.add_argument("--link", default=None,
                    help="keep a symlink PATH to the pty (removed on a simulated unplug)")
@@ -334,7 +340,6 @@ def _print_summary(s):
 
 
 def run_device_cmd(args) -> int:
-    from ..hil.device import Firmware
     from ..hil.server import Faults, VirtualDevice, write_stats
     from ..twin.gimbal import KinematicPlant, PlantTwin
 
@@ -360,12 +365,13 @@ def run_device_cmd(args) -> int:
     kind, gains = controller_gains(cfg)
     cls = KinematicPlant if args.plant == "kinematic" else PlantTwin
     rate = float(cfg.hardware.control_rate_hz)
+    make, what = _firmware_factory(args.firmware, 1.0 / rate, gains, kind,
+                                   args.stuck_encoder_after)
     plant = cls(cfg, substeps=args.substeps, seed=args.seed)
-    fw = Firmware(plant, dt=1.0 / rate, gains=gains, controller=kind,
-                  stuck_encoder_after_s=args.stuck_encoder_after)
-    keeps_up = _ticks_per_s(cls(cfg, substeps=args.substeps, seed=args.seed), rate, gains, kind)
-    print(f"virtual-device: {kind} controller at {rate:g} Hz (the config's control rate), "
-          f"gains from {args.config or default_config_path()}; this machine steps "
+    fw = make(plant)
+    keeps_up = _ticks_per_s(make(cls(cfg, substeps=args.substeps, seed=args.seed)))
+    print(f"virtual-device: {what}, {kind} controller at {rate:g} Hz (the config's control "
+          f"rate), gains from {args.config or default_config_path()}; this machine steps "
           f"{keeps_up:.0f} periods per s" + (
               "" if keeps_up >= rate * speed else
               f": it does not keep up, device time runs at about "
@@ -410,20 +416,42 @@ def run_device_cmd(args) -> int:
     return 0
 
 
-def _ticks_per_s(plant, rate, gains, kind) -> float:
-    """Control periods per wall second this machine steps (a scratch firmware, enabled,
-    holding: 0.2 s of device time)."""
+def _firmware_factory(name, dt, gains, kind, stuck_after):
+    """(plant -> firmware, a phrase naming it) for --firmware; the native core is built
+    (or found built) here, before the port opens: a build that cannot be made is one line."""
+    if name == "native":
+        from ..firmware.native import FirmwareBuildError
+        from ..firmware.virtual import NativeFirmware, load_core
+
+        try:
+            core = load_core()
+        except FirmwareBuildError as e:
+            raise UserError(f"--firmware native: {e}") from None
+        return (lambda plant: NativeFirmware(plant, dt=dt, library=core.path, controller=kind,
+                                             gains=gains, stuck_encoder_after_s=stuck_after),
+                f"native firmware (the C++ core, {os.path.basename(core.path)})")
+    from ..hil.device import Firmware
+
+    return (lambda plant: Firmware(plant, dt=dt, gains=gains, controller=kind,
+                                   stuck_encoder_after_s=stuck_after),
+            "python firmware (hil/device.py)")
+
+
+def _ticks_per_s(fw) -> float:
+    """Control periods per wall second this machine steps ``fw`` (a scratch firmware,
+    enabled, holding, a HEARTBEAT every 20 ms of device time: 0.2 s of device time)."""
     import time
 
     from ..hil import protocol as pr
-    from ..hil.device import Firmware
+    from ..hil import timing as T
 
-    fw = Firmware(plant, dt=1.0 / rate, gains=gains, controller=kind)
-    fw.handle(pr.FrameDecoder().feed(pr.command(pr.ENABLE, 1))[0])
-    k = max(20, int(0.2 * rate))
+    fw.receive(pr.command(pr.ENABLE, 1))
+    k = max(20, int(0.2 / fw.dt))
+    every = max(1, int(round(T.HEARTBEAT_S / fw.dt)))
     c0 = time.perf_counter()
-    for _ in range(k):
-        fw.last_heartbeat = fw.t
+    for i in range(k):
+        if i % every == 0:
+            fw.receive(pr.command(pr.HEARTBEAT, 2 + i))
         fw.tick()
     return k / max(time.perf_counter() - c0, 1e-9)
 
