@@ -83,6 +83,33 @@ def test_a_device_that_breaks_a_rule_fails_its_case(cfg):
     assert res["latched_fault"]["result"] == "fail"
 
 
+class _SlowClockLink(LoopbackLink):
+    """A device whose clock runs at half the host's: a virtual device whose plant twin
+    steps slower than real time (its INFO says clock scale 0, a simulated clock)."""
+
+    def now(self) -> float:
+        return 2.0 * self.clock
+
+
+def test_a_device_on_a_slow_simulated_clock_is_judged_on_its_own_clock(cfg):
+    """The watchdog cases wait for the device's clock (not the host's) and the flood counts
+    the frames the host kept against the device time they span: a device at half real
+    time passes, and one that never disables still fails."""
+    def suite(fw, cases):
+        link = _SlowClockLink(SimpleNamespace(port="loopback", baud=1), fw)
+        fw.clock_scale = 0.0
+        return {r["case"]: r for r in cf.run_suite(
+            link, encoder_decoding(cfg), chain_arrays_from_config(cfg.gimbal)["limits"],
+            cases)}
+
+    cases = ["lost_fault", "host_killed", "latched_fault", "flood"]
+    res = suite(Firmware(KinematicPlant(cfg), boot_seed=5), cases)
+    assert {k: r["result"] for k, r in res.items()} == dict.fromkeys(cases, "pass"), res
+    assert "simulated clock" in res["flood"]["evidence"]
+    res = suite(_NeverDisabling(KinematicPlant(cfg), boot_seed=5), ["host_killed"])
+    assert res["host_killed"]["result"] == "fail" and "still on" in res["host_killed"]["evidence"]
+
+
 def test_cli_against_the_virtual_device_over_a_pty(tmp_path, run_cli):
     link = str(tmp_path / "ttyCF")
     dev = subprocess.Popen([sys.executable, "-m", "gimbal_jax.cli.main", "virtual-device",

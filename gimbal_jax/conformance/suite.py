@@ -268,14 +268,26 @@ def case_partial_frame_then_silence(p):
             f"(timeout {T.INTER_BYTE_TIMEOUT_S * 1e3:g} ms + 10 ms transport slack)")
 
 
+#: the most host time a silent case waits per second of device time it needs (a virtual
+#: device on a simulated clock may run slower than real time: its watchdog is waited for)
+SLOW_CLOCK_WAIT = 10.0
+
+
 def _silent_until(p, what, seconds, drop_faults=False):
+    """ENABLE, one last HEARTBEAT, then silence until ``what(telemetry)`` holds or the
+    device clock has advanced ``seconds`` (device s: the watchdogs are the device's rule)
+    past the last frame, waiting at most SLOW_CLOCK_WAIT × ``seconds`` of host time.
+    (message or None, device ms from the last frame to it, FAULT frames seen)."""
     p.must(pr.ENABLE)
     p.fresh(0.03)
     p.send(pr.command(pr.HEARTBEAT, p.seq()))
     t_ref = p.last["t_us"]
     p.drop_faults, n0 = drop_faults, len(p.faults)
+    h_end, m = p.now() + SLOW_CLOCK_WAIT * seconds, None
     try:
-        m = p.pump(seconds, heartbeat=False, until=what)
+        while m is None and p.now() < h_end and \
+                ((p.last["t_us"] - t_ref) & 0xFFFFFFFF) * 1e-6 < seconds:
+            m = p.pump(min(0.05, seconds), heartbeat=False, until=what)
     finally:
         p.drop_faults = False
     dt = None if m is None else ((m["t_us"] - t_ref) & 0xFFFFFFFF) * 1e-3
@@ -301,7 +313,8 @@ def case_host_killed(p):
     hold, off = p.info["watchdog_hold_ms"], p.info["watchdog_disable_ms"]
     tol = 3e3 * _period(p)
     if m is None:
-        raise _Fail("motors still on after 1.5 × the watchdog disable time")
+        raise _Fail("motors still on after 1.5 × the watchdog disable time (device "
+                    "clock)")
     t_hold = None if not hold_at else dt - (m["t_us"] - hold_at[0]) * 1e-3
     ok = (m["fault"] == pr.FAULT_HOST_SILENT and t_hold is not None
           and hold - tol <= t_hold <= hold + tol + 15 and off - tol <= dt <= off + tol + 15)
@@ -420,14 +433,23 @@ def case_flood(p, repeat=3, seconds=0.5):
     p.pump(seconds)
     wall = p.now() - t0
     stale = fresh = 0
+    kept_us = []
     for m in p.tel:
         if seqs.update(m["seq_"]) >= 0:
             fresh += 1
+            kept_us.append(m["t_us"])
             stale += clock.update(m["t_us"], m["t_host"])[2]
     rate = p.info["control_rate_hz"]
+    # the frames the host must keep: the nominal rate over the wall time, or, from a
+    # device on a simulated clock (INFO clock scale 0, slower than real time), over the
+    # device time the kept frames span
+    span, on = wall, "wall"
+    if not p.info["clock_scale"] and kept_us:
+        span, on = ((kept_us[-1] - kept_us[0]) & 0xFFFFFFFF) * 1e-6 + 1.0 / rate, "device"
     ev = (f"{len(p.tel)} frames in {wall:.2f} s ({len(p.tel) / wall:.0f}/s): {fresh} kept, "
-          f"{seqs.duplicates} duplicates counted, {stale} stale")
-    if stale or seqs.duplicates < (repeat - 1) * fresh * 0.8 or fresh < 0.7 * rate * wall:
+          f"{seqs.duplicates} duplicates counted, {stale} stale"
+          + (f"; {span:.2f} s of device time (simulated clock)" if on == "device" else ""))
+    if stale or seqs.duplicates < (repeat - 1) * fresh * 0.8 or fresh < 0.7 * rate * span:
         raise _Fail(ev)
     return ev
 
