@@ -519,6 +519,28 @@ def test_loopback_clean_run_confirms_every_command(tmp_path, cfg, solver):
     assert _events(recs)[-1]["kind"] == "motors_disabled"
 
 
+def test_hil_report_shows_late_frames(tmp_path, cfg, solver, run_cli, capsys):
+    """Issue 25's late frames (a telemetry frame overtaken by a control frame numbered
+    later: here 1 ms of jitter around the ENABLE/DISABLE ACKs) are counted in the summary
+    and shown beside the other link counters: in hil-report's table and in hil's own
+    summary lines."""
+    from gimbal_jax.cli.hil import _print_summary
+    from gimbal_jax.hil.report import build_report
+
+    s, e, recs, _ = _loop(tmp_path, cfg, solver, faults=Faults(jitter_ms=1.0, seed=0))
+    assert e is None and s["stopped"] == "completed"
+    late = s["late_frames"]
+    assert late > 0 and late == sum(1 for r in recs if r["type"] == "telemetry"
+                                    and r.get("late"))
+    _, md = build_report(s["log"], simulate=False)
+    assert f"| late_frames | {late} |" in md
+    rc, out, err = run_cli(["hil-report", s["log"], "--no-sim"])
+    assert rc == 0 and f"| late_frames | {late} |" in out, err
+    capsys.readouterr()
+    _print_summary(s)
+    assert f"{late} late frames" in capsys.readouterr().out
+
+
 def test_hil_sends_the_configs_gains_acknowledged_and_logs_them(tmp_path, cfg, solver):
     """HilOptions.gains: SET_GAINS in parts before ENABLE, every part acknowledged, the
     set logged (gains_set), the device runs exactly those (float32); the summary says so."""

@@ -330,7 +330,8 @@ def _print_summary(s):
           f"{s['faults']} faults, {s['unexpected_holds']} unexpected holds, "
           f"{s['resets']} resets, {s['unconfirmed_commands']} unconfirmed commands")
     print(f"  trust            {s['bad_headers']} bad headers, {s['duplicate_frames']} "
-          f"duplicate + {s['replayed_frames']} replayed frames, {s['stale_frames']} stale")
+          f"duplicate + {s['replayed_frames']} replayed + {s.get('late_frames', 0)} late "
+          f"frames, {s['stale_frames']} stale")
     print("  motors           " + ("disabled (acknowledged)" if s["disable_confirmed"]
                                   else "DISABLE not confirmed"))
     print(f"  latency          compute p50 {fmt(s['host_compute_ms']['p50'], '.3f')} ms, "

@@ -225,9 +225,9 @@ def _markdown(rep, header, sps, tel, sim):
         L.append("| counter | value |\n|---|---:|")
         for k in ("telemetry_samples", "crc_errors", "resyncs", "bad_headers",
                   "partial_frames_dropped", "sequence_gaps", "missing_frames",
-                  "duplicate_frames", "replayed_frames", "stale_frames", "out_of_limit_commands",
-                  "reconnects", "resets", "faults", "unexpected_holds", "nacks",
-                  "command_retries", "unconfirmed_commands", "disable_confirmed"):
+                  "duplicate_frames", "replayed_frames", "late_frames", "stale_frames",
+                  "out_of_limit_commands", "reconnects", "resets", "faults", "unexpected_holds",
+                  "nacks", "command_retries", "unconfirmed_commands", "disable_confirmed"):
             L.append(f"| {k} | {s.get(k)} |")
         L.append("")
     if rep["events"]:
