@@ -243,24 +243,75 @@ def assert_one_line_error(rc: int, err: str, *fragments: str) -> str:
 
 # ------------------------------------------------------------------ a NumPy-only venv
 
+try:
+    import fcntl
+    _HAVE_FLOCK = True
+except ImportError:              # Windows: each xdist worker builds its own venv
+    _HAVE_FLOCK = False
+
+
 @pytest.fixture(scope="session")
 def numpy_venv(tmp_path_factory) -> pathlib.Path:
     """The python of a fresh venv (no system site-packages) holding NumPy alone, from the
-    package index; built once per session (about 20 s), skipped where NumPy cannot be
-    installed (offline).  Code runs there with ``PYTHONPATH`` naming the package (the
-    checkout, or a copy of the files under test): :func:`numpy_venv_env`."""
+    package index; built once per test run (about 5 s) and shared by the xdist workers
+    (the first to ask builds it under a file lock, the others wait for it), skipped where
+    NumPy cannot be installed (offline).  Code runs there with ``PYTHONPATH`` naming the
+    package (the checkout, or a copy of the files under test): :func:`numpy_venv_env`."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER") and _HAVE_FLOCK:
+        root = root.parent          # the run's folder, shared by its workers
+    with _file_lock(root / "numpy-venv.lock"):
+        failed = root / "numpy-venv.failed"
+        if failed.exists():
+            pytest.skip(failed.read_text())
+        py = root / "numpy-venv" / ("Scripts" if os.name == "nt" else "bin") / "python"
+        if not (root / "numpy-venv.done").exists():
+            reason = _build_numpy_venv(root / "numpy-venv")
+            if reason is not None:
+                failed.write_text(reason)
+                pytest.skip(reason)
+            (root / "numpy-venv.done").write_text("ok")
+    return py
+
+
+@contextlib.contextmanager
+def _file_lock(path):
+    """An exclusive lock on ``path`` across processes (POSIX ``flock``; none elsewhere,
+    where :func:`numpy_venv` is per worker)."""
+    if not _HAVE_FLOCK:
+        yield
+        return
+    with open(path, "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _build_numpy_venv(venv: pathlib.Path) -> str | None:
+    """A venv at ``venv`` with NumPy alone; None, or why NumPy could not be installed.
+    The venv gets no pip of its own: this interpreter's pip installs into it
+    (``pip --python``, pip >= 22.3; older pips: the venv's own, from ensurepip)."""
     import subprocess
     import sys
 
-    venv = tmp_path_factory.mktemp("numpy-venv") / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     py = venv / ("Scripts" if os.name == "nt" else "bin") / "python"
-    pip = subprocess.run([str(py), "-m", "pip", "install", "--disable-pip-version-check",
-                          "-q", "numpy"], capture_output=True, text=True, timeout=600)
+    pip_args = ["install", "--disable-pip-version-check", "-q", "numpy"]
+    try:
+        from pip import __version__ as pip_version
+        own_pip = tuple(int(x) for x in pip_version.split(".")[:2]) < (22, 3)
+    except (ImportError, ValueError):
+        own_pip = True
+    subprocess.run([sys.executable, "-m", "venv", *([] if own_pip else ["--without-pip"]),
+                    str(venv)], check=True, timeout=300)
+    cmd = ([str(py), "-m", "pip", *pip_args] if own_pip else
+           [sys.executable, "-m", "pip", "--python", str(py), *pip_args])
+    pip = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     if pip.returncode != 0:
-        pytest.skip(f"cannot install numpy from PyPI into the venv (offline?): "
-                    f"{pip.stderr.strip().splitlines()[-1:]}")
-    return py
+        return (f"cannot install numpy from PyPI into the venv (offline?): "
+                f"{pip.stderr.strip().splitlines()[-1:]}")
+    return None
 
 
 def numpy_venv_env(*paths, host_packages=(), links=None) -> dict:
