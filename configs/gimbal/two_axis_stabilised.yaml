@@ -64,6 +64,17 @@ hardware:
     full_scale_deg_s: 100.0           # [DS] +-100 deg/s (moving45's 45 deg/s fits)
     resolution_deg_s: 0.005           # [DS] 200 LSB per deg/s
     delay_s: 0.0                      # [E] sampled with the encoder
+  base_imu:                           # the platform's IMU: base rate and attitude for the
+    present: true                     # inertial hold and the gravity feed-forward
+    model: Analog Devices ADIS16470 class (tactical MEMS IMU)
+    noise_density_deg_s_rthz: 0.0057  # [DS] angular random walk 0.34 deg/sqrt(h)
+    bias_deg_s: 0.01                  # [E] residual after alignment (in-run stability 8 deg/h [DS])
+    bias_random_walk_deg_s_rts: 1.0e-4  # [E]
+    bandwidth_hz: 550.0               # [DS]
+    full_scale_deg_s: 2000.0          # [DS]
+    resolution_deg_s: 1.5e-6          # [DS] 32-bit burst output
+    delay_s: 1.0e-3                   # [E] data-ready to the gimbal controller (SPI / bus)
+    attitude_error_deg: 0.1           # [E] an aided AHRS, per axis
   driver:
     model: field-oriented BLDC driver (SimpleFOC / ODrive class)
     supply_V: 12.0                    # [T1] the paper's 12 V supply

@@ -143,12 +143,71 @@ class Gyro:
 
 
 @dataclass(frozen=True)
+class BaseImu:
+    """The platform's own IMU/INS (on the base, not the payload): the base angular rate
+    and attitude the controller reads wherever it needs the base's motion (the inertial
+    hold of the reference between IK updates, the gravity feed-forward).  Defaults:
+    a tactical-grade MEMS IMU of the Analog Devices ADIS16470 class.  Data-sheet values
+    (as recalled, the sheet could not be opened offline): angular random walk
+    0.34 deg/sqrt(h) = 0.0057 deg/s/rtHz, in-run bias stability 8 deg/h, range
+    +-2000 deg/s at 16 bit (0.1 deg/s LSB; 32-bit output 1.5e-6 deg/s, used here), 3 dB
+    bandwidth 550 Hz.  ESTIMATES [E]: residual bias after alignment 0.01 deg/s; bias
+    random walk 1e-4 deg/s/rts; delay 1 ms (data-ready to the gimbal controller over
+    SPI or a vehicle bus); attitude error 0.1 deg per axis (an aided AHRS).  Absent
+    from the paper's hardware, so ``present`` defaults to false: the controller then
+    assumes a fixed base (base rate 0, attitude the identity)."""
+
+    present: bool = spec(False)
+    model: str = spec("Analog Devices ADIS16470 class (tactical MEMS IMU)")
+    noise_density_deg_s_rthz: float = spec(0.0057, ge=0, doc="one-sided, deg/s/sqrt(Hz)")
+    bias_deg_s: float = spec(0.01, ge=0, doc="SD of the per-seed constant bias, deg/s")
+    bias_random_walk_deg_s_rts: float = spec(1.0e-4, ge=0, doc="deg/s/sqrt(s)")
+    bandwidth_hz: float = spec(550.0, gt=0, doc="first-order -3 dB bandwidth")
+    full_scale_deg_s: float = spec(2000.0, gt=0, doc="output clipped to +-full scale")
+    resolution_deg_s: float = spec(1.5e-6, gt=0, doc="one LSB, deg/s")
+    delay_s: float = spec(1.0e-3, ge=0, le=_MAX_DELAY_S, doc="measurement delay, s")
+    attitude_error_deg: float = spec(0.1, ge=0, le=10.0,
+                                     doc="SD per axis of the per-seed attitude error, deg")
+
+    def __validate__(self, path: str) -> None:
+        if self.resolution_deg_s > self.full_scale_deg_s:
+            raise ConfigError(f"{path}.resolution_deg_s",
+                              f"expected at most full_scale_deg_s ({self.full_scale_deg_s!r}), "
+                              f"found {self.resolution_deg_s!r}")
+
+
+@dataclass(frozen=True)
+class Tracker:
+    """Where the IK's target comes from.  ``ideal``: the true target position, no
+    latency (the paper's setting and protocol).  ``camera``: a video tracker on the
+    payload camera: a frame every 1/frame_rate_hz, its centroid delivered
+    ``latency_frames`` frames after capture with a centroid noise (pixels, SD per image
+    axis) seen through the optics (angle = noise · pitch / focal length), extrapolated
+    to the IK time from the last two frames, compensated for the base's rotation over
+    the latency by the base IMU (modelled as exact); outside the field of view the
+    target is lost and the IK coasts on its predictor (``track_lost_fraction``).
+    Defaults [E]: a machine-vision camera (3.45 um pixels, 50 mm lens: 69 urad per
+    pixel, 0.1 px centroid noise on a good target = 6.9 urad), 60 frames/s, one frame
+    of latency, a 5 deg field."""
+
+    kind: str = spec("ideal", choices=("ideal", "camera"))
+    frame_rate_hz: float = spec(60.0, gt=0, le=2000.0, doc="frames per second")
+    latency_frames: int = spec(1, ge=0, le=10, doc="frames between capture and delivery")
+    centroid_noise_px: float = spec(0.1, ge=0, le=100.0, doc="SD per image axis, px")
+    focal_length_mm: float = spec(50.0, gt=0, le=5000.0)
+    pixel_pitch_um: float = spec(3.45, gt=0, le=100.0)
+    field_of_view_deg: float = spec(5.0, gt=0, le=180.0, doc="full field of view")
+
+
+@dataclass(frozen=True)
 class Hardware:
     motor: Motor = spec(Motor())
     gearhead: Gearhead = spec(Gearhead())
     encoder: Encoder = spec(Encoder())
     load_encoder: LoadEncoder = spec(LoadEncoder())
     gyro: Gyro = spec(Gyro())
+    base_imu: BaseImu = spec(BaseImu())
+    tracker: Tracker = spec(Tracker())
     driver: Driver = spec(Driver())
     microcontroller: str = spec("Teensy 4.1 (ARM Cortex-M7 @ 600 MHz)")
     control_rate_hz: float = spec(1000.0, gt=0)

@@ -72,13 +72,26 @@ __all__ = ["PlantModel", "PlantState", "StepInfo", "base_gravity", "base_rate", 
            "plant_rollout", "plant_step", "plant_step_info"]
 
 
+def _tracker(tr) -> tuple:
+    """A ``hardware.tracker`` section as (frame rate Hz, latency frames, centroid noise
+    rad, half field of view rad); () for the ideal tracker."""
+    if tr.kind == "ideal":
+        return ()
+    noise = tr.centroid_noise_px * tr.pixel_pitch_um * 1e-6 / (tr.focal_length_mm * 1e-3)
+    return (float(tr.frame_rate_hz), int(tr.latency_frames), float(noise),
+            math.radians(tr.field_of_view_deg) / 2.0)
+
+
 @dataclasses.dataclass(frozen=True)
 class Sensors:
     """The plant's sensors besides the motor encoder's counts (static structure: a
     change recompiles).  Delays in s (whole control periods in the loop); the load
     encoder absent when ``load_encoder_bits`` = 0; the payload rate gyro absent when
     ``gyro`` is empty, else (noise density rad/s/√Hz, bias SD rad/s, bias random walk
-    rad/s/√s, bandwidth Hz, full scale rad/s, LSB rad/s), components/sensors.py."""
+    rad/s/√s, bandwidth Hz, full scale rad/s, LSB rad/s), components/sensors.py; the
+    base IMU (``hardware.base_imu``) likewise in ``base_imu`` (three base axes), with
+    its attitude error SD ``base_attitude_error`` (rad per axis); the target tracker
+    ``tracker`` () for the ideal one, else :func:`_tracker`'s tuple."""
 
     encoder_delay_s: float = 0.0
     load_encoder_bits: int = 0
@@ -86,20 +99,29 @@ class Sensors:
     load_encoder_delay_s: float = 0.0
     gyro: tuple = ()
     gyro_delay_s: float = 0.0
+    base_imu: tuple = ()
+    base_imu_delay_s: float = 0.0
+    base_attitude_error: float = 0.0
+    tracker: tuple = ()
 
     @classmethod
     def from_config(cls, hw) -> "Sensors":
         d = math.pi / 180.0
-        gy, le = hw.gyro, hw.load_encoder
-        gyro = () if not gy.present else (
-            gy.noise_density_deg_s_rthz * d, gy.bias_deg_s * d,
-            gy.bias_random_walk_deg_s_rts * d, gy.bandwidth_hz, gy.full_scale_deg_s * d,
-            gy.resolution_deg_s * d)
+        gy, le, bi = hw.gyro, hw.load_encoder, hw.base_imu
+        rate_sensor = lambda g: (
+            g.noise_density_deg_s_rthz * d, g.bias_deg_s * d,
+            g.bias_random_walk_deg_s_rts * d, g.bandwidth_hz, g.full_scale_deg_s * d,
+            g.resolution_deg_s * d)
+        gyro = rate_sensor(gy) if gy.present else ()
+        imu = rate_sensor(bi) if bi.present else ()
         return cls(encoder_delay_s=float(hw.encoder.delay_s),
                    load_encoder_bits=int(le.bits) if le.present else 0,
                    load_encoder_noise_counts=float(le.noise_counts),
                    load_encoder_delay_s=float(le.delay_s), gyro=tuple(float(x) for x in gyro),
-                   gyro_delay_s=float(gy.delay_s))
+                   gyro_delay_s=float(gy.delay_s), base_imu=tuple(float(x) for x in imu),
+                   base_imu_delay_s=float(bi.delay_s) if bi.present else 0.0,
+                   base_attitude_error=float(bi.attitude_error_deg) * d if bi.present else 0.0,
+                   tracker=_tracker(hw.tracker))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -317,6 +339,9 @@ def _so3_exp(phi: jnp.ndarray) -> jnp.ndarray:
     k = jnp.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]],
                   dtype=phi.dtype)
     return jnp.eye(3, dtype=phi.dtype) + a * k + b * _so3_mul(k, k)
+
+
+so3_exp = _so3_exp   # public: the sensors' attitude errors (sim/sensing.py)
 
 
 def _so3_mul(A, B):

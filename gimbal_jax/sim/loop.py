@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..names import PREDICTOR_CHOICES
+from ..names import PREDICTOR_CHOICES, SCENARIOS
 from ..components import base_motion, thermal
 from ..components.replicates import initial_conditions
 from ..components import sensors as sens
@@ -35,7 +35,9 @@ from ..components.stabilised import stab_init, stab_step
 from .controller import KINDS, controller_init, controller_step
 from .disturbances import WINDOW_S, disturbance_torque
 from .sensing import AuxSensors, AuxState
+from .metrics import RECOVERY_DEG, S3_WATCH_S, START_S, window_steps
 from .state import LoopState, Sensors, Sums
+from .tracking import TargetReading, target_reading
 from ..components.trajectories import STEP
 from .trajectories import STEP_TIME_S, period_s, target_point
 
@@ -182,6 +184,14 @@ class RunMetrics(NamedTuple):
     winding_over_limit: jnp.ndarray   # 1.0 when a winding would pass its rated temperature
     load_encoder_los_error_deg: jnp.ndarray  # mean LOS error the load encoder sees (NaN: none)
     gyro_error_rms_deg_s: jnp.ndarray  # RMS gyro reading − true inertial rate (NaN: no gyro)
+    # ISP metrics (sim/metrics.py says what each averages over)
+    window_rms_deg: jnp.ndarray       # RMS inside the disturbance window [1, 5] s (NaN: never)
+    los_error_p99_deg: jnp.ndarray    # of the trace samples after start-up (metrics.START_S)
+    los_jitter_10ms_urad: jnp.ndarray  # RMS smear inside 10 ms exposure windows (J1)
+    los_jitter_33ms_urad: jnp.ndarray  # ... inside 33 ms windows
+    s3_peak_deg: jnp.ndarray          # S3: the largest error in [2, 3) s (NaN: not S3)
+    s3_recovery_s: jnp.ndarray        # S3: onset to the last step over 0.002° in [2, 3) s
+    track_lost_fraction: jnp.ndarray  # IK periods with the target out of the tracker's view
     trace_deg: jnp.ndarray            # (n_trace,) LOS error samples
     los_azel_deg: jnp.ndarray         # (n_trace, 2) LOS azimuth/elevation (base frame), deg
 
@@ -261,8 +271,12 @@ class _Loop(NamedTuple):
     enc_seed: Any        # the motor encoder's noise stream (solvers/rng.py lane seed)
     th_coef: Any         # ThermalCoeffs: the exact zero-order-hold step (T4) over Δt
     aux: AuxSensors      # load encoder and payload gyro (sim/sensing.py)
+    tr_seed: Any         # the target tracker's noise stream (sim/tracking.py)
     band: jnp.ndarray    # () rad: the settling band
     hold_steps: int      # steps inside the band that count as settled
+    start_steps: int     # steps of start-up left out of jitter and p99 (metrics.START_S)
+    jitter_steps: tuple  # steps per exposure window (metrics.JITTER_WINDOWS_S)
+    recovery: jnp.ndarray  # () rad: S3's recovery threshold (metrics.RECOVERY_DEG)
 
     @property
     def dtype(self):
@@ -303,22 +317,48 @@ def _initial_state(lp: _Loop, start: _Start) -> LoopState:
     d_enc = sens.delay_samples(model.sensors.encoder_delay_s, 1.0 / spec.dt)
     aux0, aux_sums0 = lp.aux.init(start.plant)
     if spec.controller == "stabilised":
-        cs0 = stab_init(lp.aux.joint_rate(aux0, start.plant, q_meas0), start.q_ik, start.qd0,
-                        jnp)
+        cs0 = stab_init(lp.aux.joint_rate(aux0, q_meas0), start.q_ik, start.qd0, jnp)
     else:
         cs0 = controller_init(q_meas0)
+    hold = zn if (lp.aux.has_imu and spec.controller == "stabilised") else None
     return LoopState(plant=start.plant, thermal=thermal.ThermalState(zn, zn), controller=cs0,
                      voltage_delay=sens.delay_init(spec.control_delay_steps, zn, jnp),
                      predictor=_predictor0(lp.p_kind, start, lp.t_ik),
                      sensors=Sensors(q_meas0, sens.delay_init(d_enc, q_meas0, jnp), aux0),
-                     sums=Sums.zeros(model.n_joints, lp.dtype, aux_sums0))
+                     sums=Sums.zeros(model.n_joints, lp.dtype, aux_sums0,
+                                     len(lp.jitter_steps)), base_hold=hold)
 
 
-def _accumulate(lp: _Loop, sums: Sums, t1, err, err_enc, info, sat, th) -> Sums:
-    """Add one control step to the sums: the true LOS error err (rad) at t1 s, the
-    encoder-seen one, the plant's work/energy/current (``info``), saturation, the
-    thermal state th, and the settling run (lp.band rad held lp.hold_steps)."""
+def _isp_sums(lp: _Loop, sums: Sums, s1, t1, err, e_vec, in_win) -> Sums:
+    """The ISP metrics' sums after step count s1 (t1 s): the window's Σ e², the exposure
+    windows' jitter (sim/metrics.py, J1) and S3's peak and recovery."""
+    sq = jnp.dot(e_vec, e_vec)
+    active = s1 > lp.start_steps
+    vecs, sqs, var, cnt = [], [], [], []
+    for i, w in enumerate(lp.jitter_steps):
+        vec = sums.jitter_vec[i] + jnp.where(active, e_vec, 0.0)
+        acc = sums.jitter_sq[i] + jnp.where(active, sq, 0.0)
+        end = active & ((s1 - lp.start_steps) % w == 0)
+        mean = vec / w
+        var.append(sums.jitter_var[i] + jnp.where(end, acc / w - jnp.dot(mean, mean), 0.0))
+        cnt.append(sums.jitter_n[i] + end.astype(err.dtype))
+        vecs.append(jnp.where(end, 0.0, vec))
+        sqs.append(jnp.where(end, 0.0, acc))
+    in_s3 = (t1 > S3_WATCH_S[0]) & (t1 <= S3_WATCH_S[1])
+    return sums._replace(
+        window_err_sq=sums.window_err_sq + jnp.where(in_win, err * err, 0.0),
+        jitter_vec=jnp.stack(vecs), jitter_sq=jnp.stack(sqs), jitter_var=jnp.stack(var),
+        jitter_n=jnp.stack(cnt), s3_peak=jnp.maximum(sums.s3_peak, jnp.where(in_s3, err, 0.0)),
+        s3_last=jnp.where(in_s3 & (err > lp.recovery), t1, sums.s3_last))
+
+
+def _accumulate(lp: _Loop, sums: Sums, s1, t1, err, e_vec, err_enc, info, sat, th) -> Sums:
+    """Add one control step to the sums: the true LOS error err (rad) and error vector
+    e_vec (3,) at t1 s (step count s1), the encoder-seen error, the plant's
+    work/energy/current (``info``), saturation, the thermal state th, the settling run
+    (lp.band rad held lp.hold_steps) and the ISP metrics (:func:`_isp_sums`)."""
     in_win = (t1 > WINDOW_S[0]) & (t1 <= WINDOW_S[1])
+    sums = _isp_sums(lp, sums, s1, t1, err, e_vec, in_win)
     after = t1 > STEP_TIME_S
     run = jnp.where(after & (err < lp.band), sums.settle_run + 1, 0)
     newly = (run == lp.hold_steps) & jnp.isnan(sums.settle_time)
@@ -350,27 +390,70 @@ def _reference(spec: SimSpec, pst_new, pst_old, tau, j, t_ik):
     return tuple(jnp.where(use_new, a, b) for a, b in zip(ref, old))
 
 
-def _gravity_hold(case: Case, ps, q_hat):
-    """τ_g(q̂) = ∂V/∂q: the torque that holds the payload (controller's model)."""
-    model = case.plant
+def _gravity_hold(lp: "_Loop", aux: AuxState, q_hat):
+    """τ_g(q̂) = ∂V/∂q: the torque that holds the payload (controller's model), with
+    gravity in base axes from the attitude the controller reads (sensing.base_attitude:
+    the base IMU's, or the identity of an assumed fixed base)."""
+    case, model = lp.case, lp.case.plant
     if is_zero(case.gains.k_grav):
         return jnp.zeros(model.n_joints, model.gravity.dtype)
-    g_b = matvec(ps.base_rotation.T, model.gravity)
+    g_b = matvec(lp.aux.base_attitude(aux).T, model.gravity)
     return jax.grad(potential_energy, argnums=2)(model.chain, model.bodies, q_hat, g_b)
 
 
-def _control(lp: _Loop, cs, aux: AuxState, ps, q_meas, ref):
+def _control(lp: _Loop, cs, aux: AuxState, q_meas, ref):
     """(v, controller state, saturated): the controller's voltage from the (delayed)
-    encoder angles q_meas and, for the stabilised controller, the gyro (as joint rates)."""
+    encoder angles q_meas and, for the stabilised controller, the gyro (as joint rates)
+    and the base IMU's attitude: sensor readings only, no truth."""
     case, model, dt = lp.case, lp.case.plant, lp.dt
     q_ref, qd_ref, qdd_ref = ref
     if lp.spec.controller == "stabilised":
-        w = lp.aux.joint_rate(aux, ps, q_meas)
+        w = lp.aux.joint_rate(aux, q_meas)
         return stab_step(case.gains, cs, q_meas, w, q_ref, qd_ref, qdd_ref,
-                         _gravity_hold(case, ps, q_meas), dt, model.gear_ratio,
+                         _gravity_hold(lp, aux, q_meas), dt, model.gear_ratio,
                          model.resistance, model.torque_constant, model.back_emf, jnp)
     return controller_step(case.gains, cs, q_meas, q_ref, qd_ref, dt,
                            model.gear_ratio, model.back_emf)
+
+
+def _hold(lp: _Loop, state: LoopState, q_meas, ref):
+    """The inertial hold: the reference (q_r, q̇_r, q̈_r) plus the base IMU's joint
+    counter-rotation Δq_b, Δq̇_b (sensing.hold_rate), and Δq_b after the step; the
+    reference unchanged (and None) without a base IMU or a payload gyro."""
+    if state.base_hold is None:
+        return ref, None
+    dq = lp.aux.hold_rate(state.sensors.aux, q_meas)
+    q_r, qd_r, qdd_r = ref
+    return (q_r + state.base_hold, qd_r + dq, qdd_r), state.base_hold + dq * lp.dt
+
+
+class Command(NamedTuple):
+    """The controller side of one control step (:func:`command`)."""
+
+    voltage: Any        # (n,) V applied over the step (after the computation delay)
+    controller: Any     # the controller's state after the step
+    saturated: Any      # () bool: the controller's voltage saturated
+    base_hold: Any      # (n,) rad: the inertial hold after the step (None: none)
+    enc_delay: Any      # the encoder delay line after the read
+    voltage_delay: Any  # the computation delay line after the step
+
+
+def command(lp: _Loop, period: _Period, state: LoopState, j) -> Command:
+    """The controller side of control step s = k·ik_every + j: sense (the delayed
+    encoders, the gyro and base IMU readings carried in ``state.sensors``), the
+    reference (the predictor, the inertial hold), the controller's voltage through the
+    computation delay.  Reads the sensors, the controller's and the predictor's state,
+    never ``state.plant`` or the target (tests/test_isp.py poisons them)."""
+    spec, dt = lp.spec, lp.dt
+    t = (period.k * spec.ik_every + j).astype(lp.dtype) * dt
+    ref = _reference(spec, period.new, period.old, t - period.t_k, j, lp.t_ik)
+    # sense: the encoders at the start of step s, as delayed
+    enc_delay, q_meas = sens.delay_step(state.sensors.enc_delay, state.sensors.q_meas, jnp)
+    # control
+    ref, hold = _hold(lp, state, q_meas, ref)
+    v, cs, sat = _control(lp, state.controller, state.sensors.aux, q_meas, ref)
+    v_delay, v = sens.delay_step(state.voltage_delay, v, jnp)   # computation delay
+    return Command(v, cs, sat, hold, enc_delay, v_delay)
 
 
 def control_step(lp: _Loop, period: _Period, state: LoopState, j):
@@ -382,12 +465,8 @@ def control_step(lp: _Loop, period: _Period, state: LoopState, j):
     spec, case, model, dt = lp.spec, lp.case, lp.case.plant, lp.dt
     s = period.k * spec.ik_every + j
     t = s.astype(lp.dtype) * dt
-    ref = _reference(spec, period.new, period.old, t - period.t_k, j, lp.t_ik)
-    # sense: the encoders at the start of step s, as delayed
-    enc_delay, q_meas = sens.delay_step(state.sensors.enc_delay, state.sensors.q_meas, jnp)
-    # control
-    v, cs, sat = _control(lp, state.controller, state.sensors.aux, state.plant, q_meas, ref)
-    v_delay, v = sens.delay_step(state.voltage_delay, v, jnp)   # computation delay
+    cmd = command(lp, period, state, j)
+    v, cs, sat, hold, enc_delay, v_delay = cmd
     # actuate
     tau = disturbance_torque(case.scenario, t, s, lp.seed, model.n_joints, spec.dt,
                              case.disturbance_scale)
@@ -397,36 +476,62 @@ def control_step(lp: _Loop, period: _Period, state: LoopState, j):
     tgt = _target_base(case, ps, t1, lp.phase)
     cam, los = camera_ray(model.chain, ps.q)
     err = angle_between(los, tgt - cam)
+    d = tgt - cam
+    e_vec = los - d / jnp.sqrt(jnp.dot(d, d))     # the error vector (small angle), rad
     # as the encoders see it: the camera ray at the measured angles (paper's metric)
     qm = _encoder_angle(lp, ps, s + 1)            # ... and of step s + 1 (carried)
     cam_e, los_e = camera_ray(model.chain, qm)
     err_enc = angle_between(los_e, tgt - cam_e)
     th = jax.tree.map(lambda x: x.astype(lp.dtype), thermal.thermal_step(
         lp.th_coef, state.thermal, model.resistance * info.current_sq_mean, jnp))
-    sums = _accumulate(lp, state.sums, t1, err, err_enc, info, sat, th)
+    sums = _accumulate(lp, state.sums, s + 1, t1, err, e_vec, err_enc, info, sat, th)
     aux, aux_sums = lp.aux.step(state.sensors.aux, sums.aux, ps, s, tgt, dt)
     state = LoopState(plant=ps, thermal=th, controller=cs, voltage_delay=v_delay,
                       predictor=None, sensors=Sensors(qm, enc_delay, aux),
-                      sums=sums._replace(aux=aux_sums))
+                      sums=sums._replace(aux=aux_sums), base_hold=hold)
     return state, (err, los)  # LOS → az/el after decimation
 
 
-def ik_period(lp: _Loop, state: LoopState, k):
-    """IK period k: the target at t_k = k T (inertial → base frame with the base
-    attitude), the solver refining the previous solution, the predictor's update, then
-    the period's ``ik_every`` control steps (the inner scan).  Returns (state, per-step
-    (e, LOS), each (ik_every, ...))."""
-    spec, case = lp.spec, lp.case
-    t_k = k.astype(lp.dtype) * (spec.ik_every * lp.dt)
-    res = lp.solver.solve(Problem(case.plant.chain, _target_base(case, state.plant, t_k, lp.phase),
-                                  state.predictor.z1),
+def ik_update(lp: _Loop, state: LoopState, k, reading: TargetReading):
+    """The IK side of period k: the solver refines the previous solution (warm start)
+    towards the target ``reading`` (sim/tracking.py), and the predictor takes the
+    solution (less the inertial hold); a lost target (``reading.valid`` False) keeps the
+    warm start and feeds the predictor its own prediction (coasting).  Reads the
+    tracker's reading, the predictor's state and the hold, never the plant or the true
+    target.  Returns (predictor state after the update, sums)."""
+    case = lp.case
+    hold = state.base_hold   # the predictor works on IK solutions less the inertial hold
+    warm = state.predictor.z1 if hold is None else state.predictor.z1 + hold
+    res = lp.solver.solve(Problem(case.plant.chain, reading.point, warm),
                           jax.random.fold_in(lp.root, k), case.solver_params)
-    new = pred.predictor_update(lp.p_kind, case.predictor, state.predictor, res.q, lp.t_ik, jnp)
+    sample = res.q if hold is None else res.q - hold
+    lost = None
+    if case.plant.sensors.tracker:   # coast on the prediction while the target is lost
+        coast = pred.predictor_output(state.predictor, lp.t_ik)[0]
+        sample = jnp.where(reading.valid, sample, coast)
+        lost = state.sums.track_lost + (~reading.valid).astype(jnp.int32)
+    new = pred.predictor_update(lp.p_kind, case.predictor, state.predictor, sample, lp.t_ik,
+                                jnp)
     sums = state.sums._replace(
         ik_iterations=state.sums.ik_iterations + res.iterations.astype(lp.dtype),
         ik_stage_iterations=state.sums.ik_stage_iterations
         + res.stage_iterations.astype(lp.dtype),
         ik_error=state.sums.ik_error + res.error)
+    if lost is not None:
+        sums = sums._replace(track_lost=lost)
+    return new, sums
+
+
+def ik_period(lp: _Loop, state: LoopState, k):
+    """IK period k: the target the tracker gives at t_k = k T (sim/tracking.py), the IK
+    update (:func:`ik_update`), then the period's ``ik_every`` control steps (the inner
+    scan).  Returns (state, per-step
+    (e, LOS), each (ik_every, ...))."""
+    spec = lp.spec
+    t_k = k.astype(lp.dtype) * (spec.ik_every * lp.dt)
+    reading = target_reading(lp.case.plant.sensors.tracker, lp.case, state.plant, t_k,
+                             lp.phase, lp.tr_seed)
+    new, sums = ik_update(lp, state, k, reading)
     step = functools.partial(control_step, lp, _Period(k, t_k, new, state.predictor))
     state, out = jax.lax.scan(step, state._replace(predictor=None, sums=sums),
                               jnp.arange(spec.ik_every))
@@ -447,13 +552,10 @@ def _realise_base(model: PlantModel, seed) -> PlantModel:
                                base_accel_frequency=fa, base_accel_phase=pa)
 
 
-def simulate(spec: SimSpec, case: Case) -> RunMetrics:
-    """Run one case (pure; jit/vmap at the edge — see batch.run_batch).
-
-    Replicate initial conditions from the seed, a start on the IK solution moving with
-    the target (``_start``), the sensors and the motors' thermal model, then the nested
-    scan — IK periods (:func:`ik_period`), each over its control steps
-    (:func:`control_step`) — and the metrics from the running sums (``_run_metrics``)."""
+def setup(spec: SimSpec, case: Case) -> tuple[_Loop, LoopState]:
+    """(what the run reads, the loop state at t = 0) of one case (pure): replicate
+    initial conditions from the seed, a start on the IK solution moving with the target
+    (``_start``), the sensors and the motors' thermal model."""
     model = case.plant
     dt_arr = model.gravity.dtype
     if spec.controller == "stabilised" and not model.sensors.gyro:
@@ -493,13 +595,25 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
                phase=ic.phase_s, p_kind=pred.predictor_index(spec.prediction),
                enc_seed=lane_seed(jax.random.fold_in(root, 1 << 21)), th_coef=th_coef,
                aux=AuxSensors(model, root, spec.dt, dt_arr),
+               tr_seed=lane_seed(jax.random.fold_in(root, 1 << 26)),
                band=jnp.deg2rad(jnp.asarray(spec.settle_band_deg, dt_arr)),
-               hold_steps=round(spec.settle_hold_s / spec.dt))
+               hold_steps=round(spec.settle_hold_s / spec.dt),
+               start_steps=round(START_S / spec.dt), jitter_steps=window_steps(spec.dt),
+               recovery=jnp.deg2rad(jnp.asarray(RECOVERY_DEG, dt_arr)))
     # every leaf batched from the start: one batching pass (static.batched_like)
-    state0 = batched_like(_initial_state(lp, start), start.plant.q)
+    return lp, batched_like(_initial_state(lp, start), start.plant.q)
+
+
+def simulate(spec: SimSpec, case: Case) -> RunMetrics:
+    """Run one case (pure; jit/vmap at the edge — see batch.run_batch).
+
+    :func:`setup`, then the nested scan — IK periods (:func:`ik_period`), each over its
+    control steps (:func:`control_step`) — and the metrics from the running sums
+    (``_run_metrics``)."""
+    lp, state0 = setup(spec, case)
     state, (errs, los) = jax.lax.scan(functools.partial(ik_period, lp), state0,
                                       jnp.arange(spec.n_periods))
-    return _run_metrics(spec, model, case, state.sums, errs, los, lp.aux)
+    return _run_metrics(spec, lp.case.plant, lp.case, state.sums, errs, los, lp.aux)
 
 
 def _run_metrics(spec: SimSpec, model, case: Case, sums: Sums, errs, los, aux) -> RunMetrics:
@@ -518,12 +632,17 @@ def _run_metrics(spec: SimSpec, model, case: Case, sums: Sums, errs, los, aux) -
     is_step = case.trajectory == STEP
     i_rms = jnp.sqrt(sums.current_sq / N)
     aux_le, aux_gyro = aux.metrics(sums.aux, N)
+    jitter = 1e6 * jnp.sqrt(jnp.maximum(sums.jitter_var, 0.0)
+                            / jnp.maximum(sums.jitter_n, 1.0))   # µrad, (J1)
+    jitter = jnp.where(sums.jitter_n > 0, jitter, jnp.nan)
+    s3 = (case.scenario == SCENARIOS.index("S3")) & (spec.duration_s >= S3_WATCH_S[1])
     return RunMetrics(
         los_error_deg=deg(mean), los_error_sd_deg=deg(jnp.sqrt(var)),
         los_error_rms_deg=deg(jnp.sqrt(sums.err_sq / N)),
         los_error_p95_deg=jnp.percentile(trace, 95.0),
         los_error_max_deg=deg(sums.err_max),
-        window_error_deg=deg(sums.window_err / jnp.maximum(sums.window_steps, 1.0)),
+        window_error_deg=jnp.where(sums.window_steps > 0, deg(
+            sums.window_err / jnp.maximum(sums.window_steps, 1.0)), jnp.nan),
         settling_time_s=jnp.where(is_step, sums.settle_time, jnp.nan),
         energy_abs_J=sums.work_abs, energy_pos_J=sums.work_pos,
         electrical_energy_J=sums.elec_energy,
@@ -540,4 +659,12 @@ def _run_metrics(spec: SimSpec, model, case: Case, sums: Sums, errs, los, aux) -
         winding_rise_max_K=jnp.max(sums.winding_peak),
         winding_over_limit=jnp.any(sums.winding_peak > model.winding_margin).astype(dt_arr),
         load_encoder_los_error_deg=aux_le, gyro_error_rms_deg_s=aux_gyro,
+        window_rms_deg=jnp.where(sums.window_steps > 0, deg(jnp.sqrt(
+            sums.window_err_sq / jnp.maximum(sums.window_steps, 1.0))), jnp.nan),
+        los_error_p99_deg=jnp.percentile(trace[round(START_S / spec.dt) // spec.trace_every:]
+                                         if spec.duration_s > 2 * START_S else trace, 99.0),
+        los_jitter_10ms_urad=jitter[0], los_jitter_33ms_urad=jitter[1],
+        s3_peak_deg=jnp.where(s3, deg(sums.s3_peak), jnp.nan),
+        s3_recovery_s=jnp.where(s3, jnp.maximum(sums.s3_last - S3_WATCH_S[0], 0.0), jnp.nan),
+        track_lost_fraction=sums.track_lost.astype(dt_arr) / spec.n_periods,
         trace_deg=trace, los_azel_deg=azel)

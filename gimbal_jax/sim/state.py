@@ -47,9 +47,19 @@ class Sums(NamedTuple):
     ik_stage_iterations: Any  # (3,) –: Σ FABRIK iterations, DE/PSO/GA generations, LM steps
     ik_error: Any      # () rad: Σ over IK calls of the solver's own pointing error
     aux: AuxSums       # the load encoder's and the gyro's sums (sim/sensing.py)
+    track_lost: Any = None  # () int32: IK periods with the target outside the field of
+    #                         view (camera tracker, sim/tracking.py); 0 for the ideal one
+    window_err_sq: Any = None  # () rad²: Σ e² inside the disturbance window
+    jitter_vec: Any = None  # (w, 3) rad: Σ of the error vector over the current exposure
+    #                         window of each length (metrics.JITTER_WINDOWS_S)
+    jitter_sq: Any = None   # (w,) rad²: Σ |error vector|² over the current window
+    jitter_var: Any = None  # (w,) rad²: Σ over finished windows of their variance (J1)
+    jitter_n: Any = None    # (w,) –: finished windows (after metrics.START_S)
+    s3_peak: Any = None     # () rad: max e after S3's onset (metrics.S3_WATCH_S)
+    s3_last: Any = None     # () s: the last time e was over the recovery threshold there
 
     @classmethod
-    def zeros(cls, n: int, dtype, aux: AuxSums) -> "Sums":
+    def zeros(cls, n: int, dtype, aux: AuxSums, n_windows: int = 2) -> "Sums":
         """The sums at t = 0: zeros, no settling time yet (NaN)."""
         zero = jnp.zeros((), dtype)
         zn = jnp.zeros(n, dtype)
@@ -58,7 +68,12 @@ class Sums(NamedTuple):
                    saturated=jnp.int32(0), current_peak=zn, current_sq=zn, winding_peak=zn,
                    settle_run=jnp.int32(0), settle_time=jnp.asarray(jnp.nan, dtype),
                    ik_iterations=zero, ik_stage_iterations=jnp.zeros(3, dtype),
-                   ik_error=zero, aux=aux)
+                   ik_error=zero, aux=aux, track_lost=jnp.int32(0), window_err_sq=zero,
+                   jitter_vec=jnp.zeros((n_windows, 3), dtype),
+                   jitter_sq=jnp.zeros(n_windows, dtype),
+                   jitter_var=jnp.zeros(n_windows, dtype),
+                   jitter_n=jnp.zeros(n_windows, dtype), s3_peak=zero,
+                   s3_last=jnp.asarray(-1.0, dtype))
 
 
 class LoopState(NamedTuple):
@@ -73,3 +88,6 @@ class LoopState(NamedTuple):
     #                     period; None inside a period (the inner scan does not carry it)
     sensors: Sensors
     sums: Sums
+    base_hold: Any = None  # (n,) rad: Δq_b, the joint counter-rotation integrated from the
+    #                        base IMU since t = 0 (the inertial hold, loop._reference);
+    #                        None without a base IMU

@@ -19,6 +19,9 @@ UNITS = {
     "current_rms_A": "A", "current_rms_over_rated": "–", "electrical_power_W": "W",
     "winding_rise_max_K": "K", "winding_over_limit": "flag",
     "load_encoder_los_error_deg": "deg", "gyro_error_rms_deg_s": "deg/s",
+    "window_rms_deg": "deg", "los_error_p99_deg": "deg", "los_jitter_10ms_urad": "µrad",
+    "los_jitter_33ms_urad": "µrad", "s3_peak_deg": "deg", "s3_recovery_s": "s",
+    "track_lost_fraction": "–",
 }
 
 #: how current_peak_A and current_rms_A are defined (simulate --help, README, reports)
