@@ -106,13 +106,13 @@ def dataclasses_replace_base(model):
 
 @functools.lru_cache(maxsize=None)
 def _moving_base_runs(tmp: str):
-    """Multirotor base, S2, 1 s, 2 seeds: the stabilised design with and without the
+    """Multirotor base, S2, 1.2 s, 2 seeds: the stabilised design with and without the
     base IMU (without it the controller takes the base as fixed)."""
     tmp_path = pathlib.Path(tmp)
     out = {}
     for imu in (True, False):
         spec, cases = _spec_cases(_config(tmp_path, f"mb{imu}", base="multirotor", imu=imu),
-                                  1.0, seeds=(0, 1))
+                                  1.2, seeds=(0, 1))
         out[imu] = run_batch(spec, cases)
     return out
 
