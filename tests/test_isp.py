@@ -106,13 +106,13 @@ def dataclasses_replace_base(model):
 
 @functools.lru_cache(maxsize=None)
 def _moving_base_runs(tmp: str):
-    """Multirotor base, S2, 1.2 s, 2 seeds: the stabilised design with and without the
-    base IMU (without it the controller takes the base as fixed)."""
+    """Multirotor base, no disturbance torque, 1.2 s, 2 seeds: the stabilised design with
+    and without the base IMU (without it the controller takes the base as fixed)."""
     tmp_path = pathlib.Path(tmp)
     out = {}
     for imu in (True, False):
         spec, cases = _spec_cases(_config(tmp_path, f"mb{imu}", base="multirotor", imu=imu),
-                                  1.2, seeds=(0, 1))
+                                  1.2, scenarios=("none",), seeds=(0, 1))
         out[imu] = run_batch(spec, cases)
     return out
 
@@ -128,7 +128,7 @@ def test_inertial_hold_stabilises_a_moving_base(tmp_path_factory):
                   < np.asarray(without.los_jitter_33ms_urad))
     for r in (with_imu, without):
         assert np.all(np.isfinite(np.asarray(r.los_jitter_10ms_urad)))
-        assert np.all(np.asarray(r.window_error_deg) > 0)
+        assert np.all(np.asarray(r.window_error_deg) > 0)   # the window [1, 5] s reached
 
 
 @pytest.mark.slow

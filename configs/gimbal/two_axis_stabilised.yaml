@@ -43,6 +43,8 @@ hardware:
     thermal_time_constant_winding_s: 20.0              # [E]
     thermal_time_constant_housing_s: 600.0             # [E]
     max_winding_temperature_C: 125.0                   # [E] class-F enamel with margin
+    cogging_Nm: 0.002                 # [E] low-cogging gimbal winding (1-3 mN m class)
+    cogging_periods_per_rev: 84       # [D] 12 slots / 14 poles: lcm(12, 14) = 84 per turn
   gearhead:                           # none: direct drive
     ratio: 1.0
     efficiency: 1.0
@@ -54,6 +56,8 @@ hardware:
     side: load
     noise_counts: 0.5                 # [E] about one count peak-to-peak
     delay_s: 0.0                      # [E] read at the start of each control period
+    eccentricity_arcsec: 10.0         # [E] once-per-turn residual after the encoder's
+                                      # self-calibration (off-axis ring on a real shaft)
   gyro:                               # payload rate gyro, one per axis (the rate loop's sensor)
     present: true
     model: Analog Devices ADXRS290 class (low-noise MEMS pitch/roll gyroscope)
@@ -63,7 +67,11 @@ hardware:
     bandwidth_hz: 380.0               # [DS] the widest selectable low-pass setting
     full_scale_deg_s: 100.0           # [DS] +-100 deg/s (moving45's 45 deg/s fits)
     resolution_deg_s: 0.005           # [DS] 200 LSB per deg/s
-    delay_s: 0.0                      # [E] sampled with the encoder
+    delay_s: 2.5e-4                   # [E] one sample of data age (read over SPI after
+                                      # data-ready), on top of the 380 Hz filter's lag
+    misalignment_deg: 0.5             # [E] per axis: part placement and board mounting
+    scale_factor_error: 0.01          # [E] 1 % residual after a one-point calibration
+    g_sensitivity_deg_s_per_g: 0.01   # [E] MEMS linear-acceleration sensitivity
   base_imu:                           # the platform's IMU: base rate and attitude for the
     present: true                     # inertial hold and the gravity feed-forward
     model: Analog Devices ADIS16470 class (tactical MEMS IMU)
@@ -89,14 +97,14 @@ controller:
   predictor: constant_acceleration    # second-order extrapolation between 50 Hz IK updates
   computation_delay_s: 2.5e-4         # [E] one control period: sensors read, voltage applied
                                       # at the next period's start
-  source: "tuned by gimbal-jax tune sweeps/tune_stabilised.yaml --out reports/tune (reports/tune/report.md)"
+  source: "tuned by gimbal-jax tune sweeps/tune_stabilised.yaml --out reports/tune (reports/tune/report.md) on the rigid design; then the rate loop's gains cut by hand (kp_rate x0.67, ki_rate x0.45) to keep it stable with the 400 Hz structural mode and the gyro's sample delay of issue 28 (the tuned gains limit-cycled in 4 of 6 runs; the tuner's linear model diverges on this plant, a margin-constrained tune is open)"
   # The gains not listed keep the design rule of sim/controller.default_stab_gains
   # (feed-forward on, reference governor, limits); the tuner starts from that rule too.
   gains:                              # per joint: azimuth, elevation
     kp_pos: [143.413, 86.2787]
     ki_pos: [3601.7, 1678.11]
-    kp_rate: [969.653, 1065.49]
-    ki_rate: [63716.9, 157914]
+    kp_rate: [650.0, 714.0]             # tuned 969.653, 1065.49, cut by hand (source)
+    ki_rate: [28700.0, 71000.0]         # tuned 63716.9, 157914, cut by hand (source)
 
 plant:
   bodies:                             # the payload of two_axis.yaml (same yoke and camera) [E]
@@ -119,8 +127,18 @@ plant:
                                       # rotor, above the loop's Nyquist frequency)
     damping_Nm_s_per_rad: 2.0e-2      # [E] ~2 % of critical on the rotor: 0.04 sqrt(k J_r)
   gravity_m_s2: [0.0, 0.0, -9.81]
-  base_motion:
-    kind: none
+  base_motion:                        # none: the paper's fixed base; a profile name
+    kind: none                        # (vehicle, ship, multirotor, fixed_wing) moves it
+  structural_mode:                    # yoke mode between motor and payload/gyro
+    present: true
+    frequency_hz: 400.0               # [E] 150-400 Hz is typical of a small yoke; the
+                                      # tuned loop is unstable below ~300 Hz at this
+                                      # damping (measured: 250 Hz limit-cycles) - a notch
+                                      # filter is not in the controller yet
+    damping_ratio: 0.02               # [E] 0.01-0.03 of a bolted aluminium yoke
+  cable:                              # flex harness across each axis
+    stiffness_Nm_per_rad: 0.01        # [E] a flat flex cable in a service loop
+    hysteresis_Nm: 0.001              # [E]
   substeps: 16                        # h = 15.6 us at 4 kHz: within the 1 % contract of 16x finer
                                       # sub-steps (bench sim: 16 vs 256 mean 0.55 %, max 0.31 %,
                                       # energy 0.10 %; 8 vs 128 was 1.16 % on the mean)

@@ -13,7 +13,7 @@ from .. import limits
 from .common import UserError, add_jax_flags, check_chunk, check_duration, check_int, \
     check_out_dir, setup_jax
 
-BENCHES = ("ik", "runtime", "sim")
+BENCHES = ("ik", "loop", "runtime", "sim")
 
 
 def default_out() -> str:

@@ -43,9 +43,12 @@ def plant_arrays_from_config(config) -> dict:
         motor_coulomb=full(m.torque_constant_Nm_per_A * m.no_load_current_A),
         gear_ratio=full(gh.ratio), efficiency=full(gh.efficiency),
         backlash_width=full(math.radians(gh.backlash_deg)),
-        backlash_stiffness=full(pl.backlash.stiffness_Nm_per_rad),
-        backlash_damping=full(pl.backlash.damping_Nm_s_per_rad),
-        viscous=full(fr.viscous_Nm_s_per_rad), coulomb=full(fr.coulomb_Nm),
+        **_coupling(config, bodies),
+        viscous=full(fr.viscous_Nm_s_per_rad),
+        coulomb=full(fr.coulomb_Nm + pl.cable.hysteresis_Nm),   # cable hysteresis as Coulomb
+        cable_stiffness=full(pl.cable.stiffness_Nm_per_rad),
+        cogging_amplitude=full(m.cogging_Nm), cogging_periods=full(m.cogging_periods_per_rev),
+        encoder_eccentricity=full(math.radians(enc.eccentricity_arcsec / 3600.0)),
         stribeck=full(fr.stribeck_Nm), stribeck_velocity=full(fr.stribeck_velocity_rad_s),
         friction_smooth=np.array(1.0 if fr.smooth else 0.0),
         friction_width=np.array(fr.smooth_width_rad_s, dtype=np.float64),
@@ -69,6 +72,43 @@ BASE_FIELDS = {"rate_amp": "base_amplitude", "rate_freq": "base_frequency",
                "accel_amp": "base_accel_amplitude", "accel_freq": "base_accel_frequency",
                "accel_band": "base_accel_band", "accel_phase": "base_accel_phase",
                "random": "base_random"}
+
+
+def joint_load_inertia(config, bodies) -> np.ndarray:
+    """(n,) kg m²: the payload's inertia about each joint axis at the zero pose, the
+    bodies outboard of it included: J_i = Σ_{k≥i} a_iᵀ I_k a_i + m_k |a_i × (p_k − o_i)|²
+    (o_i the joint's origin, p_k body k's centre of mass, all frames aligned at q = 0)."""
+    joints = config.gimbal.joints
+    origins = np.cumsum([np.asarray(j.origin, float) for j in joints], axis=0)
+    out = []
+    for i, j in enumerate(joints):
+        a = np.asarray(j.axis, float)
+        a = a / np.linalg.norm(a)
+        J = 0.0
+        for k in range(i, len(joints)):
+            b = bodies[k]
+            r = origins[k] + np.asarray(b.com_m, float) - origins[i]
+            J += a @ np.asarray(b.inertia_tensor, float) @ a + b.mass_kg * np.dot(
+                np.cross(a, r), np.cross(a, r))
+        out.append(J)
+    return np.array(out)
+
+
+def _coupling(config, bodies) -> dict:
+    """The rotor-to-load coupling's stiffness and damping (n,): ``plant.backlash``'s, or
+    those that put ``plant.structural_mode`` at its frequency and damping ratio,
+    k = (2π f)² μ and c = 2 ζ √(k μ) with μ = J_r J_l / (J_r + J_l), J_r = N² J_m."""
+    n = config.gimbal.n_joints
+    pl, hw = config.plant, config.hardware
+    sm = pl.structural_mode
+    if not sm.present:
+        return {"backlash_stiffness": np.full(n, float(pl.backlash.stiffness_Nm_per_rad)),
+                "backlash_damping": np.full(n, float(pl.backlash.damping_Nm_s_per_rad))}
+    J_r = hw.gearhead.ratio ** 2 * hw.motor.rotor_inertia_kg_m2
+    J_l = joint_load_inertia(config, bodies)
+    mu = J_r * J_l / (J_r + J_l)
+    k = (2.0 * math.pi * sm.frequency_hz) ** 2 * mu
+    return {"backlash_stiffness": k, "backlash_damping": 2.0 * sm.damping_ratio * np.sqrt(k * mu)}
 
 
 def _base_arrays(bm):

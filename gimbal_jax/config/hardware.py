@@ -61,6 +61,10 @@ class Motor:
     thermal_time_constant_winding_s: float = spec(9.0, gt=0, doc="tau_w1")
     thermal_time_constant_housing_s: float = spec(500.0, gt=0, doc="tau_w2")
     max_winding_temperature_C: float = spec(_DS_TMAX, gt=-273.15, le=1000.0)
+    cogging_Nm: float = spec(0.0, ge=0, le=10.0,
+                             doc="cogging torque amplitude at the motor shaft, N m (0: none)")
+    cogging_periods_per_rev: int = spec(1, ge=1, le=10000,
+                                        doc="cogging cycles per motor revolution")
     mechanical_time_constant_s: float | None = spec(
         None, gt=0, doc="the data sheet's tau_m, s (optional): checked against "
                         "R J / (k_t k_e) (config/plausibility.py), not used by the model")
@@ -85,6 +89,9 @@ class Encoder:
     noise_counts: float = spec(0.0, ge=0, doc="SD of additive count noise")
     delay_s: float = spec(0.0, ge=0, le=_MAX_DELAY_S,
                           doc="measurement delay, s (rounded to whole control samples)")
+    eccentricity_arcsec: float = spec(0.0, ge=0, le=3600.0,
+                                      doc="once-per-revolution error of the reading "
+                                          "(integral nonlinearity), arcsec of its shaft")
 
     def __validate__(self, path: str) -> None:
         if self.quadrature not in (1, 2, 4):
@@ -134,6 +141,13 @@ class Gyro:
     full_scale_deg_s: float = spec(500.0, gt=0, doc="output clipped to +-full scale")
     resolution_deg_s: float = spec(500.0 / 32768.0, gt=0, doc="one LSB, deg/s")
     delay_s: float = spec(0.0, ge=0, le=_MAX_DELAY_S, doc="measurement delay, s")
+    misalignment_deg: float = spec(0.0, ge=0, le=10.0,
+                                   doc="SD per axis of the per-seed sensitive-axis tilt, deg")
+    scale_factor_error: float = spec(0.0, ge=0, le=0.5,
+                                     doc="SD of the per-seed scale-factor error, fraction")
+    g_sensitivity_deg_s_per_g: float = spec(0.0, ge=0, le=10.0,
+                                            doc="rate error per g of specific force along "
+                                                "the sensitive axis, deg/s/g")
 
     def __validate__(self, path: str) -> None:
         if self.resolution_deg_s > self.full_scale_deg_s:

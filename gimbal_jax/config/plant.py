@@ -154,6 +154,30 @@ class Backlash:
 
 
 @dataclass(frozen=True)
+class StructuralMode:
+    """The first structural mode between the motor and the payload (and its gyro): a
+    two-mass resonance of the rotor (reflected, N² J_m) against the payload's inertia
+    about each joint axis at the zero pose, through the coupling of ``plant.backlash``.
+    Present, it sets that coupling's stiffness and damping so the mode sits at
+    ``frequency_hz`` with ``damping_ratio``: k = (2π f)² μ, c = 2 ζ √(k μ), μ the
+    reduced inertia (components/plant_arrays.py)."""
+
+    present: bool = spec(False)
+    frequency_hz: float = spec(250.0, gt=0, le=20000.0)
+    damping_ratio: float = spec(0.02, ge=0, le=2.0)
+
+
+@dataclass(frozen=True)
+class Cable:
+    """The cable harness across each joint: a torsional spring about the power-on pose
+    and a hysteresis torque (modelled as Coulomb-like friction, the large-motion limit
+    of a Dahl model), per joint, load side."""
+
+    stiffness_Nm_per_rad: float = spec(0.0, ge=0, le=1000.0)
+    hysteresis_Nm: float = spec(0.0, ge=0, le=10.0)
+
+
+@dataclass(frozen=True)
 class BaseMotion:
     """Motion of the platform the gimbal sits on, base frame axes x, y, z.
 
@@ -201,6 +225,8 @@ class Plant:
     backlash: Backlash = spec(Backlash())
     gravity_m_s2: Vec = spec((0.0, 0.0, -9.81), length=3, doc="m/s^2, base frame at t=0")
     base_motion: BaseMotion = spec(BaseMotion())
+    structural_mode: StructuralMode = spec(StructuralMode())
+    cable: Cable = spec(Cable())
     substeps: int = spec(10, ge=1, le=10000,
                          doc="integration sub-steps per control period")
     rigid_every: int | None = spec(None, ge=1, le=10000,

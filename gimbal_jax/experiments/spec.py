@@ -116,6 +116,13 @@ CONFIG_AXES: dict[str, AxisTarget] = {
     _F + "smooth_width_rad_s": _plant("rad/s", "friction_width"),
     _B + "stiffness_Nm_per_rad": _plant("N·m/rad", "backlash_stiffness"),
     _B + "damping_Nm_s_per_rad": _plant("N·m·s/rad", "backlash_damping"),
+    "plant.structural_mode.present": _plant("–", "backlash_stiffness", "backlash_damping"),
+    "plant.structural_mode.frequency_hz": _plant("Hz", "backlash_stiffness", "backlash_damping"),
+    "plant.structural_mode.damping_ratio": _plant("–", "backlash_damping"),
+    "plant.cable.stiffness_Nm_per_rad": _plant("N·m/rad", "cable_stiffness"),
+    "plant.cable.hysteresis_Nm": _plant("N·m", "coulomb"),
+    _M + "cogging_Nm": _plant("N·m", "cogging_amplitude"),
+    _E + "eccentricity_arcsec": _plant("arcsec", "encoder_eccentricity"),
     # the base's motion: none, sinusoid, a profile name or file (config/base_profile.py)
     "plant.base_motion.kind": _plant("–", *BASE_FIELDS.values()),
     "controller.predictor": AxisTarget("sim", ("prediction",), "–"),

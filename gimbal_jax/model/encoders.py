@@ -12,6 +12,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ..components.sensors import EncoderReading, counts_to_angle, encoder_counts
+from .static import is_zero
 
 __all__ = ["EncoderReading", "encoder_reading"]
 
@@ -23,10 +24,13 @@ def encoder_reading(model, state, normals=None) -> EncoderReading:
     ``model`` is a :class:`~gimbal_jax.model.plant.PlantModel`: it says per joint
     whether the encoder sits on the motor (``encoder_on_motor`` = 1) or the load, its
     C·Q and its count noise (SD), applied with ``normals`` (n,) standard-normal draws
-    (``None``: the ideal quantiser).
+    (``None``: the ideal quantiser), and its eccentricity e: the code wheel reads
+    θ + e sin θ of its shaft angle θ (a once-per-revolution integral nonlinearity).
     """
     on_motor = model.encoder_on_motor > 0.5
     shaft = jnp.where(on_motor, state.theta, state.q)
+    if not is_zero(model.encoder_eccentricity):   # integral nonlinearity, once per turn
+        shaft = shaft + model.encoder_eccentricity * jnp.sin(shaft)
     counts = encoder_counts(shaft, model.encoder_counts_per_rev, model.encoder_noise_counts,
                             normals, jnp)
     reduction = jnp.where(on_motor, model.gear_ratio, 1.0)

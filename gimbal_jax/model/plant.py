@@ -91,7 +91,8 @@ class Sensors:
     rad/s/√s, bandwidth Hz, full scale rad/s, LSB rad/s), components/sensors.py; the
     base IMU (``hardware.base_imu``) likewise in ``base_imu`` (three base axes), with
     its attitude error SD ``base_attitude_error`` (rad per axis); the target tracker
-    ``tracker`` () for the ideal one, else :func:`_tracker`'s tuple."""
+    ``tracker`` () for the ideal one, else :func:`_tracker`'s tuple; the payload gyro's
+    ``gyro_errors`` (misalignment SD rad, scale-factor SD, g-sensitivity (rad/s)/(m/s²))."""
 
     encoder_delay_s: float = 0.0
     load_encoder_bits: int = 0
@@ -103,6 +104,7 @@ class Sensors:
     base_imu_delay_s: float = 0.0
     base_attitude_error: float = 0.0
     tracker: tuple = ()
+    gyro_errors: tuple = (0.0, 0.0, 0.0)
 
     @classmethod
     def from_config(cls, hw) -> "Sensors":
@@ -121,7 +123,9 @@ class Sensors:
                    gyro_delay_s=float(gy.delay_s), base_imu=tuple(float(x) for x in imu),
                    base_imu_delay_s=float(bi.delay_s) if bi.present else 0.0,
                    base_attitude_error=float(bi.attitude_error_deg) * d if bi.present else 0.0,
-                   tracker=_tracker(hw.tracker))
+                   tracker=_tracker(hw.tracker),
+                   gyro_errors=(math.radians(gy.misalignment_deg), float(gy.scale_factor_error),
+                                math.radians(gy.g_sensitivity_deg_s_per_g) / 9.80665))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,6 +155,10 @@ class PlantModel:
     rated_current (A, max continuous), thermal_r1 / thermal_r2 (K/W winding–housing /
         housing–ambient), thermal_tau1 / thermal_tau2 (s), winding_margin (K, max
         winding temperature − ambient): (n,) motor thermal data (components/thermal.py)
+    cable_stiffness (N m/rad, load side, about q = 0), cogging_amplitude (N m at the
+        motor shaft), cogging_periods (cycles per motor turn), encoder_eccentricity (rad
+        of the encoder's shaft, once per revolution): (n,) unmodelled-dynamics terms,
+        0 = off (sim/loop._parasitic_torque, model/encoders.py)
     sensors: static :class:`Sensors` (delays, load encoder, payload rate gyro)
     substeps: static int, sub-steps per control period
     rigid_every: static int, sub-steps per rigid-body evaluation (divides substeps;
@@ -197,6 +205,10 @@ class PlantModel:
     thermal_tau1: jnp.ndarray
     thermal_tau2: jnp.ndarray
     winding_margin: jnp.ndarray
+    cable_stiffness: jnp.ndarray
+    cogging_amplitude: jnp.ndarray
+    cogging_periods: jnp.ndarray
+    encoder_eccentricity: jnp.ndarray
     substeps: int = 10
     rigid_every: int = 1
     sensors: Sensors = Sensors()

@@ -427,6 +427,20 @@ def _hold(lp: _Loop, state: LoopState, q_meas, ref):
     return (q_r + state.base_hold, qd_r + dq, qdd_r), state.base_hold + dq * lp.dt
 
 
+def _parasitic_torque(model: PlantModel, ps):
+    """(n,) N m on the load side from the cable harness's spring, −k_c q, and the motor's
+    cogging, −N A sin(p θ_m) (A at the motor shaft, p cycles per turn, felt at the load
+    through the gear ratio N), both from the state at the step's start and held over
+    it; 0 (and skipped at trace time) where the config leaves them out."""
+    tau = jnp.zeros_like(ps.q)
+    if not is_zero(model.cable_stiffness):
+        tau = tau - model.cable_stiffness * ps.q
+    if not is_zero(model.cogging_amplitude):
+        tau = tau - model.gear_ratio * model.cogging_amplitude * jnp.sin(
+            model.cogging_periods * ps.theta)
+    return tau
+
+
 class Command(NamedTuple):
     """The controller side of one control step (:func:`command`)."""
 
@@ -469,7 +483,7 @@ def control_step(lp: _Loop, period: _Period, state: LoopState, j):
     v, cs, sat, hold, enc_delay, v_delay = cmd
     # actuate
     tau = disturbance_torque(case.scenario, t, s, lp.seed, model.n_joints, spec.dt,
-                             case.disturbance_scale)
+                             case.disturbance_scale) + _parasitic_torque(model, state.plant)
     ps, info = plant_step_info(model, state.plant, v, tau, dt)
     # score
     t1 = t + dt

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 
 from ..components import sensors as sens
 from ..model.geometry import angle_between, camera_ray, forward
-from ..model.plant import base_rate
+from ..model.plant import base_gravity, base_rate
 from ..model.smallmat import inv_components
 from ..solvers.rng import lane_seed, normal
 
@@ -72,6 +72,13 @@ class AuxSensors:
         rot0 = forward(self.chain, jnp.zeros(n, dtype)).joint_rotations
         self.g_axes = jnp.stack([rot0[-1].T @ (rot0[i] @ self.chain.axes[i])
                                  for i in range(n)])
+        mis, sf, kg = sn.gyro_errors
+        self.gyro_errors = self.has_gyro and bool(mis or sf or kg)
+        if self.gyro_errors:   # this seed's axis tilts and scale-factor errors
+            from ..model.plant import so3_exp
+            tilt = mis * normal(self.gy_seed, -3, (n, 3), dtype)
+            self.sensed_axes = [so3_exp(tilt[i]) @ self.g_axes[i] for i in range(n)]
+            self.scale_err = sf * normal(self.gy_seed, -4, (n,), dtype)
         if self.has_gyro:
             nd, bias_sd, rrw, bw, fs, lsb = sn.gyro
             p = sens.gyro_params(nd, bias_sd * normal(self.gy_seed, -1, (n,), dtype), rrw, bw,
@@ -86,12 +93,25 @@ class AuxSensors:
                                      noise, jnp).angle
 
     def _gyro_truth(self, ps):
-        """Payload inertial rate about each gyro axis: ω_b + Σ z_k q̇_k (base axes)."""
+        """(true, sensed) payload inertial rate (n,) rad/s about each gyro axis:
+        ω = ω_b + Σ z_k q̇_k (base axes) on the nominal axes a_i, and what the sensing
+        element sees, (1 + s_i) ã_i·ω + k_g ã_i·f with ã_i the axis tilted by this seed's
+        misalignment, s_i its scale-factor error and f the specific force a_b − g (base
+        axes; the gimbal's own accelerations left out)."""
         rot = forward(self.chain, ps.q).joint_rotations
         z = [rot[k] @ self.chain.axes[k] for k in range(self.n)]
-        w = base_rate(self.model, ps.t + ps.t_lo)[0] + sum(z[k] * ps.qd[k]
-                                                           for k in range(self.n))
-        return jnp.stack([(rot[-1] @ self.g_axes[i]) @ w for i in range(self.n)])
+        t = ps.t + ps.t_lo
+        w = base_rate(self.model, t)[0] + sum(z[k] * ps.qd[k] for k in range(self.n))
+        truth = jnp.stack([(rot[-1] @ self.g_axes[i]) @ w for i in range(self.n)])
+        if not self.gyro_errors:
+            return truth, truth
+        axes = [rot[-1] @ self.sensed_axes[i] for i in range(self.n)]
+        sensed = jnp.stack([(1.0 + self.scale_err[i]) * (axes[i] @ w) for i in range(self.n)])
+        if self.model.sensors.gyro_errors[2]:
+            f = -base_gravity(self.model, ps.base_rotation, t)   # a_b − R_bᵀ g, base axes
+            sensed = sensed + self.model.sensors.gyro_errors[2] * jnp.stack(
+                [axes[i] @ f for i in range(self.n)])
+        return truth, sensed
 
     def init(self, st0) -> tuple[AuxState, AuxSums]:
         """The sensors' state and sums at t = 0 (plant state ``st0``)."""
@@ -100,7 +120,7 @@ class AuxSensors:
         if self.has_le:
             le_delay = sens.delay_init(self.d_le, self._load_encoder(st0, 0), jnp)
         if self.has_gyro:
-            w0 = self._gyro_truth(st0)
+            w0 = self._gyro_truth(st0)[1]
             gyro = sens.gyro_init(w0, jnp)._replace(walk=jnp.zeros(self.n, self.dtype))
             gyro_delay = sens.delay_init(self.d_gy, w0, jnp)
             gyro_read = w0 + self.gyro_p.bias   # the reading before the first sample
@@ -122,9 +142,9 @@ class AuxSensors:
             st = st._replace(le_delay=buf)
             sums = sums._replace(le_err=sums.le_err + angle_between(los, target - cam))
         if self.has_gyro:  # payload rate gyro against the true inertial rate
-            truth = self._gyro_truth(ps)
+            truth, sensed = self._gyro_truth(ps)
             gz = normal(self.gy_seed, s, (2, self.n), self.dtype)
-            gy, reading = sens.gyro_step(self.gyro_p, st.gyro, truth, gz, dt, jnp)
+            gy, reading = sens.gyro_step(self.gyro_p, st.gyro, sensed, gz, dt, jnp)
             buf, reading = sens.delay_step(st.gyro_delay, reading, jnp)
             st = st._replace(gyro=gy, gyro_delay=buf, gyro_read=reading)
             sums = sums._replace(
