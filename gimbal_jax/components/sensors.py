@@ -13,6 +13,7 @@ Equations (numbers cited in the docstrings below)
 -------------------------------------------------
 (S1) counts    c = floor(θ_shaft · CPR/2π + ε),  ε = σ_c · N(0, 1)      [counts]
 (S2) estimate  θ̂ = (c + ½) · 2π/CPR / N                                 [rad at the load]
+(S3) an eccentric code wheel reads θ + e sin θ of its shaft angle θ (e rad)
      Mid-count reconstruction: for θ spread over a count the error is uniform in
      [−½, ½) count, mean 0 (``c · 2π/CPR`` would be biased by −½ count).
 (S3) absolute single-turn encoder of B bits: CPR = 2^B, counts wrapped into the
@@ -72,6 +73,13 @@ def encoder_counts(shaft_angle, counts_per_rev, noise_counts=0.0, normals=None, 
     if normals is not None:
         x = x + noise_counts * normals
     return xp.floor(x)
+
+
+def eccentric_shaft(shaft_angle, eccentricity, xp=None):
+    """What an eccentric code wheel reads of its shaft angle θ: θ + e sin θ, a
+    once-per-revolution integral nonlinearity of amplitude e (rad), eq. (S3)."""
+    xp = resolve(xp, shaft_angle, eccentricity)
+    return shaft_angle + eccentricity * xp.sin(shaft_angle)
 
 
 def counts_to_angle(counts, counts_per_rev, reduction=1.0, xp=None):

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ..components.sensors import EncoderReading, counts_to_angle, encoder_counts
+from ..components.sensors import (EncoderReading, counts_to_angle, eccentric_shaft,
+                                  encoder_counts)
 from .static import is_zero
 
 __all__ = ["EncoderReading", "encoder_reading"]
@@ -30,7 +31,7 @@ def encoder_reading(model, state, normals=None) -> EncoderReading:
     on_motor = model.encoder_on_motor > 0.5
     shaft = jnp.where(on_motor, state.theta, state.q)
     if not is_zero(model.encoder_eccentricity):   # integral nonlinearity, once per turn
-        shaft = shaft + model.encoder_eccentricity * jnp.sin(shaft)
+        shaft = eccentric_shaft(shaft, model.encoder_eccentricity, jnp)
     counts = encoder_counts(shaft, model.encoder_counts_per_rev, model.encoder_noise_counts,
                             normals, jnp)
     reduction = jnp.where(on_motor, model.gear_ratio, 1.0)

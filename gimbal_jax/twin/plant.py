@@ -702,6 +702,9 @@ def encoder_reading(p: Params, s: PlantState, rng: np.random.Generator | None = 
     simulator: components/sensors.py); noise only with ``rng``."""
     on_motor = p["encoder_on_motor"] > 0.5
     shaft = np.where(on_motor, s.theta, s.q)
+    ecc = p.get("encoder_eccentricity")
+    if ecc is not None and np.any(ecc):   # once-per-turn nonlinearity, as the simulator
+        shaft = _sensors.eccentric_shaft(shaft, ecc, np)
     normals = None if rng is None else rng.standard_normal(shaft.shape)
     counts = _sensors.encoder_counts(shaft, p["encoder_counts_per_rev"],
                                      p["encoder_noise_counts"], normals, np)
