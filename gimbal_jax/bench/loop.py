@@ -27,22 +27,24 @@ def measure(freqs=None, seeds: int = 2) -> dict:
     """{design label: measure_isolation} for the two shipped designs."""
     from ..base import shipped_path
     from ..config import load_config
-    from ..analysis.isolation import FREQUENCIES_HZ, measure_isolation
+    from ..analysis.isolation import AMPLITUDES, FREQUENCIES_HZ, measure_isolation
 
     freqs = tuple(FREQUENCIES_HZ if freqs is None else freqs)
     out = {}
     for label, name in (("paper design", "two_axis"), ("stabilised design",
                                                         "two_axis_stabilised")):
         t0 = time.perf_counter()
-        out[label] = measure_isolation(load_config(shipped_path("configs", "gimbal", f"{name}.yaml")), freqs,
-                                       seeds=tuple(range(seeds)))
+        th, w = AMPLITUDES[label]
+        out[label] = measure_isolation(load_config(shipped_path("configs", "gimbal",
+                                                                f"{name}.yaml")), freqs,
+                                       seeds=tuple(range(seeds)), angle_deg=th, rate_deg_s=w)
         out[label]["wall_s"] = time.perf_counter() - t0
     return out
 
 
 def run(args, out_dir: str) -> int:
     from ..base import UserError
-    from ..analysis.isolation import BASE_ANGLE_DEG, DURATION_S, SETTLE_S, isolation_table
+    from ..analysis.isolation import AMPLITUDES, DURATION_S, SETTLE_S, isolation_table
     from ..experiments.store import atomic_write_json
 
     freqs = None
@@ -61,7 +63,9 @@ def run(args, out_dir: str) -> int:
     os.makedirs(out_dir, exist_ok=True)
     atomic_write_json(os.path.join(out_dir, "loop.json"), rep)
     md = ["# Base-motion isolation (gimbal-jax bench loop)", "", header_markdown(rep["machine"]),
-          "", f"Base pitch and yaw sinusoids of {BASE_ANGLE_DEG:g}° amplitude each, an "
+          "", "Base pitch and yaw sinusoids of amplitude min(θ_max, ω_max/2πf) each ("
+          + "; ".join(f"{k}: θ_max {a:g}°, ω_max {b:g}°/s" for k, (a, b) in AMPLITUDES.items())
+          + "), an "
           f"inertially fixed target (the step trajectory after its step), {DURATION_S:g} s "
           f"runs, the LOS error's RMS after {SETTLE_S:g} s; isolation = the RMS excess over "
           "the same seed with the base at rest, over the base angle's RMS "

@@ -27,6 +27,8 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default=None, help="report folder (default reports/paper)")
     p.add_argument("--no-stabilised", action="store_true",
                    help="skip the stabilised design (two_axis_stabilised.yaml) sections")
+    p.add_argument("--no-moving-base", action="store_true",
+                   help="skip the moving-base section (base profiles, isolation sweeps)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="seconds per run in every sweep it runs (default: the specs' 8 s, "
                         "the paper's protocol).  Shorter runs check the whole pipeline "
@@ -211,6 +213,99 @@ def stabilised_sections(out: str, seeds: int, paper_rows,
     return md
 
 
+#: what the moving-base section writes into the report folder
+MOVING_FILES = ("two_axis_stabilised-camera.yaml", "isolation.png", "isolation.json")
+MOVING_DIRS = ("moving-base", "moving-base-stabilised", "delay-margin")
+#: the camera tracker the moving-base targets ask for: 60 frames/s, one frame of latency
+CAMERA_TRACKER = "  tracker: {kind: camera, frame_rate_hz: 60.0, latency_frames: 1}\n"
+
+
+def _camera_config(out: str) -> str:
+    """The stabilised config with the camera tracker, written into ``out``."""
+    src = shipped_path("configs", "gimbal", "two_axis_stabilised.yaml")
+    with open(src, encoding="utf-8") as fh:
+        text = fh.read()
+    if "\n  driver:\n" not in text:
+        raise UserError(f"{src}: expected a hardware.driver section to put the tracker by")
+    text = text.replace("\n  driver:\n", "\n" + CAMERA_TRACKER + "  driver:\n", 1)
+    path = os.path.join(out, MOVING_FILES[0])
+    atomic_write(path, lambda fh: fh.write(text), text=True)
+    return path
+
+
+def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
+    """Issue 28's "moving base" section: both designs under each base profile × S1–S3,
+    the isolation curves, and the stabilised design against the targets."""
+    import json
+
+    import yaml
+
+    from ..analysis import moving_base as mb
+    from ..analysis.isolation import AMPLITUDES, isolation_table, measure_isolation
+    from ..config import load_config
+    from ..experiments.store import load_results
+
+    designs, rows_by = {}, {}
+    cam = _camera_config(out)
+    for label, name, folder in (("paper", "moving_base", MOVING_DIRS[0]),
+                                ("stabilised (camera tracker)", "moving_base_stabilised",
+                                 MOVING_DIRS[1])):
+        spec_file = os.path.join(out, f"{name}.yaml")
+        _prepare_spec(shipped_path("sweeps", f"{name}.yaml"),
+                      _spec_seeds(shipped_path("sweeps", f"{name}.yaml")), out, spec_file,
+                      duration)
+        if name.endswith("stabilised"):   # the stabilised design sees through the camera
+            with open(spec_file, encoding="utf-8") as fh:
+                data = yaml.safe_load(fh)
+            data["base_config"] = os.path.basename(cam)
+            atomic_write(spec_file, lambda fh: yaml.safe_dump(data, fh, sort_keys=False),
+                         text=True)
+        print(f"reproduce: moving base, {label} → {os.path.join(out, folder)}")
+        _run_fresh_if_changed(spec_file, os.path.join(out, folder))
+        rows_by[label] = load_results(os.path.join(out, folder))
+        designs[label] = rows_by[label]
+    dspec = _budget_spec("delay_margin_stabilised", out, duration)
+    drows = _run_fresh_if_changed(dspec, os.path.join(out, MOVING_DIRS[2]))
+    for r in drows:
+        r["delay"] = "nominal" if float(r["controller.computation_delay_s"]) < 3e-4 \
+            else "+1 period"
+    print("reproduce: isolation sine sweeps (both designs)")
+    iso = {}
+    for label, cfg in (("paper design", shipped_path("configs", "gimbal", "two_axis.yaml")),
+                       ("stabilised design", cam)):
+        th, w = AMPLITUDES[label]
+        iso[label] = measure_isolation(load_config(cfg), angle_deg=th, rate_deg_s=w)
+    atomic_write(os.path.join(out, MOVING_FILES[2]),
+                 lambda fh: json.dump(iso, fh, indent=1), text=True)
+    fig = mb.isolation_figure(iso, os.path.join(out, MOVING_FILES[1]))
+    run_s = 8.0 if duration is None else duration
+    md = ["## Moving base", "",
+          "The platform moves: each shipped base-motion profile (gimbal_jax/data/"
+          "base_profiles/: angular rate and linear acceleration PSDs, [E] with their "
+          f"reasoning), hybrid IK at 50 Hz, circular target, {run_s:g} s runs, 8 distinct "
+          "seeds per cell.  *Paper*: `two_axis.yaml` (no base IMU: the controller takes "
+          "the base as fixed).  *Stabilised*: `two_axis_stabilised.yaml` with every "
+          "unmodelled term of issue 28 on (400 Hz structural mode, gyro delay, "
+          "misalignment, scale factor, g-sensitivity, encoder eccentricity, cable, "
+          "cogging), its base IMU and the camera tracker (60 frames/s, 1 frame latency, "
+          "0.1 px centroid noise).  Jitter: the RMS spread of the LOS error inside 33 ms "
+          "exposures after the first 0.5 s; window mean: inside [1, 5] s; p99: of the "
+          "trace after 0.5 s (sim/metrics.py).", ""]
+    md += mb.profile_table(designs)
+    md += ["### Isolation", "", f"![isolation]({fig})", "",
+           "Base pitch and yaw sinusoids of amplitude min(θ_max, ω_max/2πf) each ("
+           + "; ".join(f"{k}: θ_max {a:g}°, ω_max {b:g}°/s" for k, (a, b) in AMPLITUDES.items())
+           + "), an inertially fixed target (the step trajectory after its step), "
+           "4.5 s runs from the nonlinear simulator, the LOS error's RMS excess over the "
+           "same seed at rest after 1.5 s, over the base angle's RMS (analysis/"
+           "isolation.py, I1), mean of 2 seeds.  ≤: a bound (the excess below 5 % of the "
+           "rest run's RMS).  The stabilised design with the camera tracker.", ""]
+    md += isolation_table(iso) + [""]
+    md += ["### The stabilised design against the moving-base targets", ""]
+    md += mb.targets(iso["stabilised design"], rows_by["stabilised (camera tracker)"], drows)
+    return md
+
+
 def run(args) -> int:
     check_seeds("--seeds", args.seeds)  # 1 still pairs solvers over 12 cells
     check_duration("--duration", args.duration)
@@ -223,8 +318,10 @@ def run(args) -> int:
     extra = () if dur is None else tuple(_duration_spec_name(n, dur) for n in (
         "error_budget", "error_budget_stabilised"))
     check_out_tree("--out", out, (os.path.basename(spec_file), "report.md",
-                                  f"paper_stabilised-seeds{n_stab}.yaml") + extra,
-                   (os.path.basename(run_dir), "budget", stab_dir, "budget-stabilised"))
+                                  f"paper_stabilised-seeds{n_stab}.yaml") + extra
+                   + MOVING_FILES + ("moving_base.yaml", "moving_base_stabilised.yaml"),
+                   (os.path.basename(run_dir), "budget", stab_dir, "budget-stabilised")
+                   + MOVING_DIRS)
     for sweep_dir in (run_dir, os.path.join(out, "budget"), os.path.join(out, stab_dir),
                       os.path.join(out, "budget-stabilised")):
         check_out_tree("--out", sweep_dir, OUT_FILES + ("report.md",), OUT_DIRS)
@@ -270,6 +367,8 @@ def run(args) -> int:
     sec += error_budget(out, dur)
     if not args.no_stabilised:
         sec += stabilised_sections(out, args.seeds, rows, dur)
+    if not args.no_moving_base:
+        sec += moving_base_sections(out, dur)
     write_report(run_dir, title="Reproduction of the paper's simulation study",
                  extra_sections=sec, latency_ms=lat)   # the claims' measurement, not a second
     for name in os.listdir(run_dir):
