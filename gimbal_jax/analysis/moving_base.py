@@ -87,7 +87,14 @@ def isolation_figure(results: dict, path: str) -> str:
 
 def _row(name, target, value, met, note=""):
     verdict = "met" if met else ("not met" if met is not None else "not measured")
+    if met is None and not note:
+        note = "no run defines it (runs shorter than its window)"
     return f"| {name} | {target} | {value} | {verdict}{' — ' + note if note else ''} |"
+
+
+def _met(d: dict, limit: float):
+    """True/False against an upper limit; None where no run defines the figure."""
+    return None if not d["n"] else bool(d["mean"] <= limit)
 
 
 def targets(iso: dict, rows: Sequence[dict], delay_rows: Sequence[dict],
@@ -111,19 +118,23 @@ def targets(iso: dict, rows: Sequence[dict], delay_rows: Sequence[dict],
     mr = [r for r in rows if r.get(PROFILE_KEY) == "multirotor" and r["solver"] == solver]
     if mr:
         d = describe(_vals(mr, "los_jitter_33ms_urad"))
+        fmt = lambda f: "≤ " * bool(iso["bound"][f]) + f"{iso['iso_db'][f]:.1f} dB"
+        hi = [i for i, fz in enumerate(f) if fz >= 20.0]
         md.append(_row("RMS jitter (33 ms), multirotor, all scenarios", "≤ 50 µrad",
-                       f"{_ci(d)} µrad (n={d['n']})", d["mean"] <= 50.0,
-                       "" if d["mean"] <= 50.0 else "the S2 torque and the base's "
-                       "high-frequency band above the rate loop's bandwidth"))
+                       f"{_ci(d)} µrad (n={d['n']})", _met(d, 50.0),
+                       "" if _met(d, 50.0) else "the isolation from 20 Hz up ("
+                       + ", ".join(f"{f[i]:g} Hz: {fmt(i)}" for i in hi)
+                       + ", table above) passes the multirotor's 80–250 Hz propeller band"))
     s3 = [r for r in rows if r["scenario"] == "S3" and r["solver"] == solver]
     if s3:
         pk, rc = describe(_vals(s3, "s3_peak_deg")), describe(_vals(s3, "s3_recovery_s"))
-        md.append(_row("S3 peak", "≤ 0.02°", f"{_ci(pk)}° (n={pk['n']})", pk["mean"] <= 0.02,
-                       "" if pk["mean"] <= 0.02 else "the rate loop's disturbance "
-                       "rejection (its gains cut for the structural mode)"))
+        md.append(_row("S3 peak", "≤ 0.02°", f"{_ci(pk)}° (n={pk['n']})", _met(pk, 0.02),
+                       "" if _met(pk, 0.02) in (True, None) else "the rate loop's "
+                       "disturbance rejection (its gains cut for the structural mode)"))
         md.append(_row("S3 recovery under 0.002°", "≤ 50 ms", f"{_ci(rc)} s",
-                       rc["mean"] <= 0.05, "" if rc["mean"] <= 0.05 else
-                       "the base motion and the sensor noise keep the error above 0.002°"))
+                       _met(rc, 0.05), "" if _met(rc, 0.05) in (True, None) else
+                       "with the base moving the error stays over 0.002° (the window "
+                       "mean above)"))
     md.append(_row("gain margin / phase margin by sine sweep", "≥ 6 dB / ≥ 40°", "–", None,
                    "the open-loop sine sweep is not implemented yet (issue 28 item 6)"))
     if delay_rows:

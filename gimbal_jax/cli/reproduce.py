@@ -143,7 +143,8 @@ def _check_duration_plan(data: dict, spec_path: str, duration: float) -> None:
     cfg = load_config(os.path.join(os.path.dirname(os.path.abspath(spec_path)),
                                    sp.base_config))
     try:
-        expand(sp, cfg.hardware.control_rate_hz, cfg.gimbal.n_joints, cfg.controller)
+        expand(sp, cfg.hardware.control_rate_hz, cfg.gimbal.n_joints, cfg.controller,
+               config=cfg)
     except ConfigError as e:
         raise UserError(f"--duration {duration:g}: {os.path.basename(spec_path)}: "
                         f"{e.detail}") from None
@@ -272,7 +273,8 @@ def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
     print("reproduce: isolation sine sweeps (both designs)")
     iso = {}
     for label, cfg in (("paper design", shipped_path("configs", "gimbal", "two_axis.yaml")),
-                       ("stabilised design", cam)):
+                       ("stabilised design",
+                        shipped_path("configs", "gimbal", "two_axis_stabilised.yaml"))):
         th, w = AMPLITUDES[label]
         iso[label] = measure_isolation(load_config(cfg), angle_deg=th, rate_deg_s=w)
     atomic_write(os.path.join(out, MOVING_FILES[2]),
@@ -299,7 +301,8 @@ def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
            "4.5 s runs from the nonlinear simulator, the LOS error's RMS excess over the "
            "same seed at rest after 1.5 s, over the base angle's RMS (analysis/"
            "isolation.py, I1), mean of 2 seeds.  ≤: a bound (the excess below 5 % of the "
-           "rest run's RMS).  The stabilised design with the camera tracker.", ""]
+           "rest run's RMS).  The stabilised design with its ideal tracker here: the "
+           "isolation target steps by 10°, out of the camera's 5° field of view.", ""]
     md += isolation_table(iso) + [""]
     md += ["### The stabilised design against the moving-base targets", ""]
     md += mb.targets(iso["stabilised design"], rows_by["stabilised (camera tracker)"], drows)
