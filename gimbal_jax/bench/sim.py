@@ -41,6 +41,11 @@ def add_arguments(p) -> None:
                    help="plant sub-step counts of the discretisation-convergence check "
                         "(2 s runs, S1/S2/S3, circular, default and harsh plant; the "
                         "contract compares the config's count with 16x it; empty: skip)")
+    p.add_argument("--isp-batch", type=int, default=64,
+                   help="batch size of the ISP throughput rows: the stabilised design as it "
+                        "was (fixed base, no base IMU, no unmodelled terms) and on a "
+                        "multirotor base with every unmodelled term, the base IMU and the "
+                        "camera tracker, in the same run (0: skip)")
     p.add_argument("--plants", default="default,exact",
                    help="plant variants: default (the config's: rigid-body terms "
                         "linearised once per control period) and/or exact (evaluated at "
@@ -156,6 +161,10 @@ def run(args, out_dir: str) -> int:
         for r in rep["convergence"]:
             print(f"  convergence: {r['variant']} plant, {r['substeps']} sub-steps, mean LOS "
                   f"error {r['los_error_deg']:.5f} deg, electrical {r['electrical_energy_J']:.5f} J")
+    if args.isp_batch:
+        rep["isp"] = isp_rows(args.isp_batch, args.duration, args.chunk)
+        for r in rep["isp"]:
+            print(f"  ISP: {r['variant']}, batch {r['batch']}: {r['steps_per_s']:.3g} steps/s")
     rep["stability"] = stability_rows(cfg)
     os.makedirs(out_dir, exist_ok=True)
     from ..experiments.store import atomic_write_json
@@ -167,6 +176,69 @@ def run(args, out_dir: str) -> int:
     os.replace(tmp, os.path.join(out_dir, "sim.md"))
     print(f"wrote {os.path.join(out_dir, 'sim.md')}")
     return 0
+
+
+#: the stabilised design as it was before issue 28: what ``isp_rows`` switches off
+_PLAIN = {("hardware", "base_imu", "present"): False,
+          ("plant", "structural_mode", "present"): False,
+          ("hardware", "gyro", "delay_s"): 0.0, ("hardware", "gyro", "misalignment_deg"): 0.0,
+          ("hardware", "gyro", "scale_factor_error"): 0.0,
+          ("hardware", "gyro", "g_sensitivity_deg_s_per_g"): 0.0,
+          ("hardware", "encoder", "eccentricity_arcsec"): 0.0,
+          ("plant", "cable", "stiffness_Nm_per_rad"): 0.0,
+          ("plant", "cable", "hysteresis_Nm"): 0.0, ("hardware", "motor", "cogging_Nm"): 0.0}
+_FULL = {("plant", "base_motion", "kind"): "multirotor",
+         ("hardware", "tracker", "kind"): "camera"}
+
+
+def _config_variant(cfg, changes: dict):
+    """The config with the (section, ..., key) → value changes, re-validated."""
+    from ..config.root import Config
+    from ..config.schema import parse, to_dict
+
+    data = to_dict(cfg)
+    for path, value in changes.items():
+        node = data
+        for k in path[:-1]:
+            node = node.setdefault(k, {})
+        node[path[-1]] = value
+    return parse(Config, data)
+
+
+def isp_rows(batch: int, duration: float, chunk) -> list[dict]:
+    """Steps/s of the stabilised design as it was (fixed base, no base IMU, no unmodelled
+    terms) and with the whole ISP model on (multirotor base, base IMU, camera tracker,
+    every unmodelled term), hybrid IK at 50 Hz, S1/S2/S3, in this run."""
+    from ..base import shipped_path
+    from ..config import load_config
+    from ..model.plant import plant_model_from_config
+    from ..sim import SimSpec, make_cases, run_batch
+    from ..sim.controller import controller_from_config
+    from ..sim.loop import sim_controller_keywords
+    from ..solvers import get_solver
+
+    base = load_config(shipped_path("configs", "gimbal", "two_axis_stabilised.yaml"))
+    rows = []
+    for variant, changes in (("stabilised, as before issue 28", _PLAIN),
+                             ("stabilised, moving base + every ISP term", _FULL)):
+        cfg = _config_variant(base, changes)
+        dt = 1.0 / cfg.hardware.control_rate_hz
+        plant = plant_model_from_config(cfg)
+        ctl = controller_from_config(cfg, plant, dt)
+        spec = SimSpec(solver="hybrid", duration_s=max(duration, 0.2), dt=dt, ik_every=80,
+                       **sim_controller_keywords(cfg.controller, dt))
+        per = -(-batch // 3)
+        cases = make_cases(plant, get_solver("hybrid").default_params(),
+                           scenarios=("S1", "S2", "S3"), seeds=range(per), gains=ctl.gains,
+                           predictor=ctl.predictor_params)
+        run_batch(spec, cases, chunk_size=chunk)
+        t0 = time.perf_counter()
+        run_batch(spec, cases, chunk_size=chunk)
+        el = time.perf_counter() - t0
+        rows.append({"variant": variant, "batch": 3 * per, "run_s": el,
+                     "steps_per_s": 3 * per * spec.n_steps / el})
+    rows[1]["ratio"] = rows[1]["steps_per_s"] / rows[0]["steps_per_s"]
+    return rows
 
 
 def stability_rows(cfg) -> list[dict]:
@@ -242,6 +314,16 @@ def render(rep: dict) -> str:
                       "place in the free play is unobserved, so small force differences "
                       "move it).  The free lossless plant keeps its energy within 1e-3 of "
                       "the exchanged energy over 8 s with either (tests/test_plant.py)."]
+    if rep.get("isp"):
+        lines += ["", "## ISP model throughput (issue 28)", "",
+                  "The stabilised design (4 kHz, hybrid IK at 50 Hz, S1/S2/S3, "
+                  f"{rep['duration_s']:g} s runs, measured in this run): as it was (fixed base, "
+                  "no base IMU, none of the unmodelled terms) and on a multirotor base with "
+                  "the base IMU, the camera tracker and every unmodelled term on.", "",
+                  "| variant | batch | steps/s | ratio |", "|---|---|---|---|"]
+        for r in rep["isp"]:
+            lines.append(f"| {r['variant']} | {r['batch']} | {r['steps_per_s']:,.0f} | "
+                         f"{r.get('ratio', 1.0):.2f} |")
     if rep.get("convergence"):
         from ..sim.convergence import CONTRACT_REL, HARSH, contract
         lines += ["", "## Discretisation convergence (plant sub-steps per control period)", "",

@@ -52,7 +52,8 @@ def _missing(args):
 #: integer flags of the benchmarks (name → accepted range), checked before any work
 _COUNTS = {"targets": (1, limits.MAX_TARGET_ROWS), "scipy_targets": (1, 10 ** 5),
            "repeats": (1, 1000), "cold": (1, 10 ** 6), "numpy_runs": (1, 1000),
-           "full_check": (0, limits.MAX_CASES), "exact_check": (0, limits.MAX_CASES)}
+           "full_check": (0, limits.MAX_CASES), "exact_check": (0, limits.MAX_CASES),
+           "isp_batch": (0, limits.MAX_CASES)}
 
 
 def check_bench_args(args) -> None:
