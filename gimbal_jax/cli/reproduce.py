@@ -40,19 +40,19 @@ def add_parser(sub) -> None:
 
 def _run_fresh_if_changed(spec_file: str, run_dir: str):
     """Run (or resume) a sweep into reproduce's own output folder; a folder left by a
-    different spec, base config, precision or gimbal_jax/JAX version (e.g. the committed
-    report of an older version) is generated output, so it is replaced rather than
-    refused."""
+    different spec, base config, precision, gimbal_jax/JAX version or gimbal_jax source
+    (e.g. the committed report of older code) is generated output, so it is replaced
+    rather than refused or resumed: the report is this code's."""
     from ..experiments.run import run_sweep
     from ..experiments.store import ForeignStore
 
     try:
-        return run_sweep(spec_file, run_dir)
+        return run_sweep(spec_file, run_dir, fresh_source=True)
     except ForeignStore as e:
         why = str(e).split(";")[0].replace(f"{run_dir} ", "", 1)
         print(f"reproduce: {run_dir}: {why}; recomputing it")
         shutil.rmtree(run_dir)
-        return run_sweep(spec_file, run_dir)
+        return run_sweep(spec_file, run_dir, fresh_source=True)
 
 
 BUDGET_LABELS = ["default (paper hardware, IK 50 Hz held)", "no backlash", "encoder on the load",

@@ -130,8 +130,12 @@ def _relative(path: str, out_dir: str) -> str:
 
 
 def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size=None,
-              processes=None) -> list:
+              processes=None, fresh_source: bool = False) -> list:
     """Run (or resume) a sweep into ``out_dir``; returns the result table.
+
+    fresh_source: refuse (:class:`~.store.ForeignStore`) a folder computed by other
+    gimbal_jax source of the same version, instead of keeping its finished chunks
+    (``reproduce``: a report is computed by the code that writes it).
 
     processes: this process's :class:`~.distributed.Processes` in a ``jax.distributed``
     run (default: a one-process run).  Each process computes its share of the missing
@@ -172,6 +176,11 @@ def run_sweep(spec_path: str, out_dir: str, *, progress: bool = True, chunk_size
     if procs.index == 0:
         try:
             held = open_store(out_dir, manifest)
+            if fresh_source and held.get("source", manifest["source"]) != manifest["source"]:
+                from .store import ForeignStore
+                raise ForeignStore(f"{out_dir} was computed by other gimbal_jax source "
+                                   f"(digest {held['source']}, now {manifest['source']}); "
+                                   f"its results are not this code's")
             if held.get("source", manifest["source"]) != manifest["source"]:
                 # same version numbers (open_store checked them), other code: a developer's
                 # edit; the finished chunks are kept, and said so
