@@ -23,7 +23,7 @@ from .xp import is_zero, namespace, resolve, static_flag
 
 __all__ = ["smooth_sign", "rl_coefficients", "rl_step", "backlash_deadzone", "backlash_energy",
            "gear_loss_split", "friction_level", "friction_torque", "friction_damping",
-           "coulomb_step", "coulomb_step_components"]
+           "coulomb_step", "coulomb_step_components", "parasitic_torque"]
 
 
 def _known_flag(x):
@@ -183,3 +183,18 @@ def coulomb_step_components(v_trial: list, level: list, h, coupling: list, smoot
         v = xp.where(stick[i], 0.0, v)
         out.append(v if mode is False else xp.where(smooth > 0.5, v_trial[i], v))
     return out
+
+
+def parasitic_torque(q, theta, cable_stiffness, cogging_amplitude, cogging_periods,
+                     gear_ratio, xp=None):
+    """(n,) N m on the load side from the cable harness's spring, −k_c q (about the
+    power-on pose), and the motor's cogging, −N A sin(p θ) (A at the motor shaft, p cycles
+    per motor turn, felt at the load through the gear ratio N); terms known to be 0 at
+    trace time are skipped (the config leaves them out)."""
+    xp = resolve(xp, q, theta)
+    tau = xp.zeros_like(q)
+    if not is_zero(cable_stiffness):
+        tau = tau - cable_stiffness * q
+    if not is_zero(cogging_amplitude):
+        tau = tau - gear_ratio * cogging_amplitude * xp.sin(cogging_periods * theta)
+    return tau

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 
 from ..names import PREDICTOR_CHOICES, SCENARIOS
 from ..components import base_motion, thermal
+from ..components.drivetrain import parasitic_torque
 from ..components.replicates import initial_conditions
 from ..components import sensors as sens
 from ..model.encoders import encoder_reading
@@ -428,17 +429,10 @@ def _hold(lp: _Loop, state: LoopState, q_meas, ref):
 
 
 def _parasitic_torque(model: PlantModel, ps):
-    """(n,) N m on the load side from the cable harness's spring, −k_c q, and the motor's
-    cogging, −N A sin(p θ_m) (A at the motor shaft, p cycles per turn, felt at the load
-    through the gear ratio N), both from the state at the step's start and held over
-    it; 0 (and skipped at trace time) where the config leaves them out."""
-    tau = jnp.zeros_like(ps.q)
-    if not is_zero(model.cable_stiffness):
-        tau = tau - model.cable_stiffness * ps.q
-    if not is_zero(model.cogging_amplitude):
-        tau = tau - model.gear_ratio * model.cogging_amplitude * jnp.sin(
-            model.cogging_periods * ps.theta)
-    return tau
+    """(n,) N m: the cable's spring and the motor's cogging (components/drivetrain.
+    parasitic_torque) from the state at the step's start, held over the step."""
+    return parasitic_torque(ps.q, ps.theta, model.cable_stiffness, model.cogging_amplitude,
+                            model.cogging_periods, model.gear_ratio, jnp)
 
 
 class Command(NamedTuple):

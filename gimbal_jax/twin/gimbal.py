@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..components.drivetrain import parasitic_torque
 from ..components.plant_arrays import encoder_decoding_from_arrays
 from . import plant as P
 
@@ -38,9 +39,15 @@ class PlantTwin:
         self.state = P.init(p, np.zeros(self.n) if q0 is None else q0)
         self.voltage = np.zeros(self.n)
         self.current = np.zeros(self.n)
+        self._parasitic = bool(np.any(p.get("cable_stiffness", 0.0))
+                               or np.any(p.get("cogging_amplitude", 0.0)))
 
     def step(self, voltage, dt: float):
-        self.state, info = P.step_info(self.params, self.state, voltage, np.zeros(self.n), dt)
+        p, st = self.params, self.state
+        tau = (parasitic_torque(st.q, st.theta, p["cable_stiffness"], p["cogging_amplitude"],
+                                p["cogging_periods"], p["gear_ratio"], np)
+               if self._parasitic else np.zeros(self.n))   # the cable and cogging, as sim/
+        self.state, info = P.step_info(p, st, voltage, tau, dt)
         self.voltage = np.asarray(info.voltage, float)
         self.current = np.asarray(info.current_mean, float)
 
