@@ -8,7 +8,8 @@ Verdict rules (stated in the report):
   paired 95 % CI of the relative change; "holds only in direction" if our CI
   excludes 0 on the paper's side but not the paper's magnitude; otherwise does
   not hold;
-- claims needing hardware are listed as not testable here.
+- claims needing hardware are listed as not testable here, and so is a claim whose
+  interval is undefined (too few finite runs): "not testable", never "does not hold".
 """
 from __future__ import annotations
 
@@ -78,6 +79,9 @@ def _vals(rows, **sel):
 def _abs_claim(label, paper, d, unit="deg"):
     if d["n"] == 0:
         return [label, f"{paper}", "no runs", "not tested"]
+    if not (np.isfinite(d["ci_low"]) and np.isfinite(d["ci_high"])):   # n = 1, or NaN runs
+        return [label, f"{paper} {unit}", f"{d['mean']:.3g} {unit}, n {d['n']} (no interval)",
+                "not testable (no interval: too few finite runs)"]
     inside = d["ci_low"] <= paper <= d["ci_high"]
     verdict = "holds" if inside else f"does not hold (ours {d['mean'] / paper:.2g}× the paper's)"
     return [label, f"{paper} {unit}",
@@ -89,6 +93,9 @@ def _rel_claim(label, paper_pct, rc):
     lo, hi, est = 100 * rc["ci_low"], 100 * rc["ci_high"], 100 * rc["estimate"]
     if not np.isfinite(est):
         return [label, f"{paper_pct:+g} %", "no paired runs", "not tested"]
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return [label, f"{paper_pct:+g} %", f"{est:+.3g} %, n {rc['n_pairs']} pairs (no interval)",
+                "not testable (no interval: too few finite pairs)"]
     if lo <= paper_pct <= hi:
         v = "holds"
     elif (paper_pct < 0 and hi < 0) or (paper_pct > 0 and lo > 0):
