@@ -358,7 +358,8 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
     md += [f"- sweep: `{_shown_path(manifest.get('spec_path'), out_dir)}`; {len(rows)} runs; "
            f"solvers "
            f"{', '.join(solvers)}; scenarios {', '.join(scenarios)}; trajectories "
-           f"{', '.join(trajs)}; package {manifest.get('gimbal_jax', '?')}, JAX "
+           f"{', '.join(trajs)}; package {manifest.get('gimbal_jax', '?')} (source digest "
+           f"{manifest.get('source', '?')}), JAX "
            f"{manifest.get('jax', '?')} on {', '.join(manifest.get('devices', [])) or '?'}",
            f"- {every}; seeds as common random numbers across solvers (same S2 draws per "
            "seed)",
