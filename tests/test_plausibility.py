@@ -265,7 +265,7 @@ def test_a_left_out_motor_and_camera_are_named(tmp_path, run_cli):
                         "")
     p = write(tmp_path, text)
     cfg = load_config(p)
-    assert defaults_taken(cfg) == ("gimbal.camera", "hardware.motor", "controller")
+    assert defaults_taken(cfg) == ("gimbal.camera", "hardware.motor")   # controller: written
     spec = write(tmp_path, f"base_config: {p}\nsolvers: [analytic]\nseeds: 1\n"
                            f"simulation: {{duration_s: 0.1}}\n", "spec.yaml")
     rc, out, err = run_cli(["sweep", spec, "--dry-run"])

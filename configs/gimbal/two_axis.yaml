@@ -61,6 +61,27 @@ hardware:
   control_rate_hz: 1000               # [T1]
   serial_baud: 1000000                # [T1] USB serial at 1 Mbps
 
+# The controller the runs above use, written out: the paper's cascaded PI on the motor
+# encoder with the default gains (components/controller.py DEFAULT_GAINS, chosen by a
+# measured grid on this plant; not tuned to a paper figure).  These are the values a
+# config without this section also runs: results are bit-identical.
+controller:
+  kind: cascaded_pi
+  predictor: hold                     # the setpoint held between 50 Hz IK updates (the paper's)
+  predictor_params: {alpha: 0.5, beta: 0.2, tracking_index: 1.0}   # read by alpha_beta / kalman only
+  computation_delay_s: 0.0            # voltage applied in the period the sensors are read
+  source: "default gains (components/controller.py DEFAULT_GAINS, grid-chosen on this plant)"
+  gains:                              # per joint: azimuth, elevation
+    kp_pos: [50.0, 50.0]              # 1/s, position loop
+    ki_pos: [50.0, 50.0]              # 1/s^2
+    kp_vel: [1.0, 1.0]                # V s/rad, velocity loop
+    ki_vel: [10.0, 10.0]              # V/rad
+    k_ff: [1.0, 1.0]                  # rate feed-forward (fraction)
+    k_emf: [1.0, 1.0]                 # back-EMF compensation (fraction)
+    vel_filter_hz: [150.0, 150.0]     # Hz, velocity estimate filter
+    omega_max: [4.0, 4.0]             # rad/s at the load, rate command limit
+    v_max: [12.0, 12.0]               # V, voltage limit (the 12 V supply)
+
 # Plant model (gimbal_jax.config.plant): rigid bodies, losses, environment.  No
 # measured build exists, so every value here is an engineering estimate [E].
 plant:
