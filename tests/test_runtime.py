@@ -429,8 +429,42 @@ def test_inside_offset_circle_and_on_axis():
 def test_wrong_shapes_are_invalid_not_exceptions():
     s = SOLVERS["fabrik"]
     for t in ([1.0, 2.0], "abc", None, [[1, 2, 3], [4, 5, 6]]):
-        q, info = s.solve(t, q_prev=[1, 2, 3, 4])
+        q, info = s.solve(t, q_prev=[0.1, 0.2])
         assert info.status == Status.INVALID and np.all(np.isfinite(q))
+
+
+@pytest.mark.parametrize("q_prev, found", [
+    ([0.1, 0.2, 0.3], "found 3 values"), ([0.1], "found 1 value$"), ([], "found 0 values"),
+    (np.zeros((1, 2)), r"found an array of shape \(1, 2\)"),
+    (np.zeros((2, 1)), r"found an array of shape \(2, 1\)"), (0.5, "found 1 value$"),
+    ("ab", "found str 'ab' \\(not numbers\\)"), ({"az": 0.1}, r"found dict .*not numbers"),
+])
+def test_wrong_length_warm_start_is_refused(q_prev, found):
+    """issue 27: a q_prev that is not one angle per joint is one clear error (a
+    GimbalJaxError naming both lengths), never broadcast, replaced or a NumPy traceback."""
+    from gimbal_jax import GimbalJaxError
+    from gimbal_jax.runtime import SolveInputError
+
+    s = SOLVERS["hybrid"]
+    with pytest.raises(SolveInputError,
+                       match=r"^q_prev: expected 2 joint angles \(rad, one per joint\), "
+                             + found) as e:
+        s.solve(np.array([4.0, -1.0, 0.8]), q_prev)
+    assert isinstance(e.value, GimbalJaxError) and "\n" not in str(e.value)
+    # accepted: a list, a tuple, an array of the right length; None; non-finite entries
+    for ok in ([0.1, 0.2], (0.1, 0.2), np.array([0.1, 0.2], np.float32), None,
+               [math.nan, 0.2]):
+        q, info = s.solve(np.array([4.0, -1.0, 0.8]), ok)
+        assert q.shape == (2,) and info.status != Status.INVALID
+
+
+def test_wrong_length_warm_start_refused_by_a_loaded_artifact(artifact):
+    from gimbal_jax.runtime import SolveInputError
+
+    s = load_solver(artifact)
+    q, _ = s.solve(np.array([4.0, -1.0, 0.8]))
+    with pytest.raises(SolveInputError, match="expected 2 joint angles .*found 3 values"):
+        s.solve(np.array([4.0, -1.0, 0.8]), np.append(q, 0.0))
 
 
 # ------------------------------------------------------------------ artifact verification

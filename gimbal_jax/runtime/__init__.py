@@ -8,8 +8,13 @@ Exported solver::
     from gimbal_jax.runtime import load_solver
     solver = load_solver("solver.npz")            # verifies, runs the self-test
     q, info = solver.solve(target_xyz_m, q_prev)  # q (n,) rad; info.error, .status, .time_s
+
+A ``q_prev`` that is not one angle per joint raises :class:`SolveInputError` (a
+:class:`~gimbal_jax.GimbalJaxError`); any target gives finite angles, a bad one
+``Status.INVALID``.
 """
 from .artifact import ArtifactError, read_artifact
-from .solver import RuntimeSolver, SolveInfo, load_solver
+from .solver import RuntimeSolver, SolveInfo, SolveInputError, load_solver
 
-__all__ = ["ArtifactError", "RuntimeSolver", "SolveInfo", "load_solver", "read_artifact"]
+__all__ = ["ArtifactError", "RuntimeSolver", "SolveInfo", "SolveInputError", "load_solver",
+           "read_artifact"]

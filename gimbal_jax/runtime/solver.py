@@ -34,7 +34,7 @@ from typing import Callable, Mapping, NamedTuple
 
 import numpy as np
 
-from .. import limits
+from .. import GimbalJaxError, limits
 from ..status import Status
 from .artifact import ArtifactError, read_artifact
 from .de import BOUND_RULES, STRATEGIES, Objective, make_de
@@ -44,9 +44,14 @@ from .kinematics import FastChain
 from .protocol import NumpySolver, Problem
 from .protocol import solve as solve_problem
 
-__all__ = ["KINDS", "RuntimeSolver", "SolveInfo", "SOLVERS", "load_solver"]
+__all__ = ["KINDS", "RuntimeSolver", "SolveInfo", "SolveInputError", "SOLVERS", "load_solver"]
 
 FAR_M = 1e15
+
+
+class SolveInputError(GimbalJaxError, ValueError):
+    """A ``solve`` argument of the wrong kind: a warm start ``q_prev`` that is not one
+    angle per joint (a caller's bug, refused rather than broadcast or replaced)."""
 
 
 class SolveInfo(NamedTuple):
@@ -267,7 +272,8 @@ class RuntimeSolver:
 
         A target that is not three finite numbers becomes a point 1 m ahead of the
         first joint (its result is then marked INVALID); non-finite q_prev entries
-        become 0; q_prev is clamped into the limits; None means zeros.
+        become 0; q_prev is clamped into the limits; None means zeros.  A q_prev that
+        is not one number per joint is a caller's bug: :class:`SolveInputError`.
         """
         n = self.n_joints
         try:
@@ -284,18 +290,26 @@ class RuntimeSolver:
             if r > FAR_M:  # keep squares finite (module docstring)
                 s = FAR_M / r
                 t = [o[0] + s * dx, o[1] + s * dy, o[2] + s * dz]
-        if q_prev is None:
-            qp = [0.0] * n
-        else:
-            try:
-                qp = np.asarray(q_prev, np.float64).reshape(-1).tolist()
-            except (TypeError, ValueError):
-                qp = []
-            if len(qp) != n:
-                qp = [0.0] * n
+        qp = [0.0] * n if q_prev is None else self._warm_start(q_prev)
         qp = [min(max(v if math.isfinite(v) else 0.0, self.fc.lo[i]), self.fc.hi[i])
               for i, v in enumerate(qp)]
         return tuple(t), qp, finite
+
+    def _warm_start(self, q_prev) -> list:
+        """q_prev as n floats: a sequence of one number per joint (a scalar for a
+        one-joint chain), else one :class:`SolveInputError` naming both lengths."""
+        n = self.n_joints
+        want = f"q_prev: expected {n} joint angle{'s' * (n != 1)} (rad, one per joint)"
+        try:
+            a = np.asarray(q_prev, np.float64)
+        except (TypeError, ValueError):
+            raise SolveInputError(f"{want}, found {type(q_prev).__name__} "
+                                  f"{_short(q_prev)} (not numbers)") from None
+        if a.ndim > 1 or a.size != n:
+            found = (f"an array of shape {a.shape}" if a.ndim > 1 else
+                     f"{a.size} value{'s' * (a.size != 1)}")
+            raise SolveInputError(f"{want}, found {found}")
+        return a.reshape(-1).tolist()
 
     # ------------------------------------------------------------------ stages
     def fabrik_stage(self, target, q_prev):
@@ -332,6 +346,11 @@ class RuntimeSolver:
         info = SolveInfo(float(err), int(status), f_it + gen + p_it, f_it, gen, p_it,
                          int(res.evaluations), time.perf_counter() - t0)
         return np.array(q, dtype=np.float64), info
+
+
+def _short(x, limit: int = 40) -> str:
+    r = repr(x)
+    return r if len(r) <= limit else r[:limit - 1] + "…"
 
 
 def load_solver(path: str | os.PathLike, expected_chain: Mapping | None = None, *,
