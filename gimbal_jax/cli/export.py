@@ -3,7 +3,10 @@ from __future__ import annotations
 
 import os
 
-from .common import UserError, check_out_file, default_config_path, print_json
+from .common import UserError, check_out_file, config_note, default_config_path, print_json
+
+#: the config sections an exported solver carries (its chain and camera; no plant)
+GEOMETRY = ("gimbal",)
 
 
 def add_parser(sub) -> None:
@@ -39,8 +42,11 @@ def _verify(args) -> int:
     from ..runtime import load_solver
     from ..runtime.kinematics import chain_arrays_from_config
 
-    expected = chain_arrays_from_config(load_config(args.config).gimbal) if args.config else None
+    cfg = load_config(args.config) if args.config else None
+    expected = chain_arrays_from_config(cfg.gimbal) if cfg is not None else None
     s = load_solver(args.verify, expected_chain=expected)
+    if cfg is not None:
+        config_note(cfg, args.config, GEOMETRY)
     summary = {"artifact": args.verify, "solver": s.name, "ok": True,
                "source": s.metadata.get("source"),
                "geometry_checked": expected is not None}
@@ -90,6 +96,7 @@ def run(args) -> int:
         sp.check_joints(cfg.gimbal.n_joints)
     except ConfigError as e:
         raise e.with_file(args.params or args.from_sweep or "defaults") from None
+    config_note(cfg, config_path, GEOMETRY)
     summary = export_artifact(cfg.gimbal, sp, args.out, source,
                               config_file=os.path.abspath(config_path))
     if args.json:

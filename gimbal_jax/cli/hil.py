@@ -6,7 +6,7 @@ import math
 import os
 import sys
 
-from .common import UserError, default_config_path, print_json
+from .common import UserError, config_note, default_config_path, print_json
 
 
 def add_parser(sub) -> None:
@@ -194,6 +194,7 @@ def run_conformance_cmd(args) -> int:
 
     link = SerialLink(SimpleNamespace(port=args.port, baud=baud))
     limits = chain_arrays_from_config(cfg.gimbal)["limits"]
+    config_note(cfg, args.config or default_config_path(), ("gimbal", "hardware"))
     results = cf.run_suite(link, encoder_decoding(cfg), limits, cases)
     if args.json:
         print_json({"port": args.port, "cases": results,
@@ -211,10 +212,25 @@ def _finite(name, value, lo, hi):
     return float(value)
 
 
-def _config(path):
+#: the config sections each command reads, for the one-line note on those a file left
+#: out (``config_note``, printed once the inputs are checked, just before the work, as
+#: ``simulate`` does): the host loop decodes the hardware's encoders on the gimbal's chain
+#: and sends the controller's gains; the device also runs the plant
+HOST_USES = ("gimbal", "hardware", "controller")
+DEVICE_USES = ("gimbal", "hardware", "plant", "controller")
+
+
+def _config(path, *, bodies=False):
+    """The config at ``path`` (default two_axis.yaml); with ``bodies`` (a command that
+    runs the plant) default bodies on another gimbal are refused (``check_sound_defaults``)."""
     from ..config import load_config
 
-    return load_config(path or default_config_path())
+    file = path or default_config_path()
+    cfg = load_config(file)
+    if bodies:
+        from ..config.sections import check_sound_defaults
+        check_sound_defaults(cfg, file)
+    return cfg
 
 
 def _load_solver(path, cfg):
@@ -267,6 +283,7 @@ def run_hil_cmd(args) -> int:
               "solver": os.path.abspath(args.solver),
               "solver_sha256": _sha256(args.solver),
               "solver_name": solver.name, "solver_params": solver.params}
+    config_note(cfg, args.config or default_config_path(), HOST_USES)
     summary, error = hil.run_hil(opts, solver, encoder_decoding(cfg), header)
     if args.json:
         print_json(summary)
@@ -360,7 +377,8 @@ def run_device_cmd(args) -> int:
         raise UserError(f"--substeps {args.substeps}: expected 1 … 1000")
     if args.link and not os.path.isdir(os.path.dirname(os.path.abspath(args.link))):
         raise UserError(f"--link {args.link}: its folder does not exist")
-    cfg = _config(args.config)
+    twin = args.plant == "twin"   # the kinematic plant (ideal actuators) has no bodies
+    cfg = _config(args.config, bodies=twin)
     from ..twin.gimbal import controller_gains
 
     kind, gains = controller_gains(cfg)
@@ -399,6 +417,7 @@ def run_device_cmd(args) -> int:
                     truncate_after_s=args.truncate_after, silence_s=args.silence)
     # the plant twin may step slower than real time on a small machine: its clock is then
     # simulated (INFO clock scale 0); the kinematic plant keeps real time (skips periods)
+    config_note(cfg, args.config or default_config_path(), DEVICE_USES if twin else HOST_USES)
     dev = VirtualDevice(fw, speed=speed, faults=faults, link=args.link, max_s=args.max_seconds,
                         simulated_clock=args.plant == "twin")
     dev.install_signal_handlers()
@@ -489,7 +508,9 @@ def run_bench_cmd(args) -> int:
 
     seconds = _finite("--seconds", args.seconds, 0.0, 600.0)
     cfg_path = args.config or default_config_path()
-    _load_solver(args.solver, _config(cfg_path))
+    cfg = _config(cfg_path, bodies=True)
+    _load_solver(args.solver, cfg)
+    config_note(cfg, cfg_path, DEVICE_USES)
     run_benchmark(args.solver, cfg_path, args.out, seconds,
                   progress=lambda m: print(m, file=sys.stderr))
     print(f"wrote {args.out}")

@@ -7,8 +7,8 @@ import hashlib
 import json
 import os
 
-from .common import (UserError, add_jax_flags, atomic_write, check_out_tree, print_json,
-                     setup_jax)
+from .common import (UserError, add_jax_flags, atomic_write, check_out_tree, config_note,
+                     print_json, setup_jax)
 
 OUT_FILES = ("tuned.yaml", "report.md", "loss.png", "history.json", "validation.json",
              "checkpoint.npz")
@@ -46,6 +46,7 @@ def run(args, stop_after=None) -> int:
     from ..tune.spec import load_tune_spec
     spec, base = load_tune_spec(args.spec)
     from ..config import load_config
+    from ..config.sections import check_sound_defaults
     cfg = load_config(base)
     if cfg.controller.kind != "stabilised":
         raise UserError(f"{args.spec}: base_config {os.path.basename(base)} has controller.kind "
@@ -53,6 +54,7 @@ def run(args, stop_after=None) -> int:
                         f"controller (set controller.kind: stabilised)")
     if not cfg.hardware.gyro.present:
         raise UserError(f"{base}: the stabilised controller needs hardware.gyro.present: true")
+    check_sound_defaults(cfg, base)
     setup_jax(args)
     import numpy as np
 
@@ -79,6 +81,7 @@ def run(args, stop_after=None) -> int:
         prob, figs_of, rho_step = design.build(spec, cfg, plant, ctl.gains, dt, delay)
     except ValueError as e:
         raise UserError(f"{args.spec}: {e}") from None
+    config_note(cfg, base)
     fp = _fingerprint(args.spec, base)
     theta, history = optimise(prob, spec.optimizer, args.out, fingerprint=fp,
                               checkpoint_every=spec.checkpoint_every, restart=args.restart,
