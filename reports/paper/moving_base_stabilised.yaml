@@ -1,0 +1,21 @@
+description: stabilised design on a moving base
+base_config: two_axis_stabilised-camera.yaml
+solvers:
+- hybrid
+scenarios:
+- S1
+- S2
+- S3
+trajectories:
+- circular
+seeds: 8
+simulation:
+  duration_s: 8.0
+axes:
+- param: plant.base_motion.kind
+  values:
+  - vehicle
+  - ship
+  - multirotor
+  - fixed_wing
+chunk_size: 96
