@@ -98,7 +98,7 @@ def _met(d: dict, limit: float):
 
 
 def targets(iso: dict, rows: Sequence[dict], delay_rows: Sequence[dict],
-            solver: str = "hybrid") -> list[str]:
+            solver: str = "hybrid", iso_nodelay: dict | None = None) -> list[str]:
     """The stabilised design against issue 28's targets: iso (measure_isolation of the
     stabilised design), rows (its moving-base sweep with the camera tracker), delay_rows
     (its +1-period delay check)."""
@@ -124,7 +124,12 @@ def targets(iso: dict, rows: Sequence[dict], delay_rows: Sequence[dict],
                        f"{_ci(d)} µrad (n={d['n']})", _met(d, 50.0),
                        "" if _met(d, 50.0) else "the isolation from 20 Hz up ("
                        + ", ".join(f"{f[i]:g} Hz: {fmt(i)}" for i in hi)
-                       + ", table above) passes the multirotor's 80–250 Hz propeller band"))
+                       + ", table above) passes the multirotor's 80–250 Hz propeller band"
+                       + ("" if iso_nodelay is None else "; with the base IMU's delay set to "
+                          "0 it is " + ", ".join(
+                              f"{fz:g} Hz: {v:.1f} dB" for fz, v in zip(
+                                  iso_nodelay["freq_hz"], iso_nodelay["iso_db"]))
+                          + ": the delay through the inertial hold is what limits it")))
     s3 = [r for r in rows if r["scenario"] == "S3" and r["solver"] == solver]
     if s3:
         pk, rc = describe(_vals(s3, "s3_peak_deg")), describe(_vals(s3, "s3_recovery_s"))

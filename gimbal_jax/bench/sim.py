@@ -191,26 +191,13 @@ _FULL = {("plant", "base_motion", "kind"): "multirotor",
          ("hardware", "tracker", "kind"): "camera"}
 
 
-def _config_variant(cfg, changes: dict):
-    """The config with the (section, ..., key) → value changes, re-validated."""
-    from ..config.root import Config
-    from ..config.schema import parse, to_dict
-
-    data = to_dict(cfg)
-    for path, value in changes.items():
-        node = data
-        for k in path[:-1]:
-            node = node.setdefault(k, {})
-        node[path[-1]] = value
-    return parse(Config, data)
-
-
 def isp_rows(batch: int, duration: float, chunk) -> list[dict]:
     """Steps/s of the stabilised design as it was (fixed base, no base IMU, no unmodelled
     terms) and with the whole ISP model on (multirotor base, base IMU, camera tracker,
     every unmodelled term), hybrid IK at 50 Hz, S1/S2/S3, in this run."""
     from ..base import shipped_path
     from ..config import load_config
+    from ..config.loader import config_variant
     from ..model.plant import plant_model_from_config
     from ..sim import SimSpec, make_cases, run_batch
     from ..sim.controller import controller_from_config
@@ -221,7 +208,7 @@ def isp_rows(batch: int, duration: float, chunk) -> list[dict]:
     rows = []
     for variant, changes in (("stabilised, as before issue 28", _PLAIN),
                              ("stabilised, moving base + every ISP term", _FULL)):
-        cfg = _config_variant(base, changes)
+        cfg = config_variant(base, changes)
         dt = 1.0 / cfg.hardware.control_rate_hz
         plant = plant_model_from_config(cfg)
         ctl = controller_from_config(cfg, plant, dt)

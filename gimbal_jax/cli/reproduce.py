@@ -277,6 +277,13 @@ def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
                         shipped_path("configs", "gimbal", "two_axis_stabilised.yaml"))):
         th, w = AMPLITUDES[label]
         iso[label] = measure_isolation(load_config(cfg), angle_deg=th, rate_deg_s=w)
+    # what limits the stabilised design's high-frequency isolation: its base IMU's delay
+    from ..config.loader import config_variant
+    th, w = AMPLITUDES["stabilised design"]
+    stab0 = config_variant(load_config(shipped_path("configs", "gimbal",
+                                                    "two_axis_stabilised.yaml")),
+                           {("hardware", "base_imu", "delay_s"): 0.0})
+    iso_nodelay = measure_isolation(stab0, freqs=(20.0, 200.0), angle_deg=th, rate_deg_s=w)
     atomic_write(os.path.join(out, MOVING_FILES[2]),
                  lambda fh: json.dump(iso, fh, indent=1), text=True)
     fig = mb.isolation_figure(iso, os.path.join(out, MOVING_FILES[1]))
@@ -305,7 +312,8 @@ def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
            "isolation target steps by 10°, out of the camera's 5° field of view.", ""]
     md += isolation_table(iso) + [""]
     md += ["### The stabilised design against the moving-base targets", ""]
-    md += mb.targets(iso["stabilised design"], rows_by["stabilised (camera tracker)"], drows)
+    md += mb.targets(iso["stabilised design"], rows_by["stabilised (camera tracker)"], drows,
+                     iso_nodelay=iso_nodelay)
     return md
 
 

@@ -100,3 +100,21 @@ def load_config(path: str | os.PathLike, cls: type = Config, *, checks: bool = T
             from .plausibility import check_config
             check_config(cfg, os.fspath(path))
     return cfg
+
+
+def config_variant(config, changes: dict):
+    """A validated top-level config with some keys changed: ``changes`` maps key paths
+    (tuples of section names and the key, e.g. ``("hardware", "base_imu", "delay_s")``)
+    to values; the result is parsed and checked like a file (one ConfigError)."""
+    from .root import Config
+    from .schema import parse, to_dict
+
+    data = to_dict(config)
+    for path, value in changes.items():
+        node = data
+        for k in path[:-1]:
+            nxt = node.get(k)
+            node[k] = nxt = dict(nxt) if isinstance(nxt, dict) else {}
+            node = nxt
+        node[path[-1]] = value
+    return parse(Config, data)
