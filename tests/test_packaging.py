@@ -25,13 +25,17 @@ def test_shipped_files_resolve_in_the_checkout_and_in_the_package(monkeypatch):
 
 @pytest.mark.slow
 def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
-    """pip wheel → the configs and sweeps are in it; installed in a fresh venv and run from
-    another folder, with defaults: `solve --solver hybrid`, `simulate --solver hybrid
-    --seeds 2`, `export` (and its --verify), `init` + a copied sweep's dry run, and a short
+    """pip wheel → every shipped data file is in it (configs, sweeps, base profiles, the
+    reference targets); installed in a fresh venv and run from another folder, with
+    defaults: `solve --solver hybrid`, `simulate --solver hybrid --seeds 2`, `export` (and
+    its --verify), `init` + a copied sweep's dry run, dry runs of the moving-base sweeps
+    inside the package (their base profiles resolved from the wheel), and a short
     `reproduce --seeds 1` (its sweeps, specs and report all from the wheel's files: the
     paper spec as `init` copies it, cut to the hybrid alone — each solver is one more
     closed-loop program to compile, minutes of the suite — and the error budget's
-    spec from inside the package; the stabilised half and 8 s runs are not run here)."""
+    spec from inside the package; the stabilised half, the moving-base section — its
+    sweeps and isolation runs alone are ~4 CPU-minutes of compilation — and 8 s runs are
+    not run here)."""
     whl = tmp_path / "whl"
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "-w", str(whl), "--no-deps",
                     "-q"], check=True, timeout=300)
@@ -40,6 +44,15 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     for name in ("configs/gimbal/two_axis.yaml", "configs/solver/hybrid.yaml",
                  "sweeps/paper.yaml", "sweeps/error_budget.yaml", "targets_2axis.npz"):
         assert f"gimbal_jax/data/{name}" in names, name
+    # every data file the checkout ships (gimbal_jax/data, its configs/ and sweeps/ links
+    # followed): what reproduce's sections not run here read is in the wheel too
+    data = REPO / "gimbal_jax" / "data"
+    shipped = [os.path.relpath(os.path.join(d, f), data).replace(os.sep, "/")
+               for d, _, files in os.walk(data, followlinks=True) for f in files
+               if f.endswith((".yaml", ".npz"))]
+    assert any(name.startswith("base_profiles/") for name in shipped), shipped
+    missing = [name for name in shipped if f"gimbal_jax/data/{name}" not in names]
+    assert not missing, missing
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],
                    check=True, timeout=120)
@@ -79,7 +92,7 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
                                   "solvers: [hybrid]"))
     # the longest first, beside the others (compilation is mostly one core each)
     rep = subprocess.Popen(cli + ["reproduce", "--spec", str(paper), "--seeds", "1",
-                                  "--no-stabilised", "--duration", "0.2",
+                                  "--no-stabilised", "--no-moving-base", "--duration", "0.2",
                                   "--out", str(run / "paper")],
                            cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True)
@@ -89,11 +102,11 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
                                           "--json")
         gj("export", "--out", str(run / "hybrid.npz"))
         assert "OK" in gj("export", "--verify", str(run / "hybrid.npz"))
-        for spec in (str(run / "work" / "sweeps" / "smoke.yaml"),
-                     str(venv / "lib" / f"python{sys.version_info.major}."
-                         f"{sys.version_info.minor}" / "site-packages" / "gimbal_jax" /
-                         "data" / "sweeps" / "smoke.yaml")):
-            gj("sweep", spec, "--out", str(run / "s"), "--dry-run")
+        inside = (venv / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" /
+                  "site-packages" / "gimbal_jax" / "data" / "sweeps")
+        for spec in (run / "work" / "sweeps" / "smoke.yaml", inside / "smoke.yaml",
+                     inside / "moving_base.yaml", inside / "moving_base_stabilised.yaml"):
+            gj("sweep", str(spec), "--out", str(run / "s"), "--dry-run")
         stdout, stderr = rep.communicate(timeout=900)
     finally:
         if rep.poll() is None:
