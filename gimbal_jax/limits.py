@@ -19,6 +19,8 @@ name                              value       what it bounds
                                               are about 1.2 kB per simulated second per case)
 ``MAX_CHUNK``                     65536       ``--chunk``, a spec's ``chunk_size``
 ``MAX_TARGET_ROWS``               10⁷         rows of a targets file (``solve --targets``)
+``MAX_TRACE_ROWS``                10⁷         rows of ``simulate --trace-rate``'s traces.csv
+                                              (runs × samples; about 0.7 GB of CSV)
 ``MAX_ARRAY_BYTES``               1 GiB       rows × columns × item size of an array read from
                                               a ``.npy``/``.npz`` (checked on its header); a .csv
 ``MAX_SEED``                      2³² − 1     ``solve --seed`` (0 … MAX_SEED)
@@ -62,6 +64,7 @@ MAX_DURATION_S = 3600.0
 MAX_CASE_SECONDS = 10 ** 6
 MAX_CHUNK = 65536
 MAX_TARGET_ROWS = 10 ** 7
+MAX_TRACE_ROWS = 10 ** 7
 MAX_ARRAY_BYTES = 1 << 30
 MAX_SEED = 2 ** 32 - 1
 MAX_SUBSTEPS = 10 ** 4

@@ -10,7 +10,9 @@ import numpy as np
 from ..names import PREDICTOR_CHOICES
 from .common import UserError, add_jax_flags, atomic_write, canonical_names, check_chunk, \
     check_duration, check_ik_rate, check_out_tree, check_seeds, check_steps, check_workload, \
-    config_note, default_config_path, print_json, run_health, setup_jax, solver_help
+    config_note, default_config_path, print_json, print_note, run_health, setup_jax, \
+    solver_help
+from . import traces
 
 
 #: sim.summary.CURRENT_DEFINITION (not imported: it loads JAX; tests/test_sweep_axes.py
@@ -48,7 +50,11 @@ def add_parser(sub) -> None:
                    help="cases per compiled batch (default: 504 on CPU, as many as fit in "
                         "device memory on GPU)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
-    p.add_argument("--save", default=None, help="folder to keep per-run metrics and traces")
+    p.add_argument("--save", default=None, metavar="DIR",
+                   help="folder to keep per-run metrics and traces: DIR/runs.npz (every "
+                        "metric per run, the traces trace_deg and los_azel_deg, scenario, "
+                        "trajectory, seed) and DIR/summary.json (arguments and summary)")
+    p.add_argument("--trace-rate", type=float, default=None, metavar="HZ", help=traces.HELP)
     add_jax_flags(p)
     p.set_defaults(func=run)
 
@@ -62,7 +68,11 @@ def run(args) -> int:
     check_seeds("--seeds", args.seeds)
     check_duration("--duration", args.duration)
     check_chunk("--chunk", args.chunk)
-    check_out_tree("--save", args.save, ("runs.npz", "summary.json"))
+    if args.trace_rate is not None and not args.save:
+        raise UserError(f"--trace-rate {args.trace_rate:g}: needs --save DIR (the traces are "
+                        f"written to DIR/{traces.TRACE_FILE})")
+    check_out_tree("--save", args.save, ("runs.npz", "summary.json")
+                   + ((traces.TRACE_FILE,) if args.trace_rate is not None else ()))
     setup_jax(args)
     from ..config import load_config
     from ..model.plant import plant_model_from_config
@@ -80,7 +90,13 @@ def run(args) -> int:
     solver = get_solver(args.solver)
     control_hz = cfg.hardware.control_rate_hz
     ik_every = check_ik_rate("--ik-rate", args.ik_rate, control_hz)
-    check_steps(args.duration, control_hz, ik_every)
+    n_steps = check_steps(args.duration, control_hz, ik_every)
+    trace_kw = {}
+    if args.trace_rate is not None:
+        trace_kw["trace_every"] = traces.trace_every("--trace-rate", args.trace_rate,
+                                                     control_hz, ik_every, n_steps)
+        traces.check_rows("--trace-rate", args.seeds * len(scenarios) * len(trajectories),
+                          n_steps // trace_kw["trace_every"])
     from ..sim.controller import controller_from_config
     from ..sim.loop import sim_controller_keywords
     ctl_kw = sim_controller_keywords(cfg.controller, 1.0 / control_hz)
@@ -91,7 +107,7 @@ def run(args) -> int:
                         f"gyro: set hardware.gyro.present: true")
     try:
         spec = SimSpec(solver=solver.name, duration_s=args.duration, dt=1.0 / control_hz,
-                       ik_every=ik_every, delay_steps=args.delay, **ctl_kw)
+                       ik_every=ik_every, delay_steps=args.delay, **ctl_kw, **trace_kw)
     except ValueError as e:
         raise UserError(f"--duration {args.duration} / --ik-rate {args.ik_rate}: {e}") from None
     if solver.name == "analytic":
@@ -106,6 +122,11 @@ def run(args) -> int:
                        trajectories=trajectories, seeds=range(args.seeds), gains=ctl.gains,
                        predictor=ctl.predictor_params)
     config_note(cfg, config_path)
+    if trace_kw and spec.trace_every != SimSpec().trace_every:
+        print_note(f"--trace-rate {args.trace_rate:g} Hz: los_error_p95_deg and "
+                   f"los_error_p99_deg are percentiles of these trace samples (default "
+                   f"{control_hz / SimSpec().trace_every:g} Hz), so they may differ from a "
+                   f"run without it")
     metrics = run_batch(spec, cases, chunk_size=args.chunk)
     groups = {}
     k = 0
@@ -115,7 +136,8 @@ def run(args) -> int:
             k += args.seeds
     summary = {f"{sc}/{tr}": summarize_runs(metrics, idx) for (sc, tr), idx in groups.items()}
     if args.save:
-        _save(args.save, metrics, scenarios, trajectories, args.seeds, summary, vars(args))
+        _save(args.save, metrics, scenarios, trajectories, args.seeds, summary, vars(args),
+              trace_every=spec.trace_every if trace_kw else None, control_hz=control_hz)
     health = run_health(metrics, steps_per_run=round(args.duration * control_hz),
                         duration_s=args.duration,
                         scenarios=[sc for sc in scenarios for _ in trajectories
@@ -134,7 +156,10 @@ def run(args) -> int:
     return 0
 
 
-def _save(folder, metrics, scenarios, trajectories, seeds, summary, argv) -> None:
+def _save(folder, metrics, scenarios, trajectories, seeds, summary, argv, *,
+          trace_every=None, control_hz=None) -> None:
+    """runs.npz and summary.json; with ``trace_every`` (--trace-rate) also the traces'
+    sample times in runs.npz (``trace_t_s``) and traces.csv (cli/traces.py)."""
     try:
         os.makedirs(folder, exist_ok=True)
     except OSError as e:
@@ -145,6 +170,13 @@ def _save(folder, metrics, scenarios, trajectories, seeds, summary, argv) -> Non
     arrays["scenario"] = np.asarray(sc)
     arrays["trajectory"] = np.asarray(tr)
     arrays["seed"] = np.tile(np.arange(seeds), len(scenarios) * len(trajectories))
+    if trace_every is not None:
+        t_s = traces.sample_times(arrays["trace_deg"].shape[-1], trace_every, control_hz)
+        arrays["trace_t_s"] = t_s
+        atomic_write(os.path.join(folder, traces.TRACE_FILE),
+                     lambda fh: traces.write_csv(fh, arrays["trace_deg"],
+                                                 arrays["los_azel_deg"], t_s, sc, tr,
+                                                 arrays["seed"]), text=True)
     atomic_write(os.path.join(folder, "runs.npz"),
                  lambda fh: np.savez_compressed(fh, **arrays))
     doc = {"args": {k: v for k, v in argv.items() if k != "func"}, "summary": summary}
