@@ -15,7 +15,7 @@ from gimbal_jax.sim.convergence import contract, convergence_rows
 def test_default_and_harsh_plant_converge():
     plant = plant_model_from_config(load_config(CONFIGS / "two_axis.yaml"), dtype=jnp.float32)
     base = plant.substeps
-    # the cases of bench sim's table (2 s: into the disturbance window, past S3's step)
+    # the cases of bench sim's table (2.4 s: into the disturbance window and S3's step)
     rows = convergence_rows(plant, (base, 16 * base), chunk=12)   # both variants, one chunk
     checks = contract(rows, base)
     assert [c[0] for c in checks] == ["default", "harsh"]

@@ -39,7 +39,7 @@ def add_arguments(p) -> None:
                         "cases of the fidelity comparison (0: skip)")
     p.add_argument("--convergence", default="10,40,160",
                    help="plant sub-step counts of the discretisation-convergence check "
-                        "(2 s runs, S1/S2/S3, circular, default and harsh plant; the "
+                        "(2.4 s runs, S1/S2/S3, circular, default and harsh plant; the "
                         "contract compares the config's count with 16x it; empty: skip)")
     p.add_argument("--isp-batch", type=int, default=64,
                    help="batch size of the ISP throughput rows: the stabilised design as it "
@@ -314,27 +314,34 @@ def render(rep: dict) -> str:
     if rep.get("convergence"):
         from ..sim.convergence import CONTRACT_REL, HARSH, contract
         lines += ["", "## Discretisation convergence (plant sub-steps per control period)", "",
-                  "Same 6 cases (S1/S2/S3 × 2 seeds, circular target, analytic IK, 2 s), only "
+                  "Same 6 cases (S1/S2/S3 × 2 seeds, circular target, analytic IK, 2.4 s: S3's "
+                  "step at 2.0 s included), only "
                   "the sub-step count changed.  *harsh*: rotor inertia "
                   f"{HARSH['rotor_inertia']:.1e} kg·m² and contact stiffness "
                   f"×{HARSH['stiffness_factor']:g} (a light rotor on a stiff mesh).  "
                   "*stabilised*: two_axis_stabilised.yaml (4 kHz control period of 250 µs, "
-                  "its controller and tuned gains, direct drive on a 1e4 N·m/rad hub).  The "
+                  "its controller and gains, direct drive with its 400 Hz structural mode and "
+                  "every unmodelled term on); *stabilised, multirotor*: the same on the "
+                  "multirotor base profile.  p99: of each run's trace after 0.5 s, mean over "
+                  "the cases.  The "
                   "contract (docs/credibility.md#sub-step-convergence): "
                   f"within {100 * CONTRACT_REL:g} % of 16× finer "
                   "sub-steps.", "",
                   "| plant | sub-steps | h (µs) | mean LOS error (deg) | max LOS error (deg) | "
-                  "electrical energy (J) |", "|---|---|---|---|---|---|"]
+                  "p99 (deg) | electrical energy (J) |", "|---|---|---|---|---|---|---|"]
         for c in rep["convergence"]:
             lines.append(f"| {c['variant']} | {c['substeps']} | {c['h_us']:.3g} | "
                          f"{c['los_error_deg']:.5f} | {c['los_error_max_deg']:.5f} | "
+                         f"{c.get('los_error_p99_deg', float('nan')):.5f} | "
                          f"{c['electrical_energy_J']:.5f} |")
-        lines += ["", "| plant | sub-steps vs 16× | Δ mean | Δ max | Δ energy | within "
-                      f"{100 * CONTRACT_REL:g} % |", "|---|---|---|---|---|---|"]
+        lines += ["", "| plant | sub-steps vs 16× | Δ mean | Δ max | Δ p99 | Δ energy | within "
+                      f"{100 * CONTRACT_REL:g} % |", "|---|---|---|---|---|---|---|"]
         for v, k, d, ok in contract(rep["convergence"], rep["substeps"],
-                                    {"stabilised": rep.get("stabilised_substeps")}):
+                                    {"stabilised": rep.get("stabilised_substeps"),
+                                     "stabilised, multirotor": rep.get("stabilised_substeps")}):
             lines.append(f"| {v} | {k} vs {16 * k} | {100 * d['los_error_deg']:.3f} % | "
                          f"{100 * d['los_error_max_deg']:.3f} % | "
+                         f"{100 * d.get('los_error_p99_deg', float('nan')):.3f} % | "
                          f"{100 * d['electrical_energy_J']:.3f} % | {'yes' if ok else '**no**'} |")
     if rep.get("stability"):
         f = lambda v, fmt: "–" if v is None else format(v, fmt)

@@ -4,8 +4,9 @@ A closed-loop figure — mean and max LOS error, electrical energy — must not 
 more than 1 % when the plant's sub-step is made 16× finer, on the default plant and
 on a harsh one (a light rotor, 3.8e-8 kg·m², on a 10× stiffer mesh: a contact mode
 of several kHz).  :func:`convergence_rows` measures it on 6 cases (S1/S2/S3 × 2
-seeds, circular target, analytic IK); ``gimbal-jax bench sim`` prints the table and
-tests/test_convergence.py enforces it on a short run.
+seeds, circular target, analytic IK, 2.4 s: into the disturbance window and past S3's
+step); ``gimbal-jax bench sim`` prints the table (with the stabilised design on its fixed
+base and on the multirotor base profile) and tests/test_convergence.py enforces it.
 """
 from __future__ import annotations
 
@@ -20,7 +21,9 @@ from .loop import SimSpec
 CONTRACT_REL = 0.01
 #: the harsh variant: rotor inertia (kg·m²) and contact-stiffness factor
 HARSH = {"rotor_inertia": 3.8e-8, "stiffness_factor": 10.0}
-METRICS = ("los_error_deg", "los_error_max_deg", "electrical_energy_J")
+METRICS = ("los_error_deg", "los_error_max_deg", "los_error_p99_deg", "electrical_energy_J")
+#: run length: into the disturbance window and past S3's step at [2.0, 2.1) s
+DURATION_S = 2.4
 
 
 def harsh_plant(plant):
@@ -30,7 +33,7 @@ def harsh_plant(plant):
                          * HARSH["stiffness_factor"])
 
 
-def convergence_rows(plant, counts, *, duration_s: float = 2.0, seeds=(0, 1),
+def convergence_rows(plant, counts, *, duration_s: float = DURATION_S, seeds=(0, 1),
                      chunk: int = 1008) -> list[dict]:
     """Mean LOS error, max LOS error (max over the cases) and mean electrical energy for
     each plant variant (default, harsh) and sub-step count in ``counts``.
@@ -55,16 +58,19 @@ def convergence_rows(plant, counts, *, duration_s: float = 2.0, seeds=(0, 1),
             rows.append({"variant": variant, "substeps": int(k), "h_us": 1e3 / k,
                          "los_error_deg": float(np.mean(r.los_error_deg[part])),
                          "los_error_max_deg": float(np.max(r.los_error_max_deg[part])),
+                         "los_error_p99_deg": float(np.mean(r.los_error_p99_deg[part])),
                          "electrical_energy_J": float(np.mean(
                              r.electrical_energy_J[part]))})
     order = {v: i for i, (v, _) in enumerate(variants)}
     return sorted(rows, key=lambda r: order[r["variant"]])   # variant-major, as before
 
 
-def stabilised_convergence_rows(counts, *, duration_s: float = 2.0, seeds=(0, 1),
+def stabilised_convergence_rows(counts, *, duration_s: float = DURATION_S, seeds=(0, 1),
                                 chunk: int = 1008) -> list[dict]:
     """The same 6 cases on the stabilised design (configs/gimbal/two_axis_stabilised.yaml:
-    4 kHz, its controller and gains) for each sub-step count (variant ``stabilised``)."""
+    4 kHz, its controller and gains, every unmodelled term of the config on) for each
+    sub-step count: on its fixed base (variant ``stabilised``) and on the multirotor base
+    profile (``stabilised, multirotor``), both in one batch per count."""
     from ..base import shipped_path
     from ..config import load_config
     from ..model.plant import plant_model_from_config
@@ -79,18 +85,30 @@ def stabilised_convergence_rows(counts, *, duration_s: float = 2.0, seeds=(0, 1)
     spec = SimSpec(solver="analytic", duration_s=duration_s, dt=dt,
                    ik_every=int(round(cfg.hardware.control_rate_hz / 50.0)),
                    **sim_controller_keywords(cfg.controller, dt))
+    from ..components.plant_arrays import plant_arrays_from_config
+    from ..config.loader import config_variant
+    moving = plant_arrays_from_config(config_variant(
+        cfg, {("plant", "base_motion", "kind"): "multirotor"}))
+    base_fields = [f for f in moving if f.startswith("base_")]
     rows = []
     for k in counts:
         pl = dataclasses.replace(plant, substeps=int(k), rigid_every=int(k))
-        cases = make_cases(pl, get_solver("analytic").default_params(),
-                           scenarios=("S1", "S2", "S3"), trajectories=("circular",),
-                           seeds=seeds, gains=ctl.gains, predictor=ctl.predictor_params)
+        parts = [make_cases(p, get_solver("analytic").default_params(),
+                            scenarios=("S1", "S2", "S3"), trajectories=("circular",),
+                            seeds=seeds, gains=ctl.gains, predictor=ctl.predictor_params)
+                 for p in (pl, pl.replace(**{f: moving[f] for f in base_fields}))]
+        m = len(parts[0].seed)
+        cases = jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
         r = run_batch(spec, cases, chunk_size=chunk)
-        rows.append({"variant": "stabilised", "substeps": int(k), "h_us": 1e6 * dt / k,
-                     "los_error_deg": float(np.mean(r.los_error_deg)),
-                     "los_error_max_deg": float(np.max(r.los_error_max_deg)),
-                     "electrical_energy_J": float(np.mean(r.electrical_energy_J))})
-    return rows
+        for v, variant in enumerate(("stabilised", "stabilised, multirotor")):
+            part = slice(v * m, (v + 1) * m)
+            rows.append({"variant": variant, "substeps": int(k), "h_us": 1e6 * dt / k,
+                         "los_error_deg": float(np.mean(r.los_error_deg[part])),
+                         "los_error_max_deg": float(np.max(r.los_error_max_deg[part])),
+                         "los_error_p99_deg": float(np.mean(r.los_error_p99_deg[part])),
+                         "electrical_energy_J": float(np.mean(r.electrical_energy_J[part]))})
+    order = {"stabilised": 0, "stabilised, multirotor": 1}
+    return sorted(rows, key=lambda r: order[r["variant"]])
 
 
 def contract(rows: list[dict], base: int, bases: dict | None = None):
