@@ -124,14 +124,13 @@ def _run_sweep(spec, out, cache=None):
 @pytest.mark.slow
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     spec = _write(tmp_path, GOOD)
-    # The uninterrupted reference runs beside the interrupted run (both are mostly JAX
-    # import and compilation) and fills a private compilation cache that the resumed
-    # run reads; the interrupted run uses no cache (it compiles for itself, so the kill
-    # still lands part-way through its chunks).
+    # The interrupted run compiles for itself into an empty private compilation cache
+    # (so the kill still lands part-way through its chunks: the program is written to
+    # the cache after its compilation, before the first chunk runs); the uninterrupted
+    # reference and the resumed run then read it, side by side (one compilation in all).
     cache = tmp_path / "jax-cache"
-    ref = _run_sweep(spec, tmp_path / "ref", cache=cache)
     # interrupted: kill -9 once the first chunk has landed
-    proc = _run_sweep(spec, tmp_path / "cut")
+    proc = _run_sweep(spec, tmp_path / "cut", cache=cache)
     chunks = tmp_path / "cut" / "chunks"
     t0 = time.time()
     while time.time() - t0 < 600:
@@ -144,13 +143,14 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     if killed:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
-    _, ref_err = ref.communicate(timeout=600)
-    assert ref.returncode == 0, ref_err
     done_before = sorted(p.name for p in chunks.iterdir() if p.suffix == ".npz")
     assert done_before, "no chunk finished before the kill"
     assert not any(".tmp" in p.name for p in chunks.iterdir() if p.suffix == ".npz")
     stamps = {n: (chunks / n).stat().st_mtime_ns for n in done_before}
+    ref = _run_sweep(spec, tmp_path / "ref", cache=cache)
     again = _run_sweep(spec, tmp_path / "cut", cache=cache)
+    _, ref_err = ref.communicate(timeout=600)
+    assert ref.returncode == 0, ref_err
     assert again.wait(timeout=600) == 0, again.stderr.read()
     # finished chunks were not recomputed
     for n, st in stamps.items():
