@@ -69,13 +69,12 @@ def test_help_names_the_csv_and_why_no_mat():
 def test_csv_round_trips_and_matches_the_default_traces(tmp_path, run_cli):
     """The CSV, read back with the csv module, holds runs.npz's traces (float32 exactly)
     at the requested rate; its every 10th sample is the default run's trace, and every
-    metric but the trace percentiles is the default run's."""
+    metric (the percentiles too: they are of every control step) is the default run's."""
     args = ["simulate", "--seeds", "2", "--scenario", "S1,none", "--duration", "0.1",
             "--json"]
     rc, out_dense, err = run_cli(args + ["--save", tmp_path / "dense", "--trace-rate",
                                          "1000"])
     assert rc == 0, err
-    assert "--trace-rate 1000 Hz: los_error_p95_deg and los_error_p99_deg" in err
     rc, out_default, err = run_cli(args + ["--save", tmp_path / "default"])
     assert rc == 0, err
     assert sorted(p.name for p in (tmp_path / "default").iterdir()) == ["runs.npz",
@@ -106,6 +105,6 @@ def test_csv_round_trips_and_matches_the_default_traces(tmp_path, run_cli):
     assert np.array_equal(z["trace_deg"][:, 9::10], z0["trace_deg"])
     assert np.array_equal(z["los_azel_deg"][:, 9::10], z0["los_azel_deg"])
     for k in z0:
-        if k not in ("trace_deg", "los_azel_deg", "los_error_p95_deg", "los_error_p99_deg"):
+        if k not in ("trace_deg", "los_azel_deg"):
             num = z0[k].dtype.kind == "f"
             assert np.array_equal(z[k], z0[k], equal_nan=num), k

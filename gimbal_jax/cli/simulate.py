@@ -10,7 +10,7 @@ import numpy as np
 from ..names import PREDICTOR_CHOICES
 from .common import UserError, add_jax_flags, atomic_write, canonical_names, check_chunk, \
     check_duration, check_ik_rate, check_out_tree, check_seeds, check_steps, check_workload, \
-    config_note, default_config_path, print_json, print_note, run_health, setup_jax, \
+    config_note, default_config_path, print_json, run_health, setup_jax, \
     solver_help
 from . import traces
 
@@ -122,11 +122,6 @@ def run(args) -> int:
                        trajectories=trajectories, seeds=range(args.seeds), gains=ctl.gains,
                        predictor=ctl.predictor_params)
     config_note(cfg, config_path)
-    if trace_kw and spec.trace_every != SimSpec().trace_every:
-        print_note(f"--trace-rate {args.trace_rate:g} Hz: los_error_p95_deg and "
-                   f"los_error_p99_deg are percentiles of these trace samples (default "
-                   f"{control_hz / SimSpec().trace_every:g} Hz), so they may differ from a "
-                   f"run without it")
     metrics = run_batch(spec, cases, chunk_size=args.chunk)
     groups = {}
     k = 0

@@ -33,8 +33,8 @@ HELP = ("Hz: with --save, also write DIR/traces.csv, one row per run and sample:
         "frame), sampled at this rate (up to the control rate; the sample period, a whole "
         "number of control steps, must divide the IK period or be a multiple of it); "
         "runs.npz then holds the same traces (trace_deg, los_azel_deg) and their times "
-        "(trace_t_s). los_error_p95_deg / p99 are percentiles of the trace samples, so a "
-        "rate other than the default samples them finer or coarser. CSV and NPZ only: a "
+        "(trace_t_s); every metric, the percentiles included (of every control step), is "
+        "the same with or without it. CSV and NPZ only: a "
         "MATLAB .mat would need scipy, which gimbal_jax does not depend on (MATLAB reads "
         "the CSV with readtable). Default: no traces.csv; runs.npz keeps the traces every "
         f"{DEFAULT_EVERY} control steps (100 Hz at 1 kHz)")

@@ -161,7 +161,7 @@ class RunMetrics(NamedTuple):
     los_error_deg: jnp.ndarray        # mean over the run
     los_error_sd_deg: jnp.ndarray
     los_error_rms_deg: jnp.ndarray
-    los_error_p95_deg: jnp.ndarray    # of the trace samples (every trace_every steps)
+    los_error_p95_deg: jnp.ndarray    # of every control step's error
     los_error_max_deg: jnp.ndarray    # over every step
     window_error_deg: jnp.ndarray     # mean inside the disturbance window [1, 5] s
     settling_time_s: jnp.ndarray      # after the step (step trajectory; NaN otherwise/never)
@@ -187,7 +187,7 @@ class RunMetrics(NamedTuple):
     gyro_error_rms_deg_s: jnp.ndarray  # RMS gyro reading − true inertial rate (NaN: no gyro)
     # ISP metrics (sim/metrics.py says what each averages over)
     window_rms_deg: jnp.ndarray       # RMS inside the disturbance window [1, 5] s (NaN: never)
-    los_error_p99_deg: jnp.ndarray    # of the trace samples after start-up (metrics.START_S)
+    los_error_p99_deg: jnp.ndarray    # of every step's error after start-up (metrics.START_S)
     los_jitter_10ms_urad: jnp.ndarray  # RMS smear inside 10 ms exposure windows (J1)
     los_jitter_33ms_urad: jnp.ndarray  # ... inside 33 ms windows
     s3_peak_deg: jnp.ndarray          # S3: the largest error in [2, 3) s (NaN: not S3)
@@ -647,7 +647,7 @@ def _run_metrics(spec: SimSpec, model, case: Case, sums: Sums, errs, los, aux) -
     return RunMetrics(
         los_error_deg=deg(mean), los_error_sd_deg=deg(jnp.sqrt(var)),
         los_error_rms_deg=deg(jnp.sqrt(sums.err_sq / N)),
-        los_error_p95_deg=jnp.percentile(trace, 95.0),
+        los_error_p95_deg=deg(jnp.percentile(errs, 95.0)),   # of every step
         los_error_max_deg=deg(sums.err_max),
         window_error_deg=jnp.where(sums.window_steps > 0, deg(
             sums.window_err / jnp.maximum(sums.window_steps, 1.0)), jnp.nan),
@@ -669,8 +669,8 @@ def _run_metrics(spec: SimSpec, model, case: Case, sums: Sums, errs, los, aux) -
         load_encoder_los_error_deg=aux_le, gyro_error_rms_deg_s=aux_gyro,
         window_rms_deg=jnp.where(sums.window_steps > 0, deg(jnp.sqrt(
             sums.window_err_sq / jnp.maximum(sums.window_steps, 1.0))), jnp.nan),
-        los_error_p99_deg=jnp.percentile(trace[round(START_S / spec.dt) // spec.trace_every:]
-                                         if spec.duration_s > 2 * START_S else trace, 99.0),
+        los_error_p99_deg=deg(jnp.percentile(errs[round(START_S / spec.dt):]
+                                             if spec.duration_s > 2 * START_S else errs, 99.0)),
         los_jitter_10ms_urad=jitter[0], los_jitter_33ms_urad=jitter[1],
         s3_peak_deg=jnp.where(s3, deg(sums.s3_peak), jnp.nan),
         s3_recovery_s=jnp.where(s3, jnp.maximum(sums.s3_last - S3_WATCH_S[0], 0.0), jnp.nan),
