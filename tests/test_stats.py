@@ -566,3 +566,14 @@ def test_claim_verdicts_follow_the_rule_and_nan_is_not_testable():
     assert _rel_claim("r", -60, rc)[3].startswith("holds only in direction")
     assert _rel_claim("r", +10, rc)[3] == "does not hold"
     assert _rel_claim("r", -30, dict(rc, ci_low=float("nan")))[3].startswith("not testable")
+
+
+def test_seeds_for_holm_is_the_smallest_count_that_can_reach_alpha():
+    from gimbal_jax.experiments.stats import seeds_for_holm, wilcoxon_signed_rank
+    for m in (1, 4, 32, 100):
+        n = seeds_for_holm(m)
+        assert m * 2.0 ** (1 - n) < 0.05 <= m * 2.0 ** (2 - n)
+    # the floor is real: n pairs all of one sign give the exact p = 2/2^n
+    n = seeds_for_holm(32)
+    x = np.arange(1.0, n + 1.0)
+    assert np.isclose(wilcoxon_signed_rank(x + 1.0, x)["p"], 2.0 / 2 ** n)

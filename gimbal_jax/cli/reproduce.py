@@ -150,8 +150,20 @@ def _check_duration_plan(data: dict, spec_path: str, duration: float) -> None:
                         f"{e.detail}") from None
 
 
-#: seeds per cell of the stabilised design's sweep (issue 12: ≥ 8 distinct seeds)
-STABILISED_MIN_SEEDS = 8
+def _stabilised_min_seeds() -> int:
+    """Seeds per cell of the stabilised design's sweep: at least 8 distinct seeds (issue
+    12) and enough pairs that its solver comparison (every solver against the hybrid, per
+    scenario × trajectory, one Holm family) can reach 5 % (issue 28, stats.seeds_for_holm)."""
+    from ..config.loader import read_yaml
+    from ..experiments.stats import seeds_for_holm
+    data = read_yaml(shipped_path("sweeps", "paper_stabilised.yaml"))
+    tests = ((len(data.get("solvers", [])) - 1) * len(data.get("scenarios", []))
+             * len(data.get("trajectories", [])))
+    return max(8, seeds_for_holm(max(tests, 1)))
+
+
+#: seeds per cell of the stabilised design's sweep
+STABILISED_MIN_SEEDS = _stabilised_min_seeds()
 STAB_BUDGET_LABELS = ["as designed (stabilised, tuned)", "1° free play at the axis (a gearhead)",
                       "paper's encoder resolution (4096 × 4) on the axis",
                       "setpoint held between IK updates", "no rate/acceleration feed-forward",

@@ -142,7 +142,13 @@ def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid") -> li
                f"p = 2/2^{n_pairs} = {2 / 2 ** n_pairs:.2g}, so over {len(comp)} comparisons "
                f"Holm's adjustment cannot reach 5 % whatever the effect: more seeds "
                f"(`reproduce --seeds N`) are what the test needs."
-               if n_pairs and 2 / 2 ** n_pairs * len(comp) > 0.05 else ""]
+               if n_pairs and 2 / 2 ** n_pairs * len(comp) > 0.05 else
+               f"The verdict reads the paired nominal 95 % CI of the relative change.  With "
+               f"{n_pairs} pairs per cell the smallest p the exact signed-rank test can give is "
+               f"2/2^{n_pairs}, so the smallest Holm-adjusted p over these {len(comp)} "
+               f"comparisons is {2 / 2 ** n_pairs * len(comp):.2g}: below 5 %, the test can "
+               f"reach significance (the seed count is chosen for it, "
+               f"experiments/stats.seeds_for_holm)." if n_pairs else ""]
     md += ["", "What it shows (generated from the figures above):", ""]
     for s in solvers:
         if s == baseline:

@@ -713,6 +713,19 @@ def wilcoxon_signed_rank(x, y, *, zero_method: str = "wilcox",
 
 # --------------------------------------------------------------------------- Holm
 
+def seeds_for_holm(n_tests: int, alpha: float = 0.05) -> int:
+    """The fewest pairs n for which the exact two-sided signed-rank test over ``n_tests``
+    Holm-adjusted comparisons can reach ``alpha``: its smallest p is 2/2ⁿ (every
+    difference of one sign, no ties), adjusted by at most ``n_tests``, so the smallest
+    n with n_tests · 2^(1−n) < alpha."""
+    if n_tests < 1 or not 0 < alpha < 1:
+        raise ValueError(f"expected n_tests >= 1 and alpha in (0, 1), got {n_tests}, {alpha}")
+    n = 1
+    while n_tests * 2.0 ** (1 - n) >= alpha:
+        n += 1
+    return n
+
+
 def holm(pvalues) -> np.ndarray:
     """Holm (1979) step-down adjusted p-values, controlling the family-wise error.
 
