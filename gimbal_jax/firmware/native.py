@@ -44,10 +44,14 @@ def compiler() -> str | None:
     return shutil.which(compiler_name())
 
 
-def build_library(out_dir: str | None = None) -> str:
-    """The core + C ABI as a shared library (HOST_FLAGS), built into ``out_dir`` (default:
-    a per-user cache folder) unless a build of the same sources is there.  Raises
-    :class:`FirmwareBuildError` without a compiler or when the compile fails."""
+def build_library(out_dir: str | None = None, *, files: list | None = None,
+                  includes: tuple = (), stem: str = "gjx") -> str:
+    """A shared library (HOST_FLAGS) built into ``out_dir`` (default: a per-user cache
+    folder) unless a build of the same sources is there: by default the core + its C ABI;
+    ``files`` (with ``-I`` folders ``includes``) builds those instead (the exported
+    solver's tree, tests/test_export_c.py), keyed by their contents and the headers of
+    ``includes``.  Raises :class:`FirmwareBuildError` without a compiler or when the
+    compile fails."""
     cxx = compiler()
     if cxx is None:
         name = compiler_name()
@@ -55,15 +59,21 @@ def build_library(out_dir: str | None = None) -> str:
             f"no C++ compiler {name!r} to build the firmware core (install g++, Debian "
             f"package g++, or set CXX to a C++17 compiler)")
     flags = HOST_FLAGS + ("-fPIC", "-shared")
-    key = source_hash(" ".join((cxx,) + flags).encode())
+    if files is None:
+        key = source_hash(" ".join((cxx,) + flags).encode())
+        files = [*sources(CORE_DIR), os.path.join(TEST_DIR, "gjx_describe.cpp"),
+                 *sources(HOST_DIR)]
+        includes = (CORE_DIR, TEST_DIR)
+    else:
+        key = _files_hash([*files, *(os.path.join(d, f) for d in includes
+                                       for f in sorted(os.listdir(d)) if f.endswith(".hpp"))],
+                          " ".join((cxx,) + flags + tuple(includes)).encode())
     out_dir = out_dir or os.path.join(tempfile.gettempdir(), f"gjx-firmware-{os.getuid()}")
     os.makedirs(out_dir, exist_ok=True)
-    lib = os.path.join(out_dir, f"libgjx-{key}.so")
+    lib = os.path.join(out_dir, f"lib{stem}-{key}.so")
     if not os.path.exists(lib):
         tmp = lib + f".{os.getpid()}.tmp"
-        cmd = [cxx, *flags, "-I", CORE_DIR, "-I", TEST_DIR,
-               *sources(CORE_DIR), os.path.join(TEST_DIR, "gjx_describe.cpp"),
-               *sources(HOST_DIR), "-o", tmp]
+        cmd = [cxx, *flags, *(a for d in includes for a in ("-I", d)), *files, "-o", tmp]
         try:
             r = subprocess.run(cmd, capture_output=True, text=True)
         except OSError as e:
@@ -77,6 +87,17 @@ def build_library(out_dir: str | None = None) -> str:
                                      f"(status {r.returncode}): {first.strip()}")
         os.replace(tmp, lib)
     return lib
+
+
+def _files_hash(paths, extra: bytes) -> str:
+    """sha256 (16 hex) of ``extra`` and each file's name and bytes."""
+    import hashlib
+    h = hashlib.sha256(extra)
+    for p in paths:
+        h.update(os.path.basename(p).encode())
+        with open(p, "rb") as f:
+            h.update(f.read())
+    return h.hexdigest()[:16]
 
 
 _f5 = C.c_float * MAX_JOINTS

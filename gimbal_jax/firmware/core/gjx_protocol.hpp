@@ -13,12 +13,13 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "gjx_joints.hpp"  // kMaxJoints
+
 namespace gjx {
 
 constexpr uint8_t kStart0 = 0xA5, kStart1 = 0x5A;
 constexpr uint8_t kProtocolVersion = 2;
 constexpr size_t kMaxPayload = 128, kHeaderSize = 8, kMaxFrame = kHeaderSize + kMaxPayload + 2;
-constexpr unsigned kMaxJoints = 5;  // protocol.MAX_JOINTS (INFO is the longest per-joint frame)
 
 // message ids
 enum : uint8_t {
