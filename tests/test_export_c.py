@@ -30,21 +30,18 @@ import copy
 import ctypes as C
 import os
 import shutil
-import subprocess
 
 import numpy as np
 import pytest
 
 from conftest import CONFIGS, assert_one_line_error
-from gimbal_jax.firmware import COMMON_FLAGS, HOST_DIR, TEST_DIR, native
+from gimbal_jax.firmware import HOST_DIR, native
 from gimbal_jax.firmware import native_solver as ns
 from gimbal_jax.firmware.solver_config import hybrid_config, solver_values
 from gimbal_jax.status import Status
 
 TOL_SOLVED = 1e-6     # rad: angles and error of a solved target; errors everywhere
 TOL_CLAMPED = 2e-3    # rad: angles of a target out of reach (√ of float32's error floor)
-ARM_FLAGS = ("-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard", "-mthumb", "-O2",
-             "-ffunction-sections", "-fdata-sections")
 
 
 def _need(tool, package):
@@ -385,65 +382,60 @@ def test_solver_values_refuse_what_the_c_solver_cannot_run(artifact):
 
 # --------------------------------------------------------------------------- Cortex-M7
 
-def _m7_objects(tree, out_dir, extra=()):
-    """The tree's solver (+ extra sources) compiled for the M7, warnings as errors, two
-    compiles at a time; returns the object files."""
-    srcs = [*native.sources(os.path.join(tree, "core")), os.path.join(tree, "gjx_solver.cpp"),
-            *extra]
-    objs = []
-    for i in range(0, len(srcs), 2):
-        ps = []
-        for src in srcs[i:i + 2]:
-            o = os.path.join(out_dir, os.path.basename(src) + ".m7.o")
-            objs.append(o)
-            ps.append((subprocess.Popen(["arm-none-eabi-g++", *COMMON_FLAGS, *ARM_FLAGS, "-I",
-                                         tree, "-I", os.path.join(tree, "core"), "-c", src,
-                                         "-o", o], stderr=subprocess.PIPE, text=True), src))
-        for p, src in ps:
-            err = p.communicate()[1]
-            assert p.returncode == 0 and not err, (src, err)
-    return objs
-
-
 @pytest.fixture(scope="module")
-def m7_objects(tree, tmp_path_factory):
+def m7_image(tree, tmp_path_factory):
+    """The tree + test/gjx_solver_main.cpp for the M7 (firmware/solver_bench.py, the report's
+    build), warnings as errors."""
+    from gimbal_jax.firmware import solver_bench as sb
     _need("arm-none-eabi-g++", "gcc-arm-none-eabi")
-    out = str(tmp_path_factory.mktemp("m7"))
-    return out, _m7_objects(tree, out, [os.path.join(TEST_DIR, f) for f in
-                                        ("gjx_solver_main.cpp", "gjx_m7_startup.cpp")])
+    try:
+        return sb.build_image(tree, str(tmp_path_factory.mktemp("m7")))
+    except RuntimeError as e:
+        if "libnewlib-arm-none-eabi" in str(e):
+            pytest.skip(str(e))
+        raise
 
 
-def test_solver_cross_builds_for_cortex_m7(m7_objects):
+def test_solver_cross_builds_for_cortex_m7(m7_image):
     """The exported tree compiles for the M7 (-mfpu=fpv5-d16, hard float) with no warning;
     the solver's code and data (the ziggurat tables are 6 KB of it)."""
-    _, objs = m7_objects
-    solver = [o for o in objs if "gjx_solver_main" not in o and "startup" not in o]
-    size = subprocess.run(["arm-none-eabi-size", "-t", *solver], capture_output=True, text=True)
-    text, data, bss = (int(x) for x in size.stdout.splitlines()[-1].split()[:3])
-    assert 6144 < text < 48 * 1024 and data + bss < 8192, size.stdout
+    from gimbal_jax.firmware.solver_bench import _sizes
+    rows = _sizes(m7_image[1])
+    text = sum(r[0] for r in rows.values())
+    assert 6144 < text < 48 * 1024 and sum(r[1] + r[2] for r in rows.values()) < 8192, rows
 
 
-def test_solver_selftest_on_qemu_cortex_m7(m7_objects):
+def test_solver_selftest_on_qemu_cortex_m7(m7_image):
     """The self-test image on QEMU mps2-an500: every self-test target passes against the
-    NumPy runtime's result (newlib's sinf/cosf/atan2f in place of glibc's); instructions
-    per solve from QEMU's instruction count."""
+    NumPy runtime's result (newlib's sinf/cosf/atan2f in place of glibc's) with the host's
+    statuses and stage counts; instructions per solve from QEMU's instruction count."""
+    from gimbal_jax.firmware import solver_bench as sb
     _need("qemu-system-arm", "qemu-system-arm")
-    out, objs = m7_objects
-    elf = os.path.join(out, "solver_selftest.elf")
-    r = subprocess.run(["arm-none-eabi-g++", *COMMON_FLAGS, *ARM_FLAGS, *objs, "-nostartfiles",
-                        "--specs=nano.specs", "-T", os.path.join(TEST_DIR, "gjx_m7.ld"),
-                        "-Wl,--gc-sections", "-lm", "-o", elf], capture_output=True, text=True)
-    if r.returncode and "nano.specs" in r.stderr:
-        pytest.skip("newlib for arm-none-eabi missing (Debian package libnewlib-arm-none-eabi)")
-    assert r.returncode == 0, r.stderr[-2000:]
-    run = subprocess.run(["qemu-system-arm", "-M", "mps2-an500", "-nographic", "-monitor",
-                          "none", "-serial", "none", "-semihosting-config",
-                          "enable=on,target=native", "-icount", "shift=0", "-kernel", elf],
-                         capture_output=True, text=True, timeout=120)
-    text = run.stdout + run.stderr
-    assert run.returncode == 0, text[-3000:]
-    solves = [ln for ln in text.splitlines() if ln.startswith("SOLVE")]
-    assert len(solves) == 14 and all(" ok " in ln for ln in solves), text
-    assert text.strip().splitlines()[-1] == "RESULT pass=14 fail=0"
-    insn = sorted(int(ln.rsplit("insn=", 1)[1]) for ln in solves)
+    run = sb.parse_run(sb.run_qemu(m7_image[0]))
+    assert run["result"] == "RESULT pass=14 fail=0", run
+    assert len(run["solves"]) == 14 and all(s["ok"] for s in run["solves"])
+    assert {s["status"] for s in run["solves"]} == {0, 1, 5}
+    insn = sorted(s["insn"] for s in run["solves"])
     assert 0 < insn[len(insn) // 2] < 0.001 * 600e6      # median solve < 1 ms at 600 MHz
+    assert run["size"]["work"] > 0 and run["insn"]["pointing_error"] > 0
+
+
+def test_report_section_is_replaced_in_place(tmp_path):
+    """solver_bench writes its section between its markers and leaves the rest alone."""
+    from gimbal_jax.firmware import solver_bench as sb
+    m = {"solves": [{"index": 0, "ok": True, "status": 0, "stages": (1, 0, 0), "insn": 900},
+                    {"index": 1, "ok": True, "status": 1, "stages": (15, 25, 3),
+                     "insn": 2_000_000}],
+         "objects": {"gjx_de.cpp.m7.o": (100, 0, 0), "gjx_ziggurat.cpp.m7.o": (6144, 0, 0)},
+         "image": (9000, 4, 8), "size": {"work": 2464, "config": 352, "solver": 88},
+         "insn": {"pointing_error": 700, "next_double": 97, "standard_normal": 160},
+         "versions": {"cxx": "g++ x", "qemu": "qemu y"}, "result": "RESULT pass=2 fail=0"}
+    report = tmp_path / "firmware.md"
+    report.write_text("# hand-written\n\nkept\n")
+    text = sb.section_text(m, ["cold", "behind"], "a test")
+    sb.write_section(str(report), text)
+    sb.write_section(str(report), text.replace("a test", "again"))
+    out = report.read_text()
+    assert out.startswith("# hand-written\n\nkept\n") and out.count(sb.BEGIN) == 1
+    assert "again" in out and "a test" not in out and "| 1: behind | CLAMPED |" in out
+    assert "max 2000000 (3.33 ms" in out and "misses it even at one cycle" in out

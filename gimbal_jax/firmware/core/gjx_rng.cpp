@@ -13,10 +13,13 @@ constexpr uint64_t kMulHi = 0x2360ED051FC65DA4ull, kMulLo = 0x4385DF649FCCF645ul
 // the ziggurat's rightmost layer x_255 = r and 1/r
 constexpr double kZigR = 3.6541528853610088, kZigInvR = 0.27366123732975828;
 
-// hi:lo = a b, the full 128-bit product of two 64-bit words from 32-bit halves
+// hi:lo = a b, the full 128-bit product of two 64-bit words from their 32-bit halves (each
+// partial product one 32 x 32 -> 64 multiply)
 inline void mul64(uint64_t a, uint64_t b, uint64_t& hi, uint64_t& lo) {
-  const uint64_t a0 = a & 0xFFFFFFFFu, a1 = a >> 32, b0 = b & 0xFFFFFFFFu, b1 = b >> 32;
-  const uint64_t p00 = a0 * b0, p01 = a0 * b1, p10 = a1 * b0, p11 = a1 * b1;
+  const uint32_t a0 = static_cast<uint32_t>(a), a1 = static_cast<uint32_t>(a >> 32);
+  const uint32_t b0 = static_cast<uint32_t>(b), b1 = static_cast<uint32_t>(b >> 32);
+  const uint64_t p00 = static_cast<uint64_t>(a0) * b0, p01 = static_cast<uint64_t>(a0) * b1;
+  const uint64_t p10 = static_cast<uint64_t>(a1) * b0, p11 = static_cast<uint64_t>(a1) * b1;
   const uint64_t mid = (p00 >> 32) + (p01 & 0xFFFFFFFFu) + (p10 & 0xFFFFFFFFu);
   lo = (mid << 32) | (p00 & 0xFFFFFFFFu);
   hi = p11 + (p01 >> 32) + (p10 >> 32) + (mid >> 32);

@@ -2,9 +2,13 @@
 // with gjx_m7_startup.cpp): the artifact's self-test targets solved in order after reset()
 // (gjx_solver.hpp selftest), one line per target with its status, error, stage iterations
 // and the instructions it took (gjx_ticks: QEMU -icount shift=0), then
-// "RESULT pass=P fail=F". Built by tests/test_export_c.py from an exported tree.
+// "RESULT pass=P fail=F"; before them the instructions of the inner-loop calls (one
+// pointing error, one uniform, one normal). Built by firmware/solver_bench.py (the tests,
+// reports/benchmarks/firmware.md) from an exported tree.
 #include <stdint.h>
 
+#include "core/gjx_kinematics.hpp"
+#include "core/gjx_rng.hpp"
 #include "gjx_solver.hpp"
 #include "gjx_solver_config.hpp"
 
@@ -44,6 +48,30 @@ void report(const gjx_solver::SelftestResult& r, void*) {
   l.out();
 }
 
+// mean instructions of the calls DE makes per member and per draw (2000 of each)
+void measure_calls() {
+  const gjx::HybridConfig& c = gjx_solver::config();
+  volatile float sink = 0;
+  float q[gjx::kMaxJoints] = {};
+  const float t[3] = {3.0f, 1.0f, 0.5f};
+  const uint32_t kReps = 2000;
+  uint32_t a = gjx_ticks();
+  for (uint32_t k = 0; k < kReps; ++k) {
+    q[0] = -2.5f + 0.0025f * static_cast<float>(k);  // angles across the range
+    sink = sink + gjx::pointing_error(c.chain, q, t);
+  }
+  uint32_t b = gjx_ticks();
+  gjx::Pcg64 r = c.seed;
+  for (uint32_t k = 0; k < kReps; ++k) sink = sink + static_cast<float>(r.next_double());
+  uint32_t d = gjx_ticks();
+  for (uint32_t k = 0; k < kReps; ++k) sink = sink + static_cast<float>(r.standard_normal());
+  uint32_t e = gjx_ticks();
+  Line l;
+  l.s("INSN pointing_error=").u((b - a) / kReps).s(" next_double=").u((d - b) / kReps)
+   .s(" standard_normal=").u((e - d) / kReps);
+  l.out();
+}
+
 }  // namespace
 
 int gjx_selftest_main() {
@@ -52,6 +80,7 @@ int gjx_selftest_main() {
    .s(" config=").u(static_cast<uint32_t>(sizeof(gjx::HybridConfig)))
    .s(" solver=").u(static_cast<uint32_t>(sizeof(gjx::Hybrid)));
   z.out();
+  measure_calls();
   gjx_solver::selftest(report, nullptr, gjx_ticks);
   Line l; l.s("RESULT pass=").u(g_pass).s(" fail=").u(g_fail); l.out();
   return g_fail ? 1 : 0;
