@@ -30,6 +30,7 @@ import copy
 import ctypes as C
 import os
 import shutil
+import subprocess
 
 import numpy as np
 import pytest
@@ -378,6 +379,27 @@ def test_solver_values_refuse_what_the_c_solver_cannot_run(artifact):
     p["de"]["pop_size"] = 2
     with pytest.raises(ArtifactError, match="de.pop_size"):
         solver_values(artifact.chain, p)
+
+
+def test_sanitizer_build_runs_the_selftest_and_hostile_inputs(tree, tmp_path):
+    """The exported tree with ASan + UBSan (any report aborts it): its self-test, and
+    non-finite, huge, zero and on-axis targets with hostile q_prev, angles finite and in
+    the limits."""
+    from gimbal_jax.firmware import HOST_FLAGS, TEST_DIR
+    if native.compiler() is None:
+        pytest.skip("no g++ (Debian package g++)")
+    exe = str(tmp_path / "solver_asan")
+    srcs = native.sources(os.path.join(tree, "core")) + [
+        os.path.join(tree, "gjx_solver.cpp"), os.path.join(TEST_DIR, "gjx_solver_host_main.cpp")]
+    r = subprocess.run([native.compiler(), *HOST_FLAGS, "-O1", "-fsanitize=address,undefined",
+                        "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-I", tree, "-I",
+                        os.path.join(tree, "core"), *srcs, "-o", exe], capture_output=True,
+                       text=True)
+    assert r.returncode == 0 and not r.stderr, r.stderr[-3000:]
+    run = subprocess.run([exe], capture_output=True, text=True, timeout=120)
+    out = run.stdout + run.stderr
+    assert run.returncode == 0 and "runtime error" not in out, out[-3000:]
+    assert out.strip().splitlines()[-1] == "RESULT pass=2 fail=0", out
 
 
 # --------------------------------------------------------------------------- Cortex-M7
