@@ -98,7 +98,8 @@ def _met(d: dict, limit: float):
 
 
 def targets(iso: dict, rows: Sequence[dict], delay_rows: Sequence[dict],
-            solver: str = "hybrid", iso_nodelay: dict | None = None) -> list[str]:
+            solver: str = "hybrid", iso_nodelay: dict | None = None,
+            margins: dict | None = None) -> list[str]:
     """The stabilised design against issue 28's targets: iso (measure_isolation of the
     stabilised design), rows (its moving-base sweep with the camera tracker), delay_rows
     (its +1-period delay check)."""
@@ -140,8 +141,20 @@ def targets(iso: dict, rows: Sequence[dict], delay_rows: Sequence[dict],
                        _met(rc, 0.05), "" if _met(rc, 0.05) in (True, None) else
                        "with the base moving the error stays over 0.002° (the window "
                        "mean above)"))
-    md.append(_row("gain margin / phase margin by sine sweep", "≥ 6 dB / ≥ 40°", "–", None,
-                   "the open-loop sine sweep is not implemented yet (issue 28 item 6)"))
+    if margins:
+        for joint, m in margins.items():
+            gm, pm = m["gain_margin_db"], m["phase_margin_deg"]
+            ok = bool(np.isfinite(gm) and np.isfinite(pm) and gm >= 6.0 and pm >= 40.0)
+            md.append(_row(f"gain / phase margin by sine sweep, {joint}", "≥ 6 dB / ≥ 40°",
+                           f"{gm:.1f} dB at {m['phase_crossover_hz']:.0f} Hz / {pm:.1f}° at "
+                           f"{m['gain_crossover_hz']:.0f} Hz (delay margin "
+                           f"{1e3 * m['delay_margin_s']:.2f} ms)", ok,
+                           "" if ok else "the rate loop's crossover sits near the "
+                           "structural mode and the gyro and computation delays; its gains "
+                           "were cut by hand, not tuned for margins (issue 28 item 5)"))
+    else:
+        md.append(_row("gain margin / phase margin by sine sweep", "≥ 6 dB / ≥ 40°", "–",
+                       None, "not run"))
     if delay_rows:
         nominal = [r for r in delay_rows if r.get("delay") == "nominal"]
         extra = [r for r in delay_rows if r.get("delay") == "+1 period"]

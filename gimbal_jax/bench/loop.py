@@ -4,8 +4,9 @@ For the paper design (configs/gimbal/two_axis.yaml) and the stabilised design
 (two_axis_stabilised.yaml), the isolation I(f) of analysis/isolation.py (I1): base
 pitch and yaw sinusoids of 0.05° at 1–200 Hz through the nonlinear simulator, the LOS
 error's RMS excess over a base at rest, in dB.  Written to reports/benchmarks/loop.md
-and loop.json.  Still missing (issue 28 item 6): the rate loop's open-loop response
-and margins by sine sweep, the tracking bandwidth, and the linear model beside each.
+and loop.json, with the stabilised design's loop margins by sine sweep
+(analysis/margins.py).  Still missing (issue 28 item 6): the tracking bandwidth and the
+linear model beside each.
 """
 from __future__ import annotations
 
@@ -59,7 +60,12 @@ def run(args, out_dir: str) -> int:
         raise UserError(f"--seeds {args.seeds}: expected 1 to 64")
     print(f"bench loop: isolation sine sweeps, {args.seeds} seeds → {out_dir}/loop.md")
     res = measure(freqs, args.seeds)
-    rep = {"machine": machine_info(), "designs": res}
+    from ..analysis.margins import measure_margins
+    from ..base import shipped_path
+    from ..config import load_config
+    margins = measure_margins(load_config(shipped_path("configs", "gimbal",
+                                                       "two_axis_stabilised.yaml")))
+    rep = {"machine": machine_info(), "designs": res, "margins": margins}
     os.makedirs(out_dir, exist_ok=True)
     atomic_write_json(os.path.join(out_dir, "loop.json"), rep)
     md = ["# Base-motion isolation (gimbal-jax bench loop)", "", header_markdown(rep["machine"]),
@@ -78,9 +84,18 @@ def run(args, out_dir: str) -> int:
     for lab, r in res.items():
         rms0 = sum(r["rms0_deg"]) / len(r["rms0_deg"])
         md.append(f"| {lab} | {rms0:.3g} | {r['wall_s']:.0f} |")
-    md += ["", "Not yet measured here: the rate loop's open-loop response and margins by "
-           "sine sweep, the tracking bandwidth, and the linear model's prediction beside "
-           "each (issue 28 item 6).", ""]
+    md += ["", "## Loop margins of the stabilised design (sine sweep)", "",
+           "The loop broken at each joint's motor voltage by a 0.3 V sine, L = −V_c/V_a from "
+           "lock-in sums (analysis/margins.py, M1), 10–1500 Hz, through the nonlinear "
+           "simulator (every unmodelled term on).", "",
+           "| joint | gain crossover (Hz) | phase margin (°) | phase crossover (Hz) | "
+           "gain margin (dB) | delay margin (ms) |", "|---|---:|---:|---:|---:|---:|"]
+    for joint, m in margins.items():
+        md.append(f"| {joint} | {m['gain_crossover_hz']:.0f} | {m['phase_margin_deg']:.1f} | "
+                  f"{m['phase_crossover_hz']:.0f} | {m['gain_margin_db']:.1f} | "
+                  f"{1e3 * m['delay_margin_s']:.2f} |")
+    md += ["", "Not yet measured here: the closed-loop tracking bandwidth and the linear "
+           "model's prediction beside each curve (issue 28 item 6).", ""]
     with open(os.path.join(out_dir, "loop.md"), "w", encoding="utf-8") as fh:
         fh.write("\n".join(md))
     print(f"wrote {os.path.join(out_dir, 'loop.md')} and loop.json")

@@ -95,6 +95,7 @@ class SimSpec:
     random_phase: bool = True
     random_gap: bool = True
     initial_error_deg: float = 0.05
+    probe_joint: int = -1
 
     def __post_init__(self):
         steps = round(self.duration_s / self.dt)
@@ -153,6 +154,7 @@ class Case(NamedTuple):
     plant: PlantModel
     distance: jnp.ndarray
     disturbance_scale: jnp.ndarray
+    probe: Any = None   # (2,) [V, Hz]: the loop-breaking sine's amplitude and frequency
 
 
 class RunMetrics(NamedTuple):
@@ -193,11 +195,15 @@ class RunMetrics(NamedTuple):
     s3_peak_deg: jnp.ndarray          # S3: the largest error in [2, 3) s (NaN: not S3)
     s3_recovery_s: jnp.ndarray        # S3: onset to the last step over 0.002° in [2, 3) s
     track_lost_fraction: jnp.ndarray  # IK periods with the target out of the tracker's view
+    probe_dft: jnp.ndarray            # (4,) V·steps: Σ v_c cos, Σ v_c sin, Σ v_a cos, Σ v_a sin
+    #                                   of the probed joint after PROBE_SETTLE_S (NaN: none)
     trace_deg: jnp.ndarray            # (n_trace,) LOS error samples
     los_azel_deg: jnp.ndarray         # (n_trace, 2) LOS azimuth/elevation (base frame), deg
 
 
-TRACES = ("trace_deg", "los_azel_deg")
+TRACES = ("trace_deg", "los_azel_deg", "probe_dft")   # the per-run arrays (not scalars)
+#: s of run before the loop-breaking probe's lock-in sums start (analysis/margins.py)
+PROBE_SETTLE_S = 0.5
 
 
 def _target_base(case: Case, plant_state, t, phase=0.0):
@@ -327,7 +333,9 @@ def _initial_state(lp: _Loop, start: _Start) -> LoopState:
                      predictor=_predictor0(lp.p_kind, start, lp.t_ik),
                      sensors=Sensors(q_meas0, sens.delay_init(d_enc, q_meas0, jnp), aux0),
                      sums=Sums.zeros(model.n_joints, lp.dtype, aux_sums0,
-                                     len(lp.jitter_steps)), base_hold=hold)
+                                     len(lp.jitter_steps))._replace(
+                         probe=jnp.zeros(4, lp.dtype) if spec.probe_joint >= 0 else None),
+                     base_hold=hold)
 
 
 def _isp_sums(lp: _Loop, sums: Sums, s1, t1, err, e_vec, in_win) -> Sums:
@@ -444,6 +452,8 @@ class Command(NamedTuple):
     base_hold: Any      # (n,) rad: the inertial hold after the step (None: none)
     enc_delay: Any      # the encoder delay line after the read
     voltage_delay: Any  # the computation delay line after the step
+    probe: Any = None   # (2,) V: the probed joint's controller voltage and the voltage
+    #                     applied (with the loop-breaking sine), or None
 
 
 def command(lp: _Loop, period: _Period, state: LoopState, j) -> Command:
@@ -460,8 +470,14 @@ def command(lp: _Loop, period: _Period, state: LoopState, j) -> Command:
     # control
     ref, hold = _hold(lp, state, q_meas, ref)
     v, cs, sat = _control(lp, state.controller, state.sensors.aux, q_meas, ref)
+    probe = None
+    if spec.probe_joint >= 0:   # break the loop at the motor voltage: v_a = v_c + d(t)
+        j_p = spec.probe_joint
+        d = lp.case.probe[0] * jnp.sin((2.0 * jnp.pi) * lp.case.probe[1] * t)
+        probe = jnp.stack([v[j_p], v[j_p] + d])
+        v = v.at[j_p].add(d)
     v_delay, v = sens.delay_step(state.voltage_delay, v, jnp)   # computation delay
-    return Command(v, cs, sat, hold, enc_delay, v_delay)
+    return Command(v, cs, sat, hold, enc_delay, v_delay, probe)
 
 
 def control_step(lp: _Loop, period: _Period, state: LoopState, j):
@@ -474,7 +490,7 @@ def control_step(lp: _Loop, period: _Period, state: LoopState, j):
     s = period.k * spec.ik_every + j
     t = s.astype(lp.dtype) * dt
     cmd = command(lp, period, state, j)
-    v, cs, sat, hold, enc_delay, v_delay = cmd
+    v, cs, sat, hold, enc_delay, v_delay, probe = cmd
     # actuate
     tau = disturbance_torque(case.scenario, t, s, lp.seed, model.n_joints, spec.dt,
                              case.disturbance_scale) + _parasitic_torque(model, state.plant)
@@ -493,6 +509,12 @@ def control_step(lp: _Loop, period: _Period, state: LoopState, j):
     th = jax.tree.map(lambda x: x.astype(lp.dtype), thermal.thermal_step(
         lp.th_coef, state.thermal, model.resistance * info.current_sq_mean, jnp))
     sums = _accumulate(lp, state.sums, s + 1, t1, err, e_vec, err_enc, info, sat, th)
+    if probe is not None:   # lock-in sums of the probe at its frequency (analysis/margins.py)
+        w = (2.0 * jnp.pi) * case.probe[1] * t
+        on = (t >= PROBE_SETTLE_S).astype(lp.dtype)
+        cs_ = jnp.stack([jnp.cos(w), jnp.sin(w)])
+        sums = sums._replace(probe=sums.probe + on * jnp.concatenate(
+            [probe[0] * cs_, probe[1] * cs_]))
     aux, aux_sums = lp.aux.step(state.sensors.aux, sums.aux, ps, s, tgt, dt)
     state = LoopState(plant=ps, thermal=th, controller=cs, voltage_delay=v_delay,
                       predictor=None, sensors=Sensors(qm, enc_delay, aux),
@@ -618,6 +640,9 @@ def simulate(spec: SimSpec, case: Case) -> RunMetrics:
     :func:`setup`, then the nested scan — IK periods (:func:`ik_period`), each over its
     control steps (:func:`control_step`) — and the metrics from the running sums
     (``_run_metrics``)."""
+    if spec.probe_joint >= case.plant.n_joints or (spec.probe_joint >= 0 and case.probe is None):
+        raise ValueError(f"probe_joint {spec.probe_joint}: expected a joint index below "
+                         f"{case.plant.n_joints} and Case.probe set")
     lp, state0 = setup(spec, case)
     state, (errs, los) = jax.lax.scan(functools.partial(ik_period, lp), state0,
                                       jnp.arange(spec.n_periods))
@@ -675,4 +700,6 @@ def _run_metrics(spec: SimSpec, model, case: Case, sums: Sums, errs, los, aux) -
         s3_peak_deg=jnp.where(s3, deg(sums.s3_peak), jnp.nan),
         s3_recovery_s=jnp.where(s3, jnp.maximum(sums.s3_last - S3_WATCH_S[0], 0.0), jnp.nan),
         track_lost_fraction=sums.track_lost.astype(dt_arr) / spec.n_periods,
+        probe_dft=(sums.probe if sums.probe is not None
+                   else jnp.full(4, jnp.nan, dt_arr)),
         trace_deg=trace, los_azel_deg=azel)

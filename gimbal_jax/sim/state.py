@@ -57,6 +57,7 @@ class Sums(NamedTuple):
     jitter_n: Any = None    # (w,) –: finished windows (after metrics.START_S)
     s3_peak: Any = None     # () rad: max e after S3's onset (metrics.S3_WATCH_S)
     s3_last: Any = None     # () s: the last time e was over the recovery threshold there
+    probe: Any = None       # (4,) V: the loop-breaking probe's lock-in sums (None: no probe)
 
     @classmethod
     def zeros(cls, n: int, dtype, aux: AuxSums, n_windows: int = 2) -> "Sums":
