@@ -68,6 +68,26 @@ def make_gimbal(*, o2=(0.03, 0.0, 0.05), a2=(0.0, 1.0, 0.0), cam=(0.02, 0.0, 0.0
     })
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _run_private_compilation_cache(tmp_path_factory):
+    """The persistent JAX compilation cache of every ``gimbal-jax`` command a test runs
+    (in this process, or a subprocess inheriting the environment) without
+    ``GIMBAL_JAX_NO_CACHE`` or a cache of its own is a folder of this test run, shared by
+    its xdist workers: never the user's ``~/.cache/gimbal_jax``, so a run neither fills it
+    nor runs faster for what an earlier run left there (``setup_jax`` turns the cache on
+    for the rest of the process: the tune tests call the CLI directly)."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent          # the run's folder, shared by its workers
+    old = os.environ.get("GIMBAL_JAX_CACHE_DIR")
+    os.environ["GIMBAL_JAX_CACHE_DIR"] = str(root / "jax-cache")
+    yield
+    if old is None:
+        os.environ.pop("GIMBAL_JAX_CACHE_DIR", None)
+    else:
+        os.environ["GIMBAL_JAX_CACHE_DIR"] = old
+
+
 @pytest.fixture(scope="session")
 def example_gimbal() -> Gimbal:
     return parse(Gimbal, EXAMPLE_GIMBAL)
@@ -83,17 +103,24 @@ def chain32(example_gimbal):
     return chain_from_config(example_gimbal, dtype=jnp.float32)
 
 
-#: Test files by measured cost, heaviest first (pytest-xdist hands files to the workers in
-#: collection order, so the long ones start early and the workers finish together);
-#: files not listed follow in their usual order.
-HEAVY_FIRST = ("test_packaging.py", "test_sim.py", "test_distributed.py", "test_readme_api.py",
-               "test_plant.py", "test_solvers.py", "test_sweep.py", "test_store_resume.py",
-               "test_chunking.py", "test_convergence.py", "test_dynamics.py",
-               "test_stabilised.py", "test_artifact_hostile.py", "test_hil.py",
-               "test_runtime.py", "test_export.py", "test_multirate.py",
+#: Test files (or SHARED_WORKER groups, placed by their first file) by measured cost,
+#: heaviest first: pytest-xdist hands them to the workers in this order, so the long ones
+#: start early and the workers finish together; files not listed follow in their usual
+#: order.  Measured on the loaded 2-core machine (s, file wall under the suite): solvers
+#: group ~250, packaging ~200 (its subprocesses beside the other worker), isp ~170, sim
+#: ~150, tiny-sweep group ~150, plant ~145, readme_api ~80, dynamics ~75, stabilised ~55,
+#: distributed ~55, hil ~50 (real time, little CPU), convergence ~40, geometry, artifact
+#: group, multirate ~25, then ~15 and less.
+HEAVY_FIRST = ("test_packaging.py", "test_solvers.py", "test_isp.py", "test_sim.py",
+               "test_sweep.py", "test_plant.py", "test_readme_api.py", "test_dynamics.py",
+               "test_stabilised.py", "test_distributed.py", "test_hil.py",
+               "test_convergence.py", "test_geometry.py", "test_artifact_hostile.py",
+               "test_multirate.py", "test_static.py",
                "test_firmware.py",   # g++ / ASan / M7 builds + QEMU: ~30 s cold, ~15 s warm
-               "test_solver_protocol.py",
-               "test_sweep_axes.py")   # its own two-group sweep (~40 s on 2 cores)
+               "test_sweep_axes.py",  # its own two-group sweep
+               "test_base_motion.py", "test_polytrig.py", "test_conformance.py",
+               "test_analytic.py", "test_stability.py", "test_plant_twin_fast.py",
+               "test_stage_counts.py")
 
 
 #: Files that share costly compiled programs, run by one worker (xdist groups): the
