@@ -11,6 +11,7 @@ against one measured full-length batch.
 """
 from __future__ import annotations
 
+import math
 import os
 import time
 
@@ -205,7 +206,7 @@ def isp_rows(batch: int, duration: float, chunk) -> list[dict]:
     from ..solvers import get_solver
 
     base = load_config(shipped_path("configs", "gimbal", "two_axis_stabilised.yaml"))
-    rows = []
+    runs = []
     for variant, changes in (("stabilised, as before issue 28", _PLAIN),
                              ("stabilised, moving base + every ISP term", _FULL)):
         cfg = config_variant(base, changes)
@@ -218,12 +219,16 @@ def isp_rows(batch: int, duration: float, chunk) -> list[dict]:
         cases = make_cases(plant, get_solver("hybrid").default_params(),
                            scenarios=("S1", "S2", "S3"), seeds=range(per), gains=ctl.gains,
                            predictor=ctl.predictor_params)
-        run_batch(spec, cases, chunk_size=chunk)
-        t0 = time.perf_counter()
-        run_batch(spec, cases, chunk_size=chunk)
-        el = time.perf_counter() - t0
-        rows.append({"variant": variant, "batch": 3 * per, "run_s": el,
-                     "steps_per_s": 3 * per * spec.n_steps / el})
+        run_batch(spec, cases, chunk_size=chunk)     # compile
+        runs.append((variant, spec, cases, 3 * per))
+    best = [math.inf] * len(runs)
+    for _ in range(3):   # interleaved, best of three: the two share the machine's load
+        for i, (_, spec, cases, _) in enumerate(runs):
+            t0 = time.perf_counter()
+            run_batch(spec, cases, chunk_size=chunk)
+            best[i] = min(best[i], time.perf_counter() - t0)
+    rows = [{"variant": v, "batch": n, "run_s": el, "steps_per_s": n * spec.n_steps / el}
+            for (v, spec, _, n), el in zip(runs, best)]
     rows[1]["ratio"] = rows[1]["steps_per_s"] / rows[0]["steps_per_s"]
     return rows
 
@@ -304,7 +309,8 @@ def render(rep: dict) -> str:
     if rep.get("isp"):
         lines += ["", "## ISP model throughput (issue 28)", "",
                   "The stabilised design (4 kHz, hybrid IK at 50 Hz, S1/S2/S3, "
-                  f"{rep['duration_s']:g} s runs, measured in this run): as it was (fixed base, "
+                  f"{rep['duration_s']:g} s runs, measured in this run, the two interleaved, "
+                  "best of three each): as it was (fixed base, "
                   "no base IMU, none of the unmodelled terms) and on a multirotor base with "
                   "the base IMU, the camera tracker and every unmodelled term on.", "",
                   "| variant | batch | steps/s | ratio |", "|---|---|---|---|"]
@@ -322,8 +328,8 @@ def render(rep: dict) -> str:
                   "*stabilised*: two_axis_stabilised.yaml (4 kHz control period of 250 µs, "
                   "its controller and gains, direct drive with its 400 Hz structural mode and "
                   "every unmodelled term on); *stabilised, multirotor*: the same on the "
-                  "multirotor base profile.  p99: of each run's trace after 0.5 s, mean over "
-                  "the cases.  The "
+                  "multirotor base profile.  p99: of each run's per-step error after 0.5 s, mean "
+                  "over the cases.  The "
                   "contract (docs/credibility.md#sub-step-convergence): "
                   f"within {100 * CONTRACT_REL:g} % of 16× finer "
                   "sub-steps.", "",

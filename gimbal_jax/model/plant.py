@@ -22,10 +22,13 @@ paper) in ``model.substeps`` sub-steps of h = dt/substeps:
    forces, the contact's kick Δq̇_c at its midpoint), rotor θ⁺ = θ + h(ω + ω⁺)/2
    (trapezoidal): the contact's path is that of the midpoint rule, which keeps the
    spring's energy and is stable whatever h·ω_contact;
-7. base attitude R_b⁺ = R_b · exp(h [ω_b(t + h/2)]×), gravity in base axes
-   g_b = R_bᵀ g − a_b (the base's linear acceleration a_b felt as gravity);
-   ω_b, ω̇_b, a_b of the sub-step taken at its midpoint t + h/2 (the base motion's
-   sinusoids, components/base_motion.py).
+7. base attitude R_b⁺ = R_b · exp(h [ω_b(t + h/2)]×) per sub-step in the exact scheme
+   (``rigid_every = 1``); in the multirate one, whose rigid terms hold the base's
+   attitude over the period anyway, once per control period, R_b⁺ = R_b ·
+   exp(Δt [ω_b(t + Δt/2)]×) (one evaluation of the base's sinusoids instead of one per
+   sub-step); gravity in base axes g_b = R_bᵀ g − a_b (the base's linear acceleration
+   a_b felt as gravity); ω_b, ω̇_b, a_b at the midpoints (the base motion's sinusoids,
+   components/base_motion.py).
 
 Rigid-body terms, ``rigid_every`` sub-steps per evaluation (default: once per
 control period).  At the start of each group of sub-steps M(q0), h(q0, q̇0, t),
@@ -370,7 +373,8 @@ def _linearise(model: PlantModel, state: PlantState, h, k0, r):
     return rigid_linearisation(model.chain, model.bodies, state.q, state.qd, wb, wbd, g_base)
 
 
-def _substep(model: PlantModel, state: PlantState, d, voltage, tau_dist, h, k, lin):
+def _substep(model: PlantModel, state: PlantState, d, voltage, tau_dist, h, k, lin,
+             attitude: bool = True):
     """Sub-step k (from the period start ``state.t``) of length h (s): the drive
     sub-step of components/drive_substep.py (steps 2–6 of the module docstring) with
     the rigid terms from ``lin``: a :class:`RigidLinearisation` of the group, or the
@@ -386,8 +390,8 @@ def _substep(model: PlantModel, state: PlantState, d, voltage, tau_dist, h, k, l
     x = DriveState(state.q, state.qd, state.theta, state.omega, state.current, state.q_lo,
                    state.theta_lo)
     x, diag = drive_substep(d, x, voltage, tau_dist, M, bias, inv_components, joints)
-    if is_zero(model.base_amplitude):   # fixed base known at trace time (static.py)
-        rot = state.base_rotation
+    if is_zero(model.base_amplitude) or not attitude:   # fixed base (static.py), or the
+        rot = state.base_rotation                       # attitude advanced per period
     else:   # base attitude at the sub-step's midpoint rate
         wb, _ = base_rate(model, state.t + (state.t_lo + (k + 0.5) * h))
         rot = _so3_mul(state.base_rotation, _so3_exp(h * wb))
@@ -441,13 +445,22 @@ def plant_step_info(model: PlantModel, state: PlantState, voltage, disturbance_t
 
             def body(c, k):
                 s, acc = c
-                s, diag = _substep(model, s, d, v_sat, tau_d, h, k, lin)
+                s, diag = _substep(model, s, d, v_sat, tau_d, h, k, lin, attitude=False)
                 return (s, add(acc, diag)), None
 
             return jax.lax.scan(body, c, k0 + jnp.arange(r, dtype=dtype))[0], None
 
         starts = jnp.arange(0, model.substeps, r, dtype=dtype)
+        t_mid = state.t + (state.t_lo + 0.5 * jnp.asarray(dt, dtype))
+        rot0 = state.base_rotation
         (state, acc), _ = jax.lax.scan(group, (state, acc0), starts)
+        if not is_zero(model.base_amplitude):   # the attitude once per period (step 7)
+            wb, _ = base_rate(model, t_mid)
+            rot = _so3_mul(rot0, _so3_exp(jnp.asarray(dt, dtype) * wb))
+            # one Newton step of the polar decomposition, R (3I − RᵀR)/2: keeps R
+            # orthonormal to second order in its float rounding over long runs
+            rot = 0.5 * _so3_mul(rot, 3.0 * jnp.eye(3, dtype=dtype) - _so3_mul(rot.T, rot))
+            state = state._replace(base_rotation=rot)
     t_hi, t_lo = two_sum(state.t, state.t_lo, jnp.asarray(dt, dtype))  # t ← t + dt
     state = state._replace(t=t_hi, t_lo=t_lo)
     tau_c, w_abs, w_pos, e_el, e_pos, i_mean, i_sq, limited = acc
