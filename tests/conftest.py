@@ -106,21 +106,22 @@ def chain32(example_gimbal):
 #: Test files (or SHARED_WORKER groups, placed by their first file) by measured cost,
 #: heaviest first: pytest-xdist hands them to the workers in this order, so the long ones
 #: start early and the workers finish together; files not listed follow in their usual
-#: order.  Measured on the loaded 2-core machine (s, file wall under the suite): solvers
-#: group ~250, packaging ~200 (its subprocesses beside the other worker), isp ~170, sim
-#: ~150, tiny-sweep group ~150, plant ~145, readme_api ~80, dynamics ~75, stabilised ~55,
-#: distributed ~55, hil ~50 (real time, little CPU), convergence ~40, geometry, artifact
-#: group, multirate ~25, then ~15 and less.
+#: order.  Measured CPU-s under the suite (2-core machine, 1,143 tests): packaging ~150
+#: (its subprocesses, beside the other worker; the longest wall, so first), solvers group
+#: ~145, isp ~140, sim ~135, plant ~110, tiny-sweep group ~80, distributed ~75, artifact
+#: group ~50, stabilised ~50, readme_api ~45, dynamics ~45, multirate ~35, convergence
+#: ~35, hil ~35 (real-time pty runs: wall ~3x its CPU), traces ~30, then ~25 and less.
 HEAVY_FIRST = ("test_packaging.py", "test_solvers.py", "test_isp.py", "test_sim.py",
-               "test_sweep.py", "test_plant.py", "test_readme_api.py", "test_dynamics.py",
-               "test_stabilised.py", "test_distributed.py", "test_hil.py",
-               "test_convergence.py", "test_geometry.py", "test_artifact_hostile.py",
-               "test_multirate.py", "test_static.py",
-               "test_firmware.py",   # g++ / ASan / M7 builds + QEMU: ~30 s cold, ~15 s warm
+               "test_plant.py", "test_sweep.py", "test_distributed.py",
+               "test_artifact_hostile.py", "test_stabilised.py", "test_readme_api.py",
+               "test_dynamics.py", "test_multirate.py", "test_convergence.py", "test_hil.py",
+               "test_traces.py", "test_geometry.py",
                "test_sweep_axes.py",  # its own two-group sweep
-               "test_base_motion.py", "test_polytrig.py", "test_conformance.py",
-               "test_analytic.py", "test_stability.py", "test_plant_twin_fast.py",
-               "test_stage_counts.py")
+               "test_firmware.py",   # g++ / ASan / M7 builds + QEMU: ~30 s cold, ~15 s warm
+               "test_section_notes.py", "test_analytic.py", "test_export.py",
+               "test_base_motion.py", "test_cli.py", "test_static.py", "test_conformance.py",
+               "test_export_c.py", "test_plant_twin_fast.py", "test_stage_counts.py",
+               "test_polytrig.py", "test_stability.py", "test_stats.py", "test_components.py")
 
 
 #: Files that share costly compiled programs, run by one worker (xdist groups): the
