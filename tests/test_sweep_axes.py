@@ -56,18 +56,24 @@ def test_every_plant_key_of_the_table_sets_exactly_its_fields():
 
     data = read_yaml(BASE)
     base_cfg = _config_with(data, [])
-    base = plant_arrays_from_config(base_cfg)
     checked = 0
+    # keys whose value is not a number to halve, and keys that act only with another set
+    values = {"plant.base_motion.kind": "multirotor", "plant.structural_mode.present": True}
+    context = {"plant.structural_mode.frequency_hz": [("plant.structural_mode.present", True)],
+               "plant.structural_mode.damping_ratio": [("plant.structural_mode.present", True)]}
     for key, target in CONFIG_AXES.items():
         if target.kind != "plant":
             continue
-        node = base_cfg
+        ctx = context.get(key, [])
+        node = _config_with(data, ctx)
         for part in key.split("."):
             node = getattr(node, part)
-        new = {"motor": "load", "load": "motor"}.get(node) if isinstance(node, str) else (
+        new = values.get(key, {"motor": "load", "load": "motor"}.get(node)
+                         if isinstance(node, str) else (
             2 if key.endswith("quadrature") else
-            int(node) // 2 if isinstance(node, int) else node * 0.5 if node else 0.3)
-        arrays = plant_arrays_from_config(_config_with(data, [(key, new)]))
+            int(node) // 2 if isinstance(node, int) else node * 0.5 if node else 0.3))
+        base = plant_arrays_from_config(_config_with(data, ctx))
+        arrays = plant_arrays_from_config(_config_with(data, ctx + [(key, new)]))
         changed = {f for f in arrays if not np.array_equal(np.asarray(arrays[f]),
                                                            np.asarray(base[f]))}
         assert changed == set(target.fields), (key, changed, target.fields)

@@ -124,7 +124,8 @@ CONFIG_AXES: dict[str, AxisTarget] = {
     _M + "cogging_Nm": _plant("N·m", "cogging_amplitude"),
     _E + "eccentricity_arcsec": _plant("arcsec", "encoder_eccentricity"),
     # the base's motion: none, sinusoid, a profile name or file (config/base_profile.py)
-    "plant.base_motion.kind": _plant("–", *BASE_FIELDS.values()),
+    "plant.base_motion.kind": _plant("–", *(f for f in BASE_FIELDS.values()
+                                            if not f.endswith("_phase"))),   # phases: drawn
     "controller.predictor": AxisTarget("sim", ("prediction",), "–"),
     "controller.computation_delay_s": AxisTarget("sim", ("control_delay_steps",), "s"),
     **{f"controller.predictor_params.{k}": AxisTarget("predictor", (k,), "–")
