@@ -15,6 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..experiments.stabilised import _ci, _vals
 from ..experiments.stats import INTERVAL_METHOD, coverage_sentence, describe
 
 __all__ = ["PROFILE_KEY", "isolation_figure", "profile_table", "targets"]
@@ -23,18 +24,6 @@ PROFILE_KEY = "plant.base_motion.kind"
 METRICS = (("los_jitter_33ms_urad", "jitter 33 ms (µrad)", 3),
            ("window_error_deg", "window mean (deg)", 3),
            ("los_error_p99_deg", "p99 (deg)", 3))
-
-
-def _vals(rows, metric):
-    return np.array([np.nan if r.get(metric) is None else float(r[metric]) for r in rows])
-
-
-def _ci(d: dict, digits: int = 3) -> str:
-    if not np.isfinite(d.get("mean", np.nan)):
-        return "–"
-    if not np.isfinite(d.get("ci_low", np.nan)):
-        return f"{d['mean']:.{digits}g}"
-    return f"{d['mean']:.{digits}g} [{d['ci_low']:.{digits}g}, {d['ci_high']:.{digits}g}]"
 
 
 def profile_table(designs: dict, solver: str = "hybrid") -> list[str]:

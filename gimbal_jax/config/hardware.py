@@ -119,6 +119,14 @@ class LoadEncoder:
     delay_s: float = spec(0.0, ge=0, le=_MAX_DELAY_S, doc="measurement delay, s")
 
 
+def _check_rate_range(sensor, path: str) -> None:
+    """A rate sensor's LSB cannot exceed its full scale (the gyro and the base IMU)."""
+    if sensor.resolution_deg_s > sensor.full_scale_deg_s:
+        raise ConfigError(f"{path}.resolution_deg_s",
+                          f"expected at most full_scale_deg_s ({sensor.full_scale_deg_s!r}), "
+                          f"found {sensor.resolution_deg_s!r}")
+
+
 @dataclass(frozen=True)
 class Gyro:
     """Payload-mounted MEMS rate gyro, one sensitive axis per joint, measuring the
@@ -150,10 +158,7 @@ class Gyro:
                                                 "the sensitive axis, deg/s/g")
 
     def __validate__(self, path: str) -> None:
-        if self.resolution_deg_s > self.full_scale_deg_s:
-            raise ConfigError(f"{path}.resolution_deg_s",
-                              f"expected at most full_scale_deg_s ({self.full_scale_deg_s!r}), "
-                              f"found {self.resolution_deg_s!r}")
+        _check_rate_range(self, path)
 
 
 @dataclass(frozen=True)
@@ -184,10 +189,7 @@ class BaseImu:
                                      doc="SD per axis of the per-seed attitude error, deg")
 
     def __validate__(self, path: str) -> None:
-        if self.resolution_deg_s > self.full_scale_deg_s:
-            raise ConfigError(f"{path}.resolution_deg_s",
-                              f"expected at most full_scale_deg_s ({self.full_scale_deg_s!r}), "
-                              f"found {self.resolution_deg_s!r}")
+        _check_rate_range(self, path)
 
 
 @dataclass(frozen=True)
