@@ -170,6 +170,53 @@ def axis_tables(rows, params, solvers, scenarios, undefined) -> list[str]:
     return md
 
 
+def reversal_table(rows, solvers, scenarios) -> list[str]:
+    """The reversal transients (sim/metrics.py, R1) per solver, scenario and trajectory
+    with reversals (moving20, moving45): the peak and the duration, mean over runs with
+    a nominal 95 % CI, and the worst run; [] when no run has a counted reversal."""
+    from ..sim.metrics import (RECOVERY_DEG, REVERSAL_FACTOR, REVERSAL_PRE_S,
+                               REVERSAL_WATCH_S, START_S)
+    from ..sim.summary import UNITS
+
+    def vals(sel, m):
+        return [_num(r.get(m)) for r in sel]
+
+    cells = []
+    for s in solvers:
+        for sc in scenarios:
+            sel = [r for r in rows if r["solver"] == s and r["scenario"] == sc]
+            for tr in dict.fromkeys(r["trajectory"] for r in sel):
+                at = [r for r in sel if r["trajectory"] == tr]
+                if np.isfinite(vals(at, "reversal_peak_deg")).any():
+                    cells.append((s, sc, tr, at))
+    if not cells:
+        return []
+    up, ud = UNITS["reversal_peak_deg"], UNITS["reversal_duration_s"]
+    md = ["## Reversal transients", "",
+          "The target reverses abruptly (the triangle waves' extremes, at instants from the "
+          "trajectory's definition and each run's phase).  *Peak*: the largest LOS error in "
+          f"the {REVERSAL_WATCH_S:g} s after a reversal; *duration*: from the reversal to "
+          f"the last step in that {REVERSAL_WATCH_S:g} s with the error over "
+          f"max({REVERSAL_FACTOR:g} × the pre-reversal level, {RECOVERY_DEG:g}°), the level "
+          f"being the largest error in the {REVERSAL_PRE_S:g} s before the reversal (0: "
+          "never over).  Each run's figure is its worst counted reversal (one whose "
+          f"pre-reversal window starts after the {START_S:g} s start-up and whose watch "
+          "window ends inside the run); the error in the watch window includes whatever "
+          "else acts then (S1–S3, base motion).  Mean over runs with a nominal 95 % CI "
+          f"({stats.INTERVAL_METHOD}); n: runs with a counted reversal.", "",
+          f"| solver | scenario | trajectory | n | peak mean ({up}) | 95 % CI | peak max ({up}) "
+          f"| duration mean ({ud}) | 95 % CI | duration max ({ud}) |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
+    for s, sc, tr, at in cells:
+        p = stats.describe(vals(at, "reversal_peak_deg"))
+        d = stats.describe(vals(at, "reversal_duration_s"))
+        md.append(f"| {s} | {sc} | {tr} | {p['n']} | {_fmt(p['mean'])} | "
+                  f"[{_fmt(p['ci_low'])}, {_fmt(p['ci_high'])}] | {_fmt(p['max'])} | "
+                  f"{_fmt(d['mean'])} | [{_fmt(d['ci_low'])}, {_fmt(d['ci_high'])}] | "
+                  f"{_fmt(d['max'])} |")
+    return md + [""]
+
+
 def heat_maps(rows, params, solvers, fig_dir) -> list[str]:
     """Mean LOS error over the first two axes (in the spec's order) per solver: a figure
     and the same numbers as a table, the runs pooled over scenarios, trajectories, seeds
@@ -395,6 +442,7 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
                       f"{_fmt(d['median'])} | {_fmt(d['p95'])} | {_fmt(enc)} | {_fmt(e)} | "
                       f"{_fmt(it)} |")
     md.append("")
+    md += reversal_table(rows, solvers, scenarios)
     # ---- paired comparisons
     # Solvers are paired on (scenario, trajectory, seed); with parameter axes a solver
     # has several rows per key, so solver comparisons use each solver's default-free

@@ -36,10 +36,11 @@ from ..components.stabilised import stab_init, stab_step
 from .controller import KINDS, controller_init, controller_step
 from .disturbances import WINDOW_S, disturbance_torque
 from .sensing import AuxSensors, AuxState
-from .metrics import RECOVERY_DEG, S3_WATCH_S, START_S, window_steps
+from .metrics import (RECOVERY_DEG, S3_WATCH_S, START_S, reversal_metrics, reversal_step,
+                      window_steps)
 from .state import LoopState, Sensors, Sums
 from .tracking import TargetReading, target_reading
-from ..components.trajectories import STEP
+from ..components.trajectories import STEP, reversals_around
 from .trajectories import STEP_TIME_S, period_s, target_point
 
 PREDICTIONS = PREDICTOR_CHOICES   # names.py: "none" = "hold" (the paper's held setpoint)
@@ -194,6 +195,10 @@ class RunMetrics(NamedTuple):
     los_jitter_33ms_urad: jnp.ndarray  # ... inside 33 ms windows
     s3_peak_deg: jnp.ndarray          # S3: the largest error in [2, 3) s (NaN: not S3)
     s3_recovery_s: jnp.ndarray        # S3: onset to the last step over 0.002° in [2, 3) s
+    reversal_peak_deg: jnp.ndarray    # largest error in the 1 s after a target reversal,
+    #                                   max over reversals (R1; NaN: none, e.g. circular)
+    reversal_duration_s: jnp.ndarray  # reversal to the last step over 2× the pre-reversal
+    #                                   peak error (≥ 0.002°) in that 1 s, max over reversals
     track_lost_fraction: jnp.ndarray  # IK periods with the target out of the tracker's view
     probe_dft: jnp.ndarray            # (4,) V·steps: Σ v_c cos, Σ v_c sin, Σ v_a cos, Σ v_a sin
     #                                   of the probed joint after PROBE_SETTLE_S (NaN: none)
@@ -340,7 +345,8 @@ def _initial_state(lp: _Loop, start: _Start) -> LoopState:
 
 def _isp_sums(lp: _Loop, sums: Sums, s1, t1, err, e_vec, in_win) -> Sums:
     """The ISP metrics' sums after step count s1 (t1 s): the window's Σ e², the exposure
-    windows' jitter (sim/metrics.py, J1) and S3's peak and recovery."""
+    windows' jitter (sim/metrics.py, J1), S3's peak and recovery and the reversal
+    transients (R1, at the trajectory's reversals with the replicate's phase)."""
     sq = jnp.dot(e_vec, e_vec)
     active = s1 > lp.start_steps
     vecs, sqs, var, cnt = [], [], [], []
@@ -358,7 +364,9 @@ def _isp_sums(lp: _Loop, sums: Sums, s1, t1, err, e_vec, in_win) -> Sums:
         window_err_sq=sums.window_err_sq + jnp.where(in_win, err * err, 0.0),
         jitter_vec=jnp.stack(vecs), jitter_sq=jnp.stack(sqs), jitter_var=jnp.stack(var),
         jitter_n=jnp.stack(cnt), s3_peak=jnp.maximum(sums.s3_peak, jnp.where(in_s3, err, 0.0)),
-        s3_last=jnp.where(in_s3 & (err > lp.recovery), t1, sums.s3_last))
+        s3_last=jnp.where(in_s3 & (err > lp.recovery), t1, sums.s3_last),
+        reversal=reversal_step(sums.reversal, err, t1, reversals_around(
+            lp.case.trajectory, t1, lp.phase, jnp)))
 
 
 def _accumulate(lp: _Loop, sums: Sums, s1, t1, err, e_vec, err_enc, info, sat, th) -> Sums:
@@ -669,6 +677,7 @@ def _run_metrics(spec: SimSpec, model, case: Case, sums: Sums, errs, los, aux) -
                             / jnp.maximum(sums.jitter_n, 1.0))   # µrad, (J1)
     jitter = jnp.where(sums.jitter_n > 0, jitter, jnp.nan)
     s3 = (case.scenario == SCENARIOS.index("S3")) & (spec.duration_s >= S3_WATCH_S[1])
+    rev_peak, rev_dur = reversal_metrics(sums.reversal)
     return RunMetrics(
         los_error_deg=deg(mean), los_error_sd_deg=deg(jnp.sqrt(var)),
         los_error_rms_deg=deg(jnp.sqrt(sums.err_sq / N)),
@@ -699,6 +708,7 @@ def _run_metrics(spec: SimSpec, model, case: Case, sums: Sums, errs, los, aux) -
         los_jitter_10ms_urad=jitter[0], los_jitter_33ms_urad=jitter[1],
         s3_peak_deg=jnp.where(s3, deg(sums.s3_peak), jnp.nan),
         s3_recovery_s=jnp.where(s3, jnp.maximum(sums.s3_last - S3_WATCH_S[0], 0.0), jnp.nan),
+        reversal_peak_deg=deg(rev_peak), reversal_duration_s=rev_dur,
         track_lost_fraction=sums.track_lost.astype(dt_arr) / spec.n_periods,
         probe_dft=(sums.probe if sums.probe is not None
                    else jnp.full(4, jnp.nan, dt_arr)),

@@ -12,6 +12,7 @@ from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 
+from .metrics import ReversalSums
 from .sensing import AuxState, AuxSums
 
 
@@ -58,6 +59,7 @@ class Sums(NamedTuple):
     s3_peak: Any = None     # () rad: max e after S3's onset (metrics.S3_WATCH_S)
     s3_last: Any = None     # () s: the last time e was over the recovery threshold there
     probe: Any = None       # (4,) V: the loop-breaking probe's lock-in sums (None: no probe)
+    reversal: Any = None    # ReversalSums: the reversal transients' state (metrics.py, R1)
 
     @classmethod
     def zeros(cls, n: int, dtype, aux: AuxSums, n_windows: int = 2) -> "Sums":
@@ -74,7 +76,7 @@ class Sums(NamedTuple):
                    jitter_sq=jnp.zeros(n_windows, dtype),
                    jitter_var=jnp.zeros(n_windows, dtype),
                    jitter_n=jnp.zeros(n_windows, dtype), s3_peak=zero,
-                   s3_last=jnp.asarray(-1.0, dtype))
+                   s3_last=jnp.asarray(-1.0, dtype), reversal=ReversalSums.zeros(dtype))
 
 
 class LoopState(NamedTuple):

@@ -21,7 +21,7 @@ UNITS = {
     "load_encoder_los_error_deg": "deg", "gyro_error_rms_deg_s": "deg/s",
     "window_rms_deg": "deg", "los_error_p99_deg": "deg", "los_jitter_10ms_urad": "µrad",
     "los_jitter_33ms_urad": "µrad", "s3_peak_deg": "deg", "s3_recovery_s": "s",
-    "track_lost_fraction": "–",
+    "track_lost_fraction": "–", "reversal_peak_deg": "deg", "reversal_duration_s": "s",
 }
 
 #: how current_peak_A and current_rms_A are defined (simulate --help, README, reports)
