@@ -6,7 +6,8 @@ on a harsh one (a light rotor, 3.8e-8 kg·m², on a 10× stiffer mesh: a contact
 of several kHz).  :func:`convergence_rows` measures it on 6 cases (S1/S2/S3 × 2
 seeds, circular target, analytic IK, 2.4 s: into the disturbance window and past S3's
 step); ``gimbal-jax bench sim`` prints the table (with the stabilised design on its fixed
-base and on the multirotor base profile) and tests/test_convergence.py enforces it.
+base and on the multirotor base profile) and tests/test_convergence.py enforces it
+(tests/test_convergence_rows.py the stabilised rows', on one seed and 2.2 s).
 """
 from __future__ import annotations
 
@@ -66,11 +67,13 @@ def convergence_rows(plant, counts, *, duration_s: float = DURATION_S, seeds=(0,
 
 
 def stabilised_convergence_rows(counts, *, duration_s: float = DURATION_S, seeds=(0, 1),
-                                chunk: int = 1008) -> list[dict]:
+                                chunk: int = 1008, dtype=None) -> list[dict]:
     """The same 6 cases on the stabilised design (configs/gimbal/two_axis_stabilised.yaml:
     4 kHz, its controller and gains, every unmodelled term of the config on) for each
     sub-step count: on its fixed base (variant ``stabilised``) and on the multirotor base
-    profile (``stabilised, multirotor``), both in one batch per count."""
+    profile (``stabilised, multirotor``), both in one batch per count.  dtype: the
+    plant's and the controller's (default JAX's default float: float32 in the CLI; a
+    test under x64 passes float32 to check the bench's program)."""
     from ..base import shipped_path
     from ..config import load_config
     from ..model.plant import plant_model_from_config
@@ -79,7 +82,7 @@ def stabilised_convergence_rows(counts, *, duration_s: float = DURATION_S, seeds
     from .loop import sim_controller_keywords
 
     cfg = load_config(shipped_path("configs", "gimbal", "two_axis_stabilised.yaml"))
-    plant = plant_model_from_config(cfg)
+    plant = plant_model_from_config(cfg, dtype=dtype)
     dt = 1.0 / cfg.hardware.control_rate_hz
     ctl = controller_from_config(cfg, plant, dt)
     spec = SimSpec(solver="analytic", duration_s=duration_s, dt=dt,
@@ -89,14 +92,16 @@ def stabilised_convergence_rows(counts, *, duration_s: float = DURATION_S, seeds
     from ..config.loader import config_variant
     moving = plant_arrays_from_config(config_variant(
         cfg, {("plant", "base_motion", "kind"): "multirotor"}))
-    base_fields = [f for f in moving if f.startswith("base_")]
+    # the profile's fields in the plant's dtype (float64 NumPy arrays from the builder)
+    base_fields = {f: np.asarray(moving[f], np.dtype(plant.gravity.dtype))
+                   for f in moving if f.startswith("base_")}
     rows = []
     for k in counts:
         pl = dataclasses.replace(plant, substeps=int(k), rigid_every=int(k))
         parts = [make_cases(p, get_solver("analytic").default_params(),
                             scenarios=("S1", "S2", "S3"), trajectories=("circular",),
                             seeds=seeds, gains=ctl.gains, predictor=ctl.predictor_params)
-                 for p in (pl, pl.replace(**{f: moving[f] for f in base_fields}))]
+                 for p in (pl, pl.replace(**base_fields))]
         m = len(parts[0].seed)
         cases = jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
         r = run_batch(spec, cases, chunk_size=chunk)
