@@ -55,6 +55,7 @@ def add_parser(sub) -> None:
                         "metric per run, the traces trace_deg and los_azel_deg, scenario, "
                         "trajectory, seed) and DIR/summary.json (arguments and summary)")
     p.add_argument("--trace-rate", type=float, default=None, metavar="HZ", help=traces.HELP)
+    p.add_argument("--trace-format", default=None, metavar="LIST", help=traces.FORMAT_HELP)
     add_jax_flags(p)
     p.set_defaults(func=run)
 
@@ -71,8 +72,18 @@ def run(args) -> int:
     if args.trace_rate is not None and not args.save:
         raise UserError(f"--trace-rate {args.trace_rate:g}: needs --save DIR (the traces are "
                         f"written to DIR/{traces.TRACE_FILE})")
+    formats = ()
+    if args.trace_format is not None:
+        if args.trace_rate is None:
+            raise UserError(f"--trace-format {args.trace_format}: needs --save DIR and "
+                            f"--trace-rate HZ")
+        formats = traces.parse_formats("--trace-format", args.trace_format)
+        if "mat" in formats:
+            traces.check_scipy("--trace-format mat")
+    elif args.trace_rate is not None:
+        formats = ("csv",)
     check_out_tree("--save", args.save, ("runs.npz", "summary.json")
-                   + ((traces.TRACE_FILE,) if args.trace_rate is not None else ()))
+                   + tuple(f"traces.{f}" for f in formats))
     setup_jax(args)
     from ..config import load_config
     from ..model.plant import plant_model_from_config
@@ -105,6 +116,8 @@ def run(args) -> int:
     if cfg.controller.kind == "stabilised" and not cfg.hardware.gyro.present:
         raise UserError(f"{args.config}: controller.kind stabilised reads a payload rate "
                         f"gyro: set hardware.gyro.present: true")
+    if trace_kw:
+        trace_kw["trace_signals"] = True
     try:
         spec = SimSpec(solver=solver.name, duration_s=args.duration, dt=1.0 / control_hz,
                        ik_every=ik_every, delay_steps=args.delay, **ctl_kw, **trace_kw)
@@ -123,6 +136,9 @@ def run(args) -> int:
                        predictor=ctl.predictor_params)
     config_note(cfg, config_path)
     metrics = run_batch(spec, cases, chunk_size=args.chunk)
+    signals = None
+    if spec.trace_signals:
+        metrics, signals = metrics
     groups = {}
     k = 0
     for sc in scenarios:
@@ -132,7 +148,9 @@ def run(args) -> int:
     summary = {f"{sc}/{tr}": summarize_runs(metrics, idx) for (sc, tr), idx in groups.items()}
     if args.save:
         _save(args.save, metrics, scenarios, trajectories, args.seeds, summary, vars(args),
-              trace_every=spec.trace_every if trace_kw else None, control_hz=control_hz)
+              trace_every=spec.trace_every if trace_kw else None, control_hz=control_hz,
+              signals=signals, formats=formats,
+              joints=traces.joint_labels(j.name for j in cfg.gimbal.joints))
     health = run_health(metrics, steps_per_run=round(args.duration * control_hz),
                         duration_s=args.duration,
                         scenarios=[sc for sc in scenarios for _ in trajectories
@@ -152,9 +170,10 @@ def run(args) -> int:
 
 
 def _save(folder, metrics, scenarios, trajectories, seeds, summary, argv, *,
-          trace_every=None, control_hz=None) -> None:
+          trace_every=None, control_hz=None, signals=None, formats=(), joints=()) -> None:
     """runs.npz and summary.json; with ``trace_every`` (--trace-rate) also the traces'
-    sample times in runs.npz (``trace_t_s``) and traces.csv (cli/traces.py)."""
+    sample times in runs.npz (``trace_t_s``) and DIR/traces.<format> of the LOS traces
+    and the joint ``signals`` (sim.loop.TraceSignals; cli/traces.py)."""
     try:
         os.makedirs(folder, exist_ok=True)
     except OSError as e:
@@ -168,10 +187,16 @@ def _save(folder, metrics, scenarios, trajectories, seeds, summary, argv, *,
     if trace_every is not None:
         t_s = traces.sample_times(arrays["trace_deg"].shape[-1], trace_every, control_hz)
         arrays["trace_t_s"] = t_s
-        atomic_write(os.path.join(folder, traces.TRACE_FILE),
-                     lambda fh: traces.write_csv(fh, arrays["trace_deg"],
-                                                 arrays["los_azel_deg"], t_s, sc, tr,
-                                                 arrays["seed"]), text=True)
+        sig = {k: (None if v is None else np.asarray(v))
+               for k, v in signals._asdict().items()}
+        sig.update(los_error=arrays["trace_deg"], los_az=arrays["los_azel_deg"][..., 0],
+                   los_el=arrays["los_azel_deg"][..., 1])
+        # float32 needs 9 significant digits to come back exactly, float64 (--x64) 17
+        digits = 17 if arrays["trace_deg"].dtype.itemsize > 4 else 9
+        cols = traces.columns(sig, joints)
+        for fmt in formats:
+            traces.write(os.path.join(folder, f"traces.{fmt}"), fmt, t_s, cols,
+                         (sc, tr, arrays["seed"]), digits=digits)
     atomic_write(os.path.join(folder, "runs.npz"),
                  lambda fh: np.savez_compressed(fh, **arrays))
     doc = {"args": {k: v for k, v in argv.items() if k != "func"}, "summary": summary}

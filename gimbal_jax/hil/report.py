@@ -15,7 +15,7 @@ import numpy as np
 
 from .log import LOG_FORMAT, read_log
 
-__all__ = ["build_report"]
+__all__ = ["build_report", "telemetry_traces"]
 
 
 def _stats(a):
@@ -61,19 +61,30 @@ def _fmt(x, f=".4f"):
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, f)
 
 
-def build_report(path: str, simulate: bool = True):
-    """(figures dict, markdown) for the last run in the log at ``path``."""
-    recs = read_log(path)
+def _last_run(path: str):
+    """(records, header, options) of the last run in the log at ``path``."""
+    recs = [r for r in read_log(path) if isinstance(r, dict)]
     heads = [i for i, r in enumerate(recs) if r.get("type") == "header"]
     recs = recs[heads[-1]:] if heads else recs  # the log is append-only: its last run
     header = next((r for r in recs if r.get("type") == "header"), None)
     if header is None or header.get("format") != LOG_FORMAT:
         raise ValueError(f"{path}: not a gimbal-jax hil log (no header record)")
-    opts = header.get("options", {})
+    return recs, header, header.get("options", {})
+
+
+def _tracking(rec, opts) -> bool:
+    """A telemetry record of the tracking (what the report and the traces cover): the
+    host scored it (``err_deg``), not recovering from a hold, inside [0, duration]."""
+    return (rec.get("type") == "telemetry" and "err_deg" in rec and not rec.get("recovering")
+            and 0.0 <= rec["t_traj"] <= opts.get("duration_s", math.inf))
+
+
+def build_report(path: str, simulate: bool = True):
+    """(figures dict, markdown) for the last run in the log at ``path``."""
+    recs, header, opts = _last_run(path)
     summary = next((r for r in reversed(recs) if r.get("type") == "summary"), None)
     tel = [r for r in recs if r.get("type") == "telemetry"]
-    track = [r for r in tel if "err_deg" in r and not r.get("recovering")
-             and 0.0 <= r["t_traj"] <= opts.get("duration_s", math.inf)]
+    track = [r for r in tel if _tracking(r, opts)]
     sps = [r for r in recs if r.get("type") == "command" and r.get("kind") == "set_point"
            and "t_traj" in r]
     events = [r for r in recs if r.get("type") == "event"]
@@ -112,6 +123,97 @@ def build_report(path: str, simulate: bool = True):
         sim = _simulate(header, opts)
         rep["simulation"] = sim
     return rep, _markdown(rep, header, sps, tel, sim)
+
+
+def _joint_names(header, n: int) -> list:
+    """The config's joint names, from the header's ``effective_config`` (gimbal-jax hil
+    writes it), else None."""
+    try:
+        names = [j["name"] for j in header["effective_config"]["gimbal"]["joints"]]
+    except (KeyError, TypeError):
+        return None
+    return names if len(names) == n else None
+
+
+def _vector(rec, key, n, path, k):
+    """rec[key] as (n,) float64 (null → NaN), or ValueError naming the record."""
+    v = rec.get(key)
+    if not isinstance(v, list) or len(v) != n or not all(
+            x is None or (isinstance(x, (int, float)) and not isinstance(x, bool)) for x in v):
+        raise ValueError(f"{path}: record {k} of its last run: {key} is {v!r:.60}, "
+                         f"expected {n} numbers")
+    return np.array([np.nan if x is None else x for x in v], np.float64)
+
+
+def telemetry_traces(path: str) -> dict:
+    """The last run's tracking telemetry (the records the report scores, 1 kHz from the
+    device) as time series, for ``gimbal-jax report LOG --csv`` (cli/traces.py names the
+    columns), NumPy only.
+
+    Returns ``{"t_s": (T,) trajectory time, "joints": names or None, "signals": {...}}``
+    with signals (T, n) unless noted: ``q_enc`` rad (the device's encoder counts decoded
+    as logged), ``q_cmd`` rad (the reference the protocol defines from the SET_POINT the
+    telemetry says was applied, ``sp_seq``: q + q̇·(t − t_sp) over the control period
+    before the sample, for at most EXTRAPOLATE_S, clamped to the device's joint limits;
+    NaN where that setpoint is not in the log or, a homing setpoint with a rate, its
+    time is not), ``gyro`` rad/s (the joint-rate field; None unless every sample has
+    FLAG_GYRO), ``v`` V (the device's commanded voltage), ``i`` A (its current) and
+    ``los_error_enc`` (T,) deg (the host's LOS error from the encoder angles).  A record
+    that is not what the host writes raises ValueError naming it."""
+    from . import protocol as pr
+    from .timing import EXTRAPOLATE_S
+
+    recs, header, opts = _last_run(path)
+    info = next((r for r in reversed(recs) if r.get("type") == "event"
+                 and r.get("kind") == "info"), {})
+    lim = np.asarray(header.get("joint_limits_rad") or [], np.float64)
+    n = int(info.get("n") or len(lim))
+    if n <= 0:
+        raise ValueError(f"{path}: the log names no joint count (no INFO event, no "
+                         f"joint_limits_rad in its header)")
+    lo = np.asarray(info.get("limit_lo", lim[:, 0] if lim.size else [-np.inf] * n), float)
+    hi = np.asarray(info.get("limit_hi", lim[:, 1] if lim.size else [np.inf] * n), float)
+    rate = info.get("control_rate_hz")
+    dt = 1.0 / float(rate) if rate else None
+    extrapolate = float((header.get("timing") or {}).get("EXTRAPOLATE_S", EXTRAPOLATE_S))
+    sps = {}                                  # SET_POINT sequence → (q, qd, t_traj)
+    rows = {k: [] for k in ("t", "q_enc", "q_cmd", "gyro", "v", "i", "err", "flags")}
+    for k, r in enumerate(recs):
+        if r.get("type") == "command" and r.get("kind") == "set_point" and "seq" in r:
+            sps[r["seq"]] = (_vector(r, "q", n, path, k), _vector(r, "qd", n, path, k),
+                             r.get("t_traj"))
+            continue
+        if not _tracking(r, opts):
+            continue
+        t = r["t_traj"]
+        if not isinstance(t, (int, float)) or not isinstance(r["err_deg"], (int, float)):
+            raise ValueError(f"{path}: record {k} of its last run: t_traj / err_deg not "
+                             f"numbers")
+        rows["t"].append(float(t))
+        rows["err"].append(float(r["err_deg"]))
+        rows["q_enc"].append(_vector(r, "q", n, path, k))
+        rows["gyro"].append(_vector(r, "gyro", n, path, k))
+        rows["v"].append(_vector(r, "voltage", n, path, k))
+        rows["i"].append(_vector(r, "current", n, path, k))
+        rows["flags"].append(int(r.get("flags") or 0))
+        ref = np.full(n, np.nan)
+        sp = sps.get(r.get("sp_seq"))
+        if sp is not None and dt is not None:
+            q, qd, t_sp = sp
+            if t_sp is not None:     # the device's age of the setpoint when it computed
+                age = min(max(t - dt - t_sp, 0.0), extrapolate)
+                ref = np.clip(q + qd * age, lo, hi)
+            elif not np.any(qd):     # a homing setpoint at rest: its time does not matter
+                ref = np.clip(q, lo, hi)
+        rows["q_cmd"].append(ref)
+    if not rows["t"]:
+        raise ValueError(f"{path}: no tracking telemetry in its last run")
+    stack = lambda key: np.stack(rows[key])
+    gyro_ok = all(f & pr.FLAG_GYRO for f in rows["flags"])
+    return {"t_s": np.asarray(rows["t"], np.float64), "joints": _joint_names(header, n),
+            "signals": {"q_enc": stack("q_enc"), "q_cmd": stack("q_cmd"),
+                        "gyro": stack("gyro") if gyro_ok else None, "v": stack("v"),
+                        "i": stack("i"), "los_error_enc": np.asarray(rows["err"])}}
 
 
 def _simulate(header, opts):

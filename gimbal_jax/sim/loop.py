@@ -70,7 +70,10 @@ class SimSpec:
     :class:`~gimbal_jax.components.stabilised.StabGains`; needs a payload gyro);
     control_delay_steps: control periods between reading the sensors and
     applying the voltage (the device's computation delay); trace_every: steps
-    between kept trace samples; settle_band_deg / settle_hold_s: settling criterion.
+    between kept trace samples; trace_signals: also keep the joint signals at those
+    samples (:class:`TraceSignals`; :func:`simulate` then returns a :class:`Traced`;
+    off, the program is the one without it); settle_band_deg / settle_hold_s:
+    settling criterion.
 
     Replicates (docs/credibility.md#distinct-replicates): each seed draws the
     physical initial conditions — the phase of a periodic target
@@ -91,6 +94,7 @@ class SimSpec:
     controller: str = "cascaded_pi"
     control_delay_steps: int = 0
     trace_every: int = 10
+    trace_signals: bool = False
     settle_band_deg: float = 0.1
     settle_hold_s: float = 0.1
     random_phase: bool = True
@@ -107,6 +111,8 @@ class SimSpec:
                              f"got {self.ik_every}")
         if self.ik_every % self.trace_every and self.trace_every % self.ik_every:
             raise ValueError("trace_every must divide ik_every or be a multiple of it")
+        if not isinstance(self.trace_signals, bool):
+            raise ValueError(f"trace_signals must be a bool, got {self.trace_signals!r}")
         if self.delay_steps not in (0, 1) or self.delay_steps >= self.ik_every:
             raise ValueError(f"delay_steps must be 0 or 1 (< ik_every), got {self.delay_steps}")
         if not (self.initial_error_deg >= 0.0 and self.initial_error_deg < 90.0):
@@ -207,6 +213,33 @@ class RunMetrics(NamedTuple):
 
 
 TRACES = ("trace_deg", "los_azel_deg", "probe_dft")   # the per-run arrays (not scalars)
+
+
+class TraceSignals(NamedTuple):
+    """The joint signals at the trace samples (``SimSpec.trace_signals``): sample i is
+    control step (i + 1)·trace_every, as ``RunMetrics.trace_deg``; (n_trace, n) per
+    joint unless noted, the loop's dtype."""
+
+    q: jnp.ndarray           # rad: the true load angle at the step's end
+    q_enc: jnp.ndarray       # rad: the motor encoder's reading of it then (the controller's
+    #                          next sample, before the encoder delay; model/encoders.py)
+    q_cmd: jnp.ndarray       # rad: the reference the controller tracked over the step
+    #                          (the predictor's, plus the inertial hold where there is one)
+    qd: jnp.ndarray          # rad/s: the true joint rate at the step's end
+    gyro: Any                # rad/s: the payload gyro's reading as joint rates at q_enc
+    #                          (sensing.joint_rate; None without a gyro)
+    v: jnp.ndarray           # V: the commanded voltage applied over the step
+    i: jnp.ndarray           # A: the mean armature current over the step
+    tau_dist: jnp.ndarray    # N m: the scenario's disturbance torque over the step
+    #                          (sim/disturbances.py; the cable and cogging not included)
+    los_error_enc: jnp.ndarray  # (n_trace,) deg: the LOS error as the encoders see it
+
+
+class Traced(NamedTuple):
+    """What :func:`simulate` returns with ``SimSpec.trace_signals``."""
+
+    metrics: RunMetrics
+    signals: TraceSignals
 #: s of run before the loop-breaking probe's lock-in sums start (analysis/margins.py)
 PROBE_SETTLE_S = 0.5
 
@@ -462,6 +495,7 @@ class Command(NamedTuple):
     voltage_delay: Any  # the computation delay line after the step
     probe: Any = None   # (2,) V: the probed joint's controller voltage and the voltage
     #                     applied (with the loop-breaking sine), or None
+    reference: Any = None  # (n,) rad: the reference angle the controller tracked
 
 
 def command(lp: _Loop, period: _Period, state: LoopState, j) -> Command:
@@ -485,7 +519,7 @@ def command(lp: _Loop, period: _Period, state: LoopState, j) -> Command:
         probe = jnp.stack([v[j_p], v[j_p] + d])
         v = v.at[j_p].add(d)
     v_delay, v = sens.delay_step(state.voltage_delay, v, jnp)   # computation delay
-    return Command(v, cs, sat, hold, enc_delay, v_delay, probe)
+    return Command(v, cs, sat, hold, enc_delay, v_delay, probe, ref[0])
 
 
 def control_step(lp: _Loop, period: _Period, state: LoopState, j):
@@ -493,15 +527,18 @@ def control_step(lp: _Loop, period: _Period, state: LoopState, j):
     encoders), control (the voltage, through the computation delay), actuate (the
     scenario's disturbance, one plant period), score (the true and the encoder-seen LOS
     error towards the true target at t + Δt, the motors' heating, the sums) and the
-    auxiliary sensors' samples.  Returns (state, (e rad, LOS (3,))) (``predictor=None``)."""
+    auxiliary sensors' samples.  Returns (state, (e rad, LOS (3,))) (``predictor=None``),
+    and the step's :class:`TraceSignals` (unstacked, ``los_error_enc`` in rad) third with
+    ``spec.trace_signals``."""
     spec, case, model, dt = lp.spec, lp.case, lp.case.plant, lp.dt
     s = period.k * spec.ik_every + j
     t = s.astype(lp.dtype) * dt
     cmd = command(lp, period, state, j)
-    v, cs, sat, hold, enc_delay, v_delay, probe = cmd
+    v, cs, sat, hold, enc_delay, v_delay, probe = cmd[:7]
     # actuate
-    tau = disturbance_torque(case.scenario, t, s, lp.seed, model.n_joints, spec.dt,
-                             case.disturbance_scale) + _parasitic_torque(model, state.plant)
+    tau_d = disturbance_torque(case.scenario, t, s, lp.seed, model.n_joints, spec.dt,
+                               case.disturbance_scale)
+    tau = tau_d + _parasitic_torque(model, state.plant)
     ps, info = plant_step_info(model, state.plant, v, tau, dt)
     # score
     t1 = t + dt
@@ -527,7 +564,12 @@ def control_step(lp: _Loop, period: _Period, state: LoopState, j):
     state = LoopState(plant=ps, thermal=th, controller=cs, voltage_delay=v_delay,
                       predictor=None, sensors=Sensors(qm, enc_delay, aux),
                       sums=sums._replace(aux=aux_sums), base_hold=hold)
-    return state, (err, los)  # LOS → az/el after decimation
+    if not spec.trace_signals:
+        return state, (err, los)  # LOS → az/el after decimation
+    gyro = lp.aux.joint_rate(aux, qm) if lp.aux.has_gyro else None
+    return state, (err, los, TraceSignals(
+        q=ps.q, q_enc=qm, q_cmd=cmd.reference, qd=ps.qd, gyro=gyro, v=v,
+        i=info.current_mean, tau_dist=tau_d, los_error_enc=err_enc))
 
 
 def ik_update(lp: _Loop, state: LoopState, k, reading: TargetReading):
@@ -573,6 +615,10 @@ def ik_period(lp: _Loop, state: LoopState, k):
     step = functools.partial(control_step, lp, _Period(k, t_k, new, state.predictor))
     state, out = jax.lax.scan(step, state._replace(predictor=None, sums=sums),
                               jnp.arange(spec.ik_every))
+    if spec.trace_signals:   # only the trace samples' signals leave the period
+        e = spec.trace_every
+        keep = slice(e - 1, None, e) if e <= spec.ik_every else slice(-1, None)
+        out = out[:2] + (jax.tree.map(lambda x: x[keep], out[2]),)
     return state._replace(predictor=new), out
 
 
@@ -642,19 +688,34 @@ def setup(spec: SimSpec, case: Case) -> tuple[_Loop, LoopState]:
     return lp, batched_like(_initial_state(lp, start), start.plant.q)
 
 
-def simulate(spec: SimSpec, case: Case) -> RunMetrics:
+def simulate(spec: SimSpec, case: Case) -> RunMetrics | Traced:
     """Run one case (pure; jit/vmap at the edge — see batch.run_batch).
 
     :func:`setup`, then the nested scan — IK periods (:func:`ik_period`), each over its
     control steps (:func:`control_step`) — and the metrics from the running sums
-    (``_run_metrics``)."""
+    (``_run_metrics``); with ``spec.trace_signals`` a :class:`Traced` (the metrics, the
+    same as without it, and the :class:`TraceSignals`)."""
     if spec.probe_joint >= case.plant.n_joints or (spec.probe_joint >= 0 and case.probe is None):
         raise ValueError(f"probe_joint {spec.probe_joint}: expected a joint index below "
                          f"{case.plant.n_joints} and Case.probe set")
     lp, state0 = setup(spec, case)
-    state, (errs, los) = jax.lax.scan(functools.partial(ik_period, lp), state0,
-                                      jnp.arange(spec.n_periods))
-    return _run_metrics(spec, lp.case.plant, lp.case, state.sums, errs, los, lp.aux)
+    state, out = jax.lax.scan(functools.partial(ik_period, lp), state0,
+                              jnp.arange(spec.n_periods))
+    metrics = _run_metrics(spec, lp.case.plant, lp.case, state.sums, out[0], out[1], lp.aux)
+    if not spec.trace_signals:
+        return metrics
+    return Traced(metrics, _trace_signals(spec, out[2]))
+
+
+def _trace_signals(spec: SimSpec, sig: TraceSignals) -> TraceSignals:
+    """The per-period samples (n_periods, m, ...) of :func:`ik_period` as (n_trace, ...):
+    every sample when the trace period divides the IK period (m samples per period),
+    else each period's last step, every (trace_every / ik_every)-th period."""
+    flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), sig)
+    if spec.trace_every > spec.ik_every:
+        r = spec.trace_every // spec.ik_every
+        flat = jax.tree.map(lambda x: x[r - 1::r], flat)
+    return flat._replace(los_error_enc=jnp.rad2deg(flat.los_error_enc))
 
 
 def _run_metrics(spec: SimSpec, model, case: Case, sums: Sums, errs, los, aux) -> RunMetrics:
