@@ -20,7 +20,7 @@ name                              value       what it bounds
 ``MAX_CHUNK``                     65536       ``--chunk``, a spec's ``chunk_size``
 ``MAX_TARGET_ROWS``               10⁷         rows of a targets file (``solve --targets``)
 ``MAX_TRACE_ROWS``                10⁷         rows of ``simulate --trace-rate``'s traces.csv
-                                              (runs × samples; about 0.7 GB of CSV)
+                                              (runs × samples; about 2.3 GB of CSV, two joints)
 ``MAX_ARRAY_BYTES``               1 GiB       rows × columns × item size of an array read from
                                               a ``.npy``/``.npz`` (checked on its header); a .csv
 ``MAX_SEED``                      2³² − 1     ``solve --seed`` (0 … MAX_SEED)
