@@ -199,16 +199,36 @@ def test_tune_rejects_malformed_specs(tmp_path, capsys):
     assert rc == 2 and "controller.kind" in err
 
 
-def test_tune_nan_stops_with_the_step_and_parameters(tmp_path, capsys):
-    """Start from gains that make the loop unstable: the loss is not finite at step 0."""
+def test_tune_starts_from_an_unstable_loop_and_a_nan_loss_stops_with_its_step(tmp_path, capsys):
+    """Gains that make the loop unstable give a finite loss whose ρ term is large (the
+    variance sums run on Φ scaled below ρ = 1: tune/linear.RHO_CAP), so the tuner can
+    start there; a loss that is not finite still stops with the step and parameters."""
+    import json
+
+    import jax.numpy as jnp
     import yaml
+
+    from gimbal_jax.tune.design import Problem
+    from gimbal_jax.tune.optimise import TuneError, optimise
+    from gimbal_jax.tune.spec import Optimizer
     cfg = tmp_path / "unstable.yaml"
     data = yaml.safe_load(open(STAB_CFG))
     data["controller"]["gains"]["kp_rate"] = 200000.0
     cfg.write_text(yaml.safe_dump(data))
     spec = _spec(tmp_path, f"base_config: {cfg}\noptimizer: {{steps: 3}}\n")
     rc, _, err = _main(["tune", spec, "--out", str(tmp_path / "o"), "--no-validate"], capsys)
-    assert rc == 2 and "step 0" in err and "kp_rate" in err and "Traceback" not in err
+    assert rc == 0, err
+    h = json.load(open(tmp_path / "o" / "history.json"))
+    assert np.isfinite(h[0]["loss"]) and h[0]["rho"] > 50.0, h[0]
+
+    def nan_loss(theta):
+        bad = jnp.sum(theta["kp_rate"]) * jnp.nan
+        return (bad, {"s2": bad}), {"kp_rate": theta["kp_rate"]}
+    z = {"kp_rate": np.zeros(2)}
+    prob = Problem(("kp_rate",), z, z, z, None, nan_loss, ("s2",))
+    with pytest.raises(TuneError, match=r"step 0: the loss is nan .*kp_rate=\[1\.0, 1\.0\]"):
+        optimise(prob, Optimizer(steps=2), str(tmp_path / "n"), fingerprint="x",
+                 checkpoint_every=5)
 
 
 def test_tune_interrupt_then_resume_equals_one_run(tmp_path, capsys):

@@ -57,8 +57,9 @@ def margins_from_response(freq, L) -> dict:
 
 
 def measure_margins(cfg, freqs=FREQUENCIES_HZ, probe_v: float = PROBE_V, seed: int = 0,
-                    solver: str = "hybrid", chunk_size=None) -> dict:
-    """{joint name: {"freq_hz", "L_re", "L_im", margins…}} of a config's closed loop (M1)."""
+                    solver: str = "hybrid", chunk_size=None, gains=None) -> dict:
+    """{joint name: {"freq_hz", "L_re", "L_im", margins…}} of a config's closed loop (M1);
+    ``gains`` (the controller's, e.g. StabGains) replaces the config's."""
     import jax
 
     from ..model.plant import plant_model_from_config
@@ -70,13 +71,17 @@ def measure_margins(cfg, freqs=FREQUENCIES_HZ, probe_v: float = PROBE_V, seed: i
     dt = 1.0 / cfg.hardware.control_rate_hz
     plant = plant_model_from_config(cfg)
     ctl = controller_from_config(cfg, plant, dt)
+    if gains is not None:
+        gains = jax.tree.map(lambda x: np.asarray(x, np.asarray(plant.gravity).dtype), gains)
+    else:
+        gains = ctl.gains
     out = {}
     for j, joint in enumerate(cfg.gimbal.joints):
         spec = SimSpec(solver=solver, duration_s=DURATION_S, dt=dt,
                        ik_every=round(cfg.hardware.control_rate_hz / 50.0), probe_joint=j,
                        **sim_controller_keywords(cfg.controller, dt))
         cases = make_cases(plant, get_solver(solver).default_params(), scenarios=("none",),
-                           trajectories=("step",), seeds=(seed,), gains=ctl.gains,
+                           trajectories=("step",), seeds=(seed,), gains=gains,
                            predictor=ctl.predictor_params)
         idx = np.zeros(len(freqs), int)
         cases = jax.tree.map(lambda x: np.asarray(x)[idx], cases)

@@ -124,25 +124,41 @@ def run(args, stop_after=None) -> int:
                "predictor": kind, "predictor_params": pred_vals}
     if not args.no_validate:
         budget = spec.optimizer.steps
-        rs_theta, rs_loss, rs_losses = validate.random_search(prob, budget, spec.baseline_seed)
-        if rs_theta is None:
-            raise UserError("the random-search baseline found no finite loss in its budget; "
-                            "narrow bounds_factor")
-        cands = {"hand-set": ctl.gains, "tuned": tuned,
-                 "random search": design.gains_of(prob, rs_theta)}
-        figs = {"hand-set": figs_of(prob.theta0), "tuned": figs_of(theta),
-                "random search": figs_of(rs_theta)}
+        from ..tune import baselines as bl
+        found = {"random search": bl.random_search(prob, budget, spec.baseline_seed),
+                 "Nelder-Mead": bl.nelder_mead(prob, budget)}
+        for name, (th, _, _) in found.items():
+            if th is None:
+                raise UserError(f"the {name} baseline found no finite loss in its budget; "
+                                f"narrow bounds_factor")
+        cands = {"hand-set": ctl.gains, "tuned": tuned}
+        figs = {"hand-set": figs_of(prob.theta0), "tuned": figs_of(theta)}
+        for name, (th, _, _) in found.items():
+            cands[name], figs[name] = design.gains_of(prob, th), figs_of(th)
+        margins = {name: prob.margins(g) for name, g in cands.items()}
+        measured = None
+        if spec.validation.sine_sweep:
+            from ..analysis.margins import measure_margins
+            print("tune: measuring the margins by sine sweeps (hand-set, tuned) ...")
+            measured = {name: measure_margins(cfg, gains=cands[name])
+                        for name in ("hand-set", "tuned")}
         print(f"tune: validating {len(cands)} gain sets in the full simulator ...")
         rows = validate.run_validation(cfg, plant, ctl, cands, spec.validation,
                                        predictors={"tuned": pred_tuned} if pred_tuned else None)
+        base_losses = {name: (loss, losses) for name, (_, loss, losses) in found.items()}
         md, verdicts = validate.report_markdown(spec, args.spec, base, prob, history, cands,
-                                                figs, rs_loss, rows, spec.validation, budget,
-                                                pred_note)
+                                                figs, base_losses, rows, spec.validation,
+                                                budget, pred_note, margins, measured)
         atomic_write(os.path.join(args.out, "report.md"), lambda fh: fh.write(md), text=True)
         atomic_write(os.path.join(args.out, "validation.json"),
                      lambda fh: json.dump(rows, fh, indent=1), text=True)
-        validate.loss_plot(os.path.join(args.out, "loss.png"), history, rs_losses)
-        summary.update(random_search_loss=rs_loss, verdicts=verdicts)
+        validate.loss_plot(os.path.join(args.out, "loss.png"), history, base_losses)
+        summary.update(baseline_losses={k: v[0] for k, v in base_losses.items()},
+                       verdicts=verdicts,
+                       margins={name: [{k: v for k, v in m.items() if k != "nominal"}
+                                       | {"nominal": m["nominal"]} for m in per]
+                                for name, per in margins.items()},
+                       measured_margins=measured)
     if args.json:
         print_json(summary)
     else:

@@ -6,6 +6,14 @@ linear.plant_samples) of
 
     w₂ (σ_S2/s₂)² + w₁ (a_S1/s₁)² + w_t (a_track/s_t)² + w_s (t_step/s_s)²
     + 100 relu((ρ − ρ_max)/(1 − ρ_max))² + 100 relu(3σ_V/(f_V V_max) − 1)²
+    + P relu((α_req − α)/α_req)² + P relu((ρ_d − ρ_max)/(1 − ρ_max))²,  P = PENALTY
+
+The last two are the margin constraints (issue 28 item 5), over every plant sample
+(the ±u corners include the structural mode's ±: it is the rotor-payload coupling's
+stiffness): α the symmetric disk margin of the loop broken at the motor voltage
+(linear.disk_margin, eq. M2), α_req the smallest that guarantees the spec's gain and
+phase margins (linear.disk_required: 6 dB / 40° → α ≥ 0.728, the phase margin binds);
+ρ_d the spectral radius with ``delay_margin_periods`` more periods of computation delay.
 
 (figures of tune/linear.py; ρ_max per control step = rho_max^(f_ref/f_control):
 the same slowest decay rate at any control rate).  Bounds are a projection,
@@ -24,6 +32,11 @@ from ..components.sensors import gyro_alpha, gyro_white_sd
 from . import linear
 
 
+#: weight of the margin constraints (the worst plant samples must meet them: a mean over
+#: the 9 samples at 100, like ρ's, left the worst corner 25 % short of α_req)
+PENALTY = 3000.0
+
+
 class Problem(NamedTuple):
     names: tuple            # tuned gain names
     theta0: dict            # name -> (n,) log g₀
@@ -32,6 +45,13 @@ class Problem(NamedTuple):
     base_gains: object      # StabGains (n,) arrays: the untuned values
     loss: object            # jitted θ → (loss, per-term dict)
     loss_terms: tuple
+    margins: object = None  # StabGains → per joint, the linear margins (:func:`margin_summary`)
+
+
+def gyro_delay_samples(cfg, dt: float) -> int:
+    """The gyro reading's data age in whole control periods (sim/sensing.py, eq. D1)."""
+    from ..components.sensors import delay_samples
+    return delay_samples(cfg.hardware.gyro.delay_s, 1.0 / dt)
 
 
 def control_figures(cfg, plant, dt: float, delay: int):
@@ -71,6 +91,10 @@ def build(spec, cfg, plant, gains, dt: float, delay: int):
     lower = {k: v - lf for k, v in theta0.items()}
     upper = {k: v + lf for k, v in theta0.items()}
     observer = bool(np.any(np.asarray(gains.dob_hz) > 0)) or "dob_hz" in names
+    gdelay = gyro_delay_samples(cfg, dt)
+    freqs = linear.margin_frequencies(dt, ob.margin_f_min_hz, ob.margin_points)
+    alpha_req = linear.disk_required(ob.gain_margin_db, ob.phase_margin_deg)
+    extra = ob.delay_margin_periods
     rho_max = ob.rho_max ** (ob.rho_reference_hz * dt)
     w = ob.weights
     d2r = math.pi / 180.0
@@ -85,14 +109,18 @@ def build(spec, cfg, plant, gains, dt: float, delay: int):
         p = plants_j
         f = jax.vmap(lambda ad, bd: linear.figures(
             g_j, linear.JointPlant(ad, bd, p.N, p.R, p.kt, p.ke), alpha, dt, delay, noise,
-            observer))(p.ad, p.bd)
+            observer, gdelay, freqs, extra))(p.ad, p.bd)
         terms = dict(
             s2=w.s2 * (f.sigma_s2 / (ob.scale_s2_deg * d2r)) ** 2,
             s1=w.s1 * (f.amp_s1 / (ob.scale_s1_deg * d2r)) ** 2,
             track=w.track * (f.amp_track / (ob.scale_track_deg * d2r)) ** 2,
             ise=w.step * (f.t_step / ob.scale_step_s) ** 2,
             rho=100.0 * jax.nn.relu((f.rho - rho_max) / (1.0 - rho_max)) ** 2,
-            volt=100.0 * jax.nn.relu(3.0 * f.sigma_v / (ob.voltage_fraction * vmax_j) - 1.0) ** 2)
+            volt=100.0 * jax.nn.relu(3.0 * f.sigma_v / (ob.voltage_fraction * vmax_j) - 1.0) ** 2,
+            margin=(PENALTY * jax.nn.relu((alpha_req - f.disk) / alpha_req) ** 2
+                    if alpha_req > 0 else 0.0 * f.disk),
+            delay=(PENALTY * jax.nn.relu((f.rho_delay - rho_max) / (1.0 - rho_max)) ** 2
+                   if extra else 0.0 * f.rho))
         return {k: jnp.mean(v) for k, v in terms.items()}, f
 
     def loss(theta):
@@ -115,13 +143,39 @@ def build(spec, cfg, plant, gains, dt: float, delay: int):
         for j in range(n):
             g_j = jax.tree.map(lambda x: x[j], g)
             p = samples[j][0]
-            out.append(linear.figures(g_j, p, alpha, dt, delay, noise, observer))
+            out.append(linear.figures(g_j, p, alpha, dt, delay, noise, observer, gdelay, freqs,
+                                      extra))
+        return out
+
+    def margins(g):
+        """Per joint, the linear margins of gains g (StabGains (n,)) over the samples."""
+        out = []
+        for j in range(n):
+            g_j = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[j], jnp.float32), g)
+            rows = [linear.classical_margins(g_j, p, alpha, dt, delay, gdelay, observer)
+                    for p in samples[j]]
+            rho_d = [float(linear.figures(g_j, p, alpha, dt, delay, noise, observer, gdelay,
+                                          None, extra).rho_delay) for p in samples[j]]
+            out.append(margin_summary(rows, rho_d, rho_max))
         return out
 
     fn = jax.jit(jax.value_and_grad(loss, has_aux=True))
     prob = Problem(names, theta0, lower, upper, gains, fn,
-                   ("s2", "s1", "track", "ise", "rho", "volt"))
+                   ("s2", "s1", "track", "ise", "rho", "volt", "margin", "delay"), margins)
     return prob, jax.jit(fig), rho_max
+
+
+def margin_summary(rows: list, rho_delay: list, rho_max: float) -> dict:
+    """The nominal sample's margins (rows[0], linear.classical_margins) and the worst over
+    all samples: smallest PM, GM, delay margin and disk margin; the largest ρ with the
+    extra delay and whether it stays within ρ_max."""
+    worst = lambda k: float(np.nanmin([r[k] for r in rows]))
+    return {"nominal": rows[0], "worst_phase_margin_deg": worst("phase_margin_deg"),
+            "worst_gain_margin_db": worst("gain_margin_db"),
+            "worst_delay_margin_s": worst("delay_margin_s"),
+            "worst_disk_margin": worst("disk_margin"),
+            "worst_rho_delay": float(max(rho_delay)),
+            "delay_ok": bool(max(rho_delay) <= rho_max)}
 
 
 def gains_of(prob: Problem, theta) -> object:

@@ -55,6 +55,18 @@ class Objective:
     voltage_fraction: float = spec(0.5, gt=0, le=1,
                                    doc="3 SD of the voltage under noise within this "
                                        "fraction of v_max")
+    gain_margin_db: float = spec(6.0, ge=0, le=40.0,
+                                 doc="gain margin at the motor voltage, every plant sample "
+                                     "(through the disk margin, tune/linear.disk_margin)")
+    phase_margin_deg: float = spec(40.0, ge=0, lt=90.0,
+                                   doc="phase margin at the motor voltage, every plant sample")
+    delay_margin_periods: int = spec(1, ge=0, le=20,
+                                     doc="control periods of delay beyond the nominal the "
+                                         "loop must stay stable with (rho <= rho_max)")
+    margin_f_min_hz: float = spec(2.0, gt=0, doc="lowest frequency of the margin grid")
+    margin_points: int = spec(320, ge=16, le=4000,
+                              doc="log-spaced frequencies of the margin grid (to 0.98 "
+                                  "Nyquist): fine enough to resolve a structural mode")
 
 
 @dataclass(frozen=True)
@@ -63,9 +75,15 @@ class Validation:
     first_seed: int = spec(1000, ge=0, doc="fresh seeds: not those of any tuning run")
     scenarios: tuple[str, ...] = spec(("none", "S1", "S2", "S3"), min_items=1)
     trajectories: tuple[str, ...] = spec(("circular",), min_items=1)
+    base_profiles: tuple[str, ...] = spec(("none",), min_items=1,
+                                          doc="plant.base_motion.kind values to validate on "
+                                              "(none, a shipped profile name): the design "
+                                              "objective never sees base motion")
     duration_s: float = spec(8.0, gt=0, le=limits.MAX_DURATION_S)
     solver: str = spec("analytic")
     ik_rate_hz: float = spec(50.0, gt=0)
+    sine_sweep: bool = spec(True, doc="measure the hand-set and tuned margins by sine "
+                                      "sweeps through the nonlinear simulator too")
 
     def __validate__(self, path):
         from ..sim.disturbances import SCENARIOS
@@ -76,6 +94,12 @@ class Validation:
                 if name not in allowed:
                     raise ConfigError(f"{path}.{key}[{i}]", f"unknown {key[:-1]} {name!r}; "
                                                             f"expected one of {', '.join(allowed)}")
+        from ..config.base_profile import profile_names
+        for i, name in enumerate(self.base_profiles):
+            if name not in ("none", *profile_names()):
+                raise ConfigError(f"{path}.base_profiles[{i}]",
+                                  f"unknown base profile {name!r}; expected one of none, "
+                                  f"{', '.join(profile_names())}")
         if self.solver not in REGISTRY:
             raise ConfigError(f"{path}.solver", f"unknown solver {self.solver!r}; expected one "
                                                 f"of {', '.join(REGISTRY)}")
@@ -102,8 +126,8 @@ class TuneSpec:
     def __validate__(self, path):
         if len(set(self.parameters)) != len(self.parameters):
             raise ConfigError("parameters", f"a parameter is listed twice: {list(self.parameters)}")
-        n = self.validation.seeds * len(self.validation.scenarios) * \
-            len(self.validation.trajectories) * 3
+        v = self.validation
+        n = v.seeds * len(v.scenarios) * len(v.trajectories) * len(v.base_profiles) * 4
         if n > limits.MAX_CASES or n * self.validation.duration_s > limits.MAX_CASE_SECONDS:
             raise ConfigError("validation", f"{n} validation runs × {self.validation.duration_s:g}"
                                             f" s is more than this machine's limits allow")

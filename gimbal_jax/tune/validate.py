@@ -1,5 +1,6 @@
-"""Validation of tuned gains in the full, non-smooth simulator, the random-search
-baseline of the same budget, the tuned config file and ``DIR/report.md``."""
+"""Validation of tuned gains in the full, non-smooth simulator (the derivative-free
+baselines of the same budget are in tune/baselines.py), the tuned config file and
+``DIR/report.md``."""
 from __future__ import annotations
 
 import datetime
@@ -11,21 +12,21 @@ import numpy as np
 from ..experiments.stats import INTERVAL_METHOD, coverage_sentence, describe
 
 
-def random_search(prob, budget: int, seed: int):
-    """The best of ``budget`` log-uniform draws inside the bounds, scored by the same
-    design loss (the tuner's budget: one loss evaluation per optimiser step)."""
+def _base_variants(cfg, plant, profiles):
+    """(profile, PlantModel) per base profile: the config's plant with that profile's
+    base-motion fields (per-case data: the batch stays one compiled program)."""
     import jax.numpy as jnp
-    rng = np.random.default_rng(seed)
-    best, best_loss, losses = None, math.inf, []
-    for _ in range(budget):
-        theta = {k: jnp.asarray(rng.uniform(prob.lower[k], prob.upper[k]), jnp.float32)
-                 for k in prob.names}
-        (loss, _), _ = prob.loss(theta)
-        loss = float(loss)
-        losses.append(loss)
-        if np.isfinite(loss) and loss < best_loss:
-            best, best_loss = theta, loss
-    return best, best_loss, losses
+
+    from ..components.plant_arrays import plant_arrays_from_config
+    from ..config.loader import config_variant
+    dtype = plant.gravity.dtype
+    out = []
+    for prof in profiles:
+        fields = plant_arrays_from_config(config_variant(
+            cfg, {("plant", "base_motion", "kind"): prof}))
+        out.append((prof, plant.replace(**{f: jnp.asarray(v, dtype) for f, v in fields.items()
+                                          if f.startswith("base_")})))
+    return out
 
 
 def run_validation(cfg, plant, ctl, candidates: dict, vs, progress=None, predictors=None
@@ -48,26 +49,30 @@ def run_validation(cfg, plant, ctl, candidates: dict, vs, progress=None, predict
     seeds = list(range(vs.first_seed, vs.first_seed + vs.seeds))
     dtype = plant.gravity.dtype
     parts, rows = [], []
-    for name, g in candidates.items():
-        gains = jax.tree.map(lambda x: jnp.asarray(x, dtype), g)
-        parts.append(make_cases(plant, solver.default_params(), scenarios=vs.scenarios,
-                                trajectories=vs.trajectories, seeds=seeds, gains=gains,
-                                predictor=(predictors or {}).get(name, ctl.predictor_params)))
-        rows += [dict(candidate=name, scenario=sc, trajectory=tr, seed=sd)
-                 for sc in vs.scenarios for tr in vs.trajectories for sd in seeds]
+    for base, pl in _base_variants(cfg, plant, vs.base_profiles):
+        for name, g in candidates.items():
+            gains = jax.tree.map(lambda x: jnp.asarray(x, dtype), g)
+            parts.append(make_cases(pl, solver.default_params(), scenarios=vs.scenarios,
+                                    trajectories=vs.trajectories, seeds=seeds, gains=gains,
+                                    predictor=(predictors or {}).get(name, ctl.predictor_params)))
+            rows += [dict(candidate=name, base=base, scenario=sc, trajectory=tr, seed=sd)
+                     for sc in vs.scenarios for tr in vs.trajectories for sd in seeds]
     cases = jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
     m = run_batch(spec, cases, progress=progress)
     for i, r in enumerate(rows):
         for k in ("los_error_deg", "electrical_energy_J", "saturated_steps",
-                  "winding_over_limit", "current_rms_over_rated", "los_error_max_deg"):
+                  "winding_over_limit", "current_rms_over_rated", "los_error_max_deg",
+                  "los_jitter_33ms_urad", "los_error_p99_deg"):
             r[k] = float(np.asarray(getattr(m, k))[i])
     return rows
 
 
-def paired(rows, a: str, b: str, scenario: str, trajectory: str, metric: str) -> dict:
+def paired(rows, a: str, b: str, scenario: str, trajectory: str, metric: str,
+           base: str = "none") -> dict:
     """describe() of the paired differences a − b over seeds (CI of the mean: stats.INTERVAL_METHOD)."""
     pick = lambda c: {r["seed"]: r[metric] for r in rows if r["candidate"] == c
-                      and r["scenario"] == scenario and r["trajectory"] == trajectory}
+                      and r.get("base", "none") == base and r["scenario"] == scenario
+                      and r["trajectory"] == trajectory}
     x, y = pick(a), pick(b)
     seeds = sorted(set(x) & set(y))
     return describe(np.array([x[s] - y[s] for s in seeds]))
@@ -103,9 +108,61 @@ def _fmt(d: dict, scale=1.0, digits=4) -> str:
             f"{d['ci_high'] * scale:.{digits}g}]")
 
 
+SEEN = ("S1's 0.5 Hz torque, S2's white torque, gyro and encoder noise, tracking of the "
+        "circular target's 20° at 0.2 Hz, a reference step")
+
+
+def _margin_lines(margins: dict, measured: dict | None, spec) -> list[str]:
+    ob = spec.objective
+    L = ["## Margins at the motor voltage", "",
+         f"Required: gain margin ≥ {ob.gain_margin_db:g} dB, phase margin ≥ "
+         f"{ob.phase_margin_deg:g}° on every plant sample (the nominal and the 8 corners, "
+         f"the structural mode's stiffness among them), and ρ ≤ ρ_max with "
+         f"{ob.delay_margin_periods} more control period(s) of delay.  The tuner constrains "
+         f"the symmetric disk margin α (tune/linear.disk_margin; α ≥ "
+         f"{_disk_req(spec):.3f} guarantees both classical margins, conservatively).  "
+         f"Linear model (tune/linear.classical_margins, 4,000 log-spaced frequencies): the "
+         f"nominal plant, then the worst sample.", "",
+         "| candidate | joint | f_c (Hz) | PM (°) | GM (dB) | delay margin (ms) | α | "
+         "worst PM (°) | worst GM (dB) | worst α | ρ, +delay | met |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, per_joint in margins.items():
+        for j, m in enumerate(per_joint):
+            n = m["nominal"]
+            met = (m["worst_phase_margin_deg"] >= ob.phase_margin_deg
+                   and m["worst_gain_margin_db"] >= ob.gain_margin_db and m["delay_ok"])
+            L.append(f"| {name} | {j} | {n['gain_crossover_hz']:.1f} | "
+                     f"{n['phase_margin_deg']:.1f} | {n['gain_margin_db']:.2f} | "
+                     f"{1e3 * n['delay_margin_s']:.2f} | {n['disk_margin']:.3f} | "
+                     f"{m['worst_phase_margin_deg']:.1f} | {m['worst_gain_margin_db']:.2f} | "
+                     f"{m['worst_disk_margin']:.3f} | {m['worst_rho_delay']:.5f} | "
+                     f"{'yes' if met else 'no'} |")
+    if measured:
+        L += ["", "Measured by sine sweeps through the nonlinear simulator (analysis/margins.py, "
+                  "eq. M1: the loop broken at one joint's motor voltage, every unmodelled term "
+                  "of the config on), nominal plant:", "",
+              "| candidate | joint | f_c (Hz) | PM (°) | GM (dB) | delay margin (ms) |",
+              "|---|---|---|---|---|---|"]
+        for name, per_joint in measured.items():
+            for joint, m in per_joint.items():
+                L.append(f"| {name} | {joint} | {m['gain_crossover_hz']:.1f} | "
+                         f"{m['phase_margin_deg']:.1f} | {m['gain_margin_db']:.2f} | "
+                         f"{1e3 * m['delay_margin_s']:.2f} |")
+    return L + [""]
+
+
+def _disk_req(spec) -> float:
+    from .linear import disk_required
+    return disk_required(spec.objective.gain_margin_db, spec.objective.phase_margin_deg)
+
+
 def report_markdown(spec, spec_path, base_path, prob, history, gains: dict, figs: dict,
-                    rs_loss, rows, vs, budget: int, predictor_note: str = "") -> tuple[str, dict]:
-    """(report text, verdicts) for DIR/report.md."""
+                    baselines: dict, rows, vs, budget: int, predictor_note: str = "",
+                    margins: dict | None = None, measured: dict | None = None
+                    ) -> tuple[str, dict]:
+    """(report text, verdicts) for DIR/report.md.  baselines: name → (best loss, the loss
+    of every evaluation); margins: candidate → design.Problem.margins; measured: candidate
+    → analysis.margins.measure_margins (optional)."""
     L = [f"# Tuning report: `{os.path.basename(spec_path)}`", "",
          f"Base config `{os.path.basename(base_path)}`; tuned gains {', '.join(prob.names)} "
          f"(log scale, each within ×/÷ {spec.bounds_factor:g} of its start) with optax "
@@ -113,7 +170,9 @@ def report_markdown(spec, spec_path, base_path, prob, history, gains: dict, figs
          f"clip {spec.optimizer.clip_norm:g}), {len(history)} steps on the linearised discrete "
          f"closed loop (tune/linear.py), vmapped over the nominal plant and the 8 corners of "
          f"±{spec.objective.uncertainty:.0%} on rotor inertia, contact stiffness and load "
-         f"inertia.  Generated by `gimbal-jax tune`; not edited by hand.", "",
+         f"inertia, under margin constraints (below).  The objective sees {SEEN}; it never "
+         f"sees S3, base motion or any other trajectory.  Generated by `gimbal-jax tune`; "
+         f"not edited by hand.", "",
          "## Loss", "", "![loss](loss.png)", "",
          "| step | loss | " + " | ".join(prob.loss_terms) + " |",
          "|---" * (2 + len(prob.loss_terms)) + "|"]
@@ -122,10 +181,15 @@ def report_markdown(spec, spec_path, base_path, prob, history, gains: dict, figs
     for i in idx:
         h = history[i]
         L.append(f"| {h['step']} | {h['loss']:.4g} | "
-                 + " | ".join(f"{h[k]:.3g}" for k in prob.loss_terms) + " |")
-    L += ["", f"Random search with the same budget ({budget} loss evaluations, log-uniform "
-              f"inside the same bounds, seed {spec.baseline_seed}): best loss {rs_loss:.4g} "
-              f"(the tuner: {history[-1]['loss']:.4g} at its last step).", "",
+                 + " | ".join(f"{h.get(k, math.nan):.3g}" for k in prob.loss_terms) + " |")
+    L += ["", f"Derivative-free baselines with the same budget ({budget} evaluations of the "
+              f"same loss; a gradient step costs one loss-and-gradient evaluation):", ""]
+    for name, (loss, _) in baselines.items():
+        L.append(f"- {name}: best loss {loss:.4g}")
+    L += [f"- the tuner: {history[-1]['loss']:.4g} at its last step", "",
+          "Random search draws log-uniformly inside the bounds (seed "
+          f"{spec.baseline_seed}); Nelder–Mead starts from the same gains as the tuner "
+          "(tune/baselines.py).", "",
           "## Setpoint predictor", "", predictor_note, "",
           "## Gains (per joint: azimuth, elevation)", "",
           "| gain | " + " | ".join(gains) + " |", "|---" * (1 + len(gains)) + "|"]
@@ -143,62 +207,76 @@ def report_markdown(spec, spec_path, base_path, prob, history, gains: dict, figs
                      f"{math.degrees(float(f.amp_s1)):.3g} | "
                      f"{math.degrees(float(f.amp_track)):.3g} | {1e3 * float(f.t_step):.3g} | "
                      f"{float(f.rho):.5f} | {float(f.sigma_v):.3g} |")
-    L += ["", "## Validation in the full simulator", "",
+    L.append("")
+    if margins:
+        L += _margin_lines(margins, measured, spec)
+    cells_of = [(b, sc, tr) for b in vs.base_profiles for sc in vs.scenarios
+                for tr in vs.trajectories]
+    pick = lambda c, b, sc, tr, m: np.array([r[m] for r in rows if r["candidate"] == c and
+                                             r.get("base", "none") == b and
+                                             r["scenario"] == sc and r["trajectory"] == tr])
+    L += ["## Validation in the full simulator", "",
           f"Fresh seeds {vs.first_seed}–{vs.first_seed + vs.seeds - 1} ({vs.seeds} per cell, "
           f"none used while tuning: the tuner never runs the simulator), the full non-smooth "
-          f"model (quantised encoders, gyro noise and bias, Coulomb friction, voltage limit), "
-          f"{vs.solver} IK at {vs.ik_rate_hz:g} Hz, {vs.duration_s:g} s runs.  Mean over "
-          f"seeds with a nominal 95 % interval ({INTERVAL_METHOD}). "
-          f"{coverage_sentence([vs.seeds])}", "",
-          "| scenario | trajectory | " + " | ".join(f"{c} LOS (deg)" for c in gains)
-          + " | " + " | ".join(f"{c} energy (J)" for c in gains) + " | saturated steps |",
+          f"model (quantised encoders, gyro noise and bias, Coulomb friction, voltage limit, "
+          f"and every unmodelled term the config switches on), base motion "
+          f"{', '.join(vs.base_profiles)}, {vs.solver} IK at {vs.ik_rate_hz:g} Hz, "
+          f"{vs.duration_s:g} s runs.  Mean over seeds with a nominal 95 % interval "
+          f"({INTERVAL_METHOD}). {coverage_sentence([vs.seeds])}", "",
+          "| base | scenario | trajectory | " + " | ".join(f"{c} LOS (deg)" for c in gains)
+          + " | saturated steps |", "|---" * (4 + len(gains)) + "|"]
+    for b, sc, tr in cells_of:
+        cells = [_fmt(describe(pick(c, b, sc, tr, "los_error_deg"))) for c in gains]
+        sat = {c: int(np.sum(pick(c, b, sc, tr, "saturated_steps"))) for c in gains}
+        L.append(f"| {b} | {sc} | {tr} | " + " | ".join(cells) + " | "
+                 + ", ".join(f"{c}: {v}" for c, v in sat.items()) + " |")
+    L += ["", "Electrical energy (J) and RMS LOS jitter over 33 ms exposures (µrad):", "",
+          "| base | scenario | trajectory | " + " | ".join(f"{c} energy" for c in gains)
+          + " | " + " | ".join(f"{c} jitter" for c in gains) + " |",
           "|---" * (3 + 2 * len(gains)) + "|"]
-    verdicts = {}
-    for sc in vs.scenarios:
-        for tr in vs.trajectories:
-            cells = []
-            for metric in ("los_error_deg", "electrical_energy_J"):
-                for c in gains:
-                    x = [r[metric] for r in rows if r["candidate"] == c and r["scenario"] == sc
-                         and r["trajectory"] == tr]
-                    cells.append(_fmt(describe(np.array(x))))
-            sat = {c: int(sum(r["saturated_steps"] for r in rows if r["candidate"] == c
-                              and r["scenario"] == sc and r["trajectory"] == tr)) for c in gains}
-            L.append(f"| {sc} | {tr} | " + " | ".join(cells) + " | "
-                     + ", ".join(f"{c}: {v}" for c, v in sat.items()) + " |")
+    for b, sc, tr in cells_of:
+        cells = [_fmt(describe(pick(c, b, sc, tr, "electrical_energy_J"))) for c in gains]
+        cells += [_fmt(describe(pick(c, b, sc, tr, "los_jitter_33ms_urad")), digits=3)
+                  for c in gains]
+        L.append(f"| {b} | {sc} | {tr} | " + " | ".join(cells) + " |")
+    others = [c for c in gains if c != "tuned"]
     L += ["", "Paired differences of the mean LOS error (deg; same seeds, nominal 95 % interval "
-              "of the mean difference; negative = the first is better):", "",
-          "| scenario | trajectory | tuned − hand-set | tuned − random search | verdict |",
-          "|---|---|---|---|---|"]
-    for sc in vs.scenarios:
-        for tr in vs.trajectories:
-            d1 = paired(rows, "tuned", "hand-set", sc, tr, "los_error_deg")
-            d2 = paired(rows, "tuned", "random search", sc, tr, "los_error_deg")
-            beats = d1["ci_high"] < 0
-            match = d2["ci_high"] < 0 or (d2["ci_low"] <= 0 <= d2["ci_high"])
-            v = ("tuned better than hand-set" if beats else
-                 "no better than hand-set" if d1["ci_low"] > 0 or d1["ci_low"] <= 0 <= d1["ci_high"]
-                 else "")
-            v += "; " + ("beats" if d2["ci_high"] < 0 else "matches" if match else "worse than") \
-                 + " random search"
-            verdicts[f"{sc}/{tr}"] = dict(beats_hand_set=bool(beats), matches_random=bool(match))
-            L.append(f"| {sc} | {tr} | {_fmt(d1)} | {_fmt(d2)} | {v} |")
-    n_beat = sum(v["beats_hand_set"] for v in verdicts.values())
-    n_match = sum(v["matches_random"] for v in verdicts.values())
-    L += ["", f"**Verdict**: the tuned gains beat the hand-set ones (paired CI below zero) in "
-              f"{n_beat} of {len(verdicts)} cells, and match or beat the random search of "
-              f"the same budget in {n_match} of {len(verdicts)}.", ""]
+              "of the mean difference; negative = the tuned gains are better).  Rule: "
+              "**better** when the interval lies below zero, **worse** when above, "
+              "**no difference shown** otherwise.", "",
+          "| base | scenario | trajectory | " + " | ".join(f"tuned − {c}" for c in others) + " |",
+          "|---" * (3 + len(others)) + "|"]
+    verdicts, counts = {}, {c: {"better": 0, "worse": 0, "no difference shown": 0}
+                            for c in others}
+    for b, sc, tr in cells_of:
+        row, v = [], {}
+        for c in others:
+            d = paired(rows, "tuned", c, sc, tr, "los_error_deg", base=b)
+            word = ("better" if d["ci_high"] < 0 else "worse" if d["ci_low"] > 0
+                    else "no difference shown")
+            counts[c][word] += 1
+            v[c] = word
+            row.append(f"{_fmt(d)} {word}")
+        verdicts[f"{b}/{sc}/{tr}"] = v
+        L.append(f"| {b} | {sc} | {tr} | " + " | ".join(row) + " |")
+    n = len(cells_of)
+    L += ["", "**Verdict**: against " + "; against ".join(
+        f"{c}, the tuned gains are better in {k['better']} of {n} cells, worse in "
+        f"{k['worse']}, no difference shown in {k['no difference shown']}"
+        for c, k in counts.items()) + ".", ""]
     return "\n".join(L), verdicts
 
 
-def loss_plot(path: str, history, rs_losses) -> None:
+def loss_plot(path: str, history, baselines: dict) -> None:
+    """The tuner's loss per step beside each baseline's best-so-far per evaluation."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.semilogy([h["step"] for h in history], [h["loss"] for h in history], label="optax")
-    best = np.minimum.accumulate(np.where(np.isfinite(rs_losses), rs_losses, np.inf))
-    ax.semilogy(np.arange(len(best)), best, "--", label="random search (best so far)")
+    for name, (_, losses) in baselines.items():
+        best = np.minimum.accumulate(np.where(np.isfinite(losses), losses, np.inf))
+        ax.semilogy(np.arange(len(best)), best, "--", label=f"{name} (best so far)")
     ax.set_xlabel("loss evaluations")
     ax.set_ylabel("design loss")
     ax.legend()
