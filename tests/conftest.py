@@ -114,11 +114,13 @@ def chain32(example_gimbal):
 HEAVY_FIRST = ("test_packaging.py", "test_solvers.py", "test_isp.py", "test_sim.py",
                "test_plant.py", "test_sweep.py", "test_distributed.py",
                "test_artifact_hostile.py", "test_stabilised.py", "test_readme_api.py",
-               "test_dynamics.py", "test_multirate.py", "test_convergence.py", "test_hil.py",
+               "test_dynamics.py", "test_convergence_rows.py",  # ~75 s: 16 vs 256 sub-steps
+               "test_multirate.py", "test_convergence.py", "test_hil.py",
                "test_traces.py", "test_geometry.py",
                "test_sweep_axes.py",  # its own two-group sweep
                "test_firmware.py",   # g++ / ASan / M7 builds + QEMU: ~30 s cold, ~15 s warm
-               "test_section_notes.py", "test_analytic.py", "test_export.py",
+               "test_section_notes.py", "test_tune_margins.py", "test_reversals.py",
+               "test_analytic.py", "test_export.py",
                "test_base_motion.py", "test_cli.py", "test_static.py", "test_conformance.py",
                "test_export_c.py", "test_plant_twin_fast.py", "test_stage_counts.py",
                "test_polytrig.py", "test_stability.py", "test_stats.py", "test_components.py")
