@@ -86,12 +86,28 @@ def _met(d: dict, limit: float):
     return None if not d["n"] else bool(d["mean"] <= limit)
 
 
+def _margin_gap(gm: float, pm: float, lin: dict | None) -> str:
+    """Why a measured margin misses, from the linear model's figure beside it."""
+    if lin is None:
+        return ""
+    lgm, lpm = lin["gain_margin_db"], lin["phase_margin_deg"]
+    if lgm >= 6.0 and lpm >= 40.0:
+        return (f"the linear model meets it: the nonlinear loop has {lpm - pm:.0f}° less "
+                f"phase and {lgm - gm:.1f} dB less gain margin than the linear model "
+                f"(lag and gain it does not model)")
+    return ("the linear model misses it too: the gains trade margin for bandwidth "
+            "(gimbal-jax tune with its margin constraints, sweeps/tune_stabilised.yaml)")
+
+
 def targets(iso: dict, rows: Sequence[dict], delay_rows: Sequence[dict],
             solver: str = "hybrid", iso_nodelay: dict | None = None,
-            margins: dict | None = None) -> list[str]:
+            margins: dict | None = None, linear: dict | None = None,
+            margin_note: str = "") -> list[str]:
     """The stabilised design against issue 28's targets: iso (measure_isolation of the
     stabilised design), rows (its moving-base sweep with the camera tracker), delay_rows
-    (its +1-period delay check)."""
+    (its +1-period delay check), margins (measure_margins), linear (the linear model's
+    prediction of them, tune/design.config_margins); margin_note: why a margin is missed
+    when there is no linear model to say."""
     md = ["| target | limit | measured | verdict |", "|---|---|---|---|"]
     f = list(iso["freq_hz"])
     for fz, lim in ((1.0, -40.0), (10.0, -20.0)):
@@ -134,13 +150,15 @@ def targets(iso: dict, rows: Sequence[dict], delay_rows: Sequence[dict],
         for joint, m in margins.items():
             gm, pm = m["gain_margin_db"], m["phase_margin_deg"]
             ok = bool(np.isfinite(gm) and np.isfinite(pm) and gm >= 6.0 and pm >= 40.0)
+            lin = (linear or {}).get(joint)
+            pred = ("" if lin is None else
+                    f"; linear model {lin['gain_margin_db']:.1f} dB / "
+                    f"{lin['phase_margin_deg']:.1f}° at {lin['gain_crossover_hz']:.0f} Hz")
             md.append(_row(f"gain / phase margin by sine sweep, {joint}", "≥ 6 dB / ≥ 40°",
                            f"{gm:.1f} dB at {m['phase_crossover_hz']:.0f} Hz / {pm:.1f}° at "
                            f"{m['gain_crossover_hz']:.0f} Hz (delay margin "
-                           f"{1e3 * m['delay_margin_s']:.2f} ms)", ok,
-                           "" if ok else "the rate loop's crossover sits near the "
-                           "structural mode and the gyro and computation delays; its gains "
-                           "were cut by hand, not tuned for margins (issue 28 item 5)"))
+                           f"{1e3 * m['delay_margin_s']:.2f} ms{pred})", ok,
+                           "" if ok else _margin_gap(gm, pm, lin) or margin_note))
     else:
         md.append(_row("gain margin / phase margin by sine sweep", "≥ 6 dB / ≥ 40°", "–",
                        None, "not run"))

@@ -298,8 +298,10 @@ def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
     iso_nodelay = measure_isolation(stab0, freqs=(20.0, 200.0), angle_deg=th, rate_deg_s=w)
     print("reproduce: loop margins by sine sweep (the stabilised design)")
     from ..analysis.margins import measure_margins
-    margins = measure_margins(load_config(shipped_path("configs", "gimbal",
-                                                       "two_axis_stabilised.yaml")))
+    stab_cfg = load_config(shipped_path("configs", "gimbal", "two_axis_stabilised.yaml"))
+    margins = measure_margins(stab_cfg)
+    from ..tune.design import config_margins
+    linear = config_margins(stab_cfg)
     atomic_write(os.path.join(out, MOVING_FILES[2]),
                  lambda fh: json.dump(iso, fh, indent=1), text=True)
     fig = mb.isolation_figure(iso, os.path.join(out, MOVING_FILES[1]))
@@ -329,11 +331,13 @@ def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
     md += isolation_table(iso) + [""]
     md += ["### The stabilised design against the moving-base targets", ""]
     md += mb.targets(iso["stabilised design"], rows_by["stabilised (camera tracker)"], drows,
-                     iso_nodelay=iso_nodelay, margins=margins)
+                     iso_nodelay=iso_nodelay, margins=margins, linear=linear)
     md += ["Margins: the loop broken at each joint's motor voltage by a 0.3 V sine "
            "(analysis/margins.py, M1: L = −V_c/V_a from lock-in sums over 2 s after 0.5 s, "
            "10–1500 Hz, 22 frequencies), through the nonlinear simulator with every "
-           "unmodelled term on; the delay margin is PM / (360° f_c).", ""]
+           "unmodelled term on; the delay margin is PM / (360° f_c).  Beside each, the "
+           "linear model's prediction (tune/linear.classical_margins: the same break "
+           "point, nominal plant, docs/conventions.md#loop-margins).", ""]
     return md
 
 

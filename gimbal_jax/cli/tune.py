@@ -133,15 +133,20 @@ def run(args, stop_after=None) -> int:
                                 f"narrow bounds_factor")
         cands = {"hand-set": ctl.gains, "tuned": tuned}
         figs = {"hand-set": figs_of(prob.theta0), "tuned": figs_of(theta)}
+        if spec.start == "hand_set":   # the config's own gains: what adopting would replace
+            shipped = controller_from_config(cfg, plant, dt).gains
+            cands["config"] = shipped
+            figs["config"] = figs_of({k: np.log(np.asarray(getattr(shipped, k), np.float64))
+                                      for k in prob.names})
         for name, (th, _, _) in found.items():
             cands[name], figs[name] = design.gains_of(prob, th), figs_of(th)
         margins = {name: prob.margins(g) for name, g in cands.items()}
         measured = None
         if spec.validation.sine_sweep:
             from ..analysis.margins import measure_margins
-            print("tune: measuring the margins by sine sweeps (hand-set, tuned) ...")
+            print("tune: measuring the margins by sine sweeps (hand-set, tuned, config) ...")
             measured = {name: measure_margins(cfg, gains=cands[name])
-                        for name in ("hand-set", "tuned")}
+                        for name in ("hand-set", "tuned", "config") if name in cands}
         print(f"tune: validating {len(cands)} gain sets in the full simulator ...")
         rows = validate.run_validation(cfg, plant, ctl, cands, spec.validation,
                                        predictors={"tuned": pred_tuned} if pred_tuned else None)

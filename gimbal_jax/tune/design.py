@@ -13,7 +13,10 @@ The last two are the margin constraints (issue 28 item 5), over every plant samp
 stiffness): α the symmetric disk margin of the loop broken at the motor voltage
 (linear.disk_margin, eq. M2), α_req the smallest that guarantees the spec's gain and
 phase margins (linear.disk_required: 6 dB / 40° → α ≥ 0.728, the phase margin binds);
-ρ_d the spectral radius with ``delay_margin_periods`` more periods of computation delay.
+ρ_d the spectral radius with ``delay_margin_periods`` more periods of computation delay,
+held to √ρ_max (stable with the extra delay, decaying at half the rate asked of the
+nominal loop: ρ_d ≤ ρ_max would also fail a loop whose slow integrator modes sit at
+ρ_max whatever the delay).
 
 (figures of tune/linear.py; ρ_max per control step = rho_max^(f_ref/f_control):
 the same slowest decay rate at any control rate).  Bounds are a projection,
@@ -95,6 +98,7 @@ def build(spec, cfg, plant, gains, dt: float, delay: int):
     freqs = linear.margin_frequencies(dt, ob.margin_f_min_hz, ob.margin_points)
     alpha_req = linear.disk_required(ob.gain_margin_db, ob.phase_margin_deg)
     extra = ob.delay_margin_periods
+    rho_delay_max = math.sqrt(ob.rho_max ** (ob.rho_reference_hz * dt))
     rho_max = ob.rho_max ** (ob.rho_reference_hz * dt)
     w = ob.weights
     d2r = math.pi / 180.0
@@ -119,7 +123,8 @@ def build(spec, cfg, plant, gains, dt: float, delay: int):
             volt=100.0 * jax.nn.relu(3.0 * f.sigma_v / (ob.voltage_fraction * vmax_j) - 1.0) ** 2,
             margin=(PENALTY * jax.nn.relu((alpha_req - f.disk) / alpha_req) ** 2
                     if alpha_req > 0 else 0.0 * f.disk),
-            delay=(PENALTY * jax.nn.relu((f.rho_delay - rho_max) / (1.0 - rho_max)) ** 2
+            delay=(PENALTY * jax.nn.relu((f.rho_delay - rho_delay_max) / (1.0 - rho_delay_max))
+                   ** 2
                    if extra else 0.0 * f.rho))
         return {k: jnp.mean(v) for k, v in terms.items()}, f
 
@@ -156,7 +161,7 @@ def build(spec, cfg, plant, gains, dt: float, delay: int):
                     for p in samples[j]]
             rho_d = [float(linear.figures(g_j, p, alpha, dt, delay, noise, observer, gdelay,
                                           None, extra).rho_delay) for p in samples[j]]
-            out.append(margin_summary(rows, rho_d, rho_max))
+            out.append(margin_summary(rows, rho_d))
         return out
 
     fn = jax.jit(jax.value_and_grad(loss, has_aux=True))
@@ -165,17 +170,17 @@ def build(spec, cfg, plant, gains, dt: float, delay: int):
     return prob, jax.jit(fig), rho_max
 
 
-def margin_summary(rows: list, rho_delay: list, rho_max: float) -> dict:
+def margin_summary(rows: list, rho_delay: list) -> dict:
     """The nominal sample's margins (rows[0], linear.classical_margins) and the worst over
     all samples: smallest PM, GM, delay margin and disk margin; the largest ρ with the
-    extra delay and whether it stays within ρ_max."""
+    extra delay and whether the loop stays stable with it (ρ < 1)."""
     worst = lambda k: float(np.nanmin([r[k] for r in rows]))
     return {"nominal": rows[0], "worst_phase_margin_deg": worst("phase_margin_deg"),
             "worst_gain_margin_db": worst("gain_margin_db"),
             "worst_delay_margin_s": worst("delay_margin_s"),
             "worst_disk_margin": worst("disk_margin"),
             "worst_rho_delay": float(max(rho_delay)),
-            "delay_ok": bool(max(rho_delay) <= rho_max)}
+            "delay_ok": bool(max(rho_delay) < 1.0)}
 
 
 def gains_of(prob: Problem, theta) -> object:
@@ -184,3 +189,25 @@ def gains_of(prob: Problem, theta) -> object:
     for k in prob.names:
         g[k] = np.exp(np.asarray(theta[k], np.float64))
     return type(prob.base_gains)(**g)
+
+
+def config_margins(cfg) -> dict:
+    """{joint name: linear.classical_margins} of a stabilised config's own gains on its
+    nominal plant: the linear model's prediction of analysis/margins.measure_margins."""
+    from ..model.plant import plant_model_from_config
+    from ..sim.controller import controller_from_config
+    from ..sim.loop import sim_controller_keywords
+    plant = plant_model_from_config(cfg)
+    dt = 1.0 / cfg.hardware.control_rate_hz
+    ctl = controller_from_config(cfg, plant, dt)
+    delay = sim_controller_keywords(cfg.controller, dt)["control_delay_steps"]
+    params, J, alpha, _ = control_figures(cfg, plant, dt, delay)
+    samples = linear.plant_samples(params, dt, J, 0.0)
+    observer = bool(np.any(np.asarray(ctl.gains.dob_hz) > 0))
+    gd = gyro_delay_samples(cfg, dt)
+    out = {}
+    for j, joint in enumerate(cfg.gimbal.joints):
+        g_j = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[j], jnp.float32), ctl.gains)
+        out[joint.name] = linear.classical_margins(g_j, samples[j][0], alpha, dt, delay, gd,
+                                                   observer)
+    return out

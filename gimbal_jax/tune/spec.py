@@ -82,7 +82,7 @@ class Validation:
     duration_s: float = spec(8.0, gt=0, le=limits.MAX_DURATION_S)
     solver: str = spec("analytic")
     ik_rate_hz: float = spec(50.0, gt=0)
-    sine_sweep: bool = spec(True, doc="measure the hand-set and tuned margins by sine "
+    sine_sweep: bool = spec(True, doc="measure the hand-set, tuned and config margins by sine "
                                       "sweeps through the nonlinear simulator too")
 
     def __validate__(self, path):

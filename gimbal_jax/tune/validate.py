@@ -117,14 +117,14 @@ def _margin_lines(margins: dict, measured: dict | None, spec) -> list[str]:
     L = ["## Margins at the motor voltage", "",
          f"Required: gain margin ≥ {ob.gain_margin_db:g} dB, phase margin ≥ "
          f"{ob.phase_margin_deg:g}° on every plant sample (the nominal and the 8 corners, "
-         f"the structural mode's stiffness among them), and ρ ≤ ρ_max with "
-         f"{ob.delay_margin_periods} more control period(s) of delay.  The tuner constrains "
+         f"the structural mode's stiffness among them), and stable (ρ < 1; the tuner asks "
+         f"ρ ≤ √ρ_max) with {ob.delay_margin_periods} more control period(s) of delay.  The tuner constrains "
          f"the symmetric disk margin α (tune/linear.disk_margin; α ≥ "
          f"{_disk_req(spec):.3f} guarantees both classical margins, conservatively).  "
          f"Linear model (tune/linear.classical_margins, 4,000 log-spaced frequencies): the "
          f"nominal plant, then the worst sample.", "",
          "| candidate | joint | f_c (Hz) | PM (°) | GM (dB) | delay margin (ms) | α | "
-         "worst PM (°) | worst GM (dB) | worst α | ρ, +delay | met |",
+         "worst PM (°) | worst GM (dB) | worst α | worst ρ, +delay | met |",
          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, per_joint in margins.items():
         for j, m in enumerate(per_joint):

@@ -54,6 +54,8 @@ hardware:
     thermal_time_constant_winding_s: 20.0
     thermal_time_constant_housing_s: 600.0
     max_winding_temperature_C: 125.0
+    cogging_Nm: 0.002
+    cogging_periods_per_rev: 84
   gearhead:
     ratio: 1.0
     efficiency: 1.0
@@ -65,6 +67,7 @@ hardware:
     side: load
     noise_counts: 0.5
     delay_s: 0.0
+    eccentricity_arcsec: 10.0
   gyro:
     present: true
     model: Analog Devices ADXRS290 class (low-noise MEMS pitch/roll gyroscope)
@@ -74,7 +77,21 @@ hardware:
     bandwidth_hz: 380.0
     full_scale_deg_s: 100.0
     resolution_deg_s: 0.005
-    delay_s: 0.0
+    delay_s: 0.00025
+    misalignment_deg: 0.5
+    scale_factor_error: 0.01
+    g_sensitivity_deg_s_per_g: 0.01
+  base_imu:
+    present: true
+    model: Analog Devices ADIS16470 class (tactical MEMS IMU)
+    noise_density_deg_s_rthz: 0.0057
+    bias_deg_s: 0.01
+    bias_random_walk_deg_s_rts: 0.0001
+    bandwidth_hz: 550.0
+    full_scale_deg_s: 2000.0
+    resolution_deg_s: 1.5e-06
+    delay_s: 0.001
+    attitude_error_deg: 0.1
   driver:
     model: field-oriented BLDC driver (SimpleFOC / ODrive class)
     supply_V: 12.0
@@ -87,21 +104,21 @@ controller:
   kind: stabilised
   predictor: constant_acceleration
   computation_delay_s: 0.00025
-  source: tuned by gimbal-jax tune tune_stabilised.yaml on 2026-12-15 (linearised
+  source: tuned by gimbal-jax tune tune_stabilised.yaml on 2026-12-24 (linearised
     loop, optax)
   gains:
     kp_pos:
-    - 143.413
-    - 86.2787
+    - 102.394
+    - 64.9877
     ki_pos:
-    - 3601.7
-    - 1678.11
+    - 2075.24
+    - 1032.21
     kp_rate:
-    - 969.653
-    - 1065.49
+    - 318.89
+    - 385.971
     ki_rate:
-    - 63716.9
-    - 157914.0
+    - 17971.4
+    - 41279.0
 plant:
   bodies:
   - mass_kg: 0.35
@@ -144,4 +161,11 @@ plant:
   - -9.81
   base_motion:
     kind: none
+  structural_mode:
+    present: true
+    frequency_hz: 400.0
+    damping_ratio: 0.02
+  cable:
+    stiffness_Nm_per_rad: 0.01
+    hysteresis_Nm: 0.001
   substeps: 16
