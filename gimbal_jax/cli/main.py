@@ -10,8 +10,8 @@ import importlib
 
 #: subcommand modules (``gimbal_jax.cli.<name>``, each with ``add_parser(sub)``), in
 #: help order; a module not (yet) present is skipped.
-COMMANDS = ("init", "solve", "simulate", "sweep", "tune", "report", "reproduce", "export",
-            "bench", "hil", "firmware")
+COMMANDS = ("init", "solve", "simulate", "sweep", "tune", "linearise", "report", "reproduce",
+            "export", "bench", "hil", "firmware")
 
 
 class _Parser(argparse.ArgumentParser):
