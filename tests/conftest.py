@@ -120,6 +120,7 @@ HEAVY_FIRST = ("test_packaging.py", "test_solvers.py", "test_isp.py", "test_sim.
                "test_sweep_axes.py",  # its own two-group sweep
                "test_firmware.py",   # g++ / ASan / M7 builds + QEMU: ~30 s cold, ~15 s warm
                "test_section_notes.py", "test_tune_margins.py", "test_reversals.py",
+               "test_linearise.py",
                "test_analytic.py", "test_export.py",
                "test_base_motion.py", "test_cli.py", "test_static.py", "test_conformance.py",
                "test_export_c.py", "test_plant_twin_fast.py", "test_stage_counts.py",

@@ -36,5 +36,8 @@ def test_stabilised_rows_meet_their_contract():
         assert ok, (variant, {m: f"{100 * x:.3f} % (bound {100 * CONTRACT_REL:g} %)"
                               for m, x in d.items()})
     by = {(r["variant"], r["substeps"]): r for r in rows}
+    # the base really moves: the multirotor row works the motors harder (0.326 J against
+    # 0.275 J with the margin-tuned gains, measured; 0.94 against 0.41 J with the hand-cut
+    # gains before), far beyond the 1 % the contract allows between sub-step counts
     assert (by[("stabilised, multirotor", base)]["electrical_energy_J"]
-            > 1.5 * by[("stabilised", base)]["electrical_energy_J"])
+            > 1.1 * by[("stabilised", base)]["electrical_energy_J"])

@@ -143,7 +143,9 @@ def test_design_loss_gradient_matches_finite_differences(design_problem):
     theta = {k: jnp.asarray(v, jnp.float32) for k, v in prob.theta0.items()}
     (loss, _), grads = prob.loss(theta)
     assert np.isfinite(float(loss))
-    h = 1e-2
+    # a small step: the ρ term is a max over eigenvalues and relu'd, piecewise smooth; at
+    # the shipped gains a step of 1e-2 in kp_pos[0] crosses its kink (measured)
+    h = 2e-3
     for k, j in (("kp_rate", 1), ("kp_pos", 0), ("ki_rate", 1)):
         up = dict(theta, **{k: theta[k].at[j].add(h)})
         dn = dict(theta, **{k: theta[k].at[j].add(-h)})
