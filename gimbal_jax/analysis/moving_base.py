@@ -139,9 +139,13 @@ def targets(iso: dict, rows: Sequence[dict], delay_rows: Sequence[dict],
     s3 = [r for r in rows if r["scenario"] == "S3" and r["solver"] == solver]
     if s3:
         pk, rc = describe(_vals(s3, "s3_peak_deg")), describe(_vals(s3, "s3_recovery_s"))
+        why = "the rate loop's disturbance rejection"
+        if margins:
+            fcs = " / ".join(f"{m['gain_crossover_hz']:.0f}" for m in margins.values())
+            why += (f": its gain crossover ({fcs} Hz by sine sweep) is as high as the "
+                    f"margins let it go (gains tuned under them, gimbal-jax tune)")
         md.append(_row("S3 peak", "≤ 0.02°", f"{_ci(pk)}° (n={pk['n']})", _met(pk, 0.02),
-                       "" if _met(pk, 0.02) in (True, None) else "the rate loop's "
-                       "disturbance rejection (its gains cut for the structural mode)"))
+                       "" if _met(pk, 0.02) in (True, None) else why))
         md.append(_row("S3 recovery under 0.002°", "≤ 50 ms", f"{_ci(rc)} s",
                        _met(rc, 0.05), "" if _met(rc, 0.05) in (True, None) else
                        "with the base moving the error stays over 0.002° (the window "
