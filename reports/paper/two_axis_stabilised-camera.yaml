@@ -98,14 +98,14 @@ controller:
   predictor: constant_acceleration    # second-order extrapolation between 50 Hz IK updates
   computation_delay_s: 2.5e-4         # [E] one control period: sensors read, voltage applied
                                       # at the next period's start
-  source: "tuned by gimbal-jax tune sweeps/tune_stabilised.yaml --out reports/tune (reports/tune/report.md) on the rigid design; then the rate loop's gains cut by hand (kp_rate x0.67, ki_rate x0.45) to keep it stable with the 400 Hz structural mode and the gyro's sample delay of issue 28 (the tuned gains limit-cycled in 4 of 6 runs; the tuner's linear model diverges on this plant, a margin-constrained tune is open)"
+  source: "tuned by gimbal-jax tune sweeps/tune_stabilised.yaml --out reports/tune (reports/tune/report.md): the linearised loop with the 400 Hz structural mode and the gyro's sample delay, under GM >= 6 dB / PM >= 40 deg on the nominal plant and its 8 +-20 % corners and stability with one more period of delay. Sine sweep through the nonlinear simulator: azimuth PM 36.0 deg / GM 5.6 dB, elevation 39.4 deg / 4.1 dB (the hand-cut gains shipped before, kp_rate 650/714, ki_rate 28700/71000, kp_pos 143.4/86.3, ki_pos 3602/1678: 15.1/11.8 deg and 2.1/1.6 dB, unstable with +1 period in a linear corner, though 1.5-1.8x less LOS error under S2)"
   # The gains not listed keep the design rule of sim/controller.default_stab_gains
   # (feed-forward on, reference governor, limits); the tuner starts from that rule too.
   gains:                              # per joint: azimuth, elevation
-    kp_pos: [143.413, 86.2787]
-    ki_pos: [3601.7, 1678.11]
-    kp_rate: [650.0, 714.0]             # tuned 969.653, 1065.49, cut by hand (source)
-    ki_rate: [28700.0, 71000.0]         # tuned 63716.9, 157914, cut by hand (source)
+    kp_pos: [102.394, 64.9877]
+    ki_pos: [2075.24, 1032.21]
+    kp_rate: [318.89, 385.971]
+    ki_rate: [17971.4, 41279.0]
 
 plant:
   bodies:                             # the payload of two_axis.yaml (same yoke and camera) [E]
