@@ -255,3 +255,28 @@ def test_bad_input_is_one_line(run_cli, tmp_path, monkeypatch):
     rc, _, err = run_cli(["linearise", "--config", PAPER, "--out", tmp_path / "m.mat"])
     assert_one_line_error(rc, err, "m.mat", "scipy", "pip install scipy")
     assert not (tmp_path / "m.mat").exists() and not good.exists()
+
+
+def test_python_control_reads_the_stabilised_model_and_finds_the_same_margins(written):
+    """The model as python-control users load it: ``control.ss`` of the saved open loop
+    with the loop sign (L = −(C (zI − A)⁻¹ B + D)); its ``stability_margins`` equal the
+    printed ones (single gain crossover on the stabilised loop, so both pick the same)."""
+    import warnings
+
+    import control   # python-control: the test extra (pyproject.toml)
+    doc, path = written["stab"]
+    m = _npz(path)
+    dt = float(np.asarray(m["dt"]).reshape(()))
+    for j in JOINTS:
+        A = m[f"{j}_A"]
+        B = np.asarray(m[f"{j}_B"]).reshape(-1, 1)
+        C = np.asarray(m[f"{j}_C_open"]).reshape(1, -1)
+        D = np.asarray(m[f"{j}_D_open"]).reshape(1, 1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # its 'poly' method falls back to 'frd' here
+            gm, pm, _, wpc, wgc, _ = control.stability_margins(control.ss(A, B, -C, -D, dt))
+        r = doc["joints"][j]
+        assert 20 * math.log10(gm) == pytest.approx(r["gain_margin_db"], abs=1e-3)
+        assert pm == pytest.approx(r["phase_margin_deg"], abs=1e-3)
+        assert wgc / (2 * math.pi) == pytest.approx(r["gain_crossover_hz"], rel=1e-5)
+        assert wpc / (2 * math.pi) == pytest.approx(r["phase_crossover_hz"], rel=1e-5)
