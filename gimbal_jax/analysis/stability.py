@@ -269,7 +269,8 @@ def frequency_response(phi0, gam_u, K, w, dt) -> np.ndarray:
     return -(np.linalg.solve(m, rhs)[..., 0] @ K)
 
 
-def _bisect(f, lo, hi, iters=60):
+def bisect_log(f, lo, hi, iters=60):
+    """The root of f between lo and hi (> 0, f changing sign), bisected in log scale."""
     flo = f(lo)
     for _ in range(iters):
         mid = math.sqrt(lo * hi)
@@ -307,11 +308,11 @@ def margins(phi0, gam_u, K, dt, w_min: float = 1e-2, n_freq: int = 4000) -> dict
     mag = np.log(np.abs(L))
     gc = []
     for i in np.nonzero(np.sign(mag[:-1]) != np.sign(mag[1:]))[0]:
-        wc = _bisect(lambda x: math.log(abs(L1(x))), w[i], w[i + 1])
+        wc = bisect_log(lambda x: math.log(abs(L1(x))), w[i], w[i + 1])
         gc.append((wc, math.degrees(np.angle(-L1(wc)))))
     if gc:
         out["crossover_rad_s"], out["phase_margin_deg"] = min(gc, key=lambda t: abs(t[1]))
-    cands = [_bisect(lambda x: L1(x).imag, w[i], w[i + 1])
+    cands = [bisect_log(lambda x: L1(x).imag, w[i], w[i + 1])
              for i in np.nonzero(np.sign(L.imag[:-1]) != np.sign(L.imag[1:]))[0]
              if L.real[i] < 0 or L.real[i + 1] < 0]
     if L[-1].real < 0:

@@ -292,23 +292,12 @@ def loop_response(A, B, C, D, freq_hz, dt: float):
     return -((C @ x)[:, 0, 0] + D[0, 0])
 
 
-def _bisect(fun, lo: float, hi: float, iters: int = 60) -> float:
-    flo = fun(lo)
-    for _ in range(iters):
-        mid = math.sqrt(lo * hi)
-        fm = fun(mid)
-        if (fm > 0) == (flo > 0):
-            lo, flo = mid, fm
-        else:
-            hi = mid
-    return math.sqrt(lo * hi)
-
-
 def joint_figures(jm: dict, dt: float, f_min_hz: float = 1.0, points: int = 4000) -> dict:
     """Margins, crossovers and the bandwidth of one joint's model (module docstring)."""
     import numpy as np
 
     from ..analysis.margins import margins_from_response
+    from ..analysis.stability import bisect_log
 
     A, B, Co, Do = jm["A"], jm["B"], jm["C_open"], jm["D_open"]
     f = np.geomspace(f_min_hz, 0.98 * 0.5 / dt, points)   # tune/linear.margin_frequencies
@@ -325,7 +314,7 @@ def joint_figures(jm: dict, dt: float, f_min_hz: float = 1.0, points: int = 4000
     mag = np.log(np.abs(L))
     cross = []
     for i in np.nonzero(np.sign(mag[:-1]) != np.sign(mag[1:]))[0]:
-        fc = _bisect(lambda x: math.log(abs(L1(x))), f[i], f[i + 1])
+        fc = bisect_log(lambda x: math.log(abs(L1(x))), f[i], f[i + 1])
         cross.append((fc, math.degrees(np.angle(-L1(fc)))))
     out["gain_crossovers"] = [[fc, pm] for fc, pm in cross]
     if cross:
@@ -348,6 +337,8 @@ def closed_loop_bandwidth(jm: dict, dt: float) -> dict:
     """The −3 dB bandwidth of q_r → q (no feed-forward): the lowest frequency where
     |T| < |T(1)| / √2, T(z) = C_q (zI − Φ)⁻¹ Γ_r; its DC gain |T(1)| and peak |T|."""
     import numpy as np
+
+    from ..analysis.stability import bisect_log
 
     phi = jm["Phi"]
     c = jm["C"][0]
@@ -373,7 +364,7 @@ def closed_loop_bandwidth(jm: dict, dt: float) -> dict:
     below = np.nonzero(mag < dc / math.sqrt(2.0))[0]
     if below.size and below[0] > 0:
         i = below[0]
-        out["bandwidth_hz"] = _bisect(lambda x: abs(T(x)[0]) - dc / math.sqrt(2.0),
+        out["bandwidth_hz"] = bisect_log(lambda x: abs(T(x)[0]) - dc / math.sqrt(2.0),
                                       f[i - 1], f[i])
     return out
 

@@ -270,8 +270,7 @@ def figures(g: StabGains, plant: JointPlant, alpha_gyro, dt: float, delay: int,
     else:
         a, b, cc, d = open_loop(g, plant, alpha_gyro, dt, delay, gyro_delay)
         if not observer:
-            a, b = _drop_observer(a, b)
-            cc = cc[np.array([i for i in range(cc.shape[0]) if i != I_DHAT])]
+            a, b, cc = _drop_observer(a, b, cc)
         disk = disk_margin(loop_response(a, b, cc, d, np.asarray(margin_freqs), dt))
     return Figures(sigma_q, amp_s1, amp_track, t_step, rho, sigma_v, disk, rho_delay)
 
