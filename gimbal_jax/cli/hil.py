@@ -40,6 +40,16 @@ def add_parser(sub) -> None:
                         "tune's tuned.yaml); the effective gains are sent with SET_GAINS")
     p.add_argument("--no-gains", action="store_true",
                    help="send no SET_GAINS (the device keeps its own gains)")
+    p.add_argument("--phase", type=float, default=0.0,
+                   help="s: start the trajectory at its time PHASE (a simulated replicate's "
+                        "phase; default 0)")
+    p.add_argument("--scenario", default="none",
+                   help="the disturbance the device plays on the structure (none, S1, S2, S3: "
+                        "virtual-device --scenario, or impulses applied to a real rig), "
+                        "recorded in the log so that hil-report's simulator plays the same; "
+                        "never sent to the device (default none)")
+    p.add_argument("--scenario-seed", type=int, default=0,
+                   help="the seed the device draws S2 with (virtual-device --seed)")
     p.add_argument("--on-reset", default="stop", choices=("stop", "rehome"),
                    help="a device reset (new boot id): stop the run (default, exit 2) or "
                         "re-home once and resume the trajectory where it was interrupted")
@@ -57,6 +67,11 @@ def add_parser(sub) -> None:
                         "C++ firmware core (gimbal_jax/firmware, built for this host with g++ "
                         "or $CXX, cached) that is flashed to a board; exit 2 if it cannot be "
                         "built")
+    v.add_argument("--scenario", default="none",
+                   help="disturbance torque on the structure, as gimbal-jax simulate plays "
+                        "it (paper Table 2: S1 sinusoid, S2 random, S3 impulse 0.10 N m in "
+                        "[2, 2.1) s; components/disturbances.py) on the plant twin's clock "
+                        "from power-up; S2 drawn with --seed; none (default) plays nothing")
     v.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     v.add_argument("--link", default=None,
                    help="keep a symlink PATH to the pty (removed on a simulated unplug)")
@@ -99,7 +114,8 @@ def add_parser(sub) -> None:
                    help="s after which one frame is cut after its header, then "
                         "--silence s of silence")
     v.add_argument("--silence", type=float, default=0.0, help="s")
-    v.add_argument("--seed", type=int, default=0, help="fault-injection seed")
+    v.add_argument("--seed", type=int, default=0,
+                   help="fault-injection seed (also the encoder noise's and S2's)")
     v.add_argument("--max-seconds", type=float, default=None, help="stop after S wall seconds")
     v.add_argument("--stats", default=None, help="write device counters (JSON) here on exit")
     v.set_defaults(func=run_device_cmd)
@@ -247,6 +263,8 @@ def run_hil_cmd(args) -> int:
     from ..hil import host as hil
     from ..names import TRAJECTORIES
 
+    _scenario("--scenario", args.scenario)
+    phase = _finite("--phase", args.phase, -1e6, 1e6)
     if args.trajectory not in TRAJECTORIES:
         import difflib
         hint = difflib.get_close_matches(args.trajectory, TRAJECTORIES, n=1)
@@ -272,7 +290,8 @@ def run_hil_cmd(args) -> int:
                           ik_rate_hz=ik_rate, log_path=args.log, baud=baud,
                           max_slew_rad_s=slew, reconnect_timeout_s=reconnect,
                           telemetry_timeout_s=tel_timeout, on_reset=args.on_reset,
-                          status=sys.stderr.isatty(), controller=kind,
+                          status=sys.stderr.isatty(), controller=kind, phase_s=phase,
+                          scenario=args.scenario, scenario_seed=args.scenario_seed,
                           gains=None if args.no_gains else gains)
     header = {"config": os.path.abspath(args.config or default_config_path()),
               "effective_config": _effective(cfg),
@@ -295,6 +314,23 @@ def run_hil_cmd(args) -> int:
         raise UserError(f"{error}; motors disabled" if summary["disable_confirmed"]
                         else str(error))
     return 0
+
+
+def _scenario(flag, name):
+    """A disturbance the device can play (none, S1, S2, S3), else one line."""
+    from ..names import SCENARIOS
+
+    ok = [x for x in SCENARIOS if x != "base"]
+    if name == "base":
+        raise UserError(f"{flag} base: a moving platform is not a torque the device's plant "
+                        f"twin plays; expected one of {', '.join(ok)}")
+    if name not in ok:
+        import difflib
+        lower = {x.lower(): x for x in ok}
+        hint = difflib.get_close_matches(name.lower(), list(lower), n=1)
+        extra = f" (did you mean {lower[hint[0]]!r}?)" if hint else ""
+        raise UserError(f"{flag} {name!r}: unknown{extra}; expected one of {', '.join(ok)}")
+    return name
 
 
 def _gains(cfg, tuned_path):
@@ -377,6 +413,10 @@ def run_device_cmd(args) -> int:
         raise UserError(f"--substeps {args.substeps}: expected 1 … 1000")
     if args.link and not os.path.isdir(os.path.dirname(os.path.abspath(args.link))):
         raise UserError(f"--link {args.link}: its folder does not exist")
+    _scenario("--scenario", args.scenario)
+    if args.scenario != "none" and args.plant == "kinematic":
+        raise UserError(f"--scenario {args.scenario}: the kinematic plant (ideal actuators) "
+                        f"feels no torque; use --plant twin")
     twin = args.plant == "twin"   # the kinematic plant (ideal actuators) has no bodies
     cfg = _config(args.config, bodies=twin)
     from ..twin.gimbal import controller_gains
@@ -386,11 +426,18 @@ def run_device_cmd(args) -> int:
     rate = float(cfg.hardware.control_rate_hz)
     make, what = _firmware_factory(args.firmware, 1.0 / rate, gains, kind,
                                    args.stuck_encoder_after)
-    plant = cls(cfg, substeps=args.substeps, seed=args.seed)
+    # the disturbance acts on the plant twin, so the native firmware (which only swaps
+    # the controller) gets it as the python one does
+    dist = {} if args.scenario == "none" else {"scenario": args.scenario,
+                                               "scenario_seed": args.seed}
+    plant = cls(cfg, substeps=args.substeps, seed=args.seed, **dist)
     fw = make(plant)
-    keeps_up = _ticks_per_s(make(cls(cfg, substeps=args.substeps, seed=args.seed)))
+    keeps_up = _ticks_per_s(make(cls(cfg, substeps=args.substeps, seed=args.seed, **dist)))
+    played = ("no disturbance" if args.scenario == "none" else
+              f"disturbance {args.scenario} on the plant twin (seed {args.seed})")
     print(f"virtual-device: {what}, {kind} controller at {rate:g} Hz (the config's control "
-          f"rate), gains from {args.config or default_config_path()}; this machine steps "
+          f"rate), gains from {args.config or default_config_path()}, {played}; this machine "
+          f"steps "
           f"{keeps_up:.0f} periods per s" + (
               "" if keeps_up >= rate * speed else
               f": it does not keep up, device time runs at about "

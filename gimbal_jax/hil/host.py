@@ -51,12 +51,12 @@ from .. import GimbalJaxError
 from ..components.plant_arrays import EncoderDecoding
 from . import protocol as pr
 from . import timing as T
-from ..names import TRAJECTORIES
+from ..names import SCENARIOS, TRAJECTORIES
 from ..runtime.kinematics import pointing_error
 from .counters import RunCounters, status_text, summarise
 from .link import LinkError, LinkFault, SerialLink
 from .log import LOG_FORMAT, LOG_VERSION, UNITS, JsonLog, rounded as _r
-from .planner import Planner, minimum_jerk, target_point
+from .planner import Planner, minimum_jerk
 from .session import DeviceFault, DeviceReset, Session
 
 __all__ = ["DeviceFault", "DeviceReset", "DisableNotConfirmed", "HilOptions", "LinkError",
@@ -95,6 +95,14 @@ class HilOptions:
     #: per-joint list, the whole set of ``controller``'s kind); None: the device's own
     gains: dict | None = None
     controller: str = "cascaded_pi"
+    #: the trajectory's start phase (s): the target at its time t + phase_s
+    phase_s: float = 0.0
+    #: the disturbance the device plays on the structure (``gimbal-jax virtual-device
+    #: --scenario``, or impulses applied by hand to a real rig), as the operator declares
+    #: it: recorded in the log for the report, never sent, not checked over the link
+    scenario: str = "none"
+    #: the seed S2's draws use on the device (virtual-device --seed)
+    scenario_seed: int = 0
 
 
 
@@ -113,7 +121,7 @@ class _Host:
         self.s.on_telemetry = self._on_telemetry
         traj = TRAJECTORIES.index(opts.trajectory)
         self.planner = Planner(solver, traj, opts.ik_rate_hz, opts.max_slew_rad_s,
-                               opts.limit_margin_rad)
+                               opts.limit_margin_rad, phase_s=opts.phase_s)
         self.traj = traj
         self.t0_dev = None        # device time at trajectory t = 0
         self.t_traj = 0.0         # the last trajectory time tracked
@@ -137,7 +145,7 @@ class _Host:
             return
         t = round(self.s.t_dev - self.t0_dev, 6)  # as logged, so the report selects the same
         err = math.degrees(pointing_error(self.solver.chain, self.s.q_meas,
-                                          target_point(self.traj, t)))
+                                          self.planner.target(t)))
         rec["t_traj"] = t
         rec["err_deg"] = round(err, 6)
         if self.s.t_dev < self.recover_until or not m["flags"] & pr.FLAG_ENABLED \
@@ -492,6 +500,10 @@ def run_hil(opts: HilOptions, solver, decoding: EncoderDecoding,
     in-process loopback)."""
     if opts.trajectory not in TRAJECTORIES:
         raise ValueError(f"unknown trajectory {opts.trajectory!r}")
+    if opts.scenario not in SCENARIOS or opts.scenario == "base":
+        raise ValueError(f"scenario {opts.scenario!r}: expected one of none, S1, S2, S3")
+    if not math.isfinite(opts.phase_s):
+        raise ValueError(f"phase_s {opts.phase_s!r}: expected a finite number of seconds")
     if opts.on_reset not in ON_RESET:
         raise ValueError(f"on_reset {opts.on_reset!r}: expected one of {ON_RESET}")
     log = JsonLog(opts.log_path)

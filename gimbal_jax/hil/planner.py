@@ -20,12 +20,16 @@ def target_point(trajectory: int, t: float, distance: float = 10.0) -> np.ndarra
 
 class Planner:
     """Setpoints: IK of the trajectory target, rate feed-forward, limit and slew clamps
-    (the same code for the hardware loop and :func:`simulate_reference`)."""
+    (the same code for the hardware loop and :func:`simulate_reference`).
+
+    phase_s: the trajectory's start phase φ (s): at trajectory time t the target is at
+    its time t + φ, as a simulated replicate's (components/trajectories.py)."""
 
     def __init__(self, solver, trajectory: int, ik_rate_hz: float, max_slew: float,
-                 margin: float, ff_dt: float = 2e-3):
+                 margin: float, ff_dt: float = 2e-3, phase_s: float = 0.0):
         self.solver = solver
         self.trajectory = trajectory
+        self.phase_s = float(phase_s)
         self.period = 1.0 / ik_rate_hz
         self.max_slew = max_slew
         lim = solver.chain["limits"]
@@ -34,8 +38,12 @@ class Planner:
         self.q_ik = None
         self.q_cmd = None
 
+    def target(self, t: float) -> np.ndarray:
+        """Target (3,) m, base frame, at trajectory time t s (the phase added)."""
+        return target_point(self.trajectory, t + self.phase_s)
+
     def ik(self, t: float, q_prev) -> np.ndarray:
-        q, _ = self.solver.solve(target_point(self.trajectory, t), q_prev)
+        q, _ = self.solver.solve(self.target(t), q_prev)
         return q
 
     def plan(self, t: float, q_meas) -> tuple[np.ndarray, np.ndarray]:

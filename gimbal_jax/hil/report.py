@@ -120,7 +120,8 @@ def build_report(path: str, simulate: bool = True):
     }
     sim = None
     if simulate and track:
-        sim = _simulate(header, opts)
+        starts = [e.get("t_dev") for e in events if e.get("kind") == "tracking_start"]
+        sim = _simulate(header, opts, starts[0] if starts else None)
         rep["simulation"] = sim
     return rep, _markdown(rep, header, sps, tel, sim)
 
@@ -216,7 +217,10 @@ def telemetry_traces(path: str) -> dict:
                         "i": stack("i"), "los_error_enc": np.asarray(rows["err"])}}
 
 
-def _simulate(header, opts):
+def _simulate(header, opts, t0_dev=None):
+    """The reference run of the log's scenario (its trajectory, phase and the
+    disturbance the device played, aligned on the device's plant clock at the
+    tracking start ``t0_dev``, s)."""
     from ..config import load_config
     from ..runtime.solver import load_solver
     from ..twin.gimbal import PlantTwin
@@ -231,12 +235,17 @@ def _simulate(header, opts):
     logged = header.get("controller") or {}
     if logged.get("sent") and logged.get("gains"):     # what the device was sent
         kind, gains = logged["kind"], {k: np.asarray(v, float) for k, v in logged["gains"].items()}
-    fw = Firmware(PlantTwin(cfg), dt=1.0 / cfg.hardware.control_rate_hz, gains=gains,
-                  controller=kind)
+    scenario = opts.get("scenario", "none")
+    fw = Firmware(PlantTwin(cfg, scenario=scenario, scenario_seed=opts.get("scenario_seed", 0)),
+                  dt=1.0 / cfg.hardware.control_rate_hz, gains=gains, controller=kind)
     r = simulate_reference(solver, fw, opts["trajectory"], opts["duration_s"],
-                               opts["ik_rate_hz"], opts["max_slew_rad_s"],
-                               opts["limit_margin_rad"])
-    return {"los_error_deg": r["los_error_deg"], "samples": len(r["err_deg"]),
+                           opts["ik_rate_hz"], opts["max_slew_rad_s"],
+                           opts["limit_margin_rad"], phase_s=opts.get("phase_s", 0.0),
+                           disturbance_t0_s=t0_dev if scenario != "none" else None,
+                           backlash_gap_rad=header.get("initial_backlash_gap_rad"))
+    return {"los_error_deg": r["los_error_deg"],
+            "payload_los_error_deg": r["payload_los_error_deg"], "samples": len(r["err_deg"]),
+            "scenario": scenario,
             "controller": kind, "differences": differences(header, cfg),
             "trace": {"t": r["t"][::5], "err_deg": r["err_deg"][::5]}}
 
@@ -269,7 +278,7 @@ def differences(header, cfg) -> list:
         "resolution and delay)",
         "sensors: the virtual device's gyro is the twin's joint rate (no noise, bias or "
         "bandwidth)",
-        "disturbance: none on the hardware path (simulate's --scenario is not played)",
+        disturbance_sentence(o),
     ]
     if c.kind == "stabilised":
         out.append("rate: the virtual device runs the config's control rate "
@@ -277,6 +286,22 @@ def differences(header, cfg) -> list:
                    "cannot keep up it says so at start and its device time runs slower "
                    "than real time (the host tracks the device clock)")
     return out
+
+
+def disturbance_sentence(options: dict) -> str:
+    """What the log says the device played on the structure (HilOptions.scenario, as
+    declared to ``gimbal-jax hil --scenario``), one sentence for :func:`differences`."""
+    sc = options.get("scenario", "none")
+    if sc == "none":
+        return ("disturbance: none declared for the hardware path (the simulator beside it "
+                "plays none; simulate's --scenario is a torque on its plant)")
+    return (f"disturbance: the device played {sc} (declared to gimbal-jax hil --scenario, not "
+            f"checked over the link; the virtual device's plant twin plays it with "
+            f"components/disturbances.py, the simulator's law, on its own clock from "
+            f"power-up, S2 drawn with seed {options.get('scenario_seed', 0)}), so it falls "
+            f"at trajectory time t − t₀ where t₀ is the device time tracking started; the "
+            f"simulator beside it plays the same torque at the same trajectory time; "
+            f"simulate plays it at run time t from its own start")
 
 
 def _markdown(rep, header, sps, tel, sim):
@@ -340,6 +365,7 @@ def _markdown(rep, header, sps, tel, sim):
         L.append("Same planner, firmware, plant twin and controller, in lockstep over an "
                  "ideal link (no latency, no loss), starting at rest at the start pose and "
                  "settled there for 0.2 s, as the host loop does after homing.\n")
+        L.append(f"Disturbance: {disturbance_sentence(o).split(': ', 1)[1]}.\n")
         he, se = rep["los_error_deg"], sim["los_error_deg"]
         L.append("| | mean LOS error (°) | p95 (°) | max (°) |\n|---|---:|---:|---:|")
         L.append(f"| simulator | {se['mean']:.4f} | {se['p95']:.4f} | {se['max']:.4f} |")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..components import disturbances as _dist
 from ..components.drivetrain import parasitic_torque
 from ..components.plant_arrays import encoder_decoding_from_arrays
 from . import plant as P
@@ -21,9 +22,17 @@ class PlantTwin:
     ``params_from_config``, ``init``, ``step_info``, ``encoder_reading``.
 
     substeps: optional override of ``plant.substeps`` (fewer is faster and less
-    accurate; ``rigid_every`` is reduced to divide it)."""
+    accurate; ``rigid_every`` is reduced to divide it).
 
-    def __init__(self, config, q0=None, substeps: int | None = None, seed: int | None = None):
+    scenario: a disturbance scenario of paper Table 2 (``none``, ``S1``, ``S2``, ``S3``)
+    played on the structure as the simulator plays it: at each step the load-side
+    torque of components/disturbances.py at the plant's own clock (t = ``steps`` · dt,
+    control step ``steps``, counted from power-up; a firmware reset does not restart
+    it), S2 drawn with ``scenario_seed`` (uint32) as a sweep's seed.  ``base`` (a
+    moving platform) is not a torque: refused."""
+
+    def __init__(self, config, q0=None, substeps: int | None = None, seed: int | None = None,
+                 scenario: str = "none", scenario_seed: int = 0):
         p = P.params_from_config(config)
         if substeps is not None:
             k = int(substeps)
@@ -41,12 +50,34 @@ class PlantTwin:
         self.current = np.zeros(self.n)
         self._parasitic = bool(np.any(p.get("cable_stiffness", 0.0))
                                or np.any(p.get("cogging_amplitude", 0.0)))
+        k = _dist.scenario_index(scenario)
+        if k == _dist.BASE:
+            raise ValueError("scenario 'base' moves the platform, not a torque on the joints: "
+                             "the device's plant twin plays none, S1, S2 or S3")
+        self.scenario = k
+        self.scenario_seed = int(scenario_seed) & 0xFFFFFFFF
+        #: control periods stepped since power-up: the disturbance's clock
+        self.steps = 0
+        #: the disturbance torque (n,) N·m of the last step
+        self.torque = np.zeros(self.n)
+
+    def disturbance(self, dt: float) -> np.ndarray:
+        """(n,) N·m on the load side at this step (components/disturbances.py, the one law)."""
+        if self.scenario == _dist.NONE:
+            return np.zeros(self.n)
+        return np.asarray(_dist.disturbance_torque(
+            np.int32(self.scenario), np.float64(self.steps * dt), self.steps,
+            np.uint32(self.scenario_seed), self.n, float(dt), 1.0, np), float)
 
     def step(self, voltage, dt: float):
         p, st = self.params, self.state
         tau = (parasitic_torque(st.q, st.theta, p["cable_stiffness"], p["cogging_amplitude"],
                                 p["cogging_periods"], p["gear_ratio"], np)
                if self._parasitic else np.zeros(self.n))   # the cable and cogging, as sim/
+        if self.scenario != _dist.NONE:
+            self.torque = self.disturbance(dt)
+            tau = tau + self.torque
+        self.steps += 1
         self.state, info = P.step_info(p, st, voltage, tau, dt)
         self.voltage = np.asarray(info.voltage, float)
         self.current = np.asarray(info.current_mean, float)
@@ -71,9 +102,18 @@ class PlantTwin:
 
 class KinematicPlant(PlantTwin):
     """Ideal actuators (the joint angle is the clamped reference, no dynamics): a cheap
-    stand-in that measures the link and the host loop, not the gimbal."""
+    stand-in that measures the link and the host loop, not the gimbal.  It feels no
+    torque: a disturbance scenario other than ``none`` is refused."""
+
+    def __init__(self, config, q0=None, substeps: int | None = None, seed: int | None = None,
+                 scenario: str = "none", scenario_seed: int = 0):
+        if scenario != "none":
+            raise ValueError(f"scenario {scenario!r}: the kinematic plant (ideal actuators) "
+                             f"feels no torque; play a disturbance on the plant twin")
+        super().__init__(config, q0, substeps, seed)
 
     def step(self, voltage, dt: float):
+        self.steps += 1
         ref = getattr(self, "ref", None)
         if ref is not None:
             q = np.asarray(ref, float)
