@@ -108,12 +108,11 @@ def test_table3_tolerates_results_without_stage_columns():
 
 
 def test_claims_compare_the_hybrid_total_with_the_paper():
-    claims = {c[0]: c for c in evaluate(_rows(True))}
-    hyb = claims["hybrid mean iterations per solve, total over stages (Table 3)"]
-    assert hyb[2].startswith("6.1 it.") and "DE/PSO/GA gen. 1" in hyb[2]
-    assert "ambiguous" in hyb[3]
-    gen = claims["hybrid DE generations vs DE (≈ 50 % fewer)"]
-    assert gen[2].startswith("-88.9 %")                  # 1 generation against DE's 9
-    old = {c[0]: c for c in evaluate(_rows(False))}
-    assert old["hybrid mean iterations per solve, total over stages (Table 3)"][3] == \
-        "not tested"
+    claims = {c["id"]: c for c in evaluate(_rows(True))}
+    hyb = claims["iterations_hybrid"]
+    assert hyb["ours"].startswith("6.1 it.") and "DE/PSO/GA gen. 1" in hyb["ours"]
+    assert "ambiguous" in hyb["verdict"]
+    gen = claims["hybrid_de_generations"]
+    assert gen["ours"].startswith("-88.9 %")              # 1 generation against DE's 9
+    old = {c["id"]: c for c in evaluate(_rows(False))}
+    assert old["iterations_hybrid"]["verdict"].startswith("not tested")

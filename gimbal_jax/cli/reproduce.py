@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import time
 
 from .common import (UserError, add_jax_flags, atomic_write, check_duration, check_out_tree,
                      check_seeds, checkout_root, setup_jax, shipped_path)
@@ -34,6 +35,14 @@ def add_parser(sub) -> None:
                         "the paper's protocol).  Shorter runs check the whole pipeline "
                         "quickly, but the disturbances act in [1, 5] s: under 5 s the "
                         "figures do not test the paper's claims, and the report says so")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the finished runs of existing output folders computed by this "
+                        "same source (default: recompute every run, then compare the figures "
+                        "with the ones the folder held before)")
+    p.add_argument("--no-claim-studies", action="store_true",
+                   help="skip the claims' own experiments (cold-start IK convergence and "
+                        "complexity, three-axis, reversals and joint limits, the 20 deg/s + "
+                        "impulse protocol in the simulator and the hardware loop)")
     add_jax_flags(p)
     p.set_defaults(func=run)
 
@@ -53,6 +62,30 @@ def _run_fresh_if_changed(spec_file: str, run_dir: str):
         print(f"reproduce: {run_dir}: {why}; recomputing it")
         shutil.rmtree(run_dir)
         return run_sweep(spec_file, run_dir, fresh_source=True)
+
+
+def _sweep(ledger, section: str, spec_file: str, run_dir: str):
+    """Run one sweep for reproduce: recomputed from scratch by default (a folder of
+    ours, with a manifest, is removed first), kept and resumed with ``--resume``
+    (``ledger.resume``); its runs and wall time go to the ledger."""
+    t0 = time.perf_counter()
+    existed = os.path.isfile(os.path.join(run_dir, "manifest.json"))
+    if ledger is not None and not ledger.resume and existed:
+        shutil.rmtree(run_dir)
+    rows = _run_fresh_if_changed(spec_file, run_dir)
+    if ledger is not None:
+        ledger.add(section, os.path.basename(run_dir), len(rows), time.perf_counter() - t0,
+                   resumed=ledger.resume and existed)
+    return rows
+
+
+def _timed(ledger, section: str, what: str, runs: int, fn):
+    """fn() with its runs and wall time on the ledger (the sine sweeps, the IK study)."""
+    t0 = time.perf_counter()
+    out = fn()
+    if ledger is not None:
+        ledger.add(section, what, runs, time.perf_counter() - t0)
+    return out
 
 
 BUDGET_LABELS = ["default (paper hardware, IK 50 Hz held)", "no backlash", "encoder on the load",
@@ -79,12 +112,12 @@ def _duration_spec_name(name: str, duration: float) -> str:
     return f"{name}-{duration:g}s.yaml"
 
 
-def error_budget(out: str, duration: float | None = None) -> list[str]:
+def error_budget(out: str, duration: float | None = None, ledger=None) -> list[str]:
     """Run sweeps/error_budget.yaml and tabulate which terms dominate the LOS error."""
     import numpy as np
 
     spec = _budget_spec("error_budget", out, duration)
-    rows = _run_fresh_if_changed(spec, os.path.join(out, "budget"))
+    rows = _sweep(ledger, "error budget", spec, os.path.join(out, "budget"))
     keys = ["plant.backlash_width", "plant.encoder_on_motor", "sim.ik_rate_hz", "sim.prediction"]
     from ..experiments.stabilised import _same, zip_variants
     variants = zip_variants(spec, keys)   # the spec's order (rows come by compiled group)
@@ -202,7 +235,7 @@ def _prepare_spec(spec_path: str, seeds: int, out: str, spec_file: str,
 
 
 def stabilised_sections(out: str, seeds: int, paper_rows,
-                        duration: float | None = None) -> list[str]:
+                        duration: float | None = None, ledger=None) -> list[str]:
     """Run the stabilised design's sweeps and return its report sections."""
     from ..experiments import stabilised as stab
     from ..experiments.store import load_results
@@ -212,13 +245,13 @@ def stabilised_sections(out: str, seeds: int, paper_rows,
     run_dir = os.path.join(out, f"stabilised-seeds{n}")
     _prepare_spec(shipped_path("sweeps", "paper_stabilised.yaml"), n, out, spec_file, duration)
     print(f"reproduce: the stabilised design, {n} seeds → {run_dir}")
-    _run_fresh_if_changed(spec_file, run_dir)
+    _sweep(ledger, "stabilised design", spec_file, run_dir)
     rows = load_results(run_dir)
     md = stab.side_by_side(paper_rows, rows)
     tmd, _ = stab.targets(rows)
     md += tmd + stab.solver_comparison(rows)
     bspec = _budget_spec("error_budget_stabilised", out, duration)
-    brows = _run_fresh_if_changed(bspec, os.path.join(out, "budget-stabilised"))
+    brows = _sweep(ledger, "stabilised design", bspec, os.path.join(out, "budget-stabilised"))
     keys = ["plant.backlash_width", "plant.encoder_counts_per_rev", "sim.prediction",
             "gains.k_ff", "gains.k_grav"]
     md += stab.budget(brows, keys, STAB_BUDGET_LABELS,
@@ -227,6 +260,12 @@ def stabilised_sections(out: str, seeds: int, paper_rows,
 
 
 #: what the moving-base section writes into the report folder
+def _iso_runs(n_freqs: int | None = None) -> int:
+    """Simulations one isolation measurement runs: (frequencies + the rest run) × seeds."""
+    from ..analysis.isolation import FREQUENCIES_HZ
+    return ((len(FREQUENCIES_HZ) if n_freqs is None else n_freqs) + 1) * 2
+
+
 MOVING_FILES = ("two_axis_stabilised-camera.yaml", "isolation.png", "isolation.json")
 MOVING_DIRS = ("moving-base", "moving-base-stabilised", "delay-margin")
 #: the camera tracker the moving-base targets ask for: 60 frames/s, one frame of latency
@@ -246,7 +285,7 @@ def _camera_config(out: str) -> str:
     return path
 
 
-def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
+def moving_base_sections(out: str, duration: float | None = None, ledger=None) -> list[str]:
     """Issue 28's "moving base" section: both designs under each base profile × S1–S3,
     the isolation curves, and the stabilised design against the targets."""
     import json
@@ -274,11 +313,11 @@ def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
             atomic_write(spec_file, lambda fh: yaml.safe_dump(data, fh, sort_keys=False),
                          text=True)
         print(f"reproduce: moving base, {label} → {os.path.join(out, folder)}")
-        _run_fresh_if_changed(spec_file, os.path.join(out, folder))
+        _sweep(ledger, "moving base", spec_file, os.path.join(out, folder))
         rows_by[label] = load_results(os.path.join(out, folder))
         designs[label] = rows_by[label]
     dspec = _budget_spec("delay_margin_stabilised", out, duration)
-    drows = _run_fresh_if_changed(dspec, os.path.join(out, MOVING_DIRS[2]))
+    drows = _sweep(ledger, "moving base", dspec, os.path.join(out, MOVING_DIRS[2]))
     for r in drows:
         r["delay"] = "nominal" if float(r["controller.computation_delay_s"]) < 3e-4 \
             else "+1 period"
@@ -288,18 +327,25 @@ def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
                        ("stabilised design",
                         shipped_path("configs", "gimbal", "two_axis_stabilised.yaml"))):
         th, w = AMPLITUDES[label]
-        iso[label] = measure_isolation(load_config(cfg), angle_deg=th, rate_deg_s=w)
+        iso[label] = _timed(ledger, "moving base", f"isolation sine sweep, {label}",
+                            _iso_runs(), lambda cfg=cfg, th=th, w=w: measure_isolation(
+                                load_config(cfg), angle_deg=th, rate_deg_s=w))
     # what limits the stabilised design's high-frequency isolation: its base IMU's delay
     from ..config.loader import config_variant
     th, w = AMPLITUDES["stabilised design"]
     stab0 = config_variant(load_config(shipped_path("configs", "gimbal",
                                                     "two_axis_stabilised.yaml")),
                            {("hardware", "base_imu", "delay_s"): 0.0})
-    iso_nodelay = measure_isolation(stab0, freqs=(20.0, 200.0), angle_deg=th, rate_deg_s=w)
+    iso_nodelay = _timed(ledger, "moving base", "isolation, base IMU delay 0", _iso_runs(2),
+                         lambda: measure_isolation(stab0, freqs=(20.0, 200.0), angle_deg=th,
+                                                   rate_deg_s=w))
     print("reproduce: loop margins by sine sweep (the stabilised design)")
     from ..analysis.margins import measure_margins
     stab_cfg = load_config(shipped_path("configs", "gimbal", "two_axis_stabilised.yaml"))
-    margins = measure_margins(stab_cfg)
+    from ..analysis.margins import FREQUENCIES_HZ as MARGIN_FREQS
+    margins = _timed(ledger, "moving base", "loop margins by sine sweep",
+                     len(MARGIN_FREQS) * stab_cfg.gimbal.n_joints,
+                     lambda: measure_margins(stab_cfg))
     from ..tune.design import config_margins
     linear = config_margins(stab_cfg)
     atomic_write(os.path.join(out, MOVING_FILES[2]),
@@ -341,7 +387,15 @@ def moving_base_sections(out: str, duration: float | None = None) -> list[str]:
     return md
 
 
+#: what the claims' own experiments write into the report folder (claim_studies)
+STUDY_DIRS = ("ik-study", "three-axis", "reversals-limits", "protocol-20dps", "protocol-20dps-hil")
+STUDY_FILES = ("three_axis.yaml", "reversals_limits.yaml", "protocol_20dps.yaml")
+REPRO_FILES = ("figures.json", "reproduction.md")
+
+
 def run(args) -> int:
+    from ..experiments import reproduction as repro
+
     check_seeds("--seeds", args.seeds)  # 1 still pairs solvers over 12 cells
     check_duration("--duration", args.duration)
     dur = args.duration
@@ -354,17 +408,20 @@ def run(args) -> int:
         "error_budget", "error_budget_stabilised"))
     check_out_tree("--out", out, (os.path.basename(spec_file), "report.md",
                                   f"paper_stabilised-seeds{n_stab}.yaml") + extra
-                   + MOVING_FILES + ("moving_base.yaml", "moving_base_stabilised.yaml"),
+                   + MOVING_FILES + ("moving_base.yaml", "moving_base_stabilised.yaml")
+                   + STUDY_FILES + REPRO_FILES,
                    (os.path.basename(run_dir), "budget", stab_dir, "budget-stabilised")
-                   + MOVING_DIRS)
+                   + MOVING_DIRS + STUDY_DIRS)
     for sweep_dir in (run_dir, os.path.join(out, "budget"), os.path.join(out, stab_dir),
                       os.path.join(out, "budget-stabilised")):
         check_out_tree("--out", sweep_dir, OUT_FILES + ("report.md",), OUT_DIRS)
     setup_jax(args)
 
-    from ..experiments.claims import evaluate
+    from ..base import source_digest
+    from ..experiments import claims as C
     from ..experiments.report import latency, write_report
     from ..experiments.store import load_results
+    from ..experiments.verdicts import RULE
 
     spec_path = args.spec or shipped_path("sweeps", "paper.yaml")
     # every spec checked (sizes included) before anything is written
@@ -379,35 +436,75 @@ def run(args) -> int:
         os.makedirs(out, exist_ok=True)
     except OSError as e:
         raise UserError(f"--out {out}: cannot create it ({e.strerror or e})") from None
+    # the figures this folder held before (the committed report, in a checkout)
+    committed = repro.read(os.path.join(out, repro.FIGURES))
+    ledger = repro.Ledger(resume=args.resume)
+    print("reproduce: " + ("resuming the finished runs of existing folders (--resume)"
+                           if args.resume else "computing every run fresh (--resume keeps "
+                           "finished runs)"))
     _prepare_spec(spec_path, args.seeds, out, spec_file, dur)
     print(f"reproduce: {spec_path} with {args.seeds} seeds → {run_dir}")
-    _run_fresh_if_changed(spec_file, run_dir)
+    _sweep(ledger, "paper protocol", spec_file, run_dir)
     rows = load_results(run_dir)
-    lat = latency(sorted({r["solver"] for r in rows}))
-    claims = evaluate(rows, lat)
+    lat = _timed(ledger, "paper protocol", "single-solve latency (IK alone, per solver)", 0,
+                 lambda: latency(sorted({r["solver"] for r in rows})))
     short = [] if dur is None else [
         f"**Runs of {dur:g} s (`--duration {dur:g}`), not the paper's 8 s.**  A quick check of "
         "the pipeline: the disturbances act in [1, 5] s, so "
         + ("these runs see none of them and " if dur <= 1.0 else "")
         + "the figures below do not test the paper's claims.", ""]
-    sec = short + ["## The paper's claims beside ours", "",
-           "Verdict rules: an absolute number holds if it lies inside our nominal 95 % CI of the mean; "
-           "a relative claim holds if the paper's percentage lies inside our paired nominal 95 % CI of "
-           "the relative change, holds only in direction if our CI excludes zero on the "
-           "paper's side.  Our plant constants are estimates (configs/gimbal/two_axis.yaml), "
-           "nothing was tuned to the paper's figures.", "",
-           "| claim | paper | ours | verdict |", "|---|---|---|---|"]
-    sec += [f"| {' | '.join(c)} |" for c in claims]
-    sec.append("")
-    sec += error_budget(out, dur)
+    later = error_budget(out, dur, ledger)
+    stab_rows = []
     if not args.no_stabilised:
-        sec += stabilised_sections(out, args.seeds, rows, dur)
+        later += stabilised_sections(out, args.seeds, rows, dur, ledger)
+        stab_rows = load_results(os.path.join(out, stab_dir))
+    studies, extra_claims, skipped = [], [], {}
+    if args.no_claim_studies:
+        skipped = {src: "left out (--no-claim-studies)" for src in set(C.SOURCES.values())}
+    else:
+        studies, extra_claims, skipped = claim_studies(out, args.seeds, dur, ledger)
     if not args.no_moving_base:
-        sec += moving_base_sections(out, dur)
+        later += moving_base_sections(out, dur, ledger)
+    claims = C.table(C.evaluate(rows, lat), C.evaluate(stab_rows, design="stabilised"),
+                     extra_claims, skipped)
+    tally = C.counts(claims)
+    sec = short + ["## The paper's claims beside ours", "", RULE, "",
+                   f"{len(claims) - 2} claims of the study (experiments/claims.py's registry, "
+                   "every quantitative or comparative claim we found in it): "
+                   + ", ".join(f"{n} {k}" for k, n in sorted(tally.items(), key=lambda t: -t[1]))
+                   + ".  The *stabilised design* column gives the verdict on "
+                   "`two_axis_stabilised.yaml` where it differs (bold) from the paper design's.  "
+                   "Our plant constants are estimates (configs/gimbal/two_axis.yaml), nothing was "
+                   "tuned to the paper's figures.", ""] + claims + [""]
+    sec += studies + later
+    # does it reproduce?  every figure of the sweep folders, beside the ones held before
+    names = [os.path.basename(run_dir), "budget", stab_dir, "budget-stabilised",
+             *MOVING_DIRS, *STUDY_DIRS]
+    fresh = repro.figures_of(repro.folder_rows(out, names))
+    source = source_digest()
+    summary, full = repro.compare(committed, fresh, source)
+    sec += ["## Reproduction: runs, cost, and the figures beside the committed ones", "",
+            f"This report was computed by gimbal_jax source {source}: **{ledger.runs} runs** "
+            + ("(resumed folders kept their finished runs: `--resume`)." if args.resume else
+               "(every one computed by this invocation; `--resume` keeps finished runs)."), ""]
+    sec += ledger.table() + [""] + summary + [""]
+    atomic_write(os.path.join(out, "reproduction.md"), lambda fh: fh.write(
+        "# Committed figures against this run's\n\n" + "\n".join(summary + [""] + full) + "\n"),
+        text=True)
+    repro.write(os.path.join(out, repro.FIGURES), source, ledger.runs, fresh)
     write_report(run_dir, title="Reproduction of the paper's simulation study",
                  extra_sections=sec, latency_ms=lat)   # the claims' measurement, not a second
     for name in os.listdir(run_dir):
         if name.endswith((".md", ".png")):
             shutil.copy2(os.path.join(run_dir, name), os.path.join(out, name))
+    print(f"reproduce: {ledger.runs} runs; " + summary[0].split("(rule")[0].strip())
     print(f"wrote {os.path.join(out, 'report.md')}")
     return 0
+
+
+def claim_studies(out: str, seeds: int, duration: float | None, ledger):
+    """The claims' own experiments (issue 29): returns (report sections, claim rows,
+    {source: why it did not run})."""
+    return [], [], {src: "not yet wired into reproduce" for src in (
+        "the IK convergence and complexity study", "the three-axis, reversal and joint-limit "
+        "sweeps", "the 20 °/s + impulse protocol")}

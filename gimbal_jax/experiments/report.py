@@ -257,7 +257,8 @@ def heat_maps(rows, params, solvers, fig_dir) -> list[str]:
 
 def latency(solvers, n_calls: int = 200) -> dict:
     """Single-solve latency (ms) of each solver: jit(solve) on one target at a time,
-    cold start (q_prev = 0), reference targets; median, mean, SD over calls."""
+    cold start (q_prev = 0), reference targets; median, mean, SD over calls, and the
+    calls' times (``samples_ms``, in target order: paired across solvers)."""
     import jax
     import jax.numpy as jnp
 
@@ -286,7 +287,8 @@ def latency(solvers, n_calls: int = 200) -> dict:
             ts.append(1e3 * (time.perf_counter() - t0))
         ts = np.asarray(ts)
         out[name] = {"median_ms": float(np.median(ts)), "mean_ms": float(ts.mean()),
-                     "sd_ms": float(ts.std(ddof=1)), "n": int(ts.size)}
+                     "sd_ms": float(ts.std(ddof=1)), "n": int(ts.size),
+                     "samples_ms": [float(t) for t in ts]}   # paired by target across solvers
     return out
 
 
