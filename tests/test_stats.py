@@ -499,6 +499,88 @@ def test_compare_paired_is_deterministic():
     assert a == b
 
 
+def test_compare_paired_holm_floor_counts_non_zero_differences_and_the_family():
+    """The "cannot go below" note is Holm's floor, tests × 2/2^n with n the non-zero
+    differences (issue 29 item 11), not the pair count."""
+    from gimbal_jax.experiments import verdicts as V
+    rows = []
+    for i in range(8):     # 8 pairs per level; c differs from a in 4, b in 3 of them
+        rows += [{"solver": "a", "seed": i, "e": 1.0 + i},
+                 {"solver": "b", "seed": i, "e": 1.0 + i + (0.1 * (i + 1) if i < 3 else 0)},
+                 {"solver": "c", "seed": i, "e": 1.0 + i + (0.1 * (i + 1) if i < 4 else 0)}]
+    out = stats.compare_paired(rows, "solver", "e", baseline="a")
+    by = {r["a"]: r for r in out}
+    assert by["b"]["n_pairs"] == by["c"]["n_pairs"] == 8
+    assert (by["b"]["n_nonzero"], by["c"]["n_nonzero"]) == (3, 4)
+    floor = V.holm_floor(4, 2)                      # 2 tests × 2/2^4 = 0.25
+    assert floor == 0.25 and all(r["holm_floor"] == floor for r in out)
+    for r in out:
+        assert r["verdict"].startswith("no detectable difference")
+        assert "cannot go below 0.25 here (2 tests × 2/2^4" in r["verdict"]
+        assert min(r["p_holm"] for r in out) >= floor - 1e-12   # the floor is a floor
+    # with enough non-zero differences the note goes away
+    rows = [{"solver": s, "seed": i, "e": 1.0 + i + 0.1 * (s == "b") * (i + 1)}
+            for s in ("a", "b") for i in range(8)]
+    (r,) = stats.compare_paired(rows, "solver", "e")
+    assert r["holm_floor"] == pytest.approx(2 / 2 ** 8) and "cannot go below" not in r["verdict"]
+    assert r["verdict"].startswith("a lower than b")
+
+
+def test_compare_paired_direction_is_that_of_the_relative_change():
+    """Most paired differences negative, one large positive one: the signed-rank test is
+    significant with the ranks pointing down while the means (and the relative change
+    printed beside the verdict) point up.  The verdict says so instead of guessing, and
+    ci_verdict follows the interval (verdicts.comparison)."""
+    from gimbal_jax.experiments import verdicts as V
+    rows = []
+    for i in range(20):
+        base = 1.0 + 0.05 * i
+        a = base + (30.0 if i == 0 else -0.01 * (i + 1))
+        rows += [{"solver": "a", "seed": i, "e": a}, {"solver": "b", "seed": i, "e": base}]
+    (r,) = stats.compare_paired(rows, "solver", "e")
+    assert r["p_holm"] < 0.01 and r["effect_size"] < 0 and r["rel_change"] > 0
+    assert "lower than" not in r["verdict"] and "higher than" not in r["verdict"]
+    assert r["verdict"].startswith("a and b differ by the signed-rank test")
+    assert "the ranks put a lower" in r["verdict"] and "the mean of a is higher" in r["verdict"]
+    assert r["ci_verdict"] == V.comparison("a", "b", {
+        "estimate": r["rel_change"], "ci_low": r["rel_ci_low"], "ci_high": r["rel_ci_high"],
+        "n_pairs": r["n_pairs"]})
+    # when the two agree the word is the relative change's
+    rows = [{"solver": s, "seed": i, "e": (1.0 + 0.05 * i) * (1.3 if s == "a" else 1.0)}
+            for s in ("a", "b") for i in range(20)]
+    (r,) = stats.compare_paired(rows, "solver", "e")
+    assert r["rel_change"] > 0 and r["verdict"].startswith("a higher than b")
+    assert r["ci_verdict"] == "a higher than b"
+
+
+def test_compare_paired_nan_p_or_interval_is_not_testable():
+    rows = [{"solver": "a", "seed": 0, "e": 1.0}, {"solver": "b", "seed": 1, "e": 2.0}]
+    (r,) = stats.compare_paired(rows, "solver", "e")
+    assert r["verdict"] == "not testable (no matched runs of a and b)"
+    assert r["ci_verdict"].startswith("not tested")
+    rows = [{"solver": "a", "seed": 0, "e": 1.0}, {"solver": "b", "seed": 0, "e": 2.0}]
+    (r,) = stats.compare_paired(rows, "solver", "e")      # one pair: p = 1, no interval
+    assert r["verdict"].startswith("not testable (no interval with 1 pair")
+    assert r["ci_verdict"].startswith("not testable")
+    rows = [{"solver": s, "seed": i, "e": float(i + 1) if s == "a" else 0.0}
+            for s in ("a", "b") for i in range(12)]       # baseline mean 0
+    (r,) = stats.compare_paired(rows, "solver", "e", baseline="b")
+    assert r["p_holm"] < 0.05 and math.isnan(r["rel_change"])
+    assert r["verdict"].startswith("not testable (relative change undefined: mean of b is 0")
+    assert r["ci_verdict"].startswith("not testable")
+
+
+def test_compare_paired_resolve_defaults_to_a_single_bootstrap():
+    rows = _solver_table(n_seeds=8)
+    plain = stats.compare_paired(rows, "solver", "los_error_deg", baseline="pso")
+    assert all(r["rel_ci_runs"] == 0 and not r["rel_ci_low_unresolved"] for r in plain)
+    res = stats.compare_paired(rows, "solver", "los_error_deg", baseline="pso", resolve=True)
+    for a, b in zip(plain, res):
+        if b["rel_ci_runs"] == 1:          # no bound near 0: the very same interval
+            assert (a["rel_ci_low"], a["rel_ci_high"]) == (b["rel_ci_low"], b["rel_ci_high"])
+        assert a["verdict"] == b["verdict"]
+
+
 # --------------------------------------------------------------------------- best_setting
 
 def _grid(best_gap, n_seeds=20, seed=0):
@@ -531,6 +613,23 @@ def test_best_setting_reports_indistinguishable_runner_up():
         frozenset({"F": 0.5, "CR": 0.9}.items()), frozenset({"F": 0.7, "CR": 0.9}.items())}
     assert not res["beats_runner_up"] and res["p"] > 0.05
     assert "does not beat runner-up" in res["verdict"]
+
+
+def test_best_setting_names_a_significant_opposite_result():
+    """Best by mean thanks to one seed, while the runner-up is lower in the other 19:
+    the paired test is significant the other way, which is not "indistinguishable"."""
+    rows = []
+    for i in range(20):
+        base = 1.0 + 0.05 * i
+        rows += [{"F": 0.5, "seed": i, "e": 0.01 if i == 0 else base * 1.05},
+                 {"F": 0.7, "seed": i, "e": 30.0 if i == 0 else base}]
+    rows = [r for r in rows if not (r["F"] == 0.7 and r["seed"] == 0)] + \
+        [{"F": 0.7, "seed": 0, "e": 3.0}]
+    res = stats.best_setting(rows, ["F"], "e")
+    assert res["best"]["params"] == {"F": 0.5} and res["runner_up"]["params"] == {"F": 0.7}
+    assert res["p"] < 0.05 and not res["beats_runner_up"] and res["effect_size"] > 0
+    assert "indistinguishable" not in res["verdict"] and "does not beat" not in res["verdict"]
+    assert "the runner-up F=0.7 is better on the paired signed-rank test" in res["verdict"]
 
 
 def test_best_setting_higher_is_better_and_degenerate_cases():

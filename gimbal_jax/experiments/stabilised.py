@@ -15,7 +15,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .stats import INTERVAL_METHOD, compare_paired, coverage_sentence, describe
+from .stats import (INTERVAL_METHOD, _row_interval, compare_paired, coverage_sentence,
+                    describe)
+from .verdicts import comparison, direction, holm_floor, holm_floor_note
 
 #: the issue's targets (mean true LOS error, deg): (scenario, trajectory) → limit
 TARGETS = (("none", "circular", 0.005), ("S1", "circular", 0.01), ("S3", "circular", 0.01),
@@ -99,13 +101,34 @@ def targets(stab_rows: Sequence[dict], solver: str = "hybrid") -> tuple[list[str
     return md, results
 
 
-def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid") -> list[str]:
+def _pct(v: float) -> str:
+    """A relative change in percent (``v`` a fraction), signed, with the digits a small
+    one needs (-0.015 %, not -0.0 %)."""
+    if not math.isfinite(v):
+        return "nan"
+    v = 100.0 * v
+    return f"{v:+.1f}" if abs(v) >= 1 else f"{v:+.2g}"
+
+
+def _cell_name(c: dict) -> str:
+    return f"{c['scenario']} {c['trajectory']}"
+
+
+def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid", seed: int = 0,
+                      n_boot: int = 2000) -> list[str]:
     """Paired LOS-error differences of every solver against ``baseline`` per cell, and
-    each solver's own IK error (what it leaves the loop to live with)."""
+    each solver's own IK error (what it leaves the loop to live with).
+
+    The verdict column follows the report's one rule (experiments/verdicts.comparison on
+    the paired interval of the relative change); the intervals come from
+    stats.relative_change_resolved (``n_boot`` resamples, raised where a bound is within
+    Monte-Carlo error of 0), so the verdicts do not depend on the bootstrap ``seed``
+    (tests/test_verdict_stability.py).  Returns markdown lines."""
     solvers = list(dict.fromkeys(r["solver"] for r in stab_rows))
     comp = compare_paired(stab_rows, by="solver", metric="los_error_deg", baseline=baseline,
                           match=("scenario", "trajectory", "seed"),
-                          within=("scenario", "trajectory"))
+                          within=("scenario", "trajectory"), seed=seed, n_boot=n_boot,
+                          resolve=True)
     md = ["## Solver comparison on the stabilised design", "",
           "On the paper's hardware every solver tracks alike (the loop's own error, ~1°, "
           "hides any IK error below 0.006°).  On the stabilised design the loop's error is "
@@ -124,50 +147,75 @@ def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid") -> li
         md.append(f"| {s} | {e_ik:.3g} | {e_los:.3g} | {e_ik / e_los:.2g} | {it:.3g} |")
     md += ["", f"Paired differences against `{baseline}` (same scenario, trajectory and seed; "
                f"relative change with a paired nominal 95 % interval; Wilcoxon signed-rank, Holm "
-               f"over the table):", "",
+               f"over the table, for information):", "",
            "| scenario | trajectory | solver | mean LOS (deg) | "
            f"{baseline} (deg) | difference (deg) | relative change [95 % CI] | p (Holm) | "
            "verdict |", "|---|---|---|---|---|---|---|---|---|"]
     for c in comp:
-        c["ci_verdict"] = ("higher" if c["rel_ci_low"] > 0 else
-                           "lower" if c["rel_ci_high"] < 0 else "no difference shown")
+        rc = _row_interval(c)
+        c["direction"] = direction(rc)
+        c["ci_verdict"] = comparison(c["a"], baseline, rc)
+        lo = "≈0 †" if c["rel_ci_low_unresolved"] else _pct(c["rel_ci_low"])
+        hi = "≈0 †" if c["rel_ci_high_unresolved"] else _pct(c["rel_ci_high"])
         md.append(f"| {c['scenario']} | {c['trajectory']} | {c['a']} | {c['mean_a']:.4g} | "
-                  f"{c['mean_b']:.4g} | {c['mean_diff']:+.3g} | {100 * c['rel_change']:+.1f} % "
-                  f"[{100 * c['rel_ci_low']:+.1f}, {100 * c['rel_ci_high']:+.1f}] | "
-                  f"{c['p_holm']:.2g} | {c['ci_verdict']} than {baseline} |")
-    n_pairs = min((c["n_pairs"] for c in comp), default=0)
-    md += ["", coverage_sentence([c["n_pairs"] for c in comp], "ratio"),
-           "", f"The verdict reads the paired nominal 95 % CI of the relative change.  With "
-               f"{n_pairs} pairs per cell the exact signed-rank test cannot go below "
-               f"p = 2/2^{n_pairs} = {2 / 2 ** n_pairs:.2g}, so over {len(comp)} comparisons "
-               f"Holm's adjustment cannot reach 5 % whatever the effect: more seeds "
-               f"(`reproduce --seeds N`) are what the test needs."
-               if n_pairs and 2 / 2 ** n_pairs * len(comp) > 0.05 else
-               f"The verdict reads the paired nominal 95 % CI of the relative change.  With "
-               f"{n_pairs} pairs per cell the smallest p the exact signed-rank test can give is "
-               f"2/2^{n_pairs}, so the smallest Holm-adjusted p over these {len(comp)} "
-               f"comparisons is {2 / 2 ** n_pairs * len(comp):.2g}: below 5 %, the test can "
-               f"reach significance (the seed count is chosen for it, "
-               f"experiments/stats.seeds_for_holm)." if n_pairs else ""]
+                  f"{c['mean_b']:.4g} | {c['mean_diff']:+.3g} | {_pct(c['rel_change'])} % "
+                  f"[{lo}, {hi}] | "
+                  f"{c['p_holm']:.2g} | {c['ci_verdict']} |")
+    raised = [c for c in comp if c["rel_ci_runs"] > 1]
+    unresolved = [c for c in comp if c["rel_ci_low_unresolved"] or c["rel_ci_high_unresolved"]]
+    md += ["", "The verdict column follows the report's one verdict rule (stated at its top): "
+               "the sign of the paired interval of the relative change."]
+    if raised:
+        md[-1] += (f"  {len(raised)} of {len(comp)} intervals had a bound near 0 at "
+                   f"{n_boot:,} resamples; their bounds are the mean of "
+                   f"{max(c['rel_ci_runs'] for c in raised)} independent bootstrap runs of "
+                   f"up to {max(c['rel_ci_n_boot'] for c in raised):,} resamples each, "
+                   f"raised until the sign of each bound lies beyond 3 Monte-Carlo "
+                   f"standard errors (stats.relative_change_resolved)"
+                   + (f"; ≈0 † marks a bound that stays within Monte-Carlo error of 0 even "
+                      f"then ({len(unresolved)} of them), read as no change."
+                      if unresolved else "."))
+    tested = [c["n_nonzero"] for c in comp if math.isfinite(c["p"])]
+    md += ["", coverage_sentence([c["n_pairs"] for c in comp], "ratio")]
+    note = holm_floor_note(tested)
+    if note:
+        md += ["", note + (" More seeds (`reproduce --seeds N`) are what the test needs."
+                           if holm_floor(max(tested), len(tested)) >= 0.05 else "")]
     md += ["", "What it shows (generated from the figures above):", ""]
     for s in solvers:
         if s == baseline:
             continue
         rows = [c for c in comp if c["a"] == s]
-        worse = [c for c in rows if c["rel_ci_low"] > 0]
-        better = [c for c in rows if c["rel_ci_high"] < 0]
+        worse = [c for c in rows if c["direction"] == "higher"]
+        better = [c for c in rows if c["direction"] == "lower"]
+        undefined = [c for c in rows if c["direction"] is None]
         e_ik, e_los = ik[s]
         b_ik, b_los = ik[baseline]
-        md.append(f"- **{s}**: IK error {e_ik:.2g}° ({e_ik / e_los:.0%} of its LOS error; "
-                  f"{baseline}: {b_ik:.2g}°).  Worse than {baseline} in {len(worse)} of "
-                  f"{len(rows)} cells, better in {len(better)}, no difference shown in the "
-                  f"rest (paired nominal 95 % CI of the relative change)."
-                  + (" Its IK error is a visible part of the loop's error budget here."
-                     if e_ik > 0.1 * e_los else
-                     f" Its IK error is below a tenth of the loop's error, and the two track "
-                     f"alike to within {100 * max(abs(c['rel_change']) for c in rows):.1f} % "
-                     f"of the LOS error (a systematic difference of that size is not explained by "
-                     f"the IK errors' magnitudes alone; its cause is not investigated here)."))
+        line = (f"- **{s}**: IK error {e_ik:.2g}° ({100 * e_ik / e_los:.2g} % of its LOS error; "
+                f"{baseline}: {b_ik:.2g}°).  Worse than {baseline} in {len(worse)} of "
+                f"{len(rows)} cells, better in {len(better)}, "
+                + (f"not testable in {len(undefined)}, " if undefined else "")
+                + "no difference shown in the rest (paired nominal 95 % CI of the relative "
+                  "change).")
+        if e_ik > 0.1 * e_los:
+            line += " Its IK error is a visible part of the loop's error budget here."
+        else:
+            line += " Its IK error is below a tenth of the loop's error"
+            if rows and all(c["direction"] == "none" for c in rows):
+                bound = max(max(abs(c["rel_ci_low"]), abs(c["rel_ci_high"])) for c in rows)
+                n = sorted({c["n_pairs"] for c in rows})
+                line += (f"; no cell shows a difference, and the intervals bound it to "
+                         f"±{_pct(bound)[1:]} % of the LOS error (the largest |bound| over "
+                         f"the {len(rows)} cells, {'/'.join(map(str, n))} pairs each).")
+            else:
+                differ = [c for c in rows if c["direction"] in ("lower", "higher")]
+                line += ("; the cells that differ: " + "; ".join(
+                    f"{_cell_name(c)} ({c['direction']}, {_pct(c['rel_change'])} % "
+                    f"[{_pct(c['rel_ci_low'])}, {_pct(c['rel_ci_high'])}])" for c in differ)
+                    + " — a systematic difference of that size is not explained by the IK "
+                      "errors' magnitudes alone; its cause is not investigated here."
+                    if differ else ".")
+        md.append(line)
     return md + [""]
 
 

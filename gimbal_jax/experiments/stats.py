@@ -39,6 +39,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from . import verdicts as _verdicts
+
 _NORMAL = NormalDist()
 _NAN = float("nan")
 
@@ -813,6 +815,103 @@ def relative_change(x, y, *, n_boot: int = 2000, seed: int = 0, ci: float = 0.95
     return out
 
 
+# --------------------------------------------------------------------------- resolved bounds
+#
+# A verdict reads the signs of an interval's bounds (experiments/verdicts.py).  A
+# bootstrap-t bound is a Monte-Carlo estimate: with 2,000 resamples its standard error
+# was measured at 0.7-4 % of the interval's width on the stabilised solver comparison
+# (11 pairs; 20 bootstrap seeds per cell), so a bound that lies closer than that to 0
+# takes its sign from the bootstrap seed (issue 29: one verdict flipped in 65 of 100
+# seeds).  relative_change_resolved averages each bound over independent bootstrap runs,
+# which gives the Monte-Carlo SE of the average without any assumption on how it falls
+# with the resamples, and raises the resamples until the sign is resolved or a cap is
+# reached; a bound still unresolved at the cap is flagged, and the verdicts read it as
+# "no change".
+
+#: resamples per run tried in turn after the first (each ×10), up to this many
+RESOLVE_MAX_BOOT = 20_000
+#: a bound is resolved when it lies more than this many Monte-Carlo SEs from 0
+RESOLVE_Z = 3.0
+#: independent bootstrap runs (other seeds, same resamples) whose bounds are averaged
+RESOLVE_RUNS = 11
+#: bounds farther from 0 than this fraction of the interval's width are resolved
+#: by the first run alone (≥ 6 measured Monte-Carlo SEs at 2,000 resamples)
+RESOLVE_SCREEN = 0.25
+
+
+def _replicate_seed(seed: int, level: int, k: int) -> int:
+    """The seed of run ``k`` at raise ``level`` for bootstrap seed ``seed`` (run 0 of
+    level 0 is ``seed`` itself)."""
+    if level == 0 and k == 0:
+        return int(seed)
+    return int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, 0x5EED, level, k]
+                                      ).generate_state(1)[0])
+
+
+def relative_change_resolved(x, y, *, n_boot: int = 2000, seed: int = 0, ci: float = 0.95,
+                             max_boot: int = RESOLVE_MAX_BOOT, z: float = RESOLVE_Z,
+                             runs: int = RESOLVE_RUNS, screen: float = RESOLVE_SCREEN
+                             ) -> dict:
+    """:func:`relative_change` whose bounds' signs do not depend on the bootstrap seed.
+
+    The interval is first computed as :func:`relative_change` does (``n_boot``
+    resamples, ``seed``).  A t interval (n < 5 pairs) is deterministic and is returned
+    as is, and so is a bootstrap-t interval whose bounds both lie farther than
+    ``screen`` × its width from 0.  Otherwise each bound is the mean over ``runs``
+    independent bootstrap-t runs (seeds drawn from ``seed``), with Monte-Carlo standard
+    error SD/sqrt(``runs``) over them; while a bound near 0 lies within ``z`` such SEs
+    of 0, the runs are repeated with ten times the resamples, up to ``max_boot`` per
+    run.  Averaging estimates the same (infinite-resample) bootstrap-t bound as one
+    run does, with less Monte-Carlo noise.  Cost: for 11 pairs, ~0.03 s per level at
+    2,000 resamples and ~0.2 s at 20,000, only for intervals with a bound near 0.
+
+    Returns:
+      :func:`relative_change`'s dict (fractions; ``ci_low``/``ci_high`` averaged where
+      runs were averaged, ``ci_method`` saying so) and ``ci_n_boot`` (resamples per
+      run of the interval returned; 0 for a t interval), ``ci_runs`` (runs averaged),
+      ``ci_mc_se_low`` / ``ci_mc_se_high`` (Monte-Carlo SE of each bound; NaN where
+      not estimated), ``ci_low_unresolved`` / ``ci_high_unresolved`` (True where a
+      bound near 0 is still within ``z`` SEs of it at ``max_boot``: its sign is noise,
+      and experiments/verdicts reads it as no change).
+    """
+    n_boot = _check_n_boot(n_boot)
+    max_boot = max(_check_n_boot(max_boot), n_boot)
+    rc = relative_change(x, y, n_boot=n_boot, seed=seed, ci=ci)
+    boot = str(rc["ci_method"]).startswith("bootstrap-t")
+    rc.update(ci_n_boot=n_boot if boot else 0, ci_runs=1 if boot else 0,
+              ci_mc_se_low=_NAN, ci_mc_se_high=_NAN,
+              ci_low_unresolved=False, ci_high_unresolved=False)
+    lo, hi = rc["ci_low"], rc["ci_high"]
+    if not (boot and not math.isnan(lo) and not math.isnan(hi) and hi > lo) or runs < 2:
+        return rc
+    # (an unbounded side, ±inf, is never near 0 and makes the other side "near")
+    near = [k for k, b in (("low", lo), ("high", hi))
+            if math.isfinite(b) and abs(b) <= screen * (hi - lo)]
+    if not near:
+        return rc
+    b, level, first = n_boot, 0, rc
+    while True:
+        got = [first] + [relative_change(x, y, n_boot=b, seed=_replicate_seed(seed, level, k),
+                                         ci=ci) for k in range(1, int(runs))]
+        bounds = {k: np.array([r[f"ci_{k}"] for r in got]) for k in ("low", "high")}
+        with np.errstate(invalid="ignore"):      # an unbounded side: inf mean, NaN SE
+            mean = {k: float(v.mean()) for k, v in bounds.items()}
+            se = {k: float(v.std(ddof=1)) / math.sqrt(len(got)) for k, v in bounds.items()}
+        left = [k for k in near if abs(mean[k]) <= z * se[k]]
+        if not left or b >= max_boot:
+            break
+        b, level = min(10 * b, max_boot), level + 1
+        first = relative_change(x, y, n_boot=b, seed=_replicate_seed(seed, level, 0), ci=ci)
+    out = dict(got[0])
+    out.update(ci_low=mean["low"], ci_high=mean["high"], ci_n_boot=b, ci_runs=len(got),
+               ci_method=f"{got[0]['ci_method']}; bounds averaged over {len(got)} "
+                         f"independent runs",
+               ci_mc_se_low=se["low"], ci_mc_se_high=se["high"],
+               ci_low_unresolved="low" in left, ci_high_unresolved="high" in left)
+    return out
+
+
+
 # --------------------------------------------------------------------------- tables
 
 def _value(row: Mapping, key: str) -> float:
@@ -873,7 +972,8 @@ def _levels(rows: Sequence[Mapping], key: str) -> list:
 def compare_paired(table: Sequence[Mapping[str, Any]], by: str, metric: str,
                    baseline=None, *, match: Sequence[str] | None = None,
                    within: Sequence[str] = (), alpha: float = 0.05,
-                   n_boot: int = 2000, seed: int = 0, ci: float = 0.95) -> list[dict]:
+                   n_boot: int = 2000, seed: int = 0, ci: float = 0.95,
+                   resolve: bool = False) -> list[dict]:
     """Paired comparisons between the levels of ``by`` on matched runs.
 
     Args:
@@ -894,6 +994,9 @@ def compare_paired(table: Sequence[Mapping[str, Any]], by: str, metric: str,
         one Holm family.
       alpha: family-wise error rate for the verdicts.
       n_boot, seed, ci: bootstrap of the relative-change interval.
+      resolve: take the interval from :func:`relative_change_resolved` (more
+        resamples where a bound is within Monte-Carlo error of 0, so that
+        ``ci_verdict`` does not depend on ``seed``); default: :func:`relative_change`.
 
     Returns:
       one dict per comparison of level ``a`` against level ``b`` (``b`` is the
@@ -905,9 +1008,24 @@ def compare_paired(table: Sequence[Mapping[str, Any]], by: str, metric: str,
       ``rel_ci_label`` (its measured coverage in words), ``p`` (two-sided
       Wilcoxon signed-rank) and ``test_method``, ``p_holm`` (Holm 1979 across
       all rows returned), ``effect_size`` (rank-biserial r, Kerby 2014; > 0 when
-      a tends to be higher) and ``verdict`` in plain words, e.g. ``"hybrid lower
-      than pso (p_holm = 0.0012)"`` or ``"no detectable difference
-      (p_holm = 0.41)"``.
+      a tends to be higher), ``n_nonzero`` (non-zero paired differences: what the
+      exact test's smallest p, 2/2ⁿ, counts), ``holm_floor`` (the smallest Holm-
+      adjusted p the family can reach, verdicts.holm_floor over its most non-zero
+      differences), ``rel_ci_n_boot``, ``rel_ci_runs``, ``rel_ci_low_unresolved``,
+      ``rel_ci_high_unresolved`` (see :func:`relative_change_resolved`; 0 / False
+      without ``resolve``), and two verdicts:
+
+      * ``ci_verdict`` — the report's one rule (verdicts.comparison): "a lower than
+        b" / "a higher than b" when the paired interval of the relative change
+        excludes 0, "no difference shown" when it does not, "not testable" when it
+        is undefined;
+      * ``verdict`` — the signed-rank test's reading, for information: "a lower than
+        b (p_holm = 0.0012)" when Holm-significant, the direction that of
+        mean_a − mean_b (the relative change printed beside it); where the ranks
+        point the other way it says so instead of naming a direction; "no
+        detectable difference (p_holm = 0.41)", with "; p_holm cannot go below …"
+        when the family's floor is ≥ alpha; "not testable (…)" for a NaN p or
+        interval.
     """
     rows = list(table)
     within = tuple(within)
@@ -941,7 +1059,8 @@ def compare_paired(table: Sequence[Mapping[str, Any]], by: str, metric: str,
                             [r for r in grows if r.get(by) == b], match, metric,
                             f"{by}={a}", f"{by}={b}")
             w = wilcoxon_signed_rank(xa, xb)
-            rc = relative_change(xb, xa, n_boot=n_boot, seed=seed, ci=ci)
+            rc = (relative_change_resolved if resolve else relative_change)(
+                xb, xa, n_boot=n_boot, seed=seed, ci=ci)
             ok = np.isfinite(xa) & np.isfinite(xb)
             row = dict(zip(within, gkey))
             row.update(
@@ -952,29 +1071,67 @@ def compare_paired(table: Sequence[Mapping[str, Any]], by: str, metric: str,
                 rel_ci_high=rc["ci_high"], rel_ci_method=rc["ci_method"],
                 rel_ci_label=rc["ci_label"], ci_level=ci, p=w["p"],
                 test_method=w["method"], p_min=w["p_min"],
-                effect_size=w["effect_size"])
+                effect_size=w["effect_size"], n_nonzero=w["n_effective"],
+                rel_ci_n_boot=rc.get("ci_n_boot", 0), rel_ci_runs=rc.get("ci_runs", 0),
+                rel_ci_low_unresolved=bool(rc.get("ci_low_unresolved", False)),
+                rel_ci_high_unresolved=bool(rc.get("ci_high_unresolved", False)))
+            row["ci_verdict"] = _verdicts.comparison(a, b, _row_interval(row))
             results.append(row)
 
+    # the family's floor: Holm multiplies its smallest p by the family size, and no test
+    # goes below 2/2^n (n its non-zero differences), verdicts.holm_floor
+    tested = [r["n_nonzero"] for r in results if math.isfinite(r["p"])]
+    m, n_max = len(tested), max(tested, default=0)
+    floor = _verdicts.holm_floor(n_max, m) if tested else _NAN
     for row, ph in zip(results, holm([r["p"] for r in results])):
         row["p_holm"] = float(ph)
-        row["verdict"] = _verdict(row, alpha)
+        row["holm_floor"] = floor
+        row["verdict"] = _verdict(row, alpha, m, n_max)
     return results
 
 
-def _verdict(row: dict, alpha: float) -> str:
+def _row_interval(row: Mapping) -> dict:
+    """A compare_paired row's relative change in relative_change's keys (verdicts)."""
+    return {"estimate": row["rel_change"], "ci_low": row["rel_ci_low"],
+            "ci_high": row["rel_ci_high"], "n_pairs": row["n_pairs"],
+            "ci_low_unresolved": row.get("rel_ci_low_unresolved", False),
+            "ci_high_unresolved": row.get("rel_ci_high_unresolved", False)}
+
+
+def _verdict(row: dict, alpha: float, n_tests: int = 1, n_max: int = 0) -> str:
+    """The signed-rank reading of a compare_paired row (see compare_paired); the Holm
+    family has ``n_tests`` tests with at most ``n_max`` non-zero differences."""
+    floor = _verdicts.holm_floor(n_max, n_tests) if n_tests else _NAN
     a, b, n = row["a"], row["b"], row["n_pairs"]
     ph = row["p_holm"]
     if n == 0:
-        return f"not comparable: no matched runs of {a} and {b}"
+        return _verdicts.not_testable(reason=f"no matched runs of {a} and {b}")
     if not math.isfinite(ph):
-        return f"not testable (n_pairs = {n})"
+        return _verdicts.not_testable(reason=f"no p-value with {n} pairs")
+    if math.isnan(row["rel_ci_low"]) or math.isnan(row["rel_ci_high"]):
+        why = (f"relative change undefined: mean of {b} is 0" if row["mean_b"] == 0
+               else f"no interval with {n} pair{'s' * (n != 1)}")
+        return _verdicts.not_testable(reason=f"{why}; p_holm = {_fmt(ph)}")
     if ph < alpha:
-        r = row["effect_size"]
-        direction = "lower" if (r < 0 or (r == 0 and row["mean_diff"] < 0)) else "higher"
-        return f"{a} {direction} than {b} (p_holm = {_fmt(ph)})"
+        # the direction of mean_a - mean_b: the numerator of the relative change printed
+        # beside it; the rank-biserial r says which way most ranked differences point
+        diff, r = row["mean_diff"], row["effect_size"]
+        word = "lower" if diff < 0 else "higher" if diff > 0 else None
+        ranks = "lower" if r < 0 else "higher" if r > 0 else None
+        if word is not None and word == ranks:
+            return f"{a} {word} than {b} (p_holm = {_fmt(ph)})"
+        means = (f"the mean of {a} is {word} ({100 * row['rel_change']:+.3g} %)" if word
+                 else f"the means of {a} and {b} are equal")
+        return (f"{a} and {b} differ by the signed-rank test (p_holm = {_fmt(ph)}), but "
+                f"in no one direction: the ranks put {a} {ranks or 'level'} "
+                f"(r = {row['effect_size']:+.2f}) while {means}")
     text = f"no detectable difference (p_holm = {_fmt(ph)})"
-    if math.isfinite(row["p_min"]) and row["p_min"] >= alpha:
-        text += f"; with {n} pairs p cannot go below {_fmt(row['p_min'])}"
+    if math.isfinite(floor) and floor >= alpha:
+        text += (f"; p_holm cannot go below {_fmt(floor)} here ({n_tests} test"
+                 f"{'s' * (n_tests != 1)} × 2/2^{n_max}, {n_max} the most non-zero "
+                 f"differences of a test)")
+    if row["n_nonzero"] == 0:
+        text += f"; all {n} paired differences are zero"
     return text
 
 
@@ -997,7 +1154,9 @@ def best_setting(rows: Sequence[Mapping[str, Any]], params: Sequence[str], metri
     runs matched by ``match`` (default: every non-float key other than
     ``params`` and ``metric``, see :func:`compare_paired`) with a two-sided
     Wilcoxon signed-rank test; the best "beats" the runner-up when p < alpha and
-    the paired differences favour the best.  Caveat: the two settings were
+    the paired differences favour the best; when p < alpha and they favour the
+    runner-up, the verdict says that the runner-up is better on the paired test (the
+    two readings disagree), never "indistinguishable".  Caveat: the two settings were
     chosen *because* they rank first and second, so the observed gap is biased
     upwards (winner's curse); with many settings and few seeds, treat a narrow
     win as tentative.
@@ -1058,13 +1217,25 @@ def best_setting(rows: Sequence[Mapping[str, Any]], params: Sequence[str], metri
     beats = bool(math.isfinite(w["p"]) and w["p"] < alpha and favours_best)
     out.update(n_pairs=w["n_pairs"], p=w["p"], test_method=w["method"],
                effect_size=w["effect_size"], beats_runner_up=beats)
+    test = f"p = {_fmt(w['p'])}, {w['n_pairs']} pairs"
     if w["n_pairs"] == 0:
-        tail = f"runner-up {runner['label']} not comparable (no matched runs)"
+        tail = _verdicts.not_testable(reason=f"no matched runs of the runner-up "
+                                             f"{runner['label']}")
+    elif not math.isfinite(w["p"]):
+        tail = _verdicts.not_testable(reason=f"no p-value against the runner-up "
+                                             f"{runner['label']} ({w['n_pairs']} pairs)")
     elif beats:
-        tail = f"beats runner-up {runner['label']} (p = {_fmt(w['p'])}, {w['n_pairs']} pairs)"
+        tail = f"beats runner-up {runner['label']} ({test})"
+    elif w["p"] < alpha:
+        # significant, but the paired differences favour the runner-up: the mean's
+        # ranking and the signed-rank test disagree (a few large differences against
+        # many small ones), so neither is "best" on both readings
+        tail = (f"but the runner-up {runner['label']} is better on the paired signed-rank "
+                f"test ({test}, r = {w['effect_size']:+.2f}): the ranking by mean and the "
+                f"paired test disagree")
     else:
-        tail = (f"does not beat runner-up {runner['label']} (p = {_fmt(w['p'])}, "
-                f"{w['n_pairs']} pairs): indistinguishable at alpha = {alpha:g}")
+        tail = (f"does not beat runner-up {runner['label']} ({test}): no difference "
+                f"detected at alpha = {alpha:g}")
     out["verdict"] = head + "; " + tail
     return out
 
