@@ -10,7 +10,7 @@ __all__ = ["BOUND_RULES", "CONTROLLER_KINDS", "DE_STRATEGIES", "PREDICTORS",
            "PREDICTOR_ALIASES", "PREDICTOR_CHOICES", "SCENARIOS", "TRAJECTORIES"]
 
 #: target trajectories (components/trajectories.py), index = trajectory id
-TRAJECTORIES = ("sinusoidal", "circular", "step", "moving20", "moving45")
+TRAJECTORIES = ("sinusoidal", "circular", "step", "moving20", "moving45", "near_limits")
 
 #: disturbance scenarios (paper Table 2: S1–S3; ``base``: the base-motion sinusoid),
 #: index = scenario id (components/disturbances.py)

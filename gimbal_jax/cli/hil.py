@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
                    help="anything pyserial opens: /dev/ttyACM0, socket://host:port, a pty")
     p.add_argument("--solver", required=True, help="exported solver artifact (.npz)")
     p.add_argument("--trajectory", default="circular",
-                   help="sinusoidal, circular, step, moving20 or moving45")
+                   help="sinusoidal, circular, step, moving20, moving45 or near_limits")
     p.add_argument("--duration", type=float, default=5.0, help="s of device time (default 5)")
     p.add_argument("--ik-rate", type=float, default=50.0, help="Hz (default 50)")
     p.add_argument("--log", default=None, help="append the JSON-lines log to FILE")

@@ -35,8 +35,8 @@ def add_parser(sub) -> None:
     p.add_argument("--scenario", default="S1",
                    help="none, S1, S2, S3 or base (comma list ok, any case)")
     p.add_argument("--trajectory", default="circular",
-                   help="sinusoidal, circular, step, moving20, moving45 (comma list ok, any "
-                        "case)")
+                   help="sinusoidal, circular, step, moving20, moving45, near_limits (comma "
+                        "list ok, any case)")
     p.add_argument("--seeds", type=int, default=10, help="number of seeds (0..N-1)")
     p.add_argument("--duration", type=float, default=8.0, help="s (paper: 8)")
     p.add_argument("--ik-rate", type=float, default=50.0, help="Hz (paper: 50)")

@@ -9,6 +9,10 @@ about −ε):  T = R (cos ε cos α, cos ε sin α, sin ε).
 - ``circular``    α = 20° cos(2π·0.2 t), ε = 10° + 20° sin(2π·0.2 t)   (25 deg/s)
 - ``step``        α = 0 before 0.5 s, 10° after; ε = 5°        (abrupt target change)
 - ``moving20`` / ``moving45``: α a triangle wave between ±60° at 20 / 45 deg/s, ε = 5°
+- ``near_limits`` α = 152° + 15° sin(2π·0.25 t), ε = 41° + 3° sin(2π·0.25 t)  (α̇ ≤ 23.6 deg/s):
+  on the two-axis geometry the azimuth joint comes to 3° of its +170° stop and the
+  elevation joint (≈ −ε) to about 1.1° of its −45° stop at the same instant, both
+  inside the limits (the claim "near joint limits", paper §3; tests/test_workspace_claims.py)
 
 A replicate may start a periodic trajectory at another phase: the target is
 then at its time t + φ, φ ∈ [0, period) (``PERIODS_S``; the step has none).
@@ -32,9 +36,12 @@ STEP_TIME_S = 0.5
 DEFAULT_DISTANCE_M = 10.0
 #: the triangle waves: trajectory name → (rate ω deg/s, amplitude A deg)
 TRIANGLES = {"moving20": (20.0, 60.0), "moving45": (45.0, 60.0)}
+#: near_limits: (azimuth centre, azimuth amplitude, elevation centre, elevation amplitude)
+#: deg and frequency Hz (see the module docstring)
+NEAR_LIMITS = (152.0, 15.0, 41.0, 3.0, 0.25)
 #: period (s) of each trajectory, 0 for the aperiodic step
 PERIODS_S = (4.0, 5.0, 0.0, 4.0 * TRIANGLES["moving20"][1] / TRIANGLES["moving20"][0],
-             4.0 * TRIANGLES["moving45"][1] / TRIANGLES["moving45"][0])
+             4.0 * TRIANGLES["moving45"][1] / TRIANGLES["moving45"][0], 1.0 / NEAR_LIMITS[4])
 #: trajectory time (s) of each trajectory's first reversal and the time between two
 #: (0, 0: none): a triangle of period P reverses at P/4 + k·P/2 (see _triangle)
 REVERSAL_FIRST_S = tuple(PERIODS_S[i] / 4.0 if name in TRIANGLES else 0.0
@@ -61,11 +68,14 @@ def _triangle(t, rate_deg_s, amp_deg, xp):
 
 def _candidates(t, xp):
     w_s, w_c = 2 * math.pi * 0.25, 2 * math.pi * 0.2
+    a0, da, e0, de, f_n = NEAR_LIMITS
+    w_n = 2 * math.pi * f_n
     return [(lambda: 30.0 * xp.sin(w_s * t), lambda: 10.0 + 0 * t),
             (lambda: 20.0 * xp.cos(w_c * t), lambda: 10.0 + 20.0 * xp.sin(w_c * t)),
             (lambda: xp.where(t >= STEP_TIME_S, 10.0, 0.0) + 0 * t, lambda: 5.0 + 0 * t),
             (lambda: _triangle(t, *TRIANGLES["moving20"], xp), lambda: 5.0 + 0 * t),
-            (lambda: _triangle(t, *TRIANGLES["moving45"], xp), lambda: 5.0 + 0 * t)]
+            (lambda: _triangle(t, *TRIANGLES["moving45"], xp), lambda: 5.0 + 0 * t),
+            (lambda: a0 + da * xp.sin(w_n * t), lambda: e0 + de * xp.sin(w_n * t))]
 
 
 def angles_deg(trajectory, t, xp=None):
