@@ -15,8 +15,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .stats import (INTERVAL_METHOD, _row_interval, compare_paired, coverage_sentence,
-                    describe)
+from .stats import (INTERVAL_METHOD, compare_paired, coverage_sentence, describe,
+                    row_interval)
 from .verdicts import comparison, direction, holm_floor, holm_floor_note
 
 #: the issue's targets (mean true LOS error, deg): (scenario, trajectory) → limit
@@ -152,7 +152,7 @@ def solver_comparison(stab_rows: Sequence[dict], baseline: str = "hybrid", seed:
            f"{baseline} (deg) | difference (deg) | relative change [95 % CI] | p (Holm) | "
            "verdict |", "|---|---|---|---|---|---|---|---|---|"]
     for c in comp:
-        rc = _row_interval(c)
+        rc = row_interval(c)
         c["direction"] = direction(rc)
         c["ci_verdict"] = comparison(c["a"], baseline, rc)
         lo = "≈0 †" if c["rel_ci_low_unresolved"] else _pct(c["rel_ci_low"])

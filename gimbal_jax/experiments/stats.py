@@ -1075,7 +1075,7 @@ def compare_paired(table: Sequence[Mapping[str, Any]], by: str, metric: str,
                 rel_ci_n_boot=rc.get("ci_n_boot", 0), rel_ci_runs=rc.get("ci_runs", 0),
                 rel_ci_low_unresolved=bool(rc.get("ci_low_unresolved", False)),
                 rel_ci_high_unresolved=bool(rc.get("ci_high_unresolved", False)))
-            row["ci_verdict"] = _verdicts.comparison(a, b, _row_interval(row))
+            row["ci_verdict"] = _verdicts.comparison(a, b, row_interval(row))
             results.append(row)
 
     # the family's floor: Holm multiplies its smallest p by the family size, and no test
@@ -1090,7 +1090,7 @@ def compare_paired(table: Sequence[Mapping[str, Any]], by: str, metric: str,
     return results
 
 
-def _row_interval(row: Mapping) -> dict:
+def row_interval(row: Mapping) -> dict:
     """A compare_paired row's relative change in relative_change's keys (verdicts)."""
     return {"estimate": row["rel_change"], "ci_low": row["rel_ci_low"],
             "ci_high": row["rel_ci_high"], "n_pairs": row["n_pairs"],
@@ -1241,4 +1241,5 @@ def best_setting(rows: Sequence[Mapping[str, Any]], params: Sequence[str], metri
 
 
 __all__ = ["ENUMERATE_MAX_N", "EXACT_MAX_N", "best_setting", "compare_paired", "describe", "holm",
-           "relative_change", "wilcoxon_signed_rank"]
+           "relative_change", "relative_change_resolved", "row_interval",
+           "wilcoxon_signed_rank"]
