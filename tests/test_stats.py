@@ -651,20 +651,21 @@ def test_best_setting_higher_is_better_and_degenerate_cases():
 
 
 def test_claim_verdicts_follow_the_rule_and_nan_is_not_testable():
-    """claims.py's verdicts from synthetic figures: inside the CI holds, outside does not,
-    a relative CI on the paper's side only holds in direction, and an undefined interval
-    (one finite run, NaN bounds) is "not testable", never "does not hold"."""
-    from gimbal_jax.experiments.claims import _abs_claim, _rel_claim
+    """The claims' verdicts (experiments/verdicts.py) from synthetic figures: inside the CI
+    holds, outside does not, a relative CI on the paper's side only holds in direction,
+    and an undefined interval (one finite run, NaN bounds) is "not testable", never
+    "does not hold"."""
+    from gimbal_jax.experiments.verdicts import absolute, relative
     d = dict(n=8, mean=0.10, sd=0.01, ci_low=0.09, ci_high=0.11)
-    assert _abs_claim("x", 0.10, d)[3] == "holds"
-    assert _abs_claim("x", 0.20, d)[3].startswith("does not hold")
+    assert absolute(0.10, d) == "holds"
+    assert absolute(0.20, d).startswith("does not hold")
     one = dict(d, n=1, ci_low=float("nan"), ci_high=float("nan"))
-    assert _abs_claim("x", 0.20, one)[3].startswith("not testable")
+    assert absolute(0.20, one).startswith("not testable")
     rc = dict(estimate=-0.30, ci_low=-0.35, ci_high=-0.25, n_pairs=8)
-    assert _rel_claim("r", -30, rc)[3] == "holds"
-    assert _rel_claim("r", -60, rc)[3].startswith("holds only in direction")
-    assert _rel_claim("r", +10, rc)[3] == "does not hold"
-    assert _rel_claim("r", -30, dict(rc, ci_low=float("nan")))[3].startswith("not testable")
+    assert relative(-30, rc) == "holds"
+    assert relative(-60, rc).startswith("holds only in direction")
+    assert relative(+10, rc) == "does not hold (the opposite direction)"
+    assert relative(-30, dict(rc, ci_low=float("nan"))).startswith("not testable")
 
 
 def test_seeds_for_holm_is_the_smallest_count_that_can_reach_alpha():
