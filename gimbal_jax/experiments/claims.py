@@ -191,7 +191,7 @@ def _paired(rows, a, b, metric, match=("scenario", "trajectory", "seed"), seed=0
     common = sorted(set(A) & set(B))
     x = np.array([B[k] for k in common], float)   # baseline
     y = np.array([A[k] for k in common], float)
-    return stats.relative_change(x, y, seed=seed)
+    return stats.relative_change_resolved(x, y, seed=seed)
 
 
 def _row(cid, setting, paper, ours, verdict, design):
@@ -319,7 +319,7 @@ def _time_rows(latency: dict, design: str, seed: int) -> list[dict]:
             continue
         x, y = np.asarray(base, float), np.asarray(lat["samples_ms"], float)
         n = min(x.size, y.size)
-        rc = stats.relative_change(x[:n], y[:n], seed=seed)
+        rc = stats.relative_change_resolved(x[:n], y[:n], seed=seed)
         paper = PAPER_TIME_MS[s] / PAPER_TIME_MS["fabrik"]
         est, lo, hi = 1 + rc["estimate"], 1 + rc["ci_low"], 1 + rc["ci_high"]
         ours = (f"{est:.3g}× [{lo:.3g}, {hi:.3g}] ({lat['median_ms']:.3g} ms median against "

@@ -50,8 +50,9 @@ RULE = ("**Verdict rule (one for the whole report).**  Every verdict reads a nom
         "a paper figure reads *lower* / *higher* when the paired interval excludes zero and "
         "*no difference shown* when it does not; an undefined interval is *not testable*, a "
         "setting not run here *not tested* (with the reason).  A bootstrap bound that stays "
-        "within Monte-Carlo error of no change after its resamples are raised (up to "
-        "200,000) counts as no change, so no verdict depends on the bootstrap's seed.  "
+        "within Monte-Carlo error of no change (3 standard errors, averaged over 11 "
+        "bootstrap runs of up to 20,000 resamples each) counts as no change, so no verdict "
+        "depends on the bootstrap's seed.  "
         "Signed-rank p-values (Holm over each table) are shown for information and never "
         "change a verdict.")
 
