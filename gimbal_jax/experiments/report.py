@@ -8,6 +8,7 @@ import time
 import numpy as np
 
 from . import figures, stats
+from .verdicts import holm_floor_note
 from .claims import STAGE_METRICS, has_stages, stage_means
 from .store import load_results
 
@@ -458,10 +459,13 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
     elif len(solvers) > 1:
         base = "hybrid" if "hybrid" in solvers else solvers[0]
         comp = stats.compare_paired(rows, by="solver", metric="los_error_deg", baseline=base,
-                                    match=match, within=("scenario",))
+                                    match=match, within=("scenario",), resolve=True)
         md += [f"## Paired comparisons against `{base}` (LOS error)", "",
-               "rel. change = (mean_A − mean_B)/mean_B with a paired bootstrap CI; one Holm "
-               "family over all rows.", "",
+               "rel. change = (mean_A − mean_B)/mean_B with a paired nominal 95 % interval; the "
+               "verdict reads that interval (the one rule, experiments/verdicts.py: lower / "
+               "higher when it excludes 0, no difference shown when it does not); the "
+               "signed-rank p, Holm over all rows, is information.  "
+               + holm_floor_note([c.get("n_nonzero", 0) for c in comp]), "",
                "| scenario | A | B | n pairs | mean A | mean B | rel. change [95 % CI] | p | "
                "p (Holm) | effect r | verdict |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         for c in comp:
@@ -469,7 +473,7 @@ def write_report(out_dir: str, *, title: str = "Sweep report", extra_sections=No
                       f"{_fmt(c['mean_a'])} | {_fmt(c['mean_b'])} | "
                       f"{_fmt(100 * c['rel_change'], 3)} % [{_fmt(100 * c['rel_ci_low'], 3)}, "
                       f"{_fmt(100 * c['rel_ci_high'], 3)}] | {_fmt(c['p'])} | "
-                      f"{_fmt(c['p_holm'])} | {_fmt(c['effect_size'])} | {c['verdict']} |")
+                      f"{_fmt(c['p_holm'])} | {_fmt(c['effect_size'])} | {c['ci_verdict']} |")
         md.append("")
     # ---- best settings
     free = params
