@@ -438,16 +438,22 @@ def section(sim_rows: Sequence[dict], hil_rows: Sequence[dict], *, sim_wall_s=No
          "the exported hybrid, over an in-process link to the virtual device).  **The "
          "virtual device is our own NumPy twin of the gimbal, not the paper's rig**: the "
          "hardware-loop figures measure the hardware *path* (protocol, setpoints with rate "
-         "feed-forward extrapolated by the device, its controller and encoders), not friction, "
-         "backlash or noise the twin does not model.  Each seed is one replicate: the "
+         "feed-forward extrapolated by the device, its controller and encoders) on the "
+         "twin's friction and backlash, not what a real rig adds beyond the twin (the "
+         "paper's \"unmodeled dynamics\", sensor noise).  Each seed is one replicate: the "
          "trajectory's phase and the backlash gap come from it, so run i of each path "
-         "pairs by seed.\n"]
+         "pairs by seed.  The two paths also differ by design between IK updates: the "
+         "sweep holds each 50 Hz IK result (`simulation.prediction: none`, the paper's "
+         "protocol), the hardware loop sends each setpoint with its rate, which the device "
+         "extrapolates (docs/protocol.md); `gimbal-jax hil-report` lists every difference.\n"]
     if hil:
         t_imp = [r.get("impulse_t_traj_s") for r in hil.values()
                  if r.get("impulse_t_traj_s") is not None]
         if t_imp:
+            when = (f"{min(t_imp):.3f} s" if max(t_imp) - min(t_imp) < 5e-4 else
+                    f"{min(t_imp):.3f}–{max(t_imp):.3f} s")
             L.append(f"The device plays the impulse on its own clock from power-up, so it "
-                     f"falls at trajectory time {min(t_imp):.3f}–{max(t_imp):.3f} s on the "
+                     f"falls at trajectory time {when} on the "
                      f"hardware loop (tracking starts after the handshake, homing and "
                      f"settling), at run time 2.0 s in the simulator.\n")
     L.append("| path | scenario | runs | encoder LOS error (°), 95 % CI | payload LOS error "
