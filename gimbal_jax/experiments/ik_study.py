@@ -341,6 +341,57 @@ def _solver_curves(name, chain, targets, q0, keys, budget, pop, f_its):
     return curves, evals.astype(np.float64), extra
 
 
+def summarise_convergence(curves: dict, evals: dict, threshold: float,
+                          factor: float | None = None, fabrik_stage=None) -> dict:
+    """Per-solver plateau statistics and the paired ratios from the curves.
+
+    curves: name → (T, B) best error (rad) after iterations 1..B, the same T targets in
+    the same order for every solver (the pairing); evals: name → (T, B) cumulative
+    objective evaluations; threshold, factor: :func:`plateau_index`; fabrik_stage: (T,)
+    the hybrid's FABRIK-stage iterations, or None.  Censored targets count as the
+    budget B (iterations) or the evaluations spent by B (a lower bound) in the means
+    and ratios.  Returns {"solvers", "ratios", "evaluation_grid"} (see run_convergence).
+    """
+    per = {}
+    for name, c in curves.items():
+        c = np.asarray(c, np.float64)
+        e = np.asarray(evals[name], np.float64)
+        budget = c.shape[1]
+        k = plateau_index(c, threshold, factor)
+        ev = at_index(e, k)
+        per[name] = {"iterations_to_plateau": k, "evaluations_to_plateau": ev,
+                     "censored": int(np.sum(~np.isfinite(k))),
+                     "final_error_rad": c[:, -1],
+                     "plateau_iterations": stats.describe(_censor(k, budget)),
+                     "plateau_evaluations": stats.describe(
+                         np.where(np.isfinite(ev), ev, e[:, -1])),
+                     "reached_threshold": float(np.mean(c[:, -1] <= threshold)),
+                     "curve_iter": _quantiles(c)}
+        if name == "hybrid" and fabrik_stage is not None:
+            per[name]["fabrik_stage_iterations"] = stats.describe(
+                np.asarray(fabrik_stage, np.float64))
+    grid = evaluation_grid(evals)
+    for name in curves:
+        per[name]["curve_evals"] = _quantiles(error_at_evaluations(
+            np.asarray(curves[name], np.float64), np.asarray(evals[name], np.float64), grid))
+    ratios = {}
+    for key, fast, slow in (("de_vs_ga", "de", "ga"), ("hybrid_vs_de", "hybrid", "de")):
+        if fast in per and slow in per:
+            a, b = per[fast], per[slow]
+            ba, bb = np.shape(curves[fast])[1], np.shape(curves[slow])[1]
+            ea, eb = np.asarray(evals[fast])[:, -1], np.asarray(evals[slow])[:, -1]
+            ratios[key] = {
+                "iterations": paired_ratio(_censor(a["iterations_to_plateau"], ba),
+                                           _censor(b["iterations_to_plateau"], bb)),
+                "evaluations": paired_ratio(
+                    np.where(np.isfinite(a["evaluations_to_plateau"]),
+                             a["evaluations_to_plateau"], ea),
+                    np.where(np.isfinite(b["evaluations_to_plateau"]),
+                             b["evaluations_to_plateau"], eb)),
+                "censored": {fast: a["censored"], slow: b["censored"]}}
+    return {"solvers": per, "ratios": ratios, "evaluation_grid": grid}
+
+
 def run_convergence(spec_path: str, out_dir: str, *, quick: bool = False,
                     targets: int | None = None, iterations: int | None = None) -> dict:
     """Run the cold-start convergence study of ``spec_path`` and store it in ``out_dir``
@@ -385,44 +436,17 @@ def run_convergence(spec_path: str, out_dir: str, *, quick: bool = False,
     root = jax.random.key(sp.seed)
     keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(np.arange(T))
     pl = sp.plateau
-    curves, evals, per = {}, {}, {}
+    curves, evals, fabrik_stage = {}, {}, None
     mismatch = None
     for name in sp.solvers:
         c, e, extra = _solver_curves(name, chain, pts, q0, keys, budget, sp.population,
                                      sp.fabrik_iterations)
         curves[name], evals[name] = c, e
-        k = plateau_index(c, pl.threshold_rad, pl.factor)
-        ev = at_index(e, k)
         if name == "hybrid":
             mismatch = extra["fabrik_stage_mismatch"]
-        per[name] = {"iterations_to_plateau": k, "evaluations_to_plateau": ev,
-                     "censored": int(np.sum(~np.isfinite(k))),
-                     "final_error_rad": c[:, -1],
-                     "plateau_iterations": stats.describe(_censor(k, budget)),
-                     "plateau_evaluations": stats.describe(
-                         np.where(np.isfinite(ev), ev, e[:, -1])),
-                     "reached_threshold": float(np.mean(c[:, -1] <= pl.threshold_rad)),
-                     "curve_iter": _quantiles(c)}
-        if name == "hybrid":
-            per[name]["fabrik_stage_iterations"] = stats.describe(
-                extra["fabrik_stage_iterations"].astype(np.float64))
-    grid = evaluation_grid(evals)
-    for name in sp.solvers:
-        per[name]["curve_evals"] = _quantiles(error_at_evaluations(curves[name],
-                                                                   evals[name], grid))
-    ratios = {}
-    for key, fast, slow in (("de_vs_ga", "de", "ga"), ("hybrid_vs_de", "hybrid", "de")):
-        if fast in per and slow in per:
-            a, b = per[fast], per[slow]
-            ratios[key] = {
-                "iterations": paired_ratio(_censor(a["iterations_to_plateau"], budget),
-                                           _censor(b["iterations_to_plateau"], budget)),
-                "evaluations": paired_ratio(
-                    np.where(np.isfinite(a["evaluations_to_plateau"]),
-                             a["evaluations_to_plateau"], evals[fast][:, -1]),
-                    np.where(np.isfinite(b["evaluations_to_plateau"]),
-                             b["evaluations_to_plateau"], evals[slow][:, -1])),
-                "censored": {fast: a["censored"], slow: b["censored"]}}
+            fabrik_stage = extra["fabrik_stage_iterations"]
+    summary = summarise_convergence(curves, evals, pl.threshold_rad, pl.factor, fabrik_stage)
+    per, ratios, grid = summary["solvers"], summary["ratios"], summary["evaluation_grid"]
     q0_deg = np.degrees(q0[0])
     rule = (f"the first iteration after which the best pointing error stays ≤ "
             f"{pl.threshold_rad:g} rad" + (f" or within {pl.factor:g}× the target's final "
@@ -515,7 +539,7 @@ def run_complexity(spec_path: str, out_dir: str, *, quick: bool = False,
     2 repeats (or ``repeats``).
 
     Returns a dict: ``configs`` (rows: solver, n, N, G, ``ms_per_solve`` (repeats,),
-    ``median_ms``, ``evaluations`` reported, ``evaluations_expected``, counts per step);
+    ``median_ms``, ``first_call_s`` (compilation and first run), ``evaluations`` reported, ``evaluations_expected``, counts per step);
     ``slopes`` → ``fabrik_joints``, ``de_joints``, ``de_population``, ``de_generations``,
     ``de_gnd`` (pooled over every DE configuration against log G·N·n): the per-repeat
     log-log slopes and stats.describe of them; ``counts`` → the exact slopes of the
@@ -556,10 +580,13 @@ def run_complexity(spec_path: str, out_dir: str, *, quick: bool = False,
         pts, q0, keys = problems[n]
         run = (lambda s=s, ch=chains[n], pts=pts, q0=q0, keys=keys, params=params:
                solve_batch(s, ch, pts, q0, keys=keys, params=params))
+        t0 = time.perf_counter()
         r = jax.device_get(run())                       # compile + first run
+        first_s = time.perf_counter() - t0
         counts = _step_counts(name, chains[n], static, pts[0], q0[0])
         expected = G * (n + 1) if name == "fabrik" else N * (G + 1)
         rows.append({"solver": name, "n": n, "N": N, "G": G, "ms_per_solve": [],
+                     "first_call_s": first_s,
                      "evaluations": np.unique(np.asarray(r.evaluations)).tolist(),
                      "evaluations_expected": expected, "iterations":
                      np.unique(np.asarray(r.iterations)).tolist(), "counts": counts})
@@ -580,6 +607,7 @@ def run_complexity(spec_path: str, out_dir: str, *, quick: bool = False,
                 and all(r[k] == v for k, v in fixed.items())]
 
     def slope(rs, x_of):
+        rs = sorted(rs, key=x_of)
         per = [loglog_slope([x_of(r) for r in rs], [r["ms_per_solve"][i] for r in rs])
                for i in range(reps)]
         return {"per_repeat": per, "ci": stats.describe(per),
@@ -622,7 +650,8 @@ def run_complexity(spec_path: str, out_dir: str, *, quick: bool = False,
                        "fabrik_iterations": sp.fabrik_iterations},
            "configs": rows, "slopes": slopes, "counts": counts,
            "cost": {"configs": len(rows), "solves": len(rows) * batch * (1 + reps * calls),
-                    "wall_s": wall}}
+                    "wall_s": wall,
+                    "compile_s": float(sum(r["first_call_s"] for r in rows))}}
     out = _plain(out)
     os.makedirs(out_dir, exist_ok=True)
     _write_json(os.path.join(out_dir, COMPLEXITY_FILE), out)
@@ -649,4 +678,4 @@ __all__ = ["ComplexitySpec", "ConvergenceSpec", "at_index", "claim_rows", "cold_
            "error_at_evaluations", "full_budget_params", "jaxpr_counts",
            "load_complexity_spec", "load_convergence_spec", "load_results", "loglog_slope",
            "paired_ratio", "plateau_index", "random_targets", "run_complexity",
-           "run_convergence", "section", "synthetic_chain"]
+           "run_convergence", "section", "summarise_convergence", "synthetic_chain"]

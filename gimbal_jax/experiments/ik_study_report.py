@@ -242,6 +242,26 @@ def _cell(d: dict) -> str:
     return f"{_f(d.get('mean')):.3g} {_ci(d)}"
 
 
+def _complexity_words(sl: dict, cn: dict) -> list[str]:
+    """Sentences reading the time slopes beside the exact work slopes."""
+    out = []
+    fab, work = _f(sl["fabrik_joints"]["ci"].get("mean")), cn["fabrik_elements_slope_joints"]
+    if math.isfinite(fab):
+        out.append(f"- FABRIK: time per solve grows as n^{fab:.2f} and the traced work of an "
+                   f"iteration as n^{work:.2f} at these n (solvers/fabrik.py recomputes the "
+                   f"forward kinematics of the chain after each joint's hinge update: n "
+                   f"passes over n joints per iteration).")
+    t_n, w_n = _f(sl["de_population"]["ci"].get("mean")), cn["de_elements_slope_population"]
+    t_d, w_d = _f(sl["de_joints"]["ci"].get("mean")), cn["de_elements_slope_joints"]
+    if math.isfinite(t_n) and math.isfinite(t_d):
+        gap = ("the time grows more slowly than the work: a cost per call and per "
+               "generation that does not scale with N or D still weighs at these sizes"
+               if min(t_n / w_n, t_d / w_d) < 0.8 else "the time follows the work")
+        out.append(f"- DE: time per solve grows as N^{t_n:.2f} and D^{t_d:.2f}, the traced "
+                   f"work of a generation as N^{w_n:.2f} and D^{w_d:.2f}; {gap}.")
+    return out
+
+
 def section(conv: dict | None, comp: dict | None, figure_dir: str,
             link_dir: str | None = None) -> list[str]:
     """Markdown lines of the report section: figures (written into ``figure_dir``,
@@ -313,9 +333,13 @@ def section(conv: dict | None, comp: dict | None, figure_dir: str,
                    f"{cn['de_elements_slope_joints']:.2f}.  Every DE solve reported N (G + 1) "
                    f"evaluations and traced N pointing-error evaluations per generation: "
                    f"{'yes' if cn['de_evaluations_exact'] else 'no'}.",
+               ""] + _complexity_words(sl, cn) + [
                "", f"Cost: {comp['cost']['configs']} configurations, "
                    f"{comp['cost']['solves']} solves, {comp['cost']['wall_s']:.1f} s wall time "
-                   f"on this machine (compilation included).", ""]
+                   f"on this machine" + (f" ({comp['cost']['compile_s']:.1f} s of it "
+                                         f"compiling and first calls)."
+                                         if comp["cost"].get("compile_s") is not None
+                                         else "."), ""]
     if conv is None and comp is None:
         md += ["Neither study was run.", ""]
     return md
