@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -285,6 +284,7 @@ def test_convergence_end_to_end_writes_and_reloads(tmp_path):
     assert comp is None and conv["setting"] == got["setting"]
     assert conv["setting"]["targets"] == 4 and conv["setting"]["budget"] == 12
     assert conv["hybrid_fabrik_stage_mismatch"] == 0
+    assert conv["setting"]["distance_to_solution_deg"]["min"] > 0
     with np.load(out / S.CONVERGENCE_CURVES) as z:
         assert z["curve_de"].shape == (4, 12) and z["evals_hybrid"].shape == (4, 12)
         # DE's best error never increases (greedy selection, objective = error)

@@ -462,10 +462,20 @@ def run_convergence(spec_path: str, out_dir: str, *, quick: bool = False,
         "hybrid": f"polish off (the paper's version), FABRIK stage ≤ {sp.fabrik_iterations} "
                   f"iterations to 1e-4 rad, then DE", "seed": sp.seed, "quick": quick}
     if sp.targets.source == "reference" and n == 2:
+        # how far the cold start is: the largest joint distance from q0 to the shipped
+        # exact solution q_ref, when q_ref solves this chain (the example geometry)
+        import jax.numpy as jnp
+        from ..model.geometry import camera_ray
         with np.load(example_targets_path()) as z:
-            dq = np.degrees(np.abs(z["q_ref"][pick] - q0))
-        setting["distance_to_solution_deg"] = {"median": float(np.median(dq.max(axis=1))),
-                                               "min": float(dq.max(axis=1).min())}
+            q_ref = z["q_ref"][pick]
+        cam, los = (np.asarray(a, np.float64) for a in
+                    camera_ray(chain, jnp.asarray(q_ref, chain.origins.dtype)))
+        v = pts - cam
+        err = np.arctan2(np.linalg.norm(np.cross(los, v), axis=1), np.sum(los * v, axis=1))
+        if np.max(err) < 1e-4:
+            dq = np.degrees(np.abs(q_ref - q0)).max(axis=1)
+            setting["distance_to_solution_deg"] = {"median": float(np.median(dq)),
+                                                   "min": float(dq.min())}
     wall = time.perf_counter() - t_start
     out = {"kind": "ik_convergence", "spec": to_dict(sp), "spec_path": os.fspath(spec_path),
            "setting": setting, "solvers": per, "ratios": ratios,

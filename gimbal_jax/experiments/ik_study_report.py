@@ -274,7 +274,10 @@ def section(conv: dict | None, comp: dict | None, figure_dir: str,
     if conv is not None:
         s = conv["setting"]
         fig = convergence_figure(conv, os.path.join(figure_dir, "ik_convergence.png"))
-        md += [f"Setting: {s['text']}.  Budget {s['budget']} iterations per solver, "
+        far = s.get("distance_to_solution_deg")
+        far = (f" (the largest joint distance from q0 to the exact solution: median "
+               f"{far['median']:.0f}°, least {far['min']:.0f}°)" if far else "")
+        md += [f"Setting: {s['text']}{far}.  Budget {s['budget']} iterations per solver, "
                f"population {s['population']}; hybrid: {s['hybrid']}.  Plateau: "
                f"{s['plateau_rule']} (censored targets count as the budget).", "",
                f"![Cold-start convergence]({rel(fig)})", "",
