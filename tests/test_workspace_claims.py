@@ -261,7 +261,8 @@ def test_dof_time_increase_against_three_halves():
     assert r["id"] == "dof_time_increase"
     assert r["verdict"] == "fabrik: holds; de: holds"
     v = C.claim_rows(None, None, None, _ik_ws(ratio=1.0))[3]["verdict"]
-    assert v == "fabrik: does not hold (no difference shown); de: does not hold (no difference shown)"
+    assert v == ("fabrik: does not hold (no difference shown); "
+                 "de: does not hold (no difference shown)")
     v = C.claim_rows(None, None, None, _ik_ws(ratio=3.0))[3]["verdict"]
     assert v.startswith("fabrik: holds only in direction")
 

@@ -9,7 +9,7 @@ about −ε):  T = R (cos ε cos α, cos ε sin α, sin ε).
 - ``circular``    α = 20° cos(2π·0.2 t), ε = 10° + 20° sin(2π·0.2 t)   (25 deg/s)
 - ``step``        α = 0 before 0.5 s, 10° after; ε = 5°        (abrupt target change)
 - ``moving20`` / ``moving45``: α a triangle wave between ±60° at 20 / 45 deg/s, ε = 5°
-- ``near_limits`` α = 152° + 15° sin(2π·0.25 t), ε = 41° + 3° sin(2π·0.25 t)  (α̇ ≤ 23.6 deg/s):
+- ``near_limits`` α = 152° + 15° sin(2π·0.25 t), ε = 41° + 3° sin(2π·0.25 t) (α̇ ≤ 23.6°/s):
   on the two-axis geometry the azimuth joint comes to 3° of its +170° stop and the
   elevation joint (≈ −ε) to about 1.1° of its −45° stop at the same instant, both
   inside the limits (the claim "near joint limits", paper §3; tests/test_workspace_claims.py)

@@ -87,7 +87,8 @@ def oscillation(x, deadband: float = 0.0) -> dict:
     for col in d.T:
         s = np.sign(col[np.abs(col) > deadband])
         rev += int(np.count_nonzero(s[1:] != s[:-1]))
-    return {"d2_rms": float(np.sqrt(np.mean(np.sum(d2 * d2, axis=1)))), "reversals": rev, "steps": T - 1}
+    return {"d2_rms": float(np.sqrt(np.mean(np.sum(d2 * d2, axis=1)))), "reversals": rev,
+            "steps": T - 1}
 
 
 # --------------------------------------------------------------------- the targets
@@ -196,7 +197,7 @@ def ik_workspace(config_2axis, config_3axis=None, *,
                  solvers: Sequence[str] = ("fabrik", "de", "hybrid", "pso", "ga"),
                  seeds: int = 8, grid_per_axis: int = 8, n_limit: int | None = None,
                  track_duration_s: float = 8.0, ik_rate_hz: float = 50.0,
-                 track: bool = True) -> dict:
+                 track: bool = True, timing_rounds: int = 7) -> dict:
     """The IK-only check (module docstring) for ``solvers`` (registry names, default
     static configuration, as the sweeps build them) on the two-axis config (a path or
     a loaded config) and, for the time per solve, the three-axis one (None: no timing
@@ -205,7 +206,9 @@ def ik_workspace(config_2axis, config_3axis=None, *,
     ``seeds`` runs, each with its own targets: ``grid_per_axis ** 2`` workspace
     targets and ``n_limit`` (default the same count) near-limit targets; the tracking
     check runs ``track_duration_s`` at ``ik_rate_hz`` per run, started at the run's
-    replicate phase (report.target_path's rule).
+    replicate phase (report.target_path's rule).  A run's time per solve is the best of
+    ``timing_rounds`` interleaved 2-axis/3-axis call pairs (the machine's load spikes
+    left out; the same solves, so the same results).
 
     Returns a JSON-able dict: ``settings``; ``spread[solver][set][start]`` with lists
     over runs of ``mean_deg``, ``sd_deg``, ``p95_deg``, ``max_deg`` (set ``workspace``
@@ -232,7 +235,8 @@ def ik_workspace(config_2axis, config_3axis=None, *,
                         "near_limit_deg": [NEAR_LIMIT_MIN_DEG, NEAR_LIMIT_DEG],
                         "warm_sd_deg": WARM_SD_DEG, "distance_m": DISTANCE_M,
                         "track_duration_s": track_duration_s, "ik_rate_hz": ik_rate_hz,
-                        "solvers": list(solvers), "timing": ch3 is not None},
+                        "solvers": list(solvers), "timing": ch3 is not None,
+                        "timing_rounds": timing_rounds},
            "spread": {}, "time_us": {}, "tracking": {}}
     built = {s: get_solver(s) for s in solvers}
     for s in solvers:
@@ -262,14 +266,17 @@ def ik_workspace(config_2axis, config_3axis=None, *,
                         if seed == 0:     # compile both outside the timed calls
                             jax.block_until_ready(fn(*args))
                             jax.block_until_ready(fn(*args3))
-                        t0 = time.perf_counter()
-                        q, it = jax.block_until_ready(fn(*args))
-                        t1 = time.perf_counter()
-                        q3, it3 = jax.block_until_ready(fn(*args3))
-                        t2 = time.perf_counter()
+                        best2 = best3 = math.inf
+                        for _ in range(timing_rounds):   # interleaved, best of the rounds
+                            t0 = time.perf_counter()
+                            q, it = jax.block_until_ready(fn(*args))
+                            t1 = time.perf_counter()
+                            q3, it3 = jax.block_until_ready(fn(*args3))
+                            t2 = time.perf_counter()
+                            best2, best3 = min(best2, t1 - t0), min(best3, t2 - t1)
                         T = out["time_us"][s]
-                        T["two_axis"].append(1e6 * (t1 - t0) / n)
-                        T["three_axis"].append(1e6 * (t2 - t1) / n)
+                        T["two_axis"].append(1e6 * best2 / n)
+                        T["three_axis"].append(1e6 * best3 / n)
                         T["iterations_two_axis"].append(float(np.mean(np.asarray(it))))
                         T["iterations_three_axis"].append(float(np.mean(np.asarray(it3))))
                     else:

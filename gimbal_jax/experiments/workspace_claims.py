@@ -14,7 +14,7 @@ Inputs (the caller, cli/reproduce, runs and loads them):
   and near the limits, time per solve on two and three joints, IK-only tracking).
 
 How each claim is judged (every comparison is the paired 95 % interval of the relative
-change of the means, stats.relative_change, pairs matched by scenario, trajectory and
+change of the means, stats.relative_change_resolved, pairs matched by scenario, trajectory and
 seed — or by IK-only run):
 
 * ``fabrik_best_continuous``: FABRIK's mean LOS error against every other solver on the
@@ -98,11 +98,12 @@ def paired(rows_a, a: str, b: str, metric: str, rows_b=None, **sel) -> tuple:
 
 
 def _rc(x, y) -> dict:
-    """stats.relative_change of y against x (NaN-filled when there are no pairs)."""
+    """stats.relative_change_resolved of y against x (the interval's signs independent of
+    the bootstrap seed); NaN-filled when there are no pairs."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     if x.size == 0:
         return {"estimate": math.nan, "ci_low": math.nan, "ci_high": math.nan, "n_pairs": 0}
-    return stats.relative_change(x, y)
+    return stats.relative_change_resolved(x, y)
 
 
 def _pct(rc: Mapping) -> str:
@@ -336,7 +337,8 @@ def _de_consistent(ik_ws) -> dict:
     parts = []
     for s in ("de", "fabrik"):
         for set_ in ("workspace", "near_limits"):
-            parts.append(f"{s} {set_.replace('_', ' ')} SD {_mean_ci(sp[s][set_]['cold']['sd_deg'], '°')}")
+            sd = _mean_ci(sp[s][set_]["cold"]["sd_deg"], "°")
+            parts.append(f"{s} {set_.replace('_', ' ')} SD {sd}")
     parts += [f"DE vs {k} {_pct(rc)}" for k, rc in {**rcs, **_spread_rcs(ik_ws, 'warm')}.items()]
     return V.claim(cid, _quote(cid), setting, "DE more consistent (no figure)", "; ".join(parts),
                    V.ordering("de", rcs))
@@ -377,12 +379,18 @@ def _oscillation(revlim_rows, ik_ws) -> dict:
                    V.ordering("de", rcs))
 
 
-def claim_rows(paper_rows, three_rows, revlim_rows, ik_ws: Mapping | None) -> list[dict]:
+def claim_rows(paper_rows, three_rows, revlim_rows, ik_ws: Mapping | None, *,
+               design: str = "paper") -> list[dict]:
     """The six claims-registry rows (:data:`IDS`, verdicts.claim), each "not tested"
-    with the reason where its inputs are missing (None or empty)."""
-    return [_fabrik_best_continuous(paper_rows), _de_best_abrupt(revlim_rows),
+    with the reason where its inputs are missing (None or empty).  ``design`` labels
+    every row (the sweeps here run the paper's design; the IK-only rows, which have no
+    controller, say "IK only" in their setting)."""
+    rows = [_fabrik_best_continuous(paper_rows), _de_best_abrupt(revlim_rows),
             _dof_ranking(paper_rows, three_rows), _dof_time(ik_ws), _de_consistent(ik_ws),
             _oscillation(revlim_rows, ik_ws)]
+    for r in rows:
+        r["design"] = design
+    return rows
 
 
 # --------------------------------------------------------------------- the section
@@ -495,8 +503,7 @@ def section(paper_rows, three_rows, revlim_rows, ik_ws: Mapping | None) -> list[
                                       ("reversal and joint-limit", revlim_rows))}
     md = ["### Continuous and abrupt trajectories, two and three axes, the workspace "
           "(claims 2–4)", "",
-          "Runs: " + ", ".join(f"{v} {k}" for k, v in n.items()) + " (8 s closed-loop runs "
-          "of the paper protocol unless the sweep says otherwise)."]
+          "Closed-loop runs: " + ", ".join(f"{v} {k}" for k, v in n.items()) + "."]
     if ik_ws:
         st = ik_ws.get("settings", {})
         md.append(f"IK only: {st.get('seeds')} runs of {st.get('grid_targets')} workspace "
