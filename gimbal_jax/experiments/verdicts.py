@@ -109,7 +109,9 @@ def absolute(paper: float, d: Mapping) -> str:
         return "holds"
     if paper == 0:
         return "does not hold"
-    return f"does not hold (ours {m / paper:.2g}× the paper's)"
+    k = m / paper   # two digits, three where two would round to 1× (25.8 against 25)
+    return f"does not hold (ours {k:.2g}× the paper's)" if abs(k - 1) > 0.05 else \
+        f"does not hold (ours {k:.3g}× the paper's)"
 
 
 def relative(paper_pct: float, rc: Mapping) -> str:
