@@ -348,3 +348,26 @@ def test_specs_load_and_expand(name, cases, trajs):
     assert cfg.gimbal.n_joints == (3 if name.startswith("three") else 2)
     if name.startswith("three"):
         assert tuple(sp.trajectories) == tuple(paper.trajectories)
+
+
+def test_numpy_twin_tracks_near_limits_as_the_jax_loop():
+    """One law on both sides: the NumPy closed-loop twin (twin/closed_loop.py, which the
+    hardware loop's planner shares) tracks near_limits as the JAX loop does (float64,
+    60 steps, the analytic solver; as tests/test_sim.py does for circular)."""
+    from gimbal_jax.model.plant import plant_model_from_config, plant_model_to_numpy
+    from gimbal_jax.sim import SimSpec, default_gains, make_cases, run_batch
+    from gimbal_jax.solvers import get_solver
+    from gimbal_jax.twin import closed_loop as npl
+
+    plant64 = plant_model_from_config(load_config(CONFIGS / "two_axis.yaml"),
+                                      dtype=jnp.float64)
+    spec = SimSpec(solver="analytic", duration_s=0.06, trace_every=1)
+    cases = make_cases(plant64, get_solver("analytic").default_params(), scenarios=("S1",),
+                       trajectories=("near_limits",), seeds=(3,))
+    jx = run_batch(spec, cases, chunk_size=1)
+    g = {k: np.asarray(v, np.float64) for k, v in default_gains(2)._asdict().items()}
+    twin = npl.simulate(plant_model_to_numpy(plant64), g, scenario=1, trajectory=NL, seed=3,
+                        n_steps=60)
+    np.testing.assert_allclose(np.degrees(twin["errors_rad"]), np.asarray(jx.trace_deg[0]),
+                               rtol=1e-6, atol=1e-9)
+    assert np.all(np.isfinite(jx.trace_deg[0]))
