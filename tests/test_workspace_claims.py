@@ -232,6 +232,11 @@ def test_dof_ranking_consistent():
     tied = _rows(lambda s, tr: 1.0 if s in ("fabrik", "hybrid") else BASE[s])
     r = C.claim_rows(tied, tied, None, None)[2]
     assert r["verdict"] == "holds" and "tied on two axes: fabrik/hybrid" in r["ours"]
+    # every pair tied on two axes: no ranking to keep, said so
+    flat = _rows(lambda s, tr: 1.0, extra=lambda s, tr, r: {
+        "los_error_deg": _noise(r["scenario"], tr, r["seed"])})      # the same for all
+    v = C.claim_rows(flat, three, None, None)[2]["verdict"]
+    assert v.startswith("not tested (") and "no ranking to keep" in v
 
 
 def _ik_ws(ratio=1.5, sd_de=0.5, sd_fab=1.0, osc_de=0.1, osc_fab=1.0):

@@ -106,13 +106,19 @@ def _rc(x, y) -> dict:
     return stats.relative_change_resolved(x, y)
 
 
+def _p(v: float) -> str:
+    """A percentage, signed, with the digits a small one needs (−0.015, not −0.0)."""
+    return f"{v:+.1f}" if abs(v) >= 1 else f"{v:+.2g}"
+
+
 def _pct(rc: Mapping) -> str:
+    """"+12.3 % [+1.5, +20] (n = 36)" from a relative change (fractions)."""
     e, lo, hi = (100 * rc.get(k, math.nan) for k in ("estimate", "ci_low", "ci_high"))
     n = rc.get("n_pairs", 0)
     if not math.isfinite(e):
         return f"– (n = {n})"
-    ci = f" [{lo:+.1f}, {hi:+.1f}]" if math.isfinite(lo) and math.isfinite(hi) else ""
-    return f"{e:+.1f} %{ci} (n = {n})"
+    ci = f" [{_p(lo)}, {_p(hi)}]" if math.isfinite(lo) and math.isfinite(hi) else ""
+    return f"{_p(e)} %{ci} (n = {n})"
 
 
 def _mean_ci(x, unit: str = "°", fmt: str = ".3g") -> str:
@@ -276,8 +282,10 @@ def _dof_ranking(paper_rows, three_rows) -> dict:
     if P["tied"]:
         flips = [f"{a}/{b}: {V.comparison(a, b, P['three'][(a, b)])}" for a, b in P["tied"]]
         parts.append("tied on two axes: " + "; ".join(flips))
+    verdict = (V.ordering("two-axis order", P["ordered"]) if P["ordered"] else
+               V.not_tested("the two-axis runs order no pair of solvers: no ranking to keep"))
     return V.claim(cid, _quote(cid), setting, "same ranking (no figure)", "; ".join(parts),
-                   V.ordering("two-axis order", P["ordered"]))
+                   verdict)
 
 
 def time_ratios(ik_ws: Mapping) -> dict:
