@@ -1,7 +1,7 @@
 # IK complexity (issue 29 claim 7; paper section 3: FABRIK O(n), DE O(G N D)):
 # time per solve against joints (synthetic revolute chains), DE population and
 # generations, fixed work (tolerance off), plus exact traced-work and evaluation counts.
-# Run by gimbal_jax.experiments.ik_study.run_complexity (inside `gimbal-jax reproduce`).
+# Run by gimbal_jax.studies.ik_study.run_complexity (inside `gimbal-jax reproduce`).
 kind: ik_complexity
 joints: [2, 3, 4, 6]     # FABRIK compiles grow ~n² (unrolled sweeps): 8 joints cost ~30 s
 populations: [10, 50, 200]

@@ -1,7 +1,7 @@
 # Cold-start IK convergence (issue 29 claims 1 and 5; paper section 3, Figure 2):
 # every solver from one fixed far initial guess, best pointing error per iteration and
 # per objective evaluation, iterations to the plateau per target.
-# Run by gimbal_jax.experiments.ik_study.run_convergence (inside `gimbal-jax reproduce`).
+# Run by gimbal_jax.studies.ik_study.run_convergence (inside `gimbal-jax reproduce`).
 kind: ik_convergence
 gimbal: ../configs/gimbal/two_axis.yaml     # relative to this file
 solvers: [fabrik, de, hybrid, pso, ga]

@@ -3,7 +3,7 @@
 # gimbal structure (S3: 0.10 N·m on every joint in [2, 2.1) s, paper Table 2) and the
 # same runs with no disturbance for reference; the paper design, hybrid IK at 50 Hz,
 # the paper's 8 s runs.  Run by `gimbal-jax reproduce` beside the hardware-loop run of
-# the same protocol on the virtual device (gimbal_jax/experiments/protocol20.py); alone:
+# the same protocol on the virtual device (gimbal_jax/studies/protocol20.py); alone:
 # `gimbal-jax sweep sweeps/protocol_20dps.yaml --out runs/protocol_20dps`
 description: 20 deg/s + impulse protocol (paper design, simulator)
 base_config: ../configs/gimbal/two_axis.yaml

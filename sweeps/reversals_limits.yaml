@@ -6,7 +6,7 @@
 #     (reversal_peak_deg, reversal_duration_s: sim/metrics.py R1);
 #   near_limits: azimuth to 3 deg of its +170 deg stop and elevation to ~1.1 deg of its
 #     -45 deg stop at the same instant (components/trajectories.py), inside the limits.
-# experiments/workspace_claims.py reads the runs (and the LOS traces for the oscillation
+# studies/workspace_claims.py reads the runs (and the LOS traces for the oscillation
 # metric).
 description: abrupt reversals and targets near the joint limits (paper design)
 base_config: ../configs/gimbal/two_axis.yaml

@@ -1,7 +1,7 @@
 # The paper protocol (sweeps/paper.yaml: the same solvers, scenarios, trajectories, seeds,
 # 8 s runs at 1 kHz with IK at 50 Hz) on the three-axis yaw-roll-pitch gimbal
 # (configs/gimbal/three_axis.yaml), for the claim "relative algorithm performances remain
-# consistent [on 2 and 3 DOF]" (paper section 3.3; experiments/workspace_claims.py pairs
+# consistent [on 2 and 3 DOF]" (paper section 3.3; studies/workspace_claims.py pairs
 # each run with its two-axis twin by solver, scenario, trajectory and seed).
 description: paper protocol on the three-axis gimbal
 base_config: ../configs/gimbal/three_axis.yaml

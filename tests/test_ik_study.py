@@ -1,4 +1,4 @@
-"""Cold-start IK convergence and complexity studies (experiments/ik_study.py, issue 29
+"""Cold-start IK convergence and complexity studies (studies/ik_study.py, issue 29
 claims 1, 5, 7): spec errors, the plateau rule, exact evaluation counts, the verdicts on
 synthetic inputs, and one tiny end-to-end run of each study that writes and reloads."""
 from __future__ import annotations
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from gimbal_jax.config import ConfigError
-from gimbal_jax.experiments import ik_study as S
+from gimbal_jax.studies import ik_study as S
 from gimbal_jax.experiments import stats
-from gimbal_jax.experiments.ik_study_report import CLAIM_IDS
+from gimbal_jax.studies.ik_study_report import CLAIM_IDS
 
 from conftest import CONFIGS, REPO
 

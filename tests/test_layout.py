@@ -53,7 +53,8 @@ def _hits(imps: set[str], forbidden: tuple[str, ...]) -> list[str]:
 
 
 JAX_SIDE = ("jax", "optax", "gimbal_jax.model", "gimbal_jax.solvers", "gimbal_jax.sim",
-            "gimbal_jax.tune", "gimbal_jax.experiments", "gimbal_jax.analysis",
+            "gimbal_jax.tune", "gimbal_jax.experiments", "gimbal_jax.studies",
+            "gimbal_jax.analysis",
             "gimbal_jax.deploy", "gimbal_jax.compiled")
 
 #: the device side of hil/ (the firmware, its transport, the pty server, the loopback link)

@@ -13,7 +13,7 @@ import pytest
 from conftest import CONFIGS, assert_one_line_error
 from gimbal_jax.components import disturbances as D
 from gimbal_jax.config import load_config
-from gimbal_jax.experiments import protocol20 as P20
+from gimbal_jax.studies import protocol20 as P20
 from gimbal_jax.experiments import verdicts
 from gimbal_jax.hil import protocol as pr
 from gimbal_jax.hil.device import Firmware
@@ -174,21 +174,15 @@ def test_reference_plays_the_same_torque_at_the_same_trajectory_time(cfg, artifa
         "mean"]
 
 
-def test_chi2_quantile_and_the_sd_interval():
-    # the chi-square quantiles of the tables (Abramowitz & Stegun 26.8): 2.5 % / 97.5 %
-    for p, df, want in ((0.025, 7, 1.68987), (0.975, 7, 16.01276), (0.025, 1, 0.000982),
-                        (0.975, 30, 46.97924), (0.5, 2, 1.386294)):
-        assert P20.chi2_quantile(p, df) == pytest.approx(want, rel=2e-4)
-    scipy_stats = pytest.importorskip("scipy.stats")
-    for df in (1, 2, 3, 7, 11, 35, 71):
-        for p in (0.025, 0.5, 0.975):
-            assert P20.chi2_quantile(p, df) == pytest.approx(scipy_stats.chi2.ppf(p, df),
-                                                             rel=1e-9)
-    x = [1.0, 2.0, 4.0, 3.0, 5.0]
-    d = P20.sd_interval(x)
-    s = float(np.std(x, ddof=1))
-    assert d["mean"] == s and d["ci_low"] < s < d["ci_high"]
-    assert d["ci_low"] == pytest.approx(s * math.sqrt(4 / 11.1433), rel=1e-4)
+def test_the_sd_interval_is_the_claims_one():
+    """The protocol's SD rows use experiments/spread.sd_interval (Bonett), the claims
+    table's one SD method; ``mean`` carries the SD for the table's formatter."""
+    from gimbal_jax.experiments.spread import sd_interval as bonett
+    x = [1.0, 2.0, 4.0, 3.0, 5.0, 2.5]
+    d, ref = P20.sd_interval(x), bonett(x)
+    assert d["mean"] == ref["sd"] == float(np.std(x, ddof=1))
+    assert (d["ci_low"], d["ci_high"]) == (ref["ci_low"], ref["ci_high"])
+    assert d["ci_low"] < d["mean"] < d["ci_high"]
     assert math.isnan(P20.sd_interval([1.0])["ci_low"])
 
 

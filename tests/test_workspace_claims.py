@@ -1,4 +1,4 @@
-"""Claims 2–4 of issue 29 (experiments/workspace_claims.py, experiments/ik_workspace.py):
+"""Claims 2–4 of issue 29 (studies/workspace_claims.py, studies/ik_workspace.py):
 the near_limits trajectory, the oscillation metric, the IK-only targets, the verdicts
 from synthetic rows, the trace metric on a synthetic sweep folder and the two specs."""
 from __future__ import annotations
@@ -14,8 +14,8 @@ import pytest
 from conftest import CONFIGS, REPO
 from gimbal_jax.components import trajectories as T
 from gimbal_jax.config import load_config
-from gimbal_jax.experiments import ik_workspace as W
-from gimbal_jax.experiments import workspace_claims as C
+from gimbal_jax.studies import ik_workspace as W
+from gimbal_jax.studies import workspace_claims as C
 from gimbal_jax.model import chain_from_config
 from gimbal_jax.names import TRAJECTORIES
 

@@ -104,8 +104,10 @@ REGISTRY: dict[str, tuple[str, str]] = {
     "hardware_protocol_hil": ("the same protocol over the hardware loop (our virtual device)",
                               "2.3.2"),
     "hardware_protocol_sd": ("… SD=0.04° on hardware", "3.2"),
-    "hardware_gap": ("the gap between simulation and real-world performance … (mean error "
-                     "increase of 0.05 degrees)", "3.3"),
+    "hardware_protocol_sd_within": ("(the same SD read as the spread within a run)", "3.2"),
+    "hardware_protocol_hil_vs_sim": ("the tracking error was slightly higher than in the "
+                                     "simulations … (mean error increase of 0.05 degrees)",
+                                     "3.2, 3.3"),
     "hardware_hybrid_010": ("the tracking error was slightly higher than in the simulations "
                             "(mean error of 0.10 degrees, SD=0.04) [on the paper's rig]", "3.2"),
 }
@@ -120,7 +122,7 @@ SOURCES = {
         "dof_time_increase", "de_consistent_workspace", "fabrik_oscillation_near_limits")},
     **{k: "the 20 °/s + impulse protocol" for k in (
         "hardware_protocol_sim", "hardware_protocol_hil", "hardware_protocol_sd",
-        "hardware_gap")},
+        "hardware_protocol_sd_within", "hardware_protocol_hil_vs_sim")},
 }
 
 

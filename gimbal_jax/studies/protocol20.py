@@ -37,9 +37,10 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from . import stats, verdicts
+from ..experiments import stats, verdicts
+from ..experiments.spread import sd_interval as _spread_sd
 
-__all__ = ["PAPER_MEAN_DEG", "PAPER_SD_DEG", "PAPER_SIM_DEG", "SPEC", "chi2_quantile",
+__all__ = ["PAPER_MEAN_DEG", "PAPER_SD_DEG", "PAPER_SIM_DEG", "SPEC",
            "claim_rows", "run_hil_protocol", "sd_interval", "section"]
 
 #: the paper's hardware figures (§3): mean tracking error and its SD (deg), and the
@@ -130,7 +131,7 @@ def run_hil_protocol(out_dir: str, *, seeds, duration_s: float = 8.0, config: st
     from ..runtime import load_solver
     from ..runtime.kinematics import pointing_error
     from ..twin.gimbal import PlantTwin, controller_gains
-    from .store import atomic_write_json
+    from ..experiments.store import atomic_write_json
 
     seed_list = _seed_list(seeds)
     if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s)
@@ -242,83 +243,13 @@ def load_hil_results(out_dir: str) -> dict:
 
 # --------------------------------------------------------------------------- SD interval
 
-def _gamma_p(a: float, x: float) -> float:
-    """Regularised lower incomplete gamma P(a, x): its power series for x < a + 1, else
-    1 − Q by the continued fraction of Q (Abramowitz & Stegun 6.5.29, 6.5.31)."""
-    if x <= 0.0:
-        return 0.0
-    ln = -x + a * math.log(x) - math.lgamma(a)
-    if x < a + 1.0:
-        term = total = 1.0 / a
-        k = a
-        for _ in range(10_000):
-            k += 1.0
-            term *= x / k
-            total += term
-            if abs(term) < abs(total) * 1e-15:
-                break
-        return total * math.exp(ln)
-    # Lentz's evaluation of Q's continued fraction
-    tiny = 1e-300
-    b = x + 1.0 - a
-    c, d = 1.0 / tiny, 1.0 / b
-    h = d
-    for i in range(1, 10_000):
-        an = -i * (i - a)
-        b += 2.0
-        d = an * d + b
-        d = tiny if abs(d) < tiny else d
-        c = b + an / c
-        c = tiny if abs(c) < tiny else c
-        d = 1.0 / d
-        delta = d * c
-        h *= delta
-        if abs(delta - 1.0) < 1e-15:
-            break
-    return 1.0 - math.exp(ln) * h
-
-
-def chi2_quantile(p: float, df: int) -> float:
-    """The ``p`` quantile of the chi-square distribution with ``df`` degrees of freedom
-    (P(df/2, x/2) = p solved by bisection to 1e-12 relative)."""
-    if not 0.0 < p < 1.0 or df < 1:
-        raise ValueError(f"chi2_quantile({p}, {df}): expected 0 < p < 1 and df >= 1")
-    lo, hi = 0.0, max(1.0, float(df))
-    while _gamma_p(df / 2.0, hi / 2.0) < p:
-        hi *= 2.0
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if _gamma_p(df / 2.0, mid / 2.0) < p:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-12 * hi:
-            break
-    return 0.5 * (lo + hi)
-
-
 def sd_interval(x, ci: float = 0.95) -> dict:
-    """The chi-square interval of a standard deviation over runs: with s the sample SD
-    (ddof 1) of n values, [s √((n−1)/χ²₍₁₋α/₂₎), s √((n−1)/χ²₍α/₂₎)] (exact for normally
-    scattered runs; not robust to skewed ones).  Returns ``n``, ``mean`` (= s, so that
-    verdicts.absolute reads it), ``sd``, ``ci_low``, ``ci_high``, ``ci_method``; NaN
-    interval for n < 2."""
-    a = np.asarray(x, float)
-    a = a[np.isfinite(a)]
-    n = int(a.size)
-    out = {"n": n, "mean": math.nan, "sd": math.nan, "ci_low": math.nan, "ci_high": math.nan,
-           "ci_method": "chi-square interval of the SD (normal runs)"}
-    if n < 2:
-        return out
-    s = float(a.std(ddof=1))
-    alpha = 1.0 - ci
-    out.update(mean=s, sd=s,
-               ci_low=s * math.sqrt((n - 1) / chi2_quantile(1.0 - alpha / 2.0, n - 1)),
-               ci_high=s * math.sqrt((n - 1) / chi2_quantile(alpha / 2.0, n - 1)))
-    return out
+    """The run-to-run SD with its interval: experiments/spread.sd_interval (Bonett 2006,
+    the claims table's one SD method), its ``sd`` also under ``mean`` for _fmt_ci."""
+    d = dict(_spread_sd(x, ci))
+    d["mean"] = d["sd"]
+    return d
 
-
-# --------------------------------------------------------------------------- claims
 
 def _select(rows: Iterable[dict], scenario: str) -> dict[int, dict]:
     """{seed: row} of the hybrid on moving20 under ``scenario``."""
@@ -383,7 +314,7 @@ def claim_rows(sim_rows: Sequence[dict], hil_rows: Sequence[dict]) -> list[dict]
     """Claims-registry rows (verdicts.claim) of the protocol: ``hardware_protocol_sim``
     (the paper's 0.10° against the simulator's runs of the protocol),
     ``hardware_protocol_hil`` (against the hardware loop's), ``hardware_protocol_sd`` (the
-    SD 0.04° against the chi-square interval of the SD over the hardware loop's runs),
+    SD 0.04° against the Bonett interval of the SD over the hardware loop's runs),
     ``hardware_protocol_sd_within`` (the same 0.04° read as the spread of the error
     samples within a run: the mean within-run SD over runs) and
     ``hardware_protocol_hil_vs_sim`` (hardware loop against simulator, paired by seed:
@@ -404,7 +335,7 @@ def claim_rows(sim_rows: Sequence[dict], hil_rows: Sequence[dict]) -> list[dict]
                        "plant twin, not the paper's rig)", mean_txt, _fmt_ci(d_hil),
                        verdicts.absolute(PAPER_MEAN_DEG, d_hil)),
         verdicts.claim("hardware_protocol_sd", QUOTE, f"{setting}; hardware loop; SD of the "
-                       "per-run mean over runs, chi-square interval", f"SD {PAPER_SD_DEG:.2f}°",
+                       "per-run mean over runs, Bonett interval", f"SD {PAPER_SD_DEG:.2f}°",
                        _fmt_ci(sd) + " (run-to-run SD)" if sd["n"] else "no runs",
                        verdicts.absolute(PAPER_SD_DEG, sd) if sd["n"] >= 2
                        else verdicts.not_testable("runs") if sd["n"] else
@@ -483,7 +414,7 @@ def section(sim_rows: Sequence[dict], hil_rows: Sequence[dict], *, sim_wall_s=No
             f"Hardware loop against simulator, paired by seed: {_fmt_rc(rc)} "
             f"({rows[4]['verdict']}; the paper: higher on hardware).  " if rc.get("n_pairs")
             else "") + f"The run-to-run SD on the hardware loop is {_fmt_ci(f['sd_hil'])} "
-            f"(chi-square interval, valid for normally scattered runs): the paper's SD "
+            f"(Bonett interval, experiments/spread.py): the paper's SD "
             f"{PAPER_SD_DEG:.2f}° {rows[2]['verdict']}; read as the spread within a run "
             f"({_fmt_ci(f['sd_within_hil'])}) it {rows[3]['verdict']}.\n")
     n_sim = len(list(r for r in sim_rows if r.get("trajectory") == TRAJECTORY))

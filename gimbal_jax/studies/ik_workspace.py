@@ -296,7 +296,7 @@ def _tracking(chain, built: Mapping, seeds: int, duration_s: float, rate_hz: flo
 
     from ..components.trajectories import target_point, trajectory_index
     from ..solvers import analytic_ik, tracker
-    from .report import target_path
+    from ..experiments.report import target_path
 
     dt = chain.origins.dtype
     steps = int(round(duration_s * rate_hz))

@@ -16,7 +16,7 @@ import os
 
 import numpy as np
 
-from . import verdicts
+from ..experiments import verdicts
 
 QUOTES = {
     "de_vs_ga_convergence": "DE confirms convergence approximately three times faster "

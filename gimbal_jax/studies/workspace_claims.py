@@ -10,7 +10,7 @@ Inputs (the caller, cli/reproduce, runs and loads them):
 * ``revlim_rows``: sweeps/reversals_limits.yaml (moving20/moving45 reversals and the
   ``near_limits`` trajectory), with the LOS oscillation of :func:`with_trace_oscillation`
   where its traces were read;
-* ``ik_ws``: experiments/ik_workspace.ik_workspace (IK only: spread over the workspace
+* ``ik_ws``: studies/ik_workspace.ik_workspace (IK only: spread over the workspace
   and near the limits, time per solve on two and three joints, IK-only tracking).
 
 How each claim is judged (every comparison is the paired 95 % interval of the relative
@@ -44,8 +44,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from . import stats
-from . import verdicts as V
+from ..experiments import stats
+from ..experiments import verdicts as V
 from .ik_workspace import NEAR_LIMIT_DEG, NEAR_LIMIT_MIN_DEG
 
 SOLVERS = ("fabrik", "de", "hybrid", "pso", "ga")
@@ -131,7 +131,7 @@ def _mean_ci(x, unit: str = "°", fmt: str = ".3g") -> str:
 
 
 def _quote(cid: str) -> str:
-    from .claims import REGISTRY
+    from ..experiments.claims import REGISTRY
 
     return REGISTRY[cid][0] if cid in REGISTRY else cid
 
@@ -154,8 +154,8 @@ def trace_oscillation(out_dir: str) -> dict:
     import os
 
     from .ik_workspace import oscillation
-    from .report import target_path
-    from .store import load_results
+    from ..experiments.report import target_path
+    from ..experiments.store import load_results
 
     rows = load_results(out_dir)
     with open(os.path.join(out_dir, "manifest.json")) as fh:

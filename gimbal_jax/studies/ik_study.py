@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config.schema import ConfigError, parse, spec, to_dict
-from . import stats
+from ..experiments import stats
 
 #: the solvers the convergence study knows how to run for a budget of B iterations
 CONVERGENCE_SOLVERS = ("fabrik", "de", "hybrid", "pso", "ga")
