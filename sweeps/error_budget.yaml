@@ -11,8 +11,8 @@ seeds: 4
 simulation: {duration_s: 8.0}
 mode: zip
 axes:
-  - {param: plant.backlash_width, values: [0.017453, 0.0, 0.017453, 0.017453, 0.017453, 0.0]}
-  - {param: plant.encoder_on_motor, values: [1.0, 1.0, 0.0, 1.0, 1.0, 0.0]}
+  - {param: hardware.gearhead.backlash_deg, values: [1.0, 0.0, 1.0, 1.0, 1.0, 0.0]}
+  - {param: hardware.encoder.side, values: [motor, motor, load, motor, motor, load]}
   - {param: sim.ik_rate_hz, values: [50, 50, 50, 1000, 50, 1000]}
-  - {param: sim.prediction, values: [none, none, none, none, constant_velocity, constant_velocity]}
+  - {param: controller.predictor, values: [hold, hold, hold, hold, constant_velocity, constant_velocity]}
 chunk_size: 32

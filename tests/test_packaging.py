@@ -92,7 +92,8 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
                                   "solvers: [hybrid]"))
     # the longest first, beside the others (compilation is mostly one core each)
     rep = subprocess.Popen(cli + ["reproduce", "--spec", str(paper), "--seeds", "1",
-                                  "--no-stabilised", "--no-moving-base", "--duration", "0.2",
+                                  "--no-stabilised", "--no-moving-base", "--no-claim-studies",
+                                  "--duration", "0.2",
                                   "--out", str(run / "paper")],
                            cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True)

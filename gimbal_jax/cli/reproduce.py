@@ -79,12 +79,13 @@ def _sweep(ledger, section: str, spec_file: str, run_dir: str):
     return rows
 
 
-def _timed(ledger, section: str, what: str, runs: int, fn):
-    """fn() with its runs and wall time on the ledger (the sine sweeps, the IK study)."""
+def _timed(ledger, section: str, what: str, runs: int, fn, unit: str = "runs"):
+    """fn() with its runs (or IK solves: ``unit``) and wall time on the ledger (the sine
+    sweeps, the hardware loop, the IK-only studies)."""
     t0 = time.perf_counter()
     out = fn()
     if ledger is not None:
-        ledger.add(section, what, runs, time.perf_counter() - t0)
+        ledger.add(section, what, runs, time.perf_counter() - t0, unit=unit)
     return out
 
 
@@ -118,7 +119,8 @@ def error_budget(out: str, duration: float | None = None, ledger=None) -> list[s
 
     spec = _budget_spec("error_budget", out, duration)
     rows = _sweep(ledger, "error budget", spec, os.path.join(out, "budget"))
-    keys = ["plant.backlash_width", "plant.encoder_on_motor", "sim.ik_rate_hz", "sim.prediction"]
+    keys = ["hardware.gearhead.backlash_deg", "hardware.encoder.side", "sim.ik_rate_hz",
+            "controller.predictor"]
     from ..experiments.stabilised import _same, zip_variants
     variants = zip_variants(spec, keys)   # the spec's order (rows come by compiled group)
     scen = ("none", "S1", "S2", "S3")
@@ -432,6 +434,9 @@ def run(args) -> int:
             _spec_data(path, _spec_seeds(path), dur)
     if not args.no_stabilised:
         _spec_data(shipped_path("sweeps", "paper_stabilised.yaml"), n_stab, dur)
+    if not args.no_claim_studies:
+        for name, n in study_seeds(args.seeds).items():
+            _spec_data(shipped_path("sweeps", f"{name}.yaml"), n, dur)
     try:
         os.makedirs(out, exist_ok=True)
     except OSError as e:
@@ -447,7 +452,8 @@ def run(args) -> int:
     _sweep(ledger, "paper protocol", spec_file, run_dir)
     rows = load_results(run_dir)
     lat = _timed(ledger, "paper protocol", "single-solve latency (IK alone, per solver)", 0,
-                 lambda: latency(sorted({r["solver"] for r in rows})))
+                 lambda: latency(sorted({r["solver"] for r in rows})), unit="IK solves")
+    ledger.entries[-1]["runs"] = sum(v["n"] for v in lat.values())
     short = [] if dur is None else [
         f"**Runs of {dur:g} s (`--duration {dur:g}`), not the paper's 8 s.**  A quick check of "
         "the pipeline: the disturbances act in [1, 5] s, so "
@@ -462,7 +468,8 @@ def run(args) -> int:
     if args.no_claim_studies:
         skipped = {src: "left out (--no-claim-studies)" for src in set(C.SOURCES.values())}
     else:
-        studies, extra_claims, skipped = claim_studies(out, args.seeds, dur, ledger)
+        studies, extra_claims, skipped = claim_studies(out, args.seeds, dur, ledger, rows,
+                                                       run_dir)
     if not args.no_moving_base:
         later += moving_base_sections(out, dur, ledger)
     claims = C.table(C.evaluate(rows, lat), C.evaluate(stab_rows, design="stabilised"),
@@ -484,7 +491,9 @@ def run(args) -> int:
     source = source_digest()
     summary, full = repro.compare(committed, fresh, source)
     sec += ["## Reproduction: runs, cost, and the figures beside the committed ones", "",
-            f"This report was computed by gimbal_jax source {source}: **{ledger.runs} runs** "
+            f"This report was computed by gimbal_jax source {source}: **{ledger.runs} "
+            f"closed-loop runs** (simulator and hardware loop) and {ledger.solves} IK-only "
+            f"solves "
             + ("(resumed folders kept their finished runs: `--resume`)." if args.resume else
                "(every one computed by this invocation; `--resume` keeps finished runs)."), ""]
     sec += ledger.table() + [""] + summary + [""]
@@ -497,14 +506,104 @@ def run(args) -> int:
     for name in os.listdir(run_dir):
         if name.endswith((".md", ".png")):
             shutil.copy2(os.path.join(run_dir, name), os.path.join(out, name))
-    print(f"reproduce: {ledger.runs} runs; " + summary[0].split("(rule")[0].strip())
+    print(f"reproduce: {ledger.runs} closed-loop runs, {ledger.solves} IK-only solves; "
+          + summary[0].split("(rule")[0].strip())
     print(f"wrote {os.path.join(out, 'report.md')}")
     return 0
 
 
-def claim_studies(out: str, seeds: int, duration: float | None, ledger):
-    """The claims' own experiments (issue 29): returns (report sections, claim rows,
-    {source: why it did not run})."""
-    return [], [], {src: "not yet wired into reproduce" for src in (
-        "the IK convergence and complexity study", "the three-axis, reversal and joint-limit "
-        "sweeps", "the 20 °/s + impulse protocol")}
+def _study_sweep(ledger, name: str, folder: str, seeds: int, out: str,
+                 duration: float | None):
+    """Prepare the shipped ``sweeps/<name>.yaml`` with ``seeds`` (and ``duration``) in
+    ``out`` and run it into ``out/folder``; returns its rows."""
+    from ..experiments.store import load_results
+    spec_file = os.path.join(out, f"{name}.yaml")
+    _prepare_spec(shipped_path("sweeps", f"{name}.yaml"), seeds, out, spec_file, duration)
+    print(f"reproduce: {name} ({seeds} seeds) → {os.path.join(out, folder)}")
+    _sweep(ledger, "claim studies", spec_file, os.path.join(out, folder))
+    return load_results(os.path.join(out, folder))
+
+
+def study_seeds(seeds: int) -> dict:
+    """Seeds per cell of each claim-study sweep: ``--seeds`` for the paper protocol's
+    analogues (three axes, reversals and limits), at least the spec's own for the
+    20 °/s + impulse protocol (its SD row needs runs)."""
+    return {"three_axis": seeds, "reversals_limits": seeds,
+            "protocol_20dps": max(seeds, _spec_seeds(shipped_path("sweeps",
+                                                                  "protocol_20dps.yaml")))}
+
+
+def claim_studies(out: str, seeds: int, duration: float | None, ledger, paper_rows,
+                  figure_dir: str):
+    """The claims' own experiments (issue 29, gimbal_jax/studies/): returns (report
+    sections, claim rows, {source: why it did not run}).  ``figure_dir``: where the
+    report's figures go (the paper run's folder, copied beside report.md)."""
+    from ..config import load_config
+    from ..studies import ik_study, ik_workspace, protocol20, workspace_claims
+
+    md = ["## The claims' own experiments", "",
+          "Each experiment below answers rows of the claims table (their ids in "
+          "parentheses); runs and wall time are in the cost table at the end.", ""]
+    rows: list[dict] = []
+    # claims 1, 5, 7: cold-start IK convergence, complexity
+    d = os.path.join(out, "ik-study")
+    conv = _timed(ledger, "claim studies", "cold-start IK convergence",
+                  _ik_solves(shipped_path("sweeps", "ik_convergence.yaml")),
+                  lambda: ik_study.run_convergence(shipped_path("sweeps", "ik_convergence.yaml"),
+                                                   d), unit="IK solves")
+    comp = _timed(ledger, "claim studies", "IK time and work against n, N, G", 0,
+                  lambda: ik_study.run_complexity(shipped_path("sweeps", "ik_complexity.yaml"),
+                                                  d), unit="IK solves")
+    ledger.entries[-1]["runs"] = int(comp.get("cost", {}).get("solves", 0))
+    md += ik_study.section(conv, comp, figure_dir)
+    rows += ik_study.claim_rows(conv, comp)
+    # claims 2-4: three axes, reversals and joint limits, the IK-only workspace check
+    n = study_seeds(seeds)
+    three = _study_sweep(ledger, "three_axis", "three-axis", n["three_axis"], out, duration)
+    rdir = os.path.join(out, "reversals-limits")
+    revlim = workspace_claims.with_trace_oscillation(
+        _study_sweep(ledger, "reversals_limits", "reversals-limits", n["reversals_limits"],
+                     out, duration), rdir)
+    two_cfg = shipped_path("configs", "gimbal", "two_axis.yaml")
+    three_cfg = shipped_path("configs", "gimbal", "three_axis.yaml")
+    load_config(three_cfg)   # a broken shipped config fails here, with its file named
+    ws = _timed(ledger, "claim studies", "IK-only workspace, limits, 2 vs 3 axes", 0,
+                lambda: ik_workspace.ik_workspace(
+                    two_cfg, three_cfg, track_duration_s=8.0 if duration is None else duration),
+                unit="IK solves")
+    ledger.entries[-1]["runs"] = _ws_solves(ws)
+    from ..experiments.store import atomic_write_json
+    from ..base import json_safe
+    atomic_write_json(os.path.join(rdir, "ik_workspace.json"), json_safe(ws))
+    md += workspace_claims.section(paper_rows, three, revlim, ws)
+    rows += workspace_claims.claim_rows(paper_rows, three, revlim, ws)
+    # claim 8: the 20 °/s + impulse protocol, simulator and hardware loop
+    t0 = time.perf_counter()
+    sim = _study_sweep(ledger, "protocol_20dps", "protocol-20dps", n["protocol_20dps"], out,
+                       duration)
+    sim_s = time.perf_counter() - t0
+    hdir = os.path.join(out, "protocol-20dps-hil")
+    hil = _timed(ledger, "claim studies", "20 °/s + impulse over the hardware loop",
+                 n["protocol_20dps"], lambda: protocol20.run_hil_protocol(
+                     hdir, seeds=n["protocol_20dps"],
+                     duration_s=8.0 if duration is None else duration,
+                     progress=lambda line: print(f"reproduce: hil: {line}")))
+    md += protocol20.section(sim, hil, sim_wall_s=sim_s,
+                             hil_wall_s=ledger.entries[-1]["seconds"])
+    rows += protocol20.claim_rows(sim, hil)
+    return md, rows, {}
+
+
+def _ws_solves(ws: dict) -> int:
+    """IK solves of the workspace check: runs × (grid + near-limit targets) × solvers ×
+    (cold + warm) on two axes, and again on three for the timing."""
+    st = ws.get("settings", {})
+    per = int(st.get("grid_targets") or 0) + int(st.get("near_limit_targets") or 0)
+    return int(st.get("seeds", 0)) * per * len(ws.get("spread", {})) * 2
+
+
+def _ik_solves(spec_path: str) -> int:
+    """Solves the convergence study makes (targets × solvers), from its spec."""
+    from ..studies.ik_study import load_convergence_spec
+    sp, _ = load_convergence_spec(spec_path)
+    return int(sp.targets.count) * (len(sp.solvers) + 1)

@@ -40,24 +40,36 @@ class Ledger:
         self.entries: list[dict] = []
         self.t0 = time.perf_counter()
 
-    def add(self, section: str, what: str, runs: int, seconds: float, resumed: bool = False):
+    def add(self, section: str, what: str, runs: int, seconds: float, resumed: bool = False,
+            unit: str = "runs"):
+        """``unit``: "runs" (closed-loop simulations and hardware-loop runs, what the
+        report's run count counts) or "IK solves" (the IK-only studies)."""
         self.entries.append({"section": section, "what": what, "runs": int(runs),
-                             "seconds": float(seconds), "resumed": bool(resumed)})
-        print(f"reproduce: {section}: {what}: {runs} runs in {seconds:.0f} s"
+                             "seconds": float(seconds), "resumed": bool(resumed),
+                             "unit": unit})
+        print(f"reproduce: {section}: {what}: {runs} {unit} in {seconds:.0f} s"
               + (" (resumed)" if resumed else ""))
 
     @property
     def runs(self) -> int:
-        return sum(e["runs"] for e in self.entries)
+        """Closed-loop runs (simulator and hardware loop)."""
+        return sum(e["runs"] for e in self.entries if e.get("unit", "runs") == "runs")
+
+    @property
+    def solves(self) -> int:
+        """IK solves of the IK-only studies."""
+        return sum(e["runs"] for e in self.entries if e.get("unit") == "IK solves")
 
     def table(self) -> list[str]:
         """Markdown: the cost of each part, and the total."""
-        md = ["| section | what | runs | wall time (s) |", "|---|---|---|---|"]
+        md = ["| section | what | runs | IK solves | wall time (s) |", "|---|---|---|---|---|"]
         for e in self.entries:
+            n = f"{e['runs']}"
+            cells = (n, "") if e.get("unit", "runs") == "runs" else ("", n)
             md.append(f"| {e['section']} | {e['what']}{' (resumed)' if e['resumed'] else ''} | "
-                      f"{e['runs']} | {e['seconds']:.0f} |")
+                      f"{cells[0]} | {cells[1]} | {e['seconds']:.0f} |")
         total = time.perf_counter() - self.t0
-        md.append(f"| **total** | | **{self.runs}** | **{total:.0f}** |")
+        md.append(f"| **total** | | **{self.runs}** | **{self.solves}** | **{total:.0f}** |")
         return md
 
 
