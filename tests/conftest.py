@@ -115,7 +115,10 @@ HEAVY_FIRST = ("test_packaging.py", "test_solvers.py", "test_isp.py", "test_sim.
                "test_plant.py", "test_sweep.py", "test_distributed.py",
                "test_artifact_hostile.py", "test_stabilised.py", "test_readme_api.py",
                "test_dynamics.py", "test_convergence_rows.py",  # ~75 s: 16 vs 256 sub-steps
-               "test_multirate.py", "test_convergence.py", "test_hil.py",
+               "test_multirate.py", "test_ik_study.py",   # ~40 s: two end-to-end studies
+               "test_convergence.py", "test_hil.py",
+               "test_protocol20.py",  # ~35 s: a loopback hardware-loop run
+               "test_workspace_claims.py", "test_verdict_stability.py",
                "test_traces.py", "test_geometry.py",
                "test_sweep_axes.py",  # its own two-group sweep
                "test_firmware.py",   # g++ / ASan / M7 builds + QEMU: ~30 s cold, ~15 s warm
