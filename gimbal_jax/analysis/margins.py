@@ -23,11 +23,19 @@ import math
 
 import numpy as np
 
-__all__ = ["FREQUENCIES_HZ", "PROBE_V", "measure_margins", "margins_from_response"]
+__all__ = ["FREQUENCIES_HZ", "PROBE_V", "measure_margins", "margins_from_response", "phasors"]
 
 FREQUENCIES_HZ = tuple(np.round(np.geomspace(10.0, 1500.0, 22), 2).tolist())
 PROBE_V = 0.3
 DURATION_S = 2.5
+
+
+def phasors(probe_dft):
+    """The two probed signals' complex amplitudes (∝ cos − j sin) at the probe's frequency
+    from the simulator's lock-in sums ``RunMetrics.probe_dft`` (..., 4): (a, b), each
+    (...,) complex (the voltage probe: V_c, V_a; the reference probe: D, Q)."""
+    s = np.asarray(probe_dft, np.float64)
+    return s[..., 0] - 1j * s[..., 1], s[..., 2] - 1j * s[..., 3]
 
 
 def margins_from_response(freq, L) -> dict:
@@ -88,9 +96,7 @@ def measure_margins(cfg, freqs=FREQUENCIES_HZ, probe_v: float = PROBE_V, seed: i
         probe = np.stack([np.full(len(freqs), probe_v), np.asarray(freqs, float)], axis=1)
         cases = cases._replace(probe=probe.astype(np.asarray(cases.distance).dtype))
         m = run_batch(spec, cases, chunk_size=chunk_size)
-        s = np.asarray(m.probe_dft, np.float64)           # (freqs, 4)
-        vc = s[:, 0] - 1j * s[:, 1]                        # ∝ complex amplitude (cos − j sin)
-        va = s[:, 2] - 1j * s[:, 3]
+        vc, va = phasors(m.probe_dft)                      # (freqs,) each
         L = -vc / va                                       # (M1)
         res = margins_from_response(freqs, L)
         res.update(freq_hz=list(freqs), L_re=L.real.tolist(), L_im=L.imag.tolist(),

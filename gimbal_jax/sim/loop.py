@@ -101,6 +101,11 @@ class SimSpec:
     random_gap: bool = True
     initial_error_deg: float = 0.05
     probe_joint: int = -1
+    #: where the probe's sine enters: ``voltage`` (the motor voltage, the loop broken there:
+    #: analysis/margins.py) or ``reference`` (the probed joint's reference angle q_r, its
+    #: rate and acceleration feed-forward untouched: analysis/bandwidth.py)
+    probe_signal: str = "voltage"
+    probe_settle_s: float = 0.5   # s of run before the probe's lock-in sums start
 
     def __post_init__(self):
         steps = round(self.duration_s / self.dt)
@@ -124,6 +129,12 @@ class SimSpec:
         if not 0 <= self.control_delay_steps <= 1000:
             raise ValueError(f"control_delay_steps must be in [0, 1000], got "
                              f"{self.control_delay_steps}")
+        if self.probe_signal not in PROBE_SIGNALS:
+            raise ValueError(f"probe_signal must be one of {PROBE_SIGNALS}, got "
+                             f"{self.probe_signal!r}")
+        if not 0.0 <= self.probe_settle_s < self.duration_s:
+            raise ValueError(f"probe_settle_s must be in [0, duration_s), got "
+                             f"{self.probe_settle_s}")
 
     @property
     def n_steps(self) -> int:
@@ -207,7 +218,10 @@ class RunMetrics(NamedTuple):
     #                                   peak error (≥ 0.002°) in that 1 s, max over reversals
     track_lost_fraction: jnp.ndarray  # IK periods with the target out of the tracker's view
     probe_dft: jnp.ndarray            # (4,) V·steps: Σ v_c cos, Σ v_c sin, Σ v_a cos, Σ v_a sin
-    #                                   of the probed joint after PROBE_SETTLE_S (NaN: none)
+    #                                   of the probed joint after SimSpec.probe_settle_s (NaN:
+    #                                   none); probe_signal reference: Σ d cos, Σ d sin of the
+    #                                   reference's sine d (rad) and Σ q cos, Σ q sin of the
+    #                                   load angle after the step
     trace_deg: jnp.ndarray            # (n_trace,) LOS error samples
     los_azel_deg: jnp.ndarray         # (n_trace, 2) LOS azimuth/elevation (base frame), deg
 
@@ -240,8 +254,11 @@ class Traced(NamedTuple):
 
     metrics: RunMetrics
     signals: TraceSignals
-#: s of run before the loop-breaking probe's lock-in sums start (analysis/margins.py)
+#: s of run before the loop-breaking probe's lock-in sums start (analysis/margins.py;
+#: SimSpec.probe_settle_s's default)
 PROBE_SETTLE_S = 0.5
+#: where a probe's sine enters (SimSpec.probe_signal)
+PROBE_SIGNALS = ("voltage", "reference")
 
 
 def _target_base(case: Case, plant_state, t, phase=0.0):
@@ -494,7 +511,8 @@ class Command(NamedTuple):
     enc_delay: Any      # the encoder delay line after the read
     voltage_delay: Any  # the computation delay line after the step
     probe: Any = None   # (2,) V: the probed joint's controller voltage and the voltage
-    #                     applied (with the loop-breaking sine), or None
+    #                     applied (with the loop-breaking sine), or None; probe_signal
+    #                     reference: (2,) rad, the sine d and the reference it moved
     reference: Any = None  # (n,) rad: the reference angle the controller tracked
 
 
@@ -511,11 +529,16 @@ def command(lp: _Loop, period: _Period, state: LoopState, j) -> Command:
     enc_delay, q_meas = sens.delay_step(state.sensors.enc_delay, state.sensors.q_meas, jnp)
     # control
     ref, hold = _hold(lp, state, q_meas, ref)
+    j_p = spec.probe_joint
+    if j_p >= 0:
+        d = lp.case.probe[0] * jnp.sin((2.0 * jnp.pi) * lp.case.probe[1] * t)
+    if j_p >= 0 and spec.probe_signal == "reference":   # q_r + d(t) (analysis/bandwidth.py)
+        ref = (ref[0].at[j_p].add(d),) + tuple(ref[1:])
     v, cs, sat = _control(lp, state.controller, state.sensors.aux, q_meas, ref)
     probe = None
-    if spec.probe_joint >= 0:   # break the loop at the motor voltage: v_a = v_c + d(t)
-        j_p = spec.probe_joint
-        d = lp.case.probe[0] * jnp.sin((2.0 * jnp.pi) * lp.case.probe[1] * t)
+    if j_p >= 0 and spec.probe_signal == "reference":
+        probe = jnp.stack([d, ref[0][j_p]])
+    elif j_p >= 0:   # break the loop at the motor voltage: v_a = v_c + d(t)
         probe = jnp.stack([v[j_p], v[j_p] + d])
         v = v.at[j_p].add(d)
     v_delay, v = sens.delay_step(state.voltage_delay, v, jnp)   # computation delay
@@ -555,8 +578,10 @@ def control_step(lp: _Loop, period: _Period, state: LoopState, j):
         lp.th_coef, state.thermal, model.resistance * info.current_sq_mean, jnp))
     sums = _accumulate(lp, state.sums, s + 1, t1, err, e_vec, err_enc, info, sat, th)
     if probe is not None:   # lock-in sums of the probe at its frequency (analysis/margins.py)
+        if spec.probe_signal == "reference":   # the sine and the load angle after the step
+            probe = jnp.stack([probe[0], ps.q[spec.probe_joint]])
         w = (2.0 * jnp.pi) * case.probe[1] * t
-        on = (t >= PROBE_SETTLE_S).astype(lp.dtype)
+        on = (t >= spec.probe_settle_s).astype(lp.dtype)
         cs_ = jnp.stack([jnp.cos(w), jnp.sin(w)])
         sums = sums._replace(probe=sums.probe + on * jnp.concatenate(
             [probe[0] * cs_, probe[1] * cs_]))
