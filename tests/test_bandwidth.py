@@ -171,3 +171,13 @@ def test_section_tables_and_figure(tmp_path):
     assert "| stabilised design | azimuth | — | 45 | 45 | — |" in text
     assert "no base-motion input" in text and "| 1 | ≤ -30.0 | -40.0 |" in text
     assert f"]({name})" in text
+
+
+@pytest.mark.parametrize("freqs, fragment", [("1.5", "whole number of periods"),
+                                             ("5,2", "ascending"), ("x", "comma list"),
+                                             ("0,3", "(0, 1000]")])
+def test_bench_loop_bad_tracking_freqs(run_cli, tmp_path, freqs, fragment):
+    from conftest import assert_one_line_error
+
+    rc, _, err = run_cli(["bench", "loop", "--tracking-freqs", freqs, "--out", tmp_path])
+    assert_one_line_error(rc, err, "--tracking-freqs", fragment)
