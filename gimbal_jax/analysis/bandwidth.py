@@ -175,7 +175,8 @@ def measure_tracking(cfg, freqs=FREQUENCIES_HZ, amplitude_deg: float = 0.05, see
         out[joint.name] = res
     out["_meta"] = dict(amplitude_deg=amplitude_deg, duration_s=duration_s, settle_s=settle_s,
                         seed=seed, solver=solver, ik_rate_hz=ik_rate_hz,
-                        control_rate_hz=cfg.hardware.control_rate_hz)
+                        control_rate_hz=cfg.hardware.control_rate_hz,
+                        backlash_deg=float(cfg.hardware.gearhead.backlash_deg))
     return out
 
 
@@ -380,7 +381,12 @@ def bandwidth_figure(results: dict, path: str, iso: dict | None = None,
         ax = axes[0, -1]
         for c, lab in zip(colours, iso):
             r = iso[lab]
-            ax.semilogx(r["freq_hz"], r["iso_db"], "o", color=c, ms=4, label=f"{lab}: measured")
+            fi, vi = np.asarray(r["freq_hz"]), np.asarray(r["iso_db"])
+            b = np.asarray(r["bound"], bool)
+            ax.semilogx(fi[~b], vi[~b], "o", color=c, ms=4, label=f"{lab}: measured")
+            if b.any():
+                ax.semilogx(fi[b], vi[b], "v", color=c, ms=5,
+                            label=f"{lab}: measured, a bound (≤)")
             for ls, (j, v) in zip(("-", ":", "-."), beside[lab]["sensitivity_db"].items()):
                 ax.semilogx(beside[lab]["freq_hz"], v, ls, color=c, lw=1.0,
                             label=f"{lab}: linear |1 − T| {j}")
@@ -424,6 +430,13 @@ def bandwidth_section(results: dict, figure: str | None = None, iso: dict | None
                          + ", ".join(f"{n} {j} runs" for j, n in sat.items())
                          + " (the sine's amplitude "
                          f"{m['_meta']['amplitude_deg']:g}° at its highest frequencies)")
+    for label, r in results.items():
+        m = r["measured"]["_meta"]
+        if m.get("backlash_deg", 0.0) > 0:
+            notes.append(f"{label}: its gear has {m['backlash_deg']:g}° of backlash, which the "
+                         "linear model leaves out (teeth in contact): the measured curve depends "
+                         f"on the sine's amplitude ({m['amplitude_deg']:g}° here); a sine "
+                         "inside the free play leaves the load where it is.")
     md += [""] + ([" ".join(notes), ""] if notes else [])
     md += response_table(results)
     if iso:
