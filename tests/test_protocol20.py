@@ -208,9 +208,10 @@ def test_claim_rows_follow_the_one_rule():
     assert by["hardware_protocol_sim"]["verdict"] == verdicts.absolute(0.10, stats.describe(sv))
     assert by["hardware_protocol_sim"]["verdict"].startswith("does not hold")
     assert by["hardware_protocol_sd"]["verdict"] == verdicts.absolute(0.04, P20.sd_interval(hv))
-    assert by["hardware_protocol_hil_vs_sim"]["verdict"] == verdicts.comparison(
-        "hardware loop", "simulator", stats.relative_change(sv, hv))
-    assert "higher than" in by["hardware_protocol_hil_vs_sim"]["verdict"]
+    # the paper's +100 % (0.10° against 0.05°), read against the paired interval
+    assert by["hardware_protocol_hil_vs_sim"]["verdict"] == verdicts.relative(
+        100.0, stats.relative_change_resolved(sv, hv))
+    assert by["hardware_protocol_hil_vs_sim"]["verdict"] == "holds"
     assert by["hardware_protocol_hil"]["verdict"] == "holds"
     assert by["hardware_protocol_sd_within"]["verdict"] == "holds"   # all exactly 0.04
     for r in rows:

@@ -81,11 +81,13 @@ def _sweep(ledger, section: str, spec_file: str, run_dir: str):
 
 def _timed(ledger, section: str, what: str, runs: int, fn, unit: str = "runs"):
     """fn() with its runs (or IK solves: ``unit``) and wall time on the ledger (the sine
-    sweeps, the hardware loop, the IK-only studies)."""
+    sweeps, the hardware loop, the IK-only studies); ``runs`` may be a function of
+    fn's result."""
     t0 = time.perf_counter()
     out = fn()
     if ledger is not None:
-        ledger.add(section, what, runs, time.perf_counter() - t0, unit=unit)
+        ledger.add(section, what, runs(out) if callable(runs) else runs,
+                   time.perf_counter() - t0, unit=unit)
     return out
 
 
@@ -451,9 +453,9 @@ def run(args) -> int:
     print(f"reproduce: {spec_path} with {args.seeds} seeds → {run_dir}")
     _sweep(ledger, "paper protocol", spec_file, run_dir)
     rows = load_results(run_dir)
-    lat = _timed(ledger, "paper protocol", "single-solve latency (IK alone, per solver)", 0,
+    lat = _timed(ledger, "paper protocol", "single-solve latency (IK alone, per solver)",
+                 lambda lat: sum(v["n"] for v in lat.values()),
                  lambda: latency(sorted({r["solver"] for r in rows})), unit="IK solves")
-    ledger.entries[-1]["runs"] = sum(v["n"] for v in lat.values())
     short = [] if dur is None else [
         f"**Runs of {dur:g} s (`--duration {dur:g}`), not the paper's 8 s.**  A quick check of "
         "the pipeline: the disturbances act in [1, 5] s, so "
@@ -551,10 +553,10 @@ def claim_studies(out: str, seeds: int, duration: float | None, ledger, paper_ro
                   _ik_solves(shipped_path("sweeps", "ik_convergence.yaml")),
                   lambda: ik_study.run_convergence(shipped_path("sweeps", "ik_convergence.yaml"),
                                                    d), unit="IK solves")
-    comp = _timed(ledger, "claim studies", "IK time and work against n, N, G", 0,
+    comp = _timed(ledger, "claim studies", "IK time and work against n, N, G",
+                  lambda comp: int(comp.get("cost", {}).get("solves", 0)),
                   lambda: ik_study.run_complexity(shipped_path("sweeps", "ik_complexity.yaml"),
                                                   d), unit="IK solves")
-    ledger.entries[-1]["runs"] = int(comp.get("cost", {}).get("solves", 0))
     md += ik_study.section(conv, comp, figure_dir)
     rows += ik_study.claim_rows(conv, comp)
     # claims 2-4: three axes, reversals and joint limits, the IK-only workspace check
@@ -567,11 +569,10 @@ def claim_studies(out: str, seeds: int, duration: float | None, ledger, paper_ro
     two_cfg = shipped_path("configs", "gimbal", "two_axis.yaml")
     three_cfg = shipped_path("configs", "gimbal", "three_axis.yaml")
     load_config(three_cfg)   # a broken shipped config fails here, with its file named
-    ws = _timed(ledger, "claim studies", "IK-only workspace, limits, 2 vs 3 axes", 0,
+    ws = _timed(ledger, "claim studies", "IK-only workspace, limits, 2 vs 3 axes", _ws_solves,
                 lambda: ik_workspace.ik_workspace(
                     two_cfg, three_cfg, track_duration_s=8.0 if duration is None else duration),
                 unit="IK solves")
-    ledger.entries[-1]["runs"] = _ws_solves(ws)
     from ..experiments.store import atomic_write_json
     from ..base import json_safe
     atomic_write_json(os.path.join(rdir, "ik_workspace.json"), json_safe(ws))

@@ -385,5 +385,8 @@ def counts(md_rows: list[str]) -> dict:
     for line in md_rows[2:]:
         verdict = line.split(" | ")[5]
         head = verdict.split(" (")[0].split(";")[0]
+        if ": " in head:          # one verdict per solver ("fabrik: holds …; de: …")
+            parts = {p.split(": ", 1)[-1].split(" (")[0] for p in verdict.split("; ")}
+            head = parts.pop() if len(parts) == 1 else "mixed (per solver)"
         out[head] = out.get(head, 0) + 1
     return out

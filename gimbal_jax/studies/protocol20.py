@@ -304,9 +304,9 @@ def figures(sim_rows: Sequence[dict], hil_rows: Sequence[dict]) -> dict:
     out["sd_hil"] = sd_interval(_values(hil, METRIC))
     out["sd_within_hil"] = stats.describe(_values(hil, "encoder_los_error_sd_deg"))
     x, y = _paired(sim, hil, METRIC)
-    out["hil_vs_sim"] = stats.relative_change(x, y)
+    out["hil_vs_sim"] = stats.relative_change_resolved(x, y)
     x, y = _paired(sim, hil, "los_error_deg")
-    out["hil_vs_sim_payload"] = stats.relative_change(x, y)
+    out["hil_vs_sim_payload"] = stats.relative_change_resolved(x, y)
     return out
 
 
@@ -346,9 +346,10 @@ def claim_rows(sim_rows: Sequence[dict], hil_rows: Sequence[dict]) -> list[dict]
                        verdicts.absolute(PAPER_SD_DEG, sdw)),
         verdicts.claim("hardware_protocol_hil_vs_sim", QUOTE, f"{setting}; hardware loop "
                        "against the simulator, paired by seed (relative change)",
-                       f"higher on hardware ({PAPER_MEAN_DEG:.2f}° vs {PAPER_SIM_DEG:.2f}° "
-                       "in simulation)", _fmt_rc(rc),
-                       verdicts.comparison("hardware loop", "simulator", rc)),
+                       f"{100 * (PAPER_MEAN_DEG / PAPER_SIM_DEG - 1):+.0f} % (higher on "
+                       f"hardware: {PAPER_MEAN_DEG:.2f}° vs {PAPER_SIM_DEG:.2f}° in "
+                       "simulation)", _fmt_rc(rc),
+                       verdicts.relative(100 * (PAPER_MEAN_DEG / PAPER_SIM_DEG - 1), rc)),
     ]
     return rows
 
