@@ -73,6 +73,10 @@ def test_lockin_reads_a_discrete_first_order_loop():
     z = np.exp(2j * math.pi * np.asarray(freqs) * dt)
     exact = (1 - a) / (z - a)                      # q_k against r_k
     np.testing.assert_allclose(T, exact, rtol=1e-6, atol=1e-9)
+    # a seed axis (F, seeds, 4), as measure_tracking reads it: the same T per seed
+    both = bw.response_from_sums(np.stack([probe, probe], 1), np.stack([rest, rest], 1),
+                                 np.asarray(freqs)[:, None], dt)
+    np.testing.assert_allclose(both, np.stack([exact, exact], 1), rtol=1e-6, atol=1e-9)
     # without the e^{−jωΔt}, the phase would lead by ωΔt (72° at 200 Hz): checked above
     # B2 on a fine grid of the exact response against the discrete closed form
     th = math.acos((1 + a * a - 2 * (1 - a) ** 2) / (2 * a))
@@ -133,7 +137,7 @@ def test_nonlinear_sweep_agrees_with_linear_at_low_frequency():
     cfg = load_config(STAB)
     freqs = [2.0, 10.0]
     m = bw.measure_tracking(cfg, freqs, amplitude_deg=0.05, solver="analytic",
-                            duration_s=1.5, settle_s=1.0, joints=[0])
+                            duration_s=1.5, settle_s=1.0, joints=[0], seeds=(0, 1))
     lin = bw.linear_tracking(cfg, freqs)
     assert list(bw._joints(m)) == ["azimuth"]
     mg, lg = np.asarray(m["azimuth"]["gain_db"]), np.asarray(lin["azimuth"]["gain_db"])
@@ -142,6 +146,7 @@ def test_nonlinear_sweep_agrees_with_linear_at_low_frequency():
     np.testing.assert_allclose(mp, lp, atol=2.0)
     assert lp[1] < -10.0          # 10 Hz is well inside the loop: a phase lag to match
     assert m["azimuth"]["saturated_runs"] == 0
+    assert len(m["azimuth"]["bandwidth_hz_seeds"]) == 2 and m["_meta"]["seeds"] == [0, 1]
 
 
 def _synthetic(label_bw):
@@ -152,13 +157,15 @@ def _synthetic(label_bw):
                    bandwidth_hz=b_meas, peak_gain_db=0.0, saturated_runs=0)
         lin = dict(row, bandwidth_hz=b_lin, grid_bandwidth_hz=b_lin)
         out[label] = {"measured": {"azimuth": row, "_meta": dict(
-            amplitude_deg=0.05, duration_s=2.0, settle_s=1.0, seed=0, solver="hybrid",
+            amplitude_deg=0.05, duration_s=2.0, settle_s=1.0, seeds=[0, 1], solver="hybrid",
             ik_rate_hz=50.0, control_rate_hz=4000)}, "linear": {"azimuth": lin}}
     return out
 
 
 def test_section_tables_and_figure(tmp_path):
     res = _synthetic({"paper design": (10.0, 12.0), "stabilised design": (math.nan, 45.0)})
+    res["paper design"]["measured"]["azimuth"]["bandwidth_ci"] = dict(n=2, mean=10.0,
+                                                                      ci_low=9.0, ci_high=11.0)
     iso = {lab: dict(freq_hz=[1.0, 10.0], iso_db=[-30.0, -5.0], bound=[True, False])
            for lab in res}
     beside = {lab: {"freq_hz": [1.0, 10.0], "sensitivity_db": {"azimuth": [-40.0, -8.0]}}
@@ -167,7 +174,8 @@ def test_section_tables_and_figure(tmp_path):
     assert (tmp_path / name).stat().st_size > 1000
     md = bw.bandwidth_section(res, name, iso, beside)
     text = "\n".join(md)
-    assert "| paper design | azimuth | 10 | 12 | 12 | 0.83 |" in text
+    assert "| paper design | azimuth | 10.0 [9.00, 11.0] (n 2) | 12 | 12 | 0.83 |" in text
+    assert "averaged over 2 seed(s)" in text
     assert "| stabilised design | azimuth | — | 45 | 45 | — |" in text
     assert "no base-motion input" in text and "| 1 | ≤ -30.0 | -40.0 |" in text
     assert f"]({name})" in text

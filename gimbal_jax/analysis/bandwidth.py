@@ -69,8 +69,9 @@ DB3 = 20.0 * math.log10(math.sqrt(0.5))   # −3.01 dB
 
 
 def response_from_sums(probe_dft, rest_dft, freq_hz, dt: float):
-    """T (complex, (F,)) of B1 from the lock-in sums (F, 4) of the probed runs and of the
-    same seeds' runs without the sine (SimDFT order: Σ d cos, Σ d sin, Σ q cos, Σ q sin)."""
+    """T (complex, (...,)) of B1 from the lock-in sums (..., 4) of the probed runs and of the
+    same seeds' runs without the sine (RunMetrics.probe_dft of a reference probe: Σ d cos,
+    Σ d sin, Σ q cos, Σ q sin); freq_hz broadcasts against (...,)."""
     d, q = phasors(probe_dft)
     _, q0 = phasors(rest_dft)
     w = 2.0 * math.pi * np.asarray(freq_hz, float) * dt
@@ -118,23 +119,27 @@ def step_pose(cfg) -> np.ndarray:
     return np.asarray(res.q, np.float64)
 
 
-def measure_tracking(cfg, freqs=FREQUENCIES_HZ, amplitude_deg: float = 0.05, seed: int = 0,
+def measure_tracking(cfg, freqs=FREQUENCIES_HZ, amplitude_deg: float = 0.05, seeds=(0,),
                      solver: str = "hybrid", duration_s: float = DURATION_S,
                      settle_s: float = SETTLE_S, ik_rate_hz: float = 50.0,
                      chunk_size=None, joints=None) -> dict:
     """B1/B2 of a config's closed loop, per joint: {joint name: {"freq_hz", "T_re", "T_im",
-    "gain_db", "phase_deg", "bandwidth_hz", "dc_gain", "peak_gain_db",
-    "saturated_runs"}}, plus "_meta" (amplitude, run length, window, seed, solver).
+    "gain_db", "phase_deg" (of T averaged over the seeds, (F,)), "bandwidth_hz",
+    "dc_gain", "peak_gain_db" (B2 of that mean), "bandwidth_hz_seeds" (B2 of each seed's
+    T), "bandwidth_ci" (stats.describe of those: n, mean, ci_low, ci_high; None for one
+    seed), "saturated_runs"}}, plus "_meta" (amplitude, run length, window, seeds, solver).
 
-    freqs: ascending Hz, each a whole number of periods in [settle_s, duration_s); one
-    batch per joint of 2·len(freqs) runs (with and without the sine); joints: the joint
-    indices to probe (default every joint)."""
+    freqs: ascending Hz, each a whole number of periods in [settle_s, duration_s); seeds:
+    distinct replicates (initial joint error, backlash gap position, noise draws); one
+    batch per joint of 2·len(freqs)·len(seeds) runs (with and without the sine); joints:
+    the joint indices to probe (default every joint)."""
     import jax
 
     from ..model.plant import plant_model_from_config
     from ..sim import SimSpec, make_cases, run_batch
     from ..sim.controller import controller_from_config
     from ..sim.loop import sim_controller_keywords
+    from ..experiments.stats import describe
     from ..solvers import get_solver
 
     freqs = [float(f) for f in freqs]
@@ -149,6 +154,10 @@ def measure_tracking(cfg, freqs=FREQUENCIES_HZ, amplitude_deg: float = 0.05, see
     plant = plant_model_from_config(cfg)
     ctl = controller_from_config(cfg, plant, dt)
     amp = math.radians(amplitude_deg)
+    seeds = tuple(int(x) for x in seeds)
+    n, n_s = len(freqs), len(seeds)
+    if not n_s:
+        raise ValueError("expected at least one seed")
     out = {}
     for j, joint in enumerate(cfg.gimbal.joints):
         if joints is not None and j not in joints:
@@ -158,23 +167,32 @@ def measure_tracking(cfg, freqs=FREQUENCIES_HZ, amplitude_deg: float = 0.05, see
                        probe_joint=j, probe_signal="reference", probe_settle_s=settle_s,
                        **sim_controller_keywords(cfg.controller, dt))
         cases = make_cases(plant, get_solver(solver).default_params(), scenarios=("none",),
-                           trajectories=("step",), seeds=(seed,), gains=ctl.gains,
+                           trajectories=("step",), seeds=seeds, gains=ctl.gains,
                            predictor=ctl.predictor_params)
-        n = len(freqs)
-        cases = jax.tree.map(lambda x: np.asarray(x)[np.zeros(2 * n, int)], cases)
-        probe = np.stack([np.r_[np.full(n, amp), np.zeros(n)], np.r_[freqs, freqs]], axis=1)
+        # rows (with/without the sine, frequency, seed), the seed fastest
+        cases = jax.tree.map(lambda x: np.asarray(x)[np.tile(np.arange(n_s), 2 * n)], cases)
+        probe = np.stack([np.repeat(np.r_[np.full(n, amp), np.zeros(n)], n_s),
+                          np.repeat(np.r_[freqs, freqs], n_s)], axis=1)
         cases = cases._replace(probe=probe.astype(np.asarray(cases.distance).dtype))
         m = run_batch(spec, cases, chunk_size=chunk_size)
-        s = np.asarray(m.probe_dft, np.float64)                      # (2F, 4)
-        T = response_from_sums(s[:n], s[n:], freqs, dt)
+        s = np.asarray(m.probe_dft, np.float64).reshape(2, n, n_s, 4)
+        Ts = response_from_sums(s[0], s[1], np.asarray(freqs)[:, None], dt)   # (F, seeds)
+        T = Ts.mean(axis=1)
         res = bandwidth_from_response(freqs, T)
+        per_seed = [bandwidth_from_response(freqs, Ts[:, i])["bandwidth_hz"]
+                    for i in range(n_s)]
+        ci = None
+        if n_s >= 2:
+            d = describe(per_seed)
+            ci = {k: d[k] for k in ("n", "mean", "ci_low", "ci_high")}
         res.update(freq_hz=freqs, T_re=T.real.tolist(), T_im=T.imag.tolist(),
                    gain_db=(20 * np.log10(np.abs(T))).tolist(),
-                   phase_deg=_phase_deg(T).tolist(),
-                   saturated_runs=int(np.sum(np.asarray(m.saturated_steps)[:n] > 0)))
+                   phase_deg=_phase_deg(T).tolist(), bandwidth_hz_seeds=per_seed,
+                   bandwidth_ci=ci,
+                   saturated_runs=int(np.sum(np.asarray(m.saturated_steps)[:n * n_s] > 0)))
         out[joint.name] = res
     out["_meta"] = dict(amplitude_deg=amplitude_deg, duration_s=duration_s, settle_s=settle_s,
-                        seed=seed, solver=solver, ik_rate_hz=ik_rate_hz,
+                        seeds=list(seeds), solver=solver, ik_rate_hz=ik_rate_hz,
                         control_rate_hz=cfg.hardware.control_rate_hz,
                         backlash_deg=float(cfg.hardware.gearhead.backlash_deg))
     return out
@@ -184,7 +202,7 @@ def measure_tracking(cfg, freqs=FREQUENCIES_HZ, amplitude_deg: float = 0.05, see
 DESIGNS = {"paper design": "two_axis", "stabilised design": "two_axis_stabilised"}
 
 
-def measure_designs(freqs=FREQUENCIES_HZ, solver: str = "hybrid", seed: int = 0,
+def measure_designs(freqs=FREQUENCIES_HZ, solver: str = "hybrid", seeds=(0,),
                     fine_points: int = 200, amplitudes=None, chunk_size=None) -> dict:
     """Both shipped designs: {label: {"measured": measure_tracking (at AMPLITUDES_DEG),
     "linear": linear_tracking on freqs, "linear_fine": linear_tracking on ``fine_points``
@@ -202,7 +220,7 @@ def measure_designs(freqs=FREQUENCIES_HZ, solver: str = "hybrid", seed: int = 0,
         cfg = load_config(shipped_path("configs", "gimbal", f"{name}.yaml"))
         pose = step_pose(cfg)
         fine = np.geomspace(0.5, 0.98 * 0.5 * cfg.hardware.control_rate_hz, fine_points)
-        out[label] = {"measured": measure_tracking(cfg, freqs, amplitudes[label], seed, solver,
+        out[label] = {"measured": measure_tracking(cfg, freqs, amplitudes[label], seeds, solver,
                                                    chunk_size=chunk_size),
                       "linear": linear_tracking(cfg, freqs, pose),
                       "linear_fine": linear_tracking(cfg, fine, pose),
@@ -292,7 +310,12 @@ def bandwidth_table(results: dict) -> list[str]:
         for joint in _joints(meas):
             m, li = meas[joint], lin[joint]
             ratio = m["bandwidth_hz"] / li["bandwidth_hz"]
-            md.append(f"| {label} | {joint} | {_fmt(m['bandwidth_hz'])} | "
+            ci = m.get("bandwidth_ci")
+            cell = _fmt(m["bandwidth_hz"], "#.3g")
+            if ci and math.isfinite(ci["ci_low"]):
+                cell += (f" [{_fmt(ci['ci_low'], '#.3g')}, {_fmt(ci['ci_high'], '#.3g')}] "
+                         f"(n {ci['n']})")
+            md.append(f"| {label} | {joint} | {cell} | "
                       f"{_fmt(li['grid_bandwidth_hz'])} | {_fmt(li['bandwidth_hz'])} | "
                       f"{_fmt(ratio, '.2f')} | {_fmt(m['peak_gain_db'], '.1f')} | "
                       f"{_fmt(li['peak_gain_db'], '.1f')} |")
@@ -418,8 +441,10 @@ def bandwidth_section(results: dict, figure: str | None = None, iso: dict | None
           "−3 dB crossing below the gain at the lowest frequency, interpolated in "
           "(log f, dB) (B2).  Linear: gimbal-jax linearise's model at the pose held "
           "(C_q (zI − Φ)⁻¹ Γ_r; its bandwidth as linearise prints it, and by B2 on the "
-          "measured grid) (B3).  One seed per frequency: the difference of two runs with "
-          "the same noise draws has no noise to average.", ""]
+          f"measured grid) (B3).  Measured: B2 of T averaged over {len(meta['seeds'])} "
+          "seed(s) (distinct replicates: initial joint error, gear-gap position, noise "
+          "draws), with the 95 % CI of the mean of the seeds' own bandwidths "
+          "(experiments/stats.describe) where there are two or more.", ""]
     md += bandwidth_table(results)
     notes = []
     for label, r in results.items():

@@ -31,7 +31,8 @@ HELP = ("isolation, tracking bandwidth and margins of both designs by sine sweep
 def add_arguments(p) -> None:
     p.add_argument("--freqs", default=None,
                    help="frequencies, Hz (comma list; default 1,2,5,10,20,50,100,200)")
-    p.add_argument("--seeds", type=int, default=2, help="seeds per frequency")
+    p.add_argument("--seeds", type=int, default=2,
+                   help="seeds per frequency (isolation and tracking sweeps)")
     p.add_argument("--tracking-freqs", default=None,
                    help="frequencies of the tracking sweep, Hz (comma list, ascending, whole "
                         "numbers of periods in its 1 s window; default "
@@ -85,7 +86,6 @@ def _tracking_freqs(text):
 def run(args, out_dir: str) -> int:
     from ..base import UserError
     from ..analysis import bandwidth as bw
-    from ..analysis.isolation import AMPLITUDES, DURATION_S, SETTLE_S, isolation_table
     from ..experiments.store import atomic_write_json
 
     freqs = None
@@ -113,12 +113,29 @@ def run(args, out_dir: str) -> int:
     margins_wall = time.perf_counter() - t0
     margins_lin = config_margins(stab_cfg)
     beside = bw.isolation_beside_designs(res)
-    tracking = None if tfreqs is None else bw.measure_designs(tfreqs)
+    tracking = (None if tfreqs is None
+                else bw.measure_designs(tfreqs, seeds=tuple(range(args.seeds))))
     rep = {"machine": machine_info(), "designs": res, "margins": margins,
            "margins_linear": margins_lin, "margins_wall_s": margins_wall,
-           "isolation_linear": beside, "tracking": tracking}
+           "isolation_linear": beside, "tracking": tracking, "seeds": args.seeds}
     os.makedirs(out_dir, exist_ok=True)
     atomic_write_json(os.path.join(out_dir, "loop.json"), rep)
+    png = write_report(rep, out_dir)
+    print(f"wrote {os.path.join(out_dir, 'loop.md')}, loop.json"
+          + (f" and {png}" if png else ""))
+    return 0
+
+
+def write_report(rep: dict, out_dir: str):
+    """loop.md (and loop_bandwidth.png with a tracking sweep) from the measured ``rep``
+    (loop.json's document); returns the figure's name or None."""
+    from ..analysis import bandwidth as bw
+    from ..analysis.isolation import AMPLITUDES, DURATION_S, SETTLE_S, isolation_table
+
+    res, margins, margins_lin = rep["designs"], rep["margins"], rep["margins_linear"]
+    beside, tracking = rep["isolation_linear"], rep["tracking"]
+    seeds = rep.get("seeds", len(next(iter(res.values()))["seeds"]))
+    margins_wall = rep["margins_wall_s"]
     md = ["# Frequency response by sine sweeps (gimbal-jax bench loop)", "",
           header_markdown(rep["machine"]), "", "## Base-motion isolation",
           "", "Base pitch and yaw sinusoids of amplitude min(θ_max, ω_max/2πf) each ("
@@ -128,7 +145,7 @@ def run(args, out_dir: str) -> int:
           f"runs, the LOS error's RMS after {SETTLE_S:g} s; isolation = the RMS excess over "
           "the same seed with the base at rest, over the base angle's RMS "
           "(analysis/isolation.py, I1), mean over "
-          f"{args.seeds} seeds, dB.  ≤: the excess is below 5 % of the rest run's RMS (the "
+          f"{seeds} seeds, dB.  ≤: the excess is below 5 % of the rest run's RMS (the "
           "run's resolution); the bound is given.  Hybrid IK at 50 Hz, the ideal tracker, "
           "each design's own config (the stabilised design with its base IMU).", ""]
     md += isolation_table(res)
@@ -170,6 +187,4 @@ def run(args, out_dir: str) -> int:
                                                         ""]
     with open(os.path.join(out_dir, "loop.md"), "w", encoding="utf-8") as fh:
         fh.write("\n".join(md))
-    print(f"wrote {os.path.join(out_dir, 'loop.md')}, loop.json"
-          + (f" and {png}" if png else ""))
-    return 0
+    return png
