@@ -227,16 +227,19 @@ def test_dof_ranking_consistent():
     assert "10 of 10 pairs ordered" in r["ours"]
     swapped = _rows(lambda s, tr: {"pso": 2.5, "ga": 3.0}.get(s, BASE[s]))
     v = C.claim_rows(two, swapped, None, None)[2]["verdict"]
-    assert v.startswith("does not hold") and "pso against ga" in v
-    # a pair tied on two axes has no order to keep: still consistent, and listed
+    assert v.startswith("does not hold") and "pso vs ga" in v
+    # a pair tied on both: consistent, and listed
     tied = _rows(lambda s, tr: 1.0 if s in ("fabrik", "hybrid") else BASE[s])
     r = C.claim_rows(tied, tied, None, None)[2]
     assert r["verdict"] == "holds" and "tied on two axes: fabrik/hybrid" in r["ours"]
-    # every pair tied on two axes: no ranking to keep, said so
+    # every pair tied on two axes and ordered on three: the relations changed
     flat = _rows(lambda s, tr: 1.0, extra=lambda s, tr, r: {
         "los_error_deg": _noise(r["scenario"], tr, r["seed"])})      # the same for all
     v = C.claim_rows(flat, three, None, None)[2]["verdict"]
-    assert v.startswith("not tested (") and "no ranking to keep" in v
+    assert v.startswith("does not hold (10 of 10 comparisons change") and \
+        "no difference → lower" in v
+    # tied on both: holds
+    assert C.claim_rows(flat, flat, None, None)[2]["verdict"] == "holds"
 
 
 def _ik_ws(ratio=1.5, sd_de=0.5, sd_fab=1.0, osc_de=0.1, osc_fab=1.0):

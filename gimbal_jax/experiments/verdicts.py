@@ -241,7 +241,7 @@ def claim(id: str, claim: str, setting: str, paper: str, ours: str, verdict: str
             "verdict": verdict, "design": design}
 
 
-__all__ = ["ALPHA", "RULE", "absolute", "claim", "comparison", "direction", "holm_floor",
+__all__ = ["ALPHA", "RULE", "absolute", "claim", "comparison", "consistent", "direction", "holm_floor",
            "holm_floor_note", "lower_bound", "not_testable", "not_tested", "ordering", "ratio", "relative"]
 
 
@@ -256,3 +256,25 @@ def lower_bound(paper: float, ours_lo: float, ours_hi: float, what: str) -> str:
     if ours_lo > paper:
         return "does not hold (our lower bound already exceeds it)"
     return f"not testable (ours is a lower bound only: {what})"
+
+
+def consistent(pairs: Mapping[str, tuple[Mapping, Mapping]]) -> str:
+    """"relative performances remain consistent" between two settings: ``pairs`` maps a
+    comparison's label to its paired relative changes (rc_first, rc_second).  Holds when
+    every comparison reads the same (:func:`direction`: lower, higher or no difference
+    shown) in both; does not hold when any reading changes, naming them — a tie that
+    becomes a difference is a change too; not testable when a reading is undefined."""
+    if not pairs:
+        return not_tested("nothing to compare")
+    changed = []
+    for label, (a, b) in pairs.items():
+        da, db = direction(a), direction(b)
+        if da is None or db is None:
+            return not_testable("pairs")
+        if da != db:
+            word = {"lower": "lower", "higher": "higher", "none": "no difference"}
+            changed.append(f"{label}: {word[da]} → {word[db]}")
+    if not changed:
+        return "holds"
+    return f"does not hold ({len(changed)} of {len(pairs)} comparisons change: " \
+           + "; ".join(changed) + ")"

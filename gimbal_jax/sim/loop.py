@@ -132,7 +132,7 @@ class SimSpec:
         if self.probe_signal not in PROBE_SIGNALS:
             raise ValueError(f"probe_signal must be one of {PROBE_SIGNALS}, got "
                              f"{self.probe_signal!r}")
-        if not 0.0 <= self.probe_settle_s < self.duration_s:
+        if self.probe_joint >= 0 and not 0.0 <= self.probe_settle_s < self.duration_s:
             raise ValueError(f"probe_settle_s must be in [0, duration_s), got "
                              f"{self.probe_settle_s}")
 

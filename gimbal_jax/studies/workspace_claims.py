@@ -262,9 +262,9 @@ def _kendall_tau(x: Sequence[float], y: Sequence[float]) -> float:
 def _dof_ranking(paper_rows, three_rows) -> dict:
     cid = "dof_ranking_consistent"
     setting = ("paper protocol (S1–S3 × circular, sinusoidal, step, moving45) on two_axis.yaml "
-               "and three_axis.yaml; mean LOS error; consistent = every solver pair the "
-               "two-axis runs order (paired interval excluding 0) ordered the same way on "
-               "three axes")
+               "and three_axis.yaml; mean LOS error; consistent = every solver pair reads "
+               "the same on both (lower, higher or no difference shown, by its paired "
+               "interval)")
     if not _solvers(three_rows) or not _solvers(paper_rows):
         return V.claim(cid, _quote(cid), setting, "same ranking (no figure)", "–",
                        V.not_tested("the three-axis sweep did not run"))
@@ -282,8 +282,9 @@ def _dof_ranking(paper_rows, three_rows) -> dict:
     if P["tied"]:
         flips = [f"{a}/{b}: {V.comparison(a, b, P['three'][(a, b)])}" for a, b in P["tied"]]
         parts.append("tied on two axes: " + "; ".join(flips))
-    verdict = (V.ordering("two-axis order", P["ordered"]) if P["ordered"] else
-               V.not_tested("the two-axis runs order no pair of solvers: no ranking to keep"))
+    # every pair's reading (lower / higher / no difference) must be the same on both
+    verdict = V.consistent({f"{a} vs {b}": (P["two"][(a, b)], P["three"][(a, b)])
+                            for (a, b) in P["two"] if (a, b) in P["three"]})
     return V.claim(cid, _quote(cid), setting, "same ranking (no figure)", "; ".join(parts),
                    verdict)
 
@@ -522,7 +523,8 @@ def section(paper_rows, three_rows, revlim_rows, ik_ws: Mapping | None) -> list[
     md += ["", "Each comparison is the paired relative change of the means with its 95 % "
            "interval; a claim of the form \"X beats every other\" holds when every one of "
            "its comparisons reads lower (verdicts.ordering).  \"Consistent ranking\" means "
-           "that every pair of solvers ordered on two axes keeps its order on three.", ""]
+           "that every pair of solvers reads the same on three axes as on two (lower, "
+           "higher or no difference shown; verdicts.consistent).", ""]
     for part, title in ((_comparison_table(paper_rows, three_rows, revlim_rows),
                          "**Comparisons.**"),
                         (_dof_table(paper_rows, three_rows, ik_ws),
