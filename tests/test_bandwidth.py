@@ -125,6 +125,10 @@ def test_bad_sweeps_and_probe_specs():
         SimSpec(duration_s=1.0, probe_joint=0, probe_signal="current")
     with pytest.raises(ValueError, match="probe_settle_s"):
         SimSpec(duration_s=1.0, probe_joint=0, probe_settle_s=1.0)
+    # no probe: the settle time does not constrain a short run (reproduce --duration 0.2)
+    assert SimSpec(duration_s=0.2).n_steps == 200
+    with pytest.raises(ValueError, match="probe_settle_s"):
+        SimSpec(duration_s=0.2, probe_joint=0)
 
 
 @pytest.mark.slow
