@@ -10,7 +10,7 @@ import os
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, assert_one_line_error
+from conftest import CONFIGS, assert_one_line_error, write_numpy_artifact
 from gimbal_jax.components import disturbances as D
 from gimbal_jax.config import load_config
 from gimbal_jax.studies import protocol20 as P20
@@ -33,19 +33,7 @@ def cfg():
 def artifact(tmp_path_factory, cfg):
     """The default hybrid in the export format, written with NumPy only (tests/test_hil.py's
     way: the JAX export's ~15 s of compilation is left to gimbal-jax export's own tests)."""
-    from gimbal_jax.config.solver import SolverParams
-    from gimbal_jax.deploy.export import resolved_params
-    from gimbal_jax.runtime.artifact import write_artifact
-    from gimbal_jax.runtime.kinematics import chain_arrays_from_config
-
-    n = cfg.gimbal.n_joints
-    empty = {"selftest_targets": np.zeros((0, 3)), "selftest_q_prev": np.zeros((0, n)),
-             "selftest_fk_q": np.zeros((0, n)), "selftest_fk_camera": np.zeros((0, 3)),
-             "selftest_fk_los": np.zeros((0, 3)), "selftest_status": np.zeros(0, np.int32),
-             "selftest_error": np.zeros(0)}
-    path = tmp_path_factory.mktemp("protocol20") / "solver.npz"
-    write_artifact(str(path), chain_arrays_from_config(cfg.gimbal), empty,
-                   {"solver": resolved_params(SolverParams(), n)})
+    path = write_numpy_artifact(tmp_path_factory.mktemp("protocol20") / "solver.npz", cfg.gimbal)
     return str(path)
 
 
