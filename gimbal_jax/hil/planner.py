@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..components import trajectories as _traj
+from .timing import FF_STEP_S
 
 __all__ = ["Planner", "minimum_jerk", "target_point"]
 
@@ -26,7 +27,7 @@ class Planner:
     its time t + φ, as a simulated replicate's (components/trajectories.py)."""
 
     def __init__(self, solver, trajectory: int, ik_rate_hz: float, max_slew: float,
-                 margin: float, ff_dt: float = 2e-3, phase_s: float = 0.0):
+                 margin: float, ff_dt: float = FF_STEP_S, phase_s: float = 0.0):
         self.solver = solver
         self.trajectory = trajectory
         self.phase_s = float(phase_s)

@@ -60,6 +60,11 @@ host → device
                     device advertises it in INFO's supported bits); accepted with the
                     motors off only; the device misbehaves on purpose for the
                     conformance suite (docs/protocol.md, "Test mode")
+  SET_TARGET  0x09  u32 t_us (device time the target is at), u8 kind (TARGET_POINT:
+                    x, y, z m in the base frame, vx, vy, vz m/s; TARGET_DIRECTION:
+                    a direction of any non-zero length and its rate, 1/s), f4 x, y, z,
+                    f4 vx, vy, vz — optional (INFO's supported bit 9): the device
+                    solves the IK itself (docs/protocol.md, "On-board IK")
 device → host
   TELEMETRY   0x81  u32 boot id, u32 t_us device time, u16 flags (FLAG_*), u8 latched
                     fault code (0: none), u8 n, u16 last SET_POINT sequence applied,
@@ -94,8 +99,9 @@ __all__ = ["ACK", "CLEAR_FAULT", "CONTROLLER_CASCADED_PI", "CONTROLLER_STABILISE
            "GAIN_SETS", "HEADER_SIZE", "HEARTBEAT", "HELLO", "INFO", "LAYOUTS", "Layout",
            "MAX_FRAME", "MAX_JOINTS", "MAX_PAYLOAD", "MESSAGE_NAMES", "NACK", "NACK_NAMES",
            "PROTOCOL_VERSION", "ProtocolError", "SET_GAINS", "SET_POINT", "START",
-           "SeqTracker", "TELEMETRY", "TEST_MODE", "TEST_MODE_NAMES", "crc8", "crc16",
-           "decode_payload", "encode", "encode_frame", "set_gains_parts"]
+           "SET_TARGET", "SeqTracker", "TARGET_DIRECTION", "TARGET_KINDS", "TARGET_POINT",
+           "TELEMETRY", "TEST_MODE", "TEST_MODE_NAMES", "crc8", "crc16", "decode_payload",
+           "encode", "encode_frame", "set_gains_parts", "set_target"]
 
 START = b"\xA5\x5A"
 PROTOCOL_VERSION = 2
@@ -103,7 +109,8 @@ MAX_PAYLOAD = 128
 HEADER_SIZE = 8
 MAX_FRAME = HEADER_SIZE + MAX_PAYLOAD + 2
 
-SET_POINT, SET_GAINS, ENABLE, DISABLE, HEARTBEAT, HELLO, CLEAR_FAULT, TEST_MODE = range(1, 9)
+SET_POINT, SET_GAINS, ENABLE, DISABLE, HEARTBEAT, HELLO, CLEAR_FAULT, TEST_MODE, SET_TARGET = (
+    range(1, 10))
 TELEMETRY, ACK, NACK, FAULT, INFO = 0x81, 0x82, 0x83, 0x84, 0x85
 
 #: telemetry status flags (the device's state, sent in every frame)
@@ -115,13 +122,22 @@ FAULT_NAMES = {FAULT_WATCHDOG: "watchdog hold (no heartbeat)", FAULT_ENCODER: "e
                FAULT_HOST_SILENT: "watchdog disable (host silent)"}
 #: NACK reasons
 (NACK_BAD_PAYLOAD, NACK_NOT_FINITE, NACK_UNKNOWN, NACK_FAULTED, NACK_STALE, NACK_NOT_ENABLED,
- NACK_UNSUPPORTED, NACK_STATE) = range(1, 9)
+ NACK_UNSUPPORTED, NACK_STATE, NACK_NOT_SOLVED) = range(1, 10)
 NACK_NAMES = {NACK_BAD_PAYLOAD: "bad payload", NACK_NOT_FINITE: "not finite",
               NACK_UNKNOWN: "unknown message", NACK_FAULTED: "fault latched",
               NACK_STALE: "setpoint time outside the extrapolation window",
               NACK_NOT_ENABLED: "not enabled",
               NACK_UNSUPPORTED: "unsupported controller or test mode",
-              NACK_STATE: "not accepted in this state (TEST_MODE: motors must be off)"}
+              NACK_STATE: "not accepted in this state (TEST_MODE: motors must be off)",
+              NACK_NOT_SOLVED: "on-board IK did not solve the target (nothing applied)"}
+#: SET_TARGET kinds (optional on-board IK, docs/protocol.md "On-board IK"): a point (m,
+#: base frame) or a direction (base frame, any non-zero length; the device solves the
+#: point DIRECTION_M along it)
+TARGET_POINT, TARGET_DIRECTION = 0, 1
+TARGET_KINDS = {TARGET_POINT: "point", TARGET_DIRECTION: "direction"}
+#: m: how far along a TARGET_DIRECTION the device puts the point it solves (the parallax
+#: of a camera offset of 0.1 m is then 1e-7 rad; firmware/solver/README.md)
+DIRECTION_M = 1e6
 #: TEST_MODE modes (optional; the conformance suite's requests, docs/protocol.md):
 #: what the device does on purpose for ``duration`` ms (0: until TEST_NONE)
 (TEST_NONE, TEST_RESET, TEST_RESET_REENUMERATE, TEST_FREEZE_CLOCK, TEST_NAN_TELEMETRY,
@@ -185,6 +201,8 @@ LAYOUTS = {
     HELLO: Layout("HELLO", "host", "<B", ("version",)),
     CLEAR_FAULT: Layout("CLEAR_FAULT", "host", "<", ()),
     TEST_MODE: Layout("TEST_MODE", "host", "<BHH", ("mode", "duration_ms", "argument")),
+    SET_TARGET: Layout("SET_TARGET", "host", "<IBffffff",
+                       ("t_us", "kind", "x", "y", "z", "vx", "vy", "vz")),
     TELEMETRY: Layout("TELEMETRY", "device", "<IIHBBHH",
                       ("boot_id", "t_us", "flags", "fault", "n", "sp_seq", "cmd_seq"),
                       (("counts", "<i4", "n"), ("gyro", "<f4", "n"), ("voltage", "<f4", "n"),
@@ -295,6 +313,15 @@ def encode(msg_id: int, seq: int, **fields) -> bytes:
 
 def set_point(seq: int, t_us: int, q, qd) -> bytes:
     return encode(SET_POINT, seq, t_us=t_us, q=q, qd=qd)
+
+
+def set_target(seq: int, t_us: int, target, rate=(0.0, 0.0, 0.0),
+               kind: int = TARGET_POINT) -> bytes:
+    """SET_TARGET: ``target`` (3,) (m, base frame, or a direction) at device time ``t_us``,
+    moving at ``rate`` (3,) (m/s, or the direction's rate, 1/s)."""
+    x, y, z = (float(a) for a in np.asarray(target, float).reshape(3))
+    vx, vy, vz = (float(a) for a in np.asarray(rate, float).reshape(3))
+    return encode(SET_TARGET, seq, t_us=t_us, kind=kind, x=x, y=y, z=z, vx=vx, vy=vy, vz=vz)
 
 
 def set_gains_parts(seq: int, gains: dict, controller: int = CONTROLLER_CASCADED_PI) -> list:

@@ -45,15 +45,21 @@ WHEN = {
     "FAULT_HOST_SILENT": "no HEARTBEAT for watchdog_disable_ms (HOLD included): motors off, "
                          "latched → FAULTED",
     "NACK_BAD_PAYLOAD": "payload length or shape does not match the layout (n ≠ the "
-                        "device's joints, gains out of range, a SET_GAINS part missing)",
+                        "device's joints, gains out of range, a SET_GAINS part missing; "
+                        "a SET_TARGET kind other than 0 or 1, or a target vector of zero "
+                        "length)",
     "NACK_NOT_FINITE": "a float field is NaN or ±inf (nothing of the frame is applied)",
     "NACK_UNKNOWN": "message id the device does not implement",
     "NACK_FAULTED": "ENABLE while a fault is latched (CLEAR_FAULT first)",
-    "NACK_STALE": "SET_POINT whose t_us is further than EXTRAPOLATE_S from the device's now",
-    "NACK_NOT_ENABLED": "SET_POINT while not ENABLED (OFF, HOLD, FAULTED)",
+    "NACK_STALE": "SET_POINT (or SET_TARGET) whose t_us is further than EXTRAPOLATE_S "
+                  "from the device's now",
+    "NACK_NOT_ENABLED": "SET_POINT (or SET_TARGET) while not ENABLED (OFF, HOLD, FAULTED)",
     "NACK_UNSUPPORTED": "SET_GAINS for a controller the firmware lacks; a TEST_MODE mode "
                         "it does not play",
     "NACK_STATE": "TEST_MODE while the motors are on (ENABLED, HOLD) or FAULTED",
+    "NACK_NOT_SOLVED": "SET_TARGET whose on-board solve ended with a status other than OK, "
+                       "CLAMPED or SINGULAR (not converged, unreachable): nothing applied, "
+                       "the previous setpoint goes on (extrapolated, then held)",
 }
 
 #: per field: unit and meaning (the tables' last column)
@@ -68,7 +74,11 @@ FIELDS = {
     "duration_ms": "ms the mode lasts (0: until TEST_NONE)", "argument": "mode's argument",
     "boot_id": "random, new at every power-up / reset, never 0",
     "flags": "FLAG_* bits (below)", "fault": "latched fault code (0: none)",
-    "sp_seq": "sequence of the last SET_POINT applied (0 after boot)",
+    "sp_seq": "sequence of the last SET_POINT (or SET_TARGET) applied (0 after boot)",
+    "kind": "TARGET_POINT 0 (m, base frame) or TARGET_DIRECTION 1 (base frame, any length)",
+    "x": "target x: m (point) or direction", "y": "target y", "z": "target z",
+    "vx": "target rate x: m/s (point) or 1/s (direction)", "vy": "target rate y",
+    "vz": "target rate z",
     "cmd_seq": "sequence of the last ENABLE/DISABLE/CLEAR_FAULT/SET_GAINS applied",
     "counts": "encoder counts since the encoder's zero (int32)",
     "gyro": "rad/s, joint rate (valid when FLAG_GYRO)", "voltage": "V, commanded motor voltage",
@@ -120,6 +130,18 @@ def golden_vectors() -> list:
         ("HELLO", pr.HELLO, 0, dict(version=pr.PROTOCOL_VERSION)),
         ("TEST_MODE: telemetry sent 3× for 1 s", pr.TEST_MODE, 6,
          dict(mode=pr.TEST_REPEAT_TELEMETRY, duration_ms=1000, argument=3)),
+        ("SET_TARGET, a point 10 m ahead moving sideways at 1 m/s", pr.SET_TARGET, 15,
+         dict(t_us=20000, kind=pr.TARGET_POINT, x=10.0, y=-0.5, z=2.0, vx=0.0, vy=1.0,
+              vz=0.0)),
+        ("SET_TARGET, a direction (any length), t_us at the u32 wrap, seq 65535",
+         pr.SET_TARGET, 0xFFFF, dict(t_us=0xFFFFFFFF, kind=pr.TARGET_DIRECTION, x=0.75,
+                                     y=0.5, z=-0.25, vx=-0.125, vy=0.0, vz=0.0625)),
+        ("SET_TARGET with NaN: the device refuses it (NACK_NOT_FINITE), applies nothing",
+         pr.SET_TARGET, 16, dict(t_us=21000, kind=pr.TARGET_POINT, x=math.nan, y=0.0,
+                                 z=0.0, vx=0.0, vy=0.0, vz=0.0)),
+        ("SET_TARGET, a zero vector: no direction (NACK_BAD_PAYLOAD)", pr.SET_TARGET, 17,
+         dict(t_us=21000, kind=pr.TARGET_DIRECTION, x=0.0, y=0.0, z=0.0, vx=0.0, vy=0.0,
+              vz=0.0)),
     ]
     for k, f in enumerate(pr.set_gains_parts(7, {k: np.asarray(x) for k, x in cpi.items()})):
         v.append(("SET_GAINS, cascaded PI, 2 joints (one part)", pr.SET_GAINS, 7 + k,
@@ -142,12 +164,16 @@ def golden_vectors() -> list:
         ("ACK of ENABLE seq 1", pr.ACK, 12, dict(msg_id=pr.ENABLE, seq=1)),
         ("NACK of SET_POINT seq 3: not finite", pr.NACK, 13,
          dict(msg_id=pr.SET_POINT, seq=3, reason=pr.NACK_NOT_FINITE)),
+        ("NACK of SET_TARGET seq 15: not solved on board", pr.NACK, 18,
+         dict(msg_id=pr.SET_TARGET, seq=15, reason=pr.NACK_NOT_SOLVED)),
         ("FAULT watchdog hold", pr.FAULT, 14,
          dict(code=pr.FAULT_WATCHDOG, flags=pr.FLAG_HOLD, t_us=120000)),
         ("INFO, two joints (the virtual device's shape)", pr.INFO, 0, info),
         ("INFO, MAX_JOINTS joints", pr.INFO, 1,
          dict(info, counts_per_rev=[4096.0] * n5, reduction=[1.0] * n5,
               limit_lo=[-1.0] * n5, limit_hi=[1.0] * n5, clock_scale=0.0)),
+        ("INFO, two joints, on-board IK advertised (supported bit 9, SET_TARGET)", pr.INFO, 2,
+         dict(info, supported=0x1FE | 1 << pr.SET_TARGET)),
     ]
     return v
 
@@ -163,6 +189,8 @@ def vector_fields(msg: dict) -> dict:
     for k, x in msg.items():
         if isinstance(x, np.ndarray):
             x = [int(a) if x.dtype.kind == "i" else _num(a) for a in x]
+        elif isinstance(x, float):
+            x = _num(x)
         out[k] = x
     return out
 
@@ -173,7 +201,9 @@ def _num(a):
 
 
 def _unnum(x):
-    return [float(a) if isinstance(a, str) else a for a in x] if isinstance(x, list) else x
+    if isinstance(x, list):
+        return [float(a) if isinstance(a, str) else a for a in x]
+    return float(x) if x in ("NaN", "Infinity", "-Infinity") else x
 
 
 def encode_fields(mid, seq, fields) -> bytes:

@@ -37,6 +37,13 @@ INTER_BYTE_TIMEOUT_S = 0.005
 #: further ahead: NACK_STALE).  Five IK periods at 50 Hz.
 EXTRAPOLATE_S = 0.1
 
+#: The rate feed-forward is a difference of two IK solves this far apart, over this
+#: step: the host planner's (the target at t and at t + FF_STEP_S, for SET_POINT's q̇)
+#: and the device's with on-board IK (SET_TARGET's target and the target moved on by
+#: its rate for FF_STEP_S).  Short enough to be the rate at t, long enough that the
+#: solver's round-off (1e-6 rad in float32) stays below 1e-3 rad/s.
+FF_STEP_S = 0.002
+
 #: Encoder counts unchanged for this long while the drive is at ≥ 50 % of v_max: the
 #: encoder is stuck (FAULT_ENCODER, motors off, latched).  50 control periods; a drive
 #: at half its voltage moves a healthy joint many counts in that time.
