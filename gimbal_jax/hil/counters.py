@@ -19,6 +19,7 @@ __all__ = ["RunCounters", "status_text", "summarise"]
 class RunCounters:
     telemetry_samples: int = 0     #: telemetry frames decoded
     setpoints: int = 0             #: SET_POINT frames sent (homing included)
+    targets: int = 0               #: SET_TARGET frames sent (on-board IK)
     heartbeats: int = 0            #: HEARTBEAT frames sent
     out_of_limit: int = 0          #: commands blocked by the outgoing limit check
     reconnects: int = 0            #: links re-established after a loss
@@ -74,6 +75,8 @@ def summarise(n: RunCounters, opts, stopped: str, link_counters: dict, seqs, t_d
         "tracking_samples": int(e.size),
         "recovering_samples": n.recovering,
         "setpoints": n.setpoints,
+        "targets": n.targets,
+        "onboard_ik": bool(getattr(opts, "onboard_ik", False)),
         "heartbeats": n.heartbeats,
         "crc_errors": link_counters["crc_errors"],
         "resyncs": link_counters["resyncs"],

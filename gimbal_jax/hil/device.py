@@ -38,7 +38,15 @@ any       partial frame, 5 ms silence      partial frame dropped (parser timeout
 OFF       TEST_MODE (if supported)         ACK, then the mode (hil/transport.py plays it)
 ENABLED,  TEST_MODE                        NACK_STATE (test modes need the motors off)
 HOLD, FAULTED
+ENABLED   SET_TARGET (with a solver)       solve it on board, follow the solution as a
+                                           SET_POINT (NACK_NOT_SOLVED: nothing applied)
+any       SET_TARGET (no solver)           NACK_UNKNOWN (not advertised in INFO)
 ========  ===============================  ==========================================
+
+On-board IK (optional, docs/protocol.md "On-board IK"): with ``solver`` (a
+:class:`gimbal_jax.runtime.RuntimeSolver`, the NumPy runtime of an exported artifact)
+the device advertises SET_TARGET and turns each one into a setpoint itself
+(:meth:`Firmware.solve_target`).
 
 The controller is the config's (``controller``: the cascaded PI of
 components/controller.py, or the stabilised one of components/stabilised.py, with
@@ -59,6 +67,7 @@ import numpy as np
 
 from ..components import controller as _ctl
 from ..components import stabilised as _stab
+from ..status import Status
 from ..twin.gimbal import KinematicPlant, PlantTwin, gravity_torque
 from . import protocol as pr
 from . import timing as T
@@ -73,7 +82,10 @@ OFF, ENABLED, HOLD, FAULTED = "off", "enabled", "hold", "faulted"
 _CONTROLLERS = {"cascaded_pi": pr.CONTROLLER_CASCADED_PI,
                 "stabilised": pr.CONTROLLER_STABILISED}
 _SUPPORTED = sum(1 << k for k, lay in pr.LAYOUTS.items()
-                 if lay.sender == "host" and k != pr.TEST_MODE)
+                 if lay.sender == "host" and k not in (pr.TEST_MODE, pr.SET_TARGET))
+#: the solver statuses (gimbal_jax.status) whose angles SET_TARGET applies: solved, or the
+#: nearest pose inside the limits; any other is NACK_NOT_SOLVED
+SOLVED = (Status.OK, Status.CLAMPED, Status.SINGULAR)
 
 
 class Firmware:
@@ -88,7 +100,7 @@ class Firmware:
                  extrapolate_s: float = T.EXTRAPOLATE_S,
                  stuck_encoder_after_s: float | None = None, stuck_joint: int = 0,
                  boot_seed: int | None = None, version: int = pr.PROTOCOL_VERSION,
-                 controller: str = "cascaded_pi"):
+                 controller: str = "cascaded_pi", solver=None):
         if controller not in _CONTROLLERS:
             raise ValueError(f"controller {controller!r}: expected one of {tuple(_CONTROLLERS)}")
         self.controller = controller
@@ -113,6 +125,11 @@ class Firmware:
         #: TEST_MODE's player: ``hook(mode, duration_s, argument) -> bool`` (supported);
         #: None: TEST_MODE is not supported (NACK_UNKNOWN, not advertised in INFO)
         self.test_hook = None
+        #: on-board IK: a RuntimeSolver of the plant's chain (None: SET_TARGET unsupported)
+        self.solver = solver
+        self.solves = 0            # on-board solves (two per SET_TARGET applied)
+        self.not_solved = 0        # SET_TARGETs refused NACK_NOT_SOLVED
+        self.last_solve = None     # the last SET_TARGET's SolveInfo (of its first solve)
         self.reboot()
 
     # ---------------------------------------------------------------- boot
@@ -169,7 +186,8 @@ class Firmware:
                      control_rate_hz=int(round(1.0 / self.dt)),
                      watchdog_hold_ms=int(round(self.watchdog_s * 1e3)),
                      watchdog_disable_ms=int(round(self.watchdog_disable_s * 1e3)),
-                     supported=_SUPPORTED | ((1 << pr.TEST_MODE) if self.test_hook else 0),
+                     supported=_SUPPORTED | ((1 << pr.TEST_MODE) if self.test_hook else 0)
+                     | ((1 << pr.SET_TARGET) if self.solver is not None else 0),
                      controllers=1 << self.controller_id,
                      clock_scale=self.clock_scale, firmware_id=FIRMWARE_ID,
                      counts_per_rev=dec.counts_per_rev, reduction=dec.reduction,
@@ -186,6 +204,8 @@ class Firmware:
     def handle(self, frame: pr.Frame) -> list[tuple]:
         """Apply one host frame; returns responses as (builder, args) tuples."""
         mid, seq = frame.msg_id, frame.seq
+        if mid == pr.SET_TARGET and self.solver is None:    # not implemented: any payload
+            return [(pr.nack, (mid, seq, pr.NACK_UNKNOWN))]
         try:
             msg = pr.decode_payload(frame)
         except pr.ProtocolError:
@@ -212,6 +232,8 @@ class Firmware:
             self.sp = (t_sp, q, qd)
             self.sp_seq = seq
             return []
+        if mid == pr.SET_TARGET and self.solver is not None:
+            return self._set_target(msg, seq)
         if mid == pr.ENABLE:
             if self.state == FAULTED:
                 return nack(pr.NACK_FAULTED)
@@ -222,6 +244,8 @@ class Firmware:
                 self.hold_q = q_meas.copy()
                 self.sp = None
                 self.state = ENABLED
+                if self.solver is not None:
+                    self.solver.reset()    # each enabled run draws the same numbers
             self.cmd_seq = seq
             return ack
         if mid == pr.DISABLE:
@@ -246,6 +270,56 @@ class Firmware:
                 return nack(pr.NACK_UNSUPPORTED)
             return ack
         return nack(pr.NACK_UNKNOWN)
+
+    def _set_target(self, msg, seq):
+        """SET_TARGET: checked as SET_POINT is (kind and zero length: bad payload, then
+        finite, enabled, stale), solved (:meth:`solve_target`), then applied as the
+        SET_POINT of its solution would be."""
+        nack = lambda reason: [(pr.nack, (pr.SET_TARGET, seq, reason))]
+        v = np.array([msg[k] for k in ("x", "y", "z", "vx", "vy", "vz")], np.float32)
+        if msg["kind"] not in pr.TARGET_KINDS:
+            return nack(pr.NACK_BAD_PAYLOAD)
+        if not np.all(np.isfinite(v)):
+            return nack(pr.NACK_NOT_FINITE)
+        p, pd = v[:3], v[3:]
+        norm2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
+        if not (norm2 > 0 and np.isfinite(norm2)):
+            return nack(pr.NACK_BAD_PAYLOAD)
+        if self.state != ENABLED:
+            return nack(pr.NACK_NOT_ENABLED)
+        t_sp = self._unwrap_t(msg["t_us"])
+        if abs(t_sp - self.t) > self.extrapolate_s:
+            return nack(pr.NACK_STALE)
+        if msg["kind"] == pr.TARGET_DIRECTION:
+            k = np.float32(pr.DIRECTION_M) / np.sqrt(norm2)
+            p, pd = p * k, pd * k
+        q_prev = self.sp[1] if self.sp is not None else self.hold_q
+        q, qd, info = self.solve_target(p, pd, q_prev)
+        self.last_solve = info
+        if info.status not in SOLVED:
+            self.not_solved += 1
+            return nack(pr.NACK_NOT_SOLVED)
+        self.sp = (t_sp, q, qd)
+        self.sp_seq = seq
+        return []
+
+    def solve_target(self, p, pd, q_prev):
+        """The on-board IK of one target: (q (n,) rad, q̇ (n,) rad/s, SolveInfo of q).
+
+        p (3,) m, base frame, and its rate pd (3,) m/s, float32 (the wire's); q is the
+        solve of p from q_prev (n,) rad, q̇ the difference to the solve of p moved on by
+        its rate for ``FF_STEP_S`` (from q), over that step, each joint limited to ±the
+        controller's ``omega_max``; float32 throughout, as the C++ core computes it
+        (core/gjx_device.cpp ``Device::solve_target``)."""
+        f32 = np.float32
+        step = f32(T.FF_STEP_S)
+        q, info = self.solver.solve(p.astype(np.float64), np.asarray(q_prev, np.float64))
+        q = q.astype(f32)
+        q2, _ = self.solver.solve((p + pd * step).astype(np.float64), q.astype(np.float64))
+        self.solves += 2
+        w = np.asarray(self.gains["omega_max"], f32)
+        qd = np.clip((q2.astype(f32) - q) / step, -w, w)
+        return q.astype(np.float64), qd.astype(np.float64), info
 
     def _set_gains(self, msg, mid, seq):
         names = pr.GAIN_SETS.get(msg["controller"])

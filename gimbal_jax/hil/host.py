@@ -8,6 +8,9 @@ of the trajectory, then tracks it for ``duration_s`` of device time:
 * every 1/ik_rate s of device time it solves the IK of the trajectory's target at
   that time (and 2 ms later, for the rate feed-forward), clamps the command to the
   joint limits (less ``limit_margin``) and to ``max_slew``, and sends SET_POINT;
+* with ``onboard_ik`` it sends the target instead (SET_TARGET: the trajectory's point at
+  that time and its velocity) and the device solves the IK itself (docs/protocol.md,
+  "On-board IK"); homing still sends SET_POINTs of the host's own solve;
 * a HEARTBEAT at least every 20 ms;
 * every session opens with the HELLO/INFO handshake, a confirmed DISABLE, a fresh
   telemetry frame, and a confirmed ENABLE (:mod:`gimbal_jax.hil.session`); the
@@ -103,6 +106,9 @@ class HilOptions:
     scenario: str = "none"
     #: the seed S2's draws use on the device (virtual-device --seed)
     scenario_seed: int = 0
+    #: send SET_TARGET (the device solves on board) instead of SET_POINT while tracking;
+    #: the device must advertise it in INFO
+    onboard_ik: bool = False
 
 
 
@@ -159,6 +165,8 @@ class _Host:
 
     # ---------------------------------------------------------------- sending
     def setpoint(self, t_traj):
+        if self.o.onboard_ik:
+            return self._send_target(t_traj)
         c0 = time.perf_counter()
         q, ff = self.planner.plan(t_traj, self.s.q_meas)
         t_us = int(round((self.t0_dev + t_traj) * 1e6))
@@ -185,6 +193,22 @@ class _Host:
         self.n.setpoints += 1
         return True
 
+    def _send_target(self, t_traj):
+        """SET_TARGET: the trajectory's point (m, base frame) at ``t_traj`` and its
+        velocity (m/s, the difference over FF_STEP_S); the device solves and echoes it."""
+        p = self.planner.target(t_traj)
+        v = (self.planner.target(t_traj + T.FF_STEP_S) - p) / T.FF_STEP_S
+        t_us = int(round((self.t0_dev + t_traj) * 1e6))
+        seq = self.link.next_seq()
+        data = pr.set_target(seq, t_us, p, v)
+        self.s.sent_at[seq] = self.link.now() - self.s.t_start
+        if len(self.s.sent_at) > 256:
+            self.s.sent_at.pop(next(iter(self.s.sent_at)))
+        self.s.send("set_target", data, seq=seq, target=_r(p), rate=_r(v),
+                    t_traj=round(t_traj, 6))
+        self.n.targets += 1
+        self.n.track_sp += 1
+
     # ---------------------------------------------------------------- session start
     def start(self, recovering: bool):
         """After a handshake: DISABLE confirmed, a fresh frame, the host's own watchdog
@@ -205,6 +229,11 @@ class _Host:
                               f"(not cleared by the host)")
         if self.o.gains is not None:
             self.send_gains()
+        if self.o.onboard_ik and self.s.info is not None and \
+                not self.s.info["supported"] >> pr.SET_TARGET & 1:
+            raise DeviceFault("--onboard-ik: the device does not solve on board (INFO does "
+                              "not advertise SET_TARGET, supported bit 9); run without it, "
+                              "or build the firmware with the exported solver")
         self.planner.restart(self.s.q_meas)
         if not self.s.command(pr.ENABLE):
             raise DeviceFault("ENABLE not confirmed")
