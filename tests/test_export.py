@@ -54,7 +54,8 @@ def test_artifact_holds_every_parameter(exported):
     assert p["name"] == "hybrid" and p["seed"] == 3
     assert p["fabrik"] == {"tol": 1e-4, "max_iterations": 15, "joint_gain": [1.0, 1.0]}
     assert p["de"] == {"strategy": "best1bin", "bound_rule": "reinit", "pop_size": 50,
-                       "generations": 25, "F": 0.6, "CR": 0.8, "tol": 1e-4}
+                       "generations": 25, "F": 0.6, "CR": 0.8, "tol": 1e-4,
+                       "stall_generations": 0, "stall_tol": 1e-6}
     assert p["hybrid"] == {"n_spread": 25, "spread": pytest.approx(np.radians(1.0)),
                            "polish_steps": 3}
     assert set(p["weights"]) == {"motion", "smooth", "limit", "margin", "roll", "inertia"}
@@ -78,6 +79,18 @@ def test_export_compiles_through_the_one_cache(exported):
 def test_example_params_file_is_valid():
     sp = load_solver_params(CONFIGS.parent / "solver" / "hybrid.yaml")
     assert sp.name == "hybrid" and sp.de.pop_size == 50
+    assert sp.de.stall_generations == 0            # the stall rule off: the paper's DE
+
+
+def test_firmware_params_file_is_hybrid_yaml_with_the_stall_rule():
+    """hybrid_firmware.yaml (the deployed solver, solver_bench's) is hybrid.yaml's solver
+    with DE's stall rule on, nothing else changed."""
+    import dataclasses
+
+    base = load_solver_params(CONFIGS.parent / "solver" / "hybrid.yaml")
+    fw = load_solver_params(CONFIGS.parent / "solver" / "hybrid_firmware.yaml")
+    assert (fw.de.stall_generations, fw.de.stall_tol) == (3, 1e-6)
+    assert dataclasses.replace(fw, de=dataclasses.replace(fw.de, stall_generations=0)) == base
 
 
 def test_config_choices_match_the_solvers():
@@ -99,6 +112,9 @@ def test_config_choices_match_the_solvers():
     ("solver:\n  fabrik: {joint_gain: [1, 1, 1]}\n", ("solver.fabrik.joint_gain",
                                                       "1 or 2 values")),
     ("solver: [1, 2]\n", ("solver", "expected a mapping")),
+    ("solver:\n  de: {stall_generations: -1}\n", ("solver.de.stall_generations", ">= 0")),
+    ("solver:\n  de: {stall_generations: 2.5}\n", ("solver.de.stall_generations",)),
+    ("solver:\n  de: {stall_tol: -1.0e-6}\n", ("solver.de.stall_tol", ">= 0")),
 ])
 def test_params_validation_errors(tmp_path, run_cli, body, fragments):
     p = tmp_path / "bad.yaml"

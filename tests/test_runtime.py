@@ -585,3 +585,112 @@ def test_runtime_in_fresh_venv_with_only_numpy(artifact, tmp_path, numpy_venv):
                          cwd=tmp_path, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("ok")
+
+
+# ------------------------------------------------------------------ DE's stall rule
+
+#: scripted best-error sequences (rad, the initial error first) for the stall rule
+STALL_SEQUENCES = [
+    [0.5] * 12,                                           # never improves (out of reach)
+    [0.5, 0.4, 0.3, 0.3, 0.3, 0.3, 0.3, 0.2, 0.2, 0.2, 0.2, 0.2],
+    [0.5] + [0.5 - 1e-9 * g for g in range(1, 12)],       # creeps below stall_tol
+    [0.5, 0.5, 0.5, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1],
+    [0.5, 0.3, 0.3, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5],   # meets tol
+    [0.5, 0.5, float("nan")] + [0.5] * 9,                 # NaN: stops the loop
+]
+
+
+def _scripted(errors):
+    """(step, error) of a fake solver whose state is its step count and whose error after
+    g steps is errors[g]."""
+    return (lambda problem, s, *params: s + 1), (lambda s: errors[s])
+
+
+@pytest.mark.parametrize("k,stall_tol", [(1, 1e-6), (2, 1e-6), (3, 0.0), (3, 0.05), (4, 1e-6)])
+def test_stall_rule_loops_agree(k, stall_tol):
+    """The JAX loop (solvers.common.iterate, under vmap over the sequences too) and the
+    NumPy one (runtime.protocol.iterate) stop after the same number of steps on the same
+    error sequences; without the rule both run to the tolerance or the budget."""
+    from gimbal_jax.runtime.protocol import iterate as np_iterate
+    from gimbal_jax.solvers.common import iterate as jax_iterate
+
+    tol, budget = 1e-4, len(STALL_SEQUENCES[0]) - 1
+    want = []
+    for seq in STALL_SEQUENCES:
+        step, error = _scripted(seq)
+        run = np_iterate(step, error, None, 0, tol, budget, (k, stall_tol))
+        off = np_iterate(step, error, None, 0, tol, budget)
+        want.append(run.iterations)
+        assert run.iterations <= off.iterations
+        # the rule itself, on the sequence: k steps without an improvement > stall_tol
+        ref, count = seq[0], 0
+        for g in range(1, run.iterations + 1):
+            ref, count = (seq[g], 0) if seq[g] < ref - stall_tol else (ref, count + 1)
+        stopped_by_rule = run.iterations < off.iterations
+        assert stopped_by_rule == (count >= k and run.error > tol), (seq, run)
+    table = jnp.asarray(STALL_SEQUENCES)
+
+    def one(errors):
+        return jax_iterate(lambda p, s, q: s + 1, lambda s: errors[s], None, jnp.int32(0), None,
+                           jnp.asarray(tol), budget, (k, stall_tol)).iterations
+
+    assert [int(one(table[i])) for i in range(len(table))] == want
+    np.testing.assert_array_equal(jax.jit(jax.vmap(one))(table), want)
+
+
+def test_stall_rule_off_is_the_solver_without_it():
+    """k = 0 builds the solver it built before the rule existed: the same static key (and
+    so the same compiled program); k >= 1 is another solver."""
+    from gimbal_jax.solvers import get_solver
+
+    for name in ("de", "hybrid"):
+        assert get_solver(name, stall_generations=0, stall_tol=1e-6).key == \
+            get_solver(name).key
+        assert get_solver(name, stall_generations=3, stall_tol=1e-6).key != \
+            get_solver(name).key
+    with pytest.raises(ValueError, match="stall_generations must be an integer >= 0"):
+        get_solver("hybrid", stall_generations=-1)
+
+
+def test_stall_rule_hybrid_equals_jax_on_targets_out_of_reach(chain64, example_gimbal):
+    """The exporter's hard self-test targets (on the azimuth axis, behind, at the origin,
+    1e12 m away: all out of the limits, the FABRIK seed already on them): with the stall
+    rule (k = 3) JAX and the runtime both stop DE after 3 generations, CLAMPED, with the
+    same error; the reachable targets are solved as without it."""
+    from gimbal_jax.deploy.export import selftest_problems
+    from gimbal_jax.solvers import get_solver, solve_batch
+
+    chain = chain_arrays_from_config(example_gimbal)
+    targets, q_prev, kinds = selftest_problems(chain)
+    de = {"stall_generations": 3, "stall_tol": 1e-6}
+    jres = solve_batch(get_solver("hybrid", **de), chain64, targets, q_prev, seed=0)
+    rt = _rt(example_gimbal, "hybrid", de=de)
+    assert rt.solver.stall == (3, 1e-6)
+    for i, (t, qp) in enumerate(zip(targets, q_prev)):
+        _, info = rt.solve(t, qp)
+        assert info.status == int(jres.status[i]), kinds[i]
+        if info.status == Status.CLAMPED:
+            assert info.generations == int(jres.stage_iterations[i][1]) == 3, kinds[i]
+            assert abs(info.error - float(jres.error[i])) <= 1e-6, kinds[i]
+    assert sum(int(s) == Status.CLAMPED for s in jres.status) == 4
+
+
+@pytest.mark.parametrize("de,fragment", [
+    ({"stall_generations": -1}, "de.stall_generations = -1, expected 0"),
+    ({"stall_generations": 1.5}, "de.stall_generations must be an integer"),
+    ({"stall_tol": -1e-6}, "de.stall_tol = -1e-06, expected 0.0"),
+    ({"stall_tol": float("nan")}, "de.stall_tol must be a finite number"),
+])
+def test_artifact_stall_rule_values_are_checked(example_gimbal, de, fragment):
+    """A bad stall value in an artifact's parameters is one ArtifactError line naming the
+    key; an artifact without the keys (written before the rule) runs DE without it."""
+    sp = parse(SolverParams, {"name": "hybrid"})
+    chain = chain_arrays_from_config(example_gimbal)
+    p = resolved_params(sp, chain["origins"].shape[0])
+    p["de"].update(de)
+    with pytest.raises(ArtifactError, match=fragment.replace("(", r"\(")):
+        RuntimeSolver(chain, p)
+    for key in ("stall_generations", "stall_tol"):
+        p["de"].pop(key)
+    old = RuntimeSolver(chain, p)
+    assert old.stall_generations == 0 and old.solver.stall is None

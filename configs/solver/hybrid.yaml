@@ -16,6 +16,9 @@ solver:
     F: 0.8                  # paper Table 1
     CR: 0.9                 # paper Table 1
     tol: 1.0e-4             # rad
+    stall_generations: 0    # stop after this many generations that improve the best error
+                            # by <= stall_tol (0 = off, the paper's; hybrid_firmware.yaml: 3)
+    stall_tol: 1.0e-6       # rad
   hybrid:
     n_spread: 25            # members drawn around the FABRIK seed (default pop_size/2)
     spread_deg: 0.5

@@ -41,6 +41,11 @@ class DESection:
     F: float = spec(0.8, gt=0.0, le=2.0, doc="mutation factor")
     CR: float = spec(0.9, ge=0.0, le=1.0, doc="crossover rate")
     tol: float = spec(1e-4, gt=0.0, le=0.1, doc="rad, early exit when the best error ≤ tol")
+    stall_generations: int = spec(0, ge=0, le=_MAX["generations"],
+                                  doc="stop after this many generations without an "
+                                      "improvement of the best error > stall_tol; 0 = off "
+                                      "(components/stall.py)")
+    stall_tol: float = spec(1e-6, ge=0.0, le=0.1, doc="rad, the stall rule's least improvement")
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,8 @@ def resolved_params(sp: SolverParams, n_joints: int) -> dict:
                    "joint_gain": per_joint(sp.fabrik.joint_gain)},
         "de": {"strategy": sp.de.strategy, "bound_rule": sp.de.bound_rule, "pop_size": pop,
                "generations": sp.de.generations, "F": sp.de.F, "CR": sp.de.CR,
-               "tol": sp.de.tol},
+               "tol": sp.de.tol, "stall_generations": sp.de.stall_generations,
+               "stall_tol": sp.de.stall_tol},
         "hybrid": {"n_spread": pop // 2 if sp.hybrid.n_spread is None else sp.hybrid.n_spread,
                    "spread": math.radians(sp.hybrid.spread_deg),
                    "polish_steps": sp.hybrid.polish_steps},
@@ -64,13 +65,16 @@ def jax_solver(p: dict):
     de = DEParams(F=a(d["F"]), CR=a(d["CR"]), tol=a(d["tol"]), weights=weights)
     if p["name"] == "fabrik":
         return get_solver("fabrik", max_iterations=f["max_iterations"]), fab
+    # the stall rule only where it is on: an artifact without it compiles what it did before
+    stall = ({"stall_generations": d["stall_generations"], "stall_tol": d["stall_tol"]}
+             if d.get("stall_generations") else {})
     if p["name"] == "de":
         return get_solver("de", pop_size=d["pop_size"], generations=d["generations"],
-                          strategy=d["strategy"], bound_rule=d["bound_rule"]), de
+                          strategy=d["strategy"], bound_rule=d["bound_rule"], **stall), de
     solver = get_solver("hybrid", pop_size=d["pop_size"], generations=d["generations"],
                         fabrik_iterations=f["max_iterations"], polish_steps=h["polish_steps"],
                         n_spread=h["n_spread"], strategy=d["strategy"],
-                        bound_rule=d["bound_rule"])
+                        bound_rule=d["bound_rule"], **stall)
     return solver, HybridParams(fabrik=fab, de=de, spread=a(h["spread"]))
 
 

@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..components.bounds import BOUND_RULES, apply_bounds, check_bound_rule, reinit_values
+from ..components.stall import check_stall
 from ..names import DE_STRATEGIES as STRATEGIES
 from .kinematics import FastChain
 from .protocol import NumpySolver, Problem, Result, Run, iterate, stage_counts
@@ -207,10 +208,13 @@ def random_population(problem: Problem, pop: int) -> np.ndarray:
 
 
 def make_de(objective: Objective, pop_size: int, generations: int, F: float, CR: float,
-            tol: float, strategy: str, bound_rule: str) -> NumpySolver:
+            tol: float, strategy: str, bound_rule: str, stall_generations: int = 0,
+            stall_tol: float = 0.0) -> NumpySolver:
     """DE on the protocol: at most ``generations`` generations of ``pop_size`` members
-    until the best member's pointing error ≤ tol (rad).  ``stages`` = (0, generations
-    run, 0), evaluations pop_size × (generations + 1), as the JAX solver counts them.
+    until the best member's pointing error ≤ tol (rad), or, with ``stall_generations``
+    k ≥ 1, until k generations have not improved it by more than ``stall_tol`` rad
+    (``components/stall.py``; 0: off).  ``stages`` = (0, generations run, 0),
+    evaluations pop_size × (generations + 1), as the JAX solver counts them.
 
     ``init(problem, x=None)`` takes the initial population x (n, P) (the hybrid's seeded
     one; by default :func:`random_population`).  The state holds the uniforms of the
@@ -218,6 +222,7 @@ def make_de(objective: Objective, pop_size: int, generations: int, F: float, CR:
     (``bit_generator.advance``, PCG64's), else one block per generation.
     """
     _check(strategy, bound_rule)
+    check_stall(stall_generations, stall_tol)
     mutate, k = MUTATIONS[strategy]
     fc = objective.fc
     # the limits broadcast to the population once: NumPy's broadcast of (n, 1) against
@@ -260,7 +265,12 @@ def make_de(objective: Objective, pop_size: int, generations: int, F: float, CR:
                       stage_counts(population=run.iterations), pop_size * (run.iterations + 1))
 
     return NumpySolver("de", generations, tol, init, step, best_error, finish,
-                       deterministic=False)
+                       deterministic=False, stall=stall_rule(stall_generations, stall_tol))
+
+
+def stall_rule(stall_generations: int, stall_tol: float) -> tuple | None:
+    """``NumpySolver.stall`` for DE's stall rule: None when it is off (k = 0)."""
+    return (stall_generations, float(stall_tol)) if stall_generations else None
 
 
 def best_error(state: DEState) -> float:

@@ -5,7 +5,8 @@ Algorithm 1, with our optional polish).
 2. the DE population seeded (Alg. 1 l.2–3): member 0 the FABRIK solution, member 1
    q_prev, ``n_spread`` members N(seed, spread²) clamped into the limits, the rest
    uniform inside them;
-3. DE generations (DE's own step) until the best pointing error ≤ the DE tolerance;
+3. DE generations (DE's own step) until the best pointing error ≤ the DE tolerance
+   (or DE's stall rule stops them, where the artifact turns it on);
 4. ``polish_steps`` Levenberg–Marquardt steps from the DE best (``polish.lm_polish``),
    kept if they lower the error.
 
@@ -59,11 +60,14 @@ def seeded_population(problem: Problem, q_seed, pop: int, n_spread: int,
 
 def make_hybrid(fabrik: NumpySolver, objective: Objective, pop_size: int, generations: int,
                 F: float, CR: float, tol: float, strategy: str, bound_rule: str,
-                n_spread: int, spread: float, polish_steps: int) -> NumpySolver:
+                n_spread: int, spread: float, polish_steps: int, stall_generations: int = 0,
+                stall_tol: float = 0.0) -> NumpySolver:
     """The hybrid on the protocol: ``fabrik`` the seed's solver; the DE stage as
-    ``de.make_de`` (tol rad, the hybrid's tolerance); n_spread members around the seed
-    with SD spread rad; ``polish_steps`` LM steps (0: the paper's version)."""
-    de = make_de(objective, pop_size, generations, F, CR, tol, strategy, bound_rule)
+    ``de.make_de`` (tol rad, the hybrid's tolerance; its stall rule ``stall_generations``,
+    ``stall_tol`` rad, 0: off); n_spread members around the seed with SD spread rad;
+    ``polish_steps`` LM steps (0: the paper's version)."""
+    de = make_de(objective, pop_size, generations, F, CR, tol, strategy, bound_rule,
+                 stall_generations, stall_tol)
 
     def init(problem: Problem) -> HybridState:
         # 1. FABRIK through its protocol: init, then its step to tolerance
@@ -105,4 +109,5 @@ def make_hybrid(fabrik: NumpySolver, objective: Objective, pop_size: int, genera
                       evals)
 
     return NumpySolver("hybrid", generations, tol, init, step,
-                       lambda s: best_error(s.de), finish, deterministic=False)
+                       lambda s: best_error(s.de), finish, deterministic=False,
+                       stall=de.stall)

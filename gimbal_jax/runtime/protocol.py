@@ -26,6 +26,7 @@ from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
+from ..components.stall import stall_update
 from .kinematics import FastChain
 
 __all__ = ["GEOMETRIC", "LM", "NumpySolver", "POPULATION", "Problem", "Result", "Run",
@@ -62,7 +63,8 @@ class Run(NamedTuple):
 
     state:      the solver's state after the last step
     error:      rad, ``error(state)``
-    iterations: steps run (until the error first fell to tolerance, the budget if never)
+    iterations: steps run (until the error first fell to tolerance or the stall rule
+                stopped the loop, the budget if neither)
     """
 
     state: Any
@@ -92,6 +94,7 @@ class NumpySolver(NamedTuple):
     max_iterations: budget of the stepped stage (FABRIK iterations, DE generations)
     tolerance:      rad, the stepped stage stops once ``error(state)`` ≤ this
     deterministic:  False when a stage draws random numbers (self-test slack)
+    stall:          None, or (k, stall_tol rad): the stall rule of :func:`iterate`
     """
 
     name: str
@@ -102,25 +105,33 @@ class NumpySolver(NamedTuple):
     error: Callable
     finish: Callable
     deterministic: bool
+    stall: tuple | None = None
 
 
 def iterate(step: Callable, error: Callable, problem: Problem, state, tol: float,
-            max_iterations: int) -> Run:
+            max_iterations: int, stall: tuple | None = None) -> Run:
     """``state = step(problem, state)`` while ``error(state) > tol``, at most
     ``max_iterations`` times: the one loop of every NumPy solver (the twin of
-    ``solvers.common.iterate``; a NaN error stops it, as ``NaN > tol`` is false)."""
+    ``solvers.common.iterate``; a NaN error stops it, as ``NaN > tol`` is false).
+
+    stall: None, or (k, stall_tol rad) with k ≥ 1: also stop once the error has gone k
+    steps without improving by more than stall_tol (``components/stall.py``)."""
     err = error(state)
     it = 0
-    while it < max_iterations and err > tol:
+    k, stall_tol = stall if stall else (0, 0.0)
+    ref, count = err, 0
+    while it < max_iterations and err > tol and not (k and count >= k):
         state = step(problem, state)
         err = error(state)
         it += 1
+        if k:
+            ref, count = stall_update(ref, count, err, stall_tol, np)
     return Run(state, err, it)
 
 
 def solve(solver: NumpySolver, problem: Problem) -> Result:
-    """``init`` → :func:`iterate` of ``step`` → ``finish``."""
+    """``init`` → :func:`iterate` of ``step`` (with the solver's stall rule) → ``finish``."""
     state = solver.init(problem)
     run = iterate(solver.step, solver.error, problem, state, solver.tolerance,
-                  solver.max_iterations)
+                  solver.max_iterations, solver.stall)
     return solver.finish(problem, run)

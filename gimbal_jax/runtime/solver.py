@@ -23,7 +23,10 @@ What differs, by design:
   can overflow.
 
 The worst case is bounded: at most ``fabrik.max_iterations`` sweeps, ``de.generations``
-generations of ``de.pop_size`` members and ``hybrid.polish_steps`` LM steps.
+generations of ``de.pop_size`` members and ``hybrid.polish_steps`` LM steps; with DE's
+stall rule on (``de.stall_generations`` k ≥ 1, ``de.stall_tol`` rad; absent: off), DE
+also stops after k generations that did not improve its best error by more than
+``stall_tol``.
 """
 from __future__ import annotations
 
@@ -155,6 +158,10 @@ def _read_de(s: "RuntimeSolver", de: Mapping) -> None:
         raise ArtifactError(f"artifact parameters: de.pop_size × (de.generations + 1)"
                             f" = {evals} evaluations per solve, more than the "
                             f"maximum {limits.MAX_RUNTIME_EVALUATIONS}")
+    # the stall rule (components/stall.py): absent in artifacts written before it, off
+    s.stall_generations = (_num(de, "stall_generations", int, "de", 0, _MAX["generations"])
+                           if "stall_generations" in de else 0)
+    s.stall_tol = _num(de, "stall_tol", float, "de", *_TOL) if "stall_tol" in de else 0.0
     s.F = _num(de, "F", float, "de", 0.0, 2.0)
     s.CR = _num(de, "CR", float, "de", 0.0, 1.0)
     s.de_tol = _num(de, "tol", float, "de", *_TOL)
@@ -193,12 +200,13 @@ def _fabrik(s: "RuntimeSolver") -> NumpySolver:
 
 def _de(s: "RuntimeSolver") -> NumpySolver:
     return make_de(s.objective, s.pop, s.generations, s.F, s.CR, s.de_tol, s.strategy,
-                   s.bound_rule)
+                   s.bound_rule, s.stall_generations, s.stall_tol)
 
 
 def _hybrid(s: "RuntimeSolver") -> NumpySolver:
     return make_hybrid(_fabrik(s), s.objective, s.pop, s.generations, s.F, s.CR, s.de_tol,
-                       s.strategy, s.bound_rule, s.n_spread, s.spread, s.polish_steps)
+                       s.strategy, s.bound_rule, s.n_spread, s.spread, s.polish_steps,
+                       s.stall_generations, s.stall_tol)
 
 
 class Kind(NamedTuple):
@@ -229,7 +237,8 @@ class RuntimeSolver:
     :data:`KINDS` builds for the artifact's solver name; the parameters it read are
     attributes (``fabrik_tol``, ``gain``, ``fabrik_iterations``; ``strategy``,
     ``bound_rule``, ``pop``, ``generations``, ``F``, ``CR``, ``de_tol``,
-    ``objective``; ``n_spread``, ``spread``, ``polish_steps``).
+    ``stall_generations``, ``stall_tol``, ``objective``; ``n_spread``, ``spread``,
+    ``polish_steps``).
     """
 
     def __init__(self, chain: Mapping[str, np.ndarray], params: Mapping, seed: int | None = None):

@@ -7,6 +7,7 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ..components.stall import stall_update
 from ..model.geometry import clamp_to_limits, pointing_error_soa
 from ..status import Status
 from .base import Problem, Solver, SolveResult
@@ -76,8 +77,8 @@ class Run(NamedTuple):
 
     state:      the solver's state after the last step
     error:      () rad, ``error(state)``
-    iterations: () int32, steps run (until the error first fell to tolerance,
-                the budget if it never did)
+    iterations: () int32, steps run (until the error first fell to tolerance or
+                the stall rule stopped the loop, the budget if neither)
     history:    (max_iterations,) rad, the error after each step, the last value
                 carried forward past an early stop (:func:`fill_history`)
     """
@@ -89,9 +90,13 @@ class Run(NamedTuple):
 
 
 def iterate(step: Callable, error: Callable, problem: Problem, state, params,
-            tol: jnp.ndarray, max_iterations: int) -> Run:
+            tol: jnp.ndarray, max_iterations: int, stall: tuple | None = None) -> Run:
     """``state = step(problem, state, params)`` while ``error(state) > tol``, at most
     ``max_iterations`` times: the one loop of every iterative solver.
+
+    stall: None, or (k, stall_tol rad) with k ≥ 1: also stop once the error has gone k
+    steps without improving by more than stall_tol (``components/stall.py``, the one
+    copy of the rule); None builds the loop without it, as before the rule existed.
 
     One ``lax.while_loop``.  Under vmap it runs while any lane is unfinished, and
     a finished lane's carry (its state included) is frozen, so every lane ends
@@ -99,6 +104,9 @@ def iterate(step: Callable, error: Callable, problem: Problem, state, params,
     """
     err0 = error(state)
     hist0 = jnp.full((max_iterations,), err0)
+    if stall is not None:
+        return _iterate_stall(step, error, problem, state, params, tol, max_iterations,
+                              stall, err0, hist0)
 
     def cond(c):
         _, err, it, _ = c
@@ -114,16 +122,41 @@ def iterate(step: Callable, error: Callable, problem: Problem, state, params,
     return Run(state, err, it, fill_history(hist, it))
 
 
+def _iterate_stall(step, error, problem, state, params, tol, max_iterations, stall, err0,
+                   hist0) -> Run:
+    """:func:`iterate` with the stall rule (k, stall_tol): the carry holds its reference
+    error and the steps since it last improved."""
+    k, stall_tol = stall
+    stall_tol = jnp.asarray(stall_tol, err0.dtype)
+
+    def cond(c):
+        _, err, it, _, _, count = c
+        return (it < max_iterations) & (err > tol) & (count < k)
+
+    def body(c):
+        s, _, it, hist, ref, count = c
+        s = step(problem, s, params)
+        err = error(s)
+        ref, count = stall_update(ref, count, err, stall_tol, jnp)
+        return s, err, it + 1, hist.at[it].set(err), ref, count
+
+    state, err, it, hist, _, _ = jax.lax.while_loop(
+        cond, body, (state, err0, jnp.int32(0), hist0, err0, jnp.int32(0)))
+    return Run(state, err, it, fill_history(hist, it))
+
+
 def iterative_solver(name: str, static: tuple, max_iterations: int, default_params: Callable,
                      init: Callable, step: Callable, error: Callable, tolerance: Callable,
-                     finish: Callable) -> Solver:
+                     finish: Callable, stall: tuple | None = None) -> Solver:
     """A :class:`Solver` whose ``solve`` is sanitise → ``init`` → :func:`iterate` of
-    ``step`` → ``finish(problem, finite, run, params)``."""
+    ``step`` (with the stall rule ``stall``, see :func:`iterate`) →
+    ``finish(problem, finite, run, params)``."""
 
     def solve(problem: Problem, key, params) -> SolveResult:
         problem, finite = sanitize(problem)
         state = init(problem, key, params)
-        run = iterate(step, error, problem, state, params, tolerance(params), max_iterations)
+        run = iterate(step, error, problem, state, params, tolerance(params), max_iterations,
+                      stall)
         return finish(problem, finite, run, params)
 
     return Solver(name, static, max_iterations, default_params, init, step, solve,

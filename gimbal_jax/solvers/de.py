@@ -30,6 +30,7 @@ from .objective import Weights, default_weights, population_objective
 from .rng import lane_seed, uniform
 
 from ..components.bounds import BOUND_RULES, apply_bounds  # noqa: E402
+from ..components.stall import check_stall  # noqa: E402
 from ..names import DE_STRATEGIES as STRATEGIES  # noqa: E402
 
 
@@ -140,7 +141,8 @@ def best_error(state) -> jnp.ndarray:
     return state.e[jnp.argmin(state.f)]
 
 
-def _check(strategy, bound_rule, pop_size):
+def _check(strategy, bound_rule, pop_size, stall_generations=0, stall_tol=0.0):
+    check_stall(stall_generations, stall_tol)
     if strategy not in STRATEGIES:
         raise ValueError(f"unknown DE strategy {strategy!r}; expected one of {STRATEGIES}")
     if bound_rule not in BOUND_RULES:
@@ -149,16 +151,31 @@ def _check(strategy, bound_rule, pop_size):
         raise ValueError(f"DE needs a population of at least 4, got {pop_size}")
 
 
+def stall_static(stall_generations: int, stall_tol: float) -> tuple[tuple, tuple | None]:
+    """(what the stall rule adds to a solver's static key, ``iterate``'s ``stall``
+    argument): nothing and None when it is off (k = 0), so a solver without it keeps
+    the key and the program it had before the rule existed."""
+    if not stall_generations:
+        return (), None
+    return (("stall", stall_generations, float(stall_tol)),
+            (stall_generations, float(stall_tol)))
+
+
 @functools.lru_cache(maxsize=None)
 def make_de(pop_size: int = 50, generations: int = 25,
-            strategy: str = "best1bin", bound_rule: str = "reinit") -> Solver:
+            strategy: str = "best1bin", bound_rule: str = "reinit",
+            stall_generations: int = 0, stall_tol: float = 0.0) -> Solver:
     """DE solver: pop 50, CR 0.9, F 0.8 by default (paper Table 1).
 
     The default strategy best/1/bin with re-initialisation of out-of-bounds
     components was chosen by measurement (``gimbal-jax bench ik``: lowest p95
     error at 25 generations on the reference targets of the three strategies).
+    ``stall_generations`` k ≥ 1: also stop after k generations in which the best
+    member's pointing error did not improve by more than ``stall_tol`` rad
+    (``components/stall.py``); 0 (the default, the paper's): off.
     """
-    _check(strategy, bound_rule, pop_size)
+    _check(strategy, bound_rule, pop_size, stall_generations, stall_tol)
+    stall_key, stall = stall_static(stall_generations, stall_tol)
 
     def default_params():
         return de_params()
@@ -179,5 +196,6 @@ def make_de(pop_size: int = 50, generations: int = 25,
                              stage_counts(population=run.iterations), run.history,
                              pop_size * (run.iterations + 1), params.tol)
 
-    return iterative_solver("de", (pop_size, generations, strategy, bound_rule), generations,
-                            default_params, init, step, best_error, lambda p: p.tol, finish)
+    return iterative_solver("de", (pop_size, generations, strategy, bound_rule) + stall_key,
+                            generations, default_params, init, step, best_error,
+                            lambda p: p.tol, finish, stall)

@@ -4,7 +4,8 @@
 2. The DE population is seeded (Alg. 1 l.2–3): member 0 the FABRIK solution,
    member 1 the previous solution (tracking), ``n_spread`` members drawn
    N(seed, spread²) per joint, the rest uniform inside the limits.
-3. DE refines until the best pointing error ≤ tol or ``generations``.
+3. DE refines until the best pointing error ≤ tol or ``generations`` (or, with DE's
+   stall rule on, ``stall_generations`` generations without improvement).
 4. Optional (our improvement, off for the paper's version): ``polish_steps``
    Levenberg–Marquardt steps on the LOS residual from the DE best.
 
@@ -27,7 +28,7 @@ from .base import Problem, Solver, SolveResult, stage_counts
 from .common import Run, first_below, iterate, iterative_solver, member_error
 from .common import finish as finish_result
 from .de import DEParams, DEState, _check, best_error, de_params, evaluate_population, make_de, \
-    random_population
+    random_population, stall_static
 from .fabrik import FabrikParams, make_fabrik
 from .least_squares import lm_polish
 from .rng import lane_seed, normal
@@ -52,9 +53,14 @@ def hybrid_params(n_joints: int = 2, spread_deg: float = 0.5) -> HybridParams:
 @functools.lru_cache(maxsize=None)
 def make_hybrid(pop_size: int = 50, generations: int = 25, fabrik_iterations: int = 15,
                 polish_steps: int = 3, n_spread: int | None = None,
-                strategy: str = "best1bin", bound_rule: str = "reinit") -> Solver:
-    """Hybrid solver; ``polish_steps=0`` is the paper's version as published."""
-    _check(strategy, bound_rule, pop_size)
+                strategy: str = "best1bin", bound_rule: str = "reinit",
+                stall_generations: int = 0, stall_tol: float = 0.0) -> Solver:
+    """Hybrid solver; ``polish_steps=0`` is the paper's version as published.
+
+    ``stall_generations``, ``stall_tol``: DE's stall rule (``make_de``; 0: off, the
+    paper's), on the DE stage."""
+    _check(strategy, bound_rule, pop_size, stall_generations, stall_tol)
+    stall_key, stall = stall_static(stall_generations, stall_tol)
     n_spread = pop_size // 2 if n_spread is None else n_spread
     if not 0 <= n_spread <= pop_size - 2:
         raise ValueError(f"n_spread must be in [0, pop_size - 2], got {n_spread}")
@@ -109,6 +115,6 @@ def make_hybrid(pop_size: int = 50, generations: int = 25, fabrik_iterations: in
                              params.de.tol)
 
     static = (pop_size, generations, fabrik_iterations, polish_steps, n_spread, strategy,
-              bound_rule)
+              bound_rule) + stall_key
     return iterative_solver("hybrid", static, generations, default_params, init, step,
-                            lambda s: best_error(s.de), lambda p: p.de.tol, finish)
+                            lambda s: best_error(s.de), lambda p: p.de.tol, finish, stall)
