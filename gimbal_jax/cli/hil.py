@@ -77,6 +77,14 @@ def add_parser(sub) -> None:
                    help="keep a symlink PATH to the pty (removed on a simulated unplug)")
     v.add_argument("--plant", default="twin", choices=("twin", "kinematic"),
                    help="twin: the NumPy plant twin; kinematic: ideal actuators (link tests)")
+    v.add_argument("--plant-impl", default="auto", choices=("auto", "numpy", "native"),
+                   help="the plant twin's code: numpy (twin/plant.py), native (its two-axis "
+                        "fast path in C++, firmware/plant/gjx_plant.cpp, built for this host "
+                        "with g++ or $CXX and cached; bit for bit the NumPy twin's results, "
+                        "tests/test_native_plant.py; a plant it does not cover, not two "
+                        "joints or a moving base, is refused: exit 2), or auto (default): "
+                        "native with --firmware native where it covers the plant, else numpy "
+                        "(said on stderr); what keeps a 4 kHz design in real time")
     v.add_argument("--substeps", type=int, default=None,
                    help="override plant.substeps (fewer is faster, less accurate)")
     v.add_argument("--corrupt-rate", type=float, default=0.0, help="fraction of frames corrupted")
@@ -423,6 +431,7 @@ def run_device_cmd(args) -> int:
 
     kind, gains = controller_gains(cfg)
     cls = KinematicPlant if args.plant == "kinematic" else PlantTwin
+    cls, plant_what = _plant_impl(args, cfg, cls)
     rate = float(cfg.hardware.control_rate_hz)
     make, what = _firmware_factory(args.firmware, 1.0 / rate, gains, kind,
                                    args.stuck_encoder_after)
@@ -435,7 +444,8 @@ def run_device_cmd(args) -> int:
     keeps_up = _ticks_per_s(make(cls(cfg, substeps=args.substeps, seed=args.seed, **dist)))
     played = ("no disturbance" if args.scenario == "none" else
               f"disturbance {args.scenario} on the plant twin (seed {args.seed})")
-    print(f"virtual-device: {what}, {kind} controller at {rate:g} Hz (the config's control "
+    print(f"virtual-device: {what} over {plant_what}, {kind} controller at {rate:g} Hz (the "
+          f"config's control "
           f"rate), gains from {args.config or default_config_path()}, {played}; this machine "
           f"steps "
           f"{keeps_up:.0f} periods per s" + (
@@ -481,6 +491,52 @@ def run_device_cmd(args) -> int:
           f"frames, {stats.corrupted_frames} corrupted, {stats.dropped_bytes} bytes dropped",
           file=sys.stderr)
     return 0
+
+
+def _plant_impl(args, cfg, cls):
+    """(plant class, a phrase naming it) for --plant-impl: the native port of the twin
+    where asked for (or, with auto, where --firmware native runs and the port covers the
+    plant; a fallback to NumPy is said on stderr).  Built here, before the port opens: a
+    build that cannot be made, or a plant the port does not cover, is one line."""
+    impl = args.plant_impl
+    if args.plant == "kinematic":
+        if impl == "native":
+            raise UserError("--plant-impl native: the kinematic plant (ideal actuators) has "
+                            "no dynamics to run; use --plant twin")
+        return cls, "ideal actuators"
+    if impl == "numpy" or (impl == "auto" and args.firmware != "native"):
+        return cls, "the NumPy plant twin"
+    import functools
+
+    from ..firmware.native import FirmwareBuildError
+    from ..firmware import native_plant as NP
+    from ..twin.plant import params_from_config
+
+    p = params_from_config(cfg)
+    if args.substeps is not None:   # as PlantTwin applies the override
+        p["substeps"] = args.substeps
+        p["rigid_every"] = _divisor(int(p.get("rigid_every", 1)), args.substeps)
+    why = NP.unsupported(p)
+    try:
+        lib = None if why else NP.load_plant()
+    except FirmwareBuildError as e:
+        why = str(e)
+    if why is None:
+        return (functools.partial(NP.NativePlantTwin, library=lib.path),
+                f"the plant twin in native code ({os.path.basename(lib.path)})")
+    if impl == "native":
+        raise UserError(f"--plant-impl native: {why}; use --plant-impl numpy")
+    print(f"virtual-device: the native plant does not run here ({why}): the NumPy plant "
+          f"twin instead", file=sys.stderr, flush=True)
+    return cls, "the NumPy plant twin"
+
+
+def _divisor(r, k):
+    """The largest divisor of k not above r (PlantTwin's rigid_every under --substeps)."""
+    r = min(r, k)
+    while k % r:
+        r -= 1
+    return r
 
 
 def _firmware_factory(name, dt, gains, kind, stuck_after):

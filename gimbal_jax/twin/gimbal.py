@@ -78,9 +78,15 @@ class PlantTwin:
             self.torque = self.disturbance(dt)
             tau = tau + self.torque
         self.steps += 1
-        self.state, info = P.step_info(p, st, voltage, tau, dt)
+        self.state, info = self._step_info(p, st, voltage, tau, dt)
         self.voltage = np.asarray(info.voltage, float)
         self.current = np.asarray(info.current_mean, float)
+
+    @staticmethod
+    def _step_info(p, st, voltage, tau, dt):
+        """One period of the plant (``twin.plant.step_info``; firmware/native_plant.py's
+        ``NativePlantTwin`` runs it in native code)."""
+        return P.step_info(p, st, voltage, tau, dt)
 
     def encoder(self):
         """(counts (n,) int, load angle (n,) rad)."""

@@ -1,0 +1,228 @@
+"""The plant twin's two-axis fast path in native code (C++17, float64), loaded with ctypes
+(no JAX): ``plant/gjx_plant.cpp``, a port of ``twin/plant.py`` ``step_info_two_axis`` (the
+same sub-step sequence and laws in the same operation order, built without FMA
+contraction), for the virtual device at 4 kHz, where the NumPy twin of the stabilised
+design costs ~1 ms per 250 µs period.
+
+A test-locked port, not a second truth: tests/test_native_plant.py checks it equals the
+NumPy twin bit for bit over long random voltage and disturbance sequences.  What it
+covers (:func:`unsupported` says why not, in one line): two joints, a still base (no
+base rate, no linear acceleration), either friction mode, any ``substeps`` /
+``rigid_every``.  Everything outside ``step_info`` stays in the twin's Python
+(twin/gimbal.py ``PlantTwin``): the disturbance scenario, the cable and cogging torque,
+the encoder reading and its noise.
+
+:class:`NativePlantTwin` is a ``PlantTwin`` whose period runs here
+(``virtual-device --plant-impl native``); :func:`step_info` has the signature of
+``twin.plant.step_info``.  The library is built by firmware/native.py's machinery
+(``build_library``, cached by source hash); a build that cannot be made raises
+:class:`~gimbal_jax.firmware.native.FirmwareBuildError` (one line)."""
+from __future__ import annotations
+
+import ctypes as C
+import os
+
+import numpy as np
+
+from .. import GimbalJaxError
+from ..components.drive_substep import JointFloats, drive_params
+from ..twin import plant as P
+from ..twin.gimbal import PlantTwin
+from . import FIRMWARE_DIR, native
+
+__all__ = ["PLANT_DIR", "NativePlant", "NativePlantTwin", "NativePlantUnsupported",
+           "build_plant_library", "load_plant", "step_info", "unsupported"]
+
+PLANT_DIR = os.path.join(FIRMWARE_DIR, "plant")
+N = 2
+#: GjxPlantJoint's fields, in order (drive_substep.DriveParams' names, and the supply)
+JOINT_FIELDS = ("resistance", "back_emf", "current_limit", "torque_constant", "rotor_inertia",
+                "motor_coulomb", "gear_ratio", "backlash_width", "backlash_stiffness",
+                "backlash_damping", "viscous", "coulomb", "stribeck", "stribeck_velocity",
+                "decay", "frac", "a_rev", "b_loss", "inv_ratio", "supply_voltage")
+INFO_FIELDS = ("tau_drive", "work_abs_J", "work_pos_J", "elec_energy_J", "elec_energy_pos_J",
+               "current_mean", "current_sq_mean", "voltage", "voltage_saturated",
+               "current_limited")
+
+
+class NativePlantUnsupported(GimbalJaxError, ValueError):
+    """A plant the native port does not cover (one line: what, and what to use instead)."""
+
+
+class Joint(C.Structure):
+    _fields_ = [(k, C.c_double) for k in JOINT_FIELDS]
+
+
+_d3 = C.c_double * 3
+
+
+class PlantParams(C.Structure):
+    """GjxPlantParams (plant/gjx_plant.cpp), field for field."""
+    _fields_ = [("joint", Joint * N), ("origins", _d3 * N), ("axes", _d3 * N),
+                ("com", _d3 * N), ("inertia", (C.c_double * 9) * N), ("mass", C.c_double * N),
+                ("g_base", _d3), ("smooth", C.c_double), ("width", C.c_double),
+                ("substeps", C.c_double), ("rigid_every", C.c_double)]
+
+
+STATE_DOUBLES = 7 * N + 2   # q, qd, theta, omega, current, q_lo, theta_lo; t, t_lo
+INFO_DOUBLES = len(INFO_FIELDS) * N
+
+
+def build_plant_library(out_dir: str | None = None) -> str:
+    """The shared library of plant/gjx_plant.cpp (HOST_FLAGS: C++17, warnings as errors,
+    ``-ffp-contract=off``), cached by source hash beside the core's build."""
+    return native.build_library(out_dir, files=[os.path.join(PLANT_DIR, "gjx_plant.cpp")],
+                                includes=(PLANT_DIR,), stem="gjxplant")
+
+
+def unsupported(p) -> str | None:
+    """Why the native port does not cover the plant constants ``p`` (one phrase), or None."""
+    n = np.shape(p["origins"])[0]
+    if n != N:
+        return f"{n} joints (the native plant is the two-axis fast path)"
+    if np.any(p["base_amplitude"]) or np.any(p.get("base_accel_amplitude", 0.0)):
+        return "a moving base (plant.base_motion): the native plant has a still base only"
+    k, r = int(p["substeps"]), min(int(p.get("rigid_every", 1)), int(p["substeps"]))
+    if k < 1 or k % r:
+        return f"rigid_every ({p.get('rigid_every')}) does not divide substeps ({k})"
+    return None
+
+
+class NativePlant:
+    """One loaded build: :meth:`pack` the constants of ``p`` for a period ``dt``,
+    :meth:`step` one period (the arguments and results of ``twin.plant.step_info``)."""
+
+    def __init__(self, path: str):
+        self.path = path
+        lib = C.CDLL(path)
+        vp, sz = C.c_void_p, C.c_size_t
+        for name in ("gjx_plant_sizeof_params", "gjx_plant_sizeof_state",
+                     "gjx_plant_sizeof_info"):
+            getattr(lib, name).argtypes, getattr(lib, name).restype = [], sz
+        lib.gjx_plant_step.argtypes = [C.c_size_t, vp, vp, vp, C.c_double, vp]
+        lib.gjx_plant_step.restype = C.c_int
+        lib.gjx_plant_run.argtypes = [vp, vp, vp, vp, C.c_double, C.c_int, vp]
+        lib.gjx_plant_run.restype = C.c_int
+        assert lib.gjx_plant_sizeof_params() == C.sizeof(PlantParams), "PlantParams layout"
+        assert lib.gjx_plant_sizeof_state() == 8 * STATE_DOUBLES, "state layout"
+        assert lib.gjx_plant_sizeof_info() == 8 * INFO_DOUBLES, "info layout"
+        self.lib = lib
+        self._state = np.zeros(STATE_DOUBLES)
+        self._info = np.zeros((len(INFO_FIELDS), N))
+        self._u = np.zeros(N)
+        self._tau = np.zeros(N)
+        self._ptrs = tuple(a.ctypes.data for a in (self._state, self._u, self._tau, self._info))
+        self._step = lib.gjx_plant_step
+        self._last = None   # the PlantState the state buffer holds
+
+    @staticmethod
+    def pack(p, dt: float, base_rotation=None) -> PlantParams:
+        """The C constants of ``p`` for periods of ``dt`` s: the drive constants as the twin
+        computes them per period (drive_substep.drive_params on its NumPy arrays, so NumPy's
+        exp/expm1 give decay and frac), the chain, g_base = R_bᵀ g.  Raises
+        :class:`NativePlantUnsupported` for a plant the port does not cover."""
+        why = unsupported(p)
+        if why:
+            raise NativePlantUnsupported(f"native plant: {why}; use --plant-impl numpy")
+        n_sub = int(p["substeps"])
+        h = float(dt) / n_sub
+        d = drive_params(p, h, JointFloats(N))
+        c = PlantParams()
+        supply = np.broadcast_to(np.asarray(p["supply_voltage"], float), (N,)).tolist()
+        for j in range(N):
+            for k in JOINT_FIELDS[:-1]:
+                setattr(c.joint[j], k, getattr(d[j], k))
+            c.joint[j].supply_voltage = supply[j]
+        for key in ("origins", "axes", "com", "mass"):
+            a = np.asarray(p[key], float)
+            dst = getattr(c, key)
+            for j in range(N):
+                if a.ndim == 1:
+                    dst[j] = float(a[j])
+                else:
+                    for e in range(3):
+                        dst[j][e] = float(a[j, e])
+        inertia = np.reshape(np.asarray(p["inertia"], float), (N, 9))
+        for j in range(N):
+            for e in range(9):
+                c.inertia[j][e] = float(inertia[j, e])
+        Rb = np.eye(3) if base_rotation is None else np.asarray(base_rotation, float)
+        g = (Rb.T @ np.asarray(p["gravity"], float)).tolist()   # P.base_gravity, still base
+        for e in range(3):
+            c.g_base[e] = g[e]
+        c.smooth = 1.0 if d[0].smooth else 0.0
+        c.width = d[0].width
+        c.substeps = float(n_sub)
+        c.rigid_every = float(min(int(p.get("rigid_every", 1)), n_sub))
+        return c
+
+    def step(self, c: PlantParams, state: P.PlantState, voltage, disturbance_torque, dt):
+        """One period with the packed constants ``c``: (PlantState, StepInfo) as
+        ``twin.plant.step_info``."""
+        s = self._state
+        if state is not self._last:   # else the buffer holds it already (the last result)
+            s[0:2], s[2:4], s[4:6], s[6:8] = state.q, state.qd, state.theta, state.omega
+            s[8:10], s[10:12], s[12:14] = state.current, state.q_lo, state.theta_lo
+            s[14], s[15] = state.t, state.t_lo
+        self._u[:] = voltage
+        self._tau[:] = disturbance_torque
+        rc = self._step(C.addressof(c), self._ptrs[0], self._ptrs[1], self._ptrs[2], dt,
+                        self._ptrs[3])
+        if rc != 0:
+            self._last = None
+            raise ValueError(f"rigid_every ({c.rigid_every:g}) must divide substeps "
+                             f"({c.substeps:g})")
+        x = s.copy()
+        i = self._info.copy()
+        t, t_lo = x[14:16].tolist()
+        new = P.PlantState(x[0:2], x[2:4], x[4:6], x[6:8], x[8:10], t, state.base_rotation,
+                           x[10:12], x[12:14], t_lo)
+        self._last = new
+        return new, P.StepInfo(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], i[8] > 0.5,
+                               i[9] > 0.5)
+
+
+_PLANT = {}
+
+
+def load_plant(path: str | None = None) -> NativePlant:
+    """The loaded native plant at ``path`` (default: the host build, made now if its
+    source changed; FirmwareBuildError if it cannot be)."""
+    key = path or ""
+    if key not in _PLANT:
+        _PLANT[key] = NativePlant(path or build_plant_library())
+    return _PLANT[key]
+
+
+def step_info(p, state: P.PlantState, voltage, disturbance_torque, dt, library=None):
+    """``twin.plant.step_info`` in native code (the constants packed on each call)."""
+    plant = load_plant(library)
+    return plant.step(plant.pack(p, dt, state.base_rotation), state, voltage,
+                      disturbance_torque, dt)
+
+
+class NativePlantTwin(PlantTwin):
+    """:class:`~gimbal_jax.twin.gimbal.PlantTwin` whose periods run in the native port
+    (arguments as there, plus ``library``: a build's path).  Refuses, one line
+    (:class:`NativePlantUnsupported`), a plant the port does not cover.  The constants are
+    packed once per period length from ``params`` as built; edit ``params`` and call
+    :meth:`repack` for them to hold."""
+
+    def __init__(self, config, q0=None, substeps: int | None = None, seed: int | None = None,
+                 scenario: str = "none", scenario_seed: int = 0, library: str | None = None):
+        super().__init__(config, q0, substeps, seed, scenario, scenario_seed)
+        why = unsupported(self.params)
+        if why:
+            raise NativePlantUnsupported(f"native plant: {why}; use --plant-impl numpy")
+        self.native = load_plant(library)
+        self._packed = {}
+
+    def repack(self):
+        """Forget the packed constants (after an edit of ``params``)."""
+        self._packed = {}
+
+    def _step_info(self, p, st, voltage, tau, dt):
+        c = self._packed.get(dt)
+        if c is None:
+            c = self._packed[dt] = self.native.pack(p, dt, st.base_rotation)
+        return self.native.step(c, st, voltage, tau, dt)
