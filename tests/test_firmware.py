@@ -88,11 +88,11 @@ def describe(frame: bytes) -> str:
     m = pr.decode_payload(f)
     lay = pr.LAYOUTS[f.msg_id]
     parts = []
-    for name in lay.fields:
+    for name, code in zip(lay.fields, pr._CODES[f.msg_id]):
         v = m[name]
         if name == "firmware_id":
             parts.append(f"{name}=" + v.encode("ascii").ljust(8, b"\0").hex())
-        elif name == "clock_scale":
+        elif code == "f":
             parts.append(f"{name}={_f32_hex([v])}")
         else:
             parts.append(f"{name}={int(v)}")

@@ -162,6 +162,8 @@ def _sig(lib):
         "gjx_device_skip": ([vp, C.c_uint32], None),
         "gjx_device_reference": ([vp, vp], None),
         "gjx_device_set_test_hook": ([vp, vp, vp], None),
+        "gjx_device_set_solver": ([vp, vp], None),
+        "gjx_device_ik_stats": ([vp, vp], None),
         "gjx_device_status": ([vp, vp], None),
         "gjx_device_decoder_stats": ([vp, vp], None),
     }
@@ -326,6 +328,19 @@ class NativeDevice:
             return
         self._hook = TEST_HOOK(lambda m, d, a, _ctx: bool(hook(m, d, a)))
         self.core.lib.gjx_device_set_test_hook(self.mem, C.cast(self._hook, C.c_void_p), None)
+
+    def set_solver(self, solver):
+        """On-board IK (SET_TARGET) with ``solver``, a
+        :class:`~gimbal_jax.firmware.native_solver.NativeSolver` of this build (kept
+        alive here); None: SET_TARGET not offered."""
+        self._solver = solver
+        self.core.lib.gjx_device_set_solver(self.mem, None if solver is None else solver.box)
+
+    def ik_stats(self) -> dict:
+        """solves (two per SET_TARGET applied) and not_solved (NACK_NOT_SOLVED)."""
+        a = np.zeros(2, np.int64)
+        self.core.lib.gjx_device_ik_stats(self.mem, _ptr(a))
+        return {"solves": int(a[0]), "not_solved": int(a[1])}
 
     def reference(self) -> np.ndarray:
         """The clamped reference of the last control() (rad)."""

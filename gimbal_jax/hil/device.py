@@ -282,7 +282,8 @@ class Firmware:
         if not np.all(np.isfinite(v)):
             return nack(pr.NACK_NOT_FINITE)
         p, pd = v[:3], v[3:]
-        norm2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
+        with np.errstate(over="ignore"):       # float32, as the core: |v|² may be inf
+            norm2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
         if not (norm2 > 0 and np.isfinite(norm2)):
             return nack(pr.NACK_BAD_PAYLOAD)
         if self.state != ENABLED:

@@ -4,6 +4,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "gjx_hybrid.hpp"  // SolveStatus (header only: the solver is called through IkSolver)
+
 namespace gjx {
 namespace {
 
@@ -30,6 +32,7 @@ void Device::boot(const DeviceConfig& cfg, uint32_t boot_id, const Sensors& s, E
   overrun_ = have_sp_ = have_last_counts_ = stalling_ = false;
   last_heartbeat_us_ = sp_t_us_ = stall_since_us_ = 0;
   limit_clamps_ = 0;
+  solves_ = not_solved_ = 0;
   staged_mask_ = 0;
   for (unsigned j = 0; j < kMaxJoints; ++j) {
     pi_[j] = cfg.pi[j];
@@ -100,7 +103,8 @@ void Device::send_info() {
   m.control_rate_hz = static_cast<uint16_t>((1000000u + cfg_->period_us / 2) / cfg_->period_us);
   m.watchdog_hold_ms = static_cast<uint16_t>((cfg_->watchdog_hold_us + 500) / 1000);
   m.watchdog_disable_ms = static_cast<uint16_t>((cfg_->watchdog_disable_us + 500) / 1000);
-  m.supported = kSupportedHostIds | (test_hook_ ? (1u << TEST_MODE) : 0u);
+  m.supported = kSupportedHostIds | (test_hook_ ? (1u << TEST_MODE) : 0u) |
+                (ik_ ? (1u << SET_TARGET) : 0u);
   m.controllers = static_cast<uint8_t>(1u << cfg_->controller);
   m.clock_scale = cfg_->clock_scale;
   memcpy(m.firmware_id, cfg_->firmware_id, 8);
@@ -122,6 +126,7 @@ void Device::receive(const uint8_t* data, size_t len) {
 void Device::handle(const Frame& f) {
   const uint8_t mid = f.msg_id;
   const uint16_t seq = f.seq;
+  if (mid == SET_TARGET && !ik_) return nack(mid, seq, NACK_UNKNOWN);  // any payload
   const Decode d = check_payload(mid, f.payload, f.len);
   if (d != Decode::Ok) {
     nack(mid, seq, d == Decode::UnknownId ? NACK_UNKNOWN : NACK_BAD_PAYLOAD);
@@ -142,11 +147,7 @@ void Device::handle(const Frame& f) {
       for (unsigned j = 0; j < m.n; ++j)
         if (!finite(m.q[j]) || !finite(m.qd[j])) return nack(mid, seq, NACK_NOT_FINITE);
       if (state_ != State::Enabled) return nack(mid, seq, NACK_NOT_ENABLED);
-      // the u32 stamp's wrap nearest now (device.py _unwrap_t)
-      const int32_t delta = static_cast<int32_t>(m.t_us - static_cast<uint32_t>(now));
-      const int64_t ad = delta < 0 ? -static_cast<int64_t>(delta) : delta;
-      if (ad > static_cast<int64_t>(cfg_->extrapolate_us)) return nack(mid, seq, NACK_STALE);
-      sp_t_us_ = now + delta;
+      if (!fresh(m.t_us, now, &sp_t_us_)) return nack(mid, seq, NACK_STALE);
       for (unsigned j = 0; j < m.n; ++j) { sp_q_[j] = m.q[j]; sp_qd_[j] = m.qd[j]; }
       have_sp_ = true;
       sp_seq_ = seq;
@@ -160,6 +161,7 @@ void Device::handle(const Frame& f) {
         for (unsigned j = 0; j < cfg_->n; ++j) hold_q_[j] = angle(j, latest_.counts[j]);
         have_sp_ = false;
         state_ = State::Enabled;
+        if (ik_ && ik_->reset) ik_->reset(ik_->ctx);  // each enabled run draws the same numbers
       }
       cmd_seq_ = seq;
       return ack(mid, seq);
@@ -179,6 +181,8 @@ void Device::handle(const Frame& f) {
       decode(f, m);
       return set_gains(f, m);
     }
+    case SET_TARGET:
+      return set_target(f);
     case TEST_MODE: {
       if (!test_hook_) return nack(mid, seq, NACK_UNKNOWN);
       if (state_ != State::Off) return nack(mid, seq, NACK_STATE);
@@ -191,6 +195,67 @@ void Device::handle(const Frame& f) {
     default:
       return nack(mid, seq, NACK_UNKNOWN);
   }
+}
+
+bool Device::fresh(uint32_t t_us, int64_t now, int64_t* at) const {
+  // the u32 stamp's wrap nearest now (device.py _unwrap_t)
+  const int32_t delta = static_cast<int32_t>(t_us - static_cast<uint32_t>(now));
+  const int64_t ad = delta < 0 ? -static_cast<int64_t>(delta) : delta;
+  if (ad > static_cast<int64_t>(cfg_->extrapolate_us)) return false;
+  *at = now + delta;
+  return true;
+}
+
+// SET_TARGET (docs/protocol.md "On-board IK"; hil/device.py Firmware._set_target): checked as
+// SET_POINT is (kind and zero length: bad payload, then finite, enabled, stale), solved, then
+// applied as the SET_POINT of its solution would be.
+void Device::set_target(const Frame& f) {
+  const uint8_t mid = f.msg_id;
+  const uint16_t seq = f.seq;
+  SetTarget m;
+  decode(f, m);
+  if (m.kind != TARGET_POINT && m.kind != TARGET_DIRECTION)
+    return nack(mid, seq, NACK_BAD_PAYLOAD);
+  float p[3] = {m.x, m.y, m.z}, pd[3] = {m.vx, m.vy, m.vz};
+  for (unsigned k = 0; k < 3; ++k)
+    if (!finite(p[k]) || !finite(pd[k])) return nack(mid, seq, NACK_NOT_FINITE);
+  const float norm2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+  if (!(norm2 > 0.0f) || !finite(norm2)) return nack(mid, seq, NACK_BAD_PAYLOAD);
+  if (state_ != State::Enabled) return nack(mid, seq, NACK_NOT_ENABLED);
+  const int64_t now = t_us64();
+  int64_t at;
+  if (!fresh(m.t_us, now, &at)) return nack(mid, seq, NACK_STALE);
+  if (m.kind == TARGET_DIRECTION) {
+    const float k = kDirectionM / sqrtf(norm2);
+    for (unsigned i = 0; i < 3; ++i) { p[i] *= k; pd[i] *= k; }
+  }
+  float q[kMaxJoints], qd[kMaxJoints];
+  const uint32_t status = solve_target(p, pd, have_sp_ ? sp_q_ : hold_q_, q, qd);
+  if (status != STATUS_OK && status != STATUS_CLAMPED && status != STATUS_SINGULAR) {
+    not_solved_++;
+    return nack(mid, seq, NACK_NOT_SOLVED);
+  }
+  sp_t_us_ = at;
+  for (unsigned j = 0; j < cfg_->n; ++j) { sp_q_[j] = q[j]; sp_qd_[j] = qd[j]; }
+  have_sp_ = true;
+  sp_seq_ = seq;
+}
+
+uint32_t Device::solve_target(const float p[3], const float pd[3], const float* q_prev,
+                              float* q, float* qd) {
+  const float step = kFfStepS;
+  const float p2[3] = {p[0] + pd[0] * step, p[1] + pd[1] * step, p[2] + pd[2] * step};
+  const uint32_t status = ik_->solve(p, q_prev, q, ik_->ctx);
+  float q2[kMaxJoints];
+  ik_->solve(p2, q, q2, ik_->ctx);
+  solves_ += 2;
+  for (unsigned j = 0; j < cfg_->n; ++j) {
+    const float w = cfg_->controller == CONTROLLER_STABILISED ? stab_[j].omega_max
+                                                              : pi_[j].omega_max;
+    const float r = (q2[j] - q[j]) / step;
+    qd[j] = r < -w ? -w : (r > w ? w : r);
+  }
+  return status;
 }
 
 void Device::set_gains(const Frame& f, const SetGains& m) {

@@ -8,6 +8,12 @@
 //   finish(sensors)   -> clock + 1 period, the telemetry frame (sensors read after applying)
 // and receive(bytes) whenever bytes arrive. Outgoing frames go to an Emit callback, numbered
 // by the device (one sequence per sender); telemetry is marked so a full link may drop it.
+//
+// On-board IK (optional; docs/protocol.md "On-board IK"): with a solver hook (set_solver) the
+// device advertises SET_TARGET and solves each target itself (solve_target). The core calls
+// the solver only through the hook, so a build without the exported solver (no
+// gjx_solver_config.hpp, none of firmware/solver/) builds the same core and NACKs SET_TARGET
+// unknown; the board layer registers gjx_solver::solve when built with GJX_ONBOARD_IK.
 #pragma once
 #include <stddef.h>
 #include <stdint.h>
@@ -55,6 +61,17 @@ using Emit = void (*)(const uint8_t* frame, size_t len, bool telemetry, void* ct
 // conformance suite; returns whether it can. Without a hook the device does not offer it.
 using TestHook = bool (*)(uint8_t mode, uint16_t duration_ms, uint16_t argument, void* ctx);
 
+// The on-board solver (SET_TARGET): solve writes q (n rad, finite and inside the joint limits)
+// for a target point (3, m, base frame) from q_prev (n rad) and returns its status
+// (gimbal_jax.status: gjx::SolveStatus of gjx_hybrid.hpp); reset (may be null) re-seeds its
+// generator (RuntimeSolver.reset). The exported solver: gjx_solver::solve and reset.
+struct IkSolver {
+  uint32_t (*solve)(const float target[3], const float* q_prev, float* q, void* ctx);
+  void (*reset)(void* ctx);
+  void* ctx;
+};
+constexpr float kFfStepS = 0.002f;  // timing.FF_STEP_S: the rate feed-forward's step, s
+
 class Device {
  public:
   // Power-up / reset: a new boot id, the clock at 0, motors off, setpoint and staged gains
@@ -70,6 +87,17 @@ class Device {
   void skip(uint32_t k);
   // Offer TEST_MODE (kept across boot()): accepted with the motors off only.
   void set_test_hook(TestHook hook, void* ctx) { test_hook_ = hook; test_ctx_ = ctx; }
+  // Offer SET_TARGET with this solver (kept across boot(); null: not offered). The device
+  // keeps the pointer: s must outlive it.
+  void set_solver(const IkSolver* s) { ik_ = s; }
+  // The on-board IK of one target (hil/device.py Firmware.solve_target): q (n rad) the solve
+  // of p (3, m, base frame) from q_prev (n rad); qd (n rad/s) the difference to the solve of
+  // p + pd kFfStepS (pd m/s) from q, over kFfStepS, limited to +-omega_max; float32
+  // throughout. Returns the first solve's status. Needs a solver (set_solver).
+  uint32_t solve_target(const float p[3], const float pd[3], const float* q_prev, float* q,
+                        float* qd);
+  uint32_t solves() const { return solves_; }          // solver calls (two per SET_TARGET)
+  uint32_t not_solved() const { return not_solved_; }  // SET_TARGETs NACKed not solved
 
   State state() const { return state_; }
   uint8_t fault_code() const { return fault_code_; }
@@ -85,6 +113,9 @@ class Device {
   static void on_frame(const Frame& f, void* self) { static_cast<Device*>(self)->handle(f); }
   void handle(const Frame& f);
   void set_gains(const Frame& f, const SetGains& m);
+  void set_target(const Frame& f);
+  // |t_us - now| <= extrapolate_us (the u32 stamp's wrap nearest now): its device time
+  bool fresh(uint32_t t_us, int64_t now, int64_t* at) const;
   void apply_gains();
   void reset_controller(const Sensors& s);
   void fault(uint8_t code);
@@ -123,6 +154,8 @@ class Device {
   uint32_t limit_clamps_;
   TestHook test_hook_ = nullptr;
   void* test_ctx_ = nullptr;
+  const IkSolver* ik_ = nullptr;
+  uint32_t solves_ = 0, not_solved_ = 0;
 };
 
 }  // namespace gjx

@@ -59,7 +59,8 @@ struct LayoutInfo { uint8_t id; uint8_t fixed; int8_t n_at; int8_t count_at; uin
 constexpr LayoutInfo kLayouts[] = {
     {SET_POINT, 5, 4, -1, 8, 0},   {SET_GAINS, 5, 3, 2, 0, 4}, {ENABLE, 0, -1, -1, 0, 0},
     {DISABLE, 0, -1, -1, 0, 0},    {HEARTBEAT, 0, -1, -1, 0, 0}, {HELLO, 1, -1, -1, 0, 0},
-    {CLEAR_FAULT, 0, -1, -1, 0, 0}, {TEST_MODE, 5, -1, -1, 0, 0}, {TELEMETRY, 16, 11, -1, 16, 0}, {ACK, 3, -1, -1, 0, 0},
+    {CLEAR_FAULT, 0, -1, -1, 0, 0}, {TEST_MODE, 5, -1, -1, 0, 0}, {SET_TARGET, 29, -1, -1, 0, 0},
+    {TELEMETRY, 16, 11, -1, 16, 0}, {ACK, 3, -1, -1, 0, 0},
     {NACK, 4, -1, -1, 0, 0},       {FAULT, 7, -1, -1, 0, 0},    {INFO, 33, 1, -1, 16, 0},
 };
 
@@ -146,6 +147,15 @@ Decode decode(const Frame& f, TestMode& m) {
   return Decode::Ok;
 }
 
+Decode decode(const Frame& f, SetTarget& m) {
+  if (f.msg_id != SET_TARGET) return Decode::BadPayload;
+  GJX_CHECK(f);
+  Reader r{f.payload, 0};
+  m.t_us = r.u32(); m.kind = r.u8();
+  m.x = r.f32(); m.y = r.f32(); m.z = r.f32(); m.vx = r.f32(); m.vy = r.f32(); m.vz = r.f32();
+  return Decode::Ok;
+}
+
 Decode decode(const Frame& f, Telemetry& m) {
   if (f.msg_id != TELEMETRY) return Decode::BadPayload;
   GJX_CHECK(f);
@@ -223,6 +233,13 @@ size_t encode_payload(const Hello& m, uint8_t* p) { p[0] = m.version; return 1; 
 size_t encode_payload(const TestMode& m, uint8_t* p) {
   Writer w{p, 0};
   w.u8(m.mode); w.u16(m.duration_ms); w.u16(m.argument);
+  return w.n;
+}
+
+size_t encode_payload(const SetTarget& m, uint8_t* p) {
+  Writer w{p, 0};
+  w.u32(m.t_us); w.u8(m.kind);
+  w.f32(m.x); w.f32(m.y); w.f32(m.z); w.f32(m.vx); w.f32(m.vy); w.f32(m.vz);
   return w.n;
 }
 

@@ -24,7 +24,8 @@ constexpr size_t kMaxPayload = 128, kHeaderSize = 8, kMaxFrame = kHeaderSize + k
 // message ids
 enum : uint8_t {
   SET_POINT = 1, SET_GAINS = 2, ENABLE = 3, DISABLE = 4, HEARTBEAT = 5, HELLO = 6,
-  CLEAR_FAULT = 7, TEST_MODE = 8,  // TEST_MODE: optional, not supported by this core
+  CLEAR_FAULT = 7, TEST_MODE = 8,  // TEST_MODE: optional (Device::set_test_hook)
+  SET_TARGET = 9,                  // optional: on-board IK (Device::set_solver)
   TELEMETRY = 0x81, ACK = 0x82, NACK = 0x83, FAULT = 0x84, INFO = 0x85,
 };
 // telemetry flags
@@ -38,12 +39,17 @@ enum : uint8_t { FAULT_WATCHDOG = 1, FAULT_ENCODER = 2, FAULT_HOST_SILENT = 4 };
 enum : uint8_t {
   NACK_BAD_PAYLOAD = 1, NACK_NOT_FINITE = 2, NACK_UNKNOWN = 3, NACK_FAULTED = 4,
   NACK_STALE = 5, NACK_NOT_ENABLED = 6, NACK_UNSUPPORTED = 7, NACK_STATE = 8,
+  NACK_NOT_SOLVED = 9,
 };
+// SET_TARGET kinds: a point (m, base frame) or a direction (any non-zero length)
+enum : uint8_t { TARGET_POINT = 0, TARGET_DIRECTION = 1 };
+constexpr float kDirectionM = 1e6f;  // protocol.DIRECTION_M: m along a TARGET_DIRECTION
 // controllers of SET_GAINS
 enum : uint8_t { CONTROLLER_CASCADED_PI = 0, CONTROLLER_STABILISED = 1 };
 constexpr unsigned kPiGainCount = 9;     // protocol.GAIN_SETS[CONTROLLER_CASCADED_PI]
 constexpr unsigned kStabGainCount = 17;  // protocol.GAIN_SETS[CONTROLLER_STABILISED]
-// host message ids this device supports (INFO "supported": bit k = id k; not TEST_MODE)
+// host message ids this device supports (INFO "supported": bit k = id k; not the optional
+// TEST_MODE and SET_TARGET, advertised when the device has their hook)
 constexpr uint32_t kSupportedHostIds = (1u << SET_POINT) | (1u << SET_GAINS) | (1u << ENABLE) |
                                        (1u << DISABLE) | (1u << HEARTBEAT) | (1u << HELLO) |
                                        (1u << CLEAR_FAULT);
@@ -73,6 +79,9 @@ struct SetGains {      // "<BBBBB", f4[count*n] values (gain-major)
 };
 struct Hello { uint8_t version; };
 struct TestMode { uint8_t mode; uint16_t duration_ms, argument; };  // "<BHH"
+struct SetTarget {     // "<IBffffff": t_us, kind, target x y z (m or direction), rate (m/s, 1/s)
+  uint32_t t_us; uint8_t kind; float x, y, z, vx, vy, vz;
+};
 struct Telemetry {     // "<IIHBBHH", i4[n] counts, f4[n] gyro, voltage, current
   uint32_t boot_id, t_us; uint16_t flags; uint8_t fault, n; uint16_t sp_seq, cmd_seq;
   int32_t counts[7]; float gyro[7], voltage[7], current[7];
@@ -97,6 +106,7 @@ Decode decode(const Frame& f, SetPoint& out);
 Decode decode(const Frame& f, SetGains& out);
 Decode decode(const Frame& f, Hello& out);
 Decode decode(const Frame& f, TestMode& out);
+Decode decode(const Frame& f, SetTarget& out);
 Decode decode(const Frame& f, Telemetry& out);
 Decode decode(const Frame& f, Ack& out);
 Decode decode(const Frame& f, Nack& out);
@@ -108,6 +118,7 @@ size_t encode_payload(const SetPoint& m, uint8_t* p);
 size_t encode_payload(const SetGains& m, uint8_t* p);
 size_t encode_payload(const Hello& m, uint8_t* p);
 size_t encode_payload(const TestMode& m, uint8_t* p);
+size_t encode_payload(const SetTarget& m, uint8_t* p);
 size_t encode_payload(const Telemetry& m, uint8_t* p);
 size_t encode_payload(const Ack& m, uint8_t* p);
 size_t encode_payload(const Nack& m, uint8_t* p);

@@ -5,9 +5,15 @@
 #include "gjx_control.hpp"
 #include "gjx_describe.hpp"
 #include "gjx_device.hpp"
+#include "gjx_hybrid.hpp"
 #include "gjx_protocol.hpp"
 
 using namespace gjx;
+
+// host/gjx_solver_capi.cpp: a gjx::Hybrid in its box (native_solver.NativeSolver)
+extern "C" uint32_t gjx_hybrid_solve(void* box, const float* t, const float* q_prev, float* q,
+                                     SolveInfo* info);
+extern "C" void gjx_hybrid_reset(void* box);
 
 namespace {
 
@@ -27,7 +33,15 @@ void frame_record(const Frame& f, void* ctx) {
   put(o, f.payload, f.len);
 }
 
-struct DeviceBox { DeviceConfig cfg; Device dev; Out out; };
+struct DeviceBox { DeviceConfig cfg; Device dev; Out out; IkSolver ik; };
+
+// the on-board solver of a device: a Hybrid box of gjx_solver_capi.cpp
+uint32_t hybrid_solve(const float* t, const float* q_prev, float* q, void* hybrid) {
+  SolveInfo info;
+  gjx_hybrid_solve(hybrid, t, q_prev, q, &info);
+  return info.status;
+}
+void hybrid_reset(void* hybrid) { gjx_hybrid_reset(hybrid); }
 
 // emitted frames as records: telemetry flag, len (LE u16), frame bytes
 void emit_record(const uint8_t* frame, size_t len, bool telemetry, void* ctx) {
@@ -164,6 +178,17 @@ void gjx_device_reference(const void* box, float* out) {
 }
 void gjx_device_set_test_hook(void* box, TestHook hook, void* ctx) {
   static_cast<DeviceBox*>(box)->dev.set_test_hook(hook, ctx);
+}
+// SET_TARGET with the solver in hybrid (a box of gjx_hybrid_open; null: not offered)
+void gjx_device_set_solver(void* box, void* hybrid) {
+  DeviceBox& b = *static_cast<DeviceBox*>(box);
+  b.ik = IkSolver{hybrid_solve, hybrid_reset, hybrid};
+  b.dev.set_solver(hybrid ? &b.ik : nullptr);
+}
+void gjx_device_ik_stats(const void* box, int64_t* s) {
+  const Device& d = static_cast<const DeviceBox*>(box)->dev;
+  s[0] = d.solves();
+  s[1] = d.not_solved();
 }
 void gjx_device_skip(void* box, uint32_t k) { static_cast<DeviceBox*>(box)->dev.skip(k); }
 void gjx_device_decoder_stats(const void* box, int64_t* s) {

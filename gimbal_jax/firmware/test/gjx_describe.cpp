@@ -64,6 +64,14 @@ size_t describe_and_reencode(const Frame& f, char* desc, size_t cap, uint8_t* ou
       t.u("mode", m.mode); t.u("duration_ms", m.duration_ms); t.u("argument", m.argument);
       return finish(f, m, out);
     }
+    case SET_TARGET: {
+      SetTarget m; decode(f, m);
+      t.u("t_us", m.t_us); t.u("kind", m.kind);
+      const float v[6] = {m.x, m.y, m.z, m.vx, m.vy, m.vz};
+      const char* names[6] = {"x", "y", "z", "vx", "vy", "vz"};
+      for (int k = 0; k < 6; ++k) { t.key(names[k]); t.f32(v[k]); }
+      return finish(f, m, out);
+    }
     case ENABLE: case DISABLE: case HEARTBEAT: case CLEAR_FAULT:
       t.str("-");
       return encode_frame(f.msg_id, f.seq, f.payload, 0, out);

@@ -1,0 +1,206 @@
+"""On-board IK (SET_TARGET, docs/protocol.md "On-board IK"): the golden vectors' NACKs, the
+Python device (hil/device.py with the NumPy runtime solver) and the C++ core (core/gjx_device
+with the C++ hybrid of the same artifact) answering the same SET_TARGET frames with the same
+setpoints to float32 round-off, and a loopback run of the host loop with the device solving
+against the host-solving run."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import CONFIGS, write_numpy_artifact
+from gimbal_jax.hil import protocol as pr
+from gimbal_jax.hil import spec
+
+GOLDEN = json.loads(spec.GOLDEN.read_text(encoding="utf-8"))
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    from gimbal_jax.config import load_config
+    return load_config(CONFIGS / "two_axis.yaml")
+
+
+@pytest.fixture(scope="module")
+def artifact(cfg, tmp_path_factory):
+    return str(write_numpy_artifact(tmp_path_factory.mktemp("ik") / "solver.npz", cfg.gimbal))
+
+
+def _solver(artifact):
+    from gimbal_jax.runtime import load_solver
+    return load_solver(artifact)
+
+
+def _firmware(cfg, solver=None, q0=None):
+    from gimbal_jax.hil.device import Firmware
+    from gimbal_jax.twin.gimbal import KinematicPlant
+    return Firmware(KinematicPlant(cfg, q0=q0), boot_seed=3, solver=solver)
+
+
+def _nacks(out):
+    return [args for builder, args in out if builder is pr.nack]
+
+
+def _golden(name_part):
+    (v,) = [v for v in GOLDEN["frames"]
+            if v["message"] == "SET_TARGET" and name_part in v["name"]]
+    return v
+
+
+# --------------------------------------------------------------------------- Python device
+
+def test_set_target_without_a_solver_is_unknown_and_not_advertised(cfg):
+    fw = _firmware(cfg)
+    assert not fw.info_args()[0]["supported"] >> pr.SET_TARGET & 1
+    fw.receive(pr.command(pr.ENABLE, 1))
+    for data in (pr.set_target(2, fw.t_us, [10, 0, 1]), pr.encode_frame(pr.SET_TARGET, 3, b"x")):
+        (nack,) = _nacks(fw.receive(data))
+        assert nack[2] == pr.NACK_UNKNOWN
+
+
+def test_bad_set_target_payloads_get_the_stated_nack(cfg, artifact):
+    fw = _firmware(cfg, _solver(artifact))
+    assert fw.info_args()[0]["supported"] >> pr.SET_TARGET & 1
+    v = _golden("NaN")
+    assert _nacks(fw.receive(bytes.fromhex(v["hex"]))) == [
+        (pr.SET_TARGET, v["seq"], pr.NACK_NOT_FINITE)]      # NaN: before the state
+    fw.receive(pr.command(pr.ENABLE, 1))
+    cases = [(bytes.fromhex(v["hex"]), pr.NACK_NOT_FINITE),
+             (bytes.fromhex(_golden("zero vector")["hex"]), pr.NACK_BAD_PAYLOAD),
+             (pr.set_target(20, fw.t_us, [0.0, 0.0, 0.0], kind=pr.TARGET_POINT),
+              pr.NACK_BAD_PAYLOAD),
+             (pr.set_target(21, fw.t_us, [1e30, 1e30, 0.0]), pr.NACK_BAD_PAYLOAD),  # |v|² inf
+             (pr.set_target(22, fw.t_us, [10, 0, 1], kind=2), pr.NACK_BAD_PAYLOAD),
+             (pr.set_target(23, fw.t_us, [10, 0, 1], [np.inf, 0, 0]), pr.NACK_NOT_FINITE),
+             (pr.encode_frame(pr.SET_TARGET, 24, pr.set_target(0, 0, [1, 0, 0])[8:-3]),
+              pr.NACK_BAD_PAYLOAD),                                        # 28 bytes, not 29
+             (pr.set_target(25, fw.t_us + 200_000, [10, 0, 1]), pr.NACK_STALE)]
+    for data, reason in cases:
+        (nack,) = _nacks(fw.receive(data))
+        assert nack[2] == reason, (data.hex(), nack, reason)
+    assert fw.sp is None and fw.sp_seq == 0                   # nothing applied
+    fw.receive(pr.command(pr.DISABLE, 30))
+    (nack,) = _nacks(fw.receive(pr.set_target(31, fw.t_us, [10, 0, 1])))
+    assert nack[2] == pr.NACK_NOT_ENABLED
+
+
+def test_a_target_is_solved_and_followed_as_its_setpoint(cfg, artifact):
+    fw = _firmware(cfg, _solver(artifact))
+    fw.receive(pr.command(pr.ENABLE, 1))
+    p = np.array([10.0, 1.0, 2.0])
+    assert fw.receive(pr.set_target(2, fw.t_us, p, [0.0, 1.0, 0.0])) == []
+    t_sp, q, qd = fw.sp
+    ref = _solver(artifact)
+    q_ref, info = ref.solve(p, fw.hold_q)
+    assert fw.sp_seq == 2 and info.status == 0
+    assert np.allclose(q, q_ref, atol=1e-6)
+    q2, _ = ref.solve(p + [0.0, 1.0 * 0.002, 0.0], q_ref)
+    assert np.allclose(qd, (q2 - q_ref) / 0.002, atol=2e-3)
+    # a direction is the point DIRECTION_M along it
+    fw.receive(pr.set_target(3, fw.t_us, p / 7.0, kind=pr.TARGET_DIRECTION))
+    d = pr.DIRECTION_M * p / np.linalg.norm(p)
+    assert np.allclose(fw.sp[1], ref.solve(d, q)[0], atol=1e-5)
+    tel = fw.tick()[-1][1]
+    assert tel[4] == 3                                          # sp_seq echoed
+
+
+def test_an_unsolved_target_is_nacked_and_nothing_applied(cfg, artifact, monkeypatch):
+    from gimbal_jax.status import Status
+    fw = _firmware(cfg, _solver(artifact))
+    fw.receive(pr.command(pr.ENABLE, 1))
+    real = fw.solver.solve
+    monkeypatch.setattr(fw.solver, "solve", lambda t, q: (
+        real(t, q)[0], real(t, q)[1]._replace(status=int(Status.NOT_CONVERGED))))
+    (nack,) = _nacks(fw.receive(pr.set_target(2, fw.t_us, [10, 0, 1])))
+    assert nack == (pr.SET_TARGET, 2, pr.NACK_NOT_SOLVED)
+    assert fw.sp is None and fw.not_solved == 1
+
+
+# --------------------------------------------------------------------------- the C++ core
+
+@pytest.fixture(scope="module")
+def core():
+    from gimbal_jax.firmware import native
+    if native.compiler() is None:
+        pytest.skip("no g++ (Debian package g++) to build the firmware core")
+    return native.NativeCore(native.build_library())
+
+
+def _native_pair(core, cfg, artifact, q0):
+    """The Python device and the core's, each with its solver of ``artifact``."""
+    from gimbal_jax.firmware import native
+    from gimbal_jax.firmware import native_solver as ns
+    from gimbal_jax.firmware.solver_config import hybrid_config, solver_values
+    from gimbal_jax.firmware.virtual import config_for_plant
+    from gimbal_jax.runtime.artifact import read_artifact
+
+    fw = _firmware(cfg, _solver(artifact), q0)
+    art = read_artifact(artifact)
+    hs = ns.NativeSolver(ns.load(core.path), hybrid_config(solver_values(
+        art.chain, art.metadata["solver"])))
+    counts, _ = fw._read_encoder()
+    dev = native.NativeDevice(core, config_for_plant(fw.plant, fw.dt), fw.boot_id,
+                              native.sensors(counts, fw.plant.qd, fw.plant.current))
+    dev.set_solver(hs)
+    return fw, dev
+
+
+def test_python_device_and_native_core_solve_the_same_setpoints(core, cfg, artifact):
+    """The same SET_TARGET frames (the circular trajectory's points and velocities at
+    50 Hz, a direction, and bad payloads) into both devices over the same sensor readings:
+    the same answers byte for byte (NACKs, the INFO's supported bits), the same
+    references every period to float32 round-off."""
+    from gimbal_jax.firmware import native
+    from gimbal_jax.hil.planner import target_point
+
+    q0 = _solver(artifact).solve(target_point(1, 0.0), np.zeros(2))[0]
+    fw, dev = _native_pair(core, cfg, artifact, q0)
+    seq, errs = [0], []
+
+    def answers(frames):
+        out = []
+        for f in frames:
+            (fr,) = pr.FrameDecoder().feed(f)
+            m = pr.decode_payload(fr)
+            out.append((fr.msg_id, m["supported"]) if fr.msg_id == pr.INFO else
+                       (fr.msg_id, fr.payload))
+        return out
+
+    def both(data):
+        py = [b(seq[0] + k, *a) for k, (b, a) in enumerate(fw.receive(data))]
+        seq[0] += len(py)
+        assert answers(py) == answers([f for _, f in dev.receive(data)]), data.hex()
+
+    def tick():
+        counts, _ = fw._read_encoder()
+        dev.control(native.sensors(counts, fw.plant.qd, fw.plant.current))
+        out = fw.tick()
+        seq[0] += len(out)
+        dev.finish(native.sensors(fw.counts_now, fw.plant.qd, fw.plant.current))
+        errs.append(np.max(np.abs(dev.reference() - refs[-1])))
+
+    refs = []
+    step = fw.plant.step
+    fw.plant.step = lambda v, dt: (refs.append(np.array(fw.plant.ref)), step(v, dt))[1]
+    both(pr.hello(0))
+    both(pr.command(pr.ENABLE, 1))
+    for k in range(60):
+        t = k * 0.02
+        p = target_point(1, t)
+        v = (target_point(1, t + 0.002) - p) / 0.002
+        data = pr.set_target(2 + k, fw.t_us, p, v) if k != 30 else \
+            pr.set_target(2 + k, fw.t_us, p / 3.0, v / 3.0, kind=pr.TARGET_DIRECTION)
+        both(pr.command(pr.HEARTBEAT, 400 + k))
+        both(data)
+        if k % 10 == 5:     # bad payloads between the good ones: same NACK, nothing applied
+            both(pr.set_target(100 + k, fw.t_us, [0.0, 0.0, 0.0]))
+            both(pr.set_target(200 + k, fw.t_us, [np.nan, 0.0, 1.0]))
+            both(pr.encode_frame(pr.SET_TARGET, 300 + k, data[8:-3]))
+        for _ in range(20):
+            tick()
+    st = dev.ik_stats()
+    assert st["solves"] == fw.solves == 120 and st["not_solved"] == fw.not_solved == 0
+    print(f"max |reference C++ - Python| = {max(errs):.3g} rad")
+    assert max(errs) < 1e-5, max(errs)       # rad; float32 solver vs the float64 runtime
