@@ -106,12 +106,14 @@ class NativeFirmware:
     ``stuck_encoder_after_s``: device s after which joint 0's counts freeze (a sensor
     fault, played on the counts the core reads).  The stabilised controller is given the
     gravity torque at the measured angle (N m, twin/gimbal.py ``gravity_torque``), as
-    the Python device gives it; the Teensy layer passes 0 (no model on the board)."""
+    the Python device gives it; the Teensy layer passes 0 (no model on the board).
+    ``solver``: a :class:`~gimbal_jax.firmware.native_solver.NativeSolver` of this build
+    (firmware/onboard.py ``native_solver``): the core solves SET_TARGET on board."""
 
     def __init__(self, plant, dt: float = 1e-3, config: native.Config | None = None,
                  boot_seed: int | None = None, library: str | None = None,
                  controller: str = "cascaded_pi", gains: dict | None = None,
-                 stuck_encoder_after_s: float | None = None):
+                 stuck_encoder_after_s: float | None = None, solver=None):
         self.plant = plant
         self.n = plant.n
         self.dt = float(dt)
@@ -127,6 +129,7 @@ class NativeFirmware:
         self._test_hook = None               # TEST_MODE: offered once a hook is set
         self._clock_scale = float(self.config.clock_scale)
         self._rng = random.Random(boot_seed)
+        self.solver = solver
         self.boots = 0
         self.reboot()
 
@@ -163,6 +166,7 @@ class NativeFirmware:
         self.boots += 1
         self.dev = native.NativeDevice(self.core, self.config, self.boot_id, self._sensors())
         self.dev.live_config.clock_scale = self._clock_scale
+        self.dev.set_solver(self.solver)
         self._install_hook()
 
     @property
