@@ -204,3 +204,70 @@ def test_python_device_and_native_core_solve_the_same_setpoints(core, cfg, artif
     assert st["solves"] == fw.solves == 120 and st["not_solved"] == fw.not_solved == 0
     print(f"max |reference C++ - Python| = {max(errs):.3g} rad")
     assert max(errs) < 1e-5, max(errs)       # rad; float32 solver vs the float64 runtime
+
+
+# --------------------------------------------------------------------------- the host loop
+
+def _loop(cfg, artifact, onboard, firmware, core=None, duration=1.0):
+    """One loopback run of the host loop (hil/loopback.py), the gimbal at the start pose;
+    the device has its solver, the host sends SET_TARGET (``onboard``) or SET_POINT."""
+    from gimbal_jax.components.plant_arrays import encoder_decoding
+    from gimbal_jax.hil.host import HilOptions, run_hil
+    from gimbal_jax.hil.loopback import LoopbackLink
+    from gimbal_jax.hil.planner import Planner
+    from gimbal_jax.twin.gimbal import KinematicPlant
+
+    host_solver = _solver(artifact)
+    q0 = Planner(host_solver, 1, 50.0, 3.0, 1e-4).ik(0.0, np.zeros(2))
+    plant = KinematicPlant(cfg, q0=q0)
+    if firmware == "native":
+        from gimbal_jax.firmware.onboard import native_solver
+        from gimbal_jax.firmware.virtual import NativeFirmware
+        fw = NativeFirmware(plant, boot_seed=7, library=core.path,
+                            solver=native_solver(artifact, core))
+    else:
+        fw = _firmware(cfg, _solver(artifact), q0)
+    o = HilOptions(port="loopback", duration_s=duration, settle_s=0.05, onboard_ik=onboard)
+    summary, error = run_hil(o, host_solver, encoder_decoding(cfg), link=LoopbackLink(o, fw))
+    assert error is None and summary["stopped"] == "completed", (error, summary["stopped"])
+    return summary, fw
+
+
+@pytest.mark.parametrize("firmware", ["python", "native"])
+def test_loopback_run_with_onboard_ik_tracks_like_the_host_solving_run(cfg, artifact,
+                                                                        firmware, request):
+    core = request.getfixturevalue("core") if firmware == "native" else None
+    host, _ = _loop(cfg, artifact, False, firmware, core)
+    board, fw = _loop(cfg, artifact, True, firmware, core)
+    assert host["targets"] == 0 and board["targets"] == 50 and board["nacks"] == 0
+    solves = fw.dev.ik_stats()["solves"] if firmware == "native" else fw.solves
+    assert solves == 2 * board["targets"]
+    a, b = host["los_error_deg"]["mean"], board["los_error_deg"]["mean"]
+    assert abs(b - a) <= 0.01 * a + 1e-4, (a, b)            # deg: the same loop, within 1 %
+    assert board["round_trip_ms"]["p50"] is not None         # SET_TARGET echoed in sp_seq
+
+
+def test_host_refuses_onboard_ik_with_a_device_that_does_not_advertise_it(cfg, artifact):
+    from gimbal_jax.components.plant_arrays import encoder_decoding
+    from gimbal_jax.hil.host import HilOptions, run_hil
+    from gimbal_jax.hil.loopback import LoopbackLink
+
+    o = HilOptions(port="loopback", duration_s=0.2, settle_s=0.05, onboard_ik=True)
+    summary, error = run_hil(o, _solver(artifact), encoder_decoding(cfg),
+                             link=LoopbackLink(o, _firmware(cfg)))
+    assert error is not None and "SET_TARGET" in str(error)
+    assert summary["disable_confirmed"] is True and summary["targets"] == 0
+
+
+def test_core_constants_are_the_protocol_s():
+    import os
+    import re
+
+    from gimbal_jax.firmware import CORE_DIR
+    from gimbal_jax.hil import timing as T
+    dev = open(os.path.join(CORE_DIR, "gjx_device.hpp")).read()
+    proto = open(os.path.join(CORE_DIR, "gjx_protocol.hpp")).read()
+    assert float(re.search(r"kFfStepS = ([\d.e+-]+)f", dev).group(1)) == T.FF_STEP_S
+    assert float(re.search(r"kDirectionM = ([\d.e+-]+)f", proto).group(1)) == pr.DIRECTION_M
+    for name in ("SET_TARGET", "NACK_NOT_SOLVED", "TARGET_POINT", "TARGET_DIRECTION"):
+        assert int(re.search(rf"\b{name} = (\d+)", proto).group(1)) == getattr(pr, name)
