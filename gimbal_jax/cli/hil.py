@@ -53,6 +53,11 @@ def add_parser(sub) -> None:
     p.add_argument("--on-reset", default="stop", choices=("stop", "rehome"),
                    help="a device reset (new boot id): stop the run (default, exit 2) or "
                         "re-home once and resume the trajectory where it was interrupted")
+    p.add_argument("--onboard-ik", action="store_true",
+                   help="send the trajectory's target (SET_TARGET) instead of joint setpoints: "
+                        "the device solves the IK on board (docs/protocol.md, 'On-board IK'; "
+                        "a device that does not advertise it is refused, exit 2); homing "
+                        "still sends the host's setpoints")
     p.set_defaults(func=run_hil_cmd)
 
     v = sub.add_parser("virtual-device", help="a virtual gimbal on a pseudo-terminal",
@@ -67,6 +72,11 @@ def add_parser(sub) -> None:
                         "C++ firmware core (gimbal_jax/firmware, built for this host with g++ "
                         "or $CXX, cached) that is flashed to a board; exit 2 if it cannot be "
                         "built")
+    v.add_argument("--solver", default=None,
+                   help="exported solver artifact (.npz): the device solves SET_TARGET on "
+                        "board with it (on-board IK, advertised in INFO; python: the NumPy "
+                        "runtime, native: the C++ hybrid of export --target c); default: "
+                        "no on-board IK")
     v.add_argument("--scenario", default="none",
                    help="disturbance torque on the structure, as gimbal-jax simulate plays "
                         "it (paper Table 2: S1 sinusoid, S2 random, S3 impulse 0.10 N m in "
@@ -300,7 +310,8 @@ def run_hil_cmd(args) -> int:
                           telemetry_timeout_s=tel_timeout, on_reset=args.on_reset,
                           status=sys.stderr.isatty(), controller=kind, phase_s=phase,
                           scenario=args.scenario, scenario_seed=args.scenario_seed,
-                          gains=None if args.no_gains else gains)
+                          gains=None if args.no_gains else gains,
+                          onboard_ik=args.onboard_ik)
     header = {"config": os.path.abspath(args.config or default_config_path()),
               "effective_config": _effective(cfg),
               "gains_file": os.path.abspath(args.gains) if args.gains else None,
@@ -434,7 +445,7 @@ def run_device_cmd(args) -> int:
     cls, plant_what = _plant_impl(args, cfg, cls)
     rate = float(cfg.hardware.control_rate_hz)
     make, what = _firmware_factory(args.firmware, 1.0 / rate, gains, kind,
-                                   args.stuck_encoder_after)
+                                   args.stuck_encoder_after, args.solver, cfg)
     # the disturbance acts on the plant twin, so the native firmware (which only swaps
     # the controller) gets it as the python one does
     dist = {} if args.scenario == "none" else {"scenario": args.scenario,
@@ -539,9 +550,17 @@ def _divisor(r, k):
     return r
 
 
-def _firmware_factory(name, dt, gains, kind, stuck_after):
+def _firmware_factory(name, dt, gains, kind, stuck_after, solver_path=None, cfg=None):
     """(plant -> firmware, a phrase naming it) for --firmware; the native core is built
-    (or found built) here, before the port opens: a build that cannot be made is one line."""
+    (or found built) here, before the port opens: a build that cannot be made is one line.
+    ``solver_path``: --solver, the artifact the device solves SET_TARGET with (on-board
+    IK; None: not offered)."""
+    from .. import GimbalJaxError
+    from ..firmware import onboard
+    from ..runtime.kinematics import chain_arrays_from_config
+
+    chain = chain_arrays_from_config(cfg.gimbal) if solver_path else None
+    ik = ", on-board IK with the solver of " + solver_path if solver_path else ""
     if name == "native":
         from ..firmware.native import FirmwareBuildError
         from ..firmware.virtual import NativeFirmware, load_core
@@ -550,14 +569,23 @@ def _firmware_factory(name, dt, gains, kind, stuck_after):
             core = load_core()
         except FirmwareBuildError as e:
             raise UserError(f"--firmware native: {e}") from None
+        try:
+            solver = onboard.native_solver(solver_path, core, chain) if solver_path else None
+        except GimbalJaxError as e:
+            raise UserError(str(e)) from None
         return (lambda plant: NativeFirmware(plant, dt=dt, library=core.path, controller=kind,
-                                             gains=gains, stuck_encoder_after_s=stuck_after),
-                f"native firmware (the C++ core, {os.path.basename(core.path)})")
+                                             gains=gains, stuck_encoder_after_s=stuck_after,
+                                             solver=solver),
+                f"native firmware (the C++ core, {os.path.basename(core.path)}{ik})")
     from ..hil.device import Firmware
 
+    try:
+        solver = onboard.device_solver(solver_path, chain) if solver_path else None
+    except GimbalJaxError as e:
+        raise UserError(str(e)) from None
     return (lambda plant: Firmware(plant, dt=dt, gains=gains, controller=kind,
-                                   stuck_encoder_after_s=stuck_after),
-            "python firmware (hil/device.py)")
+                                   stuck_encoder_after_s=stuck_after, solver=solver),
+            f"python firmware (hil/device.py{ik})")
 
 
 def _ticks_per_s(fw) -> float:
