@@ -11,7 +11,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from conftest import CONFIGS
+from conftest import CONFIGS, write_numpy_artifact
 from gimbal_jax.components.plant_arrays import encoder_decoding
 from gimbal_jax.config import load_config
 from gimbal_jax.conformance import suite as cf
@@ -27,15 +27,22 @@ def cfg():
     return load_config(CONFIGS / "two_axis.yaml")
 
 
+@pytest.fixture(scope="module")
+def artifact(cfg, tmp_path_factory):
+    """The solver the device solves SET_TARGET with (on-board IK: case onboard_ik)."""
+    return str(write_numpy_artifact(tmp_path_factory.mktemp("cf") / "solver.npz", cfg.gimbal))
+
+
 def _suite(cfg, fw, faults=None, cases=None):
     link = LoopbackLink(SimpleNamespace(port="loopback", baud=1), fw, faults)
-    return {r["case"]: r for r in cf.run_suite(link, encoder_decoding(cfg),
-                                               chain_arrays_from_config(cfg.gimbal)["limits"],
-                                               cases)}
+    chain = chain_arrays_from_config(cfg.gimbal)
+    return {r["case"]: r for r in cf.run_suite(link, encoder_decoding(cfg), chain["limits"],
+                                               cases, chain=chain)}
 
 
-def test_every_case_passes_against_the_virtual_device_in_process(cfg):
-    res = _suite(cfg, Firmware(PlantTwin(cfg), boot_seed=5))
+def test_every_case_passes_against_the_virtual_device_in_process(cfg, artifact):
+    from gimbal_jax.runtime import load_solver
+    res = _suite(cfg, Firmware(PlantTwin(cfg), boot_seed=5, solver=load_solver(artifact)))
     assert list(res) == list(cf.CASES)
     assert {k: r["result"] for k, r in res.items()} == dict.fromkeys(cf.CASES, "pass"), res
     assert "duplicates counted, 0 stale" in res["flood"]["evidence"]
@@ -45,7 +52,7 @@ def test_every_case_passes_against_the_virtual_device_in_process(cfg):
 def test_test_mode_cases_are_skipped_on_a_device_without_it(cfg):
     res = _suite(cfg, Firmware(KinematicPlant(cfg), boot_seed=5), Faults(test_mode=False))
     skipped = {k for k, r in res.items() if r["result"] == "skipped"}
-    assert skipped == cf.NEEDS_TEST_MODE
+    assert skipped == cf.NEEDS_TEST_MODE | {"onboard_ik"}      # nor a solver
     assert all(r["result"] == "pass" for k, r in res.items() if k not in skipped), res
     assert all(cf.SKIPPED in res[k]["evidence"] for k in skipped)
 
@@ -110,10 +117,11 @@ def test_a_device_on_a_slow_simulated_clock_is_judged_on_its_own_clock(cfg):
     assert res["host_killed"]["result"] == "fail" and "still on" in res["host_killed"]["evidence"]
 
 
-def test_cli_against_the_virtual_device_over_a_pty(tmp_path, run_cli):
+def test_cli_against_the_virtual_device_over_a_pty(tmp_path, run_cli, artifact):
     link = str(tmp_path / "ttyCF")
     dev = subprocess.Popen([sys.executable, "-m", "gimbal_jax.cli.main", "virtual-device",
-                            "--plant", "kinematic", "--link", link, "--max-seconds", "60"],
+                            "--plant", "kinematic", "--link", link, "--max-seconds", "60",
+                            "--solver", artifact],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert dev.stdout.readline().strip() == link

@@ -844,7 +844,7 @@ def test_generated_tree_cross_builds_for_cortex_m7(tree):
 
 # --------------------------------------------------------------------------- in the loop
 
-def test_conformance_suite_passes_against_the_native_core(core, cfg):
+def test_conformance_suite_passes_against_the_native_core(core, cfg, tmp_path):
     """hil-conformance's cases (in process, over the loopback link) against the C++ core
     driving the plant twin: the device logic that would be flashed."""
     from types import SimpleNamespace
@@ -856,10 +856,15 @@ def test_conformance_suite_passes_against_the_native_core(core, cfg):
     from gimbal_jax.twin.gimbal import KinematicPlant
     # the ideal plant keeps it to ~1 s (the plant twin: the same passes in ~15 s); TEST_MODE
     # through the core's test hook, played by the transport as for the Python device
-    fw = NativeFirmware(KinematicPlant(cfg), library=core.path, boot_seed=5)
+    from conftest import write_numpy_artifact
+    from gimbal_jax.firmware.onboard import native_solver
+    art = str(write_numpy_artifact(tmp_path / "solver.npz", cfg.gimbal))
+    fw = NativeFirmware(KinematicPlant(cfg), library=core.path, boot_seed=5,
+                        solver=native_solver(art, core))     # on-board IK: case onboard_ik
     link = LoopbackLink(SimpleNamespace(port="loopback", baud=1), fw)
-    res = {r["case"]: r for r in cf.run_suite(link, encoder_decoding(cfg),
-                                              chain_arrays_from_config(cfg.gimbal)["limits"])}
+    chain = chain_arrays_from_config(cfg.gimbal)
+    res = {r["case"]: r for r in cf.run_suite(link, encoder_decoding(cfg), chain["limits"],
+                                              chain=chain)}
     assert list(res) == list(cf.CASES)
     assert {k: r["result"] for k, r in res.items()} == dict.fromkeys(cf.CASES, "pass"), res
 

@@ -229,7 +229,8 @@ def run_conformance_cmd(args) -> int:
     link = SerialLink(SimpleNamespace(port=args.port, baud=baud))
     limits = chain_arrays_from_config(cfg.gimbal)["limits"]
     config_note(cfg, args.config or default_config_path(), ("gimbal", "hardware"))
-    results = cf.run_suite(link, encoder_decoding(cfg), limits, cases)
+    results = cf.run_suite(link, encoder_decoding(cfg), limits, cases,
+                           chain=chain_arrays_from_config(cfg.gimbal))
     if args.json:
         print_json({"port": args.port, "cases": results,
                     "passed": sum(r["result"] == "pass" for r in results),

@@ -33,10 +33,11 @@ class _Fail(Exception):
 class Probe:
     """The link plus what the suite has read: INFO, the last telemetry, answers."""
 
-    def __init__(self, link, decoding, limits):
+    def __init__(self, link, decoding, limits, chain=None):
         self.link = link
         self.decoding = decoding
         self.limits = np.asarray(limits, float)
+        self.chain = chain       # the config's chain arrays (on-board IK's aim), or None
         self.info = None
         self.last = None
         self.replies = {}
@@ -144,8 +145,12 @@ class Probe:
             except (GimbalJaxError, OSError):
                 pass
 
+    def supports(self, msg_id):
+        """Whether INFO advertises the optional host message ``msg_id``."""
+        return bool(self.info and self.info["supported"] >> msg_id & 1)
+
     def supports_test(self):
-        return bool(self.info and self.info["supported"] >> pr.TEST_MODE & 1)
+        return self.supports(pr.TEST_MODE)
 
     def test(self, mode, duration_ms=0, argument=0):
         s = self.seq()
@@ -470,20 +475,70 @@ def case_replayed_frame(p):
     return f"{seqs.replayed} replayed frame counted and dropped; kept frames in time order"
 
 
+def case_onboard_ik(p):
+    """SET_TARGET (optional): bad payloads NACKed as stated, nothing moved; then a target
+    on the line of sight of a pose MOVE_RAD away is solved and followed."""
+    from ..runtime.kinematics import forward, pointing_error
+
+    if not p.supports(pr.SET_TARGET):
+        raise _Skip("SET_TARGET (on-board IK) not advertised in INFO")
+    if p.chain is None:
+        raise _Skip("no gimbal chain to aim with")
+    p.must(pr.ENABLE)
+    q0 = p.fresh(0.02) and p.q()
+    t = p.last["t_us"]
+    bad = [(lambda s: pr.set_target(s, t, [float("nan"), 0.0, 1.0]), pr.NACK_NOT_FINITE,
+            "NaN"),
+           (lambda s: pr.set_target(s, t, [0.0, 0.0, 0.0], kind=pr.TARGET_DIRECTION),
+            pr.NACK_BAD_PAYLOAD, "zero vector"),
+           (lambda s: pr.encode_frame(pr.SET_TARGET, s, pr.set_target(s, t, [10, 0, 1])[8:-3]),
+            pr.NACK_BAD_PAYLOAD, "28 bytes")]
+    for make, want, what in bad:
+        s = p.seq()
+        r = p.request(make(s), pr.SET_TARGET, s, timeout=0.2)
+        if r != want:
+            p.must(pr.DISABLE)
+            raise _Fail(f"SET_TARGET with {what}: {_reason(r)}, expected "
+                        f"NACK {pr.NACK_NAMES[want]}")
+    p.fresh(0.05)
+    moved = float(np.max(np.abs(p.q() - q0)))
+    goal = p.target(MOVE_RAD)
+    pose = forward(p.chain, goal)
+    aim = pose.camera + 10.0 * pose.los          # 10 m along the goal's line of sight
+    sent, t_end = set(), p.now() + 0.8
+    while p.now() < t_end:
+        s = p.seq()
+        p.send(pr.set_target(s, p.last["t_us"], aim))
+        sent.add(s)
+        p.pump(0.02)
+    echoed = p.last["sp_seq"] in sent
+    refused = {r for (mid, s), r in p.replies.items() if mid == pr.SET_TARGET and s in sent}
+    err = pointing_error(p.chain, p.q(), aim)
+    p.must(pr.DISABLE)
+    ev = (f"NaN, zero vector, 28 bytes NACKed as stated (moved {moved:.5f} rad); a target "
+          f"{MOVE_RAD} rad away solved on board and followed: pointing error "
+          f"{np.degrees(err):.3f} deg after 0.8 s, sp_seq {'echoed' if echoed else 'NOT echoed'}")
+    if moved > 2e-3 or not echoed or refused or err > 0.01:
+        raise _Fail(ev + (f"; NACKs {sorted(_reason(r) for r in refused)}" if refused else ""))
+    return ev
+
+
 #: in the order they run (host_killed leaves the fault latched_fault needs; the resets last)
 CASES = {k: globals()[f"case_{k}"] for k in (
     "handshake", "version_mismatch", "nan_setpoint", "stale_setpoint",
-    "enable_without_setpoint", "partial_frame_then_silence", "lost_fault", "host_killed",
+    "enable_without_setpoint", "onboard_ik", "partial_frame_then_silence", "lost_fault",
+    "host_killed",
     "latched_fault", "frozen_clock", "nan_telemetry", "flood", "replayed_frame",
     "reset_port_kept", "reset_reenumerate")}
 NEEDS_TEST_MODE = {"reset_port_kept", "reset_reenumerate", "frozen_clock", "nan_telemetry",
                    "flood", "replayed_frame"}
 
 
-def run_suite(link, decoding, limits, cases=None) -> list:
+def run_suite(link, decoding, limits, cases=None, chain=None) -> list:
     """Run ``cases`` (default: all, in :data:`CASES` order) on the device behind
-    ``link``; returns [{case, result: pass|fail|skipped, evidence}]."""
-    p = Probe(link, decoding, limits)
+    ``link``; returns [{case, result: pass|fail|skipped, evidence}].  ``chain``: the
+    config's chain arrays (runtime/kinematics.py), which ``onboard_ik`` aims with."""
+    p = Probe(link, decoding, limits, chain)
     out = []
     try:
         link.open()
