@@ -339,6 +339,10 @@ VARIANTS = {
     "weighted-objective": {"weights": {"motion": 0.01, "smooth": 0.02, "limit": 0.5}},
     "three-axis": {"chain": "three_axis"},
     "three-axis-roll": {"chain": "three_axis", "weights": {"roll": 0.1}},
+    # DE's stall rule (components/stall.py; the deployed hybrid_firmware.yaml's k = 3)
+    "stall-rule": {"de": {"stall_generations": 3, "stall_tol": 1e-6}},
+    "stall-rule-k1-weighted": {"de": {"stall_generations": 1, "stall_tol": 1e-4},
+                               "weights": {"motion": 0.01}},
 }
 
 
@@ -366,6 +370,24 @@ def test_other_parameters_equal_the_numpy_runtime(core_lib, artifact, name):
         assert c.rng_words == _words(rt.rng)
     _compare(chain, res_rt, res_c, [t for t, _ in sky], rt.tol)
     assert {i.status for _, i in res_rt} >= {Status.OK, Status.CLAMPED}
+
+
+@pytest.mark.parametrize("k,stall_tol", [(0, 0.0), (1, 1e-6), (3, 1e-6), (3, 0.05)])
+def test_stall_rule_equals_the_numpy_loop(core_lib, k, stall_tol):
+    """gjx_de.hpp stall_update (through gjx_stall_run) lets as many generations run as
+    runtime.protocol.iterate does on the same best-error sequences (float32 on both
+    sides), the tolerance and the budget aside."""
+    from gimbal_jax.runtime.protocol import iterate
+    from test_runtime import STALL_SEQUENCES, _scripted
+
+    seqs = [[float(np.float32(e)) for e in seq] for seq in STALL_SEQUENCES[:4]]
+    for seq in seqs:
+        step, error = _scripted(seq)
+        want = iterate(step, error, None, 0, -1.0, len(seq) - 1,
+                       (k, stall_tol) if k else None).iterations
+        errs = np.asarray(seq[1:], np.float32)
+        got = core_lib.gjx_stall_run(ns._ptr(errs), len(errs), seq[0], k, stall_tol)
+        assert got == want, (seq, k, stall_tol)
 
 
 def test_solver_values_refuse_what_the_c_solver_cannot_run(artifact):
@@ -442,6 +464,42 @@ def test_solver_selftest_on_qemu_cortex_m7(m7_image):
     assert run["size"]["work"] > 0 and run["insn"]["pointing_error"] > 0
 
 
+@pytest.fixture(scope="module")
+def deployed_tree(tmp_path_factory):
+    """`gimbal-jax export --params configs/solver/hybrid_firmware.yaml --target c`: the
+    deployed hybrid (DE's stall rule on), the solver of the report."""
+    from gimbal_jax.cli.main import main
+    from gimbal_jax.firmware.solver_bench import DEPLOYED_PARAMS
+    out = str(tmp_path_factory.mktemp("export-c-deployed") / "solver_c")
+    assert main(["export", "--config", str(CONFIGS / "two_axis.yaml"), "--params",
+                 os.path.join(CONFIGS.parent.parent, DEPLOYED_PARAMS), "--target", "c",
+                 "--out", out]) == 0
+    return out
+
+
+def test_deployed_solver_meets_1ms_on_qemu_cortex_m7(deployed_tree, tmp_path):
+    """Issue 26's goal on the emulated M7: with DE's stall rule every self-test solve, the
+    targets out of reach included (they ran all 25 generations without it), takes at most
+    600,000 instructions (1 ms at 600 MHz, one cycle per instruction), and the image's
+    self-test passes against the NumPy runtime."""
+    from gimbal_jax.firmware import solver_bench as sb
+    _need("arm-none-eabi-g++", "gcc-arm-none-eabi")
+    _need("qemu-system-arm", "qemu-system-arm")
+    with open(os.path.join(deployed_tree, "gjx_solver_config.hpp")) as f:
+        assert "c.de.stall_generations = 3;" in f.read()
+    try:
+        elf, _ = sb.build_image(deployed_tree, str(tmp_path))
+    except RuntimeError as e:
+        if "libnewlib-arm-none-eabi" in str(e):
+            pytest.skip(str(e))
+        raise
+    run = sb.parse_run(sb.run_qemu(elf))
+    assert run["result"] == "RESULT pass=14 fail=0", run
+    clamped = [s for s in run["solves"] if s["status"] == 1]
+    assert len(clamped) == 4 and all(s["stages"][1] == 3 for s in clamped), clamped
+    assert max(s["insn"] for s in run["solves"]) <= 0.001 * 600e6, run["solves"]
+
+
 def test_report_section_is_replaced_in_place(tmp_path):
     """solver_bench writes its section between its markers and leaves the rest alone."""
     from gimbal_jax.firmware import solver_bench as sb
@@ -461,3 +519,14 @@ def test_report_section_is_replaced_in_place(tmp_path):
     assert out.startswith("# hand-written\n\nkept\n") and out.count(sb.BEGIN) == 1
     assert "again" in out and "a test" not in out and "| 1: behind | CLAMPED |" in out
     assert "max 2000000 (3.33 ms" in out and "misses it even at one cycle" in out
+    m["solves"][1]["insn"] = 400_000           # 0.67 ms / 2.0 ms
+    out = sb.section_text(m, ["cold", "behind"], "a test")
+    assert "the max meets it at one cycle per instruction, not at three" in out
+    m["solves"][1]["insn"] = 1_500
+    out = sb.section_text(m, ["cold", "behind"], "a test")
+    assert "the max meets it at one and at three cycles per instruction." in out
+    p = {"de": {"strategy": "best1bin", "bound_rule": "reinit", "pop_size": 50,
+                "generations": 25, "stall_generations": 3, "stall_tol": 1e-6},
+         "hybrid": {"polish_steps": 3}}
+    assert "stall rule on (3 generations without an improvement > 1e-06 rad)" in \
+        sb.about_text(p, "x")

@@ -24,7 +24,8 @@ class Chain(C.Structure):
 class DeParams(C.Structure):
     _fields_ = [("pop", C.c_uint32), ("generations", C.c_uint32), ("F", C.c_float),
                 ("tol", C.c_float), ("CR", C.c_double), ("strategy", C.c_uint8),
-                ("bound_rule", C.c_uint8)]
+                ("bound_rule", C.c_uint8), ("stall_generations", C.c_uint32),
+                ("stall_tol", C.c_float)]
 
 
 class Weights(C.Structure):
@@ -79,6 +80,7 @@ _SIGS = {
     "gjx_hybrid_trace": ([C.c_void_p, C.c_void_p, C.c_uint32], None),
     "gjx_hybrid_solve": ([C.c_void_p] * 5, C.c_uint32),
     "gjx_hybrid_seeded_population": ([C.c_void_p] * 4, None),
+    "gjx_stall_run": ([C.c_void_p, C.c_uint32, C.c_float, C.c_uint32, C.c_float], C.c_uint32),
 }
 
 

@@ -47,6 +47,7 @@ def solver_values(chain: dict, params: dict, seed: int | None = None) -> dict:
         strategy=DE_STRATEGIES.index(s.strategy), bound_rule=BOUND_RULES.index(s.bound_rule),
         strategy_name=s.strategy, bound_rule_name=s.bound_rule,
         pop=s.pop, generations=s.generations, F=s.F, CR=s.CR, de_tol=s.de_tol,
+        stall_generations=s.stall_generations, stall_tol=s.stall_tol,
         motion=o.motion, smooth=o.smooth, limit=o.limit, margin=o.margin, roll=o.roll,
         inertia=o.inertia.reshape(-1).tolist(), pure=bool(o.pure),
         n_spread=s.n_spread, spread=s.spread, polish_steps=s.polish_steps,
@@ -73,6 +74,7 @@ def hybrid_config(v: dict):
     d.pop, d.generations, d.F, d.tol, d.CR = (v["pop"], v["generations"], v["F"], v["de_tol"],
                                              v["CR"])
     d.strategy, d.bound_rule = v["strategy"], v["bound_rule"]
+    d.stall_generations, d.stall_tol = v["stall_generations"], v["stall_tol"]
     w = c.weights
     w.motion, w.smooth, w.limit, w.margin, w.roll = (v[k] for k in ("motion", "smooth", "limit",
                                                                     "margin", "roll"))
@@ -90,7 +92,9 @@ def header_text(v: dict, source: str) -> str:
          "edit; regenerate.",
          f"// from {source}",
          f"// hybrid FABRIK -> DE ({v['strategy_name']}, {v['bound_rule_name']}, "
-         f"{v['pop']} x {v['generations']}) -> {v['polish_steps']} LM steps; "
+         f"{v['pop']} x {v['generations']}"
+         + (f", stall {v['stall_generations']}" if v["stall_generations"] else "")
+         + f") -> {v['polish_steps']} LM steps; "
          f"{n} joints; seed {v['seed']}",
          "#pragma once", "#include <stddef.h>", "", '#include "core/gjx_hybrid.hpp"', "",
          "namespace gjx_solver_config {", "",
@@ -115,7 +119,9 @@ def header_text(v: dict, source: str) -> str:
     L += [f"  c.de.pop = {v['pop']};  c.de.generations = {v['generations']};",
           f"  c.de.F = {_f(v['F'])};  c.de.tol = {_f(v['de_tol'])};  c.de.CR = {v['CR']!r};",
           f"  c.de.strategy = {v['strategy']};  // {v['strategy_name']}",
-          f"  c.de.bound_rule = {v['bound_rule']};  // {v['bound_rule_name']}"]
+          f"  c.de.bound_rule = {v['bound_rule']};  // {v['bound_rule_name']}",
+          f"  c.de.stall_generations = {v['stall_generations']};  "
+          f"c.de.stall_tol = {_f(v['stall_tol'])};  // the stall rule (0: off), rad"]
     L += [f"  c.weights.{k} = {_f(v[k])};" for k in ("motion", "smooth", "limit", "margin",
                                                      "roll")]
     L += [f"  c.weights.inertia[{j}] = {_f(v['inertia'][j])};" for j in range(n)]

@@ -122,7 +122,10 @@ def write_solver_tree(out_dir: str, artifact_path: str, config_file: str | None 
         f"gimbal-jax solver export (C++), {datetime.date.today().isoformat()}",
         f"from: {source}",
         f"solver: hybrid, {v['n']} joints, DE {v['strategy_name']} / {v['bound_rule_name']}, "
-        f"pop {v['pop']} x {v['generations']} generations, {v['polish_steps']} polish steps, "
+        f"pop {v['pop']} x {v['generations']} generations"
+        + (f" (stall rule: {v['stall_generations']} generations, {v['stall_tol']:g} rad)"
+           if v["stall_generations"] else "")
+        + f", {v['polish_steps']} polish steps, "
         f"seed {v['seed']}",
         f"gjx_solver_config.hpp sha256: {hashlib.sha256(header.encode()).hexdigest()[:12]}",
         "files:", *written, ""]).encode())

@@ -40,7 +40,22 @@ struct DeParams {
   float F, tol;      // tol rad: DE stops once the best member's error <= tol
   double CR;         // compared with the double uniforms
   uint8_t strategy, bound_rule;
+  uint32_t stall_generations;  // the stall rule's k (0: off)
+  float stall_tol;             // rad, its least improvement
 };
+
+// The stall rule of gimbal_jax/components/stall.py: after a generation whose best error is
+// `error` (rad), the reference error *ref moves to it if it improved on *ref by more than
+// tol (rad) and *count (generations without such an improvement) restarts at 0, else
+// *count grows by one; DE stops once *count >= stall_generations (k >= 1).
+inline void stall_update(float* ref, uint32_t* count, float error, float tol) {
+  if (error < *ref - tol) {
+    *ref = error;
+    *count = 0;
+  } else {
+    *count += 1;
+  }
+}
 
 struct DeWork {  // one generation's draws and trials (caller-owned; hybrid_work carves it)
   float* trial;       // (n, P) trial vectors

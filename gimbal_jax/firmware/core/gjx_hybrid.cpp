@@ -115,11 +115,16 @@ void Hybrid::solve(const float target[3], const float* q_prev, float* q, SolveIn
       w_.f[i] = objective(ch, c.weights, m, t, qp, &w_.e[i]);
     }
     uint32_t b = argmin(w_.f, pop);
-    // 3. DE generations while the best member's error > tol (protocol.iterate)
-    while (gens < c.de.generations && w_.e[b] > tol) {
+    // 3. DE generations while the best member's error > tol and, with the stall rule on,
+    // fewer than k generations have gone without improving it (protocol.iterate)
+    const uint32_t k = c.de.stall_generations;
+    float ref = w_.e[b];
+    uint32_t stalled = 0;
+    while (gens < c.de.generations && w_.e[b] > tol && !(k && stalled >= k)) {
       de_draw(ch, c.de, rng, w_.de);
       b = de_generation(ch, c.weights, c.de, w_.x, w_.f, w_.e, b, t, qp, w_.de);
       ++gens;
+      if (k) stall_update(&ref, &stalled, w_.e[b], c.de.stall_tol);
       if (observer_) observer_(w_, gens, b, ctx_);
     }
     for (unsigned j = 0; j < n; ++j) best[j] = w_.x[j * pop + b];

@@ -5,7 +5,8 @@
 //   2. skipped DE when the objective is the pointing error alone and the seed meets the DE
 //      tolerance; else the population seeded (Alg. 1 l.2-3): uniform inside the limits,
 //      members 2..1+n_spread N(seed, spread^2) clamped, member 1 q_prev, member 0 the seed;
-//   3. DE generations until the best member's error <= the DE tolerance (gjx_de.hpp);
+//   3. DE generations until the best member's error <= the DE tolerance, or the stall rule
+//      stops them (de.stall_generations >= 1; gjx_de.hpp stall_update);
 //   4. polish_steps LM steps from the best (gjx_polish.hpp), kept if they lower the error.
 // Random numbers: NumPy's PCG64 stream of the runtime (gjx_rng.hpp), drawn in the runtime's
 // order, so a sequence of solves after reset() draws what RuntimeSolver's does after its

@@ -62,6 +62,15 @@ void gjx_rng_normals(uint64_t* s, size_t count, double* out) {
   store(r, s);
 }
 
+// DE's stall rule over a sequence of best errors (rad) from ref0: the generations it lets
+// run before it stops (count errors if it never does)
+uint32_t gjx_stall_run(const float* errors, uint32_t count, float ref0, uint32_t k, float tol) {
+  float ref = ref0;
+  uint32_t stalled = 0, g = 0;
+  while (g < count && !(k && stalled >= k)) stall_update(&ref, &stalled, errors[g++], tol);
+  return g;
+}
+
 // forward kinematics: camera and LOS of q
 void gjx_forward_ray(const HybridConfig* c, const float* q, float* cam, float* los) {
   Frames f;
