@@ -271,3 +271,49 @@ def test_core_constants_are_the_protocol_s():
     assert float(re.search(r"kDirectionM = ([\d.e+-]+)f", proto).group(1)) == pr.DIRECTION_M
     for name in ("SET_TARGET", "NACK_NOT_SOLVED", "TARGET_POINT", "TARGET_DIRECTION"):
         assert int(re.search(rf"\b{name} = (\d+)", proto).group(1)) == getattr(pr, name)
+
+
+# --------------------------------------------------------------------------- the Teensy tree
+
+def test_firmware_tree_with_a_solver_builds_the_sketch_with_onboard_ik(cfg, artifact, tmp_path):
+    """`gimbal-jax firmware --solver`: the exported solver lands in the sketch's src/, the
+    sketch (against the stub Teensy headers of test_firmware) compiles for the M7 with
+    GJX_ONBOARD_IK on, and with -DGJX_ONBOARD_IK=0; the tree's C++ builds on the host with
+    warnings as errors. A tree without --solver has none of the solver's files."""
+    import os
+    import subprocess
+
+    from test_firmware import _BOARD_STUBS, ARM_FLAGS, _need
+    from gimbal_jax.cli.main import main
+    from gimbal_jax.firmware import COMMON_FLAGS, native
+
+    cfg_path = str(CONFIGS / "two_axis.yaml")
+    out = str(tmp_path / "fw")
+    assert main(["firmware", out, "--config", cfg_path, "--solver", artifact]) == 0
+    sk = os.path.join(out, "gjx_firmware")
+    src = os.path.join(sk, "src")
+    assert {"gjx_solver.cpp", "gjx_solver.hpp", "gjx_solver_config.hpp",
+            "gjx_solver_selftest.hpp"} <= set(os.listdir(src))
+    assert "on-board IK: the hybrid of solver.npz" in open(os.path.join(out, "MANIFEST.txt")).read()
+    plain = str(tmp_path / "plain")
+    assert main(["firmware", plain, "--config", cfg_path]) == 0
+    assert not any(f.startswith("gjx_solver") for f in os.listdir(os.path.join(
+        plain, "gjx_firmware", "src")))
+    if native.compiler() is not None:
+        files = [os.path.join(src, f) for f in os.listdir(src) if f.endswith(".cpp")] + [
+            os.path.join(src, "core", f) for f in os.listdir(os.path.join(src, "core"))
+            if f.endswith(".cpp")]
+        r = subprocess.run([native.compiler(), *COMMON_FLAGS, "-I", src, "-fsyntax-only",
+                            *files], capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr, r.stderr
+    _need("arm-none-eabi-g++", "gcc-arm-none-eabi")
+    for name, text in _BOARD_STUBS.items():
+        (tmp_path / name).write_text(text)
+    ino = tmp_path / "gjx_firmware_ino.cpp"
+    ino.write_text('#include <Arduino.h>\n#line 1 "gjx_firmware.ino"\n'
+                   + open(os.path.join(sk, "gjx_firmware.ino")).read())
+    for extra in ([], ["-DGJX_ONBOARD_IK=0"]):
+        r = subprocess.run(["arm-none-eabi-g++", *COMMON_FLAGS, *ARM_FLAGS, *extra,
+                            "-I", str(tmp_path), "-I", sk, "-fsyntax-only", str(ino)],
+                           capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr, (extra, r.stderr)

@@ -17,6 +17,10 @@ def add_parser(sub) -> None:
     p.add_argument("--gains", default=None, metavar="TUNED_YAML",
                    help="take the controller gains of this config (what `gimbal-jax tune` "
                         "writes, e.g. reports/tune/tuned.yaml)")
+    p.add_argument("--solver", default=None, metavar="ARTIFACT",
+                   help="an exported solver artifact (.npz, gimbal-jax export; hybrid, the "
+                        "config's chain): build the sketch with its C++ solver so the board "
+                        "solves SET_TARGET itself (on-board IK, hil --onboard-ik)")
     p.add_argument("--force", action="store_true", help="overwrite an existing tree")
     p.set_defaults(func=run)
 
@@ -25,12 +29,14 @@ def run(args) -> int:
     import os
 
     from ..firmware.generate import config_values, write_tree
-    for k in ("config", "gains"):
+    for k in ("config", "gains", "solver"):
         path = getattr(args, k)
         if path and not os.path.isfile(path):
             raise UserError(f"--{k} {path}: no such file")
     v = config_values(args.config, args.gains)
-    files = write_tree(args.dir, args.config, args.gains, force=args.force, values=v)
+    files = write_tree(args.dir, args.config, args.gains, force=args.force, values=v,
+                       solver_path=args.solver)
     print(f"{args.dir}: {len(files)} files (controller {v['controller']} at "
-          f"{v['control_rate_hz']:g} Hz, {v['n']} joints); build: see {args.dir}/README.md")
+          f"{v['control_rate_hz']:g} Hz, {v['n']} joints"
+          + (", on-board IK" if args.solver else "") + f"); build: see {args.dir}/README.md")
     return 0

@@ -146,8 +146,14 @@ def native_config(v: dict):
     return c
 
 
+#: the exported solver's files the sketch builds with on-board IK (firmware/solver/README.md)
+SOLVER_FILES = ("gjx_solver_config.hpp", "gjx_solver_selftest.hpp", "gjx_solver.hpp",
+                "gjx_solver.cpp")
+
+
 def write_tree(out_dir: str, config_path: str, gains_path: str | None = None,
-               force: bool = False, values: dict | None = None) -> list:
+               force: bool = False, values: dict | None = None,
+               solver_path: str | None = None) -> list:
     """The firmware tree in ``out_dir``; returns the files written (relative paths)::
 
         platformio.ini, README.md
@@ -155,7 +161,12 @@ def write_tree(out_dir: str, config_path: str, gains_path: str | None = None,
           gjx_firmware.ino, board_teensy41.cpp, hardware.hpp
           src/gjx_config.hpp        generated
           src/core/                 the portable core
-    """
+          src/gjx_solver*.{hpp,cpp} with ``solver_path``: the exported solver of that
+                                    artifact (``export --target c``), so the sketch solves
+                                    SET_TARGET on board (docs/protocol.md "On-board IK")
+        solver.npz                  with ``solver_path``: the artifact it was made from
+
+    The artifact's chain must be the config's (one GimbalJaxError line otherwise)."""
     from ..base import GimbalJaxError
     v = values or config_values(config_path, gains_path)
     sketch = os.path.join(out_dir, SKETCH)
@@ -181,6 +192,9 @@ def write_tree(out_dir: str, config_path: str, gains_path: str | None = None,
             put(name, data)
         elif name.endswith((".cpp", ".hpp", ".ino")):
             put(os.path.join(SKETCH, name), data)
+    solver_line = "on-board IK: none (SET_TARGET answered NACK unknown)"
+    if solver_path:
+        solver_line = _put_solver(put, config_path, solver_path)
     header = header_text(v)
     put(os.path.join(SKETCH, "src", "gjx_config.hpp"), header.encode())
     digest = hashlib.sha256(header.encode()).hexdigest()[:12]
@@ -188,5 +202,27 @@ def write_tree(out_dir: str, config_path: str, gains_path: str | None = None,
         f"gimbal-jax firmware tree, {datetime.date.today().isoformat()}",
         f"config: {v['source']}", f"controller: {v['controller']} at "
         f"{v['control_rate_hz']:g} Hz; joints: {', '.join(v['joint_names'])}",
-        f"gjx_config.hpp sha256: {digest}", "files:", *written, ""])).encode())
+        f"gjx_config.hpp sha256: {digest}", solver_line, "files:", *written, ""])).encode())
     return written
+
+
+def _put_solver(put, config_path: str, solver_path: str) -> str:
+    """The exported solver of ``solver_path`` into the sketch's src/ (through
+    solver_export.write_solver_tree: the artifact's checks, geometry against the config,
+    self-test); returns the manifest's line."""
+    import tempfile
+
+    from ..config import load_config
+    from ..runtime.kinematics import chain_arrays_from_config
+    from .solver_export import write_solver_tree
+    chain = chain_arrays_from_config(load_config(config_path).gimbal)
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = write_solver_tree(tmp, solver_path, config_path, expected_chain=chain)
+        for name in SOLVER_FILES:
+            with open(os.path.join(tmp, name), "rb") as f:
+                put(os.path.join(SKETCH, "src", name), f.read())
+        with open(os.path.join(tmp, "solver.npz"), "rb") as f:
+            put("solver.npz", f.read())
+    return (f"on-board IK: the hybrid of {os.path.basename(solver_path)} (sha256 "
+            f"{summary['file_sha256'][:16]}), {summary['selftest_vectors']} self-test vectors "
+            f"checked at boot")

@@ -5,6 +5,28 @@
 #include "hardware.hpp"
 #include "src/core/gjx_device.hpp"
 
+// On-board IK (SET_TARGET, docs/protocol.md "On-board IK"): built in when the exported solver
+// is in src/ (`gimbal-jax firmware DIR --config CFG --solver ARTIFACT`, or the files of
+// `gimbal-jax export --target c` copied there); -DGJX_ONBOARD_IK=0 leaves it out anyway.
+// Without it the device does not advertise SET_TARGET and NACKs it unknown.
+#ifndef GJX_ONBOARD_IK
+#if __has_include("src/gjx_solver.hpp")
+#define GJX_ONBOARD_IK 1
+#else
+#define GJX_ONBOARD_IK 0
+#endif
+#endif
+#if GJX_ONBOARD_IK
+#include "src/gjx_solver.hpp"
+static uint32_t ik_solve(const float target[3], const float* q_prev, float* q, void*) {
+  gjx::SolveInfo info;
+  gjx_solver::solve(target, q_prev, q, &info);
+  return info.status;
+}
+static void ik_reset(void*) { gjx_solver::reset(); }
+static const gjx::IkSolver g_ik = {ik_solve, ik_reset, nullptr};
+#endif
+
 static gjx::DeviceConfig g_config;
 static gjx::Device g_device;
 static volatile uint32_t g_periods = 0;  // periods the timer has started
@@ -25,6 +47,12 @@ void setup() {
   gjx::Sensors s;
   board::read_sensors(s);
   g_device.boot(g_config, board::boot_id(), s, emit, nullptr);
+#if GJX_ONBOARD_IK
+  // the solver is offered only if it reproduces the NumPy runtime on the artifact's
+  // self-test targets (gjx_solver_selftest.hpp); a failing build keeps SET_TARGET unknown
+  if (gjx_solver::joints() == g_config.n && gjx_solver::selftest(nullptr, nullptr, nullptr) == 0)
+    g_device.set_solver(&g_ik);
+#endif
 }
 
 void loop() {
