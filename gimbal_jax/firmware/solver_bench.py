@@ -168,6 +168,7 @@ def section_text(m: dict, kinds: list, about: str) -> str:
                  f"{f}, {g}, {p} | {s['insn']} | {us(s['insn']):.0f} / "
                  f"{us(s['insn'], 3):.0f} |")
     c = m["insn"]
+    slow = max(m["solves"], key=lambda s: s["insn"])["stages"]
     L += ["", f"Per hybrid solve over the {k} targets: median {median:.0f} instructions "
           f"({us(median):.0f} µs at one cycle per instruction, {us(median, 3):.0f} µs at "
           f"three), max {insn[-1]} ({us(insn[-1]) / 1000:.2f} ms / "
@@ -175,9 +176,9 @@ def section_text(m: dict, kinds: list, about: str) -> str:
           f"{_verdict(us(median), us(median, 3))}; the max "
           f"{_verdict(us(insn[-1]), us(insn[-1], 3))}"
           + ("" if us(insn[-1], 3) <= 1000 else
-             f": the slowest targets run DE "
-             f"({'its whole budget' if us(insn[-1]) > 1000 else 'until it stops'}), "
-             f"and one pointing error costs {c['pointing_error']} instructions "
+             f": the slowest solve runs {slow[0]} FABRIK sweeps, {slow[1]} DE generations "
+             f"and {slow[2]} polish steps, and one pointing error costs "
+             f"{c['pointing_error']} instructions "
              f"(two `sinf`/`cosf` pairs, `atan2f`, the chain's products), one uniform "
              f"{c['next_double']} (the 128-bit PCG64 step in 32-bit arithmetic and its "
              f"conversion) and one normal {c['standard_normal']}; a generation draws "
