@@ -251,3 +251,23 @@ def test_sanitizer_build_equals_numpy_twin(NP, case):
                                [s.t, s.t_lo], *[np.asarray(getattr(info, f), float)
                                                 for f in P.StepInfo._fields]])
         assert want.tobytes() == out[k].tobytes(), k
+
+
+def test_gravity_torque_equals_the_numpy_rnea_to_round_off(NP):
+    """The stabilised controller's τ_g(q) from the native plant (the fast path's RNEA)
+    against twin/gimbal.py ``gravity_torque`` (the general NumPy RNEA) over 2000 random
+    poses: bit-identical on all of them on this machine (a different summation order of
+    the general path's matrix products would differ by round-off, so the test allows a
+    relative 1e-14 of the largest torque, and after the float32 rounding the core applies
+    a differing value on at most 1 % of the poses)."""
+    from gimbal_jax.twin.gimbal import gravity_torque
+    cfg = load_config(CONFIGS / "two_axis_stabilised.yaml")
+    twin = NP.NativePlantTwin(cfg)
+    rng = np.random.default_rng(4)
+    worst, f32_diff = 0.0, 0
+    for q in rng.uniform(-3.0, 3.0, (2000, 2)):
+        a, b = gravity_torque(twin.params, q), twin.gravity_torque(q)
+        worst = max(worst, float(np.max(np.abs(a - b))) / float(np.max(np.abs(a))))
+        f32_diff += int(np.any(a.astype(np.float32) != b.astype(np.float32)))
+    assert worst <= 1e-14, worst
+    assert f32_diff <= 20, f32_diff

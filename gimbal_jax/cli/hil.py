@@ -443,10 +443,10 @@ def run_device_cmd(args) -> int:
 
     kind, gains = controller_gains(cfg)
     cls = KinematicPlant if args.plant == "kinematic" else PlantTwin
-    cls, plant_what = _plant_impl(args, cfg, cls)
     rate = float(cfg.hardware.control_rate_hz)
     make, what = _firmware_factory(args.firmware, 1.0 / rate, gains, kind,
                                    args.stuck_encoder_after, args.solver, cfg)
+    cls, plant_what = _plant_impl(args, cfg, cls)
     # the disturbance acts on the plant twin, so the native firmware (which only swaps
     # the controller) gets it as the python one does
     dist = {} if args.scenario == "none" else {"scenario": args.scenario,

@@ -131,13 +131,17 @@ class Sensors(C.Structure):
 
 
 def sensors(counts, rate=None, current=None, tau_grav=None) -> Sensors:
-    s = Sensors()
-    for j, c in enumerate(counts):
-        s.counts[j] = int(c)
-        s.rate[j] = float(rate[j]) if rate is not None else 0.0
-        s.current[j] = float(current[j]) if current is not None else 0.0
-        s.tau_grav[j] = float(tau_grav[j]) if tau_grav is not None else 0.0
-    return s
+    """gjx::Sensors of (n,) counts and, each optional (0), rate rad/s, current A and the
+    gravity torque N m (rounded to float32 as ctypes rounds a float): filled as one
+    array, the struct's four rows of MAX_JOINTS (a field-by-field fill cost ~4x more,
+    twice a period at 4 kHz)."""
+    buf = np.zeros((4, MAX_JOINTS), np.float32)
+    n = len(counts)
+    buf[0].view(np.int32)[:n] = np.asarray(counts, np.int64)
+    for row, a in ((1, rate), (2, current), (3, tau_grav)):
+        if a is not None:
+            buf[row, :n] = np.asarray(a, np.float64)[:n]
+    return Sensors.from_buffer_copy(buf)
 
 
 def _sig(lib):

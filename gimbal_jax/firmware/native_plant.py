@@ -103,6 +103,8 @@ class NativePlant:
         lib.gjx_plant_step.restype = C.c_int
         lib.gjx_plant_run.argtypes = [vp, vp, vp, vp, C.c_double, C.c_int, vp]
         lib.gjx_plant_run.restype = C.c_int
+        lib.gjx_plant_gravity.argtypes = [C.c_size_t, vp, vp, vp]
+        lib.gjx_plant_gravity.restype = None
         assert lib.gjx_plant_sizeof_params() == C.sizeof(PlantParams), "PlantParams layout"
         assert lib.gjx_plant_sizeof_state() == 8 * STATE_DOUBLES, "state layout"
         assert lib.gjx_plant_sizeof_info() == 8 * INFO_DOUBLES, "info layout"
@@ -114,6 +116,17 @@ class NativePlant:
         self._ptrs = tuple(a.ctypes.data for a in (self._state, self._u, self._tau, self._info))
         self._step = lib.gjx_plant_step
         self._last = None   # the PlantState the state buffer holds
+        self._q = np.zeros(N)
+        self._tau_g = np.zeros(N)
+
+    def gravity(self, c: PlantParams, q, gravity) -> np.ndarray:
+        """G(q) (2,) N m against ``gravity`` (3,) m/s² in base axes (twin/gimbal.py
+        ``gravity_torque``: h(q, 0) by RNEA, here the fast path's; equal to round-off)."""
+        self._q[:] = q
+        g = np.ascontiguousarray(gravity, float)
+        self.lib.gjx_plant_gravity(C.addressof(c), self._q.ctypes.data, g.ctypes.data,
+                                   self._tau_g.ctypes.data)
+        return self._tau_g.copy()
 
     @staticmethod
     def pack(p, dt: float, base_rotation=None) -> PlantParams:
@@ -216,6 +229,16 @@ class NativePlantTwin(PlantTwin):
             raise NativePlantUnsupported(f"native plant: {why}; use --plant-impl numpy")
         self.native = load_plant(library)
         self._packed = {}
+
+    def gravity_torque(self, q) -> np.ndarray:
+        """(2,) N m holding the payload against gravity at q (rad): twin/gimbal.py
+        ``gravity_torque`` in native code (the stabilised controller's τ_g(q̂); the native
+        firmware asks the plant for it where the plant has it)."""
+        c = self._packed.get(None)
+        if c is None:
+            c = self._packed[None] = self.native.pack(self.params, 1.0)
+            self._gravity = np.ascontiguousarray(self.params["gravity"], float)
+        return self.native.gravity(c, q, self._gravity)
 
     def repack(self):
         """Forget the packed constants (after an edit of ``params``)."""

@@ -156,8 +156,13 @@ class NativeFirmware:
         counts = self._counts()
         tau = None
         if for_control and self.controller == "stabilised":
-            from ..twin.gimbal import gravity_torque
-            tau = gravity_torque(self.plant.params, self.plant.counts_to_angle(counts))
+            q = self.plant.counts_to_angle(counts)
+            own = getattr(self.plant, "gravity_torque", None)   # the native plant's (C)
+            if own is not None:
+                tau = own(q)
+            else:
+                from ..twin.gimbal import gravity_torque
+                tau = gravity_torque(self.plant.params, q)
         return native.sensors(counts, self.plant.qd, self.plant.current, tau)
 
     def reboot(self):
@@ -236,8 +241,8 @@ class NativeFirmware:
     @staticmethod
     def _tuples(frames) -> list:
         out = []
-        for tel, fr in frames:
-            (f,) = pr.FrameDecoder().feed(fr)
+        for tel, fr in frames:   # the core's own complete frames (codec tested byte for byte)
+            f = pr.Frame(fr[4], fr[5] | fr[6] << 8, bytes(fr[pr.HEADER_SIZE:-2]))
             if tel:
                 m = pr.decode_payload(f)
                 out.append((pr.telemetry, (m["boot_id"], m["t_us"], m["flags"], m["fault"],

@@ -597,7 +597,17 @@ int gjx_plant_step(const GjxPlantParams* p, GjxPlantState* st, const double* vol
     return 0;
 }
 
-// k periods with held voltage and torque (a benchmark and the tests' long runs).
+// The gravity torque G(q) (2,) N m holding the payload at q against the gravity g (3,)
+// m/s^2 in base axes: h(q, 0) by the recursive Newton-Euler of the fast path (the
+// stabilised controller's tau_g(q), twin/gimbal.py gravity_torque, which runs the general
+// NumPy RNEA: equal to round-off, tests/test_native_plant.py).
+void gjx_plant_gravity(const GjxPlantParams* p, const double* q, const double* g,
+                       double* tau) {
+    const double qv[N] = {q[0], q[1]}, zero[N] = {0.0, 0.0};
+    rnea(*p, geometry(*p, qv), zero, Z3, Z3, v3(g), tau);
+}
+
+// k periods, voltage and tau_d (k, 2) each, info (k) (a benchmark's inner loop).
 int gjx_plant_run(const GjxPlantParams* p, GjxPlantState* st, const double* voltage,
                   const double* tau_d, double dt, int k, GjxPlantInfo* info) {
     for (int i = 0; i < k; ++i)
