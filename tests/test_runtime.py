@@ -562,7 +562,7 @@ def test_runtime_in_fresh_venv_with_only_numpy(artifact, tmp_path, numpy_venv):
     (src / "components").mkdir()
     pkg = REPO / "gimbal_jax"
     for f in ("__init__.py", "status.py", "limits.py", "names.py", "components/__init__.py",
-              "components/xp.py", "components/bounds.py"):
+              "components/xp.py", "components/bounds.py", "components/stall.py"):
         shutil.copy(pkg / f, src / f)
     for f in (pkg / "runtime").glob("*.py"):
         shutil.copy(f, src / "runtime" / f.name)
