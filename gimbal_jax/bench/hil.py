@@ -7,7 +7,10 @@ pseudo-terminal and runs the host loop (this process) against it in real time:
    keeps 1 kHz: sustained setpoint and telemetry rates, host compute p50/p99,
    round trip p50/p99;
 2. the plant twin (``--plant twin``), as fast as this machine steps it, with the
-   simulator's LOS error on the same scenario beside it;
+   simulator's LOS error on the same scenario beside it; and the stabilised design at its
+   4 kHz control rate on the code that is flashed (``--firmware native``, with the plant
+   twin in native code, ``--plant-impl native``), against its real-time factor and the
+   simulator (Python device logic, NumPy plant twin) on the same scenario and seed;
 3. fault injection: 1 % of frames corrupted, 0.5 % of bytes dropped, 2 ms jitter;
 4. a port that vanishes and returns;
 5. headroom: a device flooding at 3× the nominal telemetry rate (every frame sent 3×),
@@ -152,8 +155,51 @@ def _f(x, fmt=".3f"):
     return "n/a" if x is None else format(x, fmt)
 
 
+def _stabilised(folder, solver_path, stab_config, gains_path, duration, progress):
+    """The stabilised design at its control rate against the native core and the native
+    plant twin: (summary, error, device stats, report with the simulator)."""
+    from ..components.plant_arrays import encoder_decoding
+    from ..config import load_config
+    from ..runtime.kinematics import chain_arrays_from_config
+    from ..runtime.solver import load_solver
+    from ..twin.gimbal import controller_gains
+
+    cfg = load_config(stab_config)
+    tuned = load_config(gains_path) if gains_path else None
+    kind, gains = controller_gains(cfg, tuned)
+    gains = {k: [float(x) for x in v] for k, v in gains.items()}
+    solver = load_solver(solver_path, chain_arrays_from_config(cfg.gimbal))
+    rate = float(cfg.hardware.control_rate_hz)
+    header = {"config": os.path.abspath(stab_config), "solver": os.path.abspath(solver_path),
+              "gains_file": os.path.abspath(gains_path) if gains_path else None,
+              "controller": {"kind": kind, "gains": gains,
+                             "predictor": cfg.controller.predictor, "sent": True}}
+    progress(f"2b/6 stabilised design at {rate:g} Hz: native core + native plant twin, "
+             f"{duration:g} s, and the simulator")
+    proc, port, stats = _device(folder, "stabilised_native", "--config", stab_config,
+                                "--firmware", "native", "--plant-impl", "native",
+                                "--seed", str(STABILISED_SEED))
+    log = os.path.join(folder, "stabilised_native.log")
+    try:
+        o = HilOptions(port=port, trajectory="circular", duration_s=duration, log_path=log,
+                       gains=gains, controller=kind)
+        summary, err = run_hil(o, solver, encoder_decoding(cfg), header)
+    finally:
+        dev = _stop(proc, stats)
+    dev.pop("intact_telemetry_runs", None)
+    rep, _ = build_report(log, simulate=True)
+    with open(os.path.join(folder, "stabilised_native.stderr")) as fh:
+        dev["banner"] = fh.readline().strip()
+    return summary, err, dev, rep, rate
+
+
+#: the stabilised row's device seed (encoder noise)
+STABILISED_SEED = 0
+
+
 def run_benchmark(solver_path: str, config_path: str, out: str, seconds: float = 10.0,
-                  progress=print) -> str:
+                  progress=print, stabilised_config: str | None = None,
+                  gains_path: str | None = None) -> str:
     from ..config import load_config
     from ..components.plant_arrays import encoder_decoding
     from ..runtime.kinematics import chain_arrays_from_config
@@ -174,6 +220,10 @@ def run_benchmark(solver_path: str, config_path: str, out: str, seconds: float =
         s, e, d, log = _run(folder, "twin", solver, scale, twin_s, ["--config", config_path], h)
         rep, _ = build_report(log, simulate=True)
         rows["twin"] = (s, e, d, rep)
+        if stabilised_config:
+            rows["stabilised_native"] = _stabilised(folder, solver_path, stabilised_config,
+                                                    gains_path, max(2.0, seconds / 2),
+                                                    progress)
         progress(f"3/6 fault injection (kinematic device), {seconds:g} s")
         s, e, d, _ = _run(folder, "faults", solver, scale, seconds,
                           ["--plant", "kinematic", "--config", config_path, "--corrupt-rate",
@@ -201,6 +251,7 @@ def run_benchmark(solver_path: str, config_path: str, out: str, seconds: float =
         rows["capacity"] = host_capacity(scale, solver.chain["limits"])
         progress("6/6 conformance suite against the virtual device (pty)")
         rows["conformance"] = _conformance(folder, config_path, scale, solver.chain["limits"])
+    rows["stabilised_paths"] = (stabilised_config, gains_path)
     md = _markdown(rows, seconds)
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     with open(out, "w") as fh:
@@ -254,6 +305,8 @@ def _markdown(rows, seconds):
     L.append(f"| hardware loop over the pty | {_f(s['los_error_deg']['mean'], '.4f')} | "
              f"{_f(s['los_error_deg']['p95'], '.4f')} |\n")
     L.append("Paper: 0.05° (simulation) → 0.10° (experiment).\n")
+    if "stabilised_native" in rows:
+        L += _stabilised_section(rows)
     L.append("## Fault injection\n")
     L.append("1 % of frames get one bit flipped, 0.5 % of bytes are dropped, every frame is "
              "delayed by U(0, 2 ms), order kept (device transmit side).\n")
@@ -304,3 +357,42 @@ def _markdown(rows, seconds):
              f"'{s['stopped']}'; "
              f"device faults reported: {s['faults']} ({', '.join(s['fault_kinds']) or 'none'}).\n")
     return "\n".join(L) + "\n"
+
+
+def _stabilised_section(rows) -> list:
+    s, e, d, rep, rate = rows["stabilised_native"]
+    cfg, gains = rows["stabilised_paths"]
+    sim = rep.get("simulation", {}).get("los_error_deg", {})
+    hil = s["los_error_deg"]
+    rtf = s["device_time_per_wall_s"]
+    rel = (None if not sim.get("mean") or hil.get("mean") is None
+           else hil["mean"] / sim["mean"] - 1.0)
+    ok_rtf = rtf is not None and rtf >= 0.99
+    ok_los = rel is not None and abs(rel) <= 0.05
+    name = lambda p: os.path.relpath(p) if p and not os.path.relpath(p).startswith("..") else p
+    L = [f"## The stabilised design at {rate:g} Hz on the firmware's own code\n",
+         f"`gimbal-jax hil` (circular, {_f(s['duration_s'], 'g')} s of device time, the "
+         f"stabilised controller's gains sent with SET_GAINS: {name(gains) or 'the config'}'s) "
+         f"against `gimbal-jax virtual-device --config {name(cfg)} --firmware native "
+         f"--plant-impl native --seed {STABILISED_SEED}`: the C++ firmware core (host build) "
+         "over the plant twin's two-axis fast path in C++ (firmware/plant/gjx_plant.cpp, bit "
+         "for bit the NumPy twin's results: tests/test_native_plant.py), the device clock "
+         "simulated (one period per step, never skipped), so the real-time factor is what "
+         f"this machine sustains. The device said: “{d.get('banner', '')}”.\n",
+         "| | real-time factor (device s per wall s) | ticks per wall s | telemetry (Hz) | "
+         "mean LOS error (°) | p95 (°) | stopped |",
+         "|---|---:|---:|---:|---:|---:|---|",
+         f"| hardware loop over the pty | {_f(rtf)} | {_f(d.get('tick_rate_hz'), '.0f')} | "
+         f"{_f(s['telemetry_rate_hz'], '.0f')} | {_f(hil.get('mean'), '.5f')} | "
+         f"{_f(hil.get('p95'), '.5f')} | {s['stopped']}"
+         + (f" ({e})" if e else "") + " |",
+         f"| simulator (the same planner, Python device logic, NumPy plant twin, ideal link) "
+         f"| | | | {_f(sim.get('mean'), '.5f')} | {_f(sim.get('p95'), '.5f')} | |\n",
+         f"Real-time factor {_f(rtf)} (goal ≥ 0.99: "
+         f"{'met' if ok_rtf else 'NOT met'}); mean LOS error "
+         + ("n/a" if rel is None else f"{100 * rel:+.1f} %")
+         + f" against the simulator's (goal within ±5 %: {'met' if ok_los else 'NOT met'}); "
+         f"device overruns (periods late by more than 20 ms): {d.get('overruns', 'n/a')}; "
+         f"faults {s['faults']}, CRC errors {s['crc_errors']}, sequence gaps "
+         f"{s['sequence_gaps']}.\n"]
+    return L

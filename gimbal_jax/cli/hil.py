@@ -156,6 +156,13 @@ def add_parser(sub) -> None:
     b.add_argument("--config", default=None, help="config YAML (default two_axis.yaml)")
     b.add_argument("--seconds", type=float, default=10.0, help="s per capacity run")
     b.add_argument("--out", default="reports/benchmarks/hil.md")
+    b.add_argument("--stabilised-config", default=None,
+                   help="the stabilised design run at its control rate against virtual-device "
+                        "--firmware native --plant-impl native (default: configs/gimbal/"
+                        "two_axis_stabilised.yaml; 'none' skips the row)")
+    b.add_argument("--stabilised-gains", default=None,
+                   help="its tuned gains (a config, gimbal-jax tune's tuned.yaml; default "
+                        "reports/tune/tuned.yaml where it exists, else the config's own)")
     b.set_defaults(func=run_bench_cmd)
 
     g = sub.add_parser("hil-spec", help="write the protocol specification and golden vectors",
@@ -643,8 +650,24 @@ def run_bench_cmd(args) -> int:
     cfg = _config(cfg_path, bodies=True)
     _load_solver(args.solver, cfg)
     config_note(cfg, cfg_path, DEVICE_USES)
+    from ..base import shipped_path
+
+    stab = args.stabilised_config or shipped_path("configs", "gimbal",
+                                                  "two_axis_stabilised.yaml")
+    stab_gains = args.stabilised_gains
+    if stab == "none":
+        stab = stab_gains = None
+    else:
+        _config(stab, bodies=True)
+        if stab_gains is None and os.path.isfile(os.path.join("reports", "tune", "tuned.yaml")):
+            stab_gains = os.path.join("reports", "tune", "tuned.yaml")
+        if stab_gains is not None:
+            if not os.path.isfile(stab_gains):
+                raise UserError(f"--stabilised-gains {stab_gains}: file not found")
+            _gains(_config(stab), stab_gains)
     run_benchmark(args.solver, cfg_path, args.out, seconds,
-                  progress=lambda m: print(m, file=sys.stderr))
+                  progress=lambda m: print(m, file=sys.stderr), stabilised_config=stab,
+                  gains_path=stab_gains)
     print(f"wrote {args.out}")
     return 0
 
