@@ -85,8 +85,8 @@ def build_report(path: str, simulate: bool = True):
     summary = next((r for r in reversed(recs) if r.get("type") == "summary"), None)
     tel = [r for r in recs if r.get("type") == "telemetry"]
     track = [r for r in tel if _tracking(r, opts)]
-    sps = [r for r in recs if r.get("type") == "command" and r.get("kind") == "set_point"
-           and "t_traj" in r]
+    sps = [r for r in recs if r.get("type") == "command"
+           and r.get("kind") in ("set_point", "set_target") and "t_traj" in r]  # on-board IK
     events = [r for r in recs if r.get("type") == "event"]
     err = np.array([r["err_deg"] for r in track])
     t = np.array([r["t_traj"] for r in track])
