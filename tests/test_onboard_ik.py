@@ -131,19 +131,14 @@ def core():
 def _native_pair(core, cfg, artifact, q0):
     """The Python device and the core's, each with its solver of ``artifact``."""
     from gimbal_jax.firmware import native
-    from gimbal_jax.firmware import native_solver as ns
-    from gimbal_jax.firmware.solver_config import hybrid_config, solver_values
+    from gimbal_jax.firmware.onboard import native_solver
     from gimbal_jax.firmware.virtual import config_for_plant
-    from gimbal_jax.runtime.artifact import read_artifact
 
     fw = _firmware(cfg, _solver(artifact), q0)
-    art = read_artifact(artifact)
-    hs = ns.NativeSolver(ns.load(core.path), hybrid_config(solver_values(
-        art.chain, art.metadata["solver"])))
     counts, _ = fw._read_encoder()
     dev = native.NativeDevice(core, config_for_plant(fw.plant, fw.dt), fw.boot_id,
                               native.sensors(counts, fw.plant.qd, fw.plant.current))
-    dev.set_solver(hs)
+    dev.set_solver(native_solver(artifact, core))
     return fw, dev
 
 
@@ -176,8 +171,7 @@ def test_python_device_and_native_core_solve_the_same_setpoints(core, cfg, artif
     def tick():
         counts, _ = fw._read_encoder()
         dev.control(native.sensors(counts, fw.plant.qd, fw.plant.current))
-        out = fw.tick()
-        seq[0] += len(out)
+        seq[0] += len(fw.tick())
         dev.finish(native.sensors(fw.counts_now, fw.plant.qd, fw.plant.current))
         errs.append(np.max(np.abs(dev.reference() - refs[-1])))
 
