@@ -27,7 +27,7 @@ from typing import Any
 
 from .xp import resolve
 
-__all__ = ["check_stall", "stall_update"]
+__all__ = ["check_stall", "stall_argument", "stall_update"]
 
 
 def check_stall(generations: int, tol: float) -> None:
@@ -37,6 +37,13 @@ def check_stall(generations: int, tol: float) -> None:
                          f"got {generations!r}")
     if not tol >= 0.0:
         raise ValueError(f"stall_tol must be >= 0 rad, got {tol!r}")
+
+
+def stall_argument(generations: int, tol: float) -> tuple | None:
+    """The loops' ``stall`` argument: None when the rule is off (k = 0), else
+    (k, stall_tol rad); the values checked (:func:`check_stall`)."""
+    check_stall(generations, tol)
+    return (generations, float(tol)) if generations else None
 
 
 def stall_update(ref, count, error, tol, xp: Any = None):

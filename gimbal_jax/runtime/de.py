@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..components.bounds import BOUND_RULES, apply_bounds, check_bound_rule, reinit_values
-from ..components.stall import check_stall
+from ..components.stall import stall_argument
 from ..names import DE_STRATEGIES as STRATEGIES
 from .kinematics import FastChain
 from .protocol import NumpySolver, Problem, Result, Run, iterate, stage_counts
@@ -222,7 +222,7 @@ def make_de(objective: Objective, pop_size: int, generations: int, F: float, CR:
     (``bit_generator.advance``, PCG64's), else one block per generation.
     """
     _check(strategy, bound_rule)
-    check_stall(stall_generations, stall_tol)
+    stall = stall_argument(stall_generations, stall_tol)
     mutate, k = MUTATIONS[strategy]
     fc = objective.fc
     # the limits broadcast to the population once: NumPy's broadcast of (n, 1) against
@@ -265,12 +265,7 @@ def make_de(objective: Objective, pop_size: int, generations: int, F: float, CR:
                       stage_counts(population=run.iterations), pop_size * (run.iterations + 1))
 
     return NumpySolver("de", generations, tol, init, step, best_error, finish,
-                       deterministic=False, stall=stall_rule(stall_generations, stall_tol))
-
-
-def stall_rule(stall_generations: int, stall_tol: float) -> tuple | None:
-    """``NumpySolver.stall`` for DE's stall rule: None when it is off (k = 0)."""
-    return (stall_generations, float(stall_tol)) if stall_generations else None
+                       deterministic=False, stall=stall)
 
 
 def best_error(state: DEState) -> float:

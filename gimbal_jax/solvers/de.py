@@ -30,7 +30,7 @@ from .objective import Weights, default_weights, population_objective
 from .rng import lane_seed, uniform
 
 from ..components.bounds import BOUND_RULES, apply_bounds  # noqa: E402
-from ..components.stall import check_stall  # noqa: E402
+from ..components.stall import stall_argument  # noqa: E402
 from ..names import DE_STRATEGIES as STRATEGIES  # noqa: E402
 
 
@@ -141,8 +141,7 @@ def best_error(state) -> jnp.ndarray:
     return state.e[jnp.argmin(state.f)]
 
 
-def _check(strategy, bound_rule, pop_size, stall_generations=0, stall_tol=0.0):
-    check_stall(stall_generations, stall_tol)
+def _check(strategy, bound_rule, pop_size):
     if strategy not in STRATEGIES:
         raise ValueError(f"unknown DE strategy {strategy!r}; expected one of {STRATEGIES}")
     if bound_rule not in BOUND_RULES:
@@ -155,10 +154,8 @@ def stall_static(stall_generations: int, stall_tol: float) -> tuple[tuple, tuple
     """(what the stall rule adds to a solver's static key, ``iterate``'s ``stall``
     argument): nothing and None when it is off (k = 0), so a solver without it keeps
     the key and the program it had before the rule existed."""
-    if not stall_generations:
-        return (), None
-    return (("stall", stall_generations, float(stall_tol)),
-            (stall_generations, float(stall_tol)))
+    stall = stall_argument(stall_generations, stall_tol)
+    return ((), None) if stall is None else ((("stall",) + stall,), stall)
 
 
 @functools.lru_cache(maxsize=None)
@@ -174,7 +171,7 @@ def make_de(pop_size: int = 50, generations: int = 25,
     member's pointing error did not improve by more than ``stall_tol`` rad
     (``components/stall.py``); 0 (the default, the paper's): off.
     """
-    _check(strategy, bound_rule, pop_size, stall_generations, stall_tol)
+    _check(strategy, bound_rule, pop_size)
     stall_key, stall = stall_static(stall_generations, stall_tol)
 
     def default_params():

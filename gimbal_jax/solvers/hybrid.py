@@ -59,7 +59,7 @@ def make_hybrid(pop_size: int = 50, generations: int = 25, fabrik_iterations: in
 
     ``stall_generations``, ``stall_tol``: DE's stall rule (``make_de``; 0: off, the
     paper's), on the DE stage."""
-    _check(strategy, bound_rule, pop_size, stall_generations, stall_tol)
+    _check(strategy, bound_rule, pop_size)
     stall_key, stall = stall_static(stall_generations, stall_tol)
     n_spread = pop_size // 2 if n_spread is None else n_spread
     if not 0 <= n_spread <= pop_size - 2:
