@@ -157,20 +157,23 @@ def test_tilted_still_base_bit_for_bit(NP):
     assert _same_bytes(s_np.q, s_nat.q) and _same_bytes(i_np.tau_drive, i_nat.tau_drive)
 
 
-def test_native_plant_twin_equals_plant_twin_with_scenario_and_encoders(NP):
-    """The device's plant object: disturbance S2 (seeded), the cable and cogging torque, the
-    20-bit encoder with noise and eccentricity, read every period: the same counts and
-    angles, state, terminal voltage and mean current as PlantTwin's."""
+@pytest.mark.parametrize("name,dt,periods", [("two_axis_stabilised.yaml", 2.5e-4, 1200),
+                                             ("two_axis.yaml", 1e-3, 600)])
+def test_native_plant_twin_equals_plant_twin_with_scenario_and_encoders(NP, name, dt, periods):
+    """The device's plant object: disturbance S2 (seeded); on the stabilised design the
+    cable and cogging torque and the 20-bit load-side encoder with noise and eccentricity,
+    on two_axis.yaml the motor-side encoder through the gearhead; read every period: the
+    same counts and angles, state, terminal voltage and mean current as PlantTwin's."""
     from gimbal_jax.twin.gimbal import PlantTwin
-    cfg = load_config(CONFIGS / "two_axis_stabilised.yaml")
+    cfg = load_config(CONFIGS / name)
     a = PlantTwin(cfg, seed=3, scenario="S2", scenario_seed=11)
     b = NP.NativePlantTwin(cfg, seed=3, scenario="S2", scenario_seed=11)
-    a.steps = b.steps = 3900    # the disturbance clock 25 ms before S2's window opens at 1 s
-    drive = _policy(a.params, 1200, np.random.default_rng(9))
-    for k in range(1200):
+    a.steps = b.steps = int(round(1.0 / dt)) - 100   # S2's window opens at 1 s, 100 periods on
+    drive = _policy(a.params, periods, np.random.default_rng(9))
+    for k in range(periods):
         v, _ = drive(k, a.state)
-        a.step(v, 2.5e-4)
-        b.step(v, 2.5e-4)
+        a.step(v, dt)
+        b.step(v, dt)
         ca, qa = a.encoder()
         cb, qb = b.encoder()
         assert _same_bytes(ca, cb) and _same_bytes(qa, qb), k

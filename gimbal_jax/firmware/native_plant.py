@@ -25,6 +25,7 @@ import os
 import numpy as np
 
 from .. import GimbalJaxError
+from ..components import sensors as _sensors
 from ..components.drive_substep import JointFloats, drive_params
 from ..twin import plant as P
 from ..twin.gimbal import PlantTwin
@@ -229,6 +230,30 @@ class NativePlantTwin(PlantTwin):
             raise NativePlantUnsupported(f"native plant: {why}; use --plant-impl numpy")
         self.native = load_plant(library)
         self._packed = {}
+        # twin.plant.encoder_reading's constants, resolved once (its 4 kHz reads, twice
+        # a period, spent half their time re-deciding them)
+        p = self.params
+        self._on_motor = p["encoder_on_motor"] > 0.5
+        ecc = p.get("encoder_eccentricity")
+        self._ecc = ecc if ecc is not None and np.any(ecc) else None
+        self._noisy = float(np.max(p["encoder_noise_counts"])) > 0
+        self._reduction = np.where(self._on_motor, p["gear_ratio"], 1.0)
+
+    def encoder(self):
+        """(counts (n,) int, load angle (n,) rad): ``twin.plant.encoder_reading`` (the
+        shared laws of components/sensors.py, the same operations on the same values and
+        draws; tests/test_native_plant.py compares them byte for byte)."""
+        p, s = self.params, self.state
+        shaft = np.where(self._on_motor, s.theta, s.q)
+        if self._ecc is not None:
+            shaft = _sensors.eccentric_shaft(shaft, self._ecc, np)
+        rng = self.rng if self._noisy else None
+        normals = None if rng is None else rng.standard_normal(shaft.shape)
+        counts = _sensors.encoder_counts(shaft, p["encoder_counts_per_rev"],
+                                         p["encoder_noise_counts"], normals, np)
+        angle = _sensors.counts_to_angle(counts, p["encoder_counts_per_rev"], self._reduction,
+                                         np)
+        return counts.astype(np.int64), angle
 
     def gravity_torque(self, q) -> np.ndarray:
         """(2,) N m holding the payload against gravity at q (rad): twin/gimbal.py
@@ -249,3 +274,65 @@ class NativePlantTwin(PlantTwin):
         if c is None:
             c = self._packed[dt] = self.native.pack(p, dt, st.base_rotation)
         return self.native.step(c, st, voltage, tau, dt)
+
+
+# --------------------------------------------------------------------------- cost per tick
+
+def tick_costs(ticks: int = 2000) -> list:
+    """µs per control period, in process, of the native core over each plant: the NumPy
+    twin, its native port and (the plant alone) one period of each, for two_axis.yaml
+    (cascaded PI, 1 kHz) and two_axis_stabilised.yaml (stabilised, tuned gains, 4 kHz):
+    the mean of ``ticks`` periods after ENABLE, a HEARTBEAT every 20
+    (reports/benchmarks/firmware.md's table).  Rows (device logic, plant, period µs, µs)."""
+    import time
+
+    from ..base import shipped_path
+    from ..config import load_config
+    from ..hil import protocol as pr
+    from ..twin.gimbal import controller_gains
+    from .virtual import NativeFirmware
+
+    rows = []
+    for name in ("two_axis.yaml", "two_axis_stabilised.yaml"):
+        cfg = load_config(shipped_path("configs", "gimbal", name))
+        kind, gains = controller_gains(cfg)
+        dt = 1.0 / float(cfg.hardware.control_rate_hz)
+        logic = ("native core via ctypes, stabilised (tuned gains)" if kind == "stabilised"
+                 else "native core via ctypes, cascaded PI")
+        stem = name[:-5]
+        for cls, label in ((PlantTwin, "`PlantTwin` (NumPy)"),
+                           (NativePlantTwin, "`NativePlantTwin` (C++)")):
+            plant = cls(cfg, seed=0)
+            fw = NativeFirmware(plant, dt=dt, controller=kind, gains=gains)
+            fw.receive(pr.command(pr.ENABLE, 1))
+            c0 = time.perf_counter()
+            for i in range(ticks):
+                if i % 20 == 0:
+                    fw.receive(pr.command(pr.HEARTBEAT, 2 + i))
+                fw.tick()
+            us = (time.perf_counter() - c0) / ticks * 1e6
+            sub = int(plant.params["substeps"])
+            rows.append((logic, f"{label} ({stem}, {sub} substeps)", dt * 1e6, us))
+        p = P.params_from_config(cfg)
+        nat = load_plant()
+        packed = nat.pack(p, dt)
+        v = np.array([0.5, -0.3])
+        tau = np.zeros(2)
+        for label, fn in (("`twin.plant.step_info` (NumPy)", lambda s: P.step_info(p, s, v, tau, dt)),
+                          ("`NativePlant.step` (C++ via ctypes)",
+                           lambda s: nat.step(packed, s, v, tau, dt))):
+            s = P.init(p)
+            c0 = time.perf_counter()
+            for _ in range(ticks):
+                s, _ = fn(s)
+            rows.append(("none (the plant alone)", f"{label} ({stem})", dt * 1e6,
+                         (time.perf_counter() - c0) / ticks * 1e6))
+    return rows
+
+
+if __name__ == "__main__":   # python -m gimbal_jax.firmware.native_plant
+    import os as _os
+    print(f"load average {' / '.join(f'{x:.1f}' for x in _os.getloadavg())} (1 / 5 / 15 min)")
+    print("| device logic | plant | period | µs per tick |\n| --- | --- | ---: | ---: |")
+    for logic, plant, period, us in tick_costs():
+        print(f"| {logic} | {plant} | {period:.0f} µs | {us:.0f} |")
