@@ -29,6 +29,7 @@ import numpy as np
 
 from ..hil import protocol as pr
 from ..hil import timing as T
+from ..twin.gimbal import KinematicPlant
 from . import native
 
 __all__ = ["NativeFirmware", "config_for_plant", "load_core"]
@@ -115,6 +116,7 @@ class NativeFirmware:
                  controller: str = "cascaded_pi", gains: dict | None = None,
                  stuck_encoder_after_s: float | None = None, solver=None):
         self.plant = plant
+        self._follows_ref = isinstance(plant, KinematicPlant)   # the others have dynamics
         self.n = plant.n
         self.dt = float(dt)
         self.core = load_core(library)
@@ -206,7 +208,7 @@ class NativeFirmware:
     def tick(self) -> list:
         v, first = self.dev.control(self._sensors())
         v = v.astype(float)
-        if self.state in ("enabled", "hold"):
+        if self._follows_ref and self.state in ("enabled", "hold"):
             self.plant.ref = self.dev.reference()   # KinematicPlant follows the reference
         self.v_cmd = v
         self.plant.step(v, self.dt)
