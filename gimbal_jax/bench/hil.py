@@ -385,7 +385,7 @@ def _stabilised_section(rows) -> list:
          f"| hardware loop over the pty | {_f(rtf)} | {_f(d.get('tick_rate_hz'), '.0f')} | "
          f"{_f(s['telemetry_rate_hz'], '.0f')} | {_f(hil.get('mean'), '.5f')} | "
          f"{_f(hil.get('p95'), '.5f')} | {s['stopped']}"
-         + (f" ({e})" if e else "") + " |",
+         + (f" ({e})" if e and str(e) != s["stopped"] else "") + " |",
          f"| simulator (the same planner, Python device logic, NumPy plant twin, ideal link) "
          f"| | | | {_f(sim.get('mean'), '.5f')} | {_f(sim.get('p95'), '.5f')} | |\n",
          f"Real-time factor {_f(rtf)} (goal ≥ 0.99: "
