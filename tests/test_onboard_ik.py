@@ -311,3 +311,26 @@ def test_firmware_tree_with_a_solver_builds_the_sketch_with_onboard_ik(cfg, arti
                             "-I", str(tmp_path), "-I", sk, "-fsyntax-only", str(ino)],
                            capture_output=True, text=True)
         assert r.returncode == 0 and not r.stderr, (extra, r.stderr)
+
+
+def test_cli_hil_onboard_ik_against_virtual_device_native_over_a_pty(core, artifact, tmp_path,
+                                                                      run_cli):
+    """`gimbal-jax virtual-device --firmware native --solver ART` on a pty and `gimbal-jax
+    hil --onboard-ik`: the loop runs with the C++ core solving every target on board."""
+    import signal
+
+    from test_firmware import _native_device
+
+    proc, port, stats = _native_device(tmp_path, "--plant", "kinematic", "--solver", artifact)
+    try:
+        rc, out, err = run_cli(["hil", "--port", port, "--solver", artifact, "--config",
+                                str(CONFIGS / "two_axis.yaml"), "--duration", "1.0",
+                                "--onboard-ik", "--json"])
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=10)
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["stopped"] == "completed" and s["disable_confirmed"] is True and s["onboard_ik"]
+    assert s["targets"] >= 40 and s["nacks"] == 0 and s["faults"] == 0, s
+    assert s["los_error_deg"]["mean"] < 0.1, s["los_error_deg"]        # deg
