@@ -210,6 +210,28 @@ def test_virtual_device_refuses_a_moving_base_in_one_line(NP, run_cli, tmp_path)
     assert out == ""
 
 
+def test_virtual_device_auto_falls_back_to_numpy_with_a_note(NP, run_cli, tmp_path):
+    """--firmware native picks the native plant where it covers the plant (auto); over a
+    moving base it says so on stderr and serves the NumPy twin (exit 0); --plant-impl
+    native on the kinematic plant is one line."""
+    from conftest import assert_one_line_error
+    text = (CONFIGS / "two_axis.yaml").read_text()
+    cfg = tmp_path / "moving.yaml"
+    cfg.write_text(text.replace("    kind: none                        # fixed base",
+                                "    kind: ship                        # fixed base", 1))
+    rc, out, err = run_cli(["virtual-device", "--config", str(cfg), "--firmware", "native",
+                            "--max-seconds", "0.2"])
+    assert rc == 0, err
+    assert "the native plant does not run here (a moving base" in err
+    assert "over the NumPy plant twin" in err
+    rc, out, err = run_cli(["virtual-device", "--firmware", "native", "--max-seconds", "0.2"])
+    assert rc == 0, err
+    assert "over the plant twin in native code (libgjxplant-" in err
+    rc, out, err = run_cli(["virtual-device", "--plant", "kinematic", "--plant-impl", "native",
+                            "--max-seconds", "0.2"])
+    assert_one_line_error(rc, err, "--plant-impl native", "kinematic")
+
+
 def _asan_driver():
     from gimbal_jax.firmware import HOST_FLAGS
     from gimbal_jax.firmware.native_plant import PLANT_DIR
