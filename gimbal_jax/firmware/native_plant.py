@@ -5,7 +5,8 @@ contraction), for the virtual device at 4 kHz, where the NumPy twin of the stabi
 design costs ~1 ms per 250 µs period.
 
 A test-locked port, not a second truth: tests/test_native_plant.py checks it equals the
-NumPy twin bit for bit over long random voltage and disturbance sequences.  What it
+NumPy twin bit for bit over long closed-loop sequences of random targets, rests, creeps
+and disturbance torques.  What it
 covers (:func:`unsupported` says why not, in one line): two joints, a still base (no
 base rate, no linear acceleration), either friction mode, any ``substeps`` /
 ``rigid_every``.  Everything outside ``step_info`` stays in the twin's Python
@@ -116,7 +117,6 @@ class NativePlant:
         self._tau = np.zeros(N)
         self._ptrs = tuple(a.ctypes.data for a in (self._state, self._u, self._tau, self._info))
         self._step = lib.gjx_plant_step
-        self._last = None   # the PlantState the state buffer holds
         self._q = np.zeros(N)
         self._tau_g = np.zeros(N)
 
@@ -174,16 +174,14 @@ class NativePlant:
         """One period with the packed constants ``c``: (PlantState, StepInfo) as
         ``twin.plant.step_info``."""
         s = self._state
-        if state is not self._last:   # else the buffer holds it already (the last result)
-            s[0:2], s[2:4], s[4:6], s[6:8] = state.q, state.qd, state.theta, state.omega
-            s[8:10], s[10:12], s[12:14] = state.current, state.q_lo, state.theta_lo
-            s[14], s[15] = state.t, state.t_lo
+        s[0:2], s[2:4], s[4:6], s[6:8] = state.q, state.qd, state.theta, state.omega
+        s[8:10], s[10:12], s[12:14] = state.current, state.q_lo, state.theta_lo
+        s[14], s[15] = state.t, state.t_lo
         self._u[:] = voltage
         self._tau[:] = disturbance_torque
         rc = self._step(C.addressof(c), self._ptrs[0], self._ptrs[1], self._ptrs[2], dt,
                         self._ptrs[3])
         if rc != 0:
-            self._last = None
             raise ValueError(f"rigid_every ({c.rigid_every:g}) must divide substeps "
                              f"({c.substeps:g})")
         x = s.copy()
@@ -191,7 +189,6 @@ class NativePlant:
         t, t_lo = x[14:16].tolist()
         new = P.PlantState(x[0:2], x[2:4], x[4:6], x[6:8], x[8:10], t, state.base_rotation,
                            x[10:12], x[12:14], t_lo)
-        self._last = new
         return new, P.StepInfo(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], i[8] > 0.5,
                                i[9] > 0.5)
 
