@@ -16,6 +16,18 @@ the gain-crossover frequency (|L| = 1, interpolated in log f), the phase margin
 margin −20 log10 |L| there, and the delay margin PM / (360° f_c) — the extra delay the loop
 takes before it goes unstable.  A fixed target (``step`` after its step) and no
 disturbance: only the probe excites the loop.
+
+The probe's amplitude, PROBE_V = 1 V (30 mN m on the stabilised design's motor, R 10 Ω,
+k_t 0.3), is set against the load's Coulomb friction (bearings 4 mN m, the motor's drag
+3 mN m, the cable's 1 mN m hysteresis): friction is the one term of the loop that no
+linear model holds, and the sweep reads its describing function, which grows as the
+probe shrinks.  Measured on the stabilised design (tuned gains, every unmodelled term
+on): at 0.3 V (9 mN m, friction-sized) the load sticks through part of each cycle and
+the elevation loop showed no gain crossover at all; at 1 V the gain margins are 10.9/9.9
+dB (azimuth/elevation; linear model 10.8/9.8 dB) and the phase margins 51/63° (linear
+model 43/43°: read high by the friction's damping, which the linear model leaves out);
+with friction off the sweep and the linear model agree to 0.2 dB and, where the cable's
+hysteresis is off too, a few degrees (tests/test_margins.py).  No run saturates at 1 V.
 """
 from __future__ import annotations
 
@@ -26,7 +38,7 @@ import numpy as np
 __all__ = ["FREQUENCIES_HZ", "PROBE_V", "measure_margins", "margins_from_response", "phasors"]
 
 FREQUENCIES_HZ = tuple(np.round(np.geomspace(10.0, 1500.0, 22), 2).tolist())
-PROBE_V = 0.3
+PROBE_V = 1.0
 DURATION_S = 2.5
 
 
@@ -65,9 +77,12 @@ def margins_from_response(freq, L) -> dict:
 
 
 def measure_margins(cfg, freqs=FREQUENCIES_HZ, probe_v: float = PROBE_V, seed: int = 0,
-                    solver: str = "hybrid", chunk_size=None, gains=None) -> dict:
+                    solver: str = "hybrid", chunk_size=None, gains=None,
+                    duration_s: float = DURATION_S, joints=None) -> dict:
     """{joint name: {"freq_hz", "L_re", "L_im", margins…}} of a config's closed loop (M1);
-    ``gains`` (the controller's, e.g. StabGains) replaces the config's."""
+    ``gains`` (the controller's, e.g. StabGains) replaces the config's.  freqs Hz,
+    probe_v V, duration_s s per run (the lock-in sums start at 0.5 s); joints: the joint
+    indices to probe (default all)."""
     import jax
 
     from ..model.plant import plant_model_from_config
@@ -85,7 +100,9 @@ def measure_margins(cfg, freqs=FREQUENCIES_HZ, probe_v: float = PROBE_V, seed: i
         gains = ctl.gains
     out = {}
     for j, joint in enumerate(cfg.gimbal.joints):
-        spec = SimSpec(solver=solver, duration_s=DURATION_S, dt=dt,
+        if joints is not None and j not in joints:
+            continue
+        spec = SimSpec(solver=solver, duration_s=duration_s, dt=dt,
                        ik_every=round(cfg.hardware.control_rate_hz / 50.0), probe_joint=j,
                        **sim_controller_keywords(cfg.controller, dt))
         cases = make_cases(plant, get_solver(solver).default_params(), scenarios=("none",),

@@ -94,7 +94,8 @@ def _margin_gap(gm: float, pm: float, lin: dict | None) -> str:
     if lgm >= 6.0 and lpm >= 40.0:
         return (f"the linear model meets it: the nonlinear loop has {lpm - pm:.0f}° less "
                 f"phase and {lgm - gm:.1f} dB less gain margin than the linear model "
-                f"(lag and gain it does not model)")
+                f"(what it does not model: friction, a describing function that moves "
+                f"with the probe, analysis/margins.py)")
     return ("the linear model misses it too: the gains trade margin for bandwidth "
             "(gimbal-jax tune with its margin constraints, sweeps/tune_stabilised.yaml)")
 

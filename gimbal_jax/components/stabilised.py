@@ -14,7 +14,7 @@ Per joint, every control period Δt, on what the sensors give:
   track loop   e = r − q̂,  q̇_c = sat_ωmax(k_ff ṙ + Kp_p e + Ki_p ∫e dt)              (C1)
   rate loop    e_w = q̇_c − w,  a_c = Kp_w e_w + Ki_w ∫e_w dt + k_acc a_f              (C2)
   torque       τ_c = J_n a_c + τ_ff − d̂,
-               τ_ff = k_grav τ_g(q̂) + k_fric (F_c tanh(q̇_c / w_f) + b_n q̇_c)         (C3)
+               τ_ff = k_grav τ_g(q̂) + k_fric (F_c tanh(ṙ / w_f) + b_n ṙ)             (C3)
   voltage      V = sat_Vmax( R τ_c / (N k_t) + k_emf N k_e w )                    (C4)
   observer     d̂ ← d̂ + β (J_n (w − w₋)/Δt − τ₋ − d̂),  β = 1 − exp(−2π f_dob Δt)   (C5)
                τ₋ = N k_t (V₋ − N k_e w₋)/R − τ_ff,₋ : last period's applied torque
@@ -39,6 +39,15 @@ output is saturated in the direction that would grow it).  The computation
 delay (the voltage applied a whole number of periods later) is the loop's
 delay line, not this function's.  τ_g(q̂) (the torque that holds the payload
 against gravity) is computed by the caller from its plant model.
+
+The friction feed-forward of (C3) reads the governed reference rate ṙ, not the rate
+command q̇_c: it is a feed-forward, outside the feedback loop.  On q̇_c (which carries
+Kp_p e) its tanh was a relay inside the track loop (slope F_c/w_f = 7 N m s/rad on the
+stabilised design, F_c 7 mN m over w_f 1e-3 rad/s: 20x the rate loop's J_n Kp_w of
+0.33): measured by sine sweep (analysis/margins.py, the tuned gains, 1 V probe, every
+unmodelled term on) the margins are 10.9/9.9 dB and 51/63° (azimuth/elevation) with the
+feed-forward on ṙ, 7.3/6.1 dB and 40/44° with it on q̇_c (5.6/4.1 dB and 36/39° at a
+0.3 V probe: a describing function, moving with the probe; issue 28 item 5).
 """
 from __future__ import annotations
 
@@ -138,8 +147,8 @@ def stab_step(g: StabGains, s: StabState, q_meas, w_meas, q_r, qd_r, qdd_r, tau_
     # (C2)–(C4) rate loop, torque, voltage
     ew = w_cmd - w_meas
     a_cmd = g.kp_rate * ew + g.ki_rate * s.int_rate + g.k_acc * a_f
-    tau_ff = g.k_grav * tau_grav + g.k_fric * (
-        g.coulomb_n * xp.tanh(w_cmd / g.fric_width) + g.viscous_n * w_cmd)
+    tau_ff = g.k_grav * tau_grav + g.k_fric * (                       # (C3), on ṙ
+        g.coulomb_n * xp.tanh(rd / g.fric_width) + g.viscous_n * rd)
     tau_cmd = g.inertia_n * a_cmd + tau_ff - d_hat
     v_emf = N * ke * w_meas
     v_unsat = R * tau_cmd / (N * kt) + v_emf

@@ -194,6 +194,27 @@ def gains_of(prob: Problem, theta) -> object:
 def config_margins(cfg) -> dict:
     """{joint name: linear.classical_margins} of a stabilised config's own gains on its
     nominal plant: the linear model's prediction of analysis/margins.measure_margins."""
+    return {name: linear.classical_margins(*args)
+            for name, args in _config_loops(cfg).items()}
+
+
+def config_response(cfg, freq_hz) -> dict:
+    """{joint name: L (complex NumPy, freq_hz's shape)}: the linear model's loop transfer
+    at the motor voltage (linear.open_loop, eq. M1's convention) of a stabilised config's
+    own gains on its nominal plant, at freq_hz (Hz) — what the sine sweep measures."""
+    out = {}
+    for name, (g_j, p, alpha, dt, delay, gd, observer) in _config_loops(cfg).items():
+        a, b, c, d = linear.open_loop(g_j, p, alpha, dt, delay, gd)
+        if not observer:
+            a, b, c = linear._drop_observer(a, b, c)
+        out[name] = np.asarray(linear.loop_response(a, b, c, d, np.asarray(freq_hz, float),
+                                                    dt), complex)
+    return out
+
+
+def _config_loops(cfg) -> dict:
+    """{joint name: (scalar gains, nominal JointPlant, gyro α, Δt s, delay, gyro delay,
+    observer)}: the arguments of linear.classical_margins for a stabilised config."""
     from ..model.plant import plant_model_from_config
     from ..sim.controller import controller_from_config
     from ..sim.loop import sim_controller_keywords
@@ -208,6 +229,5 @@ def config_margins(cfg) -> dict:
     out = {}
     for j, joint in enumerate(cfg.gimbal.joints):
         g_j = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[j], jnp.float32), ctl.gains)
-        out[joint.name] = linear.classical_margins(g_j, samples[j][0], alpha, dt, delay, gd,
-                                                   observer)
+        out[joint.name] = (g_j, samples[j][0], alpha, dt, delay, gd, observer)
     return out

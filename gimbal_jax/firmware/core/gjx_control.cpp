@@ -78,9 +78,10 @@ float stab_track(const StabGains& g, StabState& s, float q_meas, float dt) {
   return w_cmd;
 }
 
-float stab_feedforward(const StabGains& g, float w_cmd, float tau_grav) {
+// (C3) on the governed reference rate rd (a feed-forward, outside the loop)
+float stab_feedforward(const StabGains& g, float rd, float tau_grav) {
   return g.k_grav * tau_grav +
-         g.k_fric * (g.coulomb_n * tanhf(w_cmd / g.fric_width) + g.viscous_n * w_cmd);  // (C3)
+         g.k_fric * (g.coulomb_n * tanhf(rd / g.fric_width) + g.viscous_n * rd);  // (C3)
 }
 
 float stab_step(const StabGains& g, StabState& s, float beta, float q_meas, float w_meas,
@@ -100,7 +101,7 @@ float stab_step(const StabGains& g, StabState& s, float beta, float q_meas, floa
   const float ew = w_cmd - w_meas;
   const float a_cmd = g.kp_rate * ew + g.ki_rate * s.int_rate + g.k_acc * a_f;
   // (C3) torque
-  const float tau_ff = stab_feedforward(g, w_cmd, tau_grav);
+  const float tau_ff = stab_feedforward(g, rd, tau_grav);
   const float tau_cmd = g.inertia_n * a_cmd + tau_ff - d_hat;
   // (C4) voltage
   const float v_emf = N * ke * w_meas;

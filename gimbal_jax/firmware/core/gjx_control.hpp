@@ -49,8 +49,8 @@ float stab_governor_accel(const StabGains& g, const StabState& s, float q_r, flo
                           float qdd_r);
 // (C1) q̇_c = sat_wmax(k_ff rd + Kp_p e + Ki_p int_e), e = r - q; updates int_pos.
 float stab_track(const StabGains& g, StabState& s, float q_meas, float dt);
-// (C3) tau_ff = k_grav tau_g + k_fric (F_c tanh(q̇_c / w_f) + b_n q̇_c)
-float stab_feedforward(const StabGains& g, float w_cmd, float tau_grav);
+// (C3) tau_ff = k_grav tau_g + k_fric (F_c tanh(rd / w_f) + b_n rd), rd the governed reference rate
+float stab_feedforward(const StabGains& g, float rd, float tau_grav);
 // stab_step, one joint, (C0)-(C5) in the Python's order. Returns V; *saturated.
 float stab_step(const StabGains& g, StabState& s, float beta, float q_meas, float w_meas,
                 float q_r, float qd_r, float qdd_r, float tau_grav, float dt, const Motor& m,
