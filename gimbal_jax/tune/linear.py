@@ -6,7 +6,8 @@ One model, not a second copy: the plant is the drive train of
 has no free play), discretised exactly (ZOH) in NumPy once per plant sample; the
 controller is :func:`gimbal_jax.components.stabilised.stab_step` itself, called
 with its limits at ±∞ and the Coulomb feed-forward off (the only non-linear
-terms); the gyro is eq. (G3) of components/sensors.py; the computation delay is
+terms; the feed-forward reads the reference rate, outside the loop, and answers the
+plant's Coulomb friction, which this model leaves out too); the gyro is eq. (G3) of components/sensors.py; the computation delay is
 a ``d``-sample delay line on the voltage.  The loop's state map
 z_{k+1} = Φ z_k + Γ u_k is then *exactly* linear and ``jax.jacfwd`` of one step
 gives Φ and Γ.  State z = (i, θ, ω, q, q̇ | y | ∫e, ∫e_w, d̂, w₋, τ₋, r, ṙ | V buffer);
