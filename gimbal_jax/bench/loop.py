@@ -131,6 +131,7 @@ def write_report(rep: dict, out_dir: str):
     (loop.json's document); returns the figure's name or None."""
     from ..analysis import bandwidth as bw
     from ..analysis.isolation import AMPLITUDES, DURATION_S, SETTLE_S, isolation_table
+    from ..analysis.margins import PROBE_V
 
     res, margins, margins_lin = rep["designs"], rep["margins"], rep["margins_linear"]
     beside, tracking = rep["isolation_linear"], rep["tracking"]
@@ -154,7 +155,8 @@ def write_report(rep: dict, out_dir: str):
         rms0 = sum(r["rms0_deg"]) / len(r["rms0_deg"])
         md.append(f"| {lab} | {rms0:.3g} | {r['wall_s']:.0f} |")
     md += ["", "## Loop margins of the stabilised design (sine sweep) beside the linear model",
-           "", "The loop broken at each joint's motor voltage by a 0.3 V sine, L = −V_c/V_a from "
+           "", f"The loop broken at each joint's motor voltage by a {PROBE_V:g} V sine, "
+           "L = −V_c/V_a from "
            "lock-in sums (analysis/margins.py, M1), 10–1500 Hz, through the nonlinear "
            "simulator (every unmodelled term on); linear: the same rule on the linear loop "
            "broken at the same point (tune/design.config_margins: tune/linear.open_loop, "

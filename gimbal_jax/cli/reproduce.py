@@ -382,12 +382,14 @@ def moving_base_sections(out: str, duration: float | None = None, ledger=None) -
     md += ["### The stabilised design against the moving-base targets", ""]
     md += mb.targets(iso["stabilised design"], rows_by["stabilised (camera tracker)"], drows,
                      iso_nodelay=iso_nodelay, margins=margins, linear=linear)
-    md += ["Margins: the loop broken at each joint's motor voltage by a 0.3 V sine "
+    from ..analysis.margins import PROBE_V
+    md += [f"Margins: the loop broken at each joint's motor voltage by a {PROBE_V:g} V sine "
            "(analysis/margins.py, M1: L = −V_c/V_a from lock-in sums over 2 s after 0.5 s, "
            "10–1500 Hz, 22 frequencies), through the nonlinear simulator with every "
            "unmodelled term on; the delay margin is PM / (360° f_c).  Beside each, the "
            "linear model's prediction (tune/linear.classical_margins: the same break "
-           "point, nominal plant, docs/conventions.md#loop-margins).", ""]
+           "point, nominal plant, docs/conventions.md#loop-margins; it leaves out the "
+           "Coulomb friction, whose damping reads as extra phase margin in the sweep).", ""]
     return md
 
 
