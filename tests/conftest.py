@@ -399,3 +399,38 @@ def tiny_sweep_folder(tmp_path_factory) -> pathlib.Path:
     spec.write_text(tiny_sweep_spec(2))
     run_sweep(str(spec), str(root / "out"), progress=False)
     return root / "out"
+
+
+# --- opt-in profile of where the suite's time goes (issue 24: suite time) -------------
+#: ``GJX_TEST_PROFILE=FILE python -m pytest ...`` appends one JSON line per test to FILE
+#: (each xdist worker appends its own lines): its file and name, wall seconds, CPU
+#: seconds of this process, and the number and total seconds of XLA backend compiles
+#: inside it (JAX's backend-compile event).  ``python tests/profile_report.py FILE`` sums
+#: it per file.  Off (no listener, no file) unless the variable is set.
+_PROFILE_FILE = os.environ.get("GJX_TEST_PROFILE")
+_PROFILE_COMPILE = {"n": 0, "s": 0.0}
+
+if _PROFILE_FILE:
+    def _profile_listener(event, duration_secs, **kwargs):
+        if event.endswith("backend_compile_duration"):
+            _PROFILE_COMPILE["n"] += 1
+            _PROFILE_COMPILE["s"] += float(duration_secs)
+
+    jax.monitoring.register_event_duration_secs_listener(_profile_listener)
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item, nextitem):
+        import json
+        import time
+
+        n0, s0 = _PROFILE_COMPILE["n"], _PROFILE_COMPILE["s"]
+        w0, c0 = time.perf_counter(), time.process_time()
+        yield
+        row = {"file": item.path.name, "test": item.name,
+               "wall_s": round(time.perf_counter() - w0, 3),
+               "cpu_s": round(time.process_time() - c0, 3),
+               "compiles": _PROFILE_COMPILE["n"] - n0,
+               "compile_s": round(_PROFILE_COMPILE["s"] - s0, 3),
+               "worker": os.environ.get("PYTEST_XDIST_WORKER", "")}
+        with open(_PROFILE_FILE, "a") as fh:
+            fh.write(json.dumps(row) + "\n")
