@@ -272,7 +272,7 @@ class NativeDecoder:
 
     def _take(self, k):
         assert k <= len(self.core._buf), "output buffer too small"
-        return _records(self.core._buf.raw[:k], 4)
+        return _records(C.string_at(self.core._buf, k), 4)   # k bytes, not the 64 KiB buffer
 
     def feed(self, data: bytes, now_us: int):
         return self._take(self.core.lib.gjx_decoder_feed(self.mem, data, len(data),
@@ -304,7 +304,7 @@ class NativeDevice:
 
     def _take(self, k):
         assert k <= len(self.core._buf), "output buffer too small"
-        return _records(self.core._buf.raw[:k], 3)
+        return _records(C.string_at(self.core._buf, k), 3)   # k bytes, not the 64 KiB buffer
 
     def receive(self, data: bytes):
         return self._take(self.core.lib.gjx_device_receive(self.mem, data, len(data),
