@@ -107,3 +107,17 @@ def test_validation_base_profiles_are_checked(tmp_path):
                  "objective: {phase_margin_deg: 95}\n")
     with pytest.raises(ConfigError, match=r"objective\.phase_margin_deg"):
         load_tune_spec(str(p))
+
+
+def test_stabilised_config_ships_the_tuned_gains():
+    """One truth: the gains two_axis_stabilised.yaml ships are the ones `gimbal-jax tune
+    sweeps/tune_stabilised.yaml --out reports/tune` chose under the margin constraints
+    (reports/tune/tuned.yaml), to the 6 significant digits tuned.yaml writes."""
+    from gimbal_jax.config import load_config
+    from gimbal_jax.tune.spec import load_tune_spec
+    root = os.path.join(os.path.dirname(__file__), "..")
+    spec, _ = load_tune_spec(os.path.join(root, "sweeps", "tune_stabilised.yaml"))
+    shipped = load_config(STAB_CFG).controller.gains
+    tuned = load_config(os.path.join(root, "reports", "tune", "tuned.yaml")).controller.gains
+    for k in spec.parameters:
+        assert getattr(shipped, k) == getattr(tuned, k), k

@@ -104,21 +104,21 @@ controller:
   kind: stabilised
   predictor: constant_acceleration
   computation_delay_s: 0.00025
-  source: tuned by gimbal-jax tune tune_stabilised.yaml on 2026-12-24 (linearised
+  source: tuned by gimbal-jax tune tune_stabilised.yaml on 2026-12-25 (linearised
     loop, optax)
   gains:
     kp_pos:
-    - 102.394
-    - 64.9877
+    - 106.275
+    - 64.7953
     ki_pos:
-    - 2075.24
-    - 1032.21
+    - 2430.08
+    - 1037.97
     kp_rate:
-    - 318.89
-    - 385.971
+    - 331.526
+    - 386.666
     ki_rate:
-    - 17971.4
-    - 41279.0
+    - 15155.3
+    - 41986.1
 plant:
   bodies:
   - mass_kg: 0.35
