@@ -378,7 +378,10 @@ def _stabilised_section(rows) -> list:
          "over the plant twin's two-axis fast path in C++ (firmware/plant/gjx_plant.cpp, bit "
          "for bit the NumPy twin's results: tests/test_native_plant.py), the device clock "
          "simulated (one period per step, never skipped), so the real-time factor is what "
-         f"this machine sustains. The device said: “{d.get('banner', '')}”.\n",
+         "this machine sustains. Scenario none (no disturbance torque); the device draws its "
+         f"encoder noise with seed {STABILISED_SEED}, the simulator (hil-report's reference) "
+         "reads its encoder without noise (0.5 counts of a 20-bit encoder, 3 µrad). The "
+         f"device said: “{d.get('banner', '')}”.\n",
          "| | real-time factor (device s per wall s) | ticks per wall s | telemetry (Hz) | "
          "mean LOS error (°) | p95 (°) | stopped |",
          "|---|---:|---:|---:|---:|---:|---|",
