@@ -98,14 +98,14 @@ controller:
   predictor: constant_acceleration    # second-order extrapolation between 50 Hz IK updates
   computation_delay_s: 2.5e-4         # [E] one control period: sensors read, voltage applied
                                       # at the next period's start
-  source: "tuned by gimbal-jax tune sweeps/tune_stabilised.yaml --out reports/tune (reports/tune/report.md): the linearised loop with the 400 Hz structural mode and the gyro's sample delay, under GM >= 6 dB / PM >= 40 deg on the nominal plant and its 8 +-20 % corners and stability with one more period of delay. Sine sweep through the nonlinear simulator: azimuth PM 36.0 deg / GM 5.6 dB, elevation 39.4 deg / 4.1 dB (the hand-cut gains shipped before, kp_rate 650/714, ki_rate 28700/71000, kp_pos 143.4/86.3, ki_pos 3602/1678: 15.1/11.8 deg and 2.1/1.6 dB, unstable with +1 period in a linear corner, though 1.5-1.8x less LOS error under S2)"
+  source: "tuned by gimbal-jax tune sweeps/tune_stabilised.yaml --out reports/tune (reports/tune/tuned.yaml: the same gains, tests/test_tune_margins.py checks it; copied by hand, no command writes them here): the linearised loop with the 400 Hz structural mode and the gyro's sample delay, under GM >= 6 dB / PM >= 40 deg on the nominal plant and its 8 +-20 % corners and stability with one more period of delay. Sine sweep through the nonlinear simulator (1 V probe, every unmodelled term on): azimuth GM 10.6 dB / PM 52 deg, elevation 9.8 dB / 62 deg (linear model 10.5 / 44, 9.8 / 43: the sweep's extra phase is the Coulomb friction's damping). Before the friction feed-forward moved off the rate command (components/stabilised.py, C3) the same loop measured 5.6 / 36 and 4.1 / 39 (0.3 V probe); the hand-cut gains shipped before, kp_rate 650/714, ki_rate 28700/71000, kp_pos 143.4/86.3, ki_pos 3602/1678, had 1.5-1.8x less LOS error under S2 and were unstable with +1 period in a linear corner"
   # The gains not listed keep the design rule of sim/controller.default_stab_gains
   # (feed-forward on, reference governor, limits); the tuner starts from that rule too.
   gains:                              # per joint: azimuth, elevation
-    kp_pos: [102.394, 64.9877]
-    ki_pos: [2075.24, 1032.21]
-    kp_rate: [318.89, 385.971]
-    ki_rate: [17971.4, 41279.0]
+    kp_pos: [106.275, 64.7953]
+    ki_pos: [2430.08, 1037.97]
+    kp_rate: [331.526, 386.666]
+    ki_rate: [15155.3, 41986.1]
 
 plant:
   bodies:                             # the payload of two_axis.yaml (same yoke and camera) [E]
@@ -134,8 +134,10 @@ plant:
     present: true
     frequency_hz: 400.0               # [E] 150-400 Hz is typical of a small yoke; the
                                       # tuned loop is unstable below ~300 Hz at this
-                                      # damping (measured: 250 Hz limit-cycles) - a notch
-                                      # filter is not in the controller yet
+                                      # damping (measured: 250 Hz limit-cycles). At 400 Hz
+                                      # the mode costs 3.4 dB of gain margin (linear model
+                                      # 14.2 -> 10.8 dB azimuth) and the margins hold
+                                      # without a notch filter (none in the controller)
     damping_ratio: 0.02               # [E] 0.01-0.03 of a bolted aluminium yoke
   cable:                              # flex harness across each axis
     stiffness_Nm_per_rad: 0.01        # [E] a flat flex cable in a service loop
