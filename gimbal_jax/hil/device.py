@@ -224,11 +224,9 @@ class Firmware:
                 return nack(pr.NACK_BAD_PAYLOAD)
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
                 return nack(pr.NACK_NOT_FINITE)
-            if self.state != ENABLED:
-                return nack(pr.NACK_NOT_ENABLED)
-            t_sp = self._unwrap_t(msg["t_us"])
-            if abs(t_sp - self.t) > self.extrapolate_s:
-                return nack(pr.NACK_STALE)
+            t_sp, reason = self._fresh(msg["t_us"])
+            if reason:
+                return nack(reason)
             self.sp = (t_sp, q, qd)
             self.sp_seq = seq
             return []
@@ -271,6 +269,17 @@ class Firmware:
             return ack
         return nack(pr.NACK_UNKNOWN)
 
+    def _fresh(self, t_us):
+        """(setpoint time s, NACK reason or 0) of a SET_POINT or SET_TARGET stamped
+        ``t_us``: not enabled, then stale (farther than the extrapolation horizon from
+        the device clock), as the core's ``Device::fresh``."""
+        if self.state != ENABLED:
+            return None, pr.NACK_NOT_ENABLED
+        t_sp = self._unwrap_t(t_us)
+        if abs(t_sp - self.t) > self.extrapolate_s:
+            return t_sp, pr.NACK_STALE
+        return t_sp, 0
+
     def _set_target(self, msg, seq):
         """SET_TARGET: checked as SET_POINT is (kind and zero length: bad payload, then
         finite, enabled, stale), solved (:meth:`solve_target`), then applied as the
@@ -286,11 +295,9 @@ class Firmware:
             norm2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
         if not (norm2 > 0 and np.isfinite(norm2)):
             return nack(pr.NACK_BAD_PAYLOAD)
-        if self.state != ENABLED:
-            return nack(pr.NACK_NOT_ENABLED)
-        t_sp = self._unwrap_t(msg["t_us"])
-        if abs(t_sp - self.t) > self.extrapolate_s:
-            return nack(pr.NACK_STALE)
+        t_sp, reason = self._fresh(msg["t_us"])
+        if reason:
+            return nack(reason)
         if msg["kind"] == pr.TARGET_DIRECTION:
             k = np.float32(pr.DIRECTION_M) / np.sqrt(norm2)
             p, pd = p * k, pd * k
