@@ -11,7 +11,8 @@ from __future__ import annotations
 import hashlib
 import os
 
-__all__ = ["FIRMWARE_DIR", "CORE_DIR", "BOARD_DIR", "HOST_DIR", "TEST_DIR", "sources",
+__all__ = ["FIRMWARE_DIR", "CORE_DIR", "BOARD_DIR", "HOST_DIR", "TEST_DIR", "PLANT_DIR",
+           "sources",
            "source_hash", "HOST_FLAGS"]
 
 FIRMWARE_DIR = os.path.dirname(os.path.abspath(__file__))
@@ -19,6 +20,8 @@ CORE_DIR = os.path.join(FIRMWARE_DIR, "core")
 BOARD_DIR = os.path.join(FIRMWARE_DIR, "teensy41")
 HOST_DIR = os.path.join(FIRMWARE_DIR, "host")
 TEST_DIR = os.path.join(FIRMWARE_DIR, "test")
+#: the plant twin's fast path in C++ (host only: the native virtual device's plant)
+PLANT_DIR = os.path.join(FIRMWARE_DIR, "plant")
 
 #: the flags every build of the core gets: C++17, warnings as errors, no exceptions / RTTI
 #: (as on the board), and no floating-point contraction (so that float32 results equal
@@ -37,9 +40,10 @@ def sources(*dirs: str, ext=(".cpp",)) -> list:
 
 
 def source_hash(extra: bytes = b"") -> str:
-    """sha256 (16 hex) of every core/host/test source and header, and ``extra`` (flags)."""
+    """sha256 (16 hex) of every core/host/test/plant source and header, and ``extra``
+    (flags)."""
     h = hashlib.sha256(extra)
-    for p in sources(CORE_DIR, HOST_DIR, TEST_DIR, ext=(".cpp", ".hpp", ".ld", ".S")):
+    for p in sources(CORE_DIR, HOST_DIR, TEST_DIR, PLANT_DIR, ext=(".cpp", ".hpp", ".ld", ".S")):
         h.update(os.path.basename(p).encode())
         with open(p, "rb") as f:
             h.update(f.read())

@@ -16,7 +16,7 @@ import tempfile
 import numpy as np
 
 from .. import GimbalJaxError
-from . import CORE_DIR, HOST_DIR, HOST_FLAGS, TEST_DIR, source_hash, sources
+from . import CORE_DIR, HOST_DIR, HOST_FLAGS, PLANT_DIR, TEST_DIR, source_hash, sources
 
 __all__ = ["Config", "Sensors", "NativeCore", "NativeDevice", "FirmwareBuildError",
            "build_library", "compiler"]
@@ -62,8 +62,8 @@ def build_library(out_dir: str | None = None, *, files: list | None = None,
     if files is None:
         key = source_hash(" ".join((cxx,) + flags).encode())
         files = [*sources(CORE_DIR), os.path.join(TEST_DIR, "gjx_describe.cpp"),
-                 *sources(HOST_DIR)]
-        includes = (CORE_DIR, TEST_DIR)
+                 *sources(HOST_DIR), os.path.join(PLANT_DIR, "gjx_plant.cpp")]
+        includes = (CORE_DIR, TEST_DIR, HOST_DIR, PLANT_DIR)
     else:
         key = _files_hash([*files, *(os.path.join(d, f) for d in includes
                                        for f in sorted(os.listdir(d)) if f.endswith(".hpp"))],
@@ -170,6 +170,8 @@ def _sig(lib):
         "gjx_device_ik_stats": ([vp, vp], None),
         "gjx_device_status": ([vp, vp], None),
         "gjx_device_decoder_stats": ([vp, vp], None),
+        "gjx_sizeof_twin_consts": ([], sz),
+        "gjx_twin_period": ([vp, vp, vp, vp, vp, vp, vp, C.c_double, vp, vp, sz], sz),
     }
     for name, (args, res) in sigs.items():
         f = getattr(lib, name)
@@ -323,6 +325,23 @@ class NativeDevice:
 
     def skip(self, k: int):
         self.core.lib.gjx_device_skip(self.mem, k)
+
+    def twin_period(self, params, consts, state, info, normals, tau_ext, dt: float, v):
+        """One whole period over the plant twin's fast path in one call
+        (host/gjx_twin_capi.cpp): ``params`` / ``consts`` the packed PlantParams and
+        TwinConsts (ctypes structures), ``state`` (16,) and ``info`` (10, 2) float64 arrays
+        advanced in place, ``normals`` the address of 2n draws (0: none), ``tau_ext`` (n,)
+        N m or None, ``v`` (MAX_JOINTS,) float32 receives the command.  Frames as
+        :meth:`control` + :meth:`finish`."""
+        k = self.core.lib.gjx_twin_period(
+            self.mem, C.addressof(params), C.addressof(consts), state.ctypes.data,
+            info.ctypes.data, normals or None,
+            None if tau_ext is None else tau_ext.ctypes.data, dt, v.ctypes.data,
+            self.core._buf, len(self.core._buf))
+        if k == C.c_size_t(-1).value:
+            raise ValueError("the plant refused the period (rigid_every does not divide "
+                             "substeps)")
+        return self._take(k)
 
     def set_test_hook(self, hook):
         """``hook(mode, duration_ms, argument) -> bool`` plays TEST_MODE (None: not offered)."""

@@ -27,15 +27,15 @@ import numpy as np
 
 from .. import GimbalJaxError
 from ..components import sensors as _sensors
+from ..components.xp import is_zero
 from ..components.drive_substep import JointFloats, drive_params
 from ..twin import plant as P
 from ..twin.gimbal import PlantTwin
-from . import FIRMWARE_DIR, native
+from . import PLANT_DIR, native
 
 __all__ = ["PLANT_DIR", "NativePlant", "NativePlantTwin", "NativePlantUnsupported",
-           "build_plant_library", "load_plant", "step_info", "unsupported"]
+           "TwinConsts", "build_plant_library", "load_plant", "step_info", "unsupported"]
 
-PLANT_DIR = os.path.join(FIRMWARE_DIR, "plant")
 N = 2
 #: GjxPlantJoint's fields, in order (drive_substep.DriveParams' names, and the supply)
 JOINT_FIELDS = ("resistance", "back_emf", "current_limit", "torque_constant", "rotor_inertia",
@@ -68,6 +68,36 @@ class PlantParams(C.Structure):
 
 STATE_DOUBLES = 7 * N + 2   # q, qd, theta, omega, current, q_lo, theta_lo; t, t_lo
 INFO_DOUBLES = len(INFO_FIELDS) * N
+
+_d2 = C.c_double * N
+#: GjxTwinConsts' per-joint fields (host/gjx_twin_capi.cpp), then gravity and the flags
+TWIN_JOINT_FIELDS = ("counts_per_rev", "noise_counts", "eccentricity", "on_motor",
+                     "decode_cpr", "decode_reduction", "cable_stiffness", "cogging_amplitude",
+                     "cogging_periods", "gear_ratio")
+TWIN_FLAGS = ("has_eccentricity", "noisy", "has_cable", "has_cogging", "parasitic",
+              "gravity_ff")
+
+
+class TwinConsts(C.Structure):
+    """GjxTwinConsts (host/gjx_twin_capi.cpp), field for field: the twin's encoder, its
+    decoding, the cable and cogging constants, g, and 0/1 flags."""
+    _fields_ = ([(k, _d2) for k in TWIN_JOINT_FIELDS] + [("gravity", _d3)]
+                + [(k, C.c_double) for k in TWIN_FLAGS])
+
+
+def _state_array(s: P.PlantState, out: np.ndarray):
+    """PlantState -> GjxPlantState's 16 doubles (in place)."""
+    out[0:2], out[2:4], out[4:6], out[6:8] = s.q, s.qd, s.theta, s.omega
+    out[8:10], out[10:12], out[12:14] = s.current, s.q_lo, s.theta_lo
+    out[14], out[15] = s.t, s.t_lo
+
+
+def _plant_state(x: np.ndarray, base_rotation) -> P.PlantState:
+    """GjxPlantState's 16 doubles (copied) -> PlantState."""
+    x = x.copy()
+    t, t_lo = x[14:16].tolist()
+    return P.PlantState(x[0:2], x[2:4], x[4:6], x[6:8], x[8:10], t, base_rotation,
+                        x[10:12], x[12:14], t_lo)
 
 
 def build_plant_library(out_dir: str | None = None) -> str:
@@ -174,9 +204,7 @@ class NativePlant:
         """One period with the packed constants ``c``: (PlantState, StepInfo) as
         ``twin.plant.step_info``."""
         s = self._state
-        s[0:2], s[2:4], s[4:6], s[6:8] = state.q, state.qd, state.theta, state.omega
-        s[8:10], s[10:12], s[12:14] = state.current, state.q_lo, state.theta_lo
-        s[14], s[15] = state.t, state.t_lo
+        _state_array(state, s)
         self._u[:] = voltage
         self._tau[:] = disturbance_torque
         rc = self._step(C.addressof(c), self._ptrs[0], self._ptrs[1], self._ptrs[2], dt,
@@ -184,12 +212,8 @@ class NativePlant:
         if rc != 0:
             raise ValueError(f"rigid_every ({c.rigid_every:g}) must divide substeps "
                              f"({c.substeps:g})")
-        x = s.copy()
         i = self._info.copy()
-        t, t_lo = x[14:16].tolist()
-        new = P.PlantState(x[0:2], x[2:4], x[4:6], x[6:8], x[8:10], t, state.base_rotation,
-                           x[10:12], x[12:14], t_lo)
-        return new, P.StepInfo(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], i[8] > 0.5,
+        return _plant_state(s, state.base_rotation), P.StepInfo(i[0], i[1], i[2], i[3], i[4], i[5], i[6], i[7], i[8] > 0.5,
                                i[9] > 0.5)
 
 
@@ -217,10 +241,25 @@ class NativePlantTwin(PlantTwin):
     (arguments as there, plus ``library``: a build's path).  Refuses, one line
     (:class:`NativePlantUnsupported`), a plant the port does not cover.  The constants are
     packed once per period length from ``params`` as built; edit ``params`` and call
-    :meth:`repack` for them to hold."""
+    :meth:`repack` for them to hold.
+
+    The state lives in GjxPlantState's layout (``cstate``, 16 doubles), so that one native
+    call can run a whole device period on it (host/gjx_twin_capi.cpp, firmware/virtual.py);
+    :attr:`state` is its PlantState view.  Encoder noise comes from one stream of normals
+    (:meth:`normals`), drawn from ``rng`` in blocks: the same draws, in the same order, as
+    the NumPy twin's one (n,) draw per read."""
+
+    #: (n,) draws taken from the generator at once
+    NORMAL_BLOCK = 4096
 
     def __init__(self, config, q0=None, substeps: int | None = None, seed: int | None = None,
                  scenario: str = "none", scenario_seed: int = 0, library: str | None = None):
+        self.cstate = np.zeros(STATE_DOUBLES)   # before PlantTwin sets the state
+        self.cinfo = np.zeros((len(INFO_FIELDS), N))
+        self._view = None
+        self._base_rotation = None
+        self._nbuf = np.zeros(0)
+        self._ni = 0
         super().__init__(config, q0, substeps, seed, scenario, scenario_seed)
         why = unsupported(self.params)
         if why:
@@ -236,6 +275,77 @@ class NativePlantTwin(PlantTwin):
         self._noisy = float(np.max(p["encoder_noise_counts"])) > 0
         self._reduction = np.where(self._on_motor, p["gear_ratio"], 1.0)
 
+    # ------------------------------------------------------------ state, noise
+    @property
+    def state(self) -> P.PlantState:
+        """The plant state (a PlantState view of :attr:`cstate`, made when read)."""
+        if self._view is None:
+            self._view = _plant_state(self.cstate, self._base_rotation)
+        return self._view
+
+    @state.setter
+    def state(self, s: P.PlantState):
+        _state_array(s, self.cstate)
+        self._base_rotation = s.base_rotation
+        self._view = s
+
+    def state_changed(self):
+        """:attr:`cstate` was advanced in place (a native period): the view is stale."""
+        self._view = None
+
+    @property
+    def noisy(self) -> bool:
+        """Whether the encoder reads with count noise (a noise level and a seed)."""
+        return self._noisy and self.rng is not None
+
+    def normals(self, k: int) -> int:
+        """Offset into :attr:`normal_buffer` of the next ``k`` standard-normal draws of the
+        encoder's stream (refilled from ``rng``, leftovers first)."""
+        if self._ni + k > self._nbuf.size:
+            fresh = self.rng.standard_normal(max(k, self.NORMAL_BLOCK * self.n))
+            self._nbuf = np.concatenate([self._nbuf[self._ni:], fresh])
+            self._ni = 0
+        i = self._ni
+        self._ni += k
+        return i
+
+    @property
+    def normal_buffer(self) -> np.ndarray:
+        return self._nbuf
+
+    def twin_consts(self, gravity_ff: bool) -> "TwinConsts":
+        """The GjxTwinConsts of this twin (its encoder, the decoding, the cable and the
+        cogging, g); ``gravity_ff``: the period gives the controller τ_g(q̂)."""
+        p, c = self.params, TwinConsts()
+        vals = {"counts_per_rev": p["encoder_counts_per_rev"],
+                "noise_counts": p["encoder_noise_counts"],
+                "eccentricity": 0.0 if self._ecc is None else self._ecc,
+                "on_motor": self._on_motor.astype(float),
+                "decode_cpr": self.decoding.counts_per_rev,
+                "decode_reduction": self.decoding.reduction,
+                "cable_stiffness": p.get("cable_stiffness", 0.0),
+                "cogging_amplitude": p.get("cogging_amplitude", 0.0),
+                "cogging_periods": p.get("cogging_periods", 0.0),
+                "gear_ratio": p["gear_ratio"]}
+        for k in TWIN_JOINT_FIELDS:
+            getattr(c, k)[:] = [float(x) for x in
+                                np.broadcast_to(np.asarray(vals[k], float), (N,))]
+        c.gravity[:] = [float(x) for x in np.asarray(p["gravity"], float)]
+        c.has_eccentricity = float(self._ecc is not None)
+        c.noisy = float(self.noisy)
+        c.has_cable = float(not is_zero(p.get("cable_stiffness", 0.0)))
+        c.has_cogging = float(not is_zero(p.get("cogging_amplitude", 0.0)))
+        c.parasitic = float(self._parasitic)
+        c.gravity_ff = float(gravity_ff)
+        return c
+
+    def packed(self, dt: float) -> PlantParams:
+        """The packed constants of a period of ``dt`` s (made once per ``dt``)."""
+        c = self._packed.get(dt)
+        if c is None:
+            c = self._packed[dt] = self.native.pack(self.params, dt, self._base_rotation)
+        return c
+
     def encoder(self):
         """(counts (n,) int, load angle (n,) rad): ``twin.plant.encoder_reading`` (the
         shared laws of components/sensors.py, the same operations on the same values and
@@ -244,8 +354,10 @@ class NativePlantTwin(PlantTwin):
         shaft = np.where(self._on_motor, s.theta, s.q)
         if self._ecc is not None:
             shaft = _sensors.eccentric_shaft(shaft, self._ecc, np)
-        rng = self.rng if self._noisy else None
-        normals = None if rng is None else rng.standard_normal(shaft.shape)
+        normals = None
+        if self.noisy:
+            i = self.normals(self.n)
+            normals = self._nbuf[i:i + self.n]
         counts = _sensors.encoder_counts(shaft, p["encoder_counts_per_rev"],
                                          p["encoder_noise_counts"], normals, np)
         angle = _sensors.counts_to_angle(counts, p["encoder_counts_per_rev"], self._reduction,
@@ -267,10 +379,7 @@ class NativePlantTwin(PlantTwin):
         self._packed = {}
 
     def _step_info(self, p, st, voltage, tau, dt):
-        c = self._packed.get(dt)
-        if c is None:
-            c = self._packed[dt] = self.native.pack(p, dt, st.base_rotation)
-        return self.native.step(c, st, voltage, tau, dt)
+        return self.native.step(self.packed(dt), st, voltage, tau, dt)
 
 
 # --------------------------------------------------------------------------- cost per tick

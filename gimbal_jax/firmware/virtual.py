@@ -5,9 +5,16 @@ loopback link and the pty server use (``receive``, ``tick``, ``skip``, ``reboot`
 loop and the conformance suite run against the code that is flashed.
 
 Frames come out of the core already encoded; they are handed on as ``(builder, args)``
-tuples the transport numbers with its own sequence: TELEMETRY as ``protocol.telemetry``
-and its decoded fields (the transport's telemetry faults apply to them; re-encoding a
-decoded frame gives its bytes back), every other frame through :func:`_raw`.
+tuples the transport numbers with its own sequence: TELEMETRY as
+``protocol.telemetry_frame`` and its bytes (the transport decodes them only to apply a
+telemetry fault), every other frame through ``protocol.renumber``; a frame keeps its bytes
+when the core's sequence number is the transport's (the two count the same frames).
+
+Over the plant twin's native port (``--plant-impl native``) a period is one call into the
+core's library (host/gjx_twin_capi.cpp: the encoder reads, the controller, the cable and
+cogging torque, the plant period, the frames), bit for bit the Python period it replaces
+(tests/test_native_period.py); the Python period serves every other plant, and a stuck
+encoder.
 
 ``gimbal-jax virtual-device --firmware native`` (cli/hil.py) makes a :class:`NativeFirmware`
 where the Python device makes ``Firmware(plant, ...)`` and hands it to hil/server.py's
@@ -27,17 +34,13 @@ import random
 
 import numpy as np
 
+from ..components import disturbances as _dist
 from ..hil import protocol as pr
 from ..hil import timing as T
 from ..twin.gimbal import KinematicPlant
 from . import native
 
 __all__ = ["NativeFirmware", "config_for_plant", "load_core"]
-
-
-def _raw(seq: int, msg_id: int, payload: bytes) -> bytes:
-    """A frame the core encoded, renumbered with the transport's sequence."""
-    return pr.encode_frame(msg_id, seq, payload)
 
 
 def config_for_plant(plant, dt: float, gains: dict | None = None,
@@ -134,6 +137,7 @@ class NativeFirmware:
         self.solver = solver
         self.boots = 0
         self.reboot()
+        self._fast = self._fast_period()
 
     # -------------------------------------------------------------- device interface
     @property
@@ -205,7 +209,20 @@ class NativeFirmware:
     def receive(self, data: bytes) -> list:
         return self._tuples(self.dev.receive(data))
 
+    def _fast_period(self):
+        """(packed plant constants, twin constants, command buffer) of the one-call period,
+        or None where the Python period runs (not the native plant port; a stuck encoder)."""
+        from .native_plant import NativePlantTwin
+        if not isinstance(self.plant, NativePlantTwin) or self.stuck_after is not None:
+            return None
+        pl = self.plant
+        pl.cinfo[5] = pl.current           # what the first read reports (A)
+        return (pl.packed(self.dt), pl.twin_consts(self.controller == "stabilised"),
+                np.zeros(native.MAX_JOINTS, np.float32))
+
     def tick(self) -> list:
+        if self._fast is not None:
+            return self._tick_native()
         v, first = self.dev.control(self._sensors())
         v = v.astype(float)
         if self._follows_ref and self.state in ("enabled", "hold"):
@@ -213,6 +230,26 @@ class NativeFirmware:
         self.v_cmd = v
         self.plant.step(v, self.dt)
         return self._tuples(first + self.dev.finish(self._sensors(for_control=False)))
+
+    def _tick_native(self) -> list:
+        """:meth:`tick` in one call (host/gjx_twin_capi.cpp), the same steps as PlantTwin's
+        ``step`` between the two sensor reads: the disturbance at the plant's clock, the
+        encoder's next 2n normals."""
+        pl = self.plant
+        params, consts, v = self._fast
+        ext = None
+        if pl.scenario != _dist.NONE:
+            ext = pl.torque = np.ascontiguousarray(pl.disturbance(self.dt), float)
+        normals = 0
+        if pl.noisy:
+            normals = pl.normal_buffer.ctypes.data + 8 * pl.normals(2 * self.n)
+        frames = self.dev.twin_period(params, consts, pl.cstate, pl.cinfo, normals, ext,
+                                      self.dt, v)
+        pl.steps += 1
+        pl.state_changed()
+        pl.voltage, pl.current = pl.cinfo[7].copy(), pl.cinfo[5].copy()
+        self.v_cmd = v[:self.n].astype(float)
+        return self._tuples(frames)
 
     def skip(self, k: int):
         self.dev.skip(k)
@@ -242,14 +279,6 @@ class NativeFirmware:
 
     @staticmethod
     def _tuples(frames) -> list:
-        out = []
-        for tel, fr in frames:   # the core's own complete frames (codec tested byte for byte)
-            f = pr.Frame(fr[4], fr[5] | fr[6] << 8, bytes(fr[pr.HEADER_SIZE:-2]))
-            if tel:
-                m = pr.decode_payload(f)
-                out.append((pr.telemetry, (m["boot_id"], m["t_us"], m["flags"], m["fault"],
-                                           m["sp_seq"], m["cmd_seq"], m["counts"], m["gyro"],
-                                           m["voltage"], m["current"])))
-            else:
-                out.append((_raw, (f.msg_id, f.payload)))
-        return out
+        """The core's own complete frames (its codec tested byte for byte) as the
+        transport's (builder, args)."""
+        return [(pr.telemetry_frame if tel else pr.renumber, (fr,)) for tel, fr in frames]

@@ -101,7 +101,8 @@ __all__ = ["ACK", "CLEAR_FAULT", "CONTROLLER_CASCADED_PI", "CONTROLLER_STABILISE
            "PROTOCOL_VERSION", "ProtocolError", "SET_GAINS", "SET_POINT", "START",
            "SET_TARGET", "SeqTracker", "TARGET_DIRECTION", "TARGET_KINDS", "TARGET_POINT",
            "TELEMETRY", "TEST_MODE", "TEST_MODE_NAMES", "crc8", "crc16", "decode_payload",
-           "encode", "encode_frame", "set_gains_parts", "set_target"]
+           "encode", "encode_frame", "renumber", "set_gains_parts", "set_target",
+           "telemetry_args", "telemetry_frame"]
 
 START = b"\xA5\x5A"
 PROTOCOL_VERSION = 2
@@ -367,6 +368,28 @@ def telemetry(seq: int, boot_id: int, t_us: int, flags: int, fault: int, sp_seq:
     return encode_frame(TELEMETRY, seq, head + np.asarray(counts, "<i4").tobytes()
                         + np.concatenate([np.asarray(gyro, "<f4"), np.asarray(voltage, "<f4"),
                                           np.asarray(current, "<f4")]).tobytes())
+
+
+def renumber(seq: int, frame: bytes) -> bytes:
+    """A whole frame's bytes (encoded elsewhere: the firmware core's) with sequence number
+    ``seq``: the frame itself when it has that number already, else re-encoded."""
+    if frame[5] | frame[6] << 8 == seq & 0xFFFF:
+        return frame
+    return encode_frame(frame[4], seq, frame[HEADER_SIZE:-2], frame[2])
+
+
+def telemetry_frame(seq: int, frame: bytes) -> bytes:
+    """A TELEMETRY frame encoded elsewhere, numbered ``seq`` (:func:`renumber`): a device
+    transport passes it on as :func:`telemetry`'s bytes (hil/transport.py)."""
+    return renumber(seq, frame)
+
+
+def telemetry_args(frame: bytes) -> tuple:
+    """A whole TELEMETRY frame's fields as :func:`telemetry`'s arguments after ``seq``
+    (re-encoding them gives the frame's payload back)."""
+    m = decode_payload(Frame(frame[4], frame[5] | frame[6] << 8, bytes(frame[HEADER_SIZE:-2])))
+    return (m["boot_id"], m["t_us"], m["flags"], m["fault"], m["sp_seq"], m["cmd_seq"],
+            m["counts"], m["gyro"], m["voltage"], m["current"])
 
 
 def test_mode(seq: int, mode: int, duration_ms: int = 0, argument: int = 0) -> bytes:

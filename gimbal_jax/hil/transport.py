@@ -217,21 +217,28 @@ class DeviceTransport:
                 self.clear_queues()
         self.stats.ticks += 1
         for builder, args in self.fw.tick():
-            if builder is pr.telemetry:
-                args = self._telemetry_faults(args, t)
+            if builder is pr.telemetry or builder is pr.telemetry_frame:
+                builder, args = self._telemetry_faults(builder, args, t)
             self._send(builder, args, now)
 
-    def _telemetry_faults(self, args, t):
+    def _telemetry_faults(self, builder, args, t):
+        """(builder, args) of a telemetry frame after the clock-freeze and NaN faults; a
+        frame encoded by the firmware (``pr.telemetry_frame``) is decoded only when one
+        of them is on."""
         f = self.f
-        args = list(args)
-        if _after(t, f.freeze_clock_after_s) or self._active(pr.TEST_FREEZE_CLOCK, t):
+        freeze = _after(t, f.freeze_clock_after_s) or self._active(pr.TEST_FREEZE_CLOCK, t)
+        nan = _after(t, f.nan_after_s) or self._active(pr.TEST_NAN_TELEMETRY, t)
+        if not freeze:
+            self._frozen_us = None
+        if not (freeze or nan):
+            return builder, args
+        args = list(pr.telemetry_args(args[0]) if builder is pr.telemetry_frame else args)
+        if freeze:
             self._frozen_us = args[1] if self._frozen_us is None else self._frozen_us
             args[1] = self._frozen_us
-        else:
-            self._frozen_us = None
-        if _after(t, f.nan_after_s) or self._active(pr.TEST_NAN_TELEMETRY, t):
+        if nan:
             args[-1] = [float("nan")] * len(args[-1])
-        return tuple(args)
+        return pr.telemetry, tuple(args)
 
     # ---------------------------------------------------------------- transmit
     def _send(self, builder, args, now):
@@ -245,7 +252,7 @@ class DeviceTransport:
             self.stats.lost_control_frames += 1
             return
         t, f = self._t(now), self.f
-        is_tel = builder is pr.telemetry
+        is_tel = builder is pr.telemetry or builder is pr.telemetry_frame
         self.stats.frames_sent += 1
         self.unwrapped += 1
         data, intact = self._damage(data)

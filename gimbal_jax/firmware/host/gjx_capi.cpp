@@ -2,6 +2,7 @@
 // Callers allocate every object (gjx_sizeof_*); nothing here allocates.
 #include <string.h>
 
+#include "gjx_capi.hpp"
 #include "gjx_control.hpp"
 #include "gjx_describe.hpp"
 #include "gjx_device.hpp"
@@ -17,13 +18,6 @@ extern "C" void gjx_hybrid_reset(void* box);
 
 namespace {
 
-struct Out { uint8_t* buf; size_t cap; size_t len; };
-
-void put(Out& o, const uint8_t* p, size_t k) {
-  if (o.len + k <= o.cap) memcpy(o.buf + o.len, p, k);
-  o.len += k;  // a caller sees len > cap: its buffer was too small
-}
-
 // decoded frames as records: msg_id, seq (LE), len, payload
 void frame_record(const Frame& f, void* ctx) {
   Out& o = *static_cast<Out*>(ctx);
@@ -32,8 +26,6 @@ void frame_record(const Frame& f, void* ctx) {
   put(o, h, 4);
   put(o, f.payload, f.len);
 }
-
-struct DeviceBox { DeviceConfig cfg; Device dev; Out out; IkSolver ik; };
 
 // the on-board solver of a device: a Hybrid box of gjx_solver_capi.cpp
 uint32_t hybrid_solve(const float* t, const float* q_prev, float* q, void* hybrid) {

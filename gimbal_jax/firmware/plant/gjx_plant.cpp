@@ -17,59 +17,15 @@
 // used only where the twin uses Python's math module (cos, sin, exp, tanh, fma).
 //
 // Host only (no board runs a plant); not part of the flashed core.
+#include "gjx_plant.hpp"
+
 #include <cmath>
 #include <cstddef>
 
 namespace {
-constexpr int N = 2;
-}  // namespace
 
-// ------------------------------------------------------------------ parameters / state
+using gjx_plant::N;
 
-extern "C" {
-
-// drive_substep.DriveParams of one joint (SI units as there: ohm, V s/rad, A, N m/A,
-// kg m^2, N m, ratio, rad, N m/rad, N m s/rad, N m s/rad, N m, N m, rad/s; decay = e^{-hR/L},
-// frac = (1 - e^{-a})/a, the gear-loss split a_rev, b_loss, 1/N) and the supply V.
-struct GjxPlantJoint {
-    double resistance, back_emf, current_limit, torque_constant, rotor_inertia,
-        motor_coulomb, gear_ratio, backlash_width, backlash_stiffness, backlash_damping,
-        viscous, coulomb, stribeck, stribeck_velocity, decay, frac, a_rev, b_loss,
-        inv_ratio, supply_voltage;
-};
-
-// The constants of one control period (firmware/native_plant.py PlantParams, field for field).
-struct GjxPlantParams {
-    GjxPlantJoint joint[N];
-    double origins[N][3];   // m, joint origins in the parent frame
-    double axes[N][3];      // unit joint axes
-    double com[N][3];       // m, link COM in the link frame
-    double inertia[N][9];   // kg m^2 about the COM, link frame, row-major
-    double mass[N];         // kg
-    double g_base[3];       // m/s^2, gravity in base axes (R_b^T g)
-    double smooth;          // friction mode: > 0.5 smooth (tanh), else hard
-    double width;           // rad/s, tanh width at the load
-    double substeps;        // sub-steps per period
-    double rigid_every;     // sub-steps per linearisation group (divides substeps)
-};
-
-// PlantState of two joints: q, qd, theta, omega, current, q_lo, theta_lo (2 each), t, t_lo.
-struct GjxPlantState {
-    double q[N], qd[N], theta[N], omega[N], current[N], q_lo[N], theta_lo[N];
-    double t, t_lo;
-};
-
-// StepInfo of one period (per joint): tau_drive N m, work_abs_J, work_pos_J, elec_energy_J,
-// elec_energy_pos_J, current_mean A, current_sq_mean A^2, voltage V (saturated),
-// voltage_saturated (0/1), current_limited (0/1).
-struct GjxPlantInfo {
-    double tau_drive[N], work_abs[N], work_pos[N], elec[N], elec_pos[N], current_mean[N],
-        current_sq_mean[N], voltage[N], voltage_saturated[N], current_limited[N];
-};
-
-}  // extern "C"
-
-namespace {
 
 struct V3 {
     double x, y, z;

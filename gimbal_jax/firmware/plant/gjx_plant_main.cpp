@@ -9,16 +9,7 @@
 #include <cstdio>
 #include <vector>
 
-extern "C" {
-std::size_t gjx_plant_sizeof_params();
-std::size_t gjx_plant_sizeof_state();
-std::size_t gjx_plant_sizeof_info();
-struct GjxPlantParams;
-struct GjxPlantState;
-struct GjxPlantInfo;
-int gjx_plant_step(const GjxPlantParams* p, GjxPlantState* st, const double* voltage,
-                   const double* tau_d, double dt, GjxPlantInfo* info);
-}
+#include "gjx_plant.hpp"
 
 namespace {
 bool read_all(void* dst, std::size_t n) { return std::fread(dst, 1, n, stdin) == n; }
