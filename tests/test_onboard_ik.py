@@ -233,7 +233,9 @@ def test_loopback_run_with_onboard_ik_tracks_like_the_host_solving_run(cfg, arti
     core = request.getfixturevalue("core") if firmware == "native" else None
     host, _ = _loop(cfg, artifact, False, firmware, core)
     board, fw = _loop(cfg, artifact, True, firmware, core)
-    assert host["targets"] == 0 and board["targets"] == 50 and board["nacks"] == 0
+    # one SET_TARGET per IK grid point t_k = k / 50 Hz, k = 0 … 50 (each planned a setpoint
+    # lead before it is due, hil/host.py track: the one at t = 1 s too)
+    assert host["targets"] == 0 and board["targets"] == 51 and board["nacks"] == 0
     solves = fw.dev.ik_stats()["solves"] if firmware == "native" else fw.solves
     assert solves == 2 * board["targets"]
     a, b = host["los_error_deg"]["mean"], board["los_error_deg"]["mean"]

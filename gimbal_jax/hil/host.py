@@ -55,7 +55,6 @@ from ..components.plant_arrays import EncoderDecoding
 from . import protocol as pr
 from . import timing as T
 from ..names import SCENARIOS, TRAJECTORIES
-from ..runtime.kinematics import pointing_error
 from .counters import RunCounters, status_text, summarise
 from .link import LinkError, LinkFault, SerialLink
 from .log import LOG_FORMAT, LOG_VERSION, UNITS, JsonLog, rounded as _r
@@ -150,8 +149,10 @@ class _Host:
         if self.t0_dev is None:
             return
         t = round(self.s.t_dev - self.t0_dev, 6)  # as logged, so the report selects the same
-        err = math.degrees(pointing_error(self.solver.chain, self.s.q_meas,
-                                          self.planner.target(t)))
+        # the closed-form pointing error (runtime/kinematics.py FastChain, tested equal to
+        # pointing_error; ~1 µs where the matrix FK costs ~120 µs, every frame at 4 kHz)
+        err = math.degrees(self.solver.fc.error(self.s.q_meas.tolist(),
+                                                self.planner.target(t).tolist()))
         rec["t_traj"] = t
         rec["err_deg"] = round(err, 6)
         if self.s.t_dev < self.recover_until or not m["flags"] & pr.FLAG_ENABLED \
@@ -186,9 +187,7 @@ class _Host:
             compute = (time.perf_counter() - c0) * 1e3
             self.n.compute_ms.append(compute)
             extra["compute_ms"] = round(compute, 4)
-        self.s.sent_at[seq] = self.link.now() - self.s.t_start
-        if len(self.s.sent_at) > 256:
-            self.s.sent_at.pop(next(iter(self.s.sent_at)))
+        self.s.remember_setpoint(seq, self.s.t_dev)
         self.s.send("set_point", data, seq=seq, q=_r(q), qd=_r(ff), **extra)
         self.n.setpoints += 1
         return True
@@ -201,9 +200,7 @@ class _Host:
         t_us = int(round((self.t0_dev + t_traj) * 1e6))
         seq = self.link.next_seq()
         data = pr.set_target(seq, t_us, p, v)
-        self.s.sent_at[seq] = self.link.now() - self.s.t_start
-        if len(self.s.sent_at) > 256:
-            self.s.sent_at.pop(next(iter(self.s.sent_at)))
+        self.s.remember_setpoint(seq, self.s.t_dev)
         self.s.send("set_target", data, seq=seq, target=_r(p), rate=_r(v),
                     t_traj=round(t_traj, 6))
         self.n.targets += 1
@@ -350,23 +347,32 @@ class _Host:
                     f"{np.degrees(np.max(np.abs(s.q_meas - goal))):.2f} deg)")
         self.planner.q_ik = goal
         self.planner.q_cmd = goal.copy()
-        self.t0_dev = s.t_dev - t_start
+        # the trajectory clock starts one setpoint lead from now, so that its first
+        # setpoint, planned now, is applied about when it is due (track)
+        self.t0_dev = s.t_dev - t_start + s.setpoint_lead(0.5 * self.planner.period)
         self.next_ik = t_start
         if self.n.track_wall[0] is None:
             self.n.track_wall[0] = time.perf_counter()
         s.event("tracking_start", t_dev=s.t_dev, t_traj=t_start)
 
     def track(self):
-        while True:
-            self.cycle()
+        """Setpoints on the IK grid t_k = k / ik_rate (trajectory time), each planned
+        ``lead`` s before it is due: the measured median latency from the telemetry a
+        setpoint is planned on to the device period that applies it (Session.setpoint_lead,
+        at most half an IK period), so that it is applied about at t_k and followed for one
+        IK period, as in the simulator, not for one period plus the link's latency."""
+        period = self.planner.period
+        while True:              # (a setpoint first: the one for t = 0 leaves at once)
             t = self.s.t_dev - self.t0_dev
             if t > self.o.duration_s:
                 break
-            if t >= self.next_ik:
-                k = math.floor(t / self.planner.period + 1e-9)
-                self.t_traj = k * self.planner.period
+            lead = self.s.setpoint_lead(0.5 * period)
+            if t + lead + 1e-9 >= self.next_ik:
+                k = math.floor((t + lead) / period + 1e-9)
+                self.t_traj = k * period
                 self.setpoint(self.t_traj)
-                self.next_ik = (k + 1) * self.planner.period
+                self.next_ik = (k + 1) * period
+            self.cycle()
         self.n.track_wall[1] = time.perf_counter()
 
     def run(self):

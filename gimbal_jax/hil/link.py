@@ -83,7 +83,11 @@ class SerialLink:
 
         try:
             n = self.ser.in_waiting
-            return self.ser.read(n if n else 1)
+            if n:
+                return self.ser.read(n)
+            data = self.ser.read(1)            # blocks until a byte comes (or the timeout)
+            n = self.ser.in_waiting if data else 0
+            return data + self.ser.read(n) if n else data   # the rest of what came with it
         except (serial.SerialException, OSError, TypeError) as e:
             raise LinkError(f"read failed: {_short(e)}") from None
 

@@ -1,16 +1,21 @@
-"""Hardware-loop log: append-only JSON lines, one flushed line per record (no JAX).
+"""Hardware-loop log: append-only JSON lines, one line per record (no JAX).
 
-Non-finite numbers (a device sending NaN) are written as null.  A crash leaves a
-readable log: every record is one complete line, and a torn last
-line is skipped by :func:`read_log`.  Record types: ``header`` (configuration,
+Every record but telemetry is flushed as it is written; telemetry lines (1-4 kHz) at least
+every :data:`TELEMETRY_FLUSH_S` (and with the next other record), so a 4 kHz run does not
+pay a write per frame.  Non-finite numbers (a device sending NaN) are written as null.  A
+crash leaves a readable log: every record is one complete line, a torn last line is
+skipped by :func:`read_log`, and a killed host loses at most the last
+:data:`TELEMETRY_FLUSH_S` of telemetry.  Record types: ``header`` (configuration,
 units), ``telemetry``, ``command``, ``event`` and a final ``summary``.
 """
 from __future__ import annotations
 
 import json
 import math
+import time
 
-__all__ = ["JsonLog", "LOG_FORMAT", "LOG_VERSION", "UNITS", "read_log", "rounded"]
+__all__ = ["JsonLog", "LOG_FORMAT", "LOG_VERSION", "TELEMETRY_FLUSH_S", "UNITS", "read_log",
+           "rounded"]
 
 LOG_FORMAT = "gimbal_jax.hil.log"
 LOG_VERSION = 1
@@ -20,14 +25,18 @@ UNITS = {"t_host": "s (host monotonic clock since start)", "t_dev": "s (device c
          "compute_ms": "ms", "rtt_ms": "ms"}
 
 
+#: s of telemetry lines a log holds back at most before it flushes them
+TELEMETRY_FLUSH_S = 0.02
+
 
 class JsonLog:
-    """Append-only JSON-lines log, one flushed line per record."""
+    """Append-only JSON-lines log, one line per record (flushed as the module says)."""
 
     def __init__(self, path: str | None):
         self.path = path
         self.fh = open(path, "a", encoding="utf-8") if path else None
         self.records = 0
+        self._flushed = time.monotonic()
 
     def write(self, rec: dict) -> None:
         if self.fh is None:
@@ -37,8 +46,16 @@ class JsonLog:
         except ValueError:     # a NaN or inf from a misbehaving device: logged as null
             line = json.dumps(_finite(rec), separators=(",", ":"), allow_nan=False)
         self.fh.write(line + "\n")
-        self.fh.flush()
         self.records += 1
+        now = time.monotonic()
+        if rec.get("type") != "telemetry" or now - self._flushed >= TELEMETRY_FLUSH_S:
+            self.fh.flush()
+            self._flushed = now
+
+    def flush(self) -> None:
+        if self.fh is not None:
+            self.fh.flush()
+            self._flushed = time.monotonic()
 
     def close(self) -> None:
         if self.fh is not None:
@@ -72,4 +89,9 @@ def read_log(path: str) -> list[dict]:
 
 def rounded(a, k=7):
     """A list of floats rounded to k digits (what a log record holds)."""
+    if hasattr(a, "tolist") and getattr(a, "dtype", None) == "float64":
+        a = a.tolist()                 # a float64 array: its Python floats in one call
+        if isinstance(a, list):
+            return [round(x, k) for x in a]
+        a = [a]
     return [round(float(x), k) for x in a]

@@ -430,6 +430,36 @@ def decode_payload(frame: Frame) -> dict:
     ``firmware_id`` as str); :class:`ProtocolError` if the payload does not match the
     layout of its message id."""
     mid, p = frame.msg_id, frame.payload
+    if mid == TELEMETRY:
+        return _decode_telemetry(p)
+    return _decode_layout(mid, p)
+
+
+#: TELEMETRY's fixed head, then n int32 counts and 3n float32 (gyro, voltage, current)
+_TEL_HEAD = _STRUCTS[TELEMETRY]
+_TEL_FIELDS = LAYOUTS[TELEMETRY].fields
+_TEL_N = _TEL_FIELDS.index("n")
+
+
+def _decode_telemetry(p: bytes) -> dict:
+    """:func:`_decode_layout` for TELEMETRY, the 1-4 kHz frame, in three calls (the same
+    dict, types and errors: tests/test_protocol.py compares the two)."""
+    try:
+        head = _TEL_HEAD.unpack_from(p)
+    except struct.error:
+        return _decode_layout(TELEMETRY, p)             # its error message
+    n, off = head[_TEL_N], _TEL_HEAD.size
+    if len(p) != off + 16 * n:
+        return _decode_layout(TELEMETRY, p)
+    out = dict(zip(_TEL_FIELDS, head))
+    out["counts"] = np.frombuffer(p, "<i4", n, off).astype(np.int64)
+    f = np.frombuffer(p, "<f4", 3 * n, off + 4 * n).astype(np.float64)
+    out["gyro"], out["voltage"], out["current"] = f[:n], f[n:2 * n], f[2 * n:]
+    return out
+
+
+def _decode_layout(mid: int, p: bytes) -> dict:
+    """:func:`decode_payload` by the message's :data:`LAYOUTS` entry."""
     lay = LAYOUTS.get(mid)
     if lay is None:
         raise ProtocolError(f"unknown message id 0x{mid:02x}")

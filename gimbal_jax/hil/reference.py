@@ -8,7 +8,6 @@ import math
 import numpy as np
 
 from ..names import TRAJECTORIES
-from ..runtime.kinematics import pointing_error
 from . import protocol as pr
 from .planner import Planner
 
@@ -70,8 +69,9 @@ def simulate_reference(solver, firmware, trajectory: str, duration_s: float,
         q_meas = plant.counts_to_angle(counts)
         t = fw.t - t0
         tgt = pl.target(t)
-        errs.append(math.degrees(pointing_error(solver.chain, q_meas, tgt)))
-        true_errs.append(math.degrees(pointing_error(solver.chain, plant.q, tgt)))
+        tgt = tgt.tolist()   # the closed-form error (FastChain, tested equal to the FK's)
+        errs.append(math.degrees(solver.fc.error(q_meas.tolist(), tgt)))
+        true_errs.append(math.degrees(solver.fc.error(np.asarray(plant.q).tolist(), tgt)))
         ts.append(t)
     return {"los_error_deg": _summary(errs), "payload_los_error_deg": _summary(true_errs),
             "t": ts, "err_deg": errs}

@@ -24,6 +24,8 @@ safety rules that follow the device's state, not its one-off messages.
 from __future__ import annotations
 
 import math
+import statistics
+from collections import deque
 
 import numpy as np
 
@@ -48,6 +50,9 @@ class DeviceReset(GimbalJaxError):
         super().__init__(f"device reset (boot id {old:08x} -> {new:08x})")
         self.old, self.new = old, new
 
+
+#: setpoints whose apply latency the lead is the median of (Session.setpoint_lead)
+SETPOINT_LEAD_WINDOW = 25
 
 _WANT = {pr.ENABLE: lambda m: m["flags"] & pr.FLAG_ENABLED and not m["flags"] & pr.FLAG_HOLD,
          pr.DISABLE: lambda m: not m["flags"] & pr.FLAG_ENABLED,
@@ -82,6 +87,10 @@ class Session:
         self.need_recover = False
         self.open_faults = set()
         self.sent_at = {}          # setpoint seq -> host time
+        self.decided_at = {}       # setpoint seq -> device time (s) of the data it used
+        #: device s from the telemetry a setpoint was planned on to the period that applied
+        #: it (its echo), the last SETPOINT_LEAD_WINDOW setpoints (setpoint_lead)
+        self.apply_latency = deque(maxlen=SETPOINT_LEAD_WINDOW)
         self.last_echo = None
         self.replies = {}          # (msg id, seq) -> "ack" or NACK reason
         self.echo = {}             # telemetry that echoed a command's seq: cmd seq -> msg
@@ -349,11 +358,14 @@ class Session:
         rec = {"type": "telemetry", "t_host": round(t_read, 6), "seq": useq,
                "t_dev": round(t_dev, 6), "flags": m["flags"], "fault": m["fault"],
                "sp_seq": m["sp_seq"], "cmd_seq": m["cmd_seq"],
-               "counts": [int(c) for c in m["counts"]], "q": _r(q), "gyro": _r(m["gyro"], 5),
+               "counts": m["counts"].tolist(), "q": _r(q), "gyro": _r(m["gyro"], 5),
                "voltage": _r(m["voltage"], 4), "current": _r(m["current"], 5),
                "age_ms": round(age * 1e3, 3) if math.isfinite(age) else None}
-        bad = [k for k in ("gyro", "voltage", "current") if not np.all(np.isfinite(m[k]))]
-        if bad:
+        # (rounding keeps a non-finite value non-finite; the sum of finite float32 values
+        # is finite: one test per frame, the names only when it fails)
+        if not math.isfinite(sum(rec["gyro"]) + sum(rec["voltage"]) + sum(rec["current"])):
+            bad = [k for k in ("gyro", "voltage", "current")
+                   if not all(map(math.isfinite, rec[k]))]
             self.n.non_finite += 1
             self.log.write(rec)                      # logged (NaN as null), then stopped
             if not self.strict:
@@ -367,13 +379,13 @@ class Session:
         self.t_dev, self.q_meas, self.flags, self.last_tel = t_dev, q, m["flags"], t_read
         self.last = m
         self.fresh_frames += 1
-        self._echo_round_trip(m, rec)
+        self._echo_round_trip(m, rec, t_dev)
         if self.strict:
             self._check_state(m)
         self.on_telemetry(rec, m)
         self.log.write(rec)
 
-    def _echo_round_trip(self, m, rec):
+    def _echo_round_trip(self, m, rec, t_dev):
         if m["sp_seq"] != self.last_echo:
             self.last_echo = m["sp_seq"]
             t_sent = self.sent_at.pop(m["sp_seq"], None)
@@ -382,6 +394,26 @@ class Session:
                 self.n.rtt_ms.append(rtt * 1e3)
                 rec["rtt_ms"] = round(rtt * 1e3, 4)
                 self.rtts.update(rtt)
+            t_plan = self.decided_at.pop(m["sp_seq"], None)
+            if t_plan is not None:
+                self.apply_latency.append(t_dev - t_plan)
+
+    def remember_setpoint(self, seq: int, t_plan: float):
+        """A setpoint ``seq`` sent now, planned on telemetry of device time ``t_plan`` s."""
+        for d, v in ((self.sent_at, self.link.now() - self.t_start), (self.decided_at, t_plan)):
+            d[seq] = v
+            if len(d) > 256:
+                d.pop(next(iter(d)))
+
+    def setpoint_lead(self, cap_s: float) -> float:
+        """How far ahead of its time (s, device clock) a setpoint is planned so that it is
+        applied about when it is due: the median apply latency of the last setpoints
+        (telemetry → host → link → device), within [0, cap_s]; 0 until three are known."""
+        if len(self.apply_latency) < 3:
+            return 0.0
+        # (statistics, not NumPy: np.median's first call costs ~17 ms of lazy set-up,
+        # a stall the loop cannot afford at the start of tracking)
+        return min(max(statistics.median(self.apply_latency), 0.0), cap_s)
 
     def _check_state(self, m):
         """The state the device reports against the state the host asked for (judged
