@@ -342,7 +342,7 @@ def test_stabilised_equals_numpy_float32(core):
 
 def test_extrapolation(core):
     for q, qd, age, h in [(0.5, 1.0, 0.02, 0.1), (0.5, 1.0, 0.2, 0.1), (0.5, -1.0, -0.01, 0.1)]:
-        want = (q + qd * h, 0.0) if age > h else (q + qd * max(age, 0.0), qd)
+        want = (q + qd * h, 0.0) if age > h else (q + qd * age, qd)   # age < 0 too
         assert np.allclose(core.extrapolate(q, qd, age, h), want, atol=1e-7)
 
 

@@ -398,7 +398,8 @@ class Firmware:
                 if age > self.extrapolate_s:
                     q_ref, ff = q_sp + qd_sp * self.extrapolate_s, np.zeros(self.n)
                 else:
-                    q_ref, ff = q_sp + qd_sp * max(age, 0.0), qd_sp
+                    # (age < 0: a setpoint for a time just ahead, followed back to it)
+                    q_ref, ff = q_sp + qd_sp * age, qd_sp
             clamped = np.clip(q_ref, self.lo, self.hi)
             if np.any(clamped != q_ref):
                 flags |= pr.FLAG_AT_LIMIT

@@ -32,9 +32,9 @@ WATCHDOG_DISABLE_S = 0.5
 #: once instead of after MAX_FRAME more bytes, or never on a quiet line.
 INTER_BYTE_TIMEOUT_S = 0.005
 
-#: A SET_POINT (t_sp, q, q̇) is followed as q + q̇ (t − t_sp) for at most this long past
-#: t_sp, then held; it is also the largest |t − t_sp| the device accepts (older or
-#: further ahead: NACK_STALE).  Five IK periods at 50 Hz.
+#: A SET_POINT (t_sp, q, q̇) is followed as q + q̇ (t − t_sp) (before t_sp too) until this
+#: long past t_sp, then held; it is also the largest |t − t_sp| the device accepts (older
+#: or further ahead: NACK_STALE).  Five IK periods at 50 Hz.
 EXTRAPOLATE_S = 0.1
 
 #: The rate feed-forward is a difference of two IK solves this far apart, over this

@@ -123,8 +123,8 @@ void extrapolate(float q_sp, float qd_sp, float age_s, float extrapolate_s, floa
   if (age_s > extrapolate_s) {          // past the horizon: held, no feed-forward
     *q_ref = q_sp + qd_sp * extrapolate_s;
     *ff = 0.0f;
-  } else {                              // q + q̇ max(age, 0), feed-forward q̇
-    *q_ref = q_sp + qd_sp * (age_s > 0.0f ? age_s : 0.0f);
+  } else {                              // q + q̇ age, feed-forward q̇; a setpoint for a
+    *q_ref = q_sp + qd_sp * age_s;      // time just ahead (age < 0) is followed back to it
     *ff = qd_sp;
   }
 }

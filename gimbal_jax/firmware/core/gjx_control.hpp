@@ -59,7 +59,8 @@ float stab_step(const StabGains& g, StabState& s, float beta, float q_meas, floa
 // ---------------------------------------------------------------- setpoint extrapolation
 // device.py tick: a setpoint (q, q̇) valid at t_sp is followed as q + q̇ (t - t_sp), with q̇
 // as the rate feed-forward, for ages up to extrapolate_s; older: held at q + q̇ extrapolate_s
-// with no feed-forward; a setpoint ahead of the clock (age < 0): q, feed-forward q̇.
+// with no feed-forward; a setpoint ahead of the clock (age < 0) by the same formula, back
+// to its time.
 void extrapolate(float q_sp, float qd_sp, float age_s, float extrapolate_s, float* q_ref,
                  float* ff);
 
