@@ -211,9 +211,11 @@ class NativeFirmware:
 
     def _fast_period(self):
         """(packed plant constants, twin constants, command buffer) of the one-call period,
-        or None where the Python period runs (not the native plant port; a stuck encoder)."""
-        from .native_plant import NativePlantTwin
-        if not isinstance(self.plant, NativePlantTwin) or self.stuck_after is not None:
+        or None where the Python period runs (not the native plant port,
+        firmware/native_plant.py NativePlantTwin; a stuck encoder)."""
+        # (the native plant port's interface, not its class: ``python -m`` runs a second
+        # copy of a module)
+        if getattr(self.plant, "twin_consts", None) is None or self.stuck_after is not None:
             return None
         pl = self.plant
         pl.cinfo[5] = pl.current           # what the first read reports (A)
