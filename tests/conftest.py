@@ -88,6 +88,29 @@ def _run_private_compilation_cache(tmp_path_factory):
         os.environ["GIMBAL_JAX_CACHE_DIR"] = old
 
 
+#: set by .ci/run while it installs the cross toolchain beside the suite: the file that
+#: appears when the install has ended (installed or not)
+TOOLCHAIN_PENDING = "GJX_TOOLCHAIN_PENDING"
+
+
+def need_tool(tool: str, package: str, wait_s: float = 900.0) -> str:
+    """The path of ``tool``, or skip naming its Debian ``package``.  Where .ci/run is still
+    installing the toolchain (``$GJX_TOOLCHAIN_PENDING`` names a file not yet there), wait
+    for the install to end first (at most ``wait_s``), so CI never skips for a race."""
+    import shutil
+    import time
+    path = shutil.which(tool)
+    done = os.environ.get(TOOLCHAIN_PENDING)
+    if path is None and done:
+        t_end = time.monotonic() + wait_s
+        while not os.path.exists(done) and time.monotonic() < t_end:
+            time.sleep(1.0)
+        path = shutil.which(tool)
+    if path is None:
+        pytest.skip(f"{tool} not installed (Debian package {package})")
+    return path
+
+
 @pytest.fixture(scope="session")
 def example_gimbal() -> Gimbal:
     return parse(Gimbal, EXAMPLE_GIMBAL)

@@ -29,13 +29,12 @@ from __future__ import annotations
 import copy
 import ctypes as C
 import os
-import shutil
 import subprocess
 
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, assert_one_line_error
+from conftest import CONFIGS, assert_one_line_error, need_tool
 from gimbal_jax.firmware import HOST_DIR, native
 from gimbal_jax.firmware import native_solver as ns
 from gimbal_jax.firmware.solver_config import hybrid_config, solver_values
@@ -45,9 +44,7 @@ TOL_SOLVED = 1e-6     # rad: angles and error of a solved target; errors everywh
 TOL_CLAMPED = 2e-3    # rad: angles of a target out of reach (√ of float32's error floor)
 
 
-def _need(tool, package):
-    if shutil.which(tool) is None:
-        pytest.skip(f"{tool} not installed (Debian package {package})")
+_need = need_tool   # conftest: skips naming the package (waits for .ci/run's install)
 
 
 @pytest.fixture(scope="module")

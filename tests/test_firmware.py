@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import struct
 import subprocess
 
 import numpy as np
 import pytest
 
+from conftest import need_tool
 from gimbal_jax.components import controller as ctl
 from gimbal_jax.components import stabilised as stab
 from gimbal_jax.firmware import native
@@ -709,9 +709,7 @@ ARM_FLAGS = ("-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard", "-mthumb",
              "-ffunction-sections", "-fdata-sections")
 
 
-def _need(tool, package):
-    if shutil.which(tool) is None:
-        pytest.skip(f"{tool} not installed (Debian package {package})")
+_need = need_tool   # conftest: skips naming the package (waits for .ci/run's install)
 
 
 @pytest.fixture(scope="session")
@@ -1110,3 +1108,19 @@ def test_board_layer_compiles_against_stub_headers(tree, tmp_path):
         r = subprocess.run(["arm-none-eabi-g++", *COMMON_FLAGS, *ARM_FLAGS, "-I", str(tmp_path),
                             "-I", sk, "-fsyntax-only", src], capture_output=True, text=True)
         assert r.returncode == 0 and not r.stderr, (src, r.stderr)
+
+
+def test_need_tool_waits_for_the_pending_toolchain_install_then_names_the_package(
+        monkeypatch, tmp_path):
+    """.ci/run installs the toolchain beside the suite: a missing tool is awaited until the
+    install's file appears, then looked up again (here still missing: a skip naming its
+    package), never skipped early."""
+    import threading
+    import time
+    done = tmp_path / "toolchain.done"
+    monkeypatch.setenv("GJX_TOOLCHAIN_PENDING", str(done))
+    threading.Timer(0.3, done.touch).start()
+    c0 = time.monotonic()
+    with pytest.raises(pytest.skip.Exception, match="Debian package gjx-no-such-package"):
+        need_tool("gjx-no-such-tool", "gjx-no-such-package", wait_s=30.0)
+    assert 0.3 <= time.monotonic() - c0 < 10.0
