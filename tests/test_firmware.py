@@ -341,9 +341,13 @@ def test_stabilised_equals_numpy_float32(core):
 
 
 def test_extrapolation(core):
-    for q, qd, age, h in [(0.5, 1.0, 0.02, 0.1), (0.5, 1.0, 0.2, 0.1), (0.5, -1.0, -0.01, 0.1)]:
+    """The core's setpoint law is protocol.setpoint_reference (the Python device's and the
+    log report's): q + q̇·age, before the setpoint's time too, held past the horizon."""
+    for q, qd, age, h in [(0.5, 1.0, 0.02, 0.1), (0.5, 1.0, 0.2, 0.1), (0.5, -1.0, -0.01, 0.1),
+                          (-0.2, 0.7, -0.09, 0.1), (0.5, -1.0, 0.1, 0.1)]:
         want = (q + qd * h, 0.0) if age > h else (q + qd * age, qd)   # age < 0 too
         assert np.allclose(core.extrapolate(q, qd, age, h), want, atol=1e-7)
+        assert np.allclose(pr.setpoint_reference(q, qd, age, h), want, atol=1e-12)
 
 
 # --------------------------------------------------------------------------- state machine

@@ -394,12 +394,8 @@ class Firmware:
                 q_ref, ff = self.hold_q, np.zeros(self.n)
             else:
                 t_sp, q_sp, qd_sp = self.sp
-                age = self.t - t_sp
-                if age > self.extrapolate_s:
-                    q_ref, ff = q_sp + qd_sp * self.extrapolate_s, np.zeros(self.n)
-                else:
-                    # (age < 0: a setpoint for a time just ahead, followed back to it)
-                    q_ref, ff = q_sp + qd_sp * age, qd_sp
+                q_ref, ff = pr.setpoint_reference(q_sp, qd_sp, self.t - t_sp,
+                                                  self.extrapolate_s)
             clamped = np.clip(q_ref, self.lo, self.hi)
             if np.any(clamped != q_ref):
                 flags |= pr.FLAG_AT_LIMIT

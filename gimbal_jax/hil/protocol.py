@@ -102,6 +102,7 @@ __all__ = ["ACK", "CLEAR_FAULT", "CONTROLLER_CASCADED_PI", "CONTROLLER_STABILISE
            "SET_TARGET", "SeqTracker", "TARGET_DIRECTION", "TARGET_KINDS", "TARGET_POINT",
            "TELEMETRY", "TEST_MODE", "TEST_MODE_NAMES", "crc8", "crc16", "decode_payload",
            "encode", "encode_frame", "renumber", "set_gains_parts", "set_target",
+           "setpoint_reference",
            "telemetry_args", "telemetry_frame"]
 
 START = b"\xA5\x5A"
@@ -368,6 +369,16 @@ def telemetry(seq: int, boot_id: int, t_us: int, flags: int, fault: int, sp_seq:
     return encode_frame(TELEMETRY, seq, head + np.asarray(counts, "<i4").tobytes()
                         + np.concatenate([np.asarray(gyro, "<f4"), np.asarray(voltage, "<f4"),
                                           np.asarray(current, "<f4")]).tobytes())
+
+
+def setpoint_reference(q_sp, qd_sp, age_s: float, horizon_s: float):
+    """(q_ref, q̇ feed-forward) a device follows ``age_s`` s after a SET_POINT's time
+    (negative: before it): q + q̇·age up to ``horizon_s`` (EXTRAPOLATE_S) past it, then held
+    at q + q̇·horizon with no feed-forward (docs/protocol.md, SET_POINT; the C core's
+    ``extrapolate``, firmware/core/gjx_control.cpp, tested equal)."""
+    if age_s > horizon_s:
+        return q_sp + qd_sp * horizon_s, np.zeros(np.shape(qd_sp))
+    return q_sp + qd_sp * age_s, qd_sp
 
 
 def renumber(seq: int, frame: bytes) -> bytes:

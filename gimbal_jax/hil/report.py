@@ -154,8 +154,8 @@ def telemetry_traces(path: str) -> dict:
     Returns ``{"t_s": (T,) trajectory time, "joints": names or None, "signals": {...}}``
     with signals (T, n) unless noted: ``q_enc`` rad (the device's encoder counts decoded
     as logged), ``q_cmd`` rad (the reference the protocol defines from the SET_POINT the
-    telemetry says was applied, ``sp_seq``: q + q̇·(t − t_sp) over the control period
-    before the sample, for at most EXTRAPOLATE_S, clamped to the device's joint limits;
+    telemetry says was applied, ``sp_seq``: protocol.setpoint_reference over the control
+    period before the sample, clamped to the device's joint limits;
     NaN where that setpoint is not in the log or, a homing setpoint with a rate, its
     time is not), ``gyro`` rad/s (the joint-rate field; None unless every sample has
     FLAG_GYRO), ``v`` V (the device's commanded voltage), ``i`` A (its current) and
@@ -202,8 +202,8 @@ def telemetry_traces(path: str) -> dict:
         if sp is not None and dt is not None:
             q, qd, t_sp = sp
             if t_sp is not None:     # the device's age of the setpoint when it computed
-                age = min(max(t - dt - t_sp, 0.0), extrapolate)
-                ref = np.clip(q + qd * age, lo, hi)
+                ref = np.clip(pr.setpoint_reference(q, qd, t - dt - t_sp, extrapolate)[0],
+                              lo, hi)
             elif not np.any(qd):     # a homing setpoint at rest: its time does not matter
                 ref = np.clip(q, lo, hi)
         rows["q_cmd"].append(ref)
