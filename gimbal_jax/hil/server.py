@@ -28,11 +28,6 @@ _WRITE_CHUNK = 1024
 #: lag behind real time (s) caught up by back-to-back control periods; beyond it the
 #: periods are skipped.  Half the stale age: a starved virtual device never looks stale
 _CATCH_UP_S = 0.02
-#: on a simulated clock, periods run back to back until the device is this far (s) ahead
-#: of real time, then it writes what they sent and sleeps: a 4 kHz device wakes (and its
-#: host reads) about once a millisecond, not once a period; the device clock stays within
-#: this of real time
-_SIMULATED_BATCH_S = 0.001
 
 
 class VirtualDevice:
@@ -143,9 +138,6 @@ class VirtualDevice:
             deadline += period
             if self.master is None:
                 self.tx.clear_queues()
-            elif self.simulated_clock and 0.0 <= deadline - time.perf_counter() \
-                    < _SIMULATED_BATCH_S:
-                continue                             # the next period now (see above)
             else:
                 self._flush(time.perf_counter())
             now = time.perf_counter()
