@@ -391,6 +391,20 @@ def numpy_venv_env(*paths, host_packages=(), links=None) -> dict:
     return env
 
 
+@pytest.fixture(scope="session")
+def two_axis_cfg():
+    """configs/gimbal/two_axis.yaml, loaded once."""
+    from gimbal_jax.config import load_config
+    return load_config(CONFIGS / "two_axis.yaml")
+
+
+@pytest.fixture(scope="session")
+def two_axis_numpy_artifact(two_axis_cfg, tmp_path_factory) -> str:
+    """The path of :func:`write_numpy_artifact` for two_axis.yaml's gimbal, written once."""
+    path = tmp_path_factory.mktemp("two-axis-artifact") / "solver.npz"
+    return str(write_numpy_artifact(path, two_axis_cfg.gimbal))
+
+
 def write_numpy_artifact(path, gimbal) -> pathlib.Path:
     """A default hybrid-solver artifact for ``gimbal`` (a config's ``gimbal`` section) in
     the export format, written without JAX (no compilation; its self-test vector set is

@@ -11,9 +11,8 @@ from types import SimpleNamespace
 
 import pytest
 
-from conftest import CONFIGS, write_numpy_artifact
+from conftest import CONFIGS
 from gimbal_jax.components.plant_arrays import encoder_decoding
-from gimbal_jax.config import load_config
 from gimbal_jax.conformance import suite as cf
 from gimbal_jax.hil.device import Firmware
 from gimbal_jax.hil.loopback import LoopbackLink
@@ -23,14 +22,14 @@ from gimbal_jax.twin.gimbal import KinematicPlant, PlantTwin
 
 
 @pytest.fixture(scope="module")
-def cfg():
-    return load_config(CONFIGS / "two_axis.yaml")
+def cfg(two_axis_cfg):
+    return two_axis_cfg
 
 
 @pytest.fixture(scope="module")
-def artifact(cfg, tmp_path_factory):
+def artifact(two_axis_numpy_artifact):
     """The solver the device solves SET_TARGET with (on-board IK: case onboard_ik)."""
-    return str(write_numpy_artifact(tmp_path_factory.mktemp("cf") / "solver.npz", cfg.gimbal))
+    return two_axis_numpy_artifact
 
 
 def _suite(cfg, fw, faults=None, cases=None):

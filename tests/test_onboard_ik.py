@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, write_numpy_artifact
+from conftest import CONFIGS
 from gimbal_jax.hil import protocol as pr
 from gimbal_jax.hil import spec
 
@@ -18,14 +18,13 @@ GOLDEN = json.loads(spec.GOLDEN.read_text(encoding="utf-8"))
 
 
 @pytest.fixture(scope="module")
-def cfg():
-    from gimbal_jax.config import load_config
-    return load_config(CONFIGS / "two_axis.yaml")
+def cfg(two_axis_cfg):
+    return two_axis_cfg
 
 
 @pytest.fixture(scope="module")
-def artifact(cfg, tmp_path_factory):
-    return str(write_numpy_artifact(tmp_path_factory.mktemp("ik") / "solver.npz", cfg.gimbal))
+def artifact(two_axis_numpy_artifact):
+    return two_axis_numpy_artifact
 
 
 def _solver(artifact):
