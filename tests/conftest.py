@@ -80,12 +80,30 @@ def _run_private_compilation_cache(tmp_path_factory):
     if os.environ.get("PYTEST_XDIST_WORKER"):
         root = root.parent          # the run's folder, shared by its workers
     old = os.environ.get("GIMBAL_JAX_CACHE_DIR")
-    os.environ["GIMBAL_JAX_CACHE_DIR"] = str(root / "jax-cache")
+    cache = root / "jax-cache"
+    os.environ["GIMBAL_JAX_CACHE_DIR"] = str(cache)
+    _persistent_cache(str(cache))
     yield
+    _persistent_cache(None)
     if old is None:
         os.environ.pop("GIMBAL_JAX_CACHE_DIR", None)
     else:
         os.environ["GIMBAL_JAX_CACHE_DIR"] = old
+
+
+def _persistent_cache(path) -> None:
+    """Point this process's persistent compilation cache at ``path`` (None: off), as
+    ``setup_jax`` does for a command, so a program one xdist worker (or a subprocess)
+    compiled is read, not compiled again, by the other.  JAX decides once per process, at
+    its first compile, whether the cache is on (collection may already have compiled):
+    ``reset_cache`` makes it decide again."""
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    try:
+        from jax._src import compilation_cache
+        compilation_cache.reset_cache()
+    except (ImportError, AttributeError):   # a JAX without it: the cache stays as decided
+        pass
 
 
 #: set by .ci/run while it installs the cross toolchain beside the suite: the file that

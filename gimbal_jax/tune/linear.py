@@ -27,6 +27,7 @@ Design figures (each per joint and plant sample; rad unless noted):
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -126,6 +127,14 @@ def n_states(delay: int, gyro_delay: int = 0) -> int:
     return N_X + 1 + N_CTL + delay + gyro_delay
 
 
+#: jitted on (dt, delay, gyro_delay): called outside a trace (the margins of
+#: ``gimbal-jax tune``'s result, design.config_margins, the tests) the jacfwd would
+#: otherwise run op by op, one XLA compile per primitive (~270 for the two functions,
+#: ~10 s); inside a jit or a gradient the call is inlined as before
+_static_loop = dict(static_argnames=("dt", "delay", "gyro_delay"))
+
+
+@functools.partial(jax.jit, **_static_loop)
 def matrices(g: StabGains, plant: JointPlant, alpha_gyro, dt: float, delay: int,
              gyro_delay: int = 0):
     """(Φ, Γ, K_v, D_v): z_{k+1} = Φ z + Γ u, V = K_v z + D_v u (exact: the map is linear)."""
@@ -136,6 +145,7 @@ def matrices(g: StabGains, plant: JointPlant, alpha_gyro, dt: float, delay: int,
     return phi, gam, kv, dv
 
 
+@functools.partial(jax.jit, **_static_loop)
 def open_loop(g: StabGains, plant: JointPlant, alpha_gyro, dt: float, delay: int,
               gyro_delay: int = 0):
     """(A, B, C, D) of the loop broken at the motor voltage: z_{k+1} = A z + B v_a,
