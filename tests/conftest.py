@@ -461,15 +461,33 @@ def tiny_sweep_folder(tmp_path_factory) -> pathlib.Path:
 #: (each xdist worker appends its own lines): its file and name, wall seconds, CPU
 #: seconds of this process, and the number and total seconds of XLA backend compiles
 #: inside it (JAX's backend-compile event).  ``python tests/profile_report.py FILE`` sums
-#: it per file.  Off (no listener, no file) unless the variable is set.
+#: it per file, and per call site of the compiles (the innermost ``gimbal_jax`` frame, or
+#: the test's own line when the compile starts in the test: ``sites``, seconds per site).
+#: Off (no listener, no file) unless the variable is set.
 _PROFILE_FILE = os.environ.get("GJX_TEST_PROFILE")
-_PROFILE_COMPILE = {"n": 0, "s": 0.0}
+_PROFILE_COMPILE = {"n": 0, "s": 0.0, "sites": {}}
+
+
+def _compile_site() -> str:
+    """``path:line:function`` of the innermost gimbal_jax frame (else the test's frame)
+    of the current stack."""
+    import traceback
+    stack = traceback.extract_stack()[:-3]   # not this function, the listener, JAX's call
+    for marker, prefix in (("/gimbal_jax/", ""), ("/tests/", "tests/")):
+        for fr in reversed(stack):
+            if marker in fr.filename:
+                return f"{prefix}{fr.filename.split(marker)[-1]}:{fr.lineno}:{fr.name}"
+    return "?"
+
 
 if _PROFILE_FILE:
     def _profile_listener(event, duration_secs, **kwargs):
         if event.endswith("backend_compile_duration"):
             _PROFILE_COMPILE["n"] += 1
             _PROFILE_COMPILE["s"] += float(duration_secs)
+            site = _compile_site()
+            sites = _PROFILE_COMPILE["sites"]
+            sites[site] = sites.get(site, 0.0) + float(duration_secs)
 
     jax.monitoring.register_event_duration_secs_listener(_profile_listener)
 
@@ -479,6 +497,7 @@ if _PROFILE_FILE:
         import time
 
         n0, s0 = _PROFILE_COMPILE["n"], _PROFILE_COMPILE["s"]
+        _PROFILE_COMPILE["sites"] = {}
         w0, c0 = time.perf_counter(), time.process_time()
         yield
         row = {"file": item.path.name, "test": item.name,
@@ -486,6 +505,7 @@ if _PROFILE_FILE:
                "cpu_s": round(time.process_time() - c0, 3),
                "compiles": _PROFILE_COMPILE["n"] - n0,
                "compile_s": round(_PROFILE_COMPILE["s"] - s0, 3),
-               "worker": os.environ.get("PYTEST_XDIST_WORKER", "")}
+               "worker": os.environ.get("PYTEST_XDIST_WORKER", ""),
+               "sites": {k: round(v, 3) for k, v in _PROFILE_COMPILE["sites"].items()}}
         with open(_PROFILE_FILE, "a") as fh:
             fh.write(json.dumps(row) + "\n")

@@ -4,7 +4,8 @@
     python tests/profile_report.py /tmp/prof.jsonl [--tests 20]
 
 Columns: wall and CPU seconds of the tests' own process (subprocesses they start are
-in wall only), XLA compiles and their seconds; then the slowest single tests."""
+in wall only), XLA compiles and their seconds; then the slowest single tests, then the
+call sites whose compiles cost the most (summed over tests)."""
 from __future__ import annotations
 
 import argparse
@@ -16,6 +17,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("file")
     ap.add_argument("--tests", type=int, default=25, help="slowest single tests to list")
+    ap.add_argument("--sites", type=int, default=25,
+                    help="heaviest compile call sites to list (profiles that record them)")
     args = ap.parse_args(argv)
     rows = [json.loads(line) for line in open(args.file) if line.strip()]
     per = collections.defaultdict(lambda: [0, 0.0, 0.0, 0, 0.0])
@@ -35,6 +38,16 @@ def main(argv=None) -> int:
     for r in sorted(rows, key=lambda r: -r["wall_s"])[:args.tests]:
         print(f"{r['wall_s']:7.1f} s {r['cpu_s']:7.1f} cpu {r['compiles']:4d} compiles "
               f"{r['compile_s']:6.1f} s  {r['file']}::{r['test']}")
+    sites = collections.defaultdict(lambda: [0.0, 0])
+    for r in rows:
+        for site, sec in r.get("sites", {}).items():
+            sites[site][0] += sec
+            sites[site][1] += 1
+    if sites:
+        print()
+        print(f"{'compile s':>9s} {'tests':>5s}  call site (innermost gimbal_jax frame)")
+        for site, (sec, n) in sorted(sites.items(), key=lambda kv: -kv[1][0])[:args.sites]:
+            print(f"{sec:9.1f} {n:5d}  {site}")
     return 0
 
 
