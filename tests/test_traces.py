@@ -118,7 +118,8 @@ def test_columns_and_joint_labels():
 @pytest.fixture(scope="module")
 def dense(tmp_path_factory):
     """``simulate --trace-rate 1000`` (2 seeds × S1, none × 0.1 s) in every format:
-    (folder, JSON summary)."""
+    (folder, JSON summary).  The analytic IK: the traces' writing is solver-blind, and its
+    closed loop compiles in about half the hybrid's time."""
     import contextlib
     import io
     import os
@@ -130,8 +131,8 @@ def dense(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(out):
         mp.setenv("GIMBAL_JAX_NO_CACHE", "1")   # as run_cli
         mp.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
-        rc = main(["simulate", "--seeds", "2", "--scenario", "S1,none", "--duration",
-                   "0.1", "--json", "--save", str(folder), "--trace-rate", "1000",
+        rc = main(["simulate", "--solver", "analytic", "--seeds", "2", "--scenario",
+                   "S1,none", "--duration", "0.1", "--json", "--save", str(folder), "--trace-rate", "1000",
                    "--trace-format", "csv,npz,mat"])
     assert rc == 0
     return folder, out.getvalue()
@@ -149,8 +150,8 @@ def test_csv_round_trips_and_matches_the_default_traces(tmp_path, run_cli, dense
     the default run's trace, and every metric (the percentiles too: they are of every
     control step) is the default run's."""
     folder, out_dense = dense
-    args = ["simulate", "--seeds", "2", "--scenario", "S1,none", "--duration", "0.1",
-            "--json"]
+    args = ["simulate", "--solver", "analytic", "--seeds", "2", "--scenario", "S1,none",
+            "--duration", "0.1", "--json"]
     rc, out_default, err = run_cli(args + ["--save", tmp_path / "default"])
     assert rc == 0, err
     assert json.loads(out_dense) == json.loads(out_default)

@@ -40,10 +40,17 @@ def nominal_model(plant) -> dict:
     """The controller's model of the plant (load side, per joint, NumPy (n,)):
     inertia_n = M_jj(q = 0) + N² J_m; coulomb_n = F_c + N k_t I_0 (bearing + motor
     friction); viscous_n = b; fric_width = the plant's tanh width (or 1e-3 rad/s)."""
+    import jax
+
+    from ..compiled import cached
     from ..model.dynamics import mass_matrix
 
     n = plant.n_joints
-    M = np.asarray(mass_matrix(plant.chain, plant.bodies, jnp.zeros(n, plant.gravity.dtype)))
+    # jitted with the chain's values traced: one compile per chain structure and dtype,
+    # bit-identical to the op-by-op hessian (measured on every shipped config, float32
+    # and 64), which costs ~100 XLA compiles (3-6 s) the first time in a process
+    mm = cached(("nominal_mass_matrix",), lambda: jax.jit(mass_matrix))
+    M = np.asarray(mm(plant.chain, plant.bodies, jnp.zeros(n, plant.gravity.dtype)))
     N = np.asarray(plant.gear_ratio, float)
     inertia = np.diag(M) + N * N * np.asarray(plant.rotor_inertia, float)
     coulomb = np.asarray(plant.coulomb, float) + N * np.asarray(plant.motor_coulomb, float)
