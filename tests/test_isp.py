@@ -150,11 +150,15 @@ def test_camera_tracker_latency_costs_and_a_lost_target_coasts(tmp_path):
     assert np.all(np.isfinite(np.asarray(tiny.los_error_deg)))
 
 
-def test_window_metrics_are_nan_for_runs_that_never_reach_them(tmp_path):
+def test_window_metrics_are_nan_for_runs_that_never_reach_them():
     """A 0.04 s run never reaches the disturbance window or S3: window_error_deg,
-    window_rms_deg, s3_peak_deg and s3_recovery_s are NaN (undefined), not 0."""
-    spec, cases = _spec_cases(_config(tmp_path, "short", imu=False), 0.04,
-                              scenarios=("S3",))
+    window_rms_deg, s3_peak_deg and s3_recovery_s are NaN (undefined), not 0.  (The
+    metrics are the batch runner's, whatever the design: the paper config with the
+    analytic IK compiles in half the stabilised hybrid's time.)"""
+    plant = plant_model_from_config(load_config(STAB.parent / "two_axis.yaml"))
+    spec = SimSpec(solver="analytic", duration_s=0.04)
+    cases = make_cases(plant, get_solver("analytic").default_params(), scenarios=("S3",),
+                       seeds=(0,))
     m = run_batch(spec, cases)
     for f in ("window_error_deg", "window_rms_deg", "s3_peak_deg", "s3_recovery_s"):
         assert np.isnan(np.asarray(getattr(m, f))).all(), f
