@@ -27,7 +27,6 @@ Design figures (each per joint and plant sample; rad unless noted):
 """
 from __future__ import annotations
 
-import functools
 import math
 from typing import NamedTuple
 
@@ -36,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..analysis import stability as st
+from ..compiled import cached
 from ..components.disturbances import S1_AMPLITUDE_NM, S1_FREQUENCY_HZ, S2_PSD_NM2_PER_HZ
 from ..components.stabilised import StabGains, StabState, stab_step
 
@@ -127,17 +127,24 @@ def n_states(delay: int, gyro_delay: int = 0) -> int:
     return N_X + 1 + N_CTL + delay + gyro_delay
 
 
-#: jitted on (dt, delay, gyro_delay): called outside a trace (the margins of
-#: ``gimbal-jax tune``'s result, design.config_margins, the tests) the jacfwd would
-#: otherwise run op by op, one XLA compile per primitive (~270 for the two functions,
-#: ~10 s); inside a jit or a gradient the call is inlined as before
-_static_loop = dict(static_argnames=("dt", "delay", "gyro_delay"))
+def _program(name: str, fn):
+    """``fn`` jitted on (dt, delay, gyro_delay), held in the one cache of programs
+    (compiled.py).  Called outside a trace (the margins of ``gimbal-jax tune``'s result,
+    design.config_margins, the tests) the jacfwd would otherwise run op by op, one XLA
+    compile per primitive (~270 for the two functions below, ~10 s); inside a jit or a
+    gradient the call is inlined as before."""
+    return cached(("tune.linear", name),
+                  lambda: jax.jit(fn, static_argnames=("dt", "delay", "gyro_delay")))
 
 
-@functools.partial(jax.jit, **_static_loop)
 def matrices(g: StabGains, plant: JointPlant, alpha_gyro, dt: float, delay: int,
              gyro_delay: int = 0):
     """(Φ, Γ, K_v, D_v): z_{k+1} = Φ z + Γ u, V = K_v z + D_v u (exact: the map is linear)."""
+    return _program("matrices", _matrices)(g, plant, alpha_gyro, dt=dt, delay=delay,
+                                           gyro_delay=gyro_delay)
+
+
+def _matrices(g, plant, alpha_gyro, dt, delay, gyro_delay):
     nz = n_states(delay, gyro_delay)
     z0, u0 = jnp.zeros(nz), jnp.zeros(N_U)
     f = lambda z, u: loop_step(g, plant, alpha_gyro, dt, delay, z, u, gyro_delay)
@@ -145,13 +152,17 @@ def matrices(g: StabGains, plant: JointPlant, alpha_gyro, dt: float, delay: int,
     return phi, gam, kv, dv
 
 
-@functools.partial(jax.jit, **_static_loop)
 def open_loop(g: StabGains, plant: JointPlant, alpha_gyro, dt: float, delay: int,
               gyro_delay: int = 0):
     """(A, B, C, D) of the loop broken at the motor voltage: z_{k+1} = A z + B v_a,
     v_c = C z + D v_a (v_a applied, v_c what the controller would apply).  The loop
     transfer in the negative-feedback convention of analysis/margins.py (eq. M1) is
     L(z) = −(C (zI − A)⁻¹ B + D); closing v_a = v_c gives :func:`matrices`' Φ."""
+    return _program("open_loop", _open_loop)(g, plant, alpha_gyro, dt=dt, delay=delay,
+                                             gyro_delay=gyro_delay)
+
+
+def _open_loop(g, plant, alpha_gyro, dt, delay, gyro_delay):
     nz = n_states(delay, gyro_delay)
     z0, u0 = jnp.zeros(nz), jnp.zeros(N_U)
     f = lambda z, v: loop_step(g, plant, alpha_gyro, dt, delay, z, u0, gyro_delay, v)
