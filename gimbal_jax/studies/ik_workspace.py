@@ -137,28 +137,26 @@ def targets_at(chain, q, distance: float = DISTANCE_M) -> np.ndarray:
 
 # --------------------------------------------------------------------- the solves
 
-_SEQ: dict = {}
-
-
 def _sequential_solve(solver):
     """Jitted (chain, targets (N, 3), q_prev (N, n), keys (N,), params) →
     (q (N, n), iterations (N,)): one ``solve`` after another (``lax.map``), so the wall
-    time is N single solves; cached per solver configuration (compiled once per
-    chain shape)."""
+    time is N single solves; held per solver configuration in the one cache of programs
+    (compiled.py; compiled once per chain shape)."""
     import jax
 
+    from ..compiled import cached
     from ..solvers.base import Problem
 
-    key = solver.key
-    if key not in _SEQ:
+    def build():
         def run(chain, targets, q_prev, keys, params):
             def one(x):
                 t, qp, k = x
                 res = solver.solve(Problem(chain, t, qp), k, params)
                 return res.q, res.iterations
             return jax.lax.map(one, (targets, q_prev, keys))
-        _SEQ[key] = jax.jit(run)
-    return _SEQ[key]
+        return jax.jit(run)
+
+    return cached(("sequential_solve", solver.key), build)
 
 
 def _errors_deg(chain, q, targets) -> np.ndarray:
