@@ -910,3 +910,38 @@ def test_host_side_modules_know_the_device_only_through_the_protocol():
                 mods = {node.module or ""} | {a.name for a in node.names}
                 assert not {m.split(".")[-1] for m in mods} & banned, (name, mods)
                 assert not any("twin" in m for m in mods), (name, mods)
+
+
+def test_server_finishes_a_frame_it_began_while_the_host_reads():
+    """A frame the pty took only in part (the host behind in its reads) is finished in
+    the same flush as soon as the host reads on, not a period later: a tail that waits
+    past the host's inter-byte timeout makes it drop a frame written intact (seen under
+    CI load in test_fault_injection_keeps_tracking_and_loses_no_valid_sample)."""
+    import fcntl
+    import threading
+    import types
+
+    from gimbal_jax.hil.server import VirtualDevice
+
+    r, w = os.pipe()
+    try:
+        fcntl.fcntl(w, 1031, 4096)                      # F_SETPIPE_SZ: a pty-sized buffer
+        os.set_blocking(w, False)
+        frame = bytes(range(256)) * 24                   # 6,144 bytes: more than fits
+        tx = types.SimpleNamespace(take=lambda now, limit: frame)
+        dev = types.SimpleNamespace(pending=b"", tx=tx, master=w)
+        got = bytearray()
+
+        def host():                                      # reads 1 ms after the flush began
+            time.sleep(0.001)
+            while len(got) < len(frame):
+                got.extend(os.read(r, 65536))
+
+        t = threading.Thread(target=host)
+        t.start()
+        VirtualDevice._flush(dev, 0.0)
+        t.join(timeout=5)
+        assert dev.pending == b"" and bytes(got) == frame
+    finally:
+        os.close(r)
+        os.close(w)

@@ -11,10 +11,12 @@ from __future__ import annotations
 import json
 import math
 import os
+import select
 import signal
 import time
 import tty
 
+from . import timing as T
 from .device import Firmware
 from .transport import DeviceStats, DeviceTransport, Faults
 
@@ -25,6 +27,9 @@ __all__ = ["DeviceStats", "Faults", "VirtualDevice", "write_stats"]
 #: oldest telemetry is dropped first (a large buffer here would hold old telemetry
 #: ahead of the new, and ahead of INFO)
 _WRITE_CHUNK = 1024
+#: s the server waits for the port to take the rest of a frame it has begun writing
+#: (half the receiver's inter-byte timeout, which would drop the frame)
+_FINISH_FRAME_S = T.INTER_BYTE_TIMEOUT_S / 2
 #: lag behind real time (s) caught up by back-to-back control periods; beyond it the
 #: periods are skipped.  Half the stale age: a starved virtual device never looks stale
 _CATCH_UP_S = 0.02
@@ -95,12 +100,28 @@ class VirtualDevice:
     def _flush(self, now):
         if not self.pending:
             self.pending = self.tx.take(now, _WRITE_CHUNK)
-        if self.pending:
+        t_end = None
+        while self.pending:
             try:
                 k = os.write(self.master, self.pending)
-                self.pending = self.pending[k:]
             except (BlockingIOError, InterruptedError):
-                pass
+                k = 0
+            self.pending = self.pending[k:]
+            if not self.pending or (k == 0 and t_end is None):
+                return   # all out, or nothing begun: the rest waits for the next period
+            # part of a frame is out (the port was full: a host behind in its reads): its
+            # tail must not wait a period, or a starved process longer — the host would
+            # take the silence for a sender gone quiet (INTER_BYTE_TIMEOUT_S) and drop a
+            # frame written intact.  Wait for the port instead, at most _FINISH_FRAME_S.
+            if t_end is None:
+                t_end = time.perf_counter() + _FINISH_FRAME_S
+            left = t_end - time.perf_counter()
+            if left <= 0:
+                return
+            try:
+                select.select([], [self.master], [], left)
+            except (OSError, ValueError):
+                return
 
     def _receive(self, now):
         while True:
