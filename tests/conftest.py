@@ -97,8 +97,9 @@ def _persistent_cache(path) -> None:
     compiled is read, not compiled again, by the other.  JAX decides once per process, at
     its first compile, whether the cache is on (collection may already have compiled):
     ``reset_cache`` makes it decide again."""
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    from gimbal_jax.cli.common import persistent_cache
+
+    persistent_cache(path)
     try:
         from jax._src import compilation_cache
         compilation_cache.reset_cache()

@@ -237,10 +237,23 @@ def setup_jax(args) -> None:
             "gimbal_jax", "jax")
         try:
             os.makedirs(cache, exist_ok=True)
-            jax.config.update("jax_compilation_cache_dir", cache)
-            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+            persistent_cache(cache)
         except OSError:
             pass  # an unwritable cache only costs compile time
+
+
+#: programs that compile faster than this (s) are not written to the persistent cache
+CACHE_MIN_COMPILE_S = 0.5
+
+
+def persistent_cache(path) -> None:
+    """JAX's persistent compilation cache in folder ``path`` (None: off), for programs
+    that take CACHE_MIN_COMPILE_S or more to compile (JAX checks it at the process's
+    first compile)."""
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
 
 
 def add_jax_flags(p) -> None:
