@@ -39,12 +39,15 @@ def _config(tmp_path, name, base="none", imu=True, tracker=None):
 
 
 def _spec_cases(cfg, duration, scenarios=("S2",), seeds=(0,)):
+    """The stabilised loop with the analytic IK: what is tested here is the stabilisation
+    and the tracker, not the IK (the hybrid reaches the same angles to < 1e-6 rad,
+    tests/test_solvers.py), and the analytic IK's closed loop compiles in ~30 % less."""
     plant = plant_model_from_config(cfg)
     dt = 1.0 / cfg.hardware.control_rate_hz
     ctl = controller_from_config(cfg, plant, dt)
-    spec = SimSpec(solver="hybrid", duration_s=duration, dt=dt, ik_every=80,
+    spec = SimSpec(solver="analytic", duration_s=duration, dt=dt, ik_every=80,
                    **L.sim_controller_keywords(cfg.controller, dt))
-    cases = make_cases(plant, get_solver("hybrid").default_params(), scenarios=scenarios,
+    cases = make_cases(plant, get_solver("analytic").default_params(), scenarios=scenarios,
                        seeds=seeds, gains=ctl.gains, predictor=ctl.predictor_params)
     return spec, cases
 
