@@ -13,8 +13,10 @@ import secrets
 import sys
 
 from .. import limits
-from ..base import (GimbalJaxError, UserError, checkout_root,  # noqa: F401
-                    default_config_path, example_targets_path, json_safe, shipped_path)
+# re-exported for the commands: checkout_root, default_config_path, example_targets_path,
+# shipped_path
+from ..base import (UserError, checkout_root, default_config_path,  # noqa: F401
+                    example_targets_path, json_safe, shipped_path)
 
 
 # --- sizes and output paths: checked before any work (bounds in gimbal_jax/limits.py) ---
@@ -240,6 +242,17 @@ def setup_jax(args) -> None:
             persistent_cache(cache)
         except OSError:
             pass  # an unwritable cache only costs compile time
+
+
+def check_scipy(where: str, instead: str) -> None:
+    """A MATLAB .mat output needs scipy (the [test] extra; gimbal_jax does not depend on
+    it): one line naming ``where`` (the flag, and the file) and ``instead`` (the way out
+    without scipy), before any work."""
+    try:
+        import scipy.io  # noqa: F401
+    except ImportError:
+        raise UserError(f"{where}: writing a MATLAB .mat needs scipy, which is not "
+                        f"installed (pip install scipy, or {instead})") from None
 
 
 #: programs that compile faster than this (s) are not written to the persistent cache

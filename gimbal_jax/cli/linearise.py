@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import os
 
-from .common import (UserError, atomic_write, check_float, check_int, check_out_file,
+from .common import (UserError, atomic_write, check_float, check_int, check_out_file, check_scipy,
                      config_note, default_config_path, print_json, setup_jax)
 
 FORMATS = (".npz", ".mat")
@@ -398,20 +398,15 @@ def arrays(models: dict, labels, names, config_path: str) -> dict:
     return out
 
 
-def check_scipy(flag: str, path: str) -> None:
-    try:
-        import scipy.io  # noqa: F401
-    except ImportError:
-        stem = os.path.splitext(path)[0]
-        raise UserError(f"{flag} {path}: writing a MATLAB .mat needs scipy, which is not "
-                        f"installed (pip install scipy, or write {stem}.npz)") from None
+def _check_scipy(path: str) -> None:
+    check_scipy(f"--out {path}", f"write {os.path.splitext(path)[0]}.npz")
 
 
 def write_model(path: str, data: dict) -> None:
     import numpy as np
 
     if path.lower().endswith(".mat"):
-        check_scipy("--out", path)
+        _check_scipy(path)
         import scipy.io
 
         mat = {k: (v.astype(object) if v.dtype.kind == "U" and v.ndim else
@@ -503,7 +498,7 @@ def run(args) -> int:
                         f"expected a path ending in .npz (NumPy) or .mat (MATLAB)")
     check_out_file("--out", out)
     if ext == ".mat":
-        check_scipy("--out", out)
+        _check_scipy(out)
     if not args.no_plot:
         check_out_file("--out", bode_path(out))
     check_int("--points", args.points, 16, 100_000, "a number of frequencies")

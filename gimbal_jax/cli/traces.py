@@ -24,6 +24,7 @@ import re
 import numpy as np
 
 from .. import limits
+from . import common
 from .common import UserError
 
 TRACE_FILE = "traces.csv"
@@ -139,13 +140,8 @@ def parse_formats(flag: str, text: str) -> tuple[str, ...]:
 
 
 def check_scipy(flag: str) -> None:
-    """.mat output needs scipy (the [test] extra; gimbal_jax does not depend on it)."""
-    try:
-        import scipy.io  # noqa: F401
-    except ImportError:
-        raise UserError(f"{flag}: writing a MATLAB .mat needs scipy, which is not "
-                        f"installed (pip install scipy, or the CSV: MATLAB reads it with "
-                        f"readtable)") from None
+    """.mat traces need scipy (``common.check_scipy``); the way out is the CSV."""
+    common.check_scipy(flag, "the CSV: MATLAB reads it with readtable")
 
 
 def _rates_that_work(control_hz: float, ik_every: int, n_steps: int) -> str:
