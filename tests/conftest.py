@@ -11,8 +11,52 @@ from __future__ import annotations
 import contextlib
 import os
 import pathlib
+import subprocess
+import sys
 
-import jax
+#: The suite compiles with XLA CPU's elemental emitters, not its (default) fusion
+#: emitters: the same programs compile ~35 % faster (the stabilised hybrid's closed loop
+#: 7.4 → 4.8 s, one eager primitive 21 → 14 ms; the whole suite 667 → 502 s of pytest,
+#: 1,244 → 916 CPU-s, measured on the 2-core box), and run as fast.  The codegen moves
+#: float results by round-off only (float32 closed-loop means by < 0.3 %: encoder counts
+#: that flip), which no test depends on, as none may on the device (a GPU's codegen
+#: differs likewise).  The end-to-end tests of what a user runs take it out again
+#: (:func:`default_codegen_env`: test_packaging's wheel, test_readme_api), and so does
+#: GJX_TEST_DEFAULT_CODEGEN=1 for the whole run.  Set only where the installed XLA knows
+#: the flag (XLA aborts on an unknown one): probed once, in a subprocess; the xdist
+#: workers and the commands the tests start inherit it through XLA_FLAGS.
+FAST_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
+
+
+def _fast_compile_flags() -> None:
+    flags = os.environ.get("XLA_FLAGS", "")
+    if FAST_COMPILE_FLAG.split("=")[0] in flags or os.environ.get("GJX_TEST_DEFAULT_CODEGEN"):
+        return   # set already (an xdist worker inherits the controller's), or not wanted
+    with_flag = (flags + " " + FAST_COMPILE_FLAG).strip()
+    try:
+        probe = subprocess.run(
+            [sys.executable, "-c", "import jax.numpy as jnp; jnp.zeros(1).block_until_ready()"],
+            env=dict(os.environ, XLA_FLAGS=with_flag, JAX_PLATFORMS="cpu"),
+            capture_output=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired):
+        return
+    if probe.returncode == 0:
+        os.environ["XLA_FLAGS"] = with_flag
+
+
+def default_codegen_env(env: dict) -> dict:
+    """``env`` (a subprocess environment) with :data:`FAST_COMPILE_FLAG` taken out of
+    XLA_FLAGS: XLA's default codegen, as a user's command compiles."""
+    flags = " ".join(f for f in env.get("XLA_FLAGS", "").split() if f != FAST_COMPILE_FLAG)
+    out = dict(env, XLA_FLAGS=flags)
+    if not flags:
+        del out["XLA_FLAGS"]
+    return out
+
+
+_fast_compile_flags()   # before JAX's first computation, which reads XLA_FLAGS
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

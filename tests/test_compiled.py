@@ -33,3 +33,25 @@ def test_batch_runner_and_solvers_share_it():
     assert batched_solve(s) is batched_solve(s)
     assert any(k[0] == "solve_batch" for k in compiled._PROGRAMS)
     assert np.all([isinstance(k, tuple) for k in compiled._PROGRAMS])
+
+
+def test_the_suite_compiles_with_the_fast_flag_and_user_runs_without_it():
+    """tests/conftest.py: this process (an xdist worker or the one process) compiles with
+    FAST_COMPILE_FLAG where the installed XLA knows it; default_codegen_env takes exactly
+    that flag out of a subprocess's XLA_FLAGS and keeps the others."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import FAST_COMPILE_FLAG, default_codegen_env
+
+    if not os.environ.get("GJX_TEST_DEFAULT_CODEGEN"):
+        probe = subprocess.run([sys.executable, "-c", "import jax.numpy as j; j.zeros(1)"],
+                               env=dict(os.environ, XLA_FLAGS=FAST_COMPILE_FLAG),
+                               capture_output=True, timeout=120)
+        assert (FAST_COMPILE_FLAG in os.environ.get("XLA_FLAGS", "").split()) == \
+            (probe.returncode == 0), probe.stderr[-500:]
+    env = {"XLA_FLAGS": f"--xla_a=1 {FAST_COMPILE_FLAG} --xla_b=2", "X": "y"}
+    assert default_codegen_env(env) == {"XLA_FLAGS": "--xla_a=1 --xla_b=2", "X": "y"}
+    assert "XLA_FLAGS" not in default_codegen_env({"XLA_FLAGS": FAST_COMPILE_FLAG})
+    assert env["XLA_FLAGS"].count(FAST_COMPILE_FLAG) == 1   # the input is not changed

@@ -10,7 +10,7 @@ import zipfile
 
 import pytest
 
-from conftest import REPO
+from conftest import REPO, default_codegen_env
 from gimbal_jax import base as common
 
 
@@ -71,7 +71,7 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
                     str(wheel)], check=True, timeout=300)
     run = tmp_path / "elsewhere"
     run.mkdir()
-    env = dict(os.environ, GIMBAL_JAX_NO_CACHE="1")
+    env = default_codegen_env(dict(os.environ, GIMBAL_JAX_NO_CACHE="1"))   # as a user's
     env.pop("PYTHONPATH", None)
     cli = [str(py), "-m", "gimbal_jax.cli.main"]
 

@@ -1,5 +1,5 @@
-"""The README's Python API example runs as written (a fresh interpreter, float32 as a user
-gets it, from a folder outside the checkout)."""
+"""The README's Python API example runs as written (a fresh interpreter, float32 and XLA's
+default codegen as a user gets them, from a folder outside the checkout)."""
 from __future__ import annotations
 
 import os
@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from conftest import REPO
+from conftest import REPO, default_codegen_env
 
 
 def api_blocks() -> list[str]:
@@ -30,7 +30,7 @@ def test_readme_has_the_api_example():
 @pytest.mark.slow
 def test_readme_api_example_runs(tmp_path):
     code = "\n".join(api_blocks())
-    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    env = default_codegen_env({k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"})
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
