@@ -44,6 +44,13 @@ def _fast_compile_flags() -> None:
         os.environ["XLA_FLAGS"] = with_flag
 
 
+def fast_compile_flags() -> str:
+    """The XLA_FLAGS a subprocess that sets its own flags adds to keep the suite's
+    codegen: :data:`FAST_COMPILE_FLAG` where this run uses it, else ''."""
+    return FAST_COMPILE_FLAG if FAST_COMPILE_FLAG in os.environ.get("XLA_FLAGS", "").split() \
+        else ""
+
+
 def default_codegen_env(env: dict) -> dict:
     """``env`` (a subprocess environment) with :data:`FAST_COMPILE_FLAG` taken out of
     XLA_FLAGS: XLA's default codegen, as a user's command compiles."""

@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import REPO, TINY_SWEEP_SPEC, assert_one_line_error
+from conftest import REPO, TINY_SWEEP_SPEC, assert_one_line_error, fast_compile_flags
 from gimbal_jax.experiments import distributed
 
 SPEC = TINY_SWEEP_SPEC
@@ -31,7 +31,7 @@ def _free_port() -> int:
 
 def _env(cache=None, **extra):
     env = dict(os.environ, GIMBAL_JAX_NO_CACHE="1", GIMBAL_JAX_HOST_DEVICES="1",
-               XLA_FLAGS="", **extra)
+               XLA_FLAGS=fast_compile_flags(), **extra)   # no inherited device count
     if cache is not None:   # a test-private persistent compilation cache
         del env["GIMBAL_JAX_NO_CACHE"]
         env["GIMBAL_JAX_CACHE_DIR"] = str(cache)

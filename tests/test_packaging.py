@@ -35,7 +35,8 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     closed-loop program to compile, minutes of the suite — and the error budget's
     spec from inside the package; the stabilised half, the moving-base section — its
     sweeps and isolation runs alone are ~4 CPU-minutes of compilation — and 8 s runs are
-    not run here)."""
+    not run here).  The commands a user types compile with XLA's default codegen, the
+    reproduce pipeline with the suite's (docs/conventions.md#compilation)."""
     whl = tmp_path / "whl"
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "-w", str(whl), "--no-deps",
                     "-q"], check=True, timeout=300)
@@ -71,8 +72,9 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
                     str(wheel)], check=True, timeout=300)
     run = tmp_path / "elsewhere"
     run.mkdir()
-    env = default_codegen_env(dict(os.environ, GIMBAL_JAX_NO_CACHE="1"))   # as a user's
-    env.pop("PYTHONPATH", None)
+    fast = dict(os.environ, GIMBAL_JAX_NO_CACHE="1")
+    fast.pop("PYTHONPATH", None)
+    env = default_codegen_env(fast)   # the commands a user types: XLA's default codegen
     cli = [str(py), "-m", "gimbal_jax.cli.main"]
 
     def gj(*args, timeout=300):
@@ -95,8 +97,8 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
                                   "--no-stabilised", "--no-moving-base", "--no-claim-studies",
                                   "--duration", "0.2",
                                   "--out", str(run / "paper")],
-                           cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                           text=True)
+                           cwd=run, env=fast, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)   # the pipeline from the wheel's files: the suite's codegen
     try:
         assert "ok" in gj("solve", "--solver", "hybrid")
         assert "los_error_deg.mean" in gj("simulate", "--solver", "hybrid", "--seeds", "2",

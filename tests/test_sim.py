@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from conftest import CONFIGS, REPO
+from conftest import CONFIGS, REPO, fast_compile_flags
 from gimbal_jax.config import load_config
 from gimbal_jax.model.plant import plant_model_from_config
 from gimbal_jax.sim import SimSpec, make_cases, run_batch, simulate
@@ -193,7 +193,8 @@ def device_runs(tmp_path_factory):
     procs = {}
     try:
         for n, chunks in DEVICE_RUNS.items():
-            env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}",
+            env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n} "
+                       + fast_compile_flags(),
                        JAX_PLATFORMS="cpu", GIMBAL_JAX_NO_CACHE="1",
                        PYTHONPATH=os.pathsep.join(
                            [str(REPO)] + [x for x in [os.environ.get("PYTHONPATH")] if x]))
