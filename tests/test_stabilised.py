@@ -217,7 +217,8 @@ def test_tune_starts_from_an_unstable_loop_and_a_nan_loss_stops_with_its_step(tm
     data = yaml.safe_load(open(STAB_CFG))
     data["controller"]["gains"]["kp_rate"] = 200000.0
     cfg.write_text(yaml.safe_dump(data))
-    spec = _spec(tmp_path, f"base_config: {cfg}\noptimizer: {{steps: 3}}\n")
+    spec = _spec(tmp_path, f"base_config: {cfg}\noptimizer: {{steps: 3}}\n"
+                         "objective: {uncertainty: 0.0}\n")   # the nominal plant alone
     rc, _, err = _main(["tune", spec, "--out", str(tmp_path / "o"), "--no-validate"], capsys)
     assert rc == 0, err
     h = json.load(open(tmp_path / "o" / "history.json"))
