@@ -17,8 +17,9 @@ import sys
 #: The suite compiles with XLA CPU's elemental emitters, not its (default) fusion
 #: emitters: the same programs compile ~35 % faster (the stabilised hybrid's closed loop
 #: 7.4 → 4.8 s, one eager primitive 21 → 14 ms; the whole suite, every test on it, 667
-#: → 502 s of pytest and 1,244 → 916 CPU-s; `bash .ci/run` in a fresh clone 662 → 533–556 s
-#: of pytest — measured on the 2-core box), and run as fast.  The codegen moves
+#: → 502 s of pytest and 1,244 → 916 CPU-s; `bash .ci/run` in fresh clones, before and
+#: after back to back, 861 → 654 s of pytest — measured on the 2-core box), and run as
+#: fast.  The codegen moves
 #: float results by round-off only (float32 closed-loop means by < 0.3 %: encoder counts
 #: that flip), which no test depends on, as none may on the device (a GPU's codegen
 #: differs likewise).  The end-to-end tests of what a user runs take it out again
