@@ -19,8 +19,7 @@ import sys
 #: 7.4 → 4.8 s, one eager primitive 21 → 14 ms; the whole suite, every test on it, 667
 #: → 502 s of pytest and 1,244 → 916 CPU-s; `bash .ci/run` in fresh clones, before and
 #: after back to back, 861 → 654 s of pytest — measured on the 2-core box), and run as
-#: fast.  The codegen moves
-#: float results by round-off only (float32 closed-loop means by < 0.3 %: encoder counts
+#: fast.  The codegen moves float results by round-off only (float32 closed-loop means by < 0.3 %: encoder counts
 #: that flip), which no test depends on, as none may on the device (a GPU's codegen
 #: differs likewise).  The end-to-end tests of what a user runs take it out again
 #: (:func:`default_codegen_env`: test_packaging's wheel, test_readme_api), and so does
@@ -30,19 +29,25 @@ import sys
 FAST_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
 
 
+def xla_accepts(flags: str) -> bool:
+    """Whether a fresh interpreter's XLA starts with XLA_FLAGS = ``flags`` (it aborts on
+    a flag it does not know)."""
+    try:
+        probe = subprocess.run(
+            [sys.executable, "-c", "import jax.numpy as jnp; jnp.zeros(1).block_until_ready()"],
+            env=dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu"),
+            capture_output=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return probe.returncode == 0
+
+
 def _fast_compile_flags() -> None:
     flags = os.environ.get("XLA_FLAGS", "")
     if FAST_COMPILE_FLAG.split("=")[0] in flags or os.environ.get("GJX_TEST_DEFAULT_CODEGEN"):
         return   # set already (an xdist worker inherits the controller's), or not wanted
     with_flag = (flags + " " + FAST_COMPILE_FLAG).strip()
-    try:
-        probe = subprocess.run(
-            [sys.executable, "-c", "import jax.numpy as jnp; jnp.zeros(1).block_until_ready()"],
-            env=dict(os.environ, XLA_FLAGS=with_flag, JAX_PLATFORMS="cpu"),
-            capture_output=True, timeout=120)
-    except (OSError, subprocess.TimeoutExpired):
-        return
-    if probe.returncode == 0:
+    if xla_accepts(with_flag):
         os.environ["XLA_FLAGS"] = with_flag
 
 

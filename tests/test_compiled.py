@@ -40,17 +40,12 @@ def test_the_suite_compiles_with_the_fast_flag_and_user_runs_without_it():
     FAST_COMPILE_FLAG where the installed XLA knows it; default_codegen_env takes exactly
     that flag out of a subprocess's XLA_FLAGS and keeps the others."""
     import os
-    import subprocess
-    import sys
 
-    from conftest import FAST_COMPILE_FLAG, default_codegen_env
+    from conftest import FAST_COMPILE_FLAG, default_codegen_env, xla_accepts
 
     if not os.environ.get("GJX_TEST_DEFAULT_CODEGEN"):
-        probe = subprocess.run([sys.executable, "-c", "import jax.numpy as j; j.zeros(1)"],
-                               env=dict(os.environ, XLA_FLAGS=FAST_COMPILE_FLAG),
-                               capture_output=True, timeout=120)
         assert (FAST_COMPILE_FLAG in os.environ.get("XLA_FLAGS", "").split()) == \
-            (probe.returncode == 0), probe.stderr[-500:]
+            xla_accepts(FAST_COMPILE_FLAG)
     env = {"XLA_FLAGS": f"--xla_a=1 {FAST_COMPILE_FLAG} --xla_b=2", "X": "y"}
     assert default_codegen_env(env) == {"XLA_FLAGS": "--xla_a=1 --xla_b=2", "X": "y"}
     assert "XLA_FLAGS" not in default_codegen_env({"XLA_FLAGS": FAST_COMPILE_FLAG})
