@@ -912,36 +912,83 @@ def test_host_side_modules_know_the_device_only_through_the_protocol():
                 assert not any("twin" in m for m in mods), (name, mods)
 
 
-def test_server_finishes_a_frame_it_began_while_the_host_reads():
-    """A frame the pty took only in part (the host behind in its reads) is finished in
-    the same flush as soon as the host reads on, not a period later: a tail that waits
-    past the host's inter-byte timeout makes it drop a frame written intact (seen under
-    CI load in test_fault_injection_keeps_tracking_and_loses_no_valid_sample)."""
+def _pipe_server(r_w, frame, seq):
+    """A VirtualDevice whose port is the write end of a pipe and whose transport holds one
+    frame (``seq``: its intact telemetry number), for :meth:`VirtualDevice._flush`."""
     import fcntl
-    import threading
     import types
 
     from gimbal_jax.hil.server import VirtualDevice
+    from gimbal_jax.hil.transport import DeviceStats
 
-    r, w = os.pipe()
+    r, w = r_w
+    fcntl.fcntl(w, 1031, 4096)                          # F_SETPIPE_SZ: a pty-sized buffer
+    os.set_blocking(w, False)
+    queue = [[(frame, seq)]]
+    dev = object.__new__(VirtualDevice)
+    dev.pending, dev.frames, dev.master, dev.stats = b"", [], w, DeviceStats()
+    dev.tx = types.SimpleNamespace(take_frames=lambda now, limit: queue.pop() if queue else [])
+    return dev
+
+
+def _reader(r, got, size, after_s):
+    import threading
+
+    def host():
+        time.sleep(after_s)
+        while len(got) < size:
+            got.extend(os.read(r, 65536))
+    t = threading.Thread(target=host)
+    t.start()
+    return t
+
+
+def test_server_finishes_a_frame_it_began_while_the_host_reads(monkeypatch):
+    """A frame the pty took only in part (the host behind in its reads) is finished in
+    the same flush as soon as the host reads on, not a period later: a tail that waits
+    past the host's inter-byte timeout makes it drop a frame written intact (seen under
+    CI load in test_fault_injection_keeps_tracking_and_loses_no_valid_sample).  The wait
+    is widened here so that a loaded machine's scheduling cannot end it first; the
+    window itself is half the host's timeout."""
+    from gimbal_jax.hil import server, timing
+
+    assert server._FINISH_FRAME_S == timing.INTER_BYTE_TIMEOUT_S / 2
+    monkeypatch.setattr(server, "_FINISH_FRAME_S", 30.0)
+    pipe = os.pipe()
     try:
-        fcntl.fcntl(w, 1031, 4096)                      # F_SETPIPE_SZ: a pty-sized buffer
-        os.set_blocking(w, False)
         frame = bytes(range(256)) * 24                   # 6,144 bytes: more than fits
-        tx = types.SimpleNamespace(take=lambda now, limit: frame)
-        dev = types.SimpleNamespace(pending=b"", tx=tx, master=w)
-        got = bytearray()
-
-        def host():                                      # reads 1 ms after the flush began
-            time.sleep(0.001)
-            while len(got) < len(frame):
-                got.extend(os.read(r, 65536))
-
-        t = threading.Thread(target=host)
-        t.start()
-        VirtualDevice._flush(dev, 0.0)
-        t.join(timeout=5)
+        dev, got = _pipe_server(pipe, frame, 7), bytearray()
+        t = _reader(pipe[0], got, len(frame), 0.001)     # reads 1 ms after the flush began
+        server.VirtualDevice._flush(dev, 0.0)
+        t.join(timeout=30)
         assert dev.pending == b"" and bytes(got) == frame
+        assert dev.stats.intact_telemetry_runs == [[7, 7]] and dev.stats.stalled_telemetry == 0
     finally:
-        os.close(r)
-        os.close(w)
+        os.close(pipe[0])
+        os.close(pipe[1])
+
+
+def test_a_frame_whose_tail_waited_past_the_window_is_stalled_not_intact():
+    """The host reads only 50 ms after the flush began: the server gives up after
+    _FINISH_FRAME_S, the tail goes out at the next flush, and the frame (bytes intact,
+    but late enough for a receiver to drop it) is counted stalled, not intact — so the
+    fault-injection test's "every intact sample is logged" asks nothing of the host that
+    the device's own timing broke."""
+    from gimbal_jax.hil import server
+
+    pipe = os.pipe()
+    try:
+        frame = bytes(range(256)) * 24
+        dev, got = _pipe_server(pipe, frame, 7), bytearray()
+        t = _reader(pipe[0], got, len(frame), 0.05)
+        server.VirtualDevice._flush(dev, 0.0)
+        assert 0 < len(dev.pending) < len(frame)         # gave up on a full port
+        while t.is_alive() and len(got) < len(frame) - len(dev.pending):
+            time.sleep(0.005)
+        server.VirtualDevice._flush(dev, 0.0)            # the next period: the tail
+        t.join(timeout=30)
+        assert bytes(got) == frame and dev.pending == b""
+        assert dev.stats.intact_telemetry_runs == [] and dev.stats.stalled_telemetry == 1
+    finally:
+        os.close(pipe[0])
+        os.close(pipe[1])

@@ -28,8 +28,20 @@ __all__ = ["DeviceStats", "Faults", "VirtualDevice", "write_stats"]
 #: ahead of the new, and ahead of INFO)
 _WRITE_CHUNK = 1024
 #: s the server waits for the port to take the rest of a frame it has begun writing
-#: (half the receiver's inter-byte timeout, which would drop the frame)
+#: (half the receiver's inter-byte timeout, which would drop the frame); a telemetry frame
+#: whose last byte went out later than this after its first is counted stalled, not intact
+#: (the receiver read its head no earlier than it was written, so a frame finished within
+#: this window cannot have met the host's timeout)
 _FINISH_FRAME_S = T.INTER_BYTE_TIMEOUT_S / 2
+
+
+class _Frame:
+    """A frame of the server's pending bytes: bytes not yet written, its intact telemetry
+    sequence number (or None), when its first byte went out (perf_counter s)."""
+    __slots__ = ("left", "seq", "t_first")
+
+    def __init__(self, size: int, seq):
+        self.left, self.seq, self.t_first = size, seq, None
 #: lag behind real time (s) caught up by back-to-back control periods; beyond it the
 #: periods are skipped.  Half the stale age: a starved virtual device never looks stale
 _CATCH_UP_S = 0.02
@@ -60,6 +72,7 @@ class VirtualDevice:
         self.max_s = max_s
         self.master = self.slave = None
         self.pending = b""
+        self.frames: list[_Frame] = []   # the frames of ``pending``, in order
         self._stop = False
 
     # ---------------------------------------------------------------- port
@@ -87,6 +100,7 @@ class VirtualDevice:
         self.master = self.slave = None
         self.tx.clear_queues()
         self.pending = b""
+        self.frames = []
         if self.link and os.path.lexists(self.link):
             try:
                 os.unlink(self.link)
@@ -99,7 +113,9 @@ class VirtualDevice:
     # ---------------------------------------------------------------- i/o
     def _flush(self, now):
         if not self.pending:
-            self.pending = self.tx.take(now, _WRITE_CHUNK)
+            taken = self.tx.take_frames(now, _WRITE_CHUNK)
+            self.pending = b"".join(data for data, _ in taken)
+            self.frames = [_Frame(len(data), seq) for data, seq in taken]
         t_end = None
         while self.pending:
             try:
@@ -107,6 +123,8 @@ class VirtualDevice:
             except (BlockingIOError, InterruptedError):
                 k = 0
             self.pending = self.pending[k:]
+            if k:
+                self._written(k, time.perf_counter())
             if not self.pending or (k == 0 and t_end is None):
                 return   # all out, or nothing begun: the rest waits for the next period
             # part of a frame is out (the port was full: a host behind in its reads): its
@@ -122,6 +140,28 @@ class VirtualDevice:
                 select.select([], [self.master], [], left)
             except (OSError, ValueError):
                 return
+
+    def _written(self, k: int, t: float):
+        """``k`` more bytes of ``pending`` went out at ``t``: the telemetry frames they
+        complete count intact, or stalled where their bytes spanned over _FINISH_FRAME_S."""
+        done = 0
+        for f in self.frames:
+            if not k:
+                break
+            if f.t_first is None:
+                f.t_first = t
+            m = min(k, f.left)
+            f.left -= m
+            k -= m
+            if f.left:
+                break
+            done += 1
+            if f.seq is not None:
+                if t - f.t_first <= _FINISH_FRAME_S:
+                    self.stats.add_intact(f.seq)
+                else:
+                    self.stats.stalled_telemetry += 1
+        del self.frames[:done]
 
     def _receive(self, now):
         while True:

@@ -96,7 +96,13 @@ class DeviceStats:
     disconnects: int = 0
     resets: int = 0
     wall_s: float = 0.0
-    #: unwrapped sequence numbers of telemetry frames written intact, as [first, last] runs
+    #: telemetry frames written with their bytes intact but a pause inside the frame longer
+    #: than a receiver may wait (a starved device process, or a host too far behind in its
+    #: reads for the server to wait out, hil/server.py): a host may drop them by its
+    #: inter-byte timeout, so they are not counted intact
+    stalled_telemetry: int = 0
+    #: unwrapped sequence numbers of telemetry frames written intact (and, from the pty
+    #: server, in time), as [first, last] runs
     intact_telemetry_runs: list = field(default_factory=list)
 
     def add_intact(self, seq: int):
@@ -329,15 +335,26 @@ class DeviceTransport:
         self._prev_tail = tail
         return data, intact
 
-    def take(self, now: float, limit: int | None = None) -> bytes:
-        """The released bytes to write now, control lane first, at most ``limit``."""
+    def take_frames(self, now: float, limit: int | None = None) -> list[tuple[bytes, int | None]]:
+        """The released frames to write now, control lane first, ``limit`` bytes at most
+        (the last frame may pass it): (bytes, the unwrapped sequence number of an intact
+        telemetry frame or None).  The caller counts a frame intact once it is written
+        (``stats.add_intact``)."""
         if self._t(now) < self._silent_until:
-            return b""
-        out = bytearray()
+            return []
+        out, size = [], 0
         for lane in (self.control, self.telemetry, self.delay_line):
-            while lane and lane[0][0] <= now and (limit is None or len(out) < limit):
+            while lane and lane[0][0] <= now and (limit is None or size < limit):
                 _, data, tel = lane.popleft()
-                out += data
-                if tel is not None:
-                    self.stats.add_intact(tel)
-        return bytes(out)
+                out.append((data, tel))
+                size += len(data)
+        return out
+
+    def take(self, now: float, limit: int | None = None) -> bytes:
+        """The released bytes to write now, control lane first, at most ``limit``; their
+        intact telemetry counted as written (an in-process link delivers them at once)."""
+        frames = self.take_frames(now, limit)
+        for _, tel in frames:
+            if tel is not None:
+                self.stats.add_intact(tel)
+        return b"".join(data for data, _ in frames)
