@@ -15,7 +15,7 @@ import pytest
 from conftest import CONFIGS, REPO, fast_compile_flags
 from gimbal_jax.config import load_config
 from gimbal_jax.model.plant import plant_model_from_config
-from gimbal_jax.sim import SimSpec, make_cases, run_batch, simulate
+from gimbal_jax.sim import SimSpec, make_cases, run_batch
 from gimbal_jax.sim.disturbances import disturbance_torque
 from gimbal_jax.solvers import get_solver
 

@@ -194,7 +194,7 @@ def test_states_are_namedtuples(chain64, lanes):
 
 def test_hybrid_composes_fabrik_and_de(chain64, lanes, replay):
     """The hybrid's seed is FABRIK's solve, and its step is DE's step."""
-    hybrid, fabrik = get_solver("hybrid"), get_solver("fabrik")
+    hybrid = get_solver("hybrid")
     de = get_solver("de")
     targets, q_prev, keys = lanes
     params = hybrid.default_params()

@@ -7,7 +7,6 @@ import json
 import math
 import pathlib
 
-import numpy as np
 import pytest
 
 from gimbal_jax.hil import protocol as pr

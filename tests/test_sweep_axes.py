@@ -4,8 +4,6 @@
 tables and NumPy."""
 from __future__ import annotations
 
-import copy
-import io
 import json
 import math
 
@@ -55,7 +53,7 @@ def test_every_plant_key_of_the_table_sets_exactly_its_fields():
     from gimbal_jax.experiments.spec import CONFIG_AXES
 
     data = read_yaml(BASE)
-    base_cfg = _config_with(data, [])
+    _config_with(data, [])   # the base config itself loads
     checked = 0
     # keys whose value is not a number to halve, and keys that act only with another set
     values = {"plant.base_motion.kind": "multirotor", "plant.structural_mode.present": True}

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..config.schema import ConfigError
-from .spec import CASE_KEYS, CONFIG_AXES, CONFIG_ROOTS, DEPRECATED, SIM_KEYS, SweepSpec
+from .spec import CASE_KEYS, CONFIG_AXES, CONFIG_ROOTS, SIM_KEYS, SweepSpec
 
 
 @dataclasses.dataclass

@@ -9,11 +9,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..components import controller as _shared
-from ..components.controller import ControllerState, Gains  # noqa: F401
+from ..components.controller import ControllerState, Gains
 from ..components.predictor import PredictorParams, predictor_index, PREDICTORS
-from ..components.stabilised import StabGains, StabState  # noqa: F401
-
-from ..names import CONTROLLER_KINDS as KINDS  # noqa: E402
+from ..components.stabilised import StabGains
 
 
 def default_gains(n_joints: int = 2, dtype=None) -> Gains:

@@ -33,7 +33,8 @@ from ..solvers.base import Problem
 from ..solvers.rng import lane_seed, normal
 from ..components import predictor as pred
 from ..components.stabilised import stab_init, stab_step
-from .controller import KINDS, controller_init, controller_step
+from ..names import CONTROLLER_KINDS as KINDS
+from .controller import controller_init, controller_step
 from .disturbances import WINDOW_S, disturbance_torque
 from .sensing import AuxSensors, AuxState
 from .metrics import (RECOVERY_DEG, S3_WATCH_S, START_S, reversal_metrics, reversal_step,
