@@ -507,8 +507,10 @@ def run_device_cmd(args) -> int:
             write_stats(args.stats, dev.stats, fw)
     print(f"virtual-device: {stats.ticks} ticks in {stats.wall_s:.2f} s "
           f"({stats.ticks / max(stats.wall_s, 1e-9):.0f}/s), {stats.telemetry_sent} telemetry "
-          f"frames, {stats.corrupted_frames} corrupted, {stats.dropped_bytes} bytes dropped",
-          file=sys.stderr)
+          f"frames, {stats.corrupted_frames} corrupted, {stats.dropped_bytes} bytes dropped"
+          + (f", {stats.stalled_telemetry} stalled (a pause inside the frame past the host's "
+             f"wait: this process starved of CPU, or the host far behind)"
+             if stats.stalled_telemetry else ""), file=sys.stderr)
     return 0
 
 
