@@ -518,7 +518,9 @@ def tiny_sweep_folder(tmp_path_factory) -> pathlib.Path:
 # --- opt-in profile of where the suite's time goes (issue 24: suite time) -------------
 #: ``GJX_TEST_PROFILE=FILE python -m pytest ...`` appends one JSON line per test to FILE
 #: (each xdist worker appends its own lines): its file and name, wall seconds, CPU
-#: seconds of this process, and the number and total seconds of XLA backend compiles
+#: seconds of this process and of the subprocesses it started and waited for
+#: (``child_cpu_s``: the commands, compilers and emulators a test runs; getrusage's
+#: RUSAGE_CHILDREN), and the number and total seconds of XLA backend compiles
 #: inside it (JAX's backend-compile event).  ``python tests/profile_report.py FILE`` sums
 #: it per file, and per call site of the compiles (the innermost ``gimbal_jax`` frame, or
 #: the test's own line when the compile starts in the test: ``sites``, seconds per site).
@@ -557,11 +559,20 @@ if _PROFILE_FILE:
 
         n0, s0 = _PROFILE_COMPILE["n"], _PROFILE_COMPILE["s"]
         _PROFILE_COMPILE["sites"] = {}
-        w0, c0 = time.perf_counter(), time.process_time()
+        def children():
+            try:
+                import resource
+            except ImportError:            # Windows: no getrusage
+                return 0.0
+            r = resource.getrusage(resource.RUSAGE_CHILDREN)
+            return r.ru_utime + r.ru_stime
+
+        w0, c0, k0 = time.perf_counter(), time.process_time(), children()
         yield
         row = {"file": item.path.name, "test": item.name,
                "wall_s": round(time.perf_counter() - w0, 3),
                "cpu_s": round(time.process_time() - c0, 3),
+               "child_cpu_s": round(children() - k0, 3),
                "compiles": _PROFILE_COMPILE["n"] - n0,
                "compile_s": round(_PROFILE_COMPILE["s"] - s0, 3),
                "worker": os.environ.get("PYTEST_XDIST_WORKER", ""),

@@ -3,9 +3,10 @@
     GJX_TEST_PROFILE=/tmp/prof.jsonl python -m pytest -q
     python tests/profile_report.py /tmp/prof.jsonl [--tests 20]
 
-Columns: wall and CPU seconds of the tests' own process (subprocesses they start are
-in wall only), XLA compiles and their seconds; then the slowest single tests, then the
-call sites whose compiles cost the most (summed over tests)."""
+Columns: wall and CPU seconds of the tests' own process, CPU seconds of the subprocesses
+they started and waited for (commands, compilers, emulators; profiles that record it), XLA
+compiles and their seconds; then the slowest single tests, then the call sites whose
+compiles cost the most (summed over tests)."""
 from __future__ import annotations
 
 import argparse
@@ -21,22 +22,24 @@ def main(argv=None) -> int:
                     help="heaviest compile call sites to list (profiles that record them)")
     args = ap.parse_args(argv)
     rows = [json.loads(line) for line in open(args.file) if line.strip()]
-    per = collections.defaultdict(lambda: [0, 0.0, 0.0, 0, 0.0])
+    per = collections.defaultdict(lambda: [0, 0.0, 0.0, 0.0, 0, 0.0])
     for r in rows:
         p = per[r["file"]]
         p[0] += 1
         p[1] += r["wall_s"]
         p[2] += r["cpu_s"]
-        p[3] += r["compiles"]
-        p[4] += r["compile_s"]
-    tot = [sum(p[i] for p in per.values()) for i in range(5)]
-    print(f"{'file':40s} {'tests':>5s} {'wall s':>8s} {'cpu s':>8s} {'compiles':>8s} {'compile s':>9s}")
-    for name, p in sorted(per.items(), key=lambda kv: -kv[1][1]):
-        print(f"{name:40s} {p[0]:5d} {p[1]:8.1f} {p[2]:8.1f} {p[3]:8d} {p[4]:9.1f}")
-    print(f"{'total':40s} {tot[0]:5d} {tot[1]:8.1f} {tot[2]:8.1f} {tot[3]:8d} {tot[4]:9.1f}")
+        p[3] += r.get("child_cpu_s", 0.0)
+        p[4] += r["compiles"]
+        p[5] += r["compile_s"]
+    tot = [sum(p[i] for p in per.values()) for i in range(6)]
+    print(f"{'file':40s} {'tests':>5s} {'wall s':>8s} {'cpu s':>8s} {'child s':>8s} "
+          f"{'compiles':>8s} {'compile s':>9s}")
+    for name, p in [*sorted(per.items(), key=lambda kv: -kv[1][1]), ("total", tot)]:
+        print(f"{name:40s} {p[0]:5d} {p[1]:8.1f} {p[2]:8.1f} {p[3]:8.1f} {p[4]:8d} {p[5]:9.1f}")
     print()
     for r in sorted(rows, key=lambda r: -r["wall_s"])[:args.tests]:
-        print(f"{r['wall_s']:7.1f} s {r['cpu_s']:7.1f} cpu {r['compiles']:4d} compiles "
+        print(f"{r['wall_s']:7.1f} s {r['cpu_s']:7.1f} cpu {r.get('child_cpu_s', 0.0):6.1f} child "
+              f"{r['compiles']:4d} compiles "
               f"{r['compile_s']:6.1f} s  {r['file']}::{r['test']}")
     sites = collections.defaultdict(lambda: [0.0, 0])
     for r in rows:
