@@ -931,14 +931,24 @@ def _pipe_server(r_w, frame, seq):
     return dev
 
 
-def _reader(r, got, size, after_s):
+def _reader(r, got, size, after_s, go=None):
+    """A host thread reading ``size`` bytes into ``got``, ``after_s`` after the start (or
+    after the event ``go``)."""
     import threading
 
     def host():
+        if go is not None:
+            go.wait(30)
         time.sleep(after_s)
         while len(got) < size:
-            got.extend(os.read(r, 65536))
-    t = threading.Thread(target=host)
+            try:
+                data = os.read(r, 65536)
+            except OSError:                              # the test closed the pipe
+                return
+            if not data:
+                return
+            got.extend(data)
+    t = threading.Thread(target=host, daemon=True)
     t.start()
     return t
 
@@ -969,20 +979,23 @@ def test_server_finishes_a_frame_it_began_while_the_host_reads(monkeypatch):
 
 
 def test_a_frame_whose_tail_waited_past_the_window_is_stalled_not_intact():
-    """The host reads only 50 ms after the flush began: the server gives up after
-    _FINISH_FRAME_S, the tail goes out at the next flush, and the frame (bytes intact,
+    """The host reads only once the first flush has given up on the full port (after
+    _FINISH_FRAME_S): the tail goes out at the next flush, and the frame (bytes intact,
     but late enough for a receiver to drop it) is counted stalled, not intact — so the
     fault-injection test's "every intact sample is logged" asks nothing of the host that
     the device's own timing broke."""
+    import threading
+
     from gimbal_jax.hil import server
 
-    pipe = os.pipe()
+    pipe, go = os.pipe(), threading.Event()
     try:
         frame = bytes(range(256)) * 24
         dev, got = _pipe_server(pipe, frame, 7), bytearray()
-        t = _reader(pipe[0], got, len(frame), 0.05)
+        t = _reader(pipe[0], got, len(frame), 0.0, go)
         server.VirtualDevice._flush(dev, 0.0)
         assert 0 < len(dev.pending) < len(frame)         # gave up on a full port
+        go.set()
         while t.is_alive() and len(got) < len(frame) - len(dev.pending):
             time.sleep(0.005)
         server.VirtualDevice._flush(dev, 0.0)            # the next period: the tail
@@ -990,5 +1003,6 @@ def test_a_frame_whose_tail_waited_past_the_window_is_stalled_not_intact():
         assert bytes(got) == frame and dev.pending == b""
         assert dev.stats.intact_telemetry_runs == [] and dev.stats.stalled_telemetry == 1
     finally:
+        go.set()
         os.close(pipe[0])
         os.close(pipe[1])

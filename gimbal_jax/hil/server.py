@@ -34,6 +34,10 @@ _WRITE_CHUNK = 1024
 #: this window cannot have met the host's timeout)
 _FINISH_FRAME_S = T.INTER_BYTE_TIMEOUT_S / 2
 
+#: lag behind real time (s) caught up by back-to-back control periods; beyond it the
+#: periods are skipped.  Half the stale age: a starved virtual device never looks stale
+_CATCH_UP_S = 0.02
+
 
 class _Frame:
     """A frame of the server's pending bytes: bytes not yet written, its intact telemetry
@@ -42,9 +46,6 @@ class _Frame:
 
     def __init__(self, size: int, seq):
         self.left, self.seq, self.t_first = size, seq, None
-#: lag behind real time (s) caught up by back-to-back control periods; beyond it the
-#: periods are skipped.  Half the stale age: a starved virtual device never looks stale
-_CATCH_UP_S = 0.02
 
 
 class VirtualDevice:
