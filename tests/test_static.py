@@ -67,3 +67,33 @@ def test_constant_geometry_gives_the_traced_values_with_fewer_operations(chain64
     n_const = count(const.lower(q, qd).as_text(dialect="hlo"))
     n_traced = count(traced.lower(chain64, bodies_j, q, qd).as_text(dialect="hlo"))
     assert n_const < 0.6 * n_traced, (n_const, n_traced)
+
+
+def test_a_base_known_to_be_still_gives_the_same_linearisation_with_fewer_operations(chain64):
+    """ω_b = ω̇_b = 0 known at trace time (NumPy zeros: a fixed-base batch's shared leaves)
+    or traced: the same rigid-body linearisation bit for bit — only products with exact
+    zeros are left out (the base-rate columns of M_ext) — from a program with about half the
+    multiplications."""
+    bodies = Bodies(mass=np.array([0.35, 0.25]), com=np.array([[0.015, 0, 0.03],
+                                                               [0.005, 0, 0.002]]),
+                    inertia=np.stack([np.diag([6e-4, 5e-4, 4e-4]),
+                                      np.diag([1.5e-4, 2.5e-4, 2.5e-4])]))
+    q = jnp.array([[0.3, -0.2], [1.1, 0.7]])
+    qd = jnp.array([[0.5, -1.5], [2.0, 0.1]])
+    g = jnp.array([0.0, 0.0, -9.81])
+    zero = np.zeros(3)
+
+    def lin(q, qd, w, wd):
+        return jax.vmap(lambda a, b: rigid_linearisation(chain64, bodies, a, b, w, wd, g))(q, qd)
+
+    still = jax.jit(lambda q, qd: lin(q, qd, zero, zero))
+    traced = jax.jit(lin)
+    a, b = still(q, qd), traced(q, qd, jnp.asarray(zero), jnp.asarray(zero))
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    moving = traced(q, qd, jnp.array([0.01, -0.02, 0.03]), jnp.array([0.1, 0.0, -0.2]))
+    assert not np.array_equal(np.asarray(moving.bias), np.asarray(a.bias))  # ω_b does enter
+    count = lambda text: text.count(" multiply(")
+    n_still = count(still.lower(q, qd).as_text(dialect="hlo"))
+    n_traced = count(traced.lower(q, qd, zero, zero).as_text(dialect="hlo"))
+    assert n_still < 0.6 * n_traced, (n_still, n_traced)   # measured: 946 against 1,774

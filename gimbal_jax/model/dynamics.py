@@ -32,7 +32,7 @@ import jax.numpy as jnp
 
 from .chain import Chain
 from .geometry import _cross3, _dot, _forward_components, _mv
-from .static import barrier_traced, diff, mul, total
+from .static import barrier_traced, diff, is_zero, mul, total
 
 
 class Bodies(NamedTuple):
@@ -171,8 +171,10 @@ class RigidLinearisation(NamedTuple):
     gyroscopic: jnp.ndarray
 
 
-def _mass_gravity_components(chain: Chain, bodies: Bodies, q, gravity_base):
-    """(M_ext as a nested (n+3)×(n+3) list, G as an n list) in closed form.
+def _mass_gravity_components(chain: Chain, bodies: Bodies, q, gravity_base,
+                             base_columns: bool = True):
+    """(M_ext as a nested (n+3)×(n+3) list, G as an n list) in closed form; without
+    ``base_columns`` only the joint block M (n×n) of it.
 
     M_ext is the inertia of T in ξ = (q̇, ω_b): T = ½ ξᵀ M_ext ξ, with link k's
     COM velocity columns z_j × (c_k − p_j) (j ≤ k) and e_a × c_k (base rate a),
@@ -189,7 +191,7 @@ def _mass_gravity_components(chain: Chain, bodies: Bodies, q, gravity_base):
     p, R, z, c = barrier_traced(_link_components(chain, bodies, q))
     g = [gravity_base[a] for a in range(3)]
     e = [[1.0 if a == b else 0.0 for a in range(3)] for b in range(3)]
-    size = n + 3
+    size = n + 3 if base_columns else n
     M = [[0.0] * size for _ in range(size)]
     G = [0.0] * n
     for k in range(n):
@@ -198,7 +200,7 @@ def _mass_gravity_components(chain: Chain, bodies: Bodies, q, gravity_base):
             v_cols[j] = _cross3(z[j], [diff(c[k][a], p[j][a]) for a in range(3)])
             w_cols[j] = z[j]
             G[j] = diff(G[j], mul(bodies.mass[k], _dot(g, v_cols[j])))
-        for b in range(3):
+        for b in range(3 if base_columns else 0):
             v_cols[n + b] = _cross3(e[b], c[k])
             w_cols[n + b] = e[b]
         # angular columns in body axes: R_kᵀ w, then I_k (R_kᵀ w)
@@ -234,11 +236,17 @@ def rigid_linearisation(chain: Chain, bodies: Bodies, q, qd, omega_base, omega_b
     All sums are unrolled over the components (n ≤ 3).
     """
     n = chain.n_joints
-    size = n + 3
+    # a base known at trace time to be still (ω_b = ω̇_b = 0: the shared leaves of a
+    # fixed-base batch, model/static.py): every term of the base-rate columns of M_ext
+    # is a product with an exact zero, so only the joint block is formed — the same
+    # values with a fifth of the entries to differentiate (n = 2: 3 of 15)
+    still = is_zero(omega_base) and is_zero(omega_base_dot)
+    size = n if still else n + 3
     dtype = jnp.result_type(q.dtype, chain.origins.dtype)
 
     def f(qq):
-        M, G = _mass_gravity_components(chain, bodies, qq, gravity_base)
+        M, G = _mass_gravity_components(chain, bodies, qq, gravity_base,
+                                        base_columns=not still)
         return [[_full(x, qq) for x in row] for row in M], [_full(x, qq) for x in G]
 
     eye = jnp.eye(n, dtype=q.dtype)
@@ -246,22 +254,27 @@ def rigid_linearisation(chain: Chain, bodies: Bodies, q, qd, omega_base, omega_b
     Mx, G = jv[0][0]
     dMx = [[[jv[k][1][0][a][b] for k in range(n)] for b in range(size)] for a in range(size)]
     dG = [[jv[k][1][1][i] for k in range(n)] for i in range(n)]
-    xi = [qd[j] for j in range(n)] + [omega_base[b] for b in range(3)]
-    wbd = [omega_base_dot[b] for b in range(3)]
     v = [qd[j] for j in range(n)]
+    xi = v if still else v + [omega_base[b] for b in range(3)]
     bias = []
     for i in range(n):
         ddt = sum(v[k] * sum(dMx[i][b][k] * xi[b] for b in range(size)) for k in range(n))
         quad = sum(xi[a] * sum(dMx[a][b][i] * xi[b] for b in range(size)) for a in range(size))
-        base = sum(Mx[i][n + b] * wbd[b] for b in range(3))
-        bias.append(base + ddt - 0.5 * quad + G[i])
+        if still:
+            bias.append(ddt - 0.5 * quad + G[i])
+        else:
+            base = sum(Mx[i][n + b] * omega_base_dot[b] for b in range(3))
+            bias.append(base + ddt - 0.5 * quad + G[i])
     # E_ijk = ∂M_ij/∂q_k − ½ ∂M_jk/∂q_i (Christoffel form of the velocity terms)
     E = [[[dMx[i][j][k] - 0.5 * dMx[j][k][i] for k in range(n)] for j in range(n)]
          for i in range(n)]
     # q̇–ω_b cross terms: B_ik = Σ_b (∂M_{i,b}/∂q_k − ∂M_{k,b}/∂q_i) ω_b
-    wbk = [sum(dMx[i][n + b][k] * xi[n + b] for b in range(3)) for i in range(n)
-           for k in range(n)]
-    gyro = [[wbk[i * n + k] - wbk[k * n + i] for k in range(n)] for i in range(n)]
+    if still:
+        gyro = [[0.0] * n for _ in range(n)]
+    else:
+        wbk = [sum(dMx[i][n + b][k] * xi[n + b] for b in range(3)) for i in range(n)
+               for k in range(n)]
+        gyro = [[wbk[i * n + k] - wbk[k * n + i] for k in range(n)] for i in range(n)]
     cast = lambda x: _full(x, q).astype(dtype)
     tree = lambda x: jax.tree.map(cast, x)
     return RigidLinearisation(q0=tree([q[k] for k in range(n)]), qd0=tree(v),

@@ -367,7 +367,10 @@ def _so3_mul(A, B):
 def _linearise(model: PlantModel, state: PlantState, h, k0, r):
     """Rigid-body terms at the state (start of sub-step k0) for the next r sub-steps:
     base rate at the group's midpoint time, gravity in base axes at its start."""
-    wb, wbd = base_rate(model, state.t + (state.t_lo + (k0 + 0.5 * r) * h))
+    if is_zero(model.base_amplitude):   # a still base, known at trace time: exact zeros
+        wb = wbd = np.zeros(3, model.gravity.dtype)
+    else:
+        wb, wbd = base_rate(model, state.t + (state.t_lo + (k0 + 0.5 * r) * h))
     g_base = base_gravity(model, state.base_rotation,   # R_bᵀ g − a_b
                           state.t + (state.t_lo + (k0 + 0.5 * r) * h))
     return rigid_linearisation(model.chain, model.bodies, state.q, state.qd, wb, wbd, g_base)
