@@ -27,9 +27,11 @@ def test_shipped_files_resolve_in_the_checkout_and_in_the_package(monkeypatch):
 def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     """pip wheel → every shipped data file is in it (configs, sweeps, base profiles, the
     reference targets); installed in a fresh venv and run from another folder, with
-    defaults: `solve --solver hybrid`, `simulate --solver hybrid --seeds 2`, `export` (and
-    its --verify), `init` + a copied sweep's dry run, dry runs of the moving-base sweeps
-    inside the package (their base profiles resolved from the wheel), and a short
+    defaults: `solve` (the shipped reference targets), `simulate --seeds 2 --duration 0.2`
+    (the hybrid's closed loop; the run's length is no file default, and 8 s of it only
+    costs run time), `export` (and its --verify), `init` + a copied sweep's dry run, dry
+    runs of the moving-base sweeps inside the package (their base profiles resolved from
+    the wheel), and a short
     `reproduce --seeds 1` (its sweeps, specs and report all from the wheel's files: the
     paper spec as `init` copies it, cut to the hybrid alone — each solver is one more
     closed-loop program to compile, minutes of the suite — and the error budget's
@@ -55,8 +57,10 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
     missing = [name for name in shipped if f"gimbal_jax/data/{name}" not in names]
     assert not missing, missing
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],
-                   check=True, timeout=120)
+    # no pip of its own (seeding one costs ~5 CPU-s): this interpreter's pip installs
+    # the wheel into the venv's prefix, beside nothing else of this environment
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip",
+                    str(venv)], check=True, timeout=120)
     py = venv / "bin" / "python"
     # --system-site-packages sees the base interpreter's packages only: when this suite runs
     # in a venv of its own, its jax & co. live in that venv, so name its site dirs in a .pth
@@ -68,7 +72,8 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
                             "['purelib'])"], check=True, capture_output=True, text=True,
                            timeout=120).stdout.strip()
     pathlib.Path(inner, "_outer_env.pth").write_text("\n".join(site_dirs) + "\n")
-    subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", "--force-reinstall",
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
+                    "--ignore-installed", "--no-warn-script-location", "--prefix", str(venv),
                     str(wheel)], check=True, timeout=300)
     run = tmp_path / "elsewhere"
     run.mkdir()
@@ -100,8 +105,9 @@ def test_wheel_runs_its_defaults_outside_the_repo(tmp_path):
                            cwd=run, env=fast, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True)   # the pipeline from the wheel's files: the suite's codegen
     try:
-        assert "ok" in gj("solve", "--solver", "hybrid")
-        assert "los_error_deg.mean" in gj("simulate", "--solver", "hybrid", "--seeds", "2",
+        solved = gj("solve")
+        assert "2000 targets" in solved and "ok 2000" in solved, solved
+        assert "los_error_deg.mean" in gj("simulate", "--seeds", "2", "--duration", "0.2",
                                           "--json")
         gj("export", "--out", str(run / "hybrid.npz"))
         assert "OK" in gj("export", "--verify", str(run / "hybrid.npz"))
