@@ -329,7 +329,13 @@ def plant_init(model: PlantModel, q0=None, qd0=None) -> PlantState:
 # --------------------------------------------------------------------------- physics
 
 def base_rate(model: PlantModel, t) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """(ω_b, ω̇_b) (3,) rad/s, rad/s^2 in base axes: Σ_k A sin(2π f t + φ), (B1)."""
+    """(ω_b, ω̇_b) (3,) rad/s, rad/s^2 in base axes: Σ_k A sin(2π f t + φ), (B1).  A base
+    known at trace time to be still (every amplitude 0: a fixed-base batch's shared
+    leaves, model/static.py) gives NumPy zeros, known in turn: the terms they scale
+    (the base-rate columns of the rigid-body terms, the gyros' base rate) are skipped."""
+    if is_zero(model.base_amplitude):
+        zero = np.zeros(3, jnp.result_type(model.base_amplitude))
+        return zero, zero
     return _base_motion.rate(model.base_amplitude, model.base_frequency, model.base_phase,
                              t, jnp)
 
@@ -367,10 +373,7 @@ def _so3_mul(A, B):
 def _linearise(model: PlantModel, state: PlantState, h, k0, r):
     """Rigid-body terms at the state (start of sub-step k0) for the next r sub-steps:
     base rate at the group's midpoint time, gravity in base axes at its start."""
-    if is_zero(model.base_amplitude):   # a still base, known at trace time: exact zeros
-        wb = wbd = np.zeros(3, model.gravity.dtype)
-    else:
-        wb, wbd = base_rate(model, state.t + (state.t_lo + (k0 + 0.5 * r) * h))
+    wb, wbd = base_rate(model, state.t + (state.t_lo + (k0 + 0.5 * r) * h))
     g_base = base_gravity(model, state.base_rotation,   # R_bᵀ g − a_b
                           state.t + (state.t_lo + (k0 + 0.5 * r) * h))
     return rigid_linearisation(model.chain, model.bodies, state.q, state.qd, wb, wbd, g_base)
