@@ -12,12 +12,11 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from ..model.geometry import forward
+from ..model.geometry import forward, pointing_error
 from .base import Problem, Solver, SolveResult, stage_counts
 from .common import Run, iterative_solver
 from .common import finish as finish_result
 from .hinge import hinge_angle, world_axes
-from .least_squares import _error
 
 
 class CCDParams(NamedTuple):
@@ -48,11 +47,12 @@ def make_ccd(max_iterations: int = 15) -> Solver:
         return CCDParams(jnp.asarray(1e-4))
 
     def init(problem, key, params) -> CCDState:
-        return CCDState(problem.q_prev, _error(problem.chain, problem.q_prev, problem.target))
+        return CCDState(problem.q_prev,
+                        pointing_error(problem.chain, problem.q_prev, problem.target))
 
     def step(problem, state, params) -> CCDState:
         q = ccd_sweep(problem.chain, state.q, problem.target)
-        return CCDState(q, _error(problem.chain, q, problem.target))
+        return CCDState(q, pointing_error(problem.chain, q, problem.target))
 
     def finish(problem: Problem, finite, run: Run, params) -> SolveResult:
         return finish_result(problem, finite, run.state.q, run.error,

@@ -14,7 +14,8 @@ import jax.numpy as jnp
 from .base import Problem, Solver, SolveResult, stage_counts
 from .common import Run, iterative_solver
 from .common import finish as finish_result
-from .least_squares import _error, lm_step
+from ..model.geometry import pointing_error
+from .least_squares import lm_step
 
 
 class DLSParams(NamedTuple):
@@ -36,7 +37,7 @@ def make_dls(max_iterations: int = 20) -> Solver:
 
     def init(problem, key, params) -> DLSState:
         q = problem.q_prev
-        return DLSState(q, _error(problem.chain, q, problem.target),
+        return DLSState(q, pointing_error(problem.chain, q, problem.target),
                         params.lambda0.astype(q.dtype))
 
     def step(problem, s, params) -> DLSState:

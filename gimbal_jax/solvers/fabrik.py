@@ -28,7 +28,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from ..model.chain import Chain
-from ..model.geometry import angle_between, forward
+from ..model.geometry import forward, pointing_error
 from .base import Problem, Solver, SolveResult, stage_counts
 from .common import Run, iterative_solver
 from .common import finish as finish_result
@@ -75,10 +75,6 @@ def fabrik_sweep(chain: Chain, q: jnp.ndarray, target: jnp.ndarray,
     return q
 
 
-def _error(chain, q, target):
-    pose = forward(chain, q)
-    return angle_between(pose.los, target - pose.camera)
-
 
 class FabrikState(NamedTuple):
     q: jnp.ndarray      #: (n,) rad
@@ -86,7 +82,7 @@ class FabrikState(NamedTuple):
 
 
 def fabrik_state(chain: Chain, q: jnp.ndarray, target: jnp.ndarray) -> FabrikState:
-    return FabrikState(q, _error(chain, q, target))
+    return FabrikState(q, pointing_error(chain, q, target))
 
 
 @functools.lru_cache(maxsize=None)

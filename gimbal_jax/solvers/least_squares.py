@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 
 from ..model.chain import Chain
-from ..model.geometry import angle_between, clamp_to_limits, forward
+from ..model.geometry import clamp_to_limits, forward, pointing_error
 
 
 def los_residual(chain: Chain, q: jnp.ndarray, target: jnp.ndarray) -> jnp.ndarray:
@@ -19,10 +19,6 @@ def los_residual(chain: Chain, q: jnp.ndarray, target: jnp.ndarray) -> jnp.ndarr
     d = target - pose.camera
     return pose.los - d / jnp.maximum(jnp.linalg.norm(d), 1e-30)
 
-
-def _error(chain, q, target):
-    pose = forward(chain, q)
-    return angle_between(pose.los, target - pose.camera)
 
 
 def lm_step(chain: Chain, target: jnp.ndarray, q: jnp.ndarray, err: jnp.ndarray,
@@ -35,7 +31,7 @@ def lm_step(chain: Chain, target: jnp.ndarray, q: jnp.ndarray, err: jnp.ndarray,
     A = JtJ + lam * (jnp.diag(jnp.diag(JtJ)) + 1e-9 * jnp.eye(n, dtype=q.dtype))
     delta = -jnp.linalg.solve(A, J.T @ r)
     q_new = clamp_to_limits(chain, q + delta)
-    err_new = _error(chain, q_new, target)
+    err_new = pointing_error(chain, q_new, target)
     ok = jnp.isfinite(err_new) & (err_new < err)
     q = jnp.where(ok, q_new, q)
     err = jnp.where(ok, err_new, err)
@@ -47,7 +43,7 @@ def lm_step(chain: Chain, target: jnp.ndarray, q: jnp.ndarray, err: jnp.ndarray,
 def lm_polish(chain: Chain, target: jnp.ndarray, q: jnp.ndarray, steps: int,
               lam0: float = 1e-3):
     """``steps`` LM iterations from q; returns (q, err, history (steps,))."""
-    err0 = _error(chain, q, target)
+    err0 = pointing_error(chain, q, target)
 
     def body(carry, _):
         q, err, lam = carry
