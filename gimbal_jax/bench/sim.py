@@ -312,7 +312,11 @@ def render(rep: dict) -> str:
                   f"{rep['duration_s']:g} s runs, measured in this run, the two interleaved, "
                   "best of three each): as it was (fixed base, "
                   "no base IMU, none of the unmodelled terms) and on a multirotor base with "
-                  "the base IMU, the camera tracker and every unmodelled term on.", "",
+                  "the base IMU, the camera tracker and every unmodelled term on.  The fixed "
+                  "base is compiled as known to be still (`model/plant.base_rate`): its "
+                  "rigid-body terms leave out the base-rate columns and its sensors the base "
+                  "rate, work a moving base cannot skip, so the ratio holds that saving too "
+                  "besides the cost of the ISP terms.", "",
                   "| variant | batch | steps/s | ratio |", "|---|---|---|---|"]
         for r in rep["isp"]:
             lines.append(f"| {r['variant']} | {r['batch']} | {r['steps_per_s']:,.0f} | "
