@@ -11,10 +11,10 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from ..model.geometry import pointing_error
 from .base import Problem, Solver, SolveResult, stage_counts
 from .common import Run, iterative_solver
 from .common import finish as finish_result
-from ..model.geometry import pointing_error
 from .least_squares import lm_step
 
 

@@ -75,7 +75,6 @@ def fabrik_sweep(chain: Chain, q: jnp.ndarray, target: jnp.ndarray,
     return q
 
 
-
 class FabrikState(NamedTuple):
     q: jnp.ndarray      #: (n,) rad
     error: jnp.ndarray  #: () rad, pointing error of q

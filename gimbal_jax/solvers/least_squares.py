@@ -20,7 +20,6 @@ def los_residual(chain: Chain, q: jnp.ndarray, target: jnp.ndarray) -> jnp.ndarr
     return pose.los - d / jnp.maximum(jnp.linalg.norm(d), 1e-30)
 
 
-
 def lm_step(chain: Chain, target: jnp.ndarray, q: jnp.ndarray, err: jnp.ndarray,
             lam: jnp.ndarray):
     """One damped Gauss–Newton step; returns (q, err, lam, accepted)."""
